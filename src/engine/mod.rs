@@ -1,0 +1,3 @@
+//! Batch backends (placeholder: being written).
+#[cfg(feature = "gpu")]
+pub mod gpu;

@@ -1,0 +1,1 @@
+//! Counter-based RNG, Philox4x32-10 (placeholder: being written).
