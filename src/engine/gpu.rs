@@ -1,4 +1,17 @@
-//! wgpu backend (placeholder: being written).
+//! wgpu compute infrastructure: adapters, a device, WGSL kernels, storage
+//! buffers, dispatch and read-back, in the style of wgpu's `hello_compute`
+//! example, with every wgpu failure turned into a [`crate::Error`] rather
+//! than a panic.
+//!
+//! A kernel is made from WGSL files concatenated (see [`super::wgsl`]), its
+//! bindings all in `@group(0)`; [`Gpu::dispatch`] binds the buffers given to
+//! them in increasing binding order. Buffers are limited in size
+//! ([`ComputeLimits`]): callers split their batch into chunks that fit.
+
+use std::sync::{Arc, Mutex};
+
+use super::wgsl::{self, WgslFile};
+use crate::{Error, Result};
 
 /// One compute adapter found on this machine.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -12,7 +25,712 @@ pub struct DeviceInfo {
     pub hardware: bool,
 }
 
+impl From<&wgpu::AdapterInfo> for DeviceInfo {
+    fn from(info: &wgpu::AdapterInfo) -> Self {
+        let driver = format!("{} {}", info.driver, info.driver_info);
+        DeviceInfo {
+            name: info.name.clone(),
+            device_type: format!("{:?}", info.device_type),
+            backend: info.backend.to_string(),
+            driver: driver.trim().to_string(),
+            hardware: info.device_type != wgpu::DeviceType::Cpu,
+        }
+    }
+}
+
+/// An instance over every backend compiled in (`WGPU_BACKEND` narrows it,
+/// as in wgpu's examples).
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env())
+}
+
+fn adapters() -> Vec<wgpu::Adapter> {
+    let instance = instance();
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+}
+
 /// Lists the compute adapters wgpu can see.
 pub fn list_devices() -> crate::Result<Vec<DeviceInfo>> {
-    Ok(Vec::new())
+    Ok(adapters()
+        .iter()
+        .map(|a| DeviceInfo::from(&a.get_info()))
+        .collect())
+}
+
+/// Preference among adapters: real GPUs first, then virtual ones, then
+/// software rasterisers; native APIs before GL.
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let device = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    };
+    let backend = match info.backend {
+        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 0,
+        _ => 1,
+    };
+    (device, backend)
+}
+
+/// The best adapter able to run compute shaders; with `require_hardware`,
+/// software adapters (lavapipe, llvmpipe, WARP) are refused. `WGPU_ADAPTER_NAME`
+/// (a case-insensitive substring of the name, as in wgpu's examples) picks
+/// one by name.
+pub fn select_adapter(require_hardware: bool) -> Result<wgpu::Adapter> {
+    let all = adapters();
+    let wanted_name = std::env::var("WGPU_ADAPTER_NAME")
+        .ok()
+        .map(|s| s.to_lowercase());
+    let mut found: Vec<String> = Vec::new();
+    let mut candidates: Vec<(wgpu::Adapter, wgpu::AdapterInfo)> = Vec::new();
+    for adapter in all {
+        let info = adapter.get_info();
+        found.push(format!(
+            "{} ({:?}, {})",
+            info.name, info.device_type, info.backend
+        ));
+        let compute = adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS);
+        let hardware_ok = !require_hardware || info.device_type != wgpu::DeviceType::Cpu;
+        let name_ok = wanted_name
+            .as_ref()
+            .is_none_or(|w| info.name.to_lowercase().contains(w));
+        if compute && hardware_ok && name_ok {
+            candidates.push((adapter, info));
+        }
+    }
+    candidates.sort_by_key(|(_, info)| rank(info));
+    match candidates.into_iter().next() {
+        Some((adapter, _)) => Ok(adapter),
+        None => {
+            let what = if require_hardware {
+                "no GPU adapter found (hardware required)"
+            } else {
+                "no GPU adapter found"
+            };
+            let seen = if found.is_empty() {
+                "none".to_string()
+            } else {
+                found.join(", ")
+            };
+            let name = match &wanted_name {
+                Some(w) => format!("; WGPU_ADAPTER_NAME={w}"),
+                None => String::new(),
+            };
+            Err(Error::Other(format!(
+                "{what}: adapters seen: {seen}{name}; install a Vulkan driver \
+                 (e.g. mesa-vulkan-drivers for the lavapipe software adapter) \
+                 or use the CPU backend"
+            )))
+        }
+    }
+}
+
+/// The device limits that decide how a batch is chunked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct ComputeLimits {
+    /// Bytes one storage-buffer binding may cover.
+    pub max_storage_buffer_binding_size: u64,
+    /// Bytes one buffer may hold.
+    pub max_buffer_size: u64,
+    pub max_uniform_buffer_binding_size: u64,
+    pub max_storage_buffers_per_shader_stage: u32,
+    /// Workgroups per dispatch, in each dimension.
+    pub max_compute_workgroups_per_dimension: u32,
+    pub max_compute_invocations_per_workgroup: u32,
+    pub max_compute_workgroup_size_x: u32,
+}
+
+impl ComputeLimits {
+    fn of(l: &wgpu::Limits) -> Self {
+        ComputeLimits {
+            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
+            max_buffer_size: l.max_buffer_size,
+            max_uniform_buffer_binding_size: l.max_uniform_buffer_binding_size,
+            max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
+            max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+            max_compute_invocations_per_workgroup: l.max_compute_invocations_per_workgroup,
+            max_compute_workgroup_size_x: l.max_compute_workgroup_size_x,
+        }
+    }
+
+    /// Bytes of the largest storage buffer a kernel can bind whole.
+    pub fn max_storage_bytes(&self) -> u64 {
+        self.max_storage_buffer_binding_size
+            .min(self.max_buffer_size)
+    }
+
+    /// Elements of `elem_bytes` bytes that fit in one storage binding (how
+    /// many platoons a chunk may hold, given the bytes per platoon).
+    pub fn max_storage_elements(&self, elem_bytes: u64) -> u64 {
+        self.max_storage_bytes() / elem_bytes.max(1)
+    }
+}
+
+/// How a kernel sees one binding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BindingKind {
+    Uniform,
+    StorageRead,
+    StorageReadWrite,
+}
+
+#[derive(Debug, Clone)]
+pub struct KernelBinding {
+    pub binding: u32,
+    /// The WGSL variable's name.
+    pub name: String,
+    pub kind: BindingKind,
+}
+
+/// A compiled WGSL module (possibly several files) and its naga reflection.
+#[derive(Debug)]
+pub struct ShaderProgram {
+    label: String,
+    module: wgpu::ShaderModule,
+    validated: wgsl::Validated,
+}
+
+impl ShaderProgram {
+    /// The `@compute` entry points.
+    pub fn entry_points(&self) -> Vec<&str> {
+        self.validated
+            .module
+            .entry_points
+            .iter()
+            .filter(|e| e.stage == naga::ShaderStage::Compute)
+            .map(|e| e.name.as_str())
+            .collect()
+    }
+}
+
+/// One compute entry point ready to dispatch.
+#[derive(Debug)]
+pub struct Kernel {
+    pub label: String,
+    pub entry_point: String,
+    /// `@workgroup_size` of the entry point.
+    pub workgroup_size: [u32; 3],
+    /// The module's `@group(0)` bindings, in increasing binding order.
+    pub bindings: Vec<KernelBinding>,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+/// A device and its queue on the selected adapter.
+#[derive(Debug)]
+pub struct Gpu {
+    adapter: wgpu::Adapter,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: DeviceInfo,
+    limits: ComputeLimits,
+    /// Errors no error scope caught (wgpu's default is to panic on them).
+    uncaptured: Arc<Mutex<Vec<String>>>,
+}
+
+fn wgpu_err(context: &str, e: impl std::fmt::Display) -> Error {
+    Error::Other(format!("{context}: {e}"))
+}
+
+/// Buffer sizes rounded up to `COPY_BUFFER_ALIGNMENT`, and never empty
+/// (a binding may not be zero-sized).
+fn padded_size(bytes: u64) -> u64 {
+    let a = wgpu::COPY_BUFFER_ALIGNMENT;
+    bytes.div_ceil(a).max(4) * a
+}
+
+impl Gpu {
+    /// A device on [`select_adapter`]'s choice.
+    pub fn new(require_hardware: bool) -> Result<Self> {
+        Self::from_adapter(select_adapter(require_hardware)?)
+    }
+
+    /// A device on `adapter`, with the adapter's own limits (so buffers can
+    /// be as large as it allows) and no optional feature.
+    pub fn from_adapter(adapter: wgpu::Adapter) -> Result<Self> {
+        let info = DeviceInfo::from(&adapter.get_info());
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("platoon"),
+            required_features: wgpu::Features::empty(),
+            required_limits: adapter.limits(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            ..Default::default()
+        }))
+        .map_err(|e| wgpu_err(&format!("cannot open a device on {}", info.name), e))?;
+        let uncaptured = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&uncaptured);
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        let limits = ComputeLimits::of(&device.limits());
+        Ok(Gpu {
+            adapter,
+            device,
+            queue,
+            info,
+            limits,
+            uncaptured,
+        })
+    }
+
+    pub fn info(&self) -> &DeviceInfo {
+        &self.info
+    }
+
+    pub fn limits(&self) -> &ComputeLimits {
+        &self.limits
+    }
+
+    pub fn adapter(&self) -> &wgpu::Adapter {
+        &self.adapter
+    }
+
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    /// Runs `f` inside validation and out-of-memory error scopes, then
+    /// reports what they, or the uncaptured-error handler, caught.
+    fn scoped<T>(&self, context: &str, f: impl FnOnce() -> T) -> Result<T> {
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let value = f();
+        let validation = pollster::block_on(validation.pop());
+        let oom = pollster::block_on(oom.pop());
+        if let Some(e) = validation.or(oom) {
+            return Err(wgpu_err(context, e));
+        }
+        self.take_uncaptured(context)?;
+        Ok(value)
+    }
+
+    fn take_uncaptured(&self, context: &str) -> Result<()> {
+        let errors: Vec<String> = match self.uncaptured.lock() {
+            Ok(mut v) => std::mem::take(&mut *v),
+            Err(_) => Vec::new(),
+        };
+        if errors.is_empty() {
+            Ok(())
+        } else {
+            Err(wgpu_err(context, errors.join("; ")))
+        }
+    }
+
+    /// Validates the concatenation of `files` with naga (errors name file,
+    /// line and column) and compiles it.
+    pub fn compile(&self, label: &str, files: &[WgslFile<'_>]) -> Result<ShaderProgram> {
+        let validated = wgsl::validate(files)?;
+        let module = self.scoped(&format!("compiling {label}"), || {
+            self.device
+                .create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(label),
+                    source: wgpu::ShaderSource::Wgsl(validated.source.text.clone().into()),
+                })
+        })?;
+        Ok(ShaderProgram {
+            label: label.to_string(),
+            module,
+            validated,
+        })
+    }
+
+    /// The compute pipeline of `entry_point`, with a bind-group layout made
+    /// from the module's `@group(0)` bindings (all of them, used by this
+    /// entry point or not, so one set of buffers serves every entry point).
+    pub fn kernel(&self, program: &ShaderProgram, entry_point: &str) -> Result<Kernel> {
+        let module = &program.validated.module;
+        let ep = module
+            .entry_points
+            .iter()
+            .find(|e| e.name == entry_point && e.stage == naga::ShaderStage::Compute)
+            .ok_or_else(|| {
+                Error::Other(format!(
+                    "{}: no @compute entry point `{entry_point}` (has: {})",
+                    program.label,
+                    program.entry_points().join(", ")
+                ))
+            })?;
+        let mut bindings = Vec::new();
+        for (_, var) in module.global_variables.iter() {
+            let Some(rb) = &var.binding else { continue };
+            let name = var.name.clone().unwrap_or_default();
+            if rb.group != 0 {
+                return Err(Error::Other(format!(
+                    "{}: binding `{name}` is in @group({}); kernels use @group(0) only",
+                    program.label, rb.group
+                )));
+            }
+            let kind = match var.space {
+                naga::AddressSpace::Uniform => BindingKind::Uniform,
+                naga::AddressSpace::Storage { access } => {
+                    if access.contains(naga::StorageAccess::STORE) {
+                        BindingKind::StorageReadWrite
+                    } else {
+                        BindingKind::StorageRead
+                    }
+                }
+                _ => {
+                    return Err(Error::Other(format!(
+                        "{}: binding `{name}` is not a buffer; kernels bind buffers only",
+                        program.label
+                    )))
+                }
+            };
+            bindings.push(KernelBinding {
+                binding: rb.binding,
+                name,
+                kind,
+            });
+        }
+        bindings.sort_by_key(|b| b.binding);
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
+            .iter()
+            .map(|b| wgpu::BindGroupLayoutEntry {
+                binding: b.binding,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match b.kind {
+                        BindingKind::Uniform => wgpu::BufferBindingType::Uniform,
+                        BindingKind::StorageRead => {
+                            wgpu::BufferBindingType::Storage { read_only: true }
+                        }
+                        BindingKind::StorageReadWrite => {
+                            wgpu::BufferBindingType::Storage { read_only: false }
+                        }
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let label = format!("{}::{entry_point}", program.label);
+        let (layout, pipeline) = self.scoped(&format!("creating kernel {label}"), || {
+            let layout = self
+                .device
+                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                    label: Some(&label),
+                    entries: &entries,
+                });
+            let pipeline_layout =
+                self.device
+                    .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                        label: Some(&label),
+                        bind_group_layouts: &[Some(&layout)],
+                        immediate_size: 0,
+                    });
+            let pipeline = self
+                .device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(&label),
+                    layout: Some(&pipeline_layout),
+                    module: &program.module,
+                    entry_point: Some(entry_point),
+                    compilation_options: Default::default(),
+                    cache: None,
+                });
+            (layout, pipeline)
+        })?;
+        Ok(Kernel {
+            label,
+            entry_point: entry_point.to_string(),
+            workgroup_size: ep.workgroup_size,
+            bindings,
+            pipeline,
+            layout,
+        })
+    }
+
+    fn check_size(&self, what: &str, bytes: u64, limit: u64, limit_name: &str) -> Result<()> {
+        if bytes > limit {
+            Err(Error::Other(format!(
+                "{what}: {bytes} bytes exceed the adapter's {limit_name} ({limit} bytes) on {}; \
+                 use smaller chunks",
+                self.info.name
+            )))
+        } else {
+            Ok(())
+        }
+    }
+
+    fn buffer(&self, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
+        self.check_size(
+            label,
+            bytes,
+            self.limits.max_buffer_size,
+            "max_buffer_size",
+        )?;
+        self.scoped(&format!("creating buffer {label}"), || {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: padded_size(bytes),
+                usage,
+                mapped_at_creation: false,
+            })
+        })
+    }
+
+    /// A storage buffer (readable and writable by kernels, copyable both
+    /// ways) holding `data`.
+    pub fn storage_buffer<T: bytemuck::Pod>(&self, label: &str, data: &[T]) -> Result<wgpu::Buffer> {
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        let buffer = self.storage_buffer_zeroed(label, bytes.len() as u64)?;
+        self.write_buffer(&buffer, 0, data)?;
+        Ok(buffer)
+    }
+
+    /// A zero-filled storage buffer of `bytes` bytes (rounded up to 16).
+    pub fn storage_buffer_zeroed(&self, label: &str, bytes: u64) -> Result<wgpu::Buffer> {
+        self.check_size(
+            label,
+            bytes,
+            self.limits.max_storage_buffer_binding_size,
+            "max_storage_buffer_binding_size",
+        )?;
+        self.buffer(
+            label,
+            bytes,
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+        )
+    }
+
+    /// A uniform buffer holding `value`.
+    pub fn uniform_buffer<T: bytemuck::Pod>(&self, label: &str, value: &T) -> Result<wgpu::Buffer> {
+        let bytes = std::mem::size_of::<T>() as u64;
+        self.check_size(
+            label,
+            bytes,
+            self.limits.max_uniform_buffer_binding_size,
+            "max_uniform_buffer_binding_size",
+        )?;
+        let buffer = self.buffer(
+            label,
+            bytes,
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        )?;
+        self.write_buffer(&buffer, 0, std::slice::from_ref(value))?;
+        Ok(buffer)
+    }
+
+    /// Writes `data` at byte `offset` (a multiple of 4) of `buffer`.
+    pub fn write_buffer<T: bytemuck::Pod>(
+        &self,
+        buffer: &wgpu::Buffer,
+        offset: u64,
+        data: &[T],
+    ) -> Result<()> {
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        if bytes.is_empty() {
+            return Ok(());
+        }
+        let end = offset + bytes.len() as u64;
+        if offset % wgpu::COPY_BUFFER_ALIGNMENT != 0 || end > buffer.size() {
+            return Err(Error::Other(format!(
+                "writing bytes {offset}..{end} of a {}-byte buffer: out of range or misaligned",
+                buffer.size()
+            )));
+        }
+        let label = "writing a buffer";
+        if bytes.len() as u64 % wgpu::COPY_BUFFER_ALIGNMENT == 0 {
+            self.scoped(label, || self.queue.write_buffer(buffer, offset, bytes))
+        } else {
+            let mut padded = bytes.to_vec();
+            padded.resize(padded_size(bytes.len() as u64) as usize, 0);
+            padded.truncate((buffer.size() - offset) as usize);
+            self.scoped(label, || self.queue.write_buffer(buffer, offset, &padded))
+        }
+    }
+
+    /// Workgroup counts covering `items` invocations of `kernel`, spread over
+    /// x then y when x alone would exceed the per-dimension limit. The kernel
+    /// recovers its item index as
+    /// `gid.x + gid.y * num_workgroups.x * workgroup_size_x` and returns when
+    /// it is `>= items`.
+    pub fn dispatch_size_1d(&self, kernel: &Kernel, items: u64) -> Result<[u32; 3]> {
+        let wg = u64::from(kernel.workgroup_size[0].max(1));
+        let groups = items.div_ceil(wg).max(1);
+        let max = u64::from(self.limits.max_compute_workgroups_per_dimension);
+        if groups <= max {
+            return Ok([groups as u32, 1, 1]);
+        }
+        let y = groups.div_ceil(max);
+        if y > max {
+            return Err(Error::Other(format!(
+                "{}: {items} invocations exceed one dispatch; use smaller chunks",
+                kernel.label
+            )));
+        }
+        Ok([max as u32, y as u32, 1])
+    }
+
+    /// Dispatches `kernel` over `workgroups`, binding `buffers` to the
+    /// kernel's bindings in increasing binding order. Does not wait: a
+    /// following [`Gpu::read_buffer`] does.
+    pub fn dispatch(
+        &self,
+        kernel: &Kernel,
+        buffers: &[&wgpu::Buffer],
+        workgroups: [u32; 3],
+    ) -> Result<()> {
+        if buffers.len() != kernel.bindings.len() {
+            let names: Vec<&str> = kernel.bindings.iter().map(|b| b.name.as_str()).collect();
+            return Err(Error::Other(format!(
+                "{}: {} buffers given for {} bindings ({})",
+                kernel.label,
+                buffers.len(),
+                kernel.bindings.len(),
+                names.join(", ")
+            )));
+        }
+        let max = self.limits.max_compute_workgroups_per_dimension;
+        if workgroups.iter().any(|&n| n > max) {
+            return Err(Error::Other(format!(
+                "{}: {workgroups:?} workgroups exceed max_compute_workgroups_per_dimension ({max})",
+                kernel.label
+            )));
+        }
+        for (b, buf) in kernel.bindings.iter().zip(buffers) {
+            let (limit, name) = match b.kind {
+                BindingKind::Uniform => (
+                    self.limits.max_uniform_buffer_binding_size,
+                    "max_uniform_buffer_binding_size",
+                ),
+                _ => (
+                    self.limits.max_storage_buffer_binding_size,
+                    "max_storage_buffer_binding_size",
+                ),
+            };
+            self.check_size(&format!("{}: `{}`", kernel.label, b.name), buf.size(), limit, name)?;
+        }
+        self.scoped(&format!("dispatching {}", kernel.label), || {
+            let entries: Vec<wgpu::BindGroupEntry> = kernel
+                .bindings
+                .iter()
+                .zip(buffers)
+                .map(|(b, buf)| wgpu::BindGroupEntry {
+                    binding: b.binding,
+                    resource: buf.as_entire_binding(),
+                })
+                .collect();
+            let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(&kernel.label),
+                layout: &kernel.layout,
+                entries: &entries,
+            });
+            let mut encoder = self
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some(&kernel.label),
+                });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(&kernel.label),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&kernel.pipeline);
+                pass.set_bind_group(0, &bind_group, &[]);
+                pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+            }
+            self.queue.submit([encoder.finish()]);
+        })
+    }
+
+    /// Blocks until the queue is idle.
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| wgpu_err("waiting for the GPU", e))?;
+        self.take_uncaptured("waiting for the GPU")
+    }
+
+    /// The first `count` elements of `buffer` (waits for pending work).
+    pub fn read_buffer<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>> {
+        self.read_buffer_range(buffer, 0, count)
+    }
+
+    /// Elements `first..first + count` of `buffer` (the byte offset must be a
+    /// multiple of 4): copies them into a staging buffer, maps it and waits.
+    pub fn read_buffer_range<T: bytemuck::Pod>(
+        &self,
+        buffer: &wgpu::Buffer,
+        first: usize,
+        count: usize,
+    ) -> Result<Vec<T>> {
+        let elem = std::mem::size_of::<T>() as u64;
+        let offset = first as u64 * elem;
+        let bytes = count as u64 * elem;
+        if count == 0 {
+            return Ok(Vec::new());
+        }
+        let copy = bytes.div_ceil(wgpu::COPY_BUFFER_ALIGNMENT) * wgpu::COPY_BUFFER_ALIGNMENT;
+        if offset % wgpu::COPY_BUFFER_ALIGNMENT != 0 || offset + copy > buffer.size() {
+            return Err(Error::Other(format!(
+                "reading bytes {offset}..{} of a {}-byte buffer: out of range or misaligned",
+                offset + bytes,
+                buffer.size()
+            )));
+        }
+        let staging = self.buffer(
+            "staging",
+            copy,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        )?;
+        self.scoped("copying to the staging buffer", || {
+            let mut encoder = self
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("read back"),
+                });
+            encoder.copy_buffer_to_buffer(buffer, offset, &staging, 0, copy);
+            self.queue.submit([encoder.finish()]);
+        })?;
+        let slice = staging.slice(..copy);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|e| wgpu_err("mapping the staging buffer", e))?
+            .map_err(|e| wgpu_err("mapping the staging buffer", e))?;
+        let out = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| wgpu_err("reading the staging buffer", e))?;
+            bytemuck::pod_collect_to_vec::<u8, T>(&view[..bytes as usize])
+        };
+        staging.unmap();
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_padded_and_never_empty() {
+        assert_eq!(padded_size(0), 16);
+        assert_eq!(padded_size(1), 16);
+        assert_eq!(padded_size(17), 20);
+        assert_eq!(padded_size(64), 64);
+    }
+
+    #[test]
+    fn limits_give_chunk_sizes() {
+        let l = ComputeLimits::of(&wgpu::Limits::default());
+        assert_eq!(l.max_storage_bytes(), 128 << 20);
+        assert_eq!(l.max_storage_elements(1024), 128 << 10);
+    }
 }

@@ -1,1 +1,45 @@
-//! (being written)
+//! `S_c`: fault detection by analytical redundancy relations (MODEL.md
+//! section 6). Two residuals per wheel ([`residuals`]), thresholds, coherence
+//! vectors and the wheel-level decision with debounce ([`coherence`]).
+
+pub mod coherence;
+pub mod residuals;
+
+pub use coherence::{CoherenceVector, Thresholds, WheelDecision};
+pub use residuals::{ArrWindow, Measurement};
+
+/// A set of wheels of one vehicle, bit `j` for wheel `j` (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct WheelSet(pub u8);
+
+impl WheelSet {
+    pub const EMPTY: WheelSet = WheelSet(0);
+    pub fn single(j: usize) -> Self {
+        WheelSet(1 << j)
+    }
+    pub fn contains(self, j: usize) -> bool {
+        self.0 & (1 << j) != 0
+    }
+    pub fn insert(&mut self, j: usize) {
+        self.0 |= 1 << j;
+    }
+    pub fn union(self, o: WheelSet) -> WheelSet {
+        WheelSet(self.0 | o.0)
+    }
+    pub fn minus(self, o: WheelSet) -> WheelSet {
+        WheelSet(self.0 & !o.0)
+    }
+    pub fn len(self) -> u32 {
+        self.0.count_ones()
+    }
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    pub fn is_subset(self, o: WheelSet) -> bool {
+        self.0 & !o.0 == 0
+    }
+    /// 1-based wheel numbers, as in the paper.
+    pub fn numbers(self) -> Vec<usize> {
+        (0..4).filter(|&j| self.contains(j)).map(|j| j + 1).collect()
+    }
+}

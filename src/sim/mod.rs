@@ -1,1 +1,9 @@
-//! (being written)
+//! The integrator, one platoon through time, and the seed's scenarios.
+
+pub mod energy;
+pub mod integrator;
+pub mod platoon_sim;
+pub mod scenario;
+
+pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec};
+pub use scenario::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};

@@ -1,0 +1,196 @@
+//! L1/L2: the vehicle body of the paper's Fig. 4(a) with its four wheels.
+//!
+//! State (14 per vehicle): currents `i_1..i_4`, wheel speeds `w_1..w_4`, body
+//! velocities `vx, vy, r` (body frame) and pose `X, Y, theta` (road frame).
+//! Every state is kept as an exact coarse part plus a small remainder so that
+//! `f32` keeps centimetre accuracy over kilometres (see [`SplitState`]).
+
+use super::wheel::{drag_sign, tyre_force, wheel_derivatives, wheel_slip, WheelDrive};
+use crate::real::Real;
+
+/// Number of states of one vehicle.
+pub const NS: usize = 14;
+/// Index of `i_j` (j = 0..4).
+pub const I0: usize = 0;
+/// Index of `w_j` (j = 0..4).
+pub const W0: usize = 4;
+pub const VX: usize = 8;
+pub const VY: usize = 9;
+pub const YAW: usize = 10;
+pub const X: usize = 11;
+pub const Y: usize = 12;
+pub const THETA: usize = 13;
+
+/// Axle partner of each wheel (0-based): 1<->2, 3<->4 in the paper's numbering.
+pub const AXLE_PARTNER: [usize; 4] = [1, 0, 3, 2];
+
+/// Geometry and tyre constants of a vehicle, in the working precision.
+#[derive(Debug, Clone, Copy)]
+pub struct VehicleConsts<R> {
+    pub mass: R,
+    pub yaw_inertia: R,
+    /// Wheel positions in the body frame: `(a, c), (a, -c), (-b, c), (-b, -c)`.
+    pub px: [R; 4],
+    pub py: [R; 4],
+    pub rad: R,
+    /// `Fmax = mu m g / 4`.
+    pub fmax: R,
+    pub c_x: R,
+    pub c_y: R,
+    /// `c_rr m g`.
+    pub f_roll: R,
+    pub c_aero: R,
+    pub v_eps: R,
+}
+
+impl<R: Real> VehicleConsts<R> {
+    pub fn from_params(v: &crate::model::VehicleParams) -> Self {
+        let c = R::c;
+        VehicleConsts {
+            mass: c(v.mass),
+            yaw_inertia: c(v.yaw_inertia),
+            px: [c(v.a), c(v.a), c(-v.b), c(-v.b)],
+            py: [c(v.c), c(-v.c), c(v.c), c(-v.c)],
+            rad: c(v.wheel_radius),
+            fmax: c(v.mu * v.mass * v.g / 4.0),
+            c_x: c(v.c_x),
+            c_y: c(v.c_y),
+            f_roll: c(v.c_rr * v.mass * v.g),
+            c_aero: c(v.c_aero),
+            v_eps: c(v.v_eps),
+        }
+    }
+}
+
+/// Inputs that are held constant over one integration step.
+#[derive(Debug, Clone, Copy)]
+pub struct VehicleInputs<R> {
+    /// Effective plant parameters per wheel (faults and freed wheels applied).
+    pub drive: [WheelDrive<R>; 4],
+    /// Applied voltage per wheel [V].
+    pub u: [R; 4],
+    /// Extra load torque magnitude per wheel (`tau` fault) [N m].
+    pub tau_f: [R; 4],
+    /// Steering angle per wheel [rad], with its cosine and sine.
+    pub alpha: [R; 4],
+    pub cos_alpha: [R; 4],
+    pub sin_alpha: [R; 4],
+}
+
+/// Rolling plus aerodynamic resistance, smooth through zero speed.
+#[inline(always)]
+pub fn resistance<R: Real>(vc: &VehicleConsts<R>, vx: R) -> R {
+    vc.f_roll * (vx / vc.v_eps).tanh() + vc.c_aero * vx * vx.abs()
+}
+
+/// Tyre forces of wheel `j`: `(F_l, F_c, x_s, y_s)`.
+#[inline(always)]
+pub fn wheel_tyre<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS], j: usize) -> (R, R, R, R) {
+    let (xs, ys) = wheel_slip(
+        vc.px[j],
+        vc.py[j],
+        inp.cos_alpha[j],
+        inp.sin_alpha[j],
+        vc.rad,
+        s[VX],
+        s[VY],
+        s[YAW],
+        s[W0 + j],
+    );
+    (tyre_force(vc.fmax, vc.c_x, xs), tyre_force(vc.fmax, vc.c_y, ys), xs, ys)
+}
+
+/// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
+#[inline(always)]
+pub fn vehicle_derivatives<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) -> [R; NS] {
+    let mut ds = [R::zero(); NS];
+    let (mut fx, mut fy, mut mz) = (R::zero(), R::zero(), R::zero());
+    for j in 0..4 {
+        let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
+        let w = s[W0 + j];
+        let tau_f = inp.tau_f[j] * drag_sign(w);
+        let (di, dw) = wheel_derivatives(&inp.drive[j], inp.u[j], s[I0 + j], w, vc.rad, f_l, tau_f);
+        ds[I0 + j] = di;
+        ds[W0 + j] = dw;
+        // wheel frame -> body frame
+        let (ca, sa) = (inp.cos_alpha[j], inp.sin_alpha[j]);
+        let f_xj = f_l * ca - f_c * sa;
+        let f_yj = f_l * sa + f_c * ca;
+        fx += f_xj;
+        fy += f_yj;
+        mz += vc.px[j] * f_yj - vc.py[j] * f_xj;
+    }
+    let (vx, vy, r) = (s[VX], s[VY], s[YAW]);
+    // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
+    ds[VX] = (fx - resistance(vc, vx)) / vc.mass + vy * r;
+    ds[VY] = fy / vc.mass - vx * r;
+    ds[YAW] = mz / vc.yaw_inertia;
+    let (st, ct) = s[THETA].sin_cos();
+    ds[X] = vx * ct - vy * st;
+    ds[Y] = vx * st + vy * ct;
+    ds[THETA] = r;
+    ds
+}
+
+/// A state kept as `hi + lo` so that `f32` neither stagnates nor drifts.
+///
+/// A slow mode integrated with a small step adds increments far below the
+/// state's own rounding unit (speed 6.5 m/s, `dt / tau_v ~ 4e-4`): plain `f32`
+/// stops moving once `(v_inf - v) dt / tau_v < ulp(v) / 2`, a 7e-4 m/s bias,
+/// and positions lose centimetres over kilometres. Here `hi` holds exact
+/// multiples of [`SplitState::QUANTUM`] and the increments go into the small
+/// remainder `lo`; [`SplitState::fold`] moves whole quanta with `floor`, which
+/// is exact and which no compiler may reassociate away (unlike Kahan
+/// summation). For `f64` the same code is merely harmless.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SplitState<R> {
+    pub hi: [R; NS],
+    pub lo: [R; NS],
+}
+
+impl<R: Real> SplitState<R> {
+    /// `2^-6`: `hi` stays exact in `f32` up to `2^18` (262 km, 262144 A, ...).
+    pub const QUANTUM: f64 = 1.0 / 64.0;
+
+    pub fn new(s: &[R; NS]) -> Self {
+        let mut out = SplitState {
+            hi: [R::zero(); NS],
+            lo: *s,
+        };
+        out.fold();
+        out
+    }
+
+    /// The state, rounded to the working precision.
+    #[inline(always)]
+    pub fn value(&self) -> [R; NS] {
+        let mut s = self.hi;
+        for n in 0..NS {
+            s[n] += self.lo[n];
+        }
+        s
+    }
+
+    /// Entry `n` in `f64`, without rounding.
+    pub fn exact(&self, n: usize) -> f64 {
+        self.hi[n].f64() + self.lo[n].f64()
+    }
+
+    /// Moves whole quanta from `lo` to `hi`.
+    #[inline(always)]
+    pub fn fold(&mut self) {
+        let q = R::c(Self::QUANTUM);
+        let inv_q = R::c(1.0 / Self::QUANTUM);
+        for n in 0..NS {
+            let whole = (self.lo[n] * inv_q).floor() * q;
+            self.hi[n] += whole;
+            self.lo[n] -= whole;
+        }
+    }
+}
+
+/// Speed of a vehicle along the road's X axis [m/s].
+#[inline(always)]
+pub fn x_speed<R: Real>(s: &[R; NS]) -> R {
+    s[VX] * s[THETA].cos() - s[VY] * s[THETA].sin()
+}

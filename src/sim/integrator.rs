@@ -1,0 +1,78 @@
+//! Fixed-step explicit Runge-Kutta 4.
+//!
+//! The step is bounded by the model's fastest mode (the wheel-slip mode,
+//! `rad^2 C_x / J_a`, and the winding `R_m / L_m`): RK4 is stable for
+//! `|lambda dt| <= 2.78`; the default `dt = 1 ms` keeps `|lambda dt| ~ 0.6`,
+//! where RK4's amplitude error is below 1e-3 per step on the stiffest mode
+//! and far smaller on the slow body modes. See `docs/parameters.md`.
+
+use crate::model::vehicle::{SplitState, NS};
+use crate::real::Real;
+
+/// RK4 on a [`SplitState`]: stages are evaluated at `hi + (lo + h k)` and the
+/// step's increment is added to `lo` only, then whole quanta are folded.
+#[inline(always)]
+pub fn rk4_step_split<R: Real>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]) -> [R; NS]) {
+    let half = dt * R::c(0.5);
+    let stage = |h: R, k: &[R; NS]| {
+        let mut out = s.hi;
+        for n in 0..NS {
+            out[n] += s.lo[n] + h * k[n];
+        }
+        out
+    };
+    let k1 = f(&s.value());
+    let k2 = f(&stage(half, &k1));
+    let k3 = f(&stage(half, &k2));
+    let k4 = f(&stage(dt, &k3));
+    let sixth = dt / R::c(6.0);
+    for n in 0..NS {
+        s.lo[n] += sixth * (k1[n] + R::c(2.0) * (k2[n] + k3[n]) + k4[n]);
+    }
+    s.fold();
+}
+
+/// One RK4 step of `ds/dt = f(s)` with step `dt`; `f` must not allocate.
+#[inline(always)]
+pub fn rk4_step<R: Real, const N: usize>(s: &[R; N], dt: R, f: impl Fn(&[R; N]) -> [R; N]) -> [R; N] {
+    let half = dt * R::c(0.5);
+    let k1 = f(s);
+    let k2 = f(&axpy(s, half, &k1));
+    let k3 = f(&axpy(s, half, &k2));
+    let k4 = f(&axpy(s, dt, &k3));
+    let sixth = dt / R::c(6.0);
+    let mut out = *s;
+    for n in 0..N {
+        out[n] += sixth * (k1[n] + R::c(2.0) * (k2[n] + k3[n]) + k4[n]);
+    }
+    out
+}
+
+#[inline(always)]
+fn axpy<R: Real, const N: usize>(s: &[R; N], h: R, k: &[R; N]) -> [R; N] {
+    let mut out = *s;
+    for n in 0..N {
+        out[n] += h * k[n];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fourth_order_on_exponential() {
+        // ds/dt = -s, s(0) = 1: the error at t = 1 must fall 16x when dt halves
+        let err = |n: usize| {
+            let dt = 1.0 / n as f64;
+            let mut s = [1.0f64];
+            for _ in 0..n {
+                s = rk4_step(&s, dt, |x| [-x[0]]);
+            }
+            (s[0] - (-1.0f64).exp()).abs()
+        };
+        let ratio = err(10) / err(20);
+        assert!((ratio - 16.0).abs() < 1.5, "ratio {ratio}");
+    }
+}

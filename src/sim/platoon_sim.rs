@@ -1,0 +1,557 @@
+//! One platoon through time: the whole `S_o = f(S_m, S_c, S_r)` loop.
+//!
+//! Each step (integer counter `k`, `t = k dt`):
+//! 1. fault effects at `t`;
+//! 2. commanded voltages: the leader's profile, then each follower's
+//!    interdistance law from the sampled state of its predecessor in the platoon;
+//! 3. one RK4 step per vehicle (voltages, parameters and steering held);
+//! 4. sensor samples (with sensor faults) fed to each wheel's ARR window;
+//! 5. every diagnosis period: residuals, coherence vectors, decisions, the
+//!    policy's actions (effective from the next step), and the mission monitors.
+//!
+//! Nothing in [`PlatoonSim::step`] allocates once the run has started except
+//! the push of a (rare) event record. The batch kernel mirrors this loop.
+
+use super::energy::{vehicle_energy, vehicle_power, EnergyAudit};
+use super::integrator::rk4_step_split;
+use crate::faults::{Fault, WheelFaultEffect};
+use crate::fdi::residuals::estimated_tyre_force;
+use crate::fdi::{ArrWindow, CoherenceVector, Measurement, Thresholds, WheelDecision, WheelSet};
+use crate::mission::{departs_lane, Footprint, MissionRecord};
+use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
+use crate::model::vehicle::{
+    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY, W0, X, Y, YAW,
+};
+use crate::model::wheel::WheelDrive;
+use crate::model::{MotorParams, Params};
+use crate::real::Real;
+use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
+use serde::Serialize;
+
+/// Everything that defines one platoon run.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// Nominal parameters (the diagnoser's model, and the plant's unless `plant` is set).
+    pub params: Params,
+    /// Actual wheel-drive parameters per vehicle and wheel (manufacturing spread).
+    pub plant: Option<Vec<[MotorParams; 4]>>,
+    /// Integration step [s].
+    pub dt: f64,
+    /// Diagnosis (residual window) period [s]; rounded to a whole number of steps.
+    pub diag_period: f64,
+    pub duration: f64,
+    pub thresholds: Thresholds,
+    pub policy: Policy,
+    pub lead: LeadProfile,
+    pub faults: Vec<Fault>,
+}
+
+impl RunSpec {
+    /// Steps per diagnosis sample.
+    pub fn steps_per_sample(&self) -> u64 {
+        ((self.diag_period / self.dt).round() as u64).max(1)
+    }
+    /// Total number of steps.
+    pub fn total_steps(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+}
+
+/// First threshold crossing of one residual (vehicle and wheel 1-based in reports).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Detection {
+    pub vehicle: usize,
+    pub wheel: usize,
+    /// "r1" or "r2".
+    pub residual: &'static str,
+    pub t: f64,
+}
+
+/// A reconfiguration applied to a vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Reconfiguration {
+    pub vehicle: usize,
+    pub case: &'static str,
+    /// Wheels freed by this action (1-based), empty for a removal.
+    pub wheels_freed: Vec<usize>,
+    pub removed: bool,
+    pub t: f64,
+}
+
+/// Mission monitors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Monitor {
+    /// First collision: `(t, vehicle a, vehicle b)`, 1-based.
+    pub collision: Option<(f64, usize, usize)>,
+    /// First lane departure of a platoon member: `(t, vehicle)`, 1-based.
+    pub lane_departure: Option<(f64, usize)>,
+    /// Smallest centre-to-centre X gap between consecutive platoon members [m].
+    pub min_gap: f64,
+    /// Largest `|Y|` of a platoon member [m].
+    pub max_abs_y: f64,
+}
+
+pub struct PlatoonSim<R: Real> {
+    n: usize,
+    dt: R,
+    dt64: f64,
+    steps_per_sample: u64,
+    step: u64,
+    consts: VehicleConsts<R>,
+    law: Interdistance<R>,
+    nominal: WheelDrive<R>,
+    plant: Vec<[WheelDrive<R>; 4]>,
+    lead: LeadProfile,
+    thresholds: Thresholds,
+    policy: Policy,
+    faults: Vec<Fault>,
+    width: f64,
+    length: f64,
+    lane_width: f64,
+    alpha_e: R,
+    /// The integrated state, exact as `hi + lo`.
+    split: Vec<SplitState<R>>,
+    /// `hi + lo` rounded: what the derivatives, controllers and sensors see.
+    state: Vec<[R; NS]>,
+    x0: Vec<f64>,
+    config: Vec<VehicleConfig>,
+    u_cmd: Vec<R>,
+    wheel_u_cmd: Vec<[R; 4]>,
+    inputs: Vec<VehicleInputs<R>>,
+    effects: Vec<[WheelFaultEffect; 4]>,
+    held: Vec<[(R, R); 4]>,
+    windows: Vec<[ArrWindow<R>; 4]>,
+    residuals: Vec<[[R; 2]; 4]>,
+    decisions: Vec<[WheelDecision; 4]>,
+    crossed: Vec<[[bool; 2]; 4]>,
+    pub detections: Vec<Detection>,
+    pub declarations: Vec<Detection>,
+    pub reconfigurations: Vec<Reconfiguration>,
+    pub monitor: Monitor,
+    diverged: bool,
+    audit: Option<EnergyAudit>,
+}
+
+impl<R: Real> PlatoonSim<R> {
+    pub fn new(spec: &RunSpec) -> Self {
+        let p = &spec.params;
+        let n = p.platoon.vehicles;
+        let consts = VehicleConsts::from_params(&p.vehicle);
+        let nominal = WheelDrive::from_params(&p.vehicle.motor);
+        let plant = match &spec.plant {
+            Some(v) => v.iter().map(|w| w.map(|m| WheelDrive::from_params(&m))).collect(),
+            None => vec![[nominal; 4]; n],
+        };
+        let mut split = Vec::with_capacity(n);
+        let mut x0 = vec![0.0; n];
+        let mut x = 0.0;
+        for v in 0..n {
+            if v > 0 {
+                x -= p.platoon.initial_gaps[v - 1];
+            }
+            x0[v] = x;
+            let mut s = SplitState::new(&[R::zero(); NS]);
+            s.hi[X] = R::c(x);
+            s.fold();
+            split.push(s);
+        }
+        let state = split.iter().map(|s| s.value()).collect();
+        let zero_inputs = VehicleInputs {
+            drive: [nominal; 4],
+            u: [R::zero(); 4],
+            tau_f: [R::zero(); 4],
+            alpha: [R::zero(); 4],
+            cos_alpha: [R::one(); 4],
+            sin_alpha: [R::zero(); 4],
+        };
+        let m0 = Measurement::default();
+        PlatoonSim {
+            n,
+            dt: R::c(spec.dt),
+            dt64: spec.dt,
+            steps_per_sample: spec.steps_per_sample(),
+            step: 0,
+            consts,
+            law: Interdistance::from_params(&p.platoon),
+            nominal,
+            plant,
+            lead: spec.lead,
+            thresholds: spec.thresholds,
+            policy: spec.policy,
+            faults: spec.faults.clone(),
+            width: p.vehicle.width,
+            length: p.vehicle.length,
+            lane_width: p.platoon.lane_width,
+            alpha_e: R::c(p.platoon.alpha_e),
+            split,
+            state,
+            x0,
+            config: vec![VehicleConfig::default(); n],
+            u_cmd: vec![R::zero(); n],
+            wheel_u_cmd: vec![[R::zero(); 4]; n],
+            inputs: vec![zero_inputs; n],
+            effects: vec![[WheelFaultEffect::default(); 4]; n],
+            held: vec![[(R::zero(), R::zero()); 4]; n],
+            windows: vec![[ArrWindow::open(m0); 4]; n],
+            residuals: vec![[[R::zero(); 2]; 4]; n],
+            decisions: vec![[WheelDecision::default(); 4]; n],
+            crossed: vec![[[false; 2]; 4]; n],
+            detections: Vec::with_capacity(8 * n),
+            declarations: Vec::with_capacity(4 * n),
+            reconfigurations: Vec::with_capacity(n),
+            monitor: Monitor {
+                collision: None,
+                lane_departure: None,
+                min_gap: f64::INFINITY,
+                max_abs_y: 0.0,
+            },
+            diverged: false,
+            audit: None,
+        }
+    }
+
+    /// Turns on the power-balance bookkeeping (scenario runs only).
+    pub fn enable_energy_audit(&mut self) {
+        let mut a = EnergyAudit::default();
+        for v in 0..self.n {
+            let (k, m) = vehicle_energy(&self.consts, &self.inputs[v], &self.state[v]);
+            a.kinetic_start += k;
+            a.magnetic_start += m;
+        }
+        self.audit = Some(a);
+    }
+
+    /// The power balance so far (stored energies at the current state).
+    pub fn energy_audit(&self) -> Option<EnergyAudit> {
+        let mut a = self.audit?;
+        for v in 0..self.n {
+            let (k, m) = vehicle_energy(&self.consts, &self.inputs[v], &self.state[v]);
+            a.kinetic_end += k;
+            a.magnetic_end += m;
+        }
+        Some(a)
+    }
+
+    pub fn vehicles(&self) -> usize {
+        self.n
+    }
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    /// `t = k dt` from the integer step counter.
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.dt64
+    }
+    pub fn is_diagnosis_sample(&self) -> bool {
+        self.step % self.steps_per_sample == 0
+    }
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+    pub fn state(&self, v: usize) -> &[R; NS] {
+        &self.state[v]
+    }
+    pub fn x(&self, v: usize) -> f64 {
+        self.split[v].exact(X)
+    }
+    pub fn y(&self, v: usize) -> f64 {
+        self.split[v].exact(Y)
+    }
+    pub fn x_start(&self, v: usize) -> f64 {
+        self.x0[v]
+    }
+    pub fn xdot(&self, v: usize) -> f64 {
+        x_speed(&self.state[v]).f64()
+    }
+    pub fn in_platoon(&self, v: usize) -> bool {
+        !self.config[v].removed
+    }
+    pub fn config(&self, v: usize) -> VehicleConfig {
+        self.config[v]
+    }
+    /// Applied voltage of wheel `j` during the last step.
+    pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
+        self.inputs[v].u[j].f64()
+    }
+    /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
+    pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {
+        (self.residuals[v][j][0].f64(), self.residuals[v][j][1].f64())
+    }
+    /// The current platoon leader (first member), if any.
+    pub fn leader(&self) -> Option<usize> {
+        (0..self.n).find(|&v| !self.config[v].removed)
+    }
+    /// Platoon members in order, leader first.
+    pub fn members(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.n).filter(|&v| !self.config[v].removed)
+    }
+
+    /// X gap between vehicles `a` (ahead) and `b`, exact in the split representation.
+    #[inline(always)]
+    fn gap(&self, a: usize, b: usize) -> R {
+        let (sa, sb) = (&self.split[a], &self.split[b]);
+        (sa.hi[X] - sb.hi[X]) + (sa.lo[X] - sb.lo[X])
+    }
+
+    /// The mission record so far (progress against a reference leader distance).
+    pub fn mission_record(&self, reference_distance: f64) -> MissionRecord {
+        let progress = match self.leader() {
+            Some(l) => (self.x(l) - self.x0[l]) / reference_distance,
+            None => 0.0,
+        };
+        MissionRecord {
+            collision: self.monitor.collision.is_some(),
+            lane_departure: self.monitor.lane_departure.is_some(),
+            progress_ratio: progress,
+            vehicles_removed: self.config.iter().filter(|c| c.removed).count() as u32,
+            wheels_freed: self.config.iter().map(|c| c.freed.len()).sum(),
+            diverged: self.diverged,
+        }
+    }
+
+    /// Advances one integration step.
+    pub fn step(&mut self) {
+        if self.diverged {
+            return;
+        }
+        let t = self.time();
+        self.apply_faults(t);
+        self.command_voltages(t);
+        let dt = self.dt;
+        for v in 0..self.n {
+            self.inputs[v] = self.vehicle_inputs(v);
+            let inp = self.inputs[v];
+            let before = self.audit.map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
+            let consts = self.consts;
+            rk4_step_split(&mut self.split[v], dt, |s| vehicle_derivatives(&consts, &inp, s));
+            self.state[v] = self.split[v].value();
+            if let (Some(a), Some(b)) = (self.audit.as_mut(), before) {
+                let after = vehicle_power(&consts, &inp, &self.state[v]);
+                a.add_step(&b, &after, self.dt64);
+            }
+        }
+        self.step += 1;
+        self.sample_sensors();
+        if self.is_diagnosis_sample() {
+            let t_now = self.time();
+            if self.state.iter().flatten().any(|x| !x.is_finite()) {
+                self.diverged = true;
+                return;
+            }
+            self.diagnose(t_now);
+            self.watch_mission(t_now);
+        }
+    }
+
+    fn apply_faults(&mut self, t: f64) {
+        for e in self.effects.iter_mut() {
+            *e = [WheelFaultEffect::default(); 4];
+        }
+        for f in &self.faults {
+            if f.vehicle < self.n && f.wheel < 4 {
+                self.effects[f.vehicle][f.wheel].apply(f, f.severity(t));
+            }
+        }
+    }
+
+    fn command_voltages(&mut self, t: f64) {
+        let mut pred: Option<usize> = None;
+        for v in 0..self.n {
+            if self.config[v].removed {
+                self.u_cmd[v] = R::zero();
+                continue;
+            }
+            self.u_cmd[v] = match pred {
+                None => R::c(self.lead.voltage(t)),
+                Some(p) => follower_voltage(
+                    &self.law,
+                    self.u_cmd[p],
+                    self.gap(p, v),
+                    x_speed(&self.state[p]),
+                    x_speed(&self.state[v]),
+                ),
+            };
+            pred = Some(v);
+        }
+    }
+
+    fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<R> {
+        let cfg = self.config[v];
+        let mut inp = self.inputs[v];
+        for j in 0..4 {
+            let e = &self.effects[v][j];
+            let base = self.plant[v][j];
+            let freed = cfg.freed.contains(j);
+            inp.drive[j] = WheelDrive {
+                r_m: base.r_m * R::c(e.r_m_factor),
+                l_m: base.l_m * R::c(e.l_m_factor),
+                k: if freed { R::zero() } else { base.k * R::c(e.k_factor) },
+                r_a: base.r_a * R::c(e.r_a_factor),
+                j_a: base.j_a * R::c(e.j_a_factor),
+            };
+            // a freed wheel's drive is disconnected: nothing is commanded to it
+            let cmd = if freed { R::zero() } else { self.u_cmd[v] };
+            self.wheel_u_cmd[v][j] = cmd;
+            inp.u[j] = cmd * R::c(e.u_factor);
+            inp.tau_f[j] = R::c(e.tau_extra);
+            let alpha = if cfg.removed && j < 2 { self.alpha_e } else { R::zero() };
+            inp.alpha[j] = alpha;
+            inp.cos_alpha[j] = alpha.cos();
+            inp.sin_alpha[j] = alpha.sin();
+        }
+        inp
+    }
+
+    /// Sensor samples after a step, fed to the ARR windows.
+    fn sample_sensors(&mut self) {
+        let c = self.consts;
+        for v in 0..self.n {
+            let s = self.state[v];
+            for j in 0..4 {
+                let e = self.effects[v][j];
+                let (held_i, held_w) = self.held[v][j];
+                let i = e.sensor_i.measure(s[I0 + j], held_i);
+                let w = e.sensor_w.measure(s[W0 + j], held_w);
+                self.held[v][j] = (i, w);
+                let inp = &self.inputs[v];
+                let f_l = estimated_tyre_force(
+                    c.fmax,
+                    c.c_x,
+                    c.px[j],
+                    c.py[j],
+                    inp.cos_alpha[j],
+                    inp.sin_alpha[j],
+                    c.rad,
+                    s[VX],
+                    s[VY],
+                    s[YAW],
+                    w,
+                );
+                self.windows[v][j].accumulate(self.dt, self.wheel_u_cmd[v][j], Measurement { i, w, f_l });
+            }
+        }
+    }
+
+    fn diagnose(&mut self, t: f64) {
+        let th = self.thresholds;
+        for v in 0..self.n {
+            let cfg = self.config[v];
+            let mut newly = false;
+            for j in 0..4 {
+                let mut model = self.nominal;
+                if cfg.freed.contains(j) {
+                    model.k = R::zero();
+                }
+                let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
+                self.residuals[v][j] = [r1, r2];
+                self.windows[v][j] = ArrWindow::open(self.windows[v][j].last);
+                // freed wheels and removed vehicles are masked
+                if cfg.removed || cfg.freed.contains(j) {
+                    continue;
+                }
+                let cv = CoherenceVector::evaluate(r1.f64(), r2.f64(), &th);
+                for (b, name) in ["r1", "r2"].into_iter().enumerate() {
+                    if cv.0[b] && !self.crossed[v][j][b] {
+                        self.crossed[v][j][b] = true;
+                        self.detections.push(Detection {
+                            vehicle: v + 1,
+                            wheel: j + 1,
+                            residual: name,
+                            t,
+                        });
+                    }
+                }
+                if self.decisions[v][j].update(cv, th.debounce) {
+                    newly = true;
+                    self.declarations.push(Detection {
+                        vehicle: v + 1,
+                        wheel: j + 1,
+                        residual: if cv.0[0] { "r1" } else { "r2" },
+                        t,
+                    });
+                }
+            }
+            if newly {
+                self.reconfigure(v, t);
+            }
+        }
+    }
+
+    fn reconfigure(&mut self, v: usize, t: f64) {
+        let mut faulty = WheelSet::EMPTY;
+        for j in 0..4 {
+            if self.decisions[v][j].faulty {
+                faulty.insert(j);
+            }
+        }
+        match self.policy.decide(faulty, self.config[v]) {
+            Action::Nothing => {}
+            Action::Free { wheels, case } => {
+                let new = wheels.minus(self.config[v].freed);
+                self.config[v].freed = self.config[v].freed.union(wheels);
+                self.reconfigurations.push(Reconfiguration {
+                    vehicle: v + 1,
+                    case: case.label(),
+                    wheels_freed: new.numbers(),
+                    removed: false,
+                    t,
+                });
+            }
+            Action::Remove { case } => {
+                self.config[v].removed = true;
+                self.reconfigurations.push(Reconfiguration {
+                    vehicle: v + 1,
+                    case: Case::label(case),
+                    wheels_freed: Vec::new(),
+                    removed: true,
+                    t,
+                });
+            }
+        }
+    }
+
+    fn footprint(&self, v: usize) -> Footprint {
+        Footprint {
+            x: self.x(v),
+            y: self.y(v),
+            theta: self.state[v][THETA].f64(),
+            half_length: 0.5 * self.length,
+            half_width: 0.5 * self.width,
+        }
+    }
+
+    fn watch_mission(&mut self, t: f64) {
+        if self.monitor.collision.is_none() {
+            'outer: for a in 0..self.n {
+                let fa = self.footprint(a);
+                for b in a + 1..self.n {
+                    if fa.overlaps(&self.footprint(b)) {
+                        self.monitor.collision = Some((t, a + 1, b + 1));
+                        break 'outer;
+                    }
+                }
+            }
+        }
+        let mut prev: Option<usize> = None;
+        for v in 0..self.n {
+            if self.config[v].removed {
+                continue;
+            }
+            let y = self.y(v);
+            self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
+            if self.monitor.lane_departure.is_none() && departs_lane(y, self.width, self.lane_width) {
+                self.monitor.lane_departure = Some((t, v + 1));
+            }
+            if let Some(p) = prev {
+                self.monitor.min_gap = self.monitor.min_gap.min(self.gap(p, v).f64());
+            }
+            prev = Some(v);
+        }
+    }
+
+    /// Body velocities `(vx, vy, r)` and heading of vehicle `v`.
+    pub fn body(&self, v: usize) -> (f64, f64, f64, f64) {
+        let s = &self.state[v];
+        (s[VX].f64(), s[VY].f64(), s[YAW].f64(), s[THETA].f64())
+    }
+}

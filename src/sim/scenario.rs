@@ -1,0 +1,309 @@
+//! The seed paper's scenarios (MODEL.md section 10) and the single-platoon
+//! runner that records full time series.
+
+use super::energy::EnergyAudit;
+use super::platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec};
+use crate::faults::Fault;
+use crate::fdi::Thresholds;
+use crate::mission::{MissionCriteria, MissionRecord, Outcome};
+use crate::model::platoon::LeadProfile;
+use crate::model::traffic::Traffic;
+use crate::model::Params;
+use crate::real::Real;
+use crate::reconfig::Policy;
+use crate::{Error, Result};
+
+/// The seed's runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScenarioName {
+    /// Four vehicles, straight road, no fault.
+    Normal,
+    /// Leader's front-left voltage 60 V -> 25 V at 10 s, no reconfiguration.
+    Faulty,
+    /// The same fault with the paper's strategy (Case I).
+    Reconfigured,
+    /// The leader cruises 55 s, then its voltage goes to 0.
+    Stop,
+}
+
+impl ScenarioName {
+    pub const ALL: [ScenarioName; 4] = [
+        ScenarioName::Normal,
+        ScenarioName::Faulty,
+        ScenarioName::Reconfigured,
+        ScenarioName::Stop,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ScenarioName::Normal => "normal",
+            ScenarioName::Faulty => "faulty",
+            ScenarioName::Reconfigured => "reconfigured",
+            ScenarioName::Stop => "stop",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self> {
+        ScenarioName::ALL.into_iter().find(|n| n.name() == s).ok_or_else(|| {
+            Error::usage(format!(
+                "unknown scenario '{s}': expected one of normal, faulty, reconfigured, stop"
+            ))
+        })
+    }
+}
+
+/// Default integration step [s] (see `docs/parameters.md` for its justification).
+pub const DEFAULT_DT: f64 = 1e-3;
+/// Default diagnosis period [s].
+pub const DEFAULT_DIAG_PERIOD: f64 = 0.01;
+/// Default horizon of the normal, faulty and reconfigured runs [s].
+pub const DEFAULT_DURATION: f64 = 60.0;
+/// Default horizon of the stop run [s].
+pub const DEFAULT_STOP_DURATION: f64 = 90.0;
+/// When the leader stops in the stop scenario [s].
+pub const STOP_TIME: f64 = 55.0;
+
+/// A scenario: the run plus the mission criteria and output sampling.
+#[derive(Debug, Clone)]
+pub struct ScenarioSpec {
+    pub name: ScenarioName,
+    pub run: RunSpec,
+    pub criteria: MissionCriteria,
+    /// Time between rows of `timeseries.csv` [s]; a multiple of the diagnosis period.
+    pub output_period: f64,
+}
+
+impl ScenarioSpec {
+    /// The seed's scenario with the documented defaults.
+    pub fn seed(name: ScenarioName) -> Self {
+        let params = Params::default();
+        let u = params.platoon.u_lead;
+        let (faults, policy, lead, duration) = match name {
+            ScenarioName::Normal => (vec![], Policy::Paper, LeadProfile::constant(u), DEFAULT_DURATION),
+            ScenarioName::Faulty => (vec![Fault::paper()], Policy::None, LeadProfile::constant(u), DEFAULT_DURATION),
+            ScenarioName::Reconfigured => {
+                (vec![Fault::paper()], Policy::Paper, LeadProfile::constant(u), DEFAULT_DURATION)
+            }
+            ScenarioName::Stop => (
+                vec![],
+                Policy::Paper,
+                LeadProfile::steps(&[(0.0, u), (STOP_TIME, 0.0)]).expect("valid profile"),
+                DEFAULT_STOP_DURATION,
+            ),
+        };
+        ScenarioSpec {
+            name,
+            run: RunSpec {
+                params,
+                plant: None,
+                dt: DEFAULT_DT,
+                diag_period: DEFAULT_DIAG_PERIOD,
+                duration,
+                thresholds: Thresholds::default(),
+                policy,
+                lead,
+                faults,
+            },
+            criteria: MissionCriteria::default(),
+            output_period: DEFAULT_DIAG_PERIOD,
+        }
+    }
+
+    /// Checks the numbers a user can set; errors are usage errors (exit code 2).
+    pub fn validate(&self) -> Result<()> {
+        let r = &self.run;
+        if !(r.dt.is_finite() && r.dt > 0.0) {
+            return Err(Error::usage(format!("--dt must be a positive number of seconds, got {}", r.dt)));
+        }
+        let limit = r.params.rk4_stability_limit();
+        if r.dt > limit {
+            return Err(Error::usage(format!(
+                "--dt {} s is above the RK4 stability limit of {:.4} s for this parameter set \
+                 (fastest mode {:.0} 1/s)",
+                r.dt,
+                limit,
+                r.params.fastest_rate()
+            )));
+        }
+        if !(r.duration.is_finite() && r.duration > 0.0) {
+            return Err(Error::usage(format!(
+                "--duration must be a positive number of seconds, got {}",
+                r.duration
+            )));
+        }
+        if r.duration < r.dt {
+            return Err(Error::usage(format!(
+                "--duration {} s is shorter than one step (--dt {} s)",
+                r.duration, r.dt
+            )));
+        }
+        if !(r.diag_period.is_finite() && r.diag_period >= r.dt) {
+            return Err(Error::usage(format!(
+                "the diagnosis period ({} s) must be at least one step ({} s)",
+                r.diag_period, r.dt
+            )));
+        }
+        r.params.validate().map_err(Error::usage)?;
+        Ok(())
+    }
+
+    /// The same platoon without faults: the reference for the progress ratio.
+    pub fn fault_free(&self) -> ScenarioSpec {
+        let mut s = self.clone();
+        s.run.faults.clear();
+        s
+    }
+}
+
+/// Full time series of a run: one row per output sample.
+#[derive(Debug, Clone)]
+pub struct TimeSeries {
+    pub columns: Vec<String>,
+    /// Values by row; `NaN` where a value is undefined (written as an empty cell).
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl TimeSeries {
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let c = self.columns.iter().position(|n| n == name)?;
+        Some(self.rows.iter().map(|r| r[c]).collect())
+    }
+}
+
+/// Everything a scenario run produced.
+#[derive(Debug, Clone)]
+pub struct ScenarioResult {
+    pub name: ScenarioName,
+    pub precision: &'static str,
+    pub spec: ScenarioSpec,
+    pub timeseries: TimeSeries,
+    pub final_x: Vec<f64>,
+    pub detections: Vec<Detection>,
+    pub declarations: Vec<Detection>,
+    pub reconfigurations: Vec<Reconfiguration>,
+    pub monitor: Monitor,
+    pub mission: MissionRecord,
+    pub outcome: Outcome,
+    /// Distance travelled by the fault-free run's leader [m].
+    pub reference_distance: f64,
+    pub energy: Option<EnergyAudit>,
+    /// Largest `|r1|`, `|r2|` over all masked-off-free wheels and samples.
+    pub max_residual: [f64; 2],
+}
+
+fn columns(n: usize) -> Vec<String> {
+    let mut c = vec!["t".to_string()];
+    for v in 1..=n {
+        for q in ["X", "Y", "theta", "vx", "vy", "yaw_rate", "in_platoon"] {
+            c.push(format!("veh{v}.{q}"));
+        }
+        for j in 1..=4 {
+            for q in ["U", "i", "w", "r1", "r2"] {
+                c.push(format!("veh{v}.wheel{j}.{q}"));
+            }
+        }
+    }
+    for v in 1..n {
+        c.push(format!("gap{v}"));
+    }
+    for q in ["traffic.density", "traffic.mean_speed", "traffic.flow"] {
+        c.push(q.to_string());
+    }
+    c
+}
+
+fn row<R: Real>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
+    use crate::model::vehicle::{I0, W0};
+    out.clear();
+    out.push(sim.time());
+    let n = sim.vehicles();
+    for v in 0..n {
+        let (vx, vy, r, th) = sim.body(v);
+        out.extend([sim.x(v), sim.y(v), th, vx, vy, r, sim.in_platoon(v) as u8 as f64]);
+        let s = sim.state(v);
+        for j in 0..4 {
+            let (r1, r2) = sim.residual(v, j);
+            out.extend([sim.applied_voltage(v, j), s[I0 + j].f64(), s[W0 + j].f64(), r1, r2]);
+        }
+    }
+    for v in 0..n.saturating_sub(1) {
+        out.push(sim.x(v) - sim.x(v + 1));
+    }
+    let t = Traffic::from_members(sim.members().map(|v| (sim.x(v), sim.xdot(v))));
+    let nan = f64::NAN;
+    out.extend([
+        t.density_per_km().unwrap_or(nan),
+        t.mean_speed.unwrap_or(nan),
+        t.flow_per_hour().unwrap_or(nan),
+    ]);
+}
+
+/// Distance the leader of a run travels (no recording): the progress reference.
+pub fn leader_distance<R: Real>(spec: &RunSpec) -> f64 {
+    let mut sim = PlatoonSim::<R>::new(spec);
+    for _ in 0..spec.total_steps() {
+        sim.step();
+    }
+    match sim.leader() {
+        Some(l) => sim.x(l) - sim.x_start(l),
+        None => 0.0,
+    }
+}
+
+/// Runs a scenario in precision `R`, recording every output sample.
+pub fn run_scenario<R: Real>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
+    spec.validate()?;
+    let reference_distance = leader_distance::<R>(&spec.fault_free().run);
+    let run = &spec.run;
+    let mut sim = PlatoonSim::<R>::new(run);
+    sim.enable_energy_audit();
+    let n = sim.vehicles();
+    let out_every = ((spec.output_period / run.dt).round() as u64).max(1);
+    let total = run.total_steps();
+    let mut ts = TimeSeries {
+        columns: columns(n),
+        rows: Vec::with_capacity((total / out_every + 1) as usize),
+    };
+    let mut buf = Vec::with_capacity(ts.columns.len());
+    row(&sim, &mut buf);
+    ts.rows.push(buf.clone());
+    let mut max_residual = [0.0f64; 2];
+    for _ in 0..total {
+        sim.step();
+        if sim.diverged() {
+            break;
+        }
+        if sim.is_diagnosis_sample() {
+            for v in sim.members() {
+                for j in 0..4 {
+                    if !sim.config(v).freed.contains(j) {
+                        let (r1, r2) = sim.residual(v, j);
+                        max_residual[0] = max_residual[0].max(r1.abs());
+                        max_residual[1] = max_residual[1].max(r2.abs());
+                    }
+                }
+            }
+        }
+        if sim.step_count() % out_every == 0 {
+            row(&sim, &mut buf);
+            ts.rows.push(buf.clone());
+        }
+    }
+    let mission = sim.mission_record(reference_distance);
+    Ok(ScenarioResult {
+        name: spec.name,
+        precision: R::NAME,
+        spec: spec.clone(),
+        timeseries: ts,
+        final_x: (0..n).map(|v| sim.x(v)).collect(),
+        detections: sim.detections.clone(),
+        declarations: sim.declarations.clone(),
+        reconfigurations: sim.reconfigurations.clone(),
+        monitor: sim.monitor,
+        outcome: mission.classify(&spec.criteria),
+        mission,
+        reference_distance,
+        energy: sim.energy_audit(),
+        max_residual,
+    })
+}
