@@ -1,1 +1,127 @@
-//! (being written)
+//! Every file the engine writes. API boundary: only this module serialises.
+//!
+//! Results are staged in a hidden sibling folder and moved into place at the
+//! end ([`OutputDir`]), so a failed or interrupted run never leaves a
+//! half-written result file under its final name.
+
+pub mod plots;
+pub mod scenario;
+
+use crate::{Error, Result};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A results folder written through a staging folder.
+pub struct OutputDir {
+    final_dir: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+impl OutputDir {
+    /// Creates the staging folder next to `dir` (nothing appears under `dir` yet).
+    pub fn create(dir: &Path) -> Result<Self> {
+        let parent = match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        fs::create_dir_all(&parent).map_err(|e| Error::io(format!("creating {}", parent.display()), e))?;
+        let name = dir
+            .file_name()
+            .ok_or_else(|| Error::usage(format!("--out {}: not a folder name", dir.display())))?
+            .to_string_lossy()
+            .into_owned();
+        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if staging.exists() {
+            fs::remove_dir_all(&staging).map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
+        }
+        fs::create_dir_all(&staging).map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
+        Ok(OutputDir {
+            final_dir: dir.to_path_buf(),
+            staging,
+            committed: false,
+        })
+    }
+
+    /// Path of a file inside the staging folder.
+    pub fn path(&self, file: &str) -> PathBuf {
+        self.staging.join(file)
+    }
+
+    /// Writes a whole file into the staging folder.
+    pub fn write(&self, file: &str, bytes: &[u8]) -> Result<()> {
+        let p = self.path(file);
+        let mut f = fs::File::create(&p).map_err(|e| Error::io(format!("writing {}", p.display()), e))?;
+        f.write_all(bytes)
+            .and_then(|_| f.sync_all())
+            .map_err(|e| Error::io(format!("writing {}", p.display()), e))
+    }
+
+    /// Moves every staged file to its final name; returns the final folder.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if !self.final_dir.exists() {
+            fs::rename(&self.staging, &self.final_dir)
+                .map_err(|e| Error::io(format!("moving results to {}", self.final_dir.display()), e))?;
+        } else {
+            let entries = fs::read_dir(&self.staging).map_err(|e| Error::io("reading staging folder", e))?;
+            for entry in entries {
+                let entry = entry.map_err(|e| Error::io("reading staging folder", e))?;
+                let to = self.final_dir.join(entry.file_name());
+                fs::rename(entry.path(), &to).map_err(|e| Error::io(format!("moving {}", to.display()), e))?;
+            }
+            let _ = fs::remove_dir(&self.staging);
+        }
+        self.committed = true;
+        Ok(self.final_dir.clone())
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+/// `results/<prefix>-YYYYMMDD-HHMMSS` (UTC), the default `--out`.
+pub fn default_out_dir(prefix: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = (secs / 86400, secs % 86400);
+    // civil-from-days (H. Hinnant)
+    let z = days as i64 + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    let base = format!(
+        "{prefix}-{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    );
+    let mut p = PathBuf::from("results").join(&base);
+    let mut k = 1;
+    while p.exists() {
+        k += 1;
+        p = PathBuf::from("results").join(format!("{base}-{k}"));
+    }
+    p
+}
+
+/// Formats a value for CSV: shortest round-trip form, empty for NaN.
+pub fn csv_number(x: f64) -> String {
+    if x.is_nan() {
+        String::new()
+    } else {
+        format!("{x}")
+    }
+}

@@ -1,0 +1,116 @@
+//! Command-line interface: flags in, a typed request to the library out.
+
+mod scenario;
+
+use clap::{Parser, Subcommand};
+use platoon::Error;
+
+#[derive(Parser, Debug)]
+#[command(name = "platoon", version, about = "Monte Carlo fault campaigns over multilevel bond-graph models of vehicle platoons")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Runs one of the seed paper's scenarios and writes its full time series.
+    Scenario(scenario::ScenarioArgs),
+    /// Prints the fault signature matrix derived from a bond graph model.
+    Fsm(FsmArgs),
+    /// Lists the compute adapters found (GPU, software Vulkan, CPU fallback).
+    Devices(DevicesArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct FsmArgs {
+    /// A shipped model name (robucar_wheel, robucar_body) or a model file; default: the RobuCar wheel.
+    model: Option<String>,
+    /// Machine-readable JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Cover every minimal redundant relation, not only the paper's two.
+    #[arg(long)]
+    all_relations: bool,
+    /// What-if: add a sensor (detector syntax of the model format, e.g. Df:v@1_body).
+    #[arg(long, value_name = "SENSOR")]
+    add_sensor: Vec<String>,
+    /// What-if: remove a sensor by name.
+    #[arg(long, value_name = "SENSOR")]
+    remove_sensor: Vec<String>,
+}
+
+#[derive(clap::Args, Debug)]
+struct DevicesArgs {
+    /// Machine-readable JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs the CLI; returns the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Error> {
+    match cli.command {
+        Command::Scenario(a) => scenario::run(a),
+        Command::Fsm(a) => {
+            let req = platoon::bondgraph::FsmRequest {
+                model: a.model,
+                json: a.json,
+                all_relations: a.all_relations,
+                add_sensor: a.add_sensor,
+                remove_sensor: a.remove_sensor,
+            };
+            let text = platoon::bondgraph::fsm_command(&req)?;
+            println!("{}", text.trim_end());
+            Ok(())
+        }
+        Command::Devices(a) => devices(a.json),
+    }
+}
+
+#[cfg(feature = "gpu")]
+fn devices(json: bool) -> Result<(), Error> {
+    let list = platoon::engine::gpu::list_devices()?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&list).map_err(|e| Error::Other(e.to_string()))?);
+        return Ok(());
+    }
+    if list.is_empty() {
+        println!("no GPU or software Vulkan adapter found; the CPU backend is always available");
+    }
+    for d in &list {
+        println!(
+            "{} [{}] backend {} driver {}{}",
+            d.name,
+            d.device_type,
+            d.backend,
+            d.driver,
+            if d.hardware { "" } else { " (software)" }
+        );
+    }
+    println!("cpu: {} threads (rayon), always available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    Ok(())
+}
+
+#[cfg(not(feature = "gpu"))]
+fn devices(_json: bool) -> Result<(), Error> {
+    println!("built without the `gpu` feature: only the CPU backend is available");
+    Ok(())
+}

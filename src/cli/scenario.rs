@@ -1,0 +1,95 @@
+//! `platoon scenario NAME`.
+
+use platoon::sim::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
+use platoon::{report, Error};
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct ScenarioArgs {
+    /// normal, faulty, reconfigured or stop (the seed paper's runs).
+    name: String,
+    /// Output folder (default: a new folder under results/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Horizon [s] (default 60; 90 for stop).
+    #[arg(long, allow_hyphen_values = true)]
+    duration: Option<f64>,
+    /// Integration step [s] (default 0.001).
+    #[arg(long, allow_hyphen_values = true)]
+    dt: Option<f64>,
+    /// Working precision: f64 (reference) or f32 (what the GPU kernel uses).
+    #[arg(long, default_value = "f64", value_parser = ["f32", "f64"])]
+    precision: String,
+    /// Skip the SVG plots.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+pub fn run(a: ScenarioArgs) -> Result<(), Error> {
+    let name = ScenarioName::parse(&a.name)?;
+    let mut spec = ScenarioSpec::seed(name);
+    if let Some(d) = a.duration {
+        spec.run.duration = d;
+    }
+    if let Some(dt) = a.dt {
+        spec.run.dt = dt;
+        spec.output_period = spec.output_period.max(dt);
+        spec.run.diag_period = spec.run.diag_period.max(dt);
+    }
+    spec.validate()?;
+    eprintln!(
+        "scenario {}: {} vehicles, {} s, dt {} s, {}",
+        name.name(),
+        spec.run.params.platoon.vehicles,
+        spec.run.duration,
+        spec.run.dt,
+        a.precision
+    );
+    let result = if a.precision == "f32" {
+        run_scenario::<f32>(&spec)?
+    } else {
+        run_scenario::<f64>(&spec)?
+    };
+    let dir = a.out.unwrap_or_else(|| report::default_out_dir(name.name()));
+    let dir = report::scenario::write_scenario(&result, &dir, !a.no_plots)?;
+    print_summary(&result, &dir);
+    Ok(())
+}
+
+fn print_summary(r: &ScenarioResult, dir: &std::path::Path) {
+    println!("scenario {}: outcome {}", r.name.name(), r.outcome.name());
+    let xs: Vec<String> = r.final_x.iter().map(|x| format!("{x:.2}")).collect();
+    println!("  final X [m]: {}", xs.join(", "));
+    println!(
+        "  progress ratio {:.4} (fault-free leader distance {:.2} m)",
+        r.mission.progress_ratio, r.reference_distance
+    );
+    match r.detections.first() {
+        Some(d) => println!(
+            "  first detection: vehicle {} wheel {} {} at t = {:.3} s ({} residual crossings in all)",
+            d.vehicle,
+            d.wheel,
+            d.residual,
+            d.t,
+            r.detections.len()
+        ),
+        None => println!("  no residual crossed its threshold"),
+    }
+    for c in &r.reconfigurations {
+        if c.removed {
+            println!("  reconfiguration: case {} at t = {:.3} s: vehicle {} removed", c.case, c.t, c.vehicle);
+        } else {
+            println!(
+                "  reconfiguration: case {} at t = {:.3} s: vehicle {} wheels {:?} freed",
+                c.case, c.t, c.vehicle, c.wheels_freed
+            );
+        }
+    }
+    if let Some((t, a, b)) = r.monitor.collision {
+        println!("  collision between vehicles {a} and {b} at t = {t:.2} s");
+    }
+    if let Some((t, v)) = r.monitor.lane_departure {
+        println!("  vehicle {v} left the lane at t = {t:.2} s");
+    }
+    println!("  results in {}", dir.display());
+}
