@@ -13,6 +13,7 @@
 //! - [`report`]: every file the engine writes (CSV, JSON, SVG).
 
 pub mod bondgraph;
+pub mod campaign;
 pub mod engine;
 pub mod error;
 pub mod faults;

@@ -47,7 +47,7 @@ pub fn departs_lane(y: f64, width: f64, lane_width: f64) -> bool {
 
 /// Mission criteria of a campaign or scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct MissionCriteria {
     /// Below this progress ratio the mission has failed.
     pub min_progress: f64,

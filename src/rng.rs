@@ -343,9 +343,12 @@ impl RunRng {
 mod tests {
     use super::*;
 
+    /// (rounds, ctr, key, out)
+    type Kat = (u32, [u32; 4], [u32; 2], [u32; 4]);
+
     /// Random123 `tests/kat_vectors` (DEShawResearch/random123): the
     /// `philox4x32 7` and `philox4x32 10` lines, columns CTR[4] KEY[2] OUT[4].
-    const KAT: [(u32, [u32; 4], [u32; 2], [u32; 4]); 6] = [
+    const KAT: [Kat; 6] = [
         (
             7,
             [0, 0, 0, 0],
@@ -488,9 +491,17 @@ mod tests {
         let nf = n as f64;
         assert!((su / nf - 0.5).abs() < 0.003, "uniform mean {}", su / nf);
         assert!((sn / nf).abs() < 0.011, "normal mean {}", sn / nf);
-        assert!((sn2 / nf - 1.0).abs() < 0.016, "normal variance {}", sn2 / nf);
+        assert!(
+            (sn2 / nf - 1.0).abs() < 0.016,
+            "normal variance {}",
+            sn2 / nf
+        );
         // P(|z| > 1.96) = 0.05, standard error 0.00049.
-        assert!((tail as f64 / nf - 0.05).abs() < 0.0025, "tail {}", tail as f64 / nf);
+        assert!(
+            (tail as f64 / nf - 0.05).abs() < 0.0025,
+            "tail {}",
+            tail as f64 / nf
+        );
     }
 
     #[test]
@@ -513,7 +524,10 @@ mod tests {
             counts[rng.weighted_index(&weights).unwrap()] += 1;
         }
         assert_eq!(counts[0] + counts[2], 0);
-        assert!((counts[3] as f64 / 40_000.0 - 0.75).abs() < 0.01, "{counts:?}");
+        assert!(
+            (counts[3] as f64 / 40_000.0 - 0.75).abs() < 0.01,
+            "{counts:?}"
+        );
         assert_eq!(rng.weighted_index(&[0.0, -1.0]), None);
     }
 

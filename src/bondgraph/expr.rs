@@ -51,6 +51,10 @@ pub struct Expr {
     pub terms: Vec<Term>,
 }
 
+/// A substitution of symbols for [`Expr::try_map`]: `Some(e)` replaces the
+/// symbol by `e`, `None` keeps it.
+pub type SymbolMap<'a, E> = dyn FnMut(&str, SymKind) -> Result<Option<Expr>, E> + 'a;
+
 /// How an equation can be solved for one of its unknowns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Solvability {
@@ -146,24 +150,26 @@ impl Term {
             }
         }
         t.factors.retain(|(_, e)| *e != 0);
-        t.factors
-            .sort_by(|(a, _), (b, _)| (a.rank(), a.key()).cmp(&(b.rank(), b.key())));
+        t.factors.sort_by_key(|(f, _)| (f.rank(), f.key()));
         t
     }
 
     fn powi(&self, n: i32) -> Term {
         Term {
             coef: self.coef.powi(n),
-            factors: self.factors.iter().map(|(f, e)| (f.clone(), e * n)).collect(),
+            factors: self
+                .factors
+                .iter()
+                .map(|(f, e)| (f.clone(), e * n))
+                .collect(),
         }
     }
 
     /// The term with the factor `x` (exponent 1) removed, if it has one.
     fn without_unknown(&self, x: &str) -> Option<Term> {
-        let i = self
-            .factors
-            .iter()
-            .position(|(f, e)| *e == 1 && matches!(f, Factor::Sym(n, SymKind::Unknown) if n == x))?;
+        let i = self.factors.iter().position(|(f, e)| {
+            *e == 1 && matches!(f, Factor::Sym(n, SymKind::Unknown) if n == x)
+        })?;
         let mut t = self.clone();
         t.factors.remove(i);
         Some(t)
@@ -171,10 +177,14 @@ impl Term {
 
     /// The term with a factor `d^n(x)/dt^n` removed, and `n`, if it has one.
     fn without_derivative_of(&self, x: &str) -> Option<(Term, u32)> {
-        let (i, n) = self.factors.iter().enumerate().find_map(|(i, (f, e))| match f {
-            Factor::Der(a, n) if *e == 1 && a.is_unknown(x) => Some((i, *n)),
-            _ => None,
-        })?;
+        let (i, n) = self
+            .factors
+            .iter()
+            .enumerate()
+            .find_map(|(i, (f, e))| match f {
+                Factor::Der(a, n) if *e == 1 && a.is_unknown(x) => Some((i, *n)),
+                _ => None,
+            })?;
         let mut t = self.clone();
         t.factors.remove(i);
         Some((t, n))
@@ -435,10 +445,7 @@ impl Expr {
     /// Rebuilds the expression with every symbol passed to `f`: `Some(e)`
     /// replaces it by `e`, `None` keeps it. Derivatives and integrals of
     /// replaced symbols are re-evaluated with [`Expr::der`] / [`Expr::int`].
-    pub fn try_map<E>(
-        &self,
-        f: &mut dyn FnMut(&str, SymKind) -> Result<Option<Expr>, E>,
-    ) -> Result<Expr, E> {
+    pub fn try_map<E>(&self, f: &mut SymbolMap<'_, E>) -> Result<Expr, E> {
         let mut out = Expr::zero();
         for t in &self.terms {
             let mut acc = Expr::from_terms([Term {
@@ -520,7 +527,10 @@ impl Expr {
                 rest.push(t.clone());
             }
         }
-        let clean = |ts: &[Term]| ts.iter().all(|t| !Expr::from_terms([t.clone()]).mentions(x));
+        let clean = |ts: &[Term]| {
+            ts.iter()
+                .all(|t| !Expr::from_terms([t.clone()]).mentions(x))
+        };
         if rest.mentions(x) {
             return None;
         }
@@ -722,7 +732,10 @@ impl ExprParser<'_> {
                     Ok(Expr::sym(&name, SymKind::Param))
                 }
             }
-            Some(ch) => Err((start.max(self.i), format!("unexpected '{ch}' in expression"))),
+            Some(ch) => Err((
+                start.max(self.i),
+                format!("unexpected '{ch}' in expression"),
+            )),
         }
     }
 }

@@ -324,6 +324,33 @@ impl BondGraph {
         self.detectors.len() != before
     }
 
+    /// Renumbers the declaration order of elements and detectors by source
+    /// line (elements first on a shared line), so that components follow the
+    /// model file; later additions go after them.
+    pub(super) fn order_by_lines(&mut self) {
+        let mut keys: Vec<(usize, usize, usize)> = self
+            .elements
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e.line, 0, i))
+            .chain(
+                self.detectors
+                    .iter()
+                    .enumerate()
+                    .map(|(i, d)| (d.line, 1, i)),
+            )
+            .collect();
+        keys.sort();
+        for (seq, (_, what, i)) in keys.into_iter().enumerate() {
+            if what == 0 {
+                self.elements[i].seq = seq;
+            } else {
+                self.detectors[i].seq = seq;
+            }
+        }
+        self.next_seq = self.elements.len() + self.detectors.len();
+    }
+
     /// The node at the other end of bond `b` from `n`.
     pub fn other_end(&self, b: BondId, n: NodeId) -> NodeId {
         let bond = &self.bonds[b];
@@ -355,7 +382,10 @@ impl BondGraph {
         let bs = self.bonds_at(n);
         let a = bs.iter().copied().find(|&b| self.bonds[b].to == n);
         let z = bs.iter().copied().find(|&b| self.bonds[b].from == n);
-        (a.expect("validated two-port"), z.expect("validated two-port"))
+        (
+            a.expect("validated two-port"),
+            z.expect("validated two-port"),
+        )
     }
 
     /// Detectors attached to junction `n`.
@@ -393,8 +423,7 @@ impl BondGraph {
     pub fn classified_param(&self, n: NodeId) -> Expr {
         let sig = self.signal_names();
         self.elements[n].param.map(&mut |name, kind| {
-            (kind == SymKind::Param && sig.contains(name))
-                .then(|| Expr::sym(name, SymKind::Signal))
+            (kind == SymKind::Param && sig.contains(name)).then(|| Expr::sym(name, SymKind::Signal))
         })
     }
 
@@ -489,25 +518,43 @@ impl BondGraph {
                 return Err((
                     Some(n),
                     None,
-                    format!("{what} is a one-port and needs exactly one bond (has {})", bs.len()),
+                    format!(
+                        "{what} is a one-port and needs exactly one bond (has {})",
+                        bs.len()
+                    ),
                 ));
-            }
-            if e.kind.is_modulated() && e.explicit_param {
-                let sig = self.signal_names();
-                if !e.param.symbols(SymKind::Param).iter().any(|s| sig.contains(s)) {
-                    return Err((
-                        Some(n),
-                        None,
-                        format!(
-                            "{what} is modulated but its expression '{}' names no signal (declare it with `signal`)",
-                            e.param
-                        ),
-                    ));
-                }
             }
         }
         if !self.elements.iter().any(|e| !e.kind.is_junction()) {
             return Err((None, None, "the model has no elements".into()));
+        }
+        Ok(())
+    }
+
+    /// A modulated element given an explicit expression must name a signal
+    /// (a model-file check: a what-if that removes a detector may leave a
+    /// modulus naming the no longer measured signal, which is then constant).
+    pub fn check_modulations(&self) -> Result<(), (NodeId, String)> {
+        let sig = self.signal_names();
+        for (n, e) in self.elements.iter().enumerate() {
+            if e.kind.is_modulated()
+                && e.explicit_param
+                && !e
+                    .param
+                    .symbols(SymKind::Param)
+                    .iter()
+                    .any(|s| sig.contains(s))
+            {
+                return Err((
+                    n,
+                    format!(
+                        "{} '{}' is modulated but its expression '{}' names no signal (declare it with `signal`)",
+                        e.kind.keyword(),
+                        e.name,
+                        e.param
+                    ),
+                ));
+            }
         }
         Ok(())
     }

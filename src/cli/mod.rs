@@ -1,5 +1,6 @@
 //! Command-line interface: flags in, a typed request to the library out.
 
+mod campaign;
 mod scenario;
 
 use clap::{Parser, Subcommand};
@@ -16,6 +17,9 @@ struct Cli {
 enum Command {
     /// Runs one of the seed paper's scenarios and writes its full time series.
     Scenario(scenario::ScenarioArgs),
+    /// Monte Carlo fault campaigns.
+    #[command(subcommand)]
+    Campaign(campaign::CampaignCommand),
     /// Prints the fault signature matrix derived from a bond graph model.
     Fsm(FsmArgs),
     /// Lists the compute adapters found (GPU, software Vulkan, CPU fallback).
@@ -69,6 +73,7 @@ pub fn main() -> i32 {
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Scenario(a) => scenario::run(a),
+        Command::Campaign(c) => campaign::run(c),
         Command::Fsm(a) => {
             let req = platoon::bondgraph::FsmRequest {
                 model: a.model,

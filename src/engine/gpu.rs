@@ -465,12 +465,7 @@ impl Gpu {
     }
 
     fn buffer(&self, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
-        self.check_size(
-            label,
-            bytes,
-            self.limits.max_buffer_size,
-            "max_buffer_size",
-        )?;
+        self.check_size(label, bytes, self.limits.max_buffer_size, "max_buffer_size")?;
         self.scoped(&format!("creating buffer {label}"), || {
             self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -483,7 +478,11 @@ impl Gpu {
 
     /// A storage buffer (readable and writable by kernels, copyable both
     /// ways) holding `data`.
-    pub fn storage_buffer<T: bytemuck::Pod>(&self, label: &str, data: &[T]) -> Result<wgpu::Buffer> {
+    pub fn storage_buffer<T: bytemuck::Pod>(
+        &self,
+        label: &str,
+        data: &[T],
+    ) -> Result<wgpu::Buffer> {
         let bytes: &[u8] = bytemuck::cast_slice(data);
         let buffer = self.storage_buffer_zeroed(label, bytes.len() as u64)?;
         self.write_buffer(&buffer, 0, data)?;
@@ -501,7 +500,9 @@ impl Gpu {
         self.buffer(
             label,
             bytes,
-            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
         )
     }
 
@@ -611,7 +612,12 @@ impl Gpu {
                     "max_storage_buffer_binding_size",
                 ),
             };
-            self.check_size(&format!("{}: `{}`", kernel.label, b.name), buf.size(), limit, name)?;
+            self.check_size(
+                &format!("{}: `{}`", kernel.label, b.name),
+                buf.size(),
+                limit,
+                name,
+            )?;
         }
         self.scoped(&format!("dispatching {}", kernel.label), || {
             let entries: Vec<wgpu::BindGroupEntry> = kernel
@@ -655,7 +661,11 @@ impl Gpu {
     }
 
     /// The first `count` elements of `buffer` (waits for pending work).
-    pub fn read_buffer<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>> {
+    pub fn read_buffer<T: bytemuck::Pod>(
+        &self,
+        buffer: &wgpu::Buffer,
+        count: usize,
+    ) -> Result<Vec<T>> {
         self.read_buffer_range(buffer, 0, count)
     }
 

@@ -1,5 +1,120 @@
-//! Batch backends (placeholder: being written).
+//! Batch backends: many independent platoon runs ("lanes") at once.
+//!
+//! A lane is one (run, policy) pair, or the run's fault-free reference. Every
+//! backend produces the same [`LaneMetrics`] for the same [`Lane`]: the CPU
+//! backend ([`cpu`]) runs the `f32` model of `sim::PlatoonSim` over rayon;
+//! the GPU backend runs `shaders/kernel.wgsl`, which mirrors it function by
+//! function. No backend writes trajectories: only these per-run metrics.
+
+pub mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 #[cfg(feature = "gpu")]
+pub mod gpu_backend;
+#[cfg(feature = "gpu")]
 pub mod wgsl;
+
+use crate::faults::Fault;
+use crate::model::MotorParams;
+use crate::reconfig::Policy;
+use crate::sim::RunSpec;
+
+/// What is shared by every lane of a campaign.
+#[derive(Debug, Clone)]
+pub struct BatchConfig {
+    /// The run template: parameters, step, horizon, thresholds, leader profile.
+    pub template: RunSpec,
+    pub seed: u64,
+    /// Sensor noise standard deviations (current [A], speed [rad/s]).
+    pub noise_std: (f64, f64),
+}
+
+/// The random draws of one run, shared by all its lanes (common random numbers).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunDraw {
+    pub run: u64,
+    /// Actual drive parameters per vehicle and wheel.
+    pub plant: Vec<[MotorParams; 4]>,
+    pub faults: Vec<Fault>,
+}
+
+/// One simulation to run.
+#[derive(Debug, Clone, Copy)]
+pub struct Lane<'a> {
+    pub draw: &'a RunDraw,
+    /// `None`: the fault-free, noise-free reference (policy `none`).
+    pub policy: Option<Policy>,
+}
+
+/// What a lane reports (the same from every backend).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneMetrics {
+    /// Distance travelled by the final platoon leader [m].
+    pub leader_distance: f64,
+    pub collision: bool,
+    pub lane_departure: bool,
+    pub diverged: bool,
+    pub vehicles_removed: u32,
+    pub wheels_freed: u32,
+    /// Bit per reconfiguration case used: I, II, III, free, remove.
+    pub cases: u32,
+    pub min_gap: f64,
+    pub max_abs_y: f64,
+    /// First collision time (NaN: none).
+    pub collision_t: f64,
+    /// First lane departure of a member (NaN: none).
+    pub departure_t: f64,
+    /// When each wheel was declared faulty, `[vehicle][wheel]` (NaN: never).
+    pub declared_t: Vec<[f64; 4]>,
+}
+
+impl LaneMetrics {
+    /// Bit of a case label in [`LaneMetrics::cases`].
+    pub fn case_bit(label: &str) -> u32 {
+        match label {
+            "I" => 1,
+            "II" => 2,
+            "III" => 4,
+            "free" => 8,
+            _ => 16,
+        }
+    }
+}
+
+impl BatchConfig {
+    /// The `RunSpec` of a lane (what the CPU backend simulates).
+    pub fn lane_spec(&self, lane: &Lane) -> RunSpec {
+        let mut spec = self.template.clone();
+        spec.plant = Some(lane.draw.plant.clone());
+        match lane.policy {
+            Some(p) => {
+                spec.policy = p;
+                spec.faults = lane.draw.faults.clone();
+                spec.noise = Some(crate::sim::SensorNoise {
+                    current_std: self.noise_std.0,
+                    speed_std: self.noise_std.1,
+                    seed: self.seed,
+                    run: lane.draw.run,
+                });
+            }
+            None => {
+                spec.policy = Policy::None;
+                spec.faults.clear();
+                spec.noise = None;
+            }
+        }
+        spec
+    }
+}
+
+/// A batch backend.
+pub trait Backend: Sync {
+    /// `"cpu"` or `"gpu"`.
+    fn kind(&self) -> &'static str;
+    /// The adapter or CPU description.
+    fn adapter(&self) -> String;
+    /// Runs every lane; results in lane order.
+    fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
+    /// A good number of lanes per call (bounded memory, good occupancy).
+    fn preferred_batch(&self) -> usize;
+}

@@ -94,6 +94,10 @@ impl Concatenated {
     }
 }
 
+/// How naga's annotated reports name the concatenated text (their line
+/// numbers count from the first file).
+const CONCATENATION: &str = "<concatenation>";
+
 /// A parsed and validated module.
 #[derive(Debug)]
 pub struct Validated {
@@ -113,7 +117,7 @@ pub fn validate(files: &[WgslFile<'_>]) -> Result<Validated> {
             source.where_(e.location(&source.text)),
             source.label(),
             e.message(),
-            e.emit_to_string(&source.text)
+            e.emit_to_string_with_path(&source.text, CONCATENATION)
         ))
     })?;
     let mut validator = naga::valid::Validator::new(
@@ -121,12 +125,19 @@ pub fn validate(files: &[WgslFile<'_>]) -> Result<Validated> {
         naga::valid::Capabilities::default(),
     );
     let info = validator.validate(&module).map_err(|e| {
+        // The innermost span (an expression, say) rather than the first
+        // (its whole function).
+        let loc = e
+            .spans()
+            .filter(|(span, _)| span.is_defined())
+            .last()
+            .map(|(span, _)| span.location(&source.text));
         Error::Other(format!(
             "{}: WGSL validation error in {}: {}\n{}",
-            source.where_(e.location(&source.text)),
+            source.where_(loc.or_else(|| e.location(&source.text))),
             source.label(),
             e,
-            e.emit_to_string(&source.text)
+            e.emit_to_string_with_path(&source.text, CONCATENATION)
         ))
     })?;
     Ok(Validated {

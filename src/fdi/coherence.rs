@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// Residual thresholds: a coherence bit is 1 while `|r| > threshold`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Thresholds {
     /// Threshold of `r1` (ARR1, volts).
     pub r1: f64,

@@ -4,6 +4,7 @@
 //! end ([`OutputDir`]), so a failed or interrupted run never leaves a
 //! half-written result file under its final name.
 
+pub mod campaign;
 pub mod plots;
 pub mod scenario;
 

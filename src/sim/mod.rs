@@ -5,5 +5,5 @@ pub mod integrator;
 pub mod platoon_sim;
 pub mod scenario;
 
-pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec};
+pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec, SensorNoise};
 pub use scenario::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};

@@ -24,7 +24,7 @@ use crate::model::vehicle::{
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
-use crate::real::Real;
+use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
 use serde::Serialize;
 
@@ -44,6 +44,37 @@ pub struct RunSpec {
     pub policy: Policy,
     pub lead: LeadProfile,
     pub faults: Vec<Fault>,
+    /// White Gaussian sensor noise, drawn from the run's Philox stream.
+    pub noise: Option<SensorNoise>,
+}
+
+/// Sensor noise of one run: standard deviations and the keys of its stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorNoise {
+    /// Current sensors [A].
+    pub current_std: f64,
+    /// Wheel-speed sensors [rad/s].
+    pub speed_std: f64,
+    pub seed: u64,
+    pub run: u64,
+}
+
+/// Philox block of the noise of wheel `j` of vehicle `v` after step `k`:
+/// `((k * n + v) * 4 + j)`; its four words give the current's and the speed's
+/// normal draws (Box-Muller, two words each). Mirrored by `noise_block` in WGSL.
+#[inline(always)]
+pub fn noise_block(k: u64, n: usize, v: usize, j: usize) -> u32 {
+    ((k * n as u64 + v as u64) * 4 + j as u64) as u32
+}
+
+/// `(n_i, n_w)`: the two standard normal draws of a noise block.
+#[inline(always)]
+pub fn noise_normals<R: RngReal>(seed: u64, run: u64, block: u32) -> (R, R) {
+    let w = philox4x32_10(stream_counter(run, streams::SENSOR_NOISE, block), seed_key(seed));
+    (
+        box_muller(R::open_uniform_from_u32(w[0]), R::uniform_from_u32(w[1])),
+        box_muller(R::open_uniform_from_u32(w[2]), R::uniform_from_u32(w[3])),
+    )
 }
 
 impl RunSpec {
@@ -91,7 +122,7 @@ pub struct Monitor {
     pub max_abs_y: f64,
 }
 
-pub struct PlatoonSim<R: Real> {
+pub struct PlatoonSim<R: RngReal> {
     n: usize,
     dt: R,
     dt64: f64,
@@ -124,6 +155,9 @@ pub struct PlatoonSim<R: Real> {
     residuals: Vec<[[R; 2]; 4]>,
     decisions: Vec<[WheelDecision; 4]>,
     crossed: Vec<[[bool; 2]; 4]>,
+    /// When each wheel was declared faulty (NaN: never).
+    declared_t: Vec<[f64; 4]>,
+    noise: Option<SensorNoise>,
     pub detections: Vec<Detection>,
     pub declarations: Vec<Detection>,
     pub reconfigurations: Vec<Reconfiguration>,
@@ -132,7 +166,7 @@ pub struct PlatoonSim<R: Real> {
     audit: Option<EnergyAudit>,
 }
 
-impl<R: Real> PlatoonSim<R> {
+impl<R: RngReal> PlatoonSim<R> {
     pub fn new(spec: &RunSpec) -> Self {
         let p = &spec.params;
         let n = p.platoon.vehicles;
@@ -196,6 +230,8 @@ impl<R: Real> PlatoonSim<R> {
             residuals: vec![[[R::zero(); 2]; 4]; n],
             decisions: vec![[WheelDecision::default(); 4]; n],
             crossed: vec![[[false; 2]; 4]; n],
+            declared_t: vec![[f64::NAN; 4]; n],
+            noise: spec.noise.filter(|z| z.current_std > 0.0 || z.speed_std > 0.0),
             detections: Vec::with_capacity(8 * n),
             declarations: Vec::with_capacity(4 * n),
             reconfigurations: Vec::with_capacity(n),
@@ -410,8 +446,17 @@ impl<R: Real> PlatoonSim<R> {
             for j in 0..4 {
                 let e = self.effects[v][j];
                 let (held_i, held_w) = self.held[v][j];
-                let i = e.sensor_i.measure(s[I0 + j], held_i);
-                let w = e.sensor_w.measure(s[W0 + j], held_w);
+                let mut i = e.sensor_i.measure(s[I0 + j], held_i);
+                let mut w = e.sensor_w.measure(s[W0 + j], held_w);
+                if let Some(z) = self.noise {
+                    let (ni, nw) = noise_normals::<R>(z.seed, z.run, noise_block(self.step, self.n, v, j));
+                    if !e.sensor_i.stuck {
+                        i += R::c(z.current_std) * ni;
+                    }
+                    if !e.sensor_w.stuck {
+                        w += R::c(z.speed_std) * nw;
+                    }
+                }
                 self.held[v][j] = (i, w);
                 let inp = &self.inputs[v];
                 let f_l = estimated_tyre_force(
@@ -463,6 +508,7 @@ impl<R: Real> PlatoonSim<R> {
                 }
                 if self.decisions[v][j].update(cv, th.debounce) {
                     newly = true;
+                    self.declared_t[v][j] = t;
                     self.declarations.push(Detection {
                         vehicle: v + 1,
                         wheel: j + 1,
@@ -547,6 +593,12 @@ impl<R: Real> PlatoonSim<R> {
             }
             prev = Some(v);
         }
+    }
+
+    /// When wheel `j` of vehicle `v` was declared faulty, if it was.
+    pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
+        let t = self.declared_t[v][j];
+        (!t.is_nan()).then_some(t)
     }
 
     /// Body velocities `(vx, vy, r)` and heading of vehicle `v`.

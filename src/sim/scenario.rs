@@ -9,7 +9,7 @@ use crate::mission::{MissionCriteria, MissionRecord, Outcome};
 use crate::model::platoon::LeadProfile;
 use crate::model::traffic::Traffic;
 use crate::model::Params;
-use crate::real::Real;
+use crate::rng::RngReal;
 use crate::reconfig::Policy;
 use crate::{Error, Result};
 
@@ -103,6 +103,7 @@ impl ScenarioSpec {
                 policy,
                 lead,
                 faults,
+                noise: None,
             },
             criteria: MissionCriteria::default(),
             output_period: DEFAULT_DIAG_PERIOD,
@@ -212,7 +213,7 @@ fn columns(n: usize) -> Vec<String> {
     c
 }
 
-fn row<R: Real>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
+fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     use crate::model::vehicle::{I0, W0};
     out.clear();
     out.push(sim.time());
@@ -239,7 +240,7 @@ fn row<R: Real>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
 }
 
 /// Distance the leader of a run travels (no recording): the progress reference.
-pub fn leader_distance<R: Real>(spec: &RunSpec) -> f64 {
+pub fn leader_distance<R: RngReal>(spec: &RunSpec) -> f64 {
     let mut sim = PlatoonSim::<R>::new(spec);
     for _ in 0..spec.total_steps() {
         sim.step();
@@ -251,7 +252,7 @@ pub fn leader_distance<R: Real>(spec: &RunSpec) -> f64 {
 }
 
 /// Runs a scenario in precision `R`, recording every output sample.
-pub fn run_scenario<R: Real>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
+pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     spec.validate()?;
     let reference_distance = leader_distance::<R>(&spec.fault_free().run);
     let run = &spec.run;

@@ -1,0 +1,111 @@
+//! Per-run results (one row of `runs.csv` per run and policy), derived from a
+//! lane's metrics, its fault-free reference and the run's faults. Identical
+//! for every backend: backends report only declaration times and monitors.
+
+use crate::engine::{LaneMetrics, RunDraw};
+use crate::faults::Fault;
+use crate::mission::{MissionCriteria, MissionRecord, Outcome};
+use crate::reconfig::Policy;
+
+/// Tolerance when comparing a declaration time with a fault's onset [s].
+const T_EPS: f64 = 1e-6;
+
+/// One row of `runs.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunMetrics {
+    pub run: u64,
+    pub policy: Policy,
+    pub outcome: Outcome,
+    pub collision: bool,
+    pub lane_departure: bool,
+    pub progress_ratio: f64,
+    pub vehicles_removed: u32,
+    pub wheels_freed: u32,
+    pub faults_injected: u32,
+    pub faults_detected: u32,
+    /// First declaration of a truly faulty wheel minus the earliest onset.
+    pub first_detection_delay_s: Option<f64>,
+    /// A wheel was declared faulty while no fault acted on it.
+    pub false_alarm: bool,
+    /// Case bits (see `LaneMetrics::case_bit`).
+    pub cases: u32,
+    pub min_gap_m: f64,
+    pub max_abs_y_m: f64,
+    /// Per injected fault: the detection delay, if detected.
+    pub fault_delays: Vec<Option<f64>>,
+}
+
+fn has_active_fault(faults: &[Fault], v: usize, j: usize, t: f64) -> bool {
+    faults.iter().any(|f| f.vehicle == v && f.wheel == j && f.onset_s <= t + T_EPS)
+}
+
+/// Builds the row of one lane.
+pub fn run_metrics(
+    draw: &RunDraw,
+    policy: Policy,
+    lane: &LaneMetrics,
+    reference: &LaneMetrics,
+    criteria: &MissionCriteria,
+) -> RunMetrics {
+    let progress_ratio = lane.leader_distance / reference.leader_distance;
+    let rec = MissionRecord {
+        collision: lane.collision,
+        lane_departure: lane.lane_departure,
+        progress_ratio,
+        vehicles_removed: lane.vehicles_removed,
+        wheels_freed: lane.wheels_freed,
+        diverged: lane.diverged || reference.diverged,
+    };
+    let faults = &draw.faults;
+    let fault_delays: Vec<Option<f64>> = faults
+        .iter()
+        .map(|f| {
+            let t = lane.declared_t.get(f.vehicle).map(|w| w[f.wheel]).unwrap_or(f64::NAN);
+            (t.is_finite() && t + T_EPS >= f.onset_s).then(|| (t - f.onset_s).max(0.0))
+        })
+        .collect();
+    let mut first_true: Option<f64> = None;
+    let mut false_alarm = false;
+    for (v, wheels) in lane.declared_t.iter().enumerate() {
+        for (j, &t) in wheels.iter().enumerate() {
+            if !t.is_finite() {
+                continue;
+            }
+            if has_active_fault(faults, v, j, t) {
+                first_true = Some(first_true.map_or(t, |x: f64| x.min(t)));
+            } else {
+                false_alarm = true;
+            }
+        }
+    }
+    let earliest_onset = faults.iter().map(|f| f.onset_s).fold(f64::INFINITY, f64::min);
+    RunMetrics {
+        run: draw.run,
+        policy,
+        outcome: rec.classify(criteria),
+        collision: lane.collision,
+        lane_departure: lane.lane_departure,
+        progress_ratio,
+        vehicles_removed: lane.vehicles_removed,
+        wheels_freed: lane.wheels_freed,
+        faults_injected: faults.len() as u32,
+        faults_detected: fault_delays.iter().filter(|d| d.is_some()).count() as u32,
+        first_detection_delay_s: first_true.map(|t| (t - earliest_onset).max(0.0)),
+        false_alarm,
+        cases: lane.cases,
+        min_gap_m: lane.min_gap,
+        max_abs_y_m: lane.max_abs_y,
+        fault_delays,
+    }
+}
+
+/// Case labels of a bit set, joined by `+` (empty when none).
+pub fn case_labels(bits: u32) -> String {
+    ["I", "II", "III", "free", "remove"]
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| bits & (1 << k) != 0)
+        .map(|(_, l)| *l)
+        .collect::<Vec<_>>()
+        .join("+")
+}

@@ -1,0 +1,13 @@
+//! Monte Carlo fault campaigns: the campaign file ([`spec`]), the random
+//! draws of each run ([`sampling`]), the per-run rows ([`metrics`]), the
+//! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
+
+pub mod metrics;
+pub mod runner;
+pub mod sampling;
+pub mod spec;
+pub mod stats;
+pub mod summary;
+
+pub use runner::{run_campaign, shard_range, CampaignResult, RunOptions};
+pub use spec::CampaignSpec;

@@ -1,0 +1,222 @@
+//! Runs a campaign in chunks of runs: draws, lanes, backend, rows, totals.
+//! Rows are streamed to the staged `runs.csv`/`faults.csv`; memory is bounded
+//! by the chunk size plus one progress ratio and delay per run for the exact
+//! quantiles.
+
+use super::metrics::{case_labels, run_metrics, RunMetrics};
+use super::sampling::draw_run;
+use super::spec::CampaignSpec;
+use super::summary::{Aggregator, PolicySummary};
+use crate::engine::{Backend, BatchConfig, Lane, RunDraw};
+use crate::reconfig::{Policy, ReconfigurationPolicy};
+use crate::report::{csv_number, OutputDir};
+use crate::{Error, Result};
+use std::fs::File;
+use std::io::BufWriter;
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How to run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// `(k, n)`, `k` in `1..=n`: run the `k`-th of `n` contiguous slices.
+    pub shard: Option<(u64, u64)>,
+    /// Runs per chunk (0: the backend's preference).
+    pub chunk_runs: usize,
+}
+
+/// What a finished campaign produced.
+pub struct CampaignResult {
+    pub runs: Range<u64>,
+    pub policies: Vec<(Policy, PolicySummary)>,
+    pub backend_kind: &'static str,
+    pub adapter: String,
+    pub seconds: f64,
+}
+
+/// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
+pub fn shard_range(runs: u64, shard: Option<(u64, u64)>) -> Range<u64> {
+    match shard {
+        None => 0..runs,
+        Some((k, n)) => {
+            let lo = ((k - 1) as u128 * runs as u128 / n as u128) as u64;
+            let hi = (k as u128 * runs as u128 / n as u128) as u64;
+            lo..hi
+        }
+    }
+}
+
+pub const RUNS_COLUMNS: [&str; 15] = [
+    "run",
+    "policy",
+    "outcome",
+    "collision",
+    "lane_departure",
+    "progress_ratio",
+    "vehicles_removed",
+    "faults_injected",
+    "faults_detected",
+    "first_detection_delay_s",
+    "false_alarm",
+    "wheels_freed",
+    "cases",
+    "min_gap_m",
+    "max_abs_y_m",
+];
+
+pub const FAULTS_COLUMNS: [&str; 11] = [
+    "run",
+    "vehicle",
+    "wheel",
+    "component",
+    "profile",
+    "magnitude",
+    "onset_s",
+    "sensor_mode",
+    "ramp_s",
+    "period_s",
+    "duty",
+];
+
+fn runs_record(r: &RunMetrics) -> [String; 15] {
+    let b = |x: bool| if x { "1".to_string() } else { "0".to_string() };
+    [
+        r.run.to_string(),
+        r.policy.name().to_string(),
+        r.outcome.name().to_string(),
+        b(r.collision),
+        b(r.lane_departure),
+        csv_number(r.progress_ratio),
+        r.vehicles_removed.to_string(),
+        r.faults_injected.to_string(),
+        r.faults_detected.to_string(),
+        r.first_detection_delay_s.map(csv_number).unwrap_or_default(),
+        b(r.false_alarm),
+        r.wheels_freed.to_string(),
+        case_labels(r.cases),
+        csv_number(r.min_gap_m),
+        csv_number(r.max_abs_y_m),
+    ]
+}
+
+fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
+    use crate::faults::Profile;
+    d.faults.iter().map(move |f| {
+        let (ramp, period, duty) = match f.profile {
+            Profile::Abrupt => (f64::NAN, f64::NAN, f64::NAN),
+            Profile::Incipient { ramp_s } => (ramp_s, f64::NAN, f64::NAN),
+            Profile::Intermittent { period_s, duty } => (f64::NAN, period_s, duty),
+        };
+        [
+            d.run.to_string(),
+            (f.vehicle + 1).to_string(),
+            (f.wheel + 1).to_string(),
+            f.component.name().to_string(),
+            f.profile.name().to_string(),
+            csv_number(f.magnitude),
+            csv_number(f.onset_s),
+            if f.component.is_sensor() {
+                format!("{:?}", f.sensor_mode).to_lowercase()
+            } else {
+                String::new()
+            },
+            csv_number(ramp),
+            csv_number(period),
+            csv_number(duty),
+        ]
+    })
+}
+
+fn csv_writer(out: &OutputDir, name: &str) -> Result<csv::Writer<BufWriter<File>>> {
+    let p = out.path(name);
+    let f = File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
+    Ok(csv::Writer::from_writer(BufWriter::with_capacity(1 << 20, f)))
+}
+
+fn csv_err(e: csv::Error) -> Error {
+    Error::Other(format!("writing CSV: {e}"))
+}
+
+/// The shared batch configuration of a campaign.
+pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
+    BatchConfig {
+        template: spec.run_template(Policy::None),
+        seed: spec.seed,
+        noise_std: (spec.noise.current_std_a, spec.noise.speed_std_rad_s),
+    }
+}
+
+/// Runs the campaign's runs (or its shard) on `backend`, writing `runs.csv` and
+/// `faults.csv` into `out`. `progress(done, total)` is called after each chunk;
+/// `cancel` stops between chunks with [`Error::Other`] ("interrupted").
+pub fn run_campaign(
+    spec: &CampaignSpec,
+    backend: &dyn Backend,
+    opts: &RunOptions,
+    out: &OutputDir,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<CampaignResult> {
+    let started = std::time::Instant::now();
+    let range = shard_range(spec.runs, opts.shard);
+    let total = range.end - range.start;
+    let cfg = batch_config(spec);
+    let chunk = if opts.chunk_runs > 0 {
+        opts.chunk_runs
+    } else {
+        (backend.preferred_batch() / (spec.policies.len() + 1)).max(1)
+    } as u64;
+    let mut runs_csv = csv_writer(out, "runs.csv")?;
+    let mut faults_csv = csv_writer(out, "faults.csv")?;
+    runs_csv.write_record(RUNS_COLUMNS).map_err(csv_err)?;
+    faults_csv.write_record(FAULTS_COLUMNS).map_err(csv_err)?;
+    let mut agg = Aggregator::new(&spec.policies);
+    let per_run = spec.policies.len() + 1;
+    let mut start = range.start;
+    progress(0, total);
+    while start < range.end {
+        if cancel.load(Ordering::SeqCst) {
+            return Err(Error::Other("interrupted".into()));
+        }
+        let end = (start + chunk).min(range.end);
+        let draws: Vec<RunDraw> = (start..end).map(|r| draw_run(spec, r)).collect();
+        let lanes: Vec<Lane> = draws
+            .iter()
+            .flat_map(|d| {
+                std::iter::once(Lane { draw: d, policy: None })
+                    .chain(spec.policies.iter().map(move |&p| Lane { draw: d, policy: Some(p) }))
+            })
+            .collect();
+        let metrics = backend.run_lanes(&cfg, &lanes)?;
+        for (k, d) in draws.iter().enumerate() {
+            let lane = &metrics[k * per_run..(k + 1) * per_run];
+            let rows: Vec<RunMetrics> = spec
+                .policies
+                .iter()
+                .enumerate()
+                .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
+                .collect();
+            for r in &rows {
+                runs_csv.write_record(runs_record(r)).map_err(csv_err)?;
+            }
+            for rec in fault_records(d) {
+                faults_csv.write_record(rec).map_err(csv_err)?;
+            }
+            agg.add_run(d, &rows);
+        }
+        start = end;
+        progress(start - range.start, total);
+    }
+    for (w, name) in [(runs_csv, "runs.csv"), (faults_csv, "faults.csv")] {
+        let f = w.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        let f = f.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        f.sync_all().map_err(|e| Error::io(name, e))?;
+    }
+    Ok(CampaignResult {
+        runs: range,
+        policies: agg.finish(),
+        backend_kind: backend.kind(),
+        adapter: backend.adapter(),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}

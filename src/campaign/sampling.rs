@@ -1,0 +1,96 @@
+//! The random draws of run `r`: manufacturing spread and faults, from the
+//! run's own Philox streams keyed by (campaign seed, `r`). Every draw consumes
+//! a fixed number of words whatever its value, so a run's draws do not depend
+//! on the backend, the batch, the thread count or the shard.
+
+use super::spec::{CampaignSpec, FaultModel};
+use crate::engine::RunDraw;
+use crate::faults::{Component, Fault, Profile, SensorMode};
+use crate::model::MotorParams;
+use crate::rng::{streams, RunRng};
+
+/// `1 + s z` with `z` standard normal truncated to `[-3, 3]` (two words).
+fn spread_factor(rng: &mut RunRng, s: f64) -> f64 {
+    1.0 + s * rng.normal_f64().clamp(-3.0, 3.0)
+}
+
+/// Draws run `run` of `spec`.
+pub fn draw_run(spec: &CampaignSpec, run: u64) -> RunDraw {
+    let n = spec.params.platoon.vehicles;
+    let nominal = spec.params.vehicle.motor;
+    let sp = spec.spread;
+    let mut rng = RunRng::new(spec.seed, run, streams::PARAMETERS);
+    let plant = (0..n)
+        .map(|_| {
+            std::array::from_fn(|_| MotorParams {
+                r_m: nominal.r_m * spread_factor(&mut rng, sp.r_m),
+                l_m: nominal.l_m * spread_factor(&mut rng, sp.l_m),
+                k: nominal.k * spread_factor(&mut rng, sp.k),
+                r_a: nominal.r_a * spread_factor(&mut rng, sp.r_a),
+                j_a: nominal.j_a * spread_factor(&mut rng, sp.j_a),
+            })
+        })
+        .collect();
+    let faults = match &spec.faults {
+        Some(m) => draw_faults(m, spec.seed, run),
+        None => Vec::new(),
+    };
+    RunDraw { run, plant, faults }
+}
+
+fn draw_faults(m: &FaultModel, seed: u64, run: u64) -> Vec<Fault> {
+    let mut rng = RunRng::new(seed, run, streams::FAULTS);
+    let (lo, hi) = m.per_platoon;
+    let count = lo + rng.below(hi - lo + 1);
+    let mut out: Vec<Fault> = Vec::with_capacity(count as usize);
+    for k in 0..count as usize {
+        // fixed budget: 11 words per fault
+        let v_draw = rng.below(m.vehicles.len() as u32) as usize;
+        let w_draw = rng.uniform_f64();
+        let c_draw = rng.weighted_index(&m.weights).unwrap_or(0);
+        let mag_u = rng.uniform_f64();
+        let onset_u = rng.uniform_f64();
+        let p_draw = rng.weighted_index(&m.profiles.weights).unwrap_or(0);
+        let ramp_u = rng.uniform_f64();
+        let period_u = rng.uniform_f64();
+        let duty_u = rng.uniform_f64();
+        let s_draw = rng.weighted_index(&m.sensor_modes).unwrap_or(0);
+        let _reserved = rng.next_u32();
+
+        let vehicle = if m.same_vehicle && k > 0 { out[0].vehicle } else { m.vehicles[v_draw] };
+        let mut candidates: Vec<usize> = m.wheels.clone();
+        if m.distinct_wheels {
+            let used: Vec<usize> = out.iter().filter(|f| f.vehicle == vehicle).map(|f| f.wheel).collect();
+            let free: Vec<usize> = candidates.iter().copied().filter(|w| !used.contains(w)).collect();
+            if !free.is_empty() {
+                candidates = free;
+            }
+        }
+        let wheel = candidates[((w_draw * candidates.len() as f64) as usize).min(candidates.len() - 1)];
+        let component = Component::ALL[c_draw];
+        let (a, b) = m.magnitude[c_draw];
+        let lerp = |(a, b): (f64, f64), u: f64| a + (b - a) * u;
+        let onset_s = if m.simultaneous && k > 0 { out[0].onset_s } else { lerp(m.onset_s, onset_u) };
+        let profile = match p_draw {
+            0 => Profile::Abrupt,
+            1 => Profile::Incipient {
+                ramp_s: lerp(m.profiles.incipient_ramp_s, ramp_u),
+            },
+            _ => Profile::Intermittent {
+                period_s: lerp(m.profiles.intermittent_period_s, period_u),
+                duty: lerp(m.profiles.intermittent_duty, duty_u),
+            },
+        };
+        let sensor_mode = [SensorMode::Bias, SensorMode::Gain, SensorMode::Stuck][s_draw];
+        out.push(Fault {
+            vehicle,
+            wheel,
+            component,
+            sensor_mode: if component.is_sensor() { sensor_mode } else { SensorMode::Bias },
+            profile,
+            magnitude: a + (b - a) * mag_u,
+            onset_s,
+        });
+    }
+    out
+}

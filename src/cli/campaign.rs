@@ -1,0 +1,207 @@
+//! `platoon campaign run FILE`.
+
+use platoon::campaign::{run_campaign, CampaignSpec, RunOptions};
+use platoon::engine::cpu::CpuBackend;
+use platoon::engine::Backend;
+use platoon::reconfig::ReconfigurationPolicy;
+use platoon::report::{self, OutputDir};
+use platoon::Error;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Subcommand, Debug)]
+pub enum CampaignCommand {
+    /// Runs a Monte Carlo fault campaign described by a TOML file.
+    Run(RunArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The campaign file (see docs/campaigns.md).
+    file: PathBuf,
+    /// Output folder (default: a new folder under results/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// auto: a hardware GPU if there is one, else the CPU; gpu: any adapter (software Vulkan too); cpu.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
+    backend: String,
+    /// Overrides the file's run count.
+    #[arg(long)]
+    runs: Option<u64>,
+    /// Overrides the file's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Runs only the K-th of N contiguous slices of run indices (K from 1 to N).
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// CPU threads (default: all).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Runs per chunk (default: the backend's choice).
+    #[arg(long, default_value_t = 0)]
+    chunk: usize,
+}
+
+fn parse_shard(s: &str) -> Result<(u64, u64), Error> {
+    let bad = || Error::usage(format!("--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"));
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (u64, u64) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    if n == 0 || k == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Chooses the backend for `--backend`.
+pub fn select_backend(kind: &str, threads: Option<usize>) -> Result<Box<dyn Backend>, Error> {
+    match kind {
+        "cpu" => Ok(Box::new(CpuBackend::new(threads)?)),
+        "gpu" => gpu_backend(false),
+        _ => match gpu_backend(true) {
+            Ok(b) => Ok(b),
+            Err(_) => Ok(Box::new(CpuBackend::new(threads)?)),
+        },
+    }
+}
+
+#[cfg(feature = "gpu")]
+fn gpu_backend(require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
+    Ok(Box::new(platoon::engine::gpu_backend::GpuBackend::new(require_hardware)?))
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_backend(_require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
+    Err(Error::Other("this build has no GPU backend (built without the `gpu` feature)".into()))
+}
+
+pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
+    match cmd {
+        CampaignCommand::Run(a) => run_cmd(a),
+    }
+}
+
+fn run_cmd(a: RunArgs) -> Result<(), Error> {
+    let mut spec = CampaignSpec::load(&a.file)?;
+    if let Some(r) = a.runs {
+        if r == 0 {
+            return Err(Error::usage("--runs must be at least 1"));
+        }
+        spec.runs = r;
+    }
+    if let Some(s) = a.seed {
+        spec.seed = s;
+    }
+    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    let backend = select_backend(&a.backend, a.threads)?;
+    let dir = a.out.clone().unwrap_or_else(|| report::default_out_dir(&spec.name));
+    let range = platoon::campaign::shard_range(spec.runs, shard);
+    eprintln!(
+        "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
+        spec.name,
+        range.start,
+        range.end,
+        spec.runs,
+        spec.policies.len(),
+        spec.duration,
+        spec.dt,
+        backend.kind(),
+        backend.adapter()
+    );
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        // a second Ctrl-C while stopping falls through to the default handler
+        let _ = ctrlc::set_handler(move || {
+            if c.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            eprintln!("\ninterrupt: stopping after the current chunk; nothing will be written");
+        });
+    }
+    let out = OutputDir::create(&dir)?;
+    let opts = RunOptions {
+        shard,
+        chunk_runs: a.chunk,
+    };
+    let total = range.end - range.start;
+    let mut progress = Progress::new(total);
+    let result = run_campaign(&spec, backend.as_ref(), &opts, &out, &cancel, &mut |d, t| progress.update(d, t))?;
+    progress.finish();
+    let shard_id = shard.unwrap_or((1, 1));
+    report::campaign::write_campaign_reports(&spec, &result, shard_id, &out)?;
+    let dir = out.commit()?;
+    println!(
+        "campaign {}: {} runs x {} policies in {:.1} s ({:.1} runs/s) on {} ({})",
+        spec.name,
+        total,
+        spec.policies.len(),
+        result.seconds,
+        total as f64 / result.seconds.max(1e-9),
+        result.backend_kind,
+        result.adapter
+    );
+    println!("  {:<18} {:>22} {:>9} {:>9} {:>8} {:>10} {:>11}", "policy", "success [95% CI]", "nominal", "degraded", "failed", "progress", "detection");
+    for (p, s) in &result.policies {
+        println!(
+            "  {:<18} {:>6.3} [{:.3}, {:.3}] {:>9} {:>9} {:>8} {:>10.4} {:>11.3}",
+            p.name(),
+            s.success.rate,
+            s.success.ci_low,
+            s.success.ci_high,
+            s.outcomes["nominal"],
+            s.outcomes["degraded"],
+            s.outcomes["failed"],
+            s.progress_ratio.mean,
+            s.detection.rate
+        );
+    }
+    println!("  results in {}", dir.display());
+    Ok(())
+}
+
+/// A bar on a terminal, plain lines every few seconds otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    last: std::time::Instant,
+    start: std::time::Instant,
+}
+
+impl Progress {
+    fn new(total: u64) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(total);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {per_sec}  ETA {eta}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Progress {
+            bar,
+            last: std::time::Instant::now(),
+            start: std::time::Instant::now(),
+        }
+    }
+
+    fn update(&mut self, done: u64, total: u64) {
+        if let Some(b) = &self.bar {
+            b.set_position(done);
+            return;
+        }
+        if self.last.elapsed().as_secs_f64() >= 5.0 || (done == total && done > 0) {
+            self.last = std::time::Instant::now();
+            let el = self.start.elapsed().as_secs_f64();
+            let rate = done as f64 / el.max(1e-9);
+            let eta = if rate > 0.0 { (total - done) as f64 / rate } else { f64::NAN };
+            eprintln!("progress: {done}/{total} runs, {rate:.1} runs/s, ETA {eta:.0} s");
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
