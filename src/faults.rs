@@ -253,7 +253,10 @@ mod tests {
         f.profile = Profile::Incipient { ramp_s: 4.0 };
         assert!((f.severity(11.0) - 0.25).abs() < 1e-12);
         assert_eq!(f.severity(20.0), 1.0);
-        f.profile = Profile::Intermittent { period_s: 2.0, duty: 0.25 };
+        f.profile = Profile::Intermittent {
+            period_s: 2.0,
+            duty: 0.25,
+        };
         assert_eq!(f.severity(10.4), 1.0);
         assert_eq!(f.severity(10.6), 0.0);
         assert_eq!(f.severity(12.1), 1.0);

@@ -22,8 +22,8 @@ pub mod mission;
 pub mod model;
 pub mod real;
 pub mod reconfig;
-pub mod rng;
 pub mod report;
+pub mod rng;
 pub mod sim;
 
 pub use error::{Error, Result};

@@ -104,9 +104,16 @@ impl MissionRecord {
     pub fn classify(&self, c: &MissionCriteria) -> Outcome {
         if self.diverged {
             Outcome::Diverged
-        } else if self.collision || self.lane_departure || !(self.progress_ratio >= c.min_progress) {
+        } else if self.collision
+            || self.lane_departure
+            || self.progress_ratio.is_nan()
+            || self.progress_ratio < c.min_progress
+        {
             Outcome::Failed
-        } else if self.vehicles_removed > 0 || self.wheels_freed > 0 || self.progress_ratio < c.nominal_progress {
+        } else if self.vehicles_removed > 0
+            || self.wheels_freed > 0
+            || self.progress_ratio < c.nominal_progress
+        {
             Outcome::Degraded
         } else {
             Outcome::Nominal
@@ -147,7 +154,10 @@ mod tests {
     #[test]
     fn classification() {
         let c = MissionCriteria::default();
-        let mut r = MissionRecord { progress_ratio: 1.0, ..Default::default() };
+        let mut r = MissionRecord {
+            progress_ratio: 1.0,
+            ..Default::default()
+        };
         assert_eq!(r.classify(&c), Outcome::Nominal);
         r.wheels_freed = 2;
         r.progress_ratio = 0.9;

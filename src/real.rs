@@ -6,7 +6,17 @@ use std::fmt::{Debug, Display};
 use std::ops::{AddAssign, MulAssign, SubAssign};
 
 pub trait Real:
-    Float + FloatConst + AddAssign + SubAssign + MulAssign + Debug + Display + Default + Send + Sync + 'static
+    Float
+    + FloatConst
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + Debug
+    + Display
+    + Default
+    + Send
+    + Sync
+    + 'static
 {
     /// Converts a constant (parameters are stored in `f64`).
     fn c(x: f64) -> Self;

@@ -4,7 +4,10 @@ use std::path::Path;
 use std::process::Command;
 
 fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon")).args(args).output().expect("runs")
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .output()
+        .expect("runs")
 }
 
 fn assert_bad_usage(args: &[&str], needle: &str) {
@@ -18,7 +21,11 @@ fn assert_bad_usage(args: &[&str], needle: &str) {
     assert_eq!(o.status.code(), Some(2), "{args:?}: stderr {stderr}");
     assert!(stderr.contains(needle), "{args:?}: stderr {stderr}");
     assert!(!out_dir.exists(), "{args:?} wrote {out_dir:?}");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "{args:?} left files");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "{args:?} left files"
+    );
 }
 
 #[test]
@@ -35,22 +42,54 @@ fn bad_scenario_input_exits_2_and_writes_nothing() {
 fn scenario_writes_the_interface_files() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("faulty");
-    let o = platoon(&["scenario", "faulty", "--duration", "20", "--out", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = platoon(&[
+        "scenario",
+        "faulty",
+        "--duration",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("outcome failed"), "{stdout}");
-    for f in ["timeseries.csv", "summary.json", "voltages.svg", "residuals.svg", "positions.svg", "speeds.svg", "traffic.svg", "trajectory.svg"] {
+    for f in [
+        "timeseries.csv",
+        "summary.json",
+        "voltages.svg",
+        "residuals.svg",
+        "positions.svg",
+        "speeds.svg",
+        "traffic.svg",
+        "trajectory.svg",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     // no staging folder left behind
-    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 1, "{names:?}");
     check_timeseries(&out.join("timeseries.csv"), 4);
-    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["final_X"].as_array().unwrap().len(), 4);
     assert_eq!(s["outcome"], "failed");
     let d = &s["detections"][0];
-    assert_eq!((d["vehicle"].as_u64(), d["wheel"].as_u64(), d["residual"].as_str()), (Some(1), Some(1), Some("r1")));
+    assert_eq!(
+        (
+            d["vehicle"].as_u64(),
+            d["wheel"].as_u64(),
+            d["residual"].as_str()
+        ),
+        (Some(1), Some(1), Some("r1"))
+    );
     assert!(s["reconfigurations"].as_array().unwrap().is_empty());
     assert!(s["thresholds"]["r1"].as_f64().unwrap() > 0.0);
     assert!(s["parameters"]["vehicle"]["mass"].as_f64().unwrap() > 0.0);
@@ -84,9 +123,18 @@ fn check_timeseries(path: &Path, n: usize) {
 fn reconfigured_summary_records_case_i() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r");
-    let o = platoon(&["scenario", "reconfigured", "--duration", "12", "--no-plots", "--out", out.to_str().unwrap()]);
+    let o = platoon(&[
+        "scenario",
+        "reconfigured",
+        "--duration",
+        "12",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(0));
-    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     let c = &s["reconfigurations"][0];
     assert_eq!(c["case"], "I");
     assert_eq!(c["vehicle"], 1);

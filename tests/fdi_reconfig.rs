@@ -19,7 +19,11 @@ const TABLE_1: [(Component, [bool; 2]); 9] = [
     (Component::Tau, [false, true]),
 ];
 
-fn with_faults(faults: Vec<platoon::faults::Fault>, policy: Policy, duration: f64) -> ScenarioResult {
+fn with_faults(
+    faults: Vec<platoon::faults::Fault>,
+    policy: Policy,
+    duration: f64,
+) -> ScenarioResult {
     let mut s = ScenarioSpec::seed(ScenarioName::Normal);
     s.run.faults = faults;
     s.run.policy = policy;
@@ -43,13 +47,41 @@ fn each_component_fires_exactly_its_table_1_residuals_on_its_wheel_only() {
             Component::Ja => (1.0, 0.0),
             Component::Tau => (2.0, 5.0),
         };
-        let r = with_faults(vec![fault(2, 3, component, magnitude, onset)], Policy::None, 12.0);
-        let fired = |q: &str| r.detections.iter().any(|d| d.vehicle == 2 && d.wheel == 3 && d.residual == q);
-        assert_eq!([fired("r1"), fired("r2")], expected, "{}: detections {:?}", component.name(), r.detections);
-        let elsewhere: Vec<_> = r.detections.iter().filter(|d| (d.vehicle, d.wheel) != (2, 3)).collect();
-        assert!(elsewhere.is_empty(), "{}: fired elsewhere {:?}", component.name(), elsewhere);
+        let r = with_faults(
+            vec![fault(2, 3, component, magnitude, onset)],
+            Policy::None,
+            12.0,
+        );
+        let fired = |q: &str| {
+            r.detections
+                .iter()
+                .any(|d| d.vehicle == 2 && d.wheel == 3 && d.residual == q)
+        };
+        assert_eq!(
+            [fired("r1"), fired("r2")],
+            expected,
+            "{}: detections {:?}",
+            component.name(),
+            r.detections
+        );
+        let elsewhere: Vec<_> = r
+            .detections
+            .iter()
+            .filter(|d| (d.vehicle, d.wheel) != (2, 3))
+            .collect();
+        assert!(
+            elsewhere.is_empty(),
+            "{}: fired elsewhere {:?}",
+            component.name(),
+            elsewhere
+        );
         for d in &r.detections {
-            assert!(d.t >= onset, "{}: fired before onset at {}", component.name(), d.t);
+            assert!(
+                d.t >= onset,
+                "{}: fired before onset at {}",
+                component.name(),
+                d.t
+            );
         }
     }
 }
@@ -57,60 +89,99 @@ fn each_component_fires_exactly_its_table_1_residuals_on_its_wheel_only() {
 #[test]
 fn case_ii_frees_both_wheels_of_one_axle() {
     let r = with_faults(
-        vec![fault(2, 3, Component::K, 0.5, 10.0), fault(2, 4, Component::K, 0.5, 10.0)],
+        vec![
+            fault(2, 3, Component::K, 0.5, 10.0),
+            fault(2, 4, Component::K, 0.5, 10.0),
+        ],
         Policy::Paper,
         30.0,
     );
     assert_eq!(r.reconfigurations.len(), 1, "{:?}", r.reconfigurations);
     let c = &r.reconfigurations[0];
-    assert_eq!((c.vehicle, c.case, c.wheels_freed.clone(), c.removed), (2, "II", vec![3, 4], false));
+    assert_eq!(
+        (c.vehicle, c.case, c.wheels_freed.clone(), c.removed),
+        (2, "II", vec![3, 4], false)
+    );
     assert!(column(&r, "veh2.in_platoon").iter().all(|&x| x == 1.0));
 }
 
 fn assert_removed(r: &ScenarioResult, vehicle: usize) -> f64 {
-    let c = r.reconfigurations.iter().find(|c| c.vehicle == vehicle).expect("a reconfiguration");
-    assert_eq!((c.case, c.removed), ("III", true), "{:?}", r.reconfigurations);
+    let c = r
+        .reconfigurations
+        .iter()
+        .find(|c| c.vehicle == vehicle)
+        .expect("a reconfiguration");
+    assert_eq!(
+        (c.case, c.removed),
+        ("III", true),
+        "{:?}",
+        r.reconfigurations
+    );
     let t = column(r, "t");
     let member = column(r, &format!("veh{vehicle}.in_platoon"));
     for (t, m) in t.iter().zip(&member) {
-        assert_eq!(*m, if *t < c.t { 1.0 } else { 0.0 }, "in_platoon at t = {t}");
+        assert_eq!(
+            *m,
+            if *t < c.t { 1.0 } else { 0.0 },
+            "in_platoon at t = {t}"
+        );
     }
     c.t
 }
 
 #[test]
 fn case_iii_three_faulty_wheels_remove_the_vehicle_and_relink() {
-    let faults = (1..=3).map(|j| fault(2, j, Component::K, 0.5, 10.0)).collect();
+    let faults = (1..=3)
+        .map(|j| fault(2, j, Component::K, 0.5, 10.0))
+        .collect();
     let r = with_faults(faults, Policy::Paper, 60.0);
     assert_removed(&r, 2);
     // vehicle 3 now follows vehicle 1 and settles at the reference gap to it
     let s_ref = r.spec.run.params.platoon.s_ref;
     let (x1, x3) = (last(&column(&r, "veh1.X")), last(&column(&r, "veh3.X")));
-    assert!(((x1 - x3) - s_ref).abs() < 0.05 * s_ref, "X1 - X3 = {}", x1 - x3);
+    assert!(
+        ((x1 - x3) - s_ref).abs() < 0.05 * s_ref,
+        "X1 - X3 = {}",
+        x1 - x3
+    );
     // the removed vehicle left the lane and stopped
     assert!(last(&column(&r, "veh2.Y")).abs() > 0.5 * r.spec.run.params.platoon.lane_width);
     assert!(last(&column(&r, "veh2.vx")).abs() < 0.1);
     assert!(r.monitor.collision.is_none(), "{:?}", r.monitor.collision);
-    assert!(r.monitor.lane_departure.is_none(), "{:?}", r.monitor.lane_departure);
+    assert!(
+        r.monitor.lane_departure.is_none(),
+        "{:?}",
+        r.monitor.lane_departure
+    );
 }
 
 #[test]
 fn case_iii_two_wheels_on_different_axles_remove_the_vehicle() {
     let r = with_faults(
-        vec![fault(3, 1, Component::Rm, 1.0, 10.0), fault(3, 4, Component::Rm, 1.0, 10.0)],
+        vec![
+            fault(3, 1, Component::Rm, 1.0, 10.0),
+            fault(3, 4, Component::Rm, 1.0, 10.0),
+        ],
         Policy::Paper,
         40.0,
     );
     assert_removed(&r, 3);
     let s_ref = r.spec.run.params.platoon.s_ref;
     let (x2, x4) = (last(&column(&r, "veh2.X")), last(&column(&r, "veh4.X")));
-    assert!(((x2 - x4) - s_ref).abs() < 0.05 * s_ref, "X2 - X4 = {}", x2 - x4);
+    assert!(
+        ((x2 - x4) - s_ref).abs() < 0.05 * s_ref,
+        "X2 - X4 = {}",
+        x2 - x4
+    );
 }
 
 #[test]
 fn case_iii_on_the_leader_hands_the_lead_profile_to_vehicle_2() {
     let r = with_faults(
-        vec![fault(1, 1, Component::K, 0.5, 10.0), fault(1, 4, Component::K, 0.5, 10.0)],
+        vec![
+            fault(1, 1, Component::K, 0.5, 10.0),
+            fault(1, 4, Component::K, 0.5, 10.0),
+        ],
         Policy::Paper,
         40.0,
     );

@@ -10,13 +10,27 @@ fn f32_matches_f64_to_a_centimetre_and_one_diagnosis_sample() {
         let a = run_scenario::<f64>(&spec).unwrap();
         let b = run_scenario::<f32>(&spec).unwrap();
         for (v, (xa, xb)) in a.final_x.iter().zip(&b.final_x).enumerate() {
-            assert!((xa - xb).abs() < 0.01, "{}: vehicle {} final X {xa} vs {xb}", name.name(), v + 1);
+            assert!(
+                (xa - xb).abs() < 0.01,
+                "{}: vehicle {} final X {xa} vs {xb}",
+                name.name(),
+                v + 1
+            );
         }
         assert_eq!(a.detections.len(), b.detections.len(), "{}", name.name());
         let sample = spec.run.diag_period;
         for (da, db) in a.detections.iter().zip(&b.detections) {
-            assert_eq!((da.vehicle, da.wheel, da.residual), (db.vehicle, db.wheel, db.residual));
-            assert!((da.t - db.t).abs() <= sample + 1e-9, "{}: {} vs {}", name.name(), da.t, db.t);
+            assert_eq!(
+                (da.vehicle, da.wheel, da.residual),
+                (db.vehicle, db.wheel, db.residual)
+            );
+            assert!(
+                (da.t - db.t).abs() <= sample + 1e-9,
+                "{}: {} vs {}",
+                name.name(),
+                da.t,
+                db.t
+            );
         }
         assert_eq!(a.outcome, b.outcome, "{}", name.name());
     }
@@ -27,19 +41,37 @@ fn power_balance_closes_over_the_normal_run() {
     let r = run_scenario::<f64>(&ScenarioSpec::seed(ScenarioName::Normal)).unwrap();
     let e = r.energy.expect("audit");
     // every loss is a loss, and the run did real work
-    for (name, x) in [("winding", e.winding), ("axle", e.axle), ("slip", e.slip), ("road", e.road)] {
+    for (name, x) in [
+        ("winding", e.winding),
+        ("axle", e.axle),
+        ("slip", e.slip),
+        ("road", e.road),
+    ] {
         assert!(x > 0.0, "{name} loss {x}");
     }
     assert!(e.supplied > 1e5, "supplied {}", e.supplied);
     assert!(e.kinetic_end > e.kinetic_start);
-    assert!(e.relative_imbalance().abs() < 5e-3, "imbalance {}", e.relative_imbalance());
+    assert!(
+        e.relative_imbalance().abs() < 5e-3,
+        "imbalance {}",
+        e.relative_imbalance()
+    );
 }
 
 #[test]
 fn power_balance_closes_with_a_fault_and_a_reconfiguration() {
-    for name in [ScenarioName::Faulty, ScenarioName::Reconfigured, ScenarioName::Stop] {
+    for name in [
+        ScenarioName::Faulty,
+        ScenarioName::Reconfigured,
+        ScenarioName::Stop,
+    ] {
         let r = run_scenario::<f64>(&ScenarioSpec::seed(name)).unwrap();
         let e = r.energy.unwrap();
-        assert!(e.relative_imbalance().abs() < 5e-3, "{}: imbalance {}", name.name(), e.relative_imbalance());
+        assert!(
+            e.relative_imbalance().abs() < 5e-3,
+            "{}: imbalance {}",
+            name.name(),
+            e.relative_imbalance()
+        );
     }
 }

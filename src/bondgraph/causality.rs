@@ -496,7 +496,7 @@ mod tests {
 
     #[test]
     fn dualized_detectors_fix_their_junctions() {
-        let m = g(RLC.to_string().add_line("Df:i@j").as_str());
+        let m = g(&format!("{RLC}Df:i@j\n"));
         let ca = assign_diagnostic_causality(&m).unwrap();
         // every bond of j receives the measured flow: none imposes it
         let j = m.node("j").unwrap();
@@ -504,16 +504,5 @@ mod tests {
             assert!(!ca.imposes_effort(b, j));
         }
         assert!(ca.notes.is_empty());
-    }
-
-    trait AddLine {
-        fn add_line(self, l: &str) -> String;
-    }
-    impl AddLine for String {
-        fn add_line(mut self, l: &str) -> String {
-            self.push_str(l);
-            self.push('\n');
-            self
-        }
     }
 }

@@ -294,8 +294,7 @@ impl Parser<'_> {
                 format!("{kw} '{name}' needs its modulus: {kw} {name} = EXPR ..."),
             ));
         }
-        let n = self.declare(&name, kind, param, line, nt.col)?;
-        let _ = n;
+        self.declare(&name, kind, param, line, nt.col)?;
         let rest = &toks[i..];
         if rest.is_empty() {
             return Ok(());

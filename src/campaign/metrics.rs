@@ -36,7 +36,9 @@ pub struct RunMetrics {
 }
 
 fn has_active_fault(faults: &[Fault], v: usize, j: usize, t: f64) -> bool {
-    faults.iter().any(|f| f.vehicle == v && f.wheel == j && f.onset_s <= t + T_EPS)
+    faults
+        .iter()
+        .any(|f| f.vehicle == v && f.wheel == j && f.onset_s <= t + T_EPS)
 }
 
 /// Builds the row of one lane.
@@ -60,7 +62,11 @@ pub fn run_metrics(
     let fault_delays: Vec<Option<f64>> = faults
         .iter()
         .map(|f| {
-            let t = lane.declared_t.get(f.vehicle).map(|w| w[f.wheel]).unwrap_or(f64::NAN);
+            let t = lane
+                .declared_t
+                .get(f.vehicle)
+                .map(|w| w[f.wheel])
+                .unwrap_or(f64::NAN);
             (t.is_finite() && t + T_EPS >= f.onset_s).then(|| (t - f.onset_s).max(0.0))
         })
         .collect();
@@ -78,7 +84,10 @@ pub fn run_metrics(
             }
         }
     }
-    let earliest_onset = faults.iter().map(|f| f.onset_s).fold(f64::INFINITY, f64::min);
+    let earliest_onset = faults
+        .iter()
+        .map(|f| f.onset_s)
+        .fold(f64::INFINITY, f64::min);
     RunMetrics {
         run: draw.run,
         policy,

@@ -90,7 +90,9 @@ fn runs_record(r: &RunMetrics) -> [String; 15] {
         r.vehicles_removed.to_string(),
         r.faults_injected.to_string(),
         r.faults_detected.to_string(),
-        r.first_detection_delay_s.map(csv_number).unwrap_or_default(),
+        r.first_detection_delay_s
+            .map(csv_number)
+            .unwrap_or_default(),
         b(r.false_alarm),
         r.wheels_freed.to_string(),
         case_labels(r.cases),
@@ -130,7 +132,10 @@ fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
 fn csv_writer(out: &OutputDir, name: &str) -> Result<csv::Writer<BufWriter<File>>> {
     let p = out.path(name);
     let f = File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
-    Ok(csv::Writer::from_writer(BufWriter::with_capacity(1 << 20, f)))
+    Ok(csv::Writer::from_writer(BufWriter::with_capacity(
+        1 << 20,
+        f,
+    )))
 }
 
 fn csv_err(e: csv::Error) -> Error {
@@ -183,8 +188,14 @@ pub fn run_campaign(
         let lanes: Vec<Lane> = draws
             .iter()
             .flat_map(|d| {
-                std::iter::once(Lane { draw: d, policy: None })
-                    .chain(spec.policies.iter().map(move |&p| Lane { draw: d, policy: Some(p) }))
+                std::iter::once(Lane {
+                    draw: d,
+                    policy: None,
+                })
+                .chain(spec.policies.iter().map(move |&p| Lane {
+                    draw: d,
+                    policy: Some(p),
+                }))
             })
             .collect();
         let metrics = backend.run_lanes(&cfg, &lanes)?;
@@ -208,8 +219,12 @@ pub fn run_campaign(
         progress(start - range.start, total);
     }
     for (w, name) in [(runs_csv, "runs.csv"), (faults_csv, "faults.csv")] {
-        let f = w.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
-        let f = f.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        let f = w
+            .into_inner()
+            .map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        let f = f
+            .into_inner()
+            .map_err(|e| Error::Other(format!("{name}: {e}")))?;
         f.sync_all().map_err(|e| Error::io(name, e))?;
     }
     Ok(CampaignResult {

@@ -57,20 +57,37 @@ fn draw_faults(m: &FaultModel, seed: u64, run: u64) -> Vec<Fault> {
         let s_draw = rng.weighted_index(&m.sensor_modes).unwrap_or(0);
         let _reserved = rng.next_u32();
 
-        let vehicle = if m.same_vehicle && k > 0 { out[0].vehicle } else { m.vehicles[v_draw] };
+        let vehicle = if m.same_vehicle && k > 0 {
+            out[0].vehicle
+        } else {
+            m.vehicles[v_draw]
+        };
         let mut candidates: Vec<usize> = m.wheels.clone();
         if m.distinct_wheels {
-            let used: Vec<usize> = out.iter().filter(|f| f.vehicle == vehicle).map(|f| f.wheel).collect();
-            let free: Vec<usize> = candidates.iter().copied().filter(|w| !used.contains(w)).collect();
+            let used: Vec<usize> = out
+                .iter()
+                .filter(|f| f.vehicle == vehicle)
+                .map(|f| f.wheel)
+                .collect();
+            let free: Vec<usize> = candidates
+                .iter()
+                .copied()
+                .filter(|w| !used.contains(w))
+                .collect();
             if !free.is_empty() {
                 candidates = free;
             }
         }
-        let wheel = candidates[((w_draw * candidates.len() as f64) as usize).min(candidates.len() - 1)];
+        let wheel =
+            candidates[((w_draw * candidates.len() as f64) as usize).min(candidates.len() - 1)];
         let component = Component::ALL[c_draw];
         let (a, b) = m.magnitude[c_draw];
         let lerp = |(a, b): (f64, f64), u: f64| a + (b - a) * u;
-        let onset_s = if m.simultaneous && k > 0 { out[0].onset_s } else { lerp(m.onset_s, onset_u) };
+        let onset_s = if m.simultaneous && k > 0 {
+            out[0].onset_s
+        } else {
+            lerp(m.onset_s, onset_u)
+        };
         let profile = match p_draw {
             0 => Profile::Abrupt,
             1 => Profile::Incipient {
@@ -86,7 +103,11 @@ fn draw_faults(m: &FaultModel, seed: u64, run: u64) -> Vec<Fault> {
             vehicle,
             wheel,
             component,
-            sensor_mode: if component.is_sensor() { sensor_mode } else { SensorMode::Bias },
+            sensor_mode: if component.is_sensor() {
+                sensor_mode
+            } else {
+                SensorMode::Bias
+            },
             profile,
             magnitude: a + (b - a) * mag_u,
             onset_s,

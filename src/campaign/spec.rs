@@ -272,7 +272,10 @@ fn range_ok(ctx: &Ctx, r: &Spanned<(f64, f64)>, what: &str) -> Result<(f64, f64)
 fn non_negative(ctx: &Ctx, x: &Spanned<f64>, what: &str) -> Result<f64> {
     let v = *x.get_ref();
     if !(v.is_finite() && v >= 0.0) {
-        return Err(ctx.err(x.span(), format!("{what} must be a non-negative number, got {v}")));
+        return Err(ctx.err(
+            x.span(),
+            format!("{what} must be a non-negative number, got {v}"),
+        ));
     }
     Ok(v)
 }
@@ -306,7 +309,10 @@ impl CampaignSpec {
         })?;
         let h = &raw.campaign;
         if *h.runs.get_ref() <= 0 {
-            return Err(ctx.err(h.runs.span(), format!("runs must be a positive integer, got {}", h.runs.get_ref())));
+            return Err(ctx.err(
+                h.runs.span(),
+                format!("runs must be a positive integer, got {}", h.runs.get_ref()),
+            ));
         }
         let dt = *h.dt_s.get_ref();
         if !(dt.is_finite() && dt > 0.0) {
@@ -314,11 +320,17 @@ impl CampaignSpec {
         }
         let duration = *h.duration_s.get_ref();
         if !(duration.is_finite() && duration >= dt) {
-            return Err(ctx.err(h.duration_s.span(), format!("duration_s must be at least one step, got {duration}")));
+            return Err(ctx.err(
+                h.duration_s.span(),
+                format!("duration_s must be at least one step, got {duration}"),
+            ));
         }
         let diag = *h.diag_period_s.get_ref();
         if !(diag.is_finite() && diag >= dt) {
-            return Err(ctx.err(h.diag_period_s.span(), format!("diag_period_s must be at least dt_s, got {diag}")));
+            return Err(ctx.err(
+                h.diag_period_s.span(),
+                format!("diag_period_s must be at least dt_s, got {diag}"),
+            ));
         }
         if h.policies.get_ref().is_empty() {
             return Err(ctx.err(h.policies.span(), "policies must name at least one policy (paper, none, free-faulty-only, remove-vehicle)"));
@@ -336,22 +348,44 @@ impl CampaignSpec {
 
         let defaults = Params::default();
         let vehicle: VehicleParams = merge_table(&ctx, &defaults.vehicle, &raw.vehicle, "vehicle")?;
-        let mut platoon: PlatoonParams = merge_table(&ctx, &defaults.platoon, &raw.platoon, "platoon")?;
+        let mut platoon: PlatoonParams =
+            merge_table(&ctx, &defaults.platoon, &raw.platoon, "platoon")?;
         // a platoon size change without explicit gaps: repeat the default pattern
-        if platoon.initial_gaps.len() + 1 != platoon.vehicles && raw.platoon.as_ref().and_then(|p| p.get("initial_gaps")).is_none() {
+        if platoon.initial_gaps.len() + 1 != platoon.vehicles
+            && raw
+                .platoon
+                .as_ref()
+                .and_then(|p| p.get("initial_gaps"))
+                .is_none()
+        {
             let pattern = defaults.platoon.initial_gaps.clone();
-            platoon.initial_gaps = (0..platoon.vehicles.saturating_sub(1)).map(|k| pattern[k % pattern.len()]).collect();
+            platoon.initial_gaps = (0..platoon.vehicles.saturating_sub(1))
+                .map(|k| pattern[k % pattern.len()])
+                .collect();
         }
         let params = Params { vehicle, platoon };
         if let Err(m) = params.validate() {
-            let key = m.split(' ').next().unwrap_or("").rsplit('.').next().unwrap_or("");
-            let at = text.find(&format!("\n{key}")).map(|p| p + 1).or_else(|| text.find("[platoon")).unwrap_or(0);
+            let key = m
+                .split(' ')
+                .next()
+                .unwrap_or("")
+                .rsplit('.')
+                .next()
+                .unwrap_or("");
+            let at = text
+                .find(&format!("\n{key}"))
+                .map(|p| p + 1)
+                .or_else(|| text.find("[platoon"))
+                .unwrap_or(0);
             return Err(ctx.err(at..at, m));
         }
         if dt > params.rk4_stability_limit() {
             return Err(ctx.err(
                 h.dt_s.span(),
-                format!("dt_s {dt} is above the RK4 stability limit {:.4} s of this parameter set", params.rk4_stability_limit()),
+                format!(
+                    "dt_s {dt} is above the RK4 stability limit {:.4} s of this parameter set",
+                    params.rk4_stability_limit()
+                ),
             ));
         }
 
@@ -363,7 +397,13 @@ impl CampaignSpec {
             r_a: non_negative(&ctx, &s.r_a, "spread.r_a")?,
             j_a: non_negative(&ctx, &s.j_a, "spread.j_a")?,
         };
-        for (x, name) in [(&s.r_m, "r_m"), (&s.l_m, "l_m"), (&s.k, "k"), (&s.r_a, "r_a"), (&s.j_a, "j_a")] {
+        for (x, name) in [
+            (&s.r_m, "r_m"),
+            (&s.l_m, "l_m"),
+            (&s.k, "k"),
+            (&s.r_a, "r_a"),
+            (&s.j_a, "j_a"),
+        ] {
             if *x.get_ref() >= 0.3 {
                 return Err(ctx.err(x.span(), format!("spread.{name}: a relative spread of {} (>= 0.3) can make parameters non-physical", x.get_ref())));
             }
@@ -381,7 +421,11 @@ impl CampaignSpec {
         };
         let noise = Noise {
             current_std_a: non_negative(&ctx, &raw.noise.current_std_a, "noise.current_std_a")?,
-            speed_std_rad_s: non_negative(&ctx, &raw.noise.speed_std_rad_s, "noise.speed_std_rad_s")?,
+            speed_std_rad_s: non_negative(
+                &ctx,
+                &raw.noise.speed_std_rad_s,
+                "noise.speed_std_rad_s",
+            )?,
         };
         let thresholds = raw.fdi.unwrap_or_default();
         if !(thresholds.r1 > 0.0 && thresholds.r2 > 0.0) {
@@ -389,9 +433,15 @@ impl CampaignSpec {
             return Err(ctx.err(at..at, "fdi.r1 and fdi.r2 must be positive"));
         }
         let criteria = raw.mission.unwrap_or_default();
-        if !(criteria.min_progress <= criteria.nominal_progress) {
+        if criteria.min_progress.is_nan()
+            || criteria.nominal_progress.is_nan()
+            || criteria.min_progress > criteria.nominal_progress
+        {
             let at = text.find("[mission]").unwrap_or(0);
-            return Err(ctx.err(at..at, "mission.min_progress must not exceed mission.nominal_progress"));
+            return Err(ctx.err(
+                at..at,
+                "mission.min_progress must not exceed mission.nominal_progress",
+            ));
         }
         Ok(CampaignSpec {
             path: path.to_path_buf(),
@@ -434,7 +484,10 @@ impl CampaignSpec {
 fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> {
     let (lo, hi) = *f.per_platoon.get_ref();
     if lo < 0 || hi < lo || hi > 16 {
-        return Err(ctx.err(f.per_platoon.span(), format!("faults.per_platoon [{lo}, {hi}]: expected 0 <= min <= max <= 16")));
+        return Err(ctx.err(
+            f.per_platoon.span(),
+            format!("faults.per_platoon [{lo}, {hi}]: expected 0 <= min <= max <= 16"),
+        ));
     }
     let n = params.platoon.vehicles as i64;
     let pick = |list: &Option<Spanned<Vec<i64>>>, max: i64, what: &str| -> Result<Vec<usize>> {
@@ -450,7 +503,10 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
                         if x >= 1 && x <= max {
                             Ok((x - 1) as usize)
                         } else {
-                            Err(ctx.err(l.span(), format!("faults.{what}: {x} is not between 1 and {max}")))
+                            Err(ctx.err(
+                                l.span(),
+                                format!("faults.{what}: {x} is not between 1 and {max}"),
+                            ))
                         }
                     })
                     .collect()
@@ -469,41 +525,74 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
         weights[Component::ALL.iter().position(|&x| x == c).unwrap()] = v;
     }
     if weights.iter().sum::<f64>() <= 0.0 {
-        return Err(ctx.err(f.components.span(), "faults.components: at least one weight must be positive"));
+        return Err(ctx.err(
+            f.components.span(),
+            "faults.components: at least one weight must be positive",
+        ));
     }
     let mut magnitude = [(0.0, 0.0); 9];
     for (k, c) in Component::ALL.iter().enumerate() {
         if weights[k] > 0.0 {
             let r = f.magnitude.get(c.name()).ok_or_else(|| {
                 let at = ctx.text.find("[faults.magnitude").unwrap_or(0);
-                ctx.err(at..at, format!("faults.magnitude: component '{}' has a weight but no magnitude range", c.name()))
+                ctx.err(
+                    at..at,
+                    format!(
+                        "faults.magnitude: component '{}' has a weight but no magnitude range",
+                        c.name()
+                    ),
+                )
             })?;
             magnitude[k] = range_ok(ctx, r, &format!("faults.magnitude.\"{}\"", c.name()))?;
         }
     }
     for (name, r) in &f.magnitude {
         if Component::from_name(name).is_none() {
-            return Err(ctx.err(r.span(), format!("faults.magnitude: unknown component '{name}'")));
+            return Err(ctx.err(
+                r.span(),
+                format!("faults.magnitude: unknown component '{name}'"),
+            ));
         }
     }
-    let weights3 = |m: &Option<Spanned<BTreeMap<String, f64>>>, names: [&str; 3], default: [f64; 3], what: &str| -> Result<[f64; 3]> {
+    let weights3 = |m: &Option<Spanned<BTreeMap<String, f64>>>,
+                    names: [&str; 3],
+                    default: [f64; 3],
+                    what: &str|
+     -> Result<[f64; 3]> {
         let Some(m) = m else { return Ok(default) };
         let mut out = [0.0; 3];
         for (k, v) in m.get_ref() {
             let i = names.iter().position(|n| n == k).ok_or_else(|| {
-                ctx.err(m.span(), format!("faults.{what}: unknown key '{k}', expected {}", names.join(", ")))
+                ctx.err(
+                    m.span(),
+                    format!(
+                        "faults.{what}: unknown key '{k}', expected {}",
+                        names.join(", ")
+                    ),
+                )
             })?;
             if !(v.is_finite() && *v >= 0.0) {
-                return Err(ctx.err(m.span(), format!("faults.{what}.{k} must be a non-negative weight")));
+                return Err(ctx.err(
+                    m.span(),
+                    format!("faults.{what}.{k} must be a non-negative weight"),
+                ));
             }
             out[i] = *v;
         }
         if out.iter().sum::<f64>() <= 0.0 {
-            return Err(ctx.err(m.span(), format!("faults.{what}: at least one weight must be positive")));
+            return Err(ctx.err(
+                m.span(),
+                format!("faults.{what}: at least one weight must be positive"),
+            ));
         }
         Ok(out)
     };
-    let profile_weights = weights3(&f.profiles, ["abrupt", "incipient", "intermittent"], [1.0, 0.0, 0.0], "profiles")?;
+    let profile_weights = weights3(
+        &f.profiles,
+        ["abrupt", "incipient", "intermittent"],
+        [1.0, 0.0, 0.0],
+        "profiles",
+    )?;
     let opt_range = |r: &Option<Spanned<(f64, f64)>>, default: (f64, f64), what: &str| match r {
         None => Ok(default),
         Some(r) => range_ok(ctx, r, what),
@@ -511,10 +600,19 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
     let profiles = ProfileModel {
         weights: profile_weights,
         incipient_ramp_s: opt_range(&f.incipient_ramp_s, (1.0, 10.0), "faults.incipient_ramp_s")?,
-        intermittent_period_s: opt_range(&f.intermittent_period_s, (1.0, 5.0), "faults.intermittent_period_s")?,
+        intermittent_period_s: opt_range(
+            &f.intermittent_period_s,
+            (1.0, 5.0),
+            "faults.intermittent_period_s",
+        )?,
         intermittent_duty: opt_range(&f.intermittent_duty, (0.2, 0.5), "faults.intermittent_duty")?,
     };
-    let sensor_modes = weights3(&f.sensor_modes, ["bias", "gain", "stuck"], [1.0, 0.0, 0.0], "sensor_modes")?;
+    let sensor_modes = weights3(
+        &f.sensor_modes,
+        ["bias", "gain", "stuck"],
+        [1.0, 0.0, 0.0],
+        "sensor_modes",
+    )?;
     let _ = SensorMode::Bias;
     Ok(FaultModel {
         per_platoon: (lo as u32, hi as u32),
@@ -534,7 +632,31 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
 /// SHA-256 of `data` as lowercase hex.
 pub fn sha256_hex(data: &[u8]) -> String {
     use sha2::Digest;
-    sha2::Sha256::digest(data).iter().map(|b| format!("{b:02x}")).collect()
+    sha2::Sha256::digest(data)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+impl Default for RawSpread {
+    fn default() -> Self {
+        RawSpread {
+            r_m: zero(),
+            l_m: zero(),
+            k: zero(),
+            r_a: zero(),
+            j_a: zero(),
+        }
+    }
+}
+
+impl Default for RawNoise {
+    fn default() -> Self {
+        RawNoise {
+            current_std_a: zero(),
+            speed_std_rad_s: zero(),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -543,25 +665,19 @@ mod tests {
 
     #[test]
     fn sha256_known_answers() {
-        assert_eq!(sha256_hex(b""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        assert_eq!(
+            sha256_hex(b""),
+            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
+        );
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
     }
 
     #[test]
     fn line_and_column() {
         assert_eq!(line_col("ab\ncd\nef", 4), (2, 2));
         assert_eq!(line_col("ab", 0), (1, 1));
-    }
-}
-
-impl Default for RawSpread {
-    fn default() -> Self {
-        RawSpread { r_m: zero(), l_m: zero(), k: zero(), r_a: zero(), j_a: zero() }
-    }
-}
-
-impl Default for RawNoise {
-    fn default() -> Self {
-        RawNoise { current_std_a: zero(), speed_std_rad_s: zero() }
     }
 }

@@ -67,7 +67,11 @@ pub struct Distribution {
 pub fn distribution(values: &mut [f64]) -> Distribution {
     values.sort_by(f64::total_cmp);
     let n = values.len();
-    let mean = if n == 0 { f64::NAN } else { values.iter().sum::<f64>() / n as f64 };
+    let mean = if n == 0 {
+        f64::NAN
+    } else {
+        values.iter().sum::<f64>() / n as f64
+    };
     Distribution {
         n: n as u64,
         mean,
@@ -106,7 +110,8 @@ fn ln_factorial(n: u64) -> f64 {
         (2..=n).map(|i| (i as f64).ln()).sum()
     } else {
         let x = n as f64;
-        x * x.ln() - x + 0.5 * (2.0 * std::f64::consts::PI * x).ln() + 1.0 / (12.0 * x) - 1.0 / (360.0 * x.powi(3))
+        x * x.ln() - x + 0.5 * (2.0 * std::f64::consts::PI * x).ln() + 1.0 / (12.0 * x)
+            - 1.0 / (360.0 * x.powi(3))
     }
 }
 

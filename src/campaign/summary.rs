@@ -114,7 +114,11 @@ impl Aggregator {
 
     /// Adds one run: `rows[k]` is the row of `policies[k]`.
     pub fn add_run(&mut self, draw: &RunDraw, rows: &[RunMetrics]) {
-        let paper = self.policies.iter().position(|&p| p == Policy::Paper).map(|k| &rows[k]);
+        let paper = self
+            .policies
+            .iter()
+            .position(|&p| p == Policy::Paper)
+            .map(|k| &rows[k]);
         for (k, row) in rows.iter().enumerate() {
             let a = &mut self.acc[k];
             a.runs += 1;
@@ -127,7 +131,10 @@ impl Aggregator {
             a.detected += row.faults_detected as u64;
             a.false_alarm_runs += row.false_alarm as u64;
             for (f, d) in draw.faults.iter().zip(&row.fault_delays) {
-                let c = &mut a.coverage[Component::ALL.iter().position(|&x| x == f.component).unwrap()];
+                let c = &mut a.coverage[Component::ALL
+                    .iter()
+                    .position(|&x| x == f.component)
+                    .unwrap()];
                 c.injected += 1;
                 if let Some(d) = d {
                     c.detected += 1;
@@ -172,7 +179,10 @@ impl Aggregator {
                     .zip(a.coverage.iter_mut())
                     .map(|(c, acc)| {
                         delays_by_component.push((*c, acc.delays.clone()));
-                        (c.name(), detection(acc.injected, acc.detected, &mut acc.delays))
+                        (
+                            c.name(),
+                            detection(acc.injected, acc.detected, &mut acc.delays),
+                        )
                     })
                     .collect();
                 let case_names = ["I", "II", "III", "free", "remove"];
@@ -186,7 +196,11 @@ impl Aggregator {
                     false_alarm_runs: a.false_alarm_runs,
                     false_alarm: wilson(a.false_alarm_runs, valid, Z95),
                     coverage,
-                    cases: case_names.iter().zip(a.cases).map(|(n, c)| (*n, c)).collect(),
+                    cases: case_names
+                        .iter()
+                        .zip(a.cases)
+                        .map(|(n, c)| (*n, c))
+                        .collect(),
                     paired_vs_paper: (has_paper && p != Policy::Paper && a.vs_paper.0 > 0)
                         .then(|| paired(a.vs_paper.0, a.vs_paper.1, a.vs_paper.2)),
                     delays_by_component,

@@ -45,9 +45,16 @@ pub struct RunArgs {
 }
 
 fn parse_shard(s: &str) -> Result<(u64, u64), Error> {
-    let bad = || Error::usage(format!("--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"));
+    let bad = || {
+        Error::usage(format!(
+            "--shard {s}: expected K/N with 1 <= K <= N, e.g. 2/8"
+        ))
+    };
     let (k, n) = s.split_once('/').ok_or_else(bad)?;
-    let (k, n): (u64, u64) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    let (k, n): (u64, u64) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
     if n == 0 || k == 0 || k > n {
         return Err(bad());
     }
@@ -68,12 +75,16 @@ pub fn select_backend(kind: &str, threads: Option<usize>) -> Result<Box<dyn Back
 
 #[cfg(feature = "gpu")]
 fn gpu_backend(require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
-    Ok(Box::new(platoon::engine::gpu_backend::GpuBackend::new(require_hardware)?))
+    Ok(Box::new(platoon::engine::gpu_backend::GpuBackend::new(
+        require_hardware,
+    )?))
 }
 
 #[cfg(not(feature = "gpu"))]
 fn gpu_backend(_require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
-    Err(Error::Other("this build has no GPU backend (built without the `gpu` feature)".into()))
+    Err(Error::Other(
+        "this build has no GPU backend (built without the `gpu` feature)".into(),
+    ))
 }
 
 pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
@@ -95,7 +106,10 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let backend = select_backend(&a.backend, a.threads)?;
-    let dir = a.out.clone().unwrap_or_else(|| report::default_out_dir(&spec.name));
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| report::default_out_dir(&spec.name));
     let range = platoon::campaign::shard_range(spec.runs, shard);
     eprintln!(
         "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
@@ -127,7 +141,14 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     };
     let total = range.end - range.start;
     let mut progress = Progress::new(total);
-    let result = run_campaign(&spec, backend.as_ref(), &opts, &out, &cancel, &mut |d, t| progress.update(d, t))?;
+    let result = run_campaign(
+        &spec,
+        backend.as_ref(),
+        &opts,
+        &out,
+        &cancel,
+        &mut |d, t| progress.update(d, t),
+    )?;
     progress.finish();
     let shard_id = shard.unwrap_or((1, 1));
     report::campaign::write_campaign_reports(&spec, &result, shard_id, &out)?;
@@ -142,7 +163,10 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         result.backend_kind,
         result.adapter
     );
-    println!("  {:<18} {:>22} {:>9} {:>9} {:>8} {:>10} {:>11}", "policy", "success [95% CI]", "nominal", "degraded", "failed", "progress", "detection");
+    println!(
+        "  {:<18} {:>22} {:>9} {:>9} {:>8} {:>10} {:>11}",
+        "policy", "success [95% CI]", "nominal", "degraded", "failed", "progress", "detection"
+    );
     for (p, s) in &result.policies {
         println!(
             "  {:<18} {:>6.3} [{:.3}, {:.3}] {:>9} {:>9} {:>8} {:>10.4} {:>11.3}",
@@ -156,6 +180,43 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             s.progress_ratio.mean,
             s.detection.rate
         );
+    }
+    if let Some((p, s)) = result.policies.first() {
+        let structural = report::campaign::structural_prediction();
+        println!(
+            "  fault coverage ({}): structural prediction beside the measured detection",
+            p.name()
+        );
+        println!(
+            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}",
+            "component",
+            "monitorable",
+            "isolable",
+            "injected",
+            "detected",
+            "rate",
+            "mean delay [s]"
+        );
+        for (c, d) in &s.coverage {
+            if d.injected == 0 {
+                continue;
+            }
+            let (m, i) = structural
+                .iter()
+                .find(|x| x.0 == *c)
+                .map(|x| (x.1, x.2))
+                .unwrap_or((false, false));
+            println!(
+                "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}",
+                c,
+                if m { "yes" } else { "no" },
+                if i { "yes" } else { "no" },
+                d.injected,
+                d.detected,
+                d.rate,
+                d.mean_delay_s
+            );
+        }
     }
     println!("  results in {}", dir.display());
     Ok(())
@@ -173,8 +234,10 @@ impl Progress {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(total);
             b.set_style(
-                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {per_sec}  ETA {eta}")
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} runs  {per_sec}  ETA {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
             b
         });
@@ -194,7 +257,11 @@ impl Progress {
             self.last = std::time::Instant::now();
             let el = self.start.elapsed().as_secs_f64();
             let rate = done as f64 / el.max(1e-9);
-            let eta = if rate > 0.0 { (total - done) as f64 / rate } else { f64::NAN };
+            let eta = if rate > 0.0 {
+                (total - done) as f64 / rate
+            } else {
+                f64::NAN
+            };
             eprintln!("progress: {done}/{total} runs, {rate:.1} runs/s, ETA {eta:.0} s");
         }
     }

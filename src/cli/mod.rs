@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use platoon::Error;
 
 #[derive(Parser, Debug)]
-#[command(name = "platoon", version, about = "Monte Carlo fault campaigns over multilevel bond-graph models of vehicle platoons")]
+#[command(
+    name = "platoon",
+    version,
+    about = "Monte Carlo fault campaigns over multilevel bond-graph models of vehicle platoons"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -36,7 +40,7 @@ struct FsmArgs {
     /// Cover every minimal redundant relation, not only the paper's two.
     #[arg(long)]
     all_relations: bool,
-    /// What-if: add a sensor (detector syntax of the model format, e.g. Df:v@1_body).
+    /// What-if: add a sensor (detector syntax of the model format, e.g. Df:v@mechanical).
     #[arg(long, value_name = "SENSOR")]
     add_sensor: Vec<String>,
     /// What-if: remove a sensor by name.
@@ -94,7 +98,10 @@ fn run(cli: Cli) -> Result<(), Error> {
 fn devices(json: bool) -> Result<(), Error> {
     let list = platoon::engine::gpu::list_devices()?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&list).map_err(|e| Error::Other(e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&list).map_err(|e| Error::Other(e.to_string()))?
+        );
         return Ok(());
     }
     if list.is_empty() {
@@ -110,7 +117,12 @@ fn devices(json: bool) -> Result<(), Error> {
             if d.hardware { "" } else { " (software)" }
         );
     }
-    println!("cpu: {} threads (rayon), always available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    println!(
+        "cpu: {} threads (rayon), always available",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    );
     Ok(())
 }
 

@@ -50,7 +50,9 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
     } else {
         run_scenario::<f64>(&spec)?
     };
-    let dir = a.out.unwrap_or_else(|| report::default_out_dir(name.name()));
+    let dir = a
+        .out
+        .unwrap_or_else(|| report::default_out_dir(name.name()));
     let dir = report::scenario::write_scenario(&result, &dir, !a.no_plots)?;
     print_summary(&result, &dir);
     Ok(())
@@ -77,7 +79,10 @@ fn print_summary(r: &ScenarioResult, dir: &std::path::Path) {
     }
     for c in &r.reconfigurations {
         if c.removed {
-            println!("  reconfiguration: case {} at t = {:.3} s: vehicle {} removed", c.case, c.t, c.vehicle);
+            println!(
+                "  reconfiguration: case {} at t = {:.3} s: vehicle {} removed",
+                c.case, c.t, c.vehicle
+            );
         } else {
             println!(
                 "  reconfiguration: case {} at t = {:.3} s: vehicle {} wheels {:?} freed",

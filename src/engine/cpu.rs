@@ -19,7 +19,10 @@ pub fn run_lane(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
 /// The metrics of a finished simulation.
 pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
     let n = sim.vehicles();
-    let leader_distance = sim.leader().map(|l| sim.x(l) - sim.x_start(l)).unwrap_or(0.0);
+    let leader_distance = sim
+        .leader()
+        .map(|l| sim.x(l) - sim.x_start(l))
+        .unwrap_or(0.0);
     let m = &sim.monitor;
     LaneMetrics {
         leader_distance,
@@ -28,7 +31,10 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
         diverged: sim.diverged(),
         vehicles_removed: (0..n).filter(|&v| sim.config(v).removed).count() as u32,
         wheels_freed: (0..n).map(|v| sim.config(v).freed.len()).sum(),
-        cases: sim.reconfigurations.iter().fold(0, |acc, r| acc | LaneMetrics::case_bit(r.case)),
+        cases: sim
+            .reconfigurations
+            .iter()
+            .fold(0, |acc, r| acc | LaneMetrics::case_bit(r.case)),
         min_gap: m.min_gap,
         max_abs_y: m.max_abs_y,
         collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
@@ -59,7 +65,10 @@ impl CpuBackend {
     }
 
     pub fn threads(&self) -> usize {
-        self.pool.as_ref().map(|p| p.current_num_threads()).unwrap_or_else(rayon::current_num_threads)
+        self.pool
+            .as_ref()
+            .map(|p| p.current_num_threads())
+            .unwrap_or_else(rayon::current_num_threads)
     }
 }
 

@@ -12,6 +12,8 @@ pub mod gpu;
 #[cfg(feature = "gpu")]
 pub mod gpu_backend;
 #[cfg(feature = "gpu")]
+pub mod layout;
+#[cfg(feature = "gpu")]
 pub mod wgsl;
 
 use crate::faults::Fault;

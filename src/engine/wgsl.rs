@@ -28,6 +28,50 @@ pub const RNG_TEST_KERNEL: WgslFile<'static> = WgslFile {
     text: include_str!("../../shaders/rng_test_kernel.wgsl"),
 };
 
+/// `shaders/model.wgsl`: the wheel, body, split-state RK4 and interdistance
+/// law, mirroring `crate::model` and `crate::sim::integrator`.
+pub const MODEL: WgslFile<'static> = WgslFile {
+    name: "model.wgsl",
+    text: include_str!("../../shaders/model.wgsl"),
+};
+
+/// `shaders/faults.wgsl`: fault severities and effects, mirroring `crate::faults`.
+pub const FAULTS: WgslFile<'static> = WgslFile {
+    name: "faults.wgsl",
+    text: include_str!("../../shaders/faults.wgsl"),
+};
+
+/// `shaders/fdi.wgsl`: ARR windows, coherence, decisions and sensor noise,
+/// mirroring `crate::fdi`.
+pub const FDI: WgslFile<'static> = WgslFile {
+    name: "fdi.wgsl",
+    text: include_str!("../../shaders/fdi.wgsl"),
+};
+
+/// `shaders/policy.wgsl`: the reconfiguration policies, mirroring `crate::reconfig`.
+pub const POLICY: WgslFile<'static> = WgslFile {
+    name: "policy.wgsl",
+    text: include_str!("../../shaders/policy.wgsl"),
+};
+
+/// `shaders/kernel.wgsl`: the campaign kernel (`run_lanes`), mirroring
+/// `crate::sim::PlatoonSim::step`.
+pub const KERNEL: WgslFile<'static> = WgslFile {
+    name: "kernel.wgsl",
+    text: include_str!("../../shaders/kernel.wgsl"),
+};
+
+/// `shaders/parity_kernel.wgsl`: entry points evaluating single functions of
+/// the library files for the parity tests.
+pub const PARITY_KERNEL: WgslFile<'static> = WgslFile {
+    name: "parity_kernel.wgsl",
+    text: include_str!("../../shaders/parity_kernel.wgsl"),
+};
+
+/// The library files every campaign kernel is compiled from (before its
+/// kernel file).
+pub const LIBRARY: [WgslFile<'static>; 5] = [RNG, MODEL, FAULTS, FDI, POLICY];
+
 /// True when `text` declares an entry point (`@compute`, `@vertex` or
 /// `@fragment` outside `//` comments): the rule that tells kernel files from
 /// library files.

@@ -32,7 +32,8 @@ impl CoherenceVector {
     #[inline(always)]
     pub fn evaluate(r1: f64, r2: f64, th: &Thresholds) -> Self {
         // a non-finite residual is incoherent too
-        CoherenceVector([!(r1.abs() <= th.r1), !(r2.abs() <= th.r2)])
+        let incoherent = |r: f64, t: f64| r.is_nan() || r.abs() > t;
+        CoherenceVector([incoherent(r1, th.r1), incoherent(r2, th.r2)])
     }
     pub fn any(self) -> bool {
         self.0[0] || self.0[1]
@@ -72,9 +73,12 @@ mod tests {
 
     #[test]
     fn debounce_needs_consecutive_samples() {
-        let th = Thresholds { debounce: 3, ..Default::default() };
-        let hi = CoherenceVector::evaluate(1.0, 0.0, &th);
-        let lo = CoherenceVector::evaluate(0.1, 0.0, &th);
+        let th = Thresholds {
+            debounce: 3,
+            ..Default::default()
+        };
+        let hi = CoherenceVector::evaluate(2.0 * th.r1, 0.0, &th);
+        let lo = CoherenceVector::evaluate(0.1 * th.r1, 0.0, &th);
         let mut d = WheelDecision::default();
         assert!(!d.update(hi, 3));
         assert!(!d.update(hi, 3));

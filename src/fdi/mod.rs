@@ -40,6 +40,9 @@ impl WheelSet {
     }
     /// 1-based wheel numbers, as in the paper.
     pub fn numbers(self) -> Vec<usize> {
-        (0..4).filter(|&j| self.contains(j)).map(|j| j + 1).collect()
+        (0..4)
+            .filter(|&j| self.contains(j))
+            .map(|j| j + 1)
+            .collect()
     }
 }

@@ -89,9 +89,17 @@ impl<R: Real> ArrWindow<R> {
     pub fn residuals(&self, d: &WheelDrive<R>, rad: R) -> (R, R) {
         let inv_t = R::one() / self.span;
         // ARR1: U - R_m i - L_m di/dt - k w = 0
-        let r1 = (self.int_u - d.r_m * self.int_i - d.l_m * (self.last.i - self.start.i) - d.k * self.int_w) * inv_t;
+        let r1 = (self.int_u
+            - d.r_m * self.int_i
+            - d.l_m * (self.last.i - self.start.i)
+            - d.k * self.int_w)
+            * inv_t;
         // ARR2: k i - R_a w - J_a dw/dt - tau = 0, tau = rad F_l
-        let r2 = (d.k * self.int_i - d.r_a * self.int_w - d.j_a * (self.last.w - self.start.w) - rad * self.int_fl) * inv_t;
+        let r2 = (d.k * self.int_i
+            - d.r_a * self.int_w
+            - d.j_a * (self.last.w - self.start.w)
+            - rad * self.int_fl)
+            * inv_t;
         (r1, r2)
     }
 }

@@ -87,7 +87,7 @@ pub struct PlatoonParams {
 }
 
 /// Every parameter of one run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Params {
     pub vehicle: VehicleParams,
@@ -144,15 +144,6 @@ impl Default for PlatoonParams {
             initial_gaps: vec![7.0, 3.5, 6.5],
             lane_width: 3.5,
             alpha_e: 0.1,
-        }
-    }
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Params {
-            vehicle: VehicleParams::default(),
-            platoon: PlatoonParams::default(),
         }
     }
 }
@@ -214,14 +205,21 @@ impl Params {
                 p.initial_gaps.len()
             ));
         }
-        if let Some(g) = p.initial_gaps.iter().find(|g| !(g.is_finite() && **g > v.length)) {
+        if let Some(g) = p
+            .initial_gaps
+            .iter()
+            .find(|g| !(g.is_finite() && **g > v.length))
+        {
             return Err(format!(
                 "platoon.initial_gaps: every gap must exceed the vehicle length {} m, got {g}",
                 v.length
             ));
         }
-        if !(p.u_min < p.u_max) {
-            return Err(format!("platoon.u_min ({}) must be below platoon.u_max ({})", p.u_min, p.u_max));
+        if p.u_min.is_nan() || p.u_max.is_nan() || p.u_min >= p.u_max {
+            return Err(format!(
+                "platoon.u_min ({}) must be below platoon.u_max ({})",
+                p.u_min, p.u_max
+            ));
         }
         Ok(())
     }

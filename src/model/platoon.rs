@@ -31,7 +31,13 @@ impl<R: Real> Interdistance<R> {
 
 /// The follower's commanded voltage (the paper's `U^{i+1} = f(U^{i-1})`).
 #[inline(always)]
-pub fn follower_voltage<R: Real>(law: &Interdistance<R>, u_pred_cmd: R, gap: R, xdot_pred: R, xdot_self: R) -> R {
+pub fn follower_voltage<R: Real>(
+    law: &Interdistance<R>,
+    u_pred_cmd: R,
+    gap: R,
+    xdot_pred: R,
+    xdot_self: R,
+) -> R {
     let u = u_pred_cmd + law.k_s * (gap - law.s_ref) + law.b_s * (xdot_pred - xdot_self);
     u.max(law.u_min).min(law.u_max)
 }
@@ -57,12 +63,18 @@ impl LeadProfile {
     /// `(t_k, U_k)`: `U(t) = U_k` for `t_k <= t < t_{k+1}`; times increasing, first at 0.
     pub fn steps(points: &[(f64, f64)]) -> Result<Self, String> {
         if points.is_empty() || points.len() > Self::MAX_POINTS {
-            return Err(format!("a lead profile needs 1 to {} points", Self::MAX_POINTS));
+            return Err(format!(
+                "a lead profile needs 1 to {} points",
+                Self::MAX_POINTS
+            ));
         }
         if points[0].0 != 0.0 {
             return Err("a lead profile starts at t = 0".into());
         }
-        if points.windows(2).any(|w| !(w[1].0 > w[0].0)) {
+        if points
+            .windows(2)
+            .any(|w| w[1].0.is_nan() || w[1].0 <= w[0].0)
+        {
             return Err("lead profile times must increase".into());
         }
         let mut p = LeadProfile {

@@ -85,7 +85,12 @@ pub fn resistance<R: Real>(vc: &VehicleConsts<R>, vx: R) -> R {
 
 /// Tyre forces of wheel `j`: `(F_l, F_c, x_s, y_s)`.
 #[inline(always)]
-pub fn wheel_tyre<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS], j: usize) -> (R, R, R, R) {
+pub fn wheel_tyre<R: Real>(
+    vc: &VehicleConsts<R>,
+    inp: &VehicleInputs<R>,
+    s: &[R; NS],
+    j: usize,
+) -> (R, R, R, R) {
     let (xs, ys) = wheel_slip(
         vc.px[j],
         vc.py[j],
@@ -97,12 +102,21 @@ pub fn wheel_tyre<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R
         s[YAW],
         s[W0 + j],
     );
-    (tyre_force(vc.fmax, vc.c_x, xs), tyre_force(vc.fmax, vc.c_y, ys), xs, ys)
+    (
+        tyre_force(vc.fmax, vc.c_x, xs),
+        tyre_force(vc.fmax, vc.c_y, ys),
+        xs,
+        ys,
+    )
 }
 
 /// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
 #[inline(always)]
-pub fn vehicle_derivatives<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) -> [R; NS] {
+pub fn vehicle_derivatives<R: Real>(
+    vc: &VehicleConsts<R>,
+    inp: &VehicleInputs<R>,
+    s: &[R; NS],
+) -> [R; NS] {
     let mut ds = [R::zero(); NS];
     let (mut fx, mut fy, mut mz) = (R::zero(), R::zero(), R::zero());
     for j in 0..4 {
@@ -165,8 +179,8 @@ impl<R: Real> SplitState<R> {
     #[inline(always)]
     pub fn value(&self) -> [R; NS] {
         let mut s = self.hi;
-        for n in 0..NS {
-            s[n] += self.lo[n];
+        for (x, lo) in s.iter_mut().zip(&self.lo) {
+            *x += *lo;
         }
         s
     }

@@ -71,7 +71,15 @@ pub fn drag_sign<R: Real>(w: R) -> R {
 /// `u` is the applied voltage, `f_l` the tyre's longitudinal force, `tau_f`
 /// an extra load torque (fault), already signed against the rotation.
 #[inline(always)]
-pub fn wheel_derivatives<R: Real>(d: &WheelDrive<R>, u: R, i: R, w: R, rad: R, f_l: R, tau_f: R) -> (R, R) {
+pub fn wheel_derivatives<R: Real>(
+    d: &WheelDrive<R>,
+    u: R,
+    i: R,
+    w: R,
+    rad: R,
+    f_l: R,
+    tau_f: R,
+) -> (R, R) {
     // L_m di/dt = U - R_m i - k w
     let di = (u - d.r_m * i - d.k * w) / d.l_m;
     // J_a dw/dt = k i - R_a w - rad F_l - tau_f

@@ -55,9 +55,14 @@ impl Case {
 pub enum Action {
     Nothing,
     /// Free these wheels (in addition to those already free).
-    Free { wheels: WheelSet, case: Case },
+    Free {
+        wheels: WheelSet,
+        case: Case,
+    },
     /// Remove the vehicle from the platoon.
-    Remove { case: Case },
+    Remove {
+        case: Case,
+    },
 }
 
 /// A reconfiguration law.
@@ -70,9 +75,9 @@ pub trait ReconfigurationPolicy {
 
 fn with_partners(w: WheelSet) -> WheelSet {
     let mut out = w;
-    for j in 0..4 {
+    for (j, &partner) in AXLE_PARTNER.iter().enumerate() {
         if w.contains(j) {
-            out.insert(AXLE_PARTNER[j]);
+            out.insert(partner);
         }
     }
     out
@@ -94,7 +99,8 @@ impl ReconfigurationPolicy for PaperStrategy {
             return Action::Nothing;
         }
         // every wheel that is or would be handled must lie on one axle
-        let one_axle = faulty.union(config.freed).is_subset(FRONT) || faulty.union(config.freed).is_subset(REAR);
+        let one_axle = faulty.union(config.freed).is_subset(FRONT)
+            || faulty.union(config.freed).is_subset(REAR);
         let new = faulty.minus(config.freed);
         if new.is_empty() {
             return Action::Nothing;
@@ -174,7 +180,12 @@ pub enum Policy {
 }
 
 impl Policy {
-    pub const ALL: [Policy; 4] = [Policy::Paper, Policy::None, Policy::FreeFaultyOnly, Policy::RemoveVehicle];
+    pub const ALL: [Policy; 4] = [
+        Policy::Paper,
+        Policy::None,
+        Policy::FreeFaultyOnly,
+        Policy::RemoveVehicle,
+    ];
 
     pub fn from_name(s: &str) -> Option<Policy> {
         Policy::ALL.into_iter().find(|p| p.name() == s)
@@ -221,14 +232,44 @@ mod tests {
     fn paper_cases() {
         let p = PaperStrategy;
         let fresh = VehicleConfig::default();
-        assert_eq!(p.decide(ws(&[1]), fresh), Action::Free { wheels: ws(&[1, 2]), case: Case::I });
-        assert_eq!(p.decide(ws(&[4]), fresh), Action::Free { wheels: ws(&[3, 4]), case: Case::I });
-        assert_eq!(p.decide(ws(&[3, 4]), fresh), Action::Free { wheels: ws(&[3, 4]), case: Case::II });
-        assert_eq!(p.decide(ws(&[1, 3]), fresh), Action::Remove { case: Case::III });
-        assert_eq!(p.decide(ws(&[1, 2, 3]), fresh), Action::Remove { case: Case::III });
+        assert_eq!(
+            p.decide(ws(&[1]), fresh),
+            Action::Free {
+                wheels: ws(&[1, 2]),
+                case: Case::I
+            }
+        );
+        assert_eq!(
+            p.decide(ws(&[4]), fresh),
+            Action::Free {
+                wheels: ws(&[3, 4]),
+                case: Case::I
+            }
+        );
+        assert_eq!(
+            p.decide(ws(&[3, 4]), fresh),
+            Action::Free {
+                wheels: ws(&[3, 4]),
+                case: Case::II
+            }
+        );
+        assert_eq!(
+            p.decide(ws(&[1, 3]), fresh),
+            Action::Remove { case: Case::III }
+        );
+        assert_eq!(
+            p.decide(ws(&[1, 2, 3]), fresh),
+            Action::Remove { case: Case::III }
+        );
         // a new fault on the other axle after Case I
-        let after_i = VehicleConfig { freed: ws(&[1, 2]), removed: false };
-        assert_eq!(p.decide(ws(&[1, 4]), after_i), Action::Remove { case: Case::III });
+        let after_i = VehicleConfig {
+            freed: ws(&[1, 2]),
+            removed: false,
+        };
+        assert_eq!(
+            p.decide(ws(&[1, 4]), after_i),
+            Action::Remove { case: Case::III }
+        );
         assert_eq!(p.decide(ws(&[1]), after_i), Action::Nothing);
     }
 
@@ -238,9 +279,15 @@ mod tests {
         assert_eq!(Policy::None.decide(ws(&[1]), fresh), Action::Nothing);
         assert_eq!(
             Policy::FreeFaultyOnly.decide(ws(&[1, 3]), fresh),
-            Action::Free { wheels: ws(&[1, 3]), case: Case::Free }
+            Action::Free {
+                wheels: ws(&[1, 3]),
+                case: Case::Free
+            }
         );
-        assert_eq!(Policy::RemoveVehicle.decide(ws(&[2]), fresh), Action::Remove { case: Case::Remove });
+        assert_eq!(
+            Policy::RemoveVehicle.decide(ws(&[2]), fresh),
+            Action::Remove { case: Case::Remove }
+        );
         for p in Policy::ALL {
             assert_eq!(Policy::from_name(p.name()), Some(p));
         }

@@ -13,7 +13,10 @@ use serde_json::{json, Value};
 pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) -> Value {
     let mut policies = serde_json::Map::new();
     for (p, s) in &r.policies {
-        policies.insert(p.name().to_string(), serde_json::to_value(s).expect("serialisable"));
+        policies.insert(
+            p.name().to_string(),
+            serde_json::to_value(s).expect("serialisable"),
+        );
     }
     let n = r.runs.end - r.runs.start;
     json!({
@@ -37,7 +40,15 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
     })
 }
 
-fn push(rows: &mut Vec<[String; 6]>, policy: &str, metric: &str, est: f64, lo: f64, hi: f64, n: u64) {
+fn push(
+    rows: &mut Vec<[String; 6]>,
+    policy: &str,
+    metric: &str,
+    est: f64,
+    lo: f64,
+    hi: f64,
+    n: u64,
+) {
     rows.push([
         policy.to_string(),
         metric.to_string(),
@@ -55,39 +66,145 @@ pub fn summary_csv(r: &CampaignResult) -> Result<Vec<u8>> {
     for (p, s) in &r.policies {
         let name = p.name();
         let valid = s.success.n;
-        push(&mut rows, name, "success", s.success.rate, s.success.ci_low, s.success.ci_high, valid);
+        push(
+            &mut rows,
+            name,
+            "success",
+            s.success.rate,
+            s.success.ci_low,
+            s.success.ci_high,
+            valid,
+        );
         for (o, k) in &s.outcomes {
             let w = crate::campaign::stats::wilson(*k, s.runs, crate::campaign::stats::Z95);
-            push(&mut rows, name, &format!("outcome.{o}"), w.rate, w.ci_low, w.ci_high, s.runs);
+            push(
+                &mut rows,
+                name,
+                &format!("outcome.{o}"),
+                w.rate,
+                w.ci_low,
+                w.ci_high,
+                s.runs,
+            );
         }
         let pr = &s.progress_ratio;
-        push(&mut rows, name, "progress_ratio.mean", pr.mean, nan, nan, pr.n);
-        push(&mut rows, name, "progress_ratio.p05", pr.p05, nan, nan, pr.n);
-        push(&mut rows, name, "progress_ratio.p50", pr.p50, nan, nan, pr.n);
-        push(&mut rows, name, "progress_ratio.p95", pr.p95, nan, nan, pr.n);
+        push(
+            &mut rows,
+            name,
+            "progress_ratio.mean",
+            pr.mean,
+            nan,
+            nan,
+            pr.n,
+        );
+        push(
+            &mut rows,
+            name,
+            "progress_ratio.p05",
+            pr.p05,
+            nan,
+            nan,
+            pr.n,
+        );
+        push(
+            &mut rows,
+            name,
+            "progress_ratio.p50",
+            pr.p50,
+            nan,
+            nan,
+            pr.n,
+        );
+        push(
+            &mut rows,
+            name,
+            "progress_ratio.p95",
+            pr.p95,
+            nan,
+            nan,
+            pr.n,
+        );
         let d = &s.detection;
-        push(&mut rows, name, "detection.rate", d.rate, d.ci_low, d.ci_high, d.injected);
-        push(&mut rows, name, "detection.mean_delay_s", d.mean_delay_s, nan, nan, d.detected);
+        push(
+            &mut rows,
+            name,
+            "detection.rate",
+            d.rate,
+            d.ci_low,
+            d.ci_high,
+            d.injected,
+        );
+        push(
+            &mut rows,
+            name,
+            "detection.mean_delay_s",
+            d.mean_delay_s,
+            nan,
+            nan,
+            d.detected,
+        );
         let fa = &s.false_alarm;
-        push(&mut rows, name, "false_alarm", fa.rate, fa.ci_low, fa.ci_high, fa.n);
+        push(
+            &mut rows,
+            name,
+            "false_alarm",
+            fa.rate,
+            fa.ci_low,
+            fa.ci_high,
+            fa.n,
+        );
         for (c, d) in &s.coverage {
             if d.injected > 0 {
-                push(&mut rows, name, &format!("coverage.{c}.rate"), d.rate, d.ci_low, d.ci_high, d.injected);
-                push(&mut rows, name, &format!("coverage.{c}.mean_delay_s"), d.mean_delay_s, nan, nan, d.detected);
+                push(
+                    &mut rows,
+                    name,
+                    &format!("coverage.{c}.rate"),
+                    d.rate,
+                    d.ci_low,
+                    d.ci_high,
+                    d.injected,
+                );
+                push(
+                    &mut rows,
+                    name,
+                    &format!("coverage.{c}.mean_delay_s"),
+                    d.mean_delay_s,
+                    nan,
+                    nan,
+                    d.detected,
+                );
             }
         }
         if let Some(pp) = &s.paired_vs_paper {
-            push(&mut rows, name, "paired_vs_paper.difference", pp.difference, pp.ci_low, pp.ci_high, pp.n);
-            push(&mut rows, name, "paired_vs_paper.mcnemar_p", pp.mcnemar_p, nan, nan, pp.n);
+            push(
+                &mut rows,
+                name,
+                "paired_vs_paper.difference",
+                pp.difference,
+                pp.ci_low,
+                pp.ci_high,
+                pp.n,
+            );
+            push(
+                &mut rows,
+                name,
+                "paired_vs_paper.mcnemar_p",
+                pp.mcnemar_p,
+                nan,
+                nan,
+                pp.n,
+            );
         }
     }
     let mut w = csv::Writer::from_writer(Vec::new());
     let err = |e: csv::Error| Error::Other(format!("summary.csv: {e}"));
-    w.write_record(["policy", "metric", "estimate", "ci_low", "ci_high", "n"]).map_err(err)?;
+    w.write_record(["policy", "metric", "estimate", "ci_low", "ci_high", "n"])
+        .map_err(err)?;
     for r in rows {
         w.write_record(r).map_err(err)?;
     }
-    w.into_inner().map_err(|e| Error::Other(format!("summary.csv: {e}")))
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("summary.csv: {e}")))
 }
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
@@ -103,7 +220,10 @@ pub fn success_svg(r: &CampaignResult) -> Result<String> {
         let n = r.policies.len();
         let names: Vec<&str> = r.policies.iter().map(|(p, _)| p.name()).collect();
         let mut c = ChartBuilder::on(&root)
-            .caption("Mission success per policy (95 % Wilson interval)", ("sans-serif", 18))
+            .caption(
+                "Mission success per policy (95 % Wilson interval)",
+                ("sans-serif", 18),
+            )
             .margin(14)
             .x_label_area_size(40)
             .y_label_area_size(60)
@@ -131,8 +251,12 @@ pub fn success_svg(r: &CampaignResult) -> Result<String> {
                 blue.stroke_width(2),
             )))
             .map_err(plot_err)?;
-            c.draw_series(std::iter::once(Circle::new((x, s.success.rate), 5, blue.filled())))
-                .map_err(plot_err)?;
+            c.draw_series(std::iter::once(Circle::new(
+                (x, s.success.rate),
+                5,
+                blue.filled(),
+            )))
+            .map_err(plot_err)?;
         }
         root.present().map_err(plot_err)?;
     }
@@ -149,7 +273,9 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
             let (lo, hi) = (0.0, 1.1);
             let mut h = vec![0u64; bins];
             for &v in &s.progress_values {
-                let b = (((v - lo) / (hi - lo)) * bins as f64).floor().clamp(0.0, bins as f64 - 1.0) as usize;
+                let b = (((v - lo) / (hi - lo)) * bins as f64)
+                    .floor()
+                    .clamp(0.0, bins as f64 - 1.0) as usize;
                 h[b] += 1;
             }
             let total = s.progress_values.len().max(1) as f64;
@@ -199,10 +325,20 @@ pub fn delays_svg(r: &CampaignResult) -> Result<String> {
                 (c.name(), d)
             })
             .collect();
-        let ymax = rows.iter().flat_map(|(_, d)| d.last().copied()).fold(0.05f64, f64::max) * 1.1;
+        let ymax = rows
+            .iter()
+            .flat_map(|(_, d)| d.last().copied())
+            .fold(0.05f64, f64::max)
+            * 1.1;
         let names: Vec<&str> = rows.iter().map(|(n, _)| *n).collect();
         let mut c = ChartBuilder::on(&root)
-            .caption(format!("Detection delay per component ({}; median, 5-95 %)", policy.name()), ("sans-serif", 18))
+            .caption(
+                format!(
+                    "Detection delay per component ({}; median, 5-95 %)",
+                    policy.name()
+                ),
+                ("sans-serif", 18),
+            )
             .margin(14)
             .x_label_area_size(40)
             .y_label_area_size(60)
@@ -229,10 +365,17 @@ pub fn delays_svg(r: &CampaignResult) -> Result<String> {
             }
             let x = k as f64;
             let red = RGBColor(214, 39, 40);
-            c.draw_series(std::iter::once(PathElement::new(vec![(x, q(d, 0.05)), (x, q(d, 0.95))], red.stroke_width(3))))
-                .map_err(plot_err)?;
-            c.draw_series(std::iter::once(Circle::new((x, q(d, 0.5)), 5, red.filled())))
-                .map_err(plot_err)?;
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(x, q(d, 0.05)), (x, q(d, 0.95))],
+                red.stroke_width(3),
+            )))
+            .map_err(plot_err)?;
+            c.draw_series(std::iter::once(Circle::new(
+                (x, q(d, 0.5)),
+                5,
+                red.filled(),
+            )))
+            .map_err(plot_err)?;
         }
         root.present().map_err(plot_err)?;
     }
@@ -276,7 +419,15 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
     for (p, s) in &r.policies {
         let paired = s
             .paired_vs_paper
-            .map(|pp| format!("{} [{}, {}], p = {}", fmt(pp.difference), fmt(pp.ci_low), fmt(pp.ci_high), fmt(pp.mcnemar_p)))
+            .map(|pp| {
+                format!(
+                    "{} [{}, {}], p = {}",
+                    fmt(pp.difference),
+                    fmt(pp.ci_low),
+                    fmt(pp.ci_high),
+                    fmt(pp.mcnemar_p)
+                )
+            })
             .unwrap_or_else(|| "–".into());
         policy_rows += &format!(
             "<tr><td>{}</td><td>{}</td><td>{} [{}, {}]</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{paired}</td></tr>\n",
@@ -306,7 +457,10 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
             )
         })
         .collect::<String>();
-    let figures: String = svgs.iter().map(|(title, svg)| format!("<figure><figcaption>{title}</figcaption>{svg}</figure>\n")).collect();
+    let figures: String = svgs
+        .iter()
+        .map(|(title, svg)| format!("<figure><figcaption>{title}</figcaption>{svg}</figure>\n"))
+        .collect();
     format!(
         r#"<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>platoon campaign: {name}</title>
@@ -342,7 +496,7 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
 
 /// (component, monitorable, isolable) of the wheel's fault signature matrix,
 /// from the bond graph analysis when available.
-fn structural_prediction() -> Vec<(String, bool, bool)> {
+pub fn structural_prediction() -> Vec<(String, bool, bool)> {
     let req = crate::bondgraph::FsmRequest {
         json: true,
         ..Default::default()
@@ -368,7 +522,12 @@ fn structural_prediction() -> Vec<(String, bool, bool)> {
 }
 
 /// Writes `summary.json`, `summary.csv`, the plots and `report.html`.
-pub fn write_campaign_reports(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64), out: &OutputDir) -> Result<Value> {
+pub fn write_campaign_reports(
+    spec: &CampaignSpec,
+    r: &CampaignResult,
+    shard: (u64, u64),
+    out: &OutputDir,
+) -> Result<Value> {
     let summary = summary_json(spec, r, shard);
     out.write(
         "summary.json",
@@ -384,7 +543,11 @@ pub fn write_campaign_reports(spec: &CampaignSpec, r: &CampaignResult, shard: (u
     let html = report_html(
         spec,
         r,
-        &[("Success per policy", &success), ("Progress ratio", &progress), ("Detection delay", &delays)],
+        &[
+            ("Success per policy", &success),
+            ("Progress ratio", &progress),
+            ("Detection delay", &delays),
+        ],
     );
     out.write("report.html", html.as_bytes())?;
     let _ = Policy::Paper;

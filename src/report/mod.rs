@@ -27,7 +27,8 @@ impl OutputDir {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        fs::create_dir_all(&parent).map_err(|e| Error::io(format!("creating {}", parent.display()), e))?;
+        fs::create_dir_all(&parent)
+            .map_err(|e| Error::io(format!("creating {}", parent.display()), e))?;
         let name = dir
             .file_name()
             .ok_or_else(|| Error::usage(format!("--out {}: not a folder name", dir.display())))?
@@ -35,9 +36,11 @@ impl OutputDir {
             .into_owned();
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
         if staging.exists() {
-            fs::remove_dir_all(&staging).map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
+            fs::remove_dir_all(&staging)
+                .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
         }
-        fs::create_dir_all(&staging).map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
+        fs::create_dir_all(&staging)
+            .map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
         Ok(OutputDir {
             final_dir: dir.to_path_buf(),
             staging,
@@ -53,7 +56,8 @@ impl OutputDir {
     /// Writes a whole file into the staging folder.
     pub fn write(&self, file: &str, bytes: &[u8]) -> Result<()> {
         let p = self.path(file);
-        let mut f = fs::File::create(&p).map_err(|e| Error::io(format!("writing {}", p.display()), e))?;
+        let mut f =
+            fs::File::create(&p).map_err(|e| Error::io(format!("writing {}", p.display()), e))?;
         f.write_all(bytes)
             .and_then(|_| f.sync_all())
             .map_err(|e| Error::io(format!("writing {}", p.display()), e))
@@ -62,14 +66,17 @@ impl OutputDir {
     /// Moves every staged file to its final name; returns the final folder.
     pub fn commit(mut self) -> Result<PathBuf> {
         if !self.final_dir.exists() {
-            fs::rename(&self.staging, &self.final_dir)
-                .map_err(|e| Error::io(format!("moving results to {}", self.final_dir.display()), e))?;
+            fs::rename(&self.staging, &self.final_dir).map_err(|e| {
+                Error::io(format!("moving results to {}", self.final_dir.display()), e)
+            })?;
         } else {
-            let entries = fs::read_dir(&self.staging).map_err(|e| Error::io("reading staging folder", e))?;
+            let entries =
+                fs::read_dir(&self.staging).map_err(|e| Error::io("reading staging folder", e))?;
             for entry in entries {
                 let entry = entry.map_err(|e| Error::io("reading staging folder", e))?;
                 let to = self.final_dir.join(entry.file_name());
-                fs::rename(entry.path(), &to).map_err(|e| Error::io(format!("moving {}", to.display()), e))?;
+                fs::rename(entry.path(), &to)
+                    .map_err(|e| Error::io(format!("moving {}", to.display()), e))?;
             }
             let _ = fs::remove_dir(&self.staging);
         }

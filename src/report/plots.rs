@@ -73,12 +73,17 @@ const PALETTE: [RGBColor; 8] = [
 pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String> {
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (width, panel_height * charts.len() as u32)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (width, panel_height * charts.len() as u32))
+            .into_drawing_area();
         let e = |e: String| Error::Other(format!("plot: {e}"));
         root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
         let panels = root.split_evenly((charts.len(), 1));
         for (chart, area) in charts.iter().zip(panels.iter()) {
-            let series: Vec<(&Series, Vec<(f64, f64)>)> = chart.series.iter().map(|s| (s, decimate(&s.points))).collect();
+            let series: Vec<(&Series, Vec<(f64, f64)>)> = chart
+                .series
+                .iter()
+                .map(|s| (s, decimate(&s.points)))
+                .collect();
             let (x0, x1) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)));
             let (y0, y1) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
             let mut c = ChartBuilder::on(area)
@@ -97,7 +102,11 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
             for (k, (s, pts)) in series.iter().enumerate() {
                 let color = PALETTE[k % PALETTE.len()];
                 let style = color.stroke_width(if s.dashed { 1 } else { 2 });
-                let pts: Vec<_> = pts.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+                let pts: Vec<_> = pts
+                    .iter()
+                    .copied()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite())
+                    .collect();
                 if s.dashed {
                     c.draw_series(DashedLineSeries::new(pts, 6, 4, style))
                 } else {
@@ -105,7 +114,9 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
                 }
                 .map_err(|x| e(x.to_string()))?
                 .label(s.name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
             }
             if chart.series.len() > 1 {
                 c.configure_series_labels()
@@ -136,7 +147,10 @@ fn series(r: &ScenarioResult, name: &str, label: String) -> Series {
 
 fn hline(r: &ScenarioResult, y: f64, label: &str) -> Series {
     let t = col(r, "t");
-    let (a, b) = (t.first().copied().unwrap_or(0.0), t.last().copied().unwrap_or(1.0));
+    let (a, b) = (
+        t.first().copied().unwrap_or(0.0),
+        t.last().copied().unwrap_or(1.0),
+    );
     Series {
         name: label.into(),
         points: vec![(a, y), (b, y)],
@@ -157,10 +171,26 @@ fn chart(title: &str, y_label: &str, series: Vec<Series>) -> Chart {
 pub fn scenario_plots(r: &ScenarioResult, out: &OutputDir) -> Result<()> {
     let n = r.spec.run.params.platoon.vehicles;
     let th = r.spec.run.thresholds;
-    let wheels = |q: &str| (1..=4).map(|j| series(r, &format!("veh1.wheel{j}.{q}"), format!("wheel {j}"))).collect();
-    let vehicles = |q: &str| (1..=n).map(|v| series(r, &format!("veh{v}.{q}"), format!("vehicle {v}"))).collect();
+    let wheels = |q: &str| {
+        (1..=4)
+            .map(|j| series(r, &format!("veh1.wheel{j}.{q}"), format!("wheel {j}")))
+            .collect()
+    };
+    let vehicles = |q: &str| {
+        (1..=n)
+            .map(|v| series(r, &format!("veh{v}.{q}"), format!("vehicle {v}")))
+            .collect()
+    };
 
-    let volts = render(&[chart("Leader: applied voltage per wheel", "U [V]", wheels("U"))], 900, 360)?;
+    let volts = render(
+        &[chart(
+            "Leader: applied voltage per wheel",
+            "U [V]",
+            wheels("U"),
+        )],
+        900,
+        360,
+    )?;
     out.write("voltages.svg", volts.as_bytes())?;
 
     let mut r1: Vec<Series> = wheels("r1");
@@ -181,22 +211,45 @@ pub fn scenario_plots(r: &ScenarioResult, out: &OutputDir) -> Result<()> {
 
     let gaps: Vec<Series> = (1..n)
         .map(|v| series(r, &format!("gap{v}"), format!("gap {v}: X{v} - X{}", v + 1)))
-        .chain(std::iter::once(hline(r, r.spec.run.params.platoon.s_ref, "s_ref")))
+        .chain(std::iter::once(hline(
+            r,
+            r.spec.run.params.platoon.s_ref,
+            "s_ref",
+        )))
         .collect();
     let pos = render(
-        &[chart("X position of each vehicle", "X [m]", vehicles("X")), chart("Interdistance", "gap [m]", gaps)],
+        &[
+            chart("X position of each vehicle", "X [m]", vehicles("X")),
+            chart("Interdistance", "gap [m]", gaps),
+        ],
         900,
         340,
     )?;
     out.write("positions.svg", pos.as_bytes())?;
 
-    let speeds = render(&[chart("Longitudinal speed of each vehicle", "vx [m/s]", vehicles("vx"))], 900, 360)?;
+    let speeds = render(
+        &[chart(
+            "Longitudinal speed of each vehicle",
+            "vx [m/s]",
+            vehicles("vx"),
+        )],
+        900,
+        360,
+    )?;
     out.write("speeds.svg", speeds.as_bytes())?;
 
     let traffic = render(
         &[
-            chart("Traffic density", "rho [veh/km]", vec![series(r, "traffic.density", "density".into())]),
-            chart("Traffic flow", "q [veh/h]", vec![series(r, "traffic.flow", "flow".into())]),
+            chart(
+                "Traffic density",
+                "rho [veh/km]",
+                vec![series(r, "traffic.density", "density".into())],
+            ),
+            chart(
+                "Traffic flow",
+                "q [veh/h]",
+                vec![series(r, "traffic.flow", "flow".into())],
+            ),
         ],
         900,
         300,

@@ -12,9 +12,11 @@ pub fn timeseries_csv(r: &ScenarioResult) -> Result<Vec<u8>> {
     let err = |e: csv::Error| Error::Other(format!("timeseries.csv: {e}"));
     w.write_record(&r.timeseries.columns).map_err(err)?;
     for row in &r.timeseries.rows {
-        w.write_record(row.iter().map(|&x| csv_number(x))).map_err(err)?;
+        w.write_record(row.iter().map(|&x| csv_number(x)))
+            .map_err(err)?;
     }
-    w.into_inner().map_err(|e| Error::Other(format!("timeseries.csv: {e}")))
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("timeseries.csv: {e}")))
 }
 
 /// `summary.json`.
@@ -48,7 +50,11 @@ pub fn summary_json(r: &ScenarioResult) -> serde_json::Value {
         );
         obj.insert(
             "lead_profile".into(),
-            json!(run.lead.points().map(|(t, u)| json!({"t_s": t, "U_V": u})).collect::<Vec<_>>()),
+            json!(run
+                .lead
+                .points()
+                .map(|(t, u)| json!({"t_s": t, "U_V": u}))
+                .collect::<Vec<_>>()),
         );
         obj.insert("mission".into(), json!(spec.criteria));
     }
@@ -91,7 +97,8 @@ pub fn summary_json(r: &ScenarioResult) -> serde_json::Value {
 pub fn write_scenario(r: &ScenarioResult, dir: &Path, with_plots: bool) -> Result<PathBuf> {
     let out = OutputDir::create(dir)?;
     out.write("timeseries.csv", &timeseries_csv(r)?)?;
-    let summary = serde_json::to_vec_pretty(&summary_json(r)).map_err(|e| Error::Other(e.to_string()))?;
+    let summary =
+        serde_json::to_vec_pretty(&summary_json(r)).map_err(|e| Error::Other(e.to_string()))?;
     out.write("summary.json", &summary)?;
     if with_plots {
         plots::scenario_plots(r, &out)?;

@@ -5,7 +5,9 @@
 //! (`F_res vx`) losses plus the rate of change of kinetic
 //! (`m (vx^2 + vy^2)/2 + J r^2/2 + sum J_a w^2/2`) and magnetic (`sum L_m i^2 / 2`) energy.
 
-use crate::model::vehicle::{resistance, wheel_tyre, VehicleConsts, VehicleInputs, I0, NS, VX, VY, W0, YAW};
+use crate::model::vehicle::{
+    resistance, wheel_tyre, VehicleConsts, VehicleInputs, I0, NS, VX, VY, W0, YAW,
+};
 use crate::model::wheel::drag_sign;
 use crate::real::Real;
 use serde::Serialize;
@@ -32,7 +34,11 @@ impl PowerFlows {
     }
 }
 
-pub fn vehicle_power<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) -> PowerFlows {
+pub fn vehicle_power<R: Real>(
+    vc: &VehicleConsts<R>,
+    inp: &VehicleInputs<R>,
+    s: &[R; NS],
+) -> PowerFlows {
     let mut p = PowerFlows::default();
     for j in 0..4 {
         let (i, w) = (s[I0 + j].f64(), s[W0 + j].f64());
@@ -48,7 +54,11 @@ pub fn vehicle_power<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: 
 }
 
 /// Stored energy of one vehicle [J]: (kinetic, magnetic).
-pub fn vehicle_energy<R: Real>(vc: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) -> (f64, f64) {
+pub fn vehicle_energy<R: Real>(
+    vc: &VehicleConsts<R>,
+    inp: &VehicleInputs<R>,
+    s: &[R; NS],
+) -> (f64, f64) {
     let m = vc.mass.f64();
     let (vx, vy, r) = (s[VX].f64(), s[VY].f64(), s[YAW].f64());
     let mut kin = 0.5 * m * (vx * vx + vy * vy) + 0.5 * vc.yaw_inertia.f64() * r * r;
@@ -99,7 +109,12 @@ impl EnergyAudit {
 
     /// Losses plus the change of stored energy [J].
     pub fn accounted(&self) -> f64 {
-        self.winding + self.axle + self.slip + self.drag + self.road + (self.kinetic_end - self.kinetic_start)
+        self.winding
+            + self.axle
+            + self.slip
+            + self.drag
+            + self.road
+            + (self.kinetic_end - self.kinetic_start)
             + (self.magnetic_end - self.magnetic_start)
     }
 

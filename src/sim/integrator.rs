@@ -34,7 +34,11 @@ pub fn rk4_step_split<R: Real>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]
 
 /// One RK4 step of `ds/dt = f(s)` with step `dt`; `f` must not allocate.
 #[inline(always)]
-pub fn rk4_step<R: Real, const N: usize>(s: &[R; N], dt: R, f: impl Fn(&[R; N]) -> [R; N]) -> [R; N] {
+pub fn rk4_step<R: Real, const N: usize>(
+    s: &[R; N],
+    dt: R,
+    f: impl Fn(&[R; N]) -> [R; N],
+) -> [R; N] {
     let half = dt * R::c(0.5);
     let k1 = f(s);
     let k2 = f(&axpy(s, half, &k1));

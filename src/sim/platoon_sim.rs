@@ -20,12 +20,13 @@ use crate::fdi::{ArrWindow, CoherenceVector, Measurement, Thresholds, WheelDecis
 use crate::mission::{departs_lane, Footprint, MissionRecord};
 use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
 use crate::model::vehicle::{
-    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY, W0, X, Y, YAW,
+    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY,
+    W0, X, Y, YAW,
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
-use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
+use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
 use serde::Serialize;
 
 /// Everything that defines one platoon run.
@@ -70,7 +71,10 @@ pub fn noise_block(k: u64, n: usize, v: usize, j: usize) -> u32 {
 /// `(n_i, n_w)`: the two standard normal draws of a noise block.
 #[inline(always)]
 pub fn noise_normals<R: RngReal>(seed: u64, run: u64, block: u32) -> (R, R) {
-    let w = philox4x32_10(stream_counter(run, streams::SENSOR_NOISE, block), seed_key(seed));
+    let w = philox4x32_10(
+        stream_counter(run, streams::SENSOR_NOISE, block),
+        seed_key(seed),
+    );
     (
         box_muller(R::open_uniform_from_u32(w[0]), R::uniform_from_u32(w[1])),
         box_muller(R::open_uniform_from_u32(w[2]), R::uniform_from_u32(w[3])),
@@ -173,17 +177,20 @@ impl<R: RngReal> PlatoonSim<R> {
         let consts = VehicleConsts::from_params(&p.vehicle);
         let nominal = WheelDrive::from_params(&p.vehicle.motor);
         let plant = match &spec.plant {
-            Some(v) => v.iter().map(|w| w.map(|m| WheelDrive::from_params(&m))).collect(),
+            Some(v) => v
+                .iter()
+                .map(|w| w.map(|m| WheelDrive::from_params(&m)))
+                .collect(),
             None => vec![[nominal; 4]; n],
         };
         let mut split = Vec::with_capacity(n);
         let mut x0 = vec![0.0; n];
         let mut x = 0.0;
-        for v in 0..n {
+        for (v, x0v) in x0.iter_mut().enumerate() {
             if v > 0 {
                 x -= p.platoon.initial_gaps[v - 1];
             }
-            x0[v] = x;
+            *x0v = x;
             let mut s = SplitState::new(&[R::zero(); NS]);
             s.hi[X] = R::c(x);
             s.fold();
@@ -231,7 +238,9 @@ impl<R: RngReal> PlatoonSim<R> {
             decisions: vec![[WheelDecision::default(); 4]; n],
             crossed: vec![[[false; 2]; 4]; n],
             declared_t: vec![[f64::NAN; 4]; n],
-            noise: spec.noise.filter(|z| z.current_std > 0.0 || z.speed_std > 0.0),
+            noise: spec
+                .noise
+                .filter(|z| z.current_std > 0.0 || z.speed_std > 0.0),
             detections: Vec::with_capacity(8 * n),
             declarations: Vec::with_capacity(4 * n),
             reconfigurations: Vec::with_capacity(n),
@@ -357,9 +366,13 @@ impl<R: RngReal> PlatoonSim<R> {
         for v in 0..self.n {
             self.inputs[v] = self.vehicle_inputs(v);
             let inp = self.inputs[v];
-            let before = self.audit.map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
+            let before = self
+                .audit
+                .map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
             let consts = self.consts;
-            rk4_step_split(&mut self.split[v], dt, |s| vehicle_derivatives(&consts, &inp, s));
+            rk4_step_split(&mut self.split[v], dt, |s| {
+                vehicle_derivatives(&consts, &inp, s)
+            });
             self.state[v] = self.split[v].value();
             if let (Some(a), Some(b)) = (self.audit.as_mut(), before) {
                 let after = vehicle_power(&consts, &inp, &self.state[v]);
@@ -421,7 +434,11 @@ impl<R: RngReal> PlatoonSim<R> {
             inp.drive[j] = WheelDrive {
                 r_m: base.r_m * R::c(e.r_m_factor),
                 l_m: base.l_m * R::c(e.l_m_factor),
-                k: if freed { R::zero() } else { base.k * R::c(e.k_factor) },
+                k: if freed {
+                    R::zero()
+                } else {
+                    base.k * R::c(e.k_factor)
+                },
                 r_a: base.r_a * R::c(e.r_a_factor),
                 j_a: base.j_a * R::c(e.j_a_factor),
             };
@@ -430,7 +447,11 @@ impl<R: RngReal> PlatoonSim<R> {
             self.wheel_u_cmd[v][j] = cmd;
             inp.u[j] = cmd * R::c(e.u_factor);
             inp.tau_f[j] = R::c(e.tau_extra);
-            let alpha = if cfg.removed && j < 2 { self.alpha_e } else { R::zero() };
+            let alpha = if cfg.removed && j < 2 {
+                self.alpha_e
+            } else {
+                R::zero()
+            };
             inp.alpha[j] = alpha;
             inp.cos_alpha[j] = alpha.cos();
             inp.sin_alpha[j] = alpha.sin();
@@ -449,7 +470,8 @@ impl<R: RngReal> PlatoonSim<R> {
                 let mut i = e.sensor_i.measure(s[I0 + j], held_i);
                 let mut w = e.sensor_w.measure(s[W0 + j], held_w);
                 if let Some(z) = self.noise {
-                    let (ni, nw) = noise_normals::<R>(z.seed, z.run, noise_block(self.step, self.n, v, j));
+                    let (ni, nw) =
+                        noise_normals::<R>(z.seed, z.run, noise_block(self.step, self.n, v, j));
                     if !e.sensor_i.stuck {
                         i += R::c(z.current_std) * ni;
                     }
@@ -472,7 +494,11 @@ impl<R: RngReal> PlatoonSim<R> {
                     s[YAW],
                     w,
                 );
-                self.windows[v][j].accumulate(self.dt, self.wheel_u_cmd[v][j], Measurement { i, w, f_l });
+                self.windows[v][j].accumulate(
+                    self.dt,
+                    self.wheel_u_cmd[v][j],
+                    Measurement { i, w, f_l },
+                );
             }
         }
     }
@@ -585,7 +611,8 @@ impl<R: RngReal> PlatoonSim<R> {
             }
             let y = self.y(v);
             self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
-            if self.monitor.lane_departure.is_none() && departs_lane(y, self.width, self.lane_width) {
+            if self.monitor.lane_departure.is_none() && departs_lane(y, self.width, self.lane_width)
+            {
                 self.monitor.lane_departure = Some((t, v + 1));
             }
             if let Some(p) = prev {

@@ -9,8 +9,8 @@ use crate::mission::{MissionCriteria, MissionRecord, Outcome};
 use crate::model::platoon::LeadProfile;
 use crate::model::traffic::Traffic;
 use crate::model::Params;
-use crate::rng::RngReal;
 use crate::reconfig::Policy;
+use crate::rng::RngReal;
 use crate::{Error, Result};
 
 /// The seed's runs.
@@ -44,11 +44,14 @@ impl ScenarioName {
     }
 
     pub fn parse(s: &str) -> Result<Self> {
-        ScenarioName::ALL.into_iter().find(|n| n.name() == s).ok_or_else(|| {
-            Error::usage(format!(
-                "unknown scenario '{s}': expected one of normal, faulty, reconfigured, stop"
-            ))
-        })
+        ScenarioName::ALL
+            .into_iter()
+            .find(|n| n.name() == s)
+            .ok_or_else(|| {
+                Error::usage(format!(
+                    "unknown scenario '{s}': expected one of normal, faulty, reconfigured, stop"
+                ))
+            })
     }
 }
 
@@ -79,11 +82,24 @@ impl ScenarioSpec {
         let params = Params::default();
         let u = params.platoon.u_lead;
         let (faults, policy, lead, duration) = match name {
-            ScenarioName::Normal => (vec![], Policy::Paper, LeadProfile::constant(u), DEFAULT_DURATION),
-            ScenarioName::Faulty => (vec![Fault::paper()], Policy::None, LeadProfile::constant(u), DEFAULT_DURATION),
-            ScenarioName::Reconfigured => {
-                (vec![Fault::paper()], Policy::Paper, LeadProfile::constant(u), DEFAULT_DURATION)
-            }
+            ScenarioName::Normal => (
+                vec![],
+                Policy::Paper,
+                LeadProfile::constant(u),
+                DEFAULT_DURATION,
+            ),
+            ScenarioName::Faulty => (
+                vec![Fault::paper()],
+                Policy::None,
+                LeadProfile::constant(u),
+                DEFAULT_DURATION,
+            ),
+            ScenarioName::Reconfigured => (
+                vec![Fault::paper()],
+                Policy::Paper,
+                LeadProfile::constant(u),
+                DEFAULT_DURATION,
+            ),
             ScenarioName::Stop => (
                 vec![],
                 Policy::Paper,
@@ -114,7 +130,10 @@ impl ScenarioSpec {
     pub fn validate(&self) -> Result<()> {
         let r = &self.run;
         if !(r.dt.is_finite() && r.dt > 0.0) {
-            return Err(Error::usage(format!("--dt must be a positive number of seconds, got {}", r.dt)));
+            return Err(Error::usage(format!(
+                "--dt must be a positive number of seconds, got {}",
+                r.dt
+            )));
         }
         let limit = r.params.rk4_stability_limit();
         if r.dt > limit {
@@ -220,11 +239,25 @@ fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     let n = sim.vehicles();
     for v in 0..n {
         let (vx, vy, r, th) = sim.body(v);
-        out.extend([sim.x(v), sim.y(v), th, vx, vy, r, sim.in_platoon(v) as u8 as f64]);
+        out.extend([
+            sim.x(v),
+            sim.y(v),
+            th,
+            vx,
+            vy,
+            r,
+            sim.in_platoon(v) as u8 as f64,
+        ]);
         let s = sim.state(v);
         for j in 0..4 {
             let (r1, r2) = sim.residual(v, j);
-            out.extend([sim.applied_voltage(v, j), s[I0 + j].f64(), s[W0 + j].f64(), r1, r2]);
+            out.extend([
+                sim.applied_voltage(v, j),
+                s[I0 + j].f64(),
+                s[W0 + j].f64(),
+                r1,
+                r2,
+            ]);
         }
     }
     for v in 0..n.saturating_sub(1) {

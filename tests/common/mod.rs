@@ -9,7 +9,13 @@ pub fn run(name: ScenarioName) -> ScenarioResult {
 }
 
 /// An abrupt fault on (vehicle, wheel), both 1-based.
-pub fn fault(vehicle: usize, wheel: usize, component: Component, magnitude: f64, onset_s: f64) -> Fault {
+pub fn fault(
+    vehicle: usize,
+    wheel: usize,
+    component: Component,
+    magnitude: f64,
+    onset_s: f64,
+) -> Fault {
     Fault {
         vehicle: vehicle - 1,
         wheel: wheel - 1,
@@ -22,7 +28,9 @@ pub fn fault(vehicle: usize, wheel: usize, component: Component, magnitude: f64,
 }
 
 pub fn column(r: &ScenarioResult, name: &str) -> Vec<f64> {
-    r.timeseries.column(name).unwrap_or_else(|| panic!("no column {name}"))
+    r.timeseries
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
 }
 
 pub fn last(v: &[f64]) -> f64 {

@@ -1,0 +1,301 @@
+// S_m: the vehicle model, mirroring src/model/wheel.rs, src/model/vehicle.rs,
+// src/model/platoon.rs and src/sim/integrator.rs function by function, in f32
+// (the CPU backend's precision). Library file: no bindings, no entry point.
+//
+// The host (src/engine/gpu_backend.rs) rewrites every `const` between the
+// host-constants markers with the campaign's values, printed so that they
+// parse to the exact f32 the Rust model computes (`R::c(x)` = `x as f32`);
+// the values on disk are the documented defaults, so that the file
+// validates on its own.
+//
+// The transcendental functions are our own (m_exp, m_tanh, m_sin_cos): WGSL
+// leaves their accuracy loose (and `tanh` of a large argument is NaN on some
+// drivers), while these are within a couple of ulp of the libm the Rust
+// model calls, on every adapter.
+
+// @host-constants-begin model
+const NV: u32 = 4u;
+const VC_MASS: f32 = 3.5e2f;
+const VC_YAW_INERTIA: f32 = 1.4729166e2f;
+const VC_A: f32 = 6e-1f;
+const VC_B: f32 = 6e-1f;
+const VC_C: f32 = 5e-1f;
+const VC_RAD: f32 = 3e-1f;
+const VC_FMAX: f32 = 6.867e2f;
+const VC_C_X: f32 = 3e3f;
+const VC_C_Y: f32 = 1e3f;
+const VC_F_ROLL: f32 = 6.867e1f;
+const VC_C_AERO: f32 = 7.2e-1f;
+const VC_V_EPS: f32 = 1e-1f;
+const NOMINAL_R_M: f32 = 2.08e0f;
+const NOMINAL_L_M: f32 = 1e-2f;
+const NOMINAL_K: f32 = 2.4e0f;
+const NOMINAL_R_A: f32 = 5e-2f;
+const NOMINAL_J_A: f32 = 5e-1f;
+const LAW_S_REF: f32 = 5e0f;
+const LAW_K_S: f32 = 8e0f;
+const LAW_B_S: f32 = 2e0f;
+const LAW_U_MIN: f32 = -7.2e1f;
+const LAW_U_MAX: f32 = 7.2e1f;
+// @host-constants-end
+
+// State indices (src/model/vehicle.rs).
+const NS: u32 = 14u;
+const I0: u32 = 0u;
+const W0: u32 = 4u;
+const VX: u32 = 8u;
+const VY: u32 = 9u;
+const YAW: u32 = 10u;
+const X: u32 = 11u;
+const Y: u32 = 12u;
+const THETA: u32 = 13u;
+// SplitState::QUANTUM = 2^-6 and its inverse (both exact).
+const SPLIT_QUANTUM: f32 = 0.015625;
+const SPLIT_INV_QUANTUM: f32 = 64.0;
+
+// ---- transcendental functions (cephes single precision) ----
+
+// exp(x) for |x| <= 88: Cody-Waite reduction x = n ln2 + r, a degree-7
+// polynomial on |r| <= ln2 / 2, then 2^n (exact).
+fn m_exp(x_in: f32) -> f32 {
+    let x0 = clamp(x_in, -87.0, 88.0);
+    let n = floor(1.44269504088896341 * x0 + 0.5);
+    var x = x0 - n * 0.693359375;
+    x = x - n * -2.12194440e-4;
+    let z = x * x;
+    let y = (((((1.9875691500e-4 * x + 1.3981999507e-3) * x + 8.3334519073e-3) * x
+        + 4.1665795894e-2) * x + 1.6666665459e-1) * x + 5.0000001201e-1) * z + x + 1.0;
+    return ldexp(y, i32(n));
+}
+
+// tanh(x): odd minimax polynomial below 0.625, 1 - 2 / (e^{2|x|} + 1) above;
+// tanh rounds to +-1 in f32 beyond |x| = 9.01, so |x| is capped at 10 and the
+// exponential never overflows.
+fn m_tanh(x: f32) -> f32 {
+    let a = abs(x);
+    if (a < 0.625) {
+        let z = x * x;
+        return ((((-5.70498872745e-3 * z + 2.06390887954e-2) * z - 5.37397155531e-2) * z
+            + 1.33314422036e-1) * z - 3.33332819422e-1) * z * x + x;
+    }
+    let e = m_exp(2.0 * min(a, 10.0));
+    let t = 1.0 - 2.0 / (e + 1.0);
+    return select(t, -t, x < 0.0);
+}
+
+// (sin x, cos x): reduction by pi/4 in three exact parts (lossless for
+// |x| < 8192), then the cephes sine and cosine polynomials on [-pi/4, pi/4].
+fn m_sin_cos(x: f32) -> vec2<f32> {
+    let a = abs(x);
+    var j = u32(a * 1.27323954473516);
+    var y = f32(j);
+    if ((j & 1u) == 1u) {
+        j = j + 1u;
+        y = y + 1.0;
+    }
+    j = j & 7u;
+    let z = ((a - y * 0.78515625) - y * 2.4187564849853515625e-4) - y * 3.77489497744594108e-8;
+    let zz = z * z;
+    let sin_poly = ((-1.9515295891e-4 * zz + 8.3321608736e-3) * zz - 1.6666654611e-1) * zz * z + z;
+    let cos_poly = ((2.443315711809948e-5 * zz - 1.388731625493765e-3) * zz + 4.166664568298827e-2)
+        * zz * zz - 0.5 * zz + 1.0;
+    let swap = j == 1u || j == 2u || j == 5u || j == 6u;
+    var s = select(sin_poly, cos_poly, swap);
+    var c = select(cos_poly, sin_poly, swap);
+    if (j >= 4u) {
+        s = -s;
+    }
+    if (j >= 2u && j <= 5u) {
+        c = -c;
+    }
+    if (x < 0.0) {
+        s = -s;
+    }
+    return vec2<f32>(s, c);
+}
+
+// ---- L1: one wheel drive (src/model/wheel.rs) ----
+
+struct WheelDrive {
+    r_m: f32,
+    l_m: f32,
+    k: f32,
+    r_a: f32,
+    j_a: f32,
+}
+
+fn nominal_drive() -> WheelDrive {
+    return WheelDrive(NOMINAL_R_M, NOMINAL_L_M, NOMINAL_K, NOMINAL_R_A, NOMINAL_J_A);
+}
+
+// (x_s, y_s): longitudinal and lateral slip speed at wheel (px, py).
+fn wheel_slip(px: f32, py: f32, cos_a: f32, sin_a: f32, rad: f32, vx: f32, vy: f32,
+              r_yaw: f32, w: f32) -> vec2<f32> {
+    // velocity of the wheel centre, body frame
+    let v_wx = vx - r_yaw * py;
+    let v_wy = vy + r_yaw * px;
+    // wheel frame
+    let x_w = v_wx * cos_a + v_wy * sin_a;
+    let y_w = -v_wx * sin_a + v_wy * cos_a;
+    return vec2<f32>(rad * w - x_w, -y_w);
+}
+
+// Friction-limited slip R-element: F = Fmax tanh(C slip / Fmax).
+fn tyre_force(fmax: f32, c: f32, slip: f32) -> f32 {
+    return fmax * m_tanh(c * slip / fmax);
+}
+
+// Smooth sign of the extra load torque of a `tau` fault.
+fn drag_sign(w: f32) -> f32 {
+    return m_tanh(w);
+}
+
+// (di/dt, dw/dt) from the two 1-junctions of Fig. 4(b).
+fn wheel_derivatives(d: WheelDrive, u: f32, i: f32, w: f32, rad: f32, f_l: f32,
+                     tau_f: f32) -> vec2<f32> {
+    // L_m di/dt = U - R_m i - k w
+    let di = (u - d.r_m * i - d.k * w) / d.l_m;
+    // J_a dw/dt = k i - R_a w - rad F_l - tau_f
+    let dw = (d.k * i - d.r_a * w - rad * f_l - tau_f) / d.j_a;
+    return vec2<f32>(di, dw);
+}
+
+// ---- L1/L2: the vehicle body (src/model/vehicle.rs) ----
+
+// Wheel positions in the body frame: (a, c), (a, -c), (-b, c), (-b, -c).
+fn wheel_px(j: u32) -> f32 {
+    return select(-VC_B, VC_A, j < 2u);
+}
+
+fn wheel_py(j: u32) -> f32 {
+    return select(-VC_C, VC_C, (j & 1u) == 0u);
+}
+
+struct VehicleInputs {
+    drive: array<WheelDrive, 4>,
+    u: array<f32, 4>,
+    tau_f: array<f32, 4>,
+    alpha: array<f32, 4>,
+    cos_alpha: array<f32, 4>,
+    sin_alpha: array<f32, 4>,
+}
+
+// Rolling plus aerodynamic resistance, smooth through zero speed.
+fn resistance(vx: f32) -> f32 {
+    return VC_F_ROLL * m_tanh(vx / VC_V_EPS) + VC_C_AERO * vx * abs(vx);
+}
+
+// Tyre forces of wheel j: (F_l, F_c, x_s, y_s).
+fn wheel_tyre(inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>, j: u32) -> vec4<f32> {
+    let slip = wheel_slip(wheel_px(j), wheel_py(j), (*inp).cos_alpha[j], (*inp).sin_alpha[j], VC_RAD,
+                          (*s)[VX], (*s)[VY], (*s)[YAW], (*s)[W0 + j]);
+    return vec4<f32>(tyre_force(VC_FMAX, VC_C_X, slip.x), tyre_force(VC_FMAX, VC_C_Y, slip.y),
+                     slip.x, slip.y);
+}
+
+// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
+fn vehicle_derivatives(inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>) -> array<f32, 14> {
+    var ds: array<f32, 14>;
+    var fx = 0.0;
+    var fy = 0.0;
+    var mz = 0.0;
+    for (var j = 0u; j < 4u; j = j + 1u) {
+        let tyre = wheel_tyre(inp, s, j);
+        let f_l = tyre.x;
+        let f_c = tyre.y;
+        let w = (*s)[W0 + j];
+        let tau_f = (*inp).tau_f[j] * drag_sign(w);
+        let d = wheel_derivatives((*inp).drive[j], (*inp).u[j], (*s)[I0 + j], w, VC_RAD, f_l, tau_f);
+        ds[I0 + j] = d.x;
+        ds[W0 + j] = d.y;
+        // wheel frame -> body frame
+        let ca = (*inp).cos_alpha[j];
+        let sa = (*inp).sin_alpha[j];
+        let f_xj = f_l * ca - f_c * sa;
+        let f_yj = f_l * sa + f_c * ca;
+        fx = fx + f_xj;
+        fy = fy + f_yj;
+        mz = mz + (wheel_px(j) * f_yj - wheel_py(j) * f_xj);
+    }
+    let vx = (*s)[VX];
+    let vy = (*s)[VY];
+    let r = (*s)[YAW];
+    // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
+    ds[VX] = (fx - resistance(vx)) / VC_MASS + vy * r;
+    ds[VY] = fy / VC_MASS - vx * r;
+    ds[YAW] = mz / VC_YAW_INERTIA;
+    let sc = m_sin_cos((*s)[THETA]);
+    let st = sc.x;
+    let ct = sc.y;
+    ds[X] = vx * ct - vy * st;
+    ds[Y] = vx * st + vy * ct;
+    ds[THETA] = r;
+    return ds;
+}
+
+// Speed of a vehicle along the road's X axis.
+fn x_speed(s: array<f32, 14>) -> f32 {
+    let sc = m_sin_cos(s[THETA]);
+    return s[VX] * sc.y - s[VY] * sc.x;
+}
+
+// ---- the split state (SplitState in src/model/vehicle.rs) ----
+
+struct SplitState {
+    hi: array<f32, 14>,
+    lo: array<f32, 14>,
+}
+
+// hi + lo, rounded.
+fn split_value(s: ptr<function, SplitState>) -> array<f32, 14> {
+    var out = (*s).hi;
+    for (var n = 0u; n < NS; n = n + 1u) {
+        out[n] = out[n] + (*s).lo[n];
+    }
+    return out;
+}
+
+// Moves whole quanta from lo to hi (floor and powers of two: exact).
+fn split_fold(s: ptr<function, SplitState>) {
+    for (var n = 0u; n < NS; n = n + 1u) {
+        let whole = floor((*s).lo[n] * SPLIT_INV_QUANTUM) * SPLIT_QUANTUM;
+        (*s).hi[n] = (*s).hi[n] + whole;
+        (*s).lo[n] = (*s).lo[n] - whole;
+    }
+}
+
+// The RK4 stage state hi + (lo + h k).
+fn rk4_stage(s: ptr<function, SplitState>, h: f32, k: ptr<function, array<f32, 14>>) -> array<f32, 14> {
+    var out = (*s).hi;
+    for (var n = 0u; n < NS; n = n + 1u) {
+        out[n] = out[n] + ((*s).lo[n] + h * (*k)[n]);
+    }
+    return out;
+}
+
+// RK4 on the split state (src/sim/integrator.rs, rk4_step_split), with
+// f = vehicle_derivatives under the inputs held over the step.
+fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, inp: ptr<function, VehicleInputs>) {
+    let half = dt * 0.5;
+    var x = split_value(s);
+    var k1 = vehicle_derivatives(inp, &x);
+    x = rk4_stage(s, half, &k1);
+    var k2 = vehicle_derivatives(inp, &x);
+    x = rk4_stage(s, half, &k2);
+    var k3 = vehicle_derivatives(inp, &x);
+    x = rk4_stage(s, dt, &k3);
+    var k4 = vehicle_derivatives(inp, &x);
+    let sixth = dt / 6.0;
+    for (var n = 0u; n < NS; n = n + 1u) {
+        (*s).lo[n] = (*s).lo[n] + sixth * (k1[n] + 2.0 * (k2[n] + k3[n]) + k4[n]);
+    }
+    split_fold(s);
+}
+
+// ---- L2: the interdistance law (src/model/platoon.rs) ----
+
+// The follower's commanded voltage U^{i+1} = f(U^{i-1}).
+fn follower_voltage(u_pred_cmd: f32, gap: f32, xdot_pred: f32, xdot_self: f32) -> f32 {
+    let u = u_pred_cmd + LAW_K_S * (gap - LAW_S_REF) + LAW_B_S * (xdot_pred - xdot_self);
+    return min(max(u, LAW_U_MIN), LAW_U_MAX);
+}

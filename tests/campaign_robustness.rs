@@ -1,0 +1,58 @@
+//! Diverged runs and interruption.
+
+use std::process::Command;
+
+#[test]
+fn diverged_runs_are_marked_and_kept_out_of_every_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(["campaign", "run", "tests/data/diverge.toml", "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut rdr = csv::Reader::from_path(out.join("runs.csv")).unwrap();
+    let outcomes: Vec<String> = rdr.records().map(|r| r.unwrap()[2].to_string()).collect();
+    assert_eq!(outcomes, vec!["diverged"; 4]);
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let p = &s["policies"]["none"];
+    assert_eq!(p["outcomes"]["diverged"], 4);
+    assert_eq!(p["success"]["n"], 0, "diverged runs are not trials");
+    assert_eq!(p["progress_ratio"]["n"], 0);
+    assert!(p["progress_ratio"]["mean"].is_null(), "no mean over diverged runs: {}", p["progress_ratio"]);
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_cleanly_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("interrupted");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "campaign", "run", "campaigns/coverage.toml", "--backend", "cpu", "--chunk", "2", "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // let it start and write its first chunks, then interrupt
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed().as_secs() < 60, "did not stop within 60 s of Ctrl-C");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(!out.exists(), "a result folder was left under its final name");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "staging files left behind: {left:?}");
+}
