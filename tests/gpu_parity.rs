@@ -1,19 +1,572 @@
+//! The WGSL campaign kernel against the Rust `f32` model it mirrors: single
+//! functions (vehicle derivatives, the transcendental functions, sensor
+//! noise, fault severities) through `shaders/parity_kernel.wgsl`, then whole
+//! campaigns through `GpuBackend` and `CpuBackend`, and the GPU backend's
+//! independence of its chunk size and dispatch length.
+//!
+//! Tests that need an adapter fail when the environment variable `CI` is set
+//! (CI installs lavapipe, the software Vulkan driver) and print a notice and
+//! pass when it is not.
 #![cfg(feature = "gpu")]
-use platoon::campaign::{runner::batch_config, sampling::draw_run, CampaignSpec};
-use platoon::engine::{cpu::run_lane, Lane};
+
 use std::path::Path;
 
-#[test]
-fn tmp_cpu_speed() {
-    let spec = CampaignSpec::load(Path::new("campaigns/coverage.toml")).unwrap();
-    let cfg = batch_config(&spec);
-    let d = draw_run(&spec, 0);
-    let t = std::time::Instant::now();
-    let lane = Lane {
-        draw: &d,
-        policy: Some(platoon::reconfig::Policy::Paper),
+use platoon::campaign::metrics::run_metrics;
+use platoon::campaign::runner::batch_config;
+use platoon::campaign::sampling::draw_run;
+use platoon::campaign::CampaignSpec;
+use platoon::engine::cpu::CpuBackend;
+use platoon::engine::gpu::Gpu;
+use platoon::engine::gpu_backend::{GpuBackend, GpuOptions, KernelSource};
+use platoon::engine::layout;
+use platoon::engine::{Backend, BatchConfig, Lane, LaneMetrics, RunDraw};
+use platoon::faults::{Component, Fault, Profile, SensorMode};
+use platoon::model::vehicle::{vehicle_derivatives, VehicleConsts, VehicleInputs, NS};
+use platoon::model::wheel::WheelDrive;
+use platoon::reconfig::ReconfigurationPolicy;
+use platoon::rng::{streams, RunRng};
+use platoon::sim::platoon_sim::{noise_block, noise_normals};
+
+fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
+}
+
+fn backend_or_skip(test: &str) -> Option<GpuBackend> {
+    match GpuBackend::new(false) {
+        Ok(b) => {
+            eprintln!("{test}: adapter {}", b.adapter());
+            Some(b)
+        }
+        Err(e) if ci() => panic!("{test}: CI is set but no adapter could be opened: {e}"),
+        Err(e) => {
+            eprintln!("{test}: skipped (no adapter; set CI to make this a failure): {e}");
+            None
+        }
+    }
+}
+
+fn coverage() -> CampaignSpec {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/coverage.toml");
+    CampaignSpec::load(&path).expect("campaigns/coverage.toml")
+}
+
+/// Runs `entry` of the parity kernel (compiled with `cfg`'s constants) over
+/// `n` cases and returns `out_words` words per case.
+fn run_parity(
+    gpu: &Gpu,
+    cfg: &BatchConfig,
+    entry: &str,
+    input: &[u32],
+    n: usize,
+    out_words: usize,
+) -> Vec<u32> {
+    let src = KernelSource::parity(cfg).unwrap();
+    let program = gpu.compile("parity", &src.files()).unwrap();
+    let kernel = gpu.kernel(&program, entry).unwrap();
+    let params = [n as u32, (cfg.template.dt as f32).to_bits(), 0, 0];
+    let pb = gpu.uniform_buffer("parity params", &params).unwrap();
+    let inb = gpu.storage_buffer("parity in", input).unwrap();
+    let outb = gpu
+        .storage_buffer_zeroed("parity out", 4 * (n * out_words) as u64)
+        .unwrap();
+    let grid = gpu.dispatch_size_1d(&kernel, n as u64).unwrap();
+    gpu.dispatch(&kernel, &[&pb, &inb, &outb], grid).unwrap();
+    gpu.read_buffer(&outb, n * out_words).unwrap()
+}
+
+/// A state and inputs drawn over (and beyond) what a campaign visits:
+/// currents, wheel speeds up to saturated slip, any heading, freed wheels,
+/// faults on the drive parameters, removed-vehicle steering.
+fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32>, [f32; NS]) {
+    let mut u = |lo: f32, hi: f32| rng.uniform_range_f32(lo, hi);
+    let mut inp = VehicleInputs {
+        drive: [nominal; 4],
+        u: [0.0; 4],
+        tau_f: [0.0; 4],
+        alpha: [0.0; 4],
+        cos_alpha: [1.0; 4],
+        sin_alpha: [0.0; 4],
     };
-    let m = run_lane(&cfg, &lane);
-    let s = t.elapsed().as_secs_f64();
-    eprintln!("{m:?} {s} s, {} veh-steps/s", 4.0 * 30000.0 / s);
+    let steer = u(0.0, 1.0);
+    for j in 0..4 {
+        let d = &mut inp.drive[j];
+        d.r_m *= u(0.5, 3.0);
+        d.l_m *= u(0.5, 3.0);
+        d.k *= if u(0.0, 1.0) < 0.15 { 0.0 } else { u(0.3, 1.2) };
+        d.r_a *= u(0.5, 6.0);
+        d.j_a *= u(0.5, 3.0);
+        inp.u[j] = u(-72.0, 72.0);
+        inp.tau_f[j] = if u(0.0, 1.0) < 0.3 { u(0.0, 4.0) } else { 0.0 };
+        let a = if steer < 0.6 {
+            0.0
+        } else if steer < 0.8 {
+            if j < 2 {
+                0.1
+            } else {
+                0.0
+            }
+        } else {
+            u(-0.5, 0.5)
+        };
+        inp.alpha[j] = a;
+        inp.cos_alpha[j] = a.cos();
+        inp.sin_alpha[j] = a.sin();
+    }
+    let mut s = [0f32; NS];
+    let big = u(0.0, 1.0) < 0.05;
+    for j in 0..4 {
+        s[j] = u(-60.0, 60.0);
+        s[4 + j] = if big { u(-2000.0, 2000.0) } else { u(-5.0, 45.0) };
+    }
+    s[8] = u(-3.0, 14.0);
+    s[9] = u(-1.5, 1.5);
+    s[10] = u(-2.0, 2.0);
+    s[11] = u(-60.0, 600.0);
+    s[12] = u(-4.0, 4.0);
+    s[13] = u(-3.2, 3.2);
+    (inp, s)
+}
+
+#[test]
+fn wgsl_vehicle_derivatives_match_rust_f32() {
+    let Some(b) = backend_or_skip("wgsl_vehicle_derivatives_match_rust_f32") else {
+        return;
+    };
+    let spec = coverage();
+    let cfg = batch_config(&spec);
+    let vc = VehicleConsts::<f32>::from_params(&spec.params.vehicle);
+    let nominal = WheelDrive::<f32>::from_params(&spec.params.vehicle.motor);
+    let mut rng = RunRng::new(2024, 0, streams::USER);
+    let n = 8192;
+    let cases: Vec<_> = (0..n).map(|_| random_case(&mut rng, nominal)).collect();
+    let mut input = Vec::with_capacity(54 * n);
+    for (inp, s) in &cases {
+        for d in &inp.drive {
+            input.extend([d.r_m, d.l_m, d.k, d.r_a, d.j_a].map(f32::to_bits));
+        }
+        for a in [inp.u, inp.tau_f, inp.alpha, inp.cos_alpha, inp.sin_alpha] {
+            input.extend(a.map(f32::to_bits));
+        }
+        input.extend(s.map(f32::to_bits));
+    }
+    let out = run_parity(b.gpu(), &cfg, "derivative_cases", &input, n, 14);
+    let want: Vec<[f32; NS]> = cases
+        .iter()
+        .map(|(inp, s)| vehicle_derivatives(&vc, inp, s))
+        .collect();
+    // A component's own scale: a rounding error of the f32 arithmetic is
+    // relative to the terms that make it up, which for a component near zero
+    // are of its typical size, not of its value.
+    let mut scale = [0f64; NS];
+    for w in &want {
+        for c in 0..NS {
+            scale[c] = scale[c].max(f64::from(w[c].abs()));
+        }
+    }
+    let mut worst = (0f64, 0usize, 0usize);
+    let mut bad = Vec::new();
+    for (i, w) in want.iter().enumerate() {
+        for c in 0..NS {
+            let g = f64::from(f32::from_bits(out[14 * i + c]));
+            let r = f64::from(w[c]);
+            let rel = (g - r).abs() / r.abs().max(1e-3 * scale[c]);
+            if !(rel <= 1e-5) {
+                bad.push(format!("case {i} component {c}: GPU {g:e} Rust {r:e} (rel {rel:e})"));
+            }
+            if rel > worst.0 {
+                worst = (rel, i, c);
+            }
+        }
+    }
+    eprintln!(
+        "worst relative difference {:e} (case {}, component {})",
+        worst.0, worst.1, worst.2
+    );
+    assert!(
+        bad.is_empty(),
+        "{} of {} derivatives differ by more than 1e-5 relative; first:\n{}",
+        bad.len(),
+        n * NS,
+        bad[..bad.len().min(8)].join("\n")
+    );
+}
+
+fn ulps(a: f32, b: f64) -> f64 {
+    // distance in units of the f32 ulp at b
+    let ulp = f64::from(f32::EPSILON) * b.abs().max(f64::from(f32::MIN_POSITIVE));
+    (f64::from(a) - b).abs() / ulp
+}
+
+#[test]
+fn wgsl_math_functions_are_accurate() {
+    let Some(b) = backend_or_skip("wgsl_math_functions_are_accurate") else {
+        return;
+    };
+    let cfg = batch_config(&coverage());
+    let mut rng = RunRng::new(7, 7, streams::USER);
+    let mut xs: Vec<f32> = vec![0.0, -0.0, 0.1, 0.625, -0.625, 9.0, 10.0, 20.0, 1e4, -1e6];
+    while xs.len() < 20_000 {
+        let k = xs.len() % 4;
+        let x = match k {
+            0 => rng.uniform_range_f32(-1.0, 1.0),
+            1 => rng.uniform_range_f32(-12.0, 12.0),
+            2 => rng.uniform_range_f32(-1.0, 1.0) * 1e-3,
+            _ => rng.uniform_range_f32(-80.0, 80.0),
+        };
+        xs.push(x);
+    }
+    let input: Vec<u32> = xs.iter().map(|x| x.to_bits()).collect();
+    let out = run_parity(b.gpu(), &cfg, "math_cases", &input, xs.len(), 4);
+    let mut worst = [0f64; 4];
+    let mut same_as_rust = [0usize; 4];
+    for (i, &x) in xs.iter().enumerate() {
+        let got: Vec<f32> = out[4 * i..4 * i + 4]
+            .iter()
+            .map(|&w| f32::from_bits(w))
+            .collect();
+        let x64 = f64::from(x);
+        let reference = [x64.tanh(), x64.sin(), x64.cos(), x64.exp()];
+        let rust = [x.tanh(), x.sin(), x.cos(), x.exp()];
+        for f in 0..4 {
+            // sin and cos beyond the lossless reduction (|x| < 8192) and exp
+            // outside |x| <= 87 are not used by the kernel
+            if (f == 1 || f == 2) && x.abs() > 8192.0 || f == 3 && x.abs() > 87.0 {
+                continue;
+            }
+            assert!(got[f].is_finite(), "function {f} of {x}: {}", got[f]);
+            // sin/cos near a zero: absolute error in ulps of 1
+            let e = if f == 1 || f == 2 {
+                ulps(got[f], reference[f].abs().max(0.5).copysign(reference[f]))
+                    .min(ulps(got[f], reference[f]))
+            } else {
+                ulps(got[f], reference[f])
+            };
+            worst[f] = worst[f].max(e);
+            if got[f].to_bits() == rust[f].to_bits() {
+                same_as_rust[f] += 1;
+            }
+        }
+    }
+    eprintln!(
+        "worst error in f32 ulps (tanh, sin, cos, exp): {worst:?}; \
+         bit-identical to Rust's libm: {same_as_rust:?} of {}",
+        xs.len()
+    );
+    for (f, name) in ["tanh", "sin", "cos", "exp"].iter().enumerate() {
+        assert!(worst[f] <= 4.0, "{name}: {} ulps", worst[f]);
+    }
+}
+
+#[test]
+fn wgsl_noise_normals_match_rust() {
+    let Some(b) = backend_or_skip("wgsl_noise_normals_match_rust") else {
+        return;
+    };
+    let cfg = batch_config(&coverage());
+    let mut rng = RunRng::new(11, 3, streams::USER);
+    let n = 8192;
+    let mut input = Vec::with_capacity(8 * n);
+    let mut cases = Vec::with_capacity(n);
+    for c in 0..n {
+        let seed = u64::from(rng.next_u32()) << 32 | u64::from(rng.next_u32());
+        // runs straddle 2^32; blocks as the kernel numbers them
+        let run = (1u64 << 32) - 100 + c as u64;
+        let block = noise_block(rng.below(30_000) as u64 + 1, 4, rng.below(4) as usize, c % 4);
+        cases.push((seed, run, block));
+        input.extend([
+            seed as u32,
+            (seed >> 32) as u32,
+            run as u32,
+            (run >> 32) as u32,
+            block,
+            0,
+            0,
+            0,
+        ]);
+    }
+    let out = run_parity(b.gpu(), &cfg, "noise_cases", &input, n, 2);
+    let mut worst = 0f32;
+    for (c, &(seed, run, block)) in cases.iter().enumerate() {
+        let (ni, nw) = noise_normals::<f32>(seed, run, block);
+        for (k, want) in [ni, nw].into_iter().enumerate() {
+            let got = f32::from_bits(out[2 * c + k]);
+            // the bound of tests/philox.rs: WGSL bounds cos on [-pi, pi] to
+            // 2^-11 absolute, times |sqrt(-2 ln u1)| <= 5.8
+            let err = (got - want).abs();
+            worst = worst.max(err);
+            assert!(
+                err <= 3e-3,
+                "seed {seed:#x} run {run} block {block}: GPU {got} Rust {want}"
+            );
+        }
+    }
+    eprintln!("worst |GPU - Rust| noise normal: {worst:e}");
+}
+
+#[test]
+fn wgsl_fault_severity_matches_rust_f64() {
+    let Some(b) = backend_or_skip("wgsl_fault_severity_matches_rust_f64") else {
+        return;
+    };
+    let cfg = batch_config(&coverage());
+    let dt = cfg.template.dt;
+    let mut rng = RunRng::new(5, 5, streams::USER);
+    let mut faults = Vec::new();
+    for i in 0..400 {
+        let profile = match i % 4 {
+            0 => Profile::Abrupt,
+            1 => Profile::Incipient {
+                ramp_s: rng.uniform_range(0.5, 10.0),
+            },
+            _ => Profile::Intermittent {
+                period_s: rng.uniform_range(0.05, 5.0),
+                duty: rng.uniform_range(0.05, 0.95),
+            },
+        };
+        faults.push(Fault {
+            vehicle: 0,
+            wheel: 0,
+            component: Component::Rm,
+            sensor_mode: SensorMode::Bias,
+            profile,
+            magnitude: 1.0,
+            onset_s: rng.uniform_range(0.0, 20.0),
+        });
+    }
+    // every step of the first 3 s after onset, then sparse steps to 30 s
+    let mut cases = Vec::new();
+    for (fi, f) in faults.iter().enumerate() {
+        let k_on = layout::first_step_at(f.onset_s, dt);
+        for k in k_on.saturating_sub(3)..k_on + 3000 {
+            cases.push((fi, k));
+        }
+        for _ in 0..500 {
+            cases.push((fi, rng.below(30_000)));
+        }
+    }
+    let mut input = Vec::with_capacity(20 * cases.len());
+    for &(fi, k) in &cases {
+        input.extend(layout::encode_fault(&faults[fi], dt).unwrap());
+        input.extend([k, 0, 0, 0]);
+    }
+    let out = run_parity(b.gpu(), &cfg, "severity_cases", &input, cases.len(), 1);
+    let mut switches_differ = Vec::new();
+    let mut worst_ramp = 0f64;
+    for (c, &(fi, k)) in cases.iter().enumerate() {
+        let f = &faults[fi];
+        let want = f.severity(f64::from(k) * dt);
+        let got = f64::from(f32::from_bits(out[c]));
+        match f.profile {
+            Profile::Incipient { .. } if want > 0.0 && want < 1.0 => {
+                worst_ramp = worst_ramp.max((got - want).abs());
+            }
+            _ => {
+                if got != want {
+                    switches_differ.push(format!("fault {fi} {f:?} step {k}: GPU {got} Rust {want}"));
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{} severities; worst ramp difference {worst_ramp:e}",
+        cases.len()
+    );
+    assert!(
+        switches_differ.is_empty(),
+        "{} on/off severities differ; first:\n{}",
+        switches_differ.len(),
+        switches_differ[..switches_differ.len().min(5)].join("\n")
+    );
+    assert!(worst_ramp < 1e-5, "ramp severity off by {worst_ramp}");
+}
+
+/// The lanes of draws: reference first, then each policy (the runner's order).
+fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
+    draws
+        .iter()
+        .flat_map(|d| {
+            std::iter::once(Lane {
+                draw: d,
+                policy: None,
+            })
+            .chain(spec.policies.iter().map(move |&p| Lane {
+                draw: d,
+                policy: Some(p),
+            }))
+        })
+        .collect()
+}
+
+#[test]
+fn coverage_campaign_agrees_with_the_cpu_backend() {
+    let Some(gpu) = backend_or_skip("coverage_campaign_agrees_with_the_cpu_backend") else {
+        return;
+    };
+    let mut spec = coverage();
+    spec.runs = 256;
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..spec.runs).map(|r| draw_run(&spec, r)).collect();
+    let lanes = lanes_of(&spec, &draws);
+
+    let t = std::time::Instant::now();
+    let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
+    let gpu_s = t.elapsed().as_secs_f64();
+    let stats = gpu.last_run();
+    let t = std::time::Instant::now();
+    let cpu = CpuBackend::new(None).unwrap();
+    let c = cpu.run_lanes(&cfg, &lanes).expect("CPU lanes");
+    let cpu_s = t.elapsed().as_secs_f64();
+    let vehicle_steps =
+        (lanes.len() as f64) * spec.params.platoon.vehicles as f64 * stats.steps as f64;
+    eprintln!(
+        "{} lanes x {} steps x {} vehicles: GPU ({}) {gpu_s:.1} s = {:.3e} vehicle-steps/s \
+         ({} dispatches, {:.3} s in dispatches, longest {:.3} s); CPU ({}) {cpu_s:.1} s = {:.3e} \
+         vehicle-steps/s",
+        lanes.len(),
+        stats.steps,
+        spec.params.platoon.vehicles,
+        gpu.adapter(),
+        vehicle_steps / gpu_s,
+        stats.dispatches,
+        stats.dispatch_s,
+        stats.longest_dispatch_s,
+        cpu.adapter(),
+        vehicle_steps / cpu_s,
+    );
+
+    let per_run = spec.policies.len() + 1;
+    let mut rows = 0usize;
+    let mut class_differs = Vec::new();
+    let mut progress_off = Vec::new();
+    let mut worst_progress = (0f64, String::new());
+    let mut reference_worst = 0f64;
+    for (r, d) in draws.iter().enumerate() {
+        let lc = &c[r * per_run..(r + 1) * per_run];
+        let lg = &g[r * per_run..(r + 1) * per_run];
+        reference_worst = reference_worst.max((lc[0].leader_distance - lg[0].leader_distance).abs());
+        for (p, &policy) in spec.policies.iter().enumerate() {
+            rows += 1;
+            let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria);
+            let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria);
+            let what = format!(
+                "run {} {}: CPU {} {:.6} GPU {} {:.6} (faults {:?})",
+                d.run,
+                policy.name(),
+                mc.outcome.name(),
+                mc.progress_ratio,
+                mg.outcome.name(),
+                mg.progress_ratio,
+                d.faults
+            );
+            if mc.outcome != mg.outcome {
+                class_differs.push(what.clone());
+            }
+            let dp = (mc.progress_ratio - mg.progress_ratio).abs();
+            if !(dp <= 1e-3) {
+                progress_off.push(what.clone());
+            }
+            if !(dp <= worst_progress.0) {
+                worst_progress = (dp, what);
+            }
+        }
+    }
+    eprintln!(
+        "{rows} rows: outcome class differs in {}, progress off by more than 1e-3 in {}; \
+         worst progress difference {:e} ({}); fault-free reference distances within {reference_worst:e} m",
+        class_differs.len(),
+        progress_off.len(),
+        worst_progress.0,
+        worst_progress.1
+    );
+    for w in class_differs.iter().chain(&progress_off).take(10) {
+        eprintln!("  {w}");
+    }
+    let allowed = rows / 100;
+    assert!(
+        class_differs.len() <= allowed,
+        "outcome class differs in {} of {rows} rows (at most {allowed} allowed):\n{}",
+        class_differs.len(),
+        class_differs.join("\n")
+    );
+    assert!(
+        progress_off.len() <= allowed,
+        "progress ratio differs by more than 1e-3 in {} of {rows} rows (at most {allowed}); \
+         worst {:e}:\n{}",
+        progress_off.len(),
+        worst_progress.0,
+        progress_off.join("\n")
+    );
+    assert!(reference_worst < 0.05, "reference distances differ by {reference_worst} m");
+}
+
+/// LaneMetrics as bits, so that NaN equals NaN.
+fn bits(m: &LaneMetrics) -> Vec<u64> {
+    let mut v = vec![
+        m.leader_distance.to_bits(),
+        u64::from(m.collision),
+        u64::from(m.lane_departure),
+        u64::from(m.diverged),
+        u64::from(m.vehicles_removed),
+        u64::from(m.wheels_freed),
+        u64::from(m.cases),
+        m.min_gap.to_bits(),
+        m.max_abs_y.to_bits(),
+        m.collision_t.to_bits(),
+        m.departure_t.to_bits(),
+    ];
+    v.extend(m.declared_t.iter().flatten().map(|t| t.to_bits()));
+    v
+}
+
+#[test]
+fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
+    let Some(base) = backend_or_skip("chunk_size_and_dispatch_length_do_not_change_the_metrics")
+    else {
+        return;
+    };
+    // a short noisy campaign with faults early enough to matter
+    let mut spec = coverage();
+    spec.duration = 8.0;
+    spec.noise.current_std_a = 0.05;
+    spec.noise.speed_std_rad_s = 0.002;
+    if let Some(f) = spec.faults.as_mut() {
+        f.onset_s = (0.5, 6.0);
+    }
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..40).map(|r| draw_run(&spec, r)).collect();
+    let lanes = lanes_of(&spec, &draws);
+    drop(base);
+    let run = |options: GpuOptions| -> Vec<Vec<u64>> {
+        let b = GpuBackend::new(false)
+            .expect("a second device")
+            .with_options(options);
+        let m = b.run_lanes(&cfg, &lanes).expect("GPU lanes");
+        eprintln!("{options:?}: {:?}", b.last_run());
+        m.iter().map(bits).collect()
+    };
+    let whole = run(GpuOptions::default());
+    let small = run(GpuOptions {
+        chunk_lanes: Some(7),
+        steps_per_dispatch: Some(1234),
+        ..Default::default()
+    });
+    let odd = run(GpuOptions {
+        chunk_lanes: Some(64),
+        steps_per_dispatch: Some(97),
+        ..Default::default()
+    });
+    for (i, lane) in lanes.iter().enumerate() {
+        assert_eq!(
+            whole[i], small[i],
+            "lane {i} (run {}, {:?}): chunk of 7 / 1234 steps differs",
+            lane.draw.run, lane.policy
+        );
+        assert_eq!(
+            whole[i], odd[i],
+            "lane {i} (run {}, {:?}): 97 steps per dispatch differs",
+            lane.draw.run, lane.policy
+        );
+    }
+    // and the lanes are not all alike (the comparison can fail)
+    assert!(whole.iter().any(|m| m != &whole[0]));
 }

@@ -1,5 +1,6 @@
 //! Command-line interface: flags in, a typed request to the library out.
 
+mod bench;
 mod campaign;
 mod scenario;
 
@@ -26,6 +27,8 @@ enum Command {
     Campaign(campaign::CampaignCommand),
     /// Prints the fault signature matrix derived from a bond graph model.
     Fsm(FsmArgs),
+    /// Throughput of the batch engine on each available backend.
+    Bench(bench::BenchArgs),
     /// Lists the compute adapters found (GPU, software Vulkan, CPU fallback).
     Devices(DevicesArgs),
 }
@@ -78,6 +81,7 @@ fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Scenario(a) => scenario::run(a),
         Command::Campaign(c) => campaign::run(c),
+        Command::Bench(a) => bench::run(a),
         Command::Fsm(a) => {
             let req = platoon::bondgraph::FsmRequest {
                 model: a.model,

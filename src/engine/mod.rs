@@ -6,7 +6,9 @@
 //! the GPU backend runs `shaders/kernel.wgsl`, which mirrors it function by
 //! function. No backend writes trajectories: only these per-run metrics.
 
+pub mod bench;
 pub mod cpu;
+pub mod flops;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 #[cfg(feature = "gpu")]

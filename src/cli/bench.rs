@@ -1,0 +1,92 @@
+//! `platoon bench`.
+
+use platoon::engine::bench::{cpu_peak_flops, run_bench, BenchResult};
+use platoon::engine::cpu::CpuBackend;
+use platoon::Error;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Backends to measure: all (those present), cpu or gpu.
+    #[arg(long, default_value = "all", value_parser = ["all", "cpu", "gpu"])]
+    backend: String,
+    /// Platoons (lanes) per measurement.
+    #[arg(long, default_value_t = 64)]
+    platoons: u64,
+    /// Simulated seconds per platoon.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// CPU threads (default: all).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Repetitions; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// One JSON object per backend instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn median(mut v: Vec<BenchResult>) -> BenchResult {
+    v.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
+    v.swap_remove(v.len() / 2)
+}
+
+pub fn run(a: BenchArgs) -> Result<(), Error> {
+    if a.platoons == 0 || !(a.duration > 0.0) || a.repeat == 0 {
+        return Err(Error::usage("--platoons, --duration and --repeat must be positive"));
+    }
+    let mut results = Vec::new();
+    if a.backend != "gpu" {
+        let cpu = CpuBackend::new(a.threads)?;
+        let threads = cpu.threads();
+        eprintln!("bench: measuring the CPU's f32 multiply-add peak ({threads} threads)...");
+        let peak = cpu_peak_flops(threads);
+        eprintln!("bench: cpu, {} platoons x {} s, {} repetitions...", a.platoons, a.duration, a.repeat);
+        let runs = (0..a.repeat)
+            .map(|_| run_bench(&cpu, threads, a.platoons, a.duration, peak))
+            .collect::<Result<Vec<_>, _>>()?;
+        results.push(median(runs));
+    }
+    if a.backend != "cpu" {
+        match gpu(&a) {
+            Ok(r) => results.push(r),
+            Err(e) if a.backend == "all" => eprintln!("bench: no GPU backend measured: {e}"),
+            Err(e) => return Err(e),
+        }
+    }
+    for r in &results {
+        if a.json {
+            println!("{}", serde_json::to_string(r).map_err(|e| Error::Other(e.to_string()))?);
+        } else {
+            println!(
+                "{:<4} {:<40} {:>3} threads  {:>6} platoons x {:>6} steps in {:>7.3} s: {:>10.3e} vehicle-steps/s, {:>10.3e} platoon-steps/s, {:.0} FLOP/vehicle-step, {:.1} % of {:.3e} FLOP/s",
+                r.backend,
+                r.adapter,
+                r.threads,
+                r.platoons,
+                r.steps,
+                r.seconds,
+                r.vehicle_steps_per_s,
+                r.platoon_steps_per_s,
+                r.flops_per_vehicle_step,
+                100.0 * r.flop_fraction,
+                r.peak_flops
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(feature = "gpu")]
+fn gpu(a: &BenchArgs) -> Result<BenchResult, Error> {
+    let g = platoon::engine::gpu_backend::GpuBackend::new(false)?;
+    let runs = (0..a.repeat)
+        .map(|_| run_bench(&g, 0, a.platoons, a.duration, f64::NAN))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(median(runs))
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu(_a: &BenchArgs) -> Result<BenchResult, Error> {
+    Err(Error::Other("built without the `gpu` feature".into()))
+}
