@@ -21,7 +21,9 @@ use platoon::engine::gpu_backend::{GpuBackend, GpuOptions, KernelSource};
 use platoon::engine::layout;
 use platoon::engine::{Backend, BatchConfig, Lane, LaneMetrics, RunDraw};
 use platoon::faults::{Component, Fault, Profile, SensorMode};
-use platoon::model::vehicle::{vehicle_derivatives, VehicleConsts, VehicleInputs, NS};
+use platoon::model::vehicle::{
+    vehicle_derivatives, wheel_tyre, VehicleConsts, VehicleInputs, NS,
+};
 use platoon::model::wheel::WheelDrive;
 use platoon::reconfig::ReconfigurationPolicy;
 use platoon::rng::{streams, RunRng};
@@ -127,6 +129,35 @@ fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32
     (inp, s)
 }
 
+/// Per derivative, the sum of the magnitudes of the terms it adds up
+/// (MODEL.md sections 2 and 3), in f64.
+fn term_magnitudes(vc: &VehicleConsts<f32>, inp: &VehicleInputs<f32>, s: &[f32; NS]) -> [f64; NS] {
+    let f = |x: f32| f64::from(x).abs();
+    let mut t = [0f64; NS];
+    let (mut fx, mut fy, mut mz) = (0.0, 0.0, 0.0);
+    for j in 0..4 {
+        let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
+        let d = &inp.drive[j];
+        let (i, w) = (s[j], s[4 + j]);
+        t[j] = (f(inp.u[j]) + f(d.r_m * i) + f(d.k * w)) / f(d.l_m);
+        t[4 + j] = (f(d.k * i) + f(d.r_a * w) + f(vc.rad * f_l) + f(inp.tau_f[j])) / f(d.j_a);
+        let (ca, sa) = (f(inp.cos_alpha[j]), f(inp.sin_alpha[j]));
+        let (fxj, fyj) = (f(f_l) * ca + f(f_c) * sa, f(f_l) * sa + f(f_c) * ca);
+        fx += fxj;
+        fy += fyj;
+        mz += f(vc.px[j]) * fyj + f(vc.py[j]) * fxj;
+    }
+    let (vx, vy, r) = (f(s[8]), f(s[9]), f(s[10]));
+    let res = f(vc.f_roll) + f(vc.c_aero) * vx * vx;
+    t[8] = (fx + res) / f(vc.mass) + vy * r;
+    t[9] = fy / f(vc.mass) + vx * r;
+    t[10] = mz / f(vc.yaw_inertia);
+    t[11] = vx + vy;
+    t[12] = vx + vy;
+    t[13] = r;
+    t
+}
+
 #[test]
 fn wgsl_vehicle_derivatives_match_rust_f32() {
     let Some(b) = backend_or_skip("wgsl_vehicle_derivatives_match_rust_f32") else {
@@ -154,22 +185,22 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
         .iter()
         .map(|(inp, s)| vehicle_derivatives(&vc, inp, s))
         .collect();
-    // A component's own scale: a rounding error of the f32 arithmetic is
-    // relative to the terms that make it up, which for a component near zero
-    // are of its typical size, not of its value.
-    let mut scale = [0f64; NS];
-    for w in &want {
-        for c in 0..NS {
-            scale[c] = scale[c].max(f64::from(w[c].abs()));
-        }
-    }
+    // f32 rounding errors are relative to the terms a derivative sums, not
+    // to the sum: where they cancel (the yaw moment of four tyre forces of
+    // 700 N, say) one ulp of a term is 6e-8 of the terms, so 1e-5 is
+    // measured against the value or 5 % of the terms' magnitude, whichever
+    // is larger (8 ulps of the terms at most).
+    let terms: Vec<[f64; NS]> = cases
+        .iter()
+        .map(|(inp, s)| term_magnitudes(&vc, inp, s))
+        .collect();
     let mut worst = (0f64, 0usize, 0usize);
     let mut bad = Vec::new();
     for (i, w) in want.iter().enumerate() {
         for c in 0..NS {
             let g = f64::from(f32::from_bits(out[14 * i + c]));
             let r = f64::from(w[c]);
-            let rel = (g - r).abs() / r.abs().max(1e-3 * scale[c]);
+            let rel = (g - r).abs() / r.abs().max(5e-2 * terms[i][c]);
             if !(rel <= 1e-5) {
                 bad.push(format!("case {i} component {c}: GPU {g:e} Rust {r:e} (rel {rel:e})"));
             }
@@ -178,10 +209,23 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
             }
         }
     }
+    let (wi, wc) = (worst.1, worst.2);
     eprintln!(
-        "worst relative difference {:e} (case {}, component {})",
-        worst.0, worst.1, worst.2
+        "worst relative difference {:e} (case {wi}, component {wc}: GPU {:e} Rust {:e}, terms {:e})",
+        worst.0,
+        f32::from_bits(out[14 * wi + wc]),
+        want[wi][wc],
+        terms[wi][wc]
     );
+    let strict = (0..n * NS)
+        .filter(|&k| {
+            let (i, c) = (k / NS, k % NS);
+            let g = f64::from(f32::from_bits(out[14 * i + c]));
+            let r = f64::from(want[i][c]);
+            (g - r).abs() > 1e-5 * r.abs()
+        })
+        .count();
+    eprintln!("{strict} of {} derivatives differ by more than 1e-5 of their own value", n * NS);
     assert!(
         bad.is_empty(),
         "{} of {} derivatives differ by more than 1e-5 relative; first:\n{}",
@@ -403,7 +447,7 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
         return;
     };
     let mut spec = coverage();
-    spec.runs = 256;
+    spec.runs = std::env::var("TMP_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
     let cfg = batch_config(&spec);
     let draws: Vec<RunDraw> = (0..spec.runs).map(|r| draw_run(&spec, r)).collect();
     let lanes = lanes_of(&spec, &draws);

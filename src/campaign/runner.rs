@@ -46,7 +46,7 @@ pub fn shard_range(runs: u64, shard: Option<(u64, u64)>) -> Range<u64> {
     }
 }
 
-pub const RUNS_COLUMNS: [&str; 15] = [
+pub const RUNS_COLUMNS: [&str; 16] = [
     "run",
     "policy",
     "outcome",
@@ -62,6 +62,7 @@ pub const RUNS_COLUMNS: [&str; 15] = [
     "cases",
     "min_gap_m",
     "max_abs_y_m",
+    "fault_delays_s",
 ];
 
 pub const FAULTS_COLUMNS: [&str; 11] = [
@@ -78,7 +79,7 @@ pub const FAULTS_COLUMNS: [&str; 11] = [
     "duty",
 ];
 
-fn runs_record(r: &RunMetrics) -> [String; 15] {
+pub fn runs_record(r: &RunMetrics) -> [String; 16] {
     let b = |x: bool| if x { "1".to_string() } else { "0".to_string() };
     [
         r.run.to_string(),
@@ -98,10 +99,11 @@ fn runs_record(r: &RunMetrics) -> [String; 15] {
         case_labels(r.cases),
         csv_number(r.min_gap_m),
         csv_number(r.max_abs_y_m),
+        r.fault_delays.iter().map(|d| d.map(csv_number).unwrap_or_default()).collect::<Vec<_>>().join(";"),
     ]
 }
 
-fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
+pub fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
     use crate::faults::Profile;
     d.faults.iter().map(move |f| {
         let (ramp, period, duty) = match f.profile {

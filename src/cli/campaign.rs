@@ -15,6 +15,18 @@ use std::sync::Arc;
 pub enum CampaignCommand {
     /// Runs a Monte Carlo fault campaign described by a TOML file.
     Run(RunArgs),
+    /// Merges shard outputs into the result a single run would have given.
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// Shard output folders (any order).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(clap::Args, Debug)]
@@ -90,7 +102,40 @@ fn gpu_backend(_require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
 pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
     match cmd {
         CampaignCommand::Run(a) => run_cmd(a),
+        CampaignCommand::Merge(a) => merge_cmd(a),
     }
+}
+
+fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
+    // validate everything before the output folder exists
+    let shards = a
+        .dirs
+        .iter()
+        .map(|d| platoon::campaign::merge::shard_info(d))
+        .collect::<Result<Vec<_>, _>>()?;
+    let shards = platoon::campaign::merge::check_shards(shards)?;
+    let out = OutputDir::create(&a.out)?;
+    let (spec, result) = platoon::campaign::merge::merge(&a.dirs, &out)?;
+    report::campaign::write_campaign_reports(&spec, &result, (1, 1), &out)?;
+    let dir = out.commit()?;
+    println!(
+        "merged {} shards of campaign {} ({} runs x {} policies) into {}",
+        shards.len(),
+        spec.name,
+        spec.runs,
+        spec.policies.len(),
+        dir.display()
+    );
+    for (p, s) in &result.policies {
+        println!(
+            "  {:<18} success {:.3} [{:.3}, {:.3}]",
+            p.name(),
+            s.success.rate,
+            s.success.ci_low,
+            s.success.ci_high
+        );
+    }
+    Ok(())
 }
 
 fn run_cmd(a: RunArgs) -> Result<(), Error> {
@@ -135,6 +180,8 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         });
     }
     let out = OutputDir::create(&dir)?;
+    let text = std::fs::read(&a.file).map_err(|e| Error::io(format!("reading {}", a.file.display()), e))?;
+    out.write("campaign.toml", &text)?;
     let opts = RunOptions {
         shard,
         chunk_runs: a.chunk,

@@ -1,0 +1,318 @@
+//! `campaign merge`: shard outputs into the result one unsharded run gives.
+//!
+//! Shards are checked (one campaign file, seed, run count and shard count; no
+//! duplicate, no missing shard; contiguous run ranges), their `runs.csv` and
+//! `faults.csv` are concatenated in shard order, and every statistic is
+//! recomputed from the rows in run order, exactly as the unsharded run
+//! computes it: integer counts, sums in the same order, quantiles from all
+//! the values. The rows carry every figure the summary needs (shortest
+//! round-trip decimal floats), so nothing is approximated.
+
+use super::metrics::RunMetrics;
+use super::runner::{shard_range, CampaignResult, FAULTS_COLUMNS, RUNS_COLUMNS};
+use super::spec::CampaignSpec;
+use super::summary::Aggregator;
+use crate::engine::RunDraw;
+use crate::faults::{Component, Fault, Profile, SensorMode};
+use crate::mission::Outcome;
+use crate::reconfig::Policy;
+use crate::report::OutputDir;
+use crate::{Error, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// What a shard's `summary.json` says about it.
+#[derive(Debug, Clone)]
+pub struct ShardInfo {
+    pub dir: PathBuf,
+    pub sha256: String,
+    pub seed: u64,
+    pub campaign_runs: u64,
+    pub k: u64,
+    pub n: u64,
+    pub range: (u64, u64),
+    pub backend: String,
+    pub adapter: String,
+    pub seconds: f64,
+}
+
+fn bad(msg: String) -> Error {
+    Error::Usage(msg)
+}
+
+/// Reads a shard folder's `summary.json`.
+pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
+    let p = dir.join("summary.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| bad(format!("{}: not a campaign output ({e})", dir.display())))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Input {
+        path: p.clone(),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    })?;
+    let field = |k: &str| bad(format!("{}: summary.json has no valid '{k}'", dir.display()));
+    let u = |x: &serde_json::Value, k: &str| x.as_u64().ok_or_else(|| field(k));
+    Ok(ShardInfo {
+        dir: dir.to_path_buf(),
+        sha256: v["campaign_sha256"].as_str().ok_or_else(|| field("campaign_sha256"))?.to_string(),
+        seed: u(&v["seed"], "seed")?,
+        campaign_runs: u(&v["campaign_runs"], "campaign_runs")?,
+        k: u(&v["shard"]["k"], "shard.k")?,
+        n: u(&v["shard"]["n"], "shard.n")?,
+        range: (u(&v["run_range"][0], "run_range")?, u(&v["run_range"][1], "run_range")?),
+        backend: v["backend"]["kind"].as_str().unwrap_or("").to_string(),
+        adapter: v["backend"]["adapter"].as_str().unwrap_or("").to_string(),
+        seconds: v["seconds"].as_f64().unwrap_or(0.0),
+    })
+}
+
+/// Checks that `shards` are exactly the `n` shards of one campaign; returns
+/// them in shard order.
+pub fn check_shards(mut shards: Vec<ShardInfo>) -> Result<Vec<ShardInfo>> {
+    let Some(first) = shards.first().cloned() else {
+        return Err(bad("campaign merge: no shard folders given".into()));
+    };
+    for s in &shards {
+        let name = s.dir.display();
+        if s.sha256 != first.sha256 {
+            return Err(bad(format!("{name}: another campaign file (sha256 {} vs {} in {})", s.sha256, first.sha256, first.dir.display())));
+        }
+        if s.seed != first.seed {
+            return Err(bad(format!("{name}: seed {} differs from {} in {}", s.seed, first.seed, first.dir.display())));
+        }
+        if s.n != first.n || s.campaign_runs != first.campaign_runs {
+            return Err(bad(format!(
+                "{name}: shard {}/{} of {} runs does not match {}/{} of {} runs in {}",
+                s.k, s.n, s.campaign_runs, first.k, first.n, first.campaign_runs, first.dir.display()
+            )));
+        }
+    }
+    shards.sort_by_key(|s| s.k);
+    for w in shards.windows(2) {
+        if w[0].k == w[1].k {
+            return Err(bad(format!("duplicate shard {}/{}: {} and {}", w[0].k, w[0].n, w[0].dir.display(), w[1].dir.display())));
+        }
+    }
+    let present: Vec<u64> = shards.iter().map(|s| s.k).collect();
+    let missing: Vec<String> = (1..=first.n).filter(|k| !present.contains(k)).map(|k| format!("{k}/{}", first.n)).collect();
+    if !missing.is_empty() {
+        return Err(bad(format!("missing shard(s): {}", missing.join(", "))));
+    }
+    for s in &shards {
+        let r = shard_range(s.campaign_runs, Some((s.k, s.n)));
+        if (r.start, r.end) != s.range {
+            return Err(bad(format!("{}: run range {:?} is not that of shard {}/{} ({:?})", s.dir.display(), s.range, s.k, s.n, r)));
+        }
+    }
+    Ok(shards)
+}
+
+fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let h: Vec<String> = rdr.headers().map_err(|e| bad(format!("{}: {e}", path.display())))?.iter().map(String::from).collect();
+    if h != header {
+        return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
+    }
+    rdr.records()
+        .map(|r| {
+            r.map_err(|e| {
+                let line = e.position().map(|p| p.line() as usize).unwrap_or(0);
+                Error::Input {
+                    path: path.to_path_buf(),
+                    line,
+                    column: 1,
+                    message: e.to_string(),
+                }
+            })
+        })
+        .collect()
+}
+
+fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetrics> {
+    let err = |what: &str| Error::Input {
+        path: path.to_path_buf(),
+        line,
+        column: 1,
+        message: format!("bad {what}"),
+    };
+    let f = |k: usize, what: &str| -> Result<f64> {
+        let s = &r[k];
+        if s.is_empty() {
+            Ok(f64::NAN)
+        } else {
+            s.parse().map_err(|_| err(what))
+        }
+    };
+    let u = |k: usize, what: &str| -> Result<u64> { r[k].parse().map_err(|_| err(what)) };
+    let outcome = match &r[2] {
+        "nominal" => Outcome::Nominal,
+        "degraded" => Outcome::Degraded,
+        "failed" => Outcome::Failed,
+        "diverged" => Outcome::Diverged,
+        _ => return Err(err("outcome")),
+    };
+    let cases = r[12]
+        .split('+')
+        .filter(|s| !s.is_empty())
+        .fold(0, |acc, l| acc | crate::engine::LaneMetrics::case_bit(l));
+    let delay = f(9, "first_detection_delay_s")?;
+    Ok(RunMetrics {
+        run: u(0, "run")?,
+        policy: Policy::from_name(&r[1]).ok_or_else(|| err("policy"))?,
+        outcome,
+        collision: &r[3] == "1",
+        lane_departure: &r[4] == "1",
+        progress_ratio: f(5, "progress_ratio")?,
+        vehicles_removed: u(6, "vehicles_removed")? as u32,
+        faults_injected: u(7, "faults_injected")? as u32,
+        faults_detected: u(8, "faults_detected")? as u32,
+        first_detection_delay_s: (!delay.is_nan()).then_some(delay),
+        false_alarm: &r[10] == "1",
+        wheels_freed: u(11, "wheels_freed")? as u32,
+        cases,
+        min_gap_m: f(13, "min_gap_m")?,
+        max_abs_y_m: f(14, "max_abs_y_m")?,
+        fault_delays: if r[15].is_empty() && u(7, "faults_injected")? == 0 {
+            Vec::new()
+        } else {
+            r[15]
+                .split(';')
+                .map(|s| if s.is_empty() { Ok(None) } else { s.parse().map(Some).map_err(|_| err("fault_delays_s")) })
+                .collect::<Result<_>>()?
+        },
+    })
+}
+
+fn parse_fault(path: &Path, line: usize, r: &csv::StringRecord) -> Result<(u64, Fault)> {
+    let err = |what: &str| Error::Input {
+        path: path.to_path_buf(),
+        line,
+        column: 1,
+        message: format!("bad {what}"),
+    };
+    let num = |k: usize| r[k].parse::<f64>().unwrap_or(f64::NAN);
+    let profile = match &r[4] {
+        "abrupt" => Profile::Abrupt,
+        "incipient" => Profile::Incipient { ramp_s: num(8) },
+        "intermittent" => Profile::Intermittent {
+            period_s: num(9),
+            duty: num(10),
+        },
+        _ => return Err(err("profile")),
+    };
+    let sensor_mode = match &r[7] {
+        "gain" => SensorMode::Gain,
+        "stuck" => SensorMode::Stuck,
+        _ => SensorMode::Bias,
+    };
+    let idx = |k: usize, what: &str| r[k].parse::<usize>().map_err(|_| err(what)).map(|x| x.saturating_sub(1));
+    Ok((
+        r[0].parse().map_err(|_| err("run"))?,
+        Fault {
+            vehicle: idx(1, "vehicle")?,
+            wheel: idx(2, "wheel")?,
+            component: Component::from_name(&r[3]).ok_or_else(|| err("component"))?,
+            sensor_mode,
+            profile,
+            magnitude: num(5),
+            onset_s: num(6),
+        },
+    ))
+}
+
+/// Merges shard folders into `out`; returns the campaign and the merged result.
+pub fn merge(dirs: &[PathBuf], out: &OutputDir) -> Result<(CampaignSpec, CampaignResult)> {
+    let shards = check_shards(dirs.iter().map(|d| shard_info(d)).collect::<Result<_>>()?)?;
+    let first = &shards[0];
+    let toml_path = first.dir.join("campaign.toml");
+    let text = std::fs::read_to_string(&toml_path).map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
+    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
+    if spec.sha256 != first.sha256 {
+        return Err(bad(format!("{}: does not match the shards' campaign_sha256", toml_path.display())));
+    }
+    spec.runs = first.campaign_runs;
+    spec.seed = first.seed;
+
+    let mut runs_out = std::io::BufWriter::new(
+        std::fs::File::create(out.path("runs.csv")).map_err(|e| Error::io("creating runs.csv", e))?,
+    );
+    let mut faults_out = std::io::BufWriter::new(
+        std::fs::File::create(out.path("faults.csv")).map_err(|e| Error::io("creating faults.csv", e))?,
+    );
+    let mut runs_w = csv::Writer::from_writer(&mut runs_out);
+    let mut faults_w = csv::Writer::from_writer(&mut faults_out);
+    let csv_err = |e: csv::Error| Error::Other(format!("writing CSV: {e}"));
+    runs_w.write_record(RUNS_COLUMNS).map_err(csv_err)?;
+    faults_w.write_record(FAULTS_COLUMNS).map_err(csv_err)?;
+    let mut agg = Aggregator::new(&spec.policies);
+    let per_run = spec.policies.len();
+    let mut seconds = 0.0;
+    for s in &shards {
+        seconds += s.seconds;
+        let rp = s.dir.join("runs.csv");
+        let fp = s.dir.join("faults.csv");
+        let rows = read_csv(&rp, &RUNS_COLUMNS)?;
+        let faults = read_csv(&fp, &FAULTS_COLUMNS)?;
+        let expected = (s.range.1 - s.range.0) as usize * per_run;
+        if rows.len() != expected {
+            return Err(bad(format!("{}: {} rows, expected {expected}: an incomplete shard", rp.display(), rows.len())));
+        }
+        let mut fk = 0;
+        for (chunk_idx, chunk) in rows.chunks(per_run).enumerate() {
+            let run = s.range.0 + chunk_idx as u64;
+            let metrics: Vec<RunMetrics> = chunk
+                .iter()
+                .enumerate()
+                .map(|(i, r)| parse_row(&rp, 2 + chunk_idx * per_run + i, r))
+                .collect::<Result<_>>()?;
+            for (m, p) in metrics.iter().zip(&spec.policies) {
+                if m.run != run || m.policy != *p {
+                    return Err(bad(format!("{}: rows out of order at run {run}", rp.display())));
+                }
+            }
+            let mut draw = RunDraw {
+                run,
+                plant: Vec::new(),
+                faults: Vec::new(),
+            };
+            while fk < faults.len() {
+                let (r, f) = parse_fault(&fp, fk + 2, &faults[fk])?;
+                if r != run {
+                    break;
+                }
+                draw.faults.push(f);
+                fk += 1;
+            }
+            for r in chunk {
+                runs_w.write_record(r).map_err(csv_err)?;
+            }
+            for r in &faults[fk - draw.faults.len()..fk] {
+                faults_w.write_record(r).map_err(csv_err)?;
+            }
+            agg.add_run(&draw, &metrics);
+        }
+        if fk != faults.len() {
+            return Err(bad(format!("{}: faults of runs outside the shard", fp.display())));
+        }
+    }
+    runs_w.flush().map_err(|e| Error::io("runs.csv", e))?;
+    faults_w.flush().map_err(|e| Error::io("faults.csv", e))?;
+    drop(runs_w);
+    drop(faults_w);
+    for (w, name) in [(runs_out, "runs.csv"), (faults_out, "faults.csv")] {
+        let f = w.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        f.sync_all().map_err(|e| Error::io(name, e))?;
+    }
+    let kinds: std::collections::BTreeSet<&str> = shards.iter().map(|s| s.backend.as_str()).collect();
+    let adapters: std::collections::BTreeSet<&str> = shards.iter().map(|s| s.adapter.as_str()).collect();
+    let result = CampaignResult {
+        runs: 0..spec.runs,
+        policies: agg.finish(),
+        backend_kind: if kinds.len() == 1 && kinds.contains("gpu") { "gpu" } else { "cpu" },
+        adapter: adapters.into_iter().collect::<Vec<_>>().join(" | "),
+        seconds,
+    };
+    out.write("campaign.toml", text.as_bytes())?;
+    let _ = std::io::stdout().flush();
+    Ok((spec, result))
+}
