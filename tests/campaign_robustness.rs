@@ -7,19 +7,37 @@ fn diverged_runs_are_marked_and_kept_out_of_every_figure() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d");
     let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(["campaign", "run", "tests/data/diverge.toml", "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .args([
+            "campaign",
+            "run",
+            "tests/data/diverge.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let mut rdr = csv::Reader::from_path(out.join("runs.csv")).unwrap();
     let outcomes: Vec<String> = rdr.records().map(|r| r.unwrap()[2].to_string()).collect();
     assert_eq!(outcomes, vec!["diverged"; 4]);
-    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     let p = &s["policies"]["none"];
     assert_eq!(p["outcomes"]["diverged"], 4);
     assert_eq!(p["success"]["n"], 0, "diverged runs are not trials");
     assert_eq!(p["progress_ratio"]["n"], 0);
-    assert!(p["progress_ratio"]["mean"].is_null(), "no mean over diverged runs: {}", p["progress_ratio"]);
+    assert!(
+        p["progress_ratio"]["mean"].is_null(),
+        "no mean over diverged runs: {}",
+        p["progress_ratio"]
+    );
 }
 
 #[cfg(unix)]
@@ -29,7 +47,14 @@ fn ctrl_c_stops_cleanly_and_writes_nothing() {
     let out = dir.path().join("interrupted");
     let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args([
-            "campaign", "run", "campaigns/coverage.toml", "--backend", "cpu", "--chunk", "2", "--out",
+            "campaign",
+            "run",
+            "campaigns/coverage.toml",
+            "--backend",
+            "cpu",
+            "--chunk",
+            "2",
+            "--out",
             out.to_str().unwrap(),
         ])
         .stdout(std::process::Stdio::null())
@@ -38,21 +63,153 @@ fn ctrl_c_stops_cleanly_and_writes_nothing() {
         .unwrap();
     // let it start and write its first chunks, then interrupt
     std::thread::sleep(std::time::Duration::from_millis(2500));
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(kill.success());
     let start = std::time::Instant::now();
     let status = loop {
         if let Some(s) = child.try_wait().unwrap() {
             break s;
         }
-        assert!(start.elapsed().as_secs() < 60, "did not stop within 60 s of Ctrl-C");
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "did not stop within 60 s of Ctrl-C"
+        );
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
     let mut stderr = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
     assert_eq!(status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("interrupted"), "{stderr}");
-    assert!(!out.exists(), "a result folder was left under its final name");
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert!(left.is_empty(), "staging files left behind: {left:?}");
+    assert!(
+        stderr.contains("interrupted") && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    assert!(
+        !out.exists(),
+        "a result folder was left under its final name"
+    );
+    // only the hidden partial folder, kept for --resume, with no result file in it
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, vec![".interrupted.partial".to_string()]);
+    let partial = dir.path().join(".interrupted.partial");
+    for f in ["runs.csv", "faults.csv", "summary.json", "report.html"] {
+        assert!(
+            !partial.join(f).exists(),
+            "{f} written by an interrupted run"
+        );
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_campaign_killed_mid_way_resumes_to_the_uninterrupted_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "campaign",
+            "run",
+            "tests/data/small.toml",
+            "--backend",
+            "cpu",
+            "--chunk",
+            "1",
+            "--out",
+            whole.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0));
+    let out = dir.path().join("killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "campaign",
+            "run",
+            "tests/data/small.toml",
+            "--backend",
+            "cpu",
+            "--chunk",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let chunks = dir.path().join(".killed.partial").join("chunks");
+    let count = || {
+        std::fs::read_dir(&chunks)
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .ends_with(".runs.csv")
+                })
+                .count()
+            })
+            .unwrap_or(0)
+    };
+    let start = std::time::Instant::now();
+    while count() < 3 {
+        assert!(start.elapsed().as_secs() < 120, "no chunk written");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before it could be killed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let done = count();
+    assert!(done >= 3 && done < 10, "{done} chunks");
+    assert!(!out.exists(), "a killed run left its result folder");
+    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "campaign",
+            "run",
+            "tests/data/small.toml",
+            "--backend",
+            "cpu",
+            "--chunk",
+            "1",
+            "--resume",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains(&format!("resumed {done} runs")), "{stdout}");
+    for f in ["runs.csv", "faults.csv"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let figures = |p: &std::path::Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("seconds");
+        v
+    };
+    assert_eq!(figures(&out), figures(&whole));
+    assert!(
+        !dir.path().join(".killed.partial").exists(),
+        "partial folder left after the resumed run"
+    );
 }

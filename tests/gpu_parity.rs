@@ -21,9 +21,7 @@ use platoon::engine::gpu_backend::{GpuBackend, GpuOptions, KernelSource};
 use platoon::engine::layout;
 use platoon::engine::{Backend, BatchConfig, Lane, LaneMetrics, RunDraw};
 use platoon::faults::{Component, Fault, Profile, SensorMode};
-use platoon::model::vehicle::{
-    vehicle_derivatives, wheel_tyre, VehicleConsts, VehicleInputs, NS,
-};
+use platoon::model::vehicle::{vehicle_derivatives, wheel_tyre, VehicleConsts, VehicleInputs, NS};
 use platoon::model::wheel::WheelDrive;
 use platoon::reconfig::ReconfigurationPolicy;
 use platoon::rng::{streams, RunRng};
@@ -118,7 +116,11 @@ fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32
     let big = u(0.0, 1.0) < 0.05;
     for j in 0..4 {
         s[j] = u(-60.0, 60.0);
-        s[4 + j] = if big { u(-2000.0, 2000.0) } else { u(-5.0, 45.0) };
+        s[4 + j] = if big {
+            u(-2000.0, 2000.0)
+        } else {
+            u(-5.0, 45.0)
+        };
     }
     s[8] = u(-3.0, 14.0);
     s[9] = u(-1.5, 1.5);
@@ -202,7 +204,9 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
             let r = f64::from(w[c]);
             let rel = (g - r).abs() / r.abs().max(5e-2 * terms[i][c]);
             if !(rel <= 1e-5) {
-                bad.push(format!("case {i} component {c}: GPU {g:e} Rust {r:e} (rel {rel:e})"));
+                bad.push(format!(
+                    "case {i} component {c}: GPU {g:e} Rust {r:e} (rel {rel:e})"
+                ));
             }
             if rel > worst.0 {
                 worst = (rel, i, c);
@@ -225,7 +229,10 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
             (g - r).abs() > 1e-5 * r.abs()
         })
         .count();
-    eprintln!("{strict} of {} derivatives differ by more than 1e-5 of their own value", n * NS);
+    eprintln!(
+        "{strict} of {} derivatives differ by more than 1e-5 of their own value",
+        n * NS
+    );
     assert!(
         bad.is_empty(),
         "{} of {} derivatives differ by more than 1e-5 relative; first:\n{}",
@@ -315,7 +322,12 @@ fn wgsl_noise_normals_match_rust() {
         let seed = u64::from(rng.next_u32()) << 32 | u64::from(rng.next_u32());
         // runs straddle 2^32; blocks as the kernel numbers them
         let run = (1u64 << 32) - 100 + c as u64;
-        let block = noise_block(rng.below(30_000) as u64 + 1, 4, rng.below(4) as usize, c % 4);
+        let block = noise_block(
+            rng.below(30_000) as u64 + 1,
+            4,
+            rng.below(4) as usize,
+            c % 4,
+        );
         cases.push((seed, run, block));
         input.extend([
             seed as u32,
@@ -406,7 +418,8 @@ fn wgsl_fault_severity_matches_rust_f64() {
             }
             _ => {
                 if got != want {
-                    switches_differ.push(format!("fault {fi} {f:?} step {k}: GPU {got} Rust {want}"));
+                    switches_differ
+                        .push(format!("fault {fi} {f:?} step {k}: GPU {got} Rust {want}"));
                 }
             }
         }
@@ -447,7 +460,10 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
         return;
     };
     let mut spec = coverage();
-    spec.runs = std::env::var("TMP_RUNS").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
+    spec.runs = std::env::var("TMP_RUNS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(256);
     let cfg = batch_config(&spec);
     let draws: Vec<RunDraw> = (0..spec.runs).map(|r| draw_run(&spec, r)).collect();
     let lanes = lanes_of(&spec, &draws);
@@ -487,7 +503,8 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
     for (r, d) in draws.iter().enumerate() {
         let lc = &c[r * per_run..(r + 1) * per_run];
         let lg = &g[r * per_run..(r + 1) * per_run];
-        reference_worst = reference_worst.max((lc[0].leader_distance - lg[0].leader_distance).abs());
+        reference_worst =
+            reference_worst.max((lc[0].leader_distance - lg[0].leader_distance).abs());
         for (p, &policy) in spec.policies.iter().enumerate() {
             rows += 1;
             let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria);
@@ -540,7 +557,10 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
         worst_progress.0,
         progress_off.join("\n")
     );
-    assert!(reference_worst < 0.05, "reference distances differ by {reference_worst} m");
+    assert!(
+        reference_worst < 0.05,
+        "reference distances differ by {reference_worst} m"
+    );
 }
 
 /// LaneMetrics as bits, so that NaN equals NaN.
@@ -613,4 +633,28 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
     }
     // and the lanes are not all alike (the comparison can fail)
     assert!(whole.iter().any(|m| m != &whole[0]));
+}
+
+#[test]
+fn tmp_debug_one() {
+    let Some(gpu) = backend_or_skip("tmp") else {
+        return;
+    };
+    let mut spec = coverage();
+    spec.duration = std::env::var("TMP_DUR")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1.0);
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..1).map(|r| draw_run(&spec, r)).collect();
+    let lanes = lanes_of(&spec, &draws);
+    let g = gpu.run_lanes(&cfg, &lanes).unwrap();
+    let c = CpuBackend::new(None)
+        .unwrap()
+        .run_lanes(&cfg, &lanes)
+        .unwrap();
+    for (a, b) in c.iter().zip(&g) {
+        eprintln!("CPU {a:?}\nGPU {b:?}\n");
+    }
+    eprintln!("{:?}", gpu.last_run());
 }

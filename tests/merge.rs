@@ -4,25 +4,45 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon")).args(args).output().expect("runs")
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .output()
+        .expect("runs")
 }
 
 fn run(file: &str, out: &Path, extra: &[&str]) {
-    let mut args = vec!["campaign", "run", file, "--backend", "cpu", "--out", out.to_str().unwrap()];
+    let mut args = vec![
+        "campaign",
+        "run",
+        file,
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     args.extend(extra);
     let o = platoon(&args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 fn merge(dirs: &[PathBuf], out: &Path) -> std::process::Output {
     let mut args: Vec<String> = vec!["campaign".into(), "merge".into()];
     args.extend(dirs.iter().map(|d| d.to_str().unwrap().to_string()));
     args.extend(["--out".into(), out.to_str().unwrap().to_string()]);
-    Command::new(env!("CARGO_BIN_EXE_platoon")).args(&args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(&args)
+        .output()
+        .unwrap()
 }
 
 fn figures(p: &Path) -> serde_json::Value {
-    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(p.join("summary.json")).unwrap()).unwrap();
     // wall time and adapter are not figures
     for k in ["seconds", "backend"] {
         v.as_object_mut().unwrap().remove(k);
@@ -42,15 +62,36 @@ fn merging_1_3_and_7_shards_reproduces_the_unsharded_run() {
         // out of order on purpose: merge sorts by shard index
         for k in (1..=n).rev() {
             let d = dir.path().join(format!("n{n}k{k}"));
-            run("tests/data/small.toml", &d, &["--shard", &format!("{k}/{n}")]);
+            run(
+                "tests/data/small.toml",
+                &d,
+                &["--shard", &format!("{k}/{n}")],
+            );
             shards.push(d);
         }
         let merged = dir.path().join(format!("merged{n}"));
         let o = merge(&shards, &merged);
-        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
-        assert_eq!(std::fs::read(merged.join("runs.csv")).unwrap(), runs, "runs.csv of {n} shards");
-        assert_eq!(std::fs::read(merged.join("faults.csv")).unwrap(), faults, "faults.csv of {n} shards");
-        assert_eq!(figures(&merged), figures(&whole), "summary.json of {n} shards");
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(
+            std::fs::read(merged.join("runs.csv")).unwrap(),
+            runs,
+            "runs.csv of {n} shards"
+        );
+        assert_eq!(
+            std::fs::read(merged.join("faults.csv")).unwrap(),
+            faults,
+            "faults.csv of {n} shards"
+        );
+        assert_eq!(
+            figures(&merged),
+            figures(&whole),
+            "summary.json of {n} shards"
+        );
     }
 }
 
@@ -61,11 +102,18 @@ fn merge_refuses_missing_duplicate_and_foreign_shards() {
     run("tests/data/small.toml", &d("a1"), &["--shard", "1/3"]);
     run("tests/data/small.toml", &d("a2"), &["--shard", "2/3"]);
     run("tests/data/small.toml", &d("a3"), &["--shard", "3/3"]);
-    run("tests/data/small.toml", &d("seed"), &["--shard", "3/3", "--seed", "99"]);
+    run(
+        "tests/data/small.toml",
+        &d("seed"),
+        &["--shard", "3/3", "--seed", "99"],
+    );
     run("tests/data/nofault.toml", &d("other"), &["--shard", "3/3"]);
     let cases: Vec<(Vec<PathBuf>, &str)> = vec![
         (vec![d("a1"), d("a2")], "missing shard(s): 3/3"),
-        (vec![d("a1"), d("a2"), d("a2"), d("a3")], "duplicate shard 2/3"),
+        (
+            vec![d("a1"), d("a2"), d("a2"), d("a3")],
+            "duplicate shard 2/3",
+        ),
         (vec![d("a1"), d("a2"), d("seed")], "seed 99 differs"),
         (vec![d("a1"), d("a2"), d("other")], "another campaign file"),
     ];

@@ -43,23 +43,35 @@ fn bad(msg: String) -> Error {
 /// Reads a shard folder's `summary.json`.
 pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
     let p = dir.join("summary.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| bad(format!("{}: not a campaign output ({e})", dir.display())))?;
+    let text = std::fs::read_to_string(&p)
+        .map_err(|e| bad(format!("{}: not a campaign output ({e})", dir.display())))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Input {
         path: p.clone(),
         line: e.line(),
         column: e.column(),
         message: e.to_string(),
     })?;
-    let field = |k: &str| bad(format!("{}: summary.json has no valid '{k}'", dir.display()));
+    let field = |k: &str| {
+        bad(format!(
+            "{}: summary.json has no valid '{k}'",
+            dir.display()
+        ))
+    };
     let u = |x: &serde_json::Value, k: &str| x.as_u64().ok_or_else(|| field(k));
     Ok(ShardInfo {
         dir: dir.to_path_buf(),
-        sha256: v["campaign_sha256"].as_str().ok_or_else(|| field("campaign_sha256"))?.to_string(),
+        sha256: v["campaign_sha256"]
+            .as_str()
+            .ok_or_else(|| field("campaign_sha256"))?
+            .to_string(),
         seed: u(&v["seed"], "seed")?,
         campaign_runs: u(&v["campaign_runs"], "campaign_runs")?,
         k: u(&v["shard"]["k"], "shard.k")?,
         n: u(&v["shard"]["n"], "shard.n")?,
-        range: (u(&v["run_range"][0], "run_range")?, u(&v["run_range"][1], "run_range")?),
+        range: (
+            u(&v["run_range"][0], "run_range")?,
+            u(&v["run_range"][1], "run_range")?,
+        ),
         backend: v["backend"]["kind"].as_str().unwrap_or("").to_string(),
         adapter: v["backend"]["adapter"].as_str().unwrap_or("").to_string(),
         seconds: v["seconds"].as_f64().unwrap_or(0.0),
@@ -75,41 +87,79 @@ pub fn check_shards(mut shards: Vec<ShardInfo>) -> Result<Vec<ShardInfo>> {
     for s in &shards {
         let name = s.dir.display();
         if s.sha256 != first.sha256 {
-            return Err(bad(format!("{name}: another campaign file (sha256 {} vs {} in {})", s.sha256, first.sha256, first.dir.display())));
+            return Err(bad(format!(
+                "{name}: another campaign file (sha256 {} vs {} in {})",
+                s.sha256,
+                first.sha256,
+                first.dir.display()
+            )));
         }
         if s.seed != first.seed {
-            return Err(bad(format!("{name}: seed {} differs from {} in {}", s.seed, first.seed, first.dir.display())));
+            return Err(bad(format!(
+                "{name}: seed {} differs from {} in {}",
+                s.seed,
+                first.seed,
+                first.dir.display()
+            )));
         }
         if s.n != first.n || s.campaign_runs != first.campaign_runs {
             return Err(bad(format!(
                 "{name}: shard {}/{} of {} runs does not match {}/{} of {} runs in {}",
-                s.k, s.n, s.campaign_runs, first.k, first.n, first.campaign_runs, first.dir.display()
+                s.k,
+                s.n,
+                s.campaign_runs,
+                first.k,
+                first.n,
+                first.campaign_runs,
+                first.dir.display()
             )));
         }
     }
     shards.sort_by_key(|s| s.k);
     for w in shards.windows(2) {
         if w[0].k == w[1].k {
-            return Err(bad(format!("duplicate shard {}/{}: {} and {}", w[0].k, w[0].n, w[0].dir.display(), w[1].dir.display())));
+            return Err(bad(format!(
+                "duplicate shard {}/{}: {} and {}",
+                w[0].k,
+                w[0].n,
+                w[0].dir.display(),
+                w[1].dir.display()
+            )));
         }
     }
     let present: Vec<u64> = shards.iter().map(|s| s.k).collect();
-    let missing: Vec<String> = (1..=first.n).filter(|k| !present.contains(k)).map(|k| format!("{k}/{}", first.n)).collect();
+    let missing: Vec<String> = (1..=first.n)
+        .filter(|k| !present.contains(k))
+        .map(|k| format!("{k}/{}", first.n))
+        .collect();
     if !missing.is_empty() {
         return Err(bad(format!("missing shard(s): {}", missing.join(", "))));
     }
     for s in &shards {
         let r = shard_range(s.campaign_runs, Some((s.k, s.n)));
         if (r.start, r.end) != s.range {
-            return Err(bad(format!("{}: run range {:?} is not that of shard {}/{} ({:?})", s.dir.display(), s.range, s.k, s.n, r)));
+            return Err(bad(format!(
+                "{}: run range {:?} is not that of shard {}/{} ({:?})",
+                s.dir.display(),
+                s.range,
+                s.k,
+                s.n,
+                r
+            )));
         }
     }
     Ok(shards)
 }
 
 fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
-    let mut rdr = csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
-    let h: Vec<String> = rdr.headers().map_err(|e| bad(format!("{}: {e}", path.display())))?.iter().map(String::from).collect();
+    let mut rdr =
+        csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let h: Vec<String> = rdr
+        .headers()
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?
+        .iter()
+        .map(String::from)
+        .collect();
     if h != header {
         return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
     }
@@ -177,7 +227,13 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
         } else {
             r[15]
                 .split(';')
-                .map(|s| if s.is_empty() { Ok(None) } else { s.parse().map(Some).map_err(|_| err("fault_delays_s")) })
+                .map(|s| {
+                    if s.is_empty() {
+                        Ok(None)
+                    } else {
+                        s.parse().map(Some).map_err(|_| err("fault_delays_s"))
+                    }
+                })
                 .collect::<Result<_>>()?
         },
     })
@@ -205,7 +261,11 @@ fn parse_fault(path: &Path, line: usize, r: &csv::StringRecord) -> Result<(u64, 
         "stuck" => SensorMode::Stuck,
         _ => SensorMode::Bias,
     };
-    let idx = |k: usize, what: &str| r[k].parse::<usize>().map_err(|_| err(what)).map(|x| x.saturating_sub(1));
+    let idx = |k: usize, what: &str| {
+        r[k].parse::<usize>()
+            .map_err(|_| err(what))
+            .map(|x| x.saturating_sub(1))
+    };
     Ok((
         r[0].parse().map_err(|_| err("run"))?,
         Fault {
@@ -220,99 +280,152 @@ fn parse_fault(path: &Path, line: usize, r: &csv::StringRecord) -> Result<(u64, 
     ))
 }
 
+/// Parses the rows of runs `range` from a `runs.csv` / `faults.csv` pair
+/// (a shard's files or a chunk's), checking order and completeness.
+pub(crate) fn parse_runs(
+    rp: &Path,
+    fp: &Path,
+    range: (u64, u64),
+    policies: &[Policy],
+) -> Result<Vec<(RunDraw, Vec<RunMetrics>)>> {
+    let rows = read_csv(rp, &RUNS_COLUMNS)?;
+    let faults = read_csv(fp, &FAULTS_COLUMNS)?;
+    let per_run = policies.len();
+    let expected = (range.1 - range.0) as usize * per_run;
+    if rows.len() != expected {
+        return Err(bad(format!(
+            "{}: {} rows, expected {expected}: incomplete",
+            rp.display(),
+            rows.len()
+        )));
+    }
+    let mut out = Vec::with_capacity((range.1 - range.0) as usize);
+    let mut fk = 0;
+    for (chunk_idx, chunk) in rows.chunks(per_run).enumerate() {
+        let run = range.0 + chunk_idx as u64;
+        let metrics: Vec<RunMetrics> = chunk
+            .iter()
+            .enumerate()
+            .map(|(i, r)| parse_row(rp, 2 + chunk_idx * per_run + i, r))
+            .collect::<Result<_>>()?;
+        for (m, p) in metrics.iter().zip(policies) {
+            if m.run != run || m.policy != *p {
+                return Err(bad(format!(
+                    "{}: rows out of order at run {run}",
+                    rp.display()
+                )));
+            }
+        }
+        let mut draw = RunDraw {
+            run,
+            plant: Vec::new(),
+            faults: Vec::new(),
+        };
+        while fk < faults.len() {
+            let (r, f) = parse_fault(fp, fk + 2, &faults[fk])?;
+            if r != run {
+                break;
+            }
+            draw.faults.push(f);
+            fk += 1;
+        }
+        out.push((draw, metrics));
+    }
+    if fk != faults.len() {
+        return Err(bad(format!(
+            "{}: faults of runs outside its range",
+            fp.display()
+        )));
+    }
+    Ok(out)
+}
+
+/// Appends `src` without its header line to `dst`.
+pub(crate) fn append_body(dst: &mut impl Write, src: &Path) -> Result<()> {
+    let bytes =
+        std::fs::read(src).map_err(|e| Error::io(format!("reading {}", src.display()), e))?;
+    let body = match bytes.iter().position(|&b| b == b'\n') {
+        Some(p) => &bytes[p + 1..],
+        None => &[][..],
+    };
+    dst.write_all(body)
+        .map_err(|e| Error::io(format!("copying {}", src.display()), e))
+}
+
+/// Writes `header` and then the bodies of `parts` into `out`'s `name`, durably.
+pub(crate) fn concatenate(
+    out: &OutputDir,
+    name: &str,
+    header: &[&str],
+    parts: &[PathBuf],
+) -> Result<()> {
+    let p = out.path(name);
+    let f =
+        std::fs::File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+    let mut h = csv::Writer::from_writer(Vec::new());
+    h.write_record(header)
+        .map_err(|e| Error::Other(e.to_string()))?;
+    w.write_all(&h.into_inner().map_err(|e| Error::Other(e.to_string()))?)
+        .map_err(|e| Error::io(name, e))?;
+    for part in parts {
+        append_body(&mut w, part)?;
+    }
+    let f = w
+        .into_inner()
+        .map_err(|e| Error::Other(format!("{name}: {e}")))?;
+    f.sync_all().map_err(|e| Error::io(name, e))
+}
+
 /// Merges shard folders into `out`; returns the campaign and the merged result.
 pub fn merge(dirs: &[PathBuf], out: &OutputDir) -> Result<(CampaignSpec, CampaignResult)> {
     let shards = check_shards(dirs.iter().map(|d| shard_info(d)).collect::<Result<_>>()?)?;
     let first = &shards[0];
     let toml_path = first.dir.join("campaign.toml");
-    let text = std::fs::read_to_string(&toml_path).map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
+    let text = std::fs::read_to_string(&toml_path)
+        .map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
     let mut spec = CampaignSpec::parse(&toml_path, &text)?;
     if spec.sha256 != first.sha256 {
-        return Err(bad(format!("{}: does not match the shards' campaign_sha256", toml_path.display())));
+        return Err(bad(format!(
+            "{}: does not match the shards' campaign_sha256",
+            toml_path.display()
+        )));
     }
     spec.runs = first.campaign_runs;
     spec.seed = first.seed;
-
-    let mut runs_out = std::io::BufWriter::new(
-        std::fs::File::create(out.path("runs.csv")).map_err(|e| Error::io("creating runs.csv", e))?,
-    );
-    let mut faults_out = std::io::BufWriter::new(
-        std::fs::File::create(out.path("faults.csv")).map_err(|e| Error::io("creating faults.csv", e))?,
-    );
-    let mut runs_w = csv::Writer::from_writer(&mut runs_out);
-    let mut faults_w = csv::Writer::from_writer(&mut faults_out);
-    let csv_err = |e: csv::Error| Error::Other(format!("writing CSV: {e}"));
-    runs_w.write_record(RUNS_COLUMNS).map_err(csv_err)?;
-    faults_w.write_record(FAULTS_COLUMNS).map_err(csv_err)?;
     let mut agg = Aggregator::new(&spec.policies);
-    let per_run = spec.policies.len();
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;
-        let rp = s.dir.join("runs.csv");
-        let fp = s.dir.join("faults.csv");
-        let rows = read_csv(&rp, &RUNS_COLUMNS)?;
-        let faults = read_csv(&fp, &FAULTS_COLUMNS)?;
-        let expected = (s.range.1 - s.range.0) as usize * per_run;
-        if rows.len() != expected {
-            return Err(bad(format!("{}: {} rows, expected {expected}: an incomplete shard", rp.display(), rows.len())));
-        }
-        let mut fk = 0;
-        for (chunk_idx, chunk) in rows.chunks(per_run).enumerate() {
-            let run = s.range.0 + chunk_idx as u64;
-            let metrics: Vec<RunMetrics> = chunk
-                .iter()
-                .enumerate()
-                .map(|(i, r)| parse_row(&rp, 2 + chunk_idx * per_run + i, r))
-                .collect::<Result<_>>()?;
-            for (m, p) in metrics.iter().zip(&spec.policies) {
-                if m.run != run || m.policy != *p {
-                    return Err(bad(format!("{}: rows out of order at run {run}", rp.display())));
-                }
-            }
-            let mut draw = RunDraw {
-                run,
-                plant: Vec::new(),
-                faults: Vec::new(),
-            };
-            while fk < faults.len() {
-                let (r, f) = parse_fault(&fp, fk + 2, &faults[fk])?;
-                if r != run {
-                    break;
-                }
-                draw.faults.push(f);
-                fk += 1;
-            }
-            for r in chunk {
-                runs_w.write_record(r).map_err(csv_err)?;
-            }
-            for r in &faults[fk - draw.faults.len()..fk] {
-                faults_w.write_record(r).map_err(csv_err)?;
-            }
-            agg.add_run(&draw, &metrics);
-        }
-        if fk != faults.len() {
-            return Err(bad(format!("{}: faults of runs outside the shard", fp.display())));
+        for (draw, rows) in parse_runs(
+            &s.dir.join("runs.csv"),
+            &s.dir.join("faults.csv"),
+            s.range,
+            &spec.policies,
+        )? {
+            agg.add_run(&draw, &rows);
         }
     }
-    runs_w.flush().map_err(|e| Error::io("runs.csv", e))?;
-    faults_w.flush().map_err(|e| Error::io("faults.csv", e))?;
-    drop(runs_w);
-    drop(faults_w);
-    for (w, name) in [(runs_out, "runs.csv"), (faults_out, "faults.csv")] {
-        let f = w.into_inner().map_err(|e| Error::Other(format!("{name}: {e}")))?;
-        f.sync_all().map_err(|e| Error::io(name, e))?;
-    }
-    let kinds: std::collections::BTreeSet<&str> = shards.iter().map(|s| s.backend.as_str()).collect();
-    let adapters: std::collections::BTreeSet<&str> = shards.iter().map(|s| s.adapter.as_str()).collect();
+    let runs: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("runs.csv")).collect();
+    let faults: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("faults.csv")).collect();
+    concatenate(out, "runs.csv", &RUNS_COLUMNS, &runs)?;
+    concatenate(out, "faults.csv", &FAULTS_COLUMNS, &faults)?;
+    let kinds: std::collections::BTreeSet<&str> =
+        shards.iter().map(|s| s.backend.as_str()).collect();
+    let adapters: std::collections::BTreeSet<&str> =
+        shards.iter().map(|s| s.adapter.as_str()).collect();
     let result = CampaignResult {
         runs: 0..spec.runs,
         policies: agg.finish(),
-        backend_kind: if kinds.len() == 1 && kinds.contains("gpu") { "gpu" } else { "cpu" },
+        backend_kind: if kinds.len() == 1 && kinds.contains("gpu") {
+            "gpu"
+        } else {
+            "cpu"
+        },
         adapter: adapters.into_iter().collect::<Vec<_>>().join(" | "),
         seconds,
+        resumed_runs: 0,
     };
     out.write("campaign.toml", text.as_bytes())?;
-    let _ = std::io::stdout().flush();
     Ok((spec, result))
 }

@@ -11,8 +11,6 @@ use crate::engine::{Backend, BatchConfig, Lane, RunDraw};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::report::{csv_number, OutputDir};
 use crate::{Error, Result};
-use std::fs::File;
-use std::io::BufWriter;
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -23,6 +21,8 @@ pub struct RunOptions {
     pub shard: Option<(u64, u64)>,
     /// Runs per chunk (0: the backend's preference).
     pub chunk_runs: usize,
+    /// Continue an interrupted run from its complete chunks.
+    pub resume: bool,
 }
 
 /// What a finished campaign produced.
@@ -32,6 +32,8 @@ pub struct CampaignResult {
     pub backend_kind: &'static str,
     pub adapter: String,
     pub seconds: f64,
+    /// Runs read back from an interrupted run's complete chunks.
+    pub resumed_runs: u64,
 }
 
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
@@ -99,7 +101,11 @@ pub fn runs_record(r: &RunMetrics) -> [String; 16] {
         case_labels(r.cases),
         csv_number(r.min_gap_m),
         csv_number(r.max_abs_y_m),
-        r.fault_delays.iter().map(|d| d.map(csv_number).unwrap_or_default()).collect::<Vec<_>>().join(";"),
+        r.fault_delays
+            .iter()
+            .map(|d| d.map(csv_number).unwrap_or_default())
+            .collect::<Vec<_>>()
+            .join(";"),
     ]
 }
 
@@ -131,17 +137,21 @@ pub fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
     })
 }
 
-fn csv_writer(out: &OutputDir, name: &str) -> Result<csv::Writer<BufWriter<File>>> {
-    let p = out.path(name);
-    let f = File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
-    Ok(csv::Writer::from_writer(BufWriter::with_capacity(
-        1 << 20,
-        f,
-    )))
-}
-
 fn csv_err(e: csv::Error) -> Error {
     Error::Other(format!("writing CSV: {e}"))
+}
+
+fn csv_bytes<const N: usize>(
+    header: [&str; N],
+    records: impl Iterator<Item = [String; N]>,
+) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header).map_err(csv_err)?;
+    for r in records {
+        w.write_record(r).map_err(csv_err)?;
+    }
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("CSV: {e}")))
 }
 
 /// The shared batch configuration of a campaign.
@@ -153,9 +163,14 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
     }
 }
 
-/// Runs the campaign's runs (or its shard) on `backend`, writing `runs.csv` and
-/// `faults.csv` into `out`. `progress(done, total)` is called after each chunk;
-/// `cancel` stops between chunks with [`Error::Other`] ("interrupted").
+/// Runs the campaign's runs (or its shard) on `backend` into `out`.
+///
+/// Each chunk of runs is written durably to `chunks/` in the staging folder
+/// (temporary name, fsync, rename); with `opts.resume`, complete chunks left
+/// by an interrupted run are read back instead of recomputed. At the end the
+/// chunks are concatenated into `runs.csv` and `faults.csv`.
+/// `progress(done, total)` is called after each chunk; `cancel` stops between
+/// chunks with [`Error::Other`] ("interrupted").
 pub fn run_campaign(
     spec: &CampaignSpec,
     backend: &dyn Backend,
@@ -173,67 +188,109 @@ pub fn run_campaign(
     } else {
         (backend.preferred_batch() / (spec.policies.len() + 1)).max(1)
     } as u64;
-    let mut runs_csv = csv_writer(out, "runs.csv")?;
-    let mut faults_csv = csv_writer(out, "faults.csv")?;
-    runs_csv.write_record(RUNS_COLUMNS).map_err(csv_err)?;
-    faults_csv.write_record(FAULTS_COLUMNS).map_err(csv_err)?;
+    let state = serde_json::json!({
+        "campaign_sha256": spec.sha256,
+        "seed": spec.seed,
+        "runs": spec.runs,
+        "shard": opts.shard.map(|(k, n)| vec![k, n]),
+        "chunk_runs": chunk,
+        "policies": spec.policies.iter().map(|p| p.name()).collect::<Vec<_>>(),
+    });
+    let state_path = out.path("progress.json");
+    if opts.resume && state_path.exists() {
+        let old: serde_json::Value = std::fs::read(&state_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default();
+        if old != state {
+            return Err(Error::Usage(format!(
+                "cannot resume from {}: it was started with another campaign, seed, run count, shard, chunk size or policy list ({old} vs {state})",
+                out.staging().display()
+            )));
+        }
+    } else {
+        let chunks = out.path("chunks");
+        if chunks.exists() {
+            std::fs::remove_dir_all(&chunks).map_err(|e| Error::io("clearing chunks", e))?;
+        }
+        out.write_durable("progress.json", state.to_string().as_bytes())?;
+    }
+    std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
     let mut agg = Aggregator::new(&spec.policies);
     let per_run = spec.policies.len() + 1;
+    let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;
+    let mut resumed = 0;
     progress(0, total);
     while start < range.end {
         if cancel.load(Ordering::SeqCst) {
-            return Err(Error::Other("interrupted".into()));
+            return Err(Error::Other(format!(
+                "interrupted: complete chunks kept in {}; run again with --resume to continue",
+                out.staging().display()
+            )));
         }
         let end = (start + chunk).min(range.end);
-        let draws: Vec<RunDraw> = (start..end).map(|r| draw_run(spec, r)).collect();
-        let lanes: Vec<Lane> = draws
-            .iter()
-            .flat_map(|d| {
-                std::iter::once(Lane {
-                    draw: d,
-                    policy: None,
-                })
-                .chain(spec.policies.iter().map(move |&p| Lane {
-                    draw: d,
-                    policy: Some(p),
-                }))
-            })
-            .collect();
-        let metrics = backend.run_lanes(&cfg, &lanes)?;
-        for (k, d) in draws.iter().enumerate() {
-            let lane = &metrics[k * per_run..(k + 1) * per_run];
-            let rows: Vec<RunMetrics> = spec
-                .policies
+        let runs_name = format!("chunks/{start:012}.runs.csv");
+        let faults_name = format!("chunks/{start:012}.faults.csv");
+        let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
+        if opts.resume && rp.exists() && fp.exists() {
+            // the runs file is written last: its presence marks a complete chunk
+            for (draw, rows) in super::merge::parse_runs(&rp, &fp, (start, end), &spec.policies)? {
+                agg.add_run(&draw, &rows);
+            }
+            resumed += end - start;
+        } else {
+            let draws: Vec<RunDraw> = (start..end).map(|r| draw_run(spec, r)).collect();
+            let lanes: Vec<Lane> = draws
                 .iter()
-                .enumerate()
-                .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
+                .flat_map(|d| {
+                    std::iter::once(Lane {
+                        draw: d,
+                        policy: None,
+                    })
+                    .chain(spec.policies.iter().map(move |&p| Lane {
+                        draw: d,
+                        policy: Some(p),
+                    }))
+                })
                 .collect();
-            for r in &rows {
-                runs_csv.write_record(runs_record(r)).map_err(csv_err)?;
+            let metrics = backend.run_lanes(&cfg, &lanes)?;
+            let mut all_rows = Vec::with_capacity(draws.len() * spec.policies.len());
+            for (k, d) in draws.iter().enumerate() {
+                let lane = &metrics[k * per_run..(k + 1) * per_run];
+                let rows: Vec<RunMetrics> = spec
+                    .policies
+                    .iter()
+                    .enumerate()
+                    .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
+                    .collect();
+                agg.add_run(d, &rows);
+                all_rows.extend(rows);
             }
-            for rec in fault_records(d) {
-                faults_csv.write_record(rec).map_err(csv_err)?;
-            }
-            agg.add_run(d, &rows);
+            out.write_durable(
+                &faults_name,
+                &csv_bytes(FAULTS_COLUMNS, draws.iter().flat_map(fault_records))?,
+            )?;
+            out.write_durable(
+                &runs_name,
+                &csv_bytes(RUNS_COLUMNS, all_rows.iter().map(runs_record))?,
+            )?;
         }
+        run_parts.push(rp);
+        fault_parts.push(fp);
         start = end;
         progress(start - range.start, total);
     }
-    for (w, name) in [(runs_csv, "runs.csv"), (faults_csv, "faults.csv")] {
-        let f = w
-            .into_inner()
-            .map_err(|e| Error::Other(format!("{name}: {e}")))?;
-        let f = f
-            .into_inner()
-            .map_err(|e| Error::Other(format!("{name}: {e}")))?;
-        f.sync_all().map_err(|e| Error::io(name, e))?;
-    }
+    super::merge::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
+    super::merge::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
+    std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
     Ok(CampaignResult {
         runs: range,
         policies: agg.finish(),
         backend_kind: backend.kind(),
         adapter: backend.adapter(),
         seconds: started.elapsed().as_secs_f64(),
+        resumed_runs: resumed,
     })
 }

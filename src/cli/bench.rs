@@ -33,7 +33,9 @@ fn median(mut v: Vec<BenchResult>) -> BenchResult {
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
     if a.platoons == 0 || !(a.duration > 0.0) || a.repeat == 0 {
-        return Err(Error::usage("--platoons, --duration and --repeat must be positive"));
+        return Err(Error::usage(
+            "--platoons, --duration and --repeat must be positive",
+        ));
     }
     let mut results = Vec::new();
     if a.backend != "gpu" {
@@ -41,7 +43,10 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         let threads = cpu.threads();
         eprintln!("bench: measuring the CPU's f32 multiply-add peak ({threads} threads)...");
         let peak = cpu_peak_flops(threads);
-        eprintln!("bench: cpu, {} platoons x {} s, {} repetitions...", a.platoons, a.duration, a.repeat);
+        eprintln!(
+            "bench: cpu, {} platoons x {} s, {} repetitions...",
+            a.platoons, a.duration, a.repeat
+        );
         let runs = (0..a.repeat)
             .map(|_| run_bench(&cpu, threads, a.platoons, a.duration, peak))
             .collect::<Result<Vec<_>, _>>()?;
@@ -56,7 +61,10 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     }
     for r in &results {
         if a.json {
-            println!("{}", serde_json::to_string(r).map_err(|e| Error::Other(e.to_string()))?);
+            println!(
+                "{}",
+                serde_json::to_string(r).map_err(|e| Error::Other(e.to_string()))?
+            );
         } else {
             println!(
                 "{:<4} {:<40} {:>3} threads  {:>6} platoons x {:>6} steps in {:>7.3} s: {:>10.3e} vehicle-steps/s, {:>10.3e} platoon-steps/s, {:.0} FLOP/vehicle-step, {:.1} % of {:.3e} FLOP/s",

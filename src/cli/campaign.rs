@@ -48,12 +48,73 @@ pub struct RunArgs {
     /// Runs only the K-th of N contiguous slices of run indices (K from 1 to N).
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
+    /// Takes K/N from the environment: SLURM_ARRAY_TASK_ID with SLURM_ARRAY_TASK_COUNT
+    /// (or SLURM_ARRAY_TASK_MIN/MAX), or JOB_COMPLETION_INDEX (0-based) with --shard-count.
+    #[arg(long, conflicts_with = "shard")]
+    shard_from_env: bool,
+    /// N for --shard-from-env when the environment does not give it (Kubernetes Indexed Jobs).
+    #[arg(long, value_name = "N")]
+    shard_count: Option<u64>,
+    /// Continues an interrupted run into the same --out folder from its complete chunks.
+    #[arg(long, requires = "out")]
+    resume: bool,
     /// CPU threads (default: all).
     #[arg(long)]
     threads: Option<usize>,
     /// Runs per chunk (default: the backend's choice).
     #[arg(long, default_value_t = 0)]
     chunk: usize,
+}
+
+/// `(K, N)` from the variables of a Slurm job array or a Kubernetes Indexed Job.
+pub fn shard_from_env(
+    var: impl Fn(&str) -> Option<String>,
+    count: Option<u64>,
+) -> Result<(u64, u64), Error> {
+    let num = |k: &str| -> Result<Option<u64>, Error> {
+        match var(k) {
+            None => Ok(None),
+            Some(v) => v.trim().parse().map(Some).map_err(|_| {
+                Error::usage(format!(
+                    "--shard-from-env: {k}={v} is not a non-negative integer"
+                ))
+            }),
+        }
+    };
+    let (k, n) = if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+        let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let n = match (count, num("SLURM_ARRAY_TASK_COUNT")?, num("SLURM_ARRAY_TASK_MAX")?) {
+            (Some(n), _, _) => n,
+            (None, Some(c), _) => c,
+            (None, None, Some(max)) => max + 1 - min,
+            _ => {
+                return Err(Error::usage(
+                    "--shard-from-env: SLURM_ARRAY_TASK_ID is set but neither SLURM_ARRAY_TASK_COUNT nor SLURM_ARRAY_TASK_MAX (nor --shard-count)",
+                ))
+            }
+        };
+        (
+            id.checked_sub(min).ok_or_else(|| {
+                Error::usage("--shard-from-env: SLURM_ARRAY_TASK_ID below SLURM_ARRAY_TASK_MIN")
+            })? + 1,
+            n,
+        )
+    } else if let Some(idx) = num("JOB_COMPLETION_INDEX")? {
+        let n = count.ok_or_else(|| {
+            Error::usage("--shard-from-env: JOB_COMPLETION_INDEX needs --shard-count N")
+        })?;
+        (idx + 1, n)
+    } else {
+        return Err(Error::usage(
+            "--shard-from-env: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set",
+        ));
+    };
+    if n == 0 || k == 0 || k > n {
+        return Err(Error::usage(format!(
+            "--shard-from-env: shard {k}/{n} is out of range"
+        )));
+    }
+    Ok((k, n))
 }
 
 fn parse_shard(s: &str) -> Result<(u64, u64), Error> {
@@ -149,7 +210,11 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     if let Some(s) = a.seed {
         spec.seed = s;
     }
-    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    let shard = if a.shard_from_env {
+        Some(shard_from_env(|k| std::env::var(k).ok(), a.shard_count)?)
+    } else {
+        a.shard.as_deref().map(parse_shard).transpose()?
+    };
     let backend = select_backend(&a.backend, a.threads)?;
     let dir = a
         .out
@@ -176,15 +241,25 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             if c.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
-            eprintln!("\ninterrupt: stopping after the current chunk; nothing will be written");
+            eprintln!(
+                "\ninterrupt: stopping after the current chunk; no result file will be written"
+            );
         });
     }
-    let out = OutputDir::create(&dir)?;
-    let text = std::fs::read(&a.file).map_err(|e| Error::io(format!("reading {}", a.file.display()), e))?;
+    if dir.exists() && !a.resume {
+        return Err(Error::usage(format!(
+            "--out {}: the folder exists already",
+            dir.display()
+        )));
+    }
+    let out = OutputDir::resumable(&dir, a.resume)?;
+    let text = std::fs::read(&a.file)
+        .map_err(|e| Error::io(format!("reading {}", a.file.display()), e))?;
     out.write("campaign.toml", &text)?;
     let opts = RunOptions {
         shard,
         chunk_runs: a.chunk,
+        resume: a.resume,
     };
     let total = range.end - range.start;
     let mut progress = Progress::new(total);
@@ -265,6 +340,12 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             );
         }
     }
+    if result.resumed_runs > 0 {
+        println!(
+            "  resumed {} runs from the interrupted run's complete chunks",
+            result.resumed_runs
+        );
+    }
     println!("  results in {}", dir.display());
     Ok(())
 }
@@ -317,5 +398,59 @@ impl Progress {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env<'a>(pairs: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |k| {
+            pairs
+                .iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        }
+    }
+
+    #[test]
+    fn shards_from_slurm_and_kubernetes() {
+        let s = |p: &[(&str, &str)], c| shard_from_env(env(p), c);
+        assert_eq!(
+            s(
+                &[
+                    ("SLURM_ARRAY_TASK_ID", "3"),
+                    ("SLURM_ARRAY_TASK_COUNT", "4"),
+                    ("SLURM_ARRAY_TASK_MIN", "1")
+                ],
+                None
+            )
+            .unwrap(),
+            (3, 4)
+        );
+        assert_eq!(
+            s(
+                &[
+                    ("SLURM_ARRAY_TASK_ID", "0"),
+                    ("SLURM_ARRAY_TASK_MIN", "0"),
+                    ("SLURM_ARRAY_TASK_MAX", "7")
+                ],
+                None
+            )
+            .unwrap(),
+            (1, 8)
+        );
+        assert_eq!(
+            s(&[("JOB_COMPLETION_INDEX", "4")], Some(5)).unwrap(),
+            (5, 5)
+        );
+        assert!(s(&[("JOB_COMPLETION_INDEX", "5")], Some(5)).is_err());
+        assert!(s(&[("JOB_COMPLETION_INDEX", "1")], None).is_err());
+        assert!(s(&[], Some(3)).is_err());
+        assert_eq!(parse_shard("2/8").unwrap(), (2, 8));
+        assert!(
+            parse_shard("0/8").is_err() && parse_shard("9/8").is_err() && parse_shard("x").is_err()
+        );
     }
 }

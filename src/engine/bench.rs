@@ -56,7 +56,10 @@ pub fn cpu_peak_flops(threads: usize) -> f64 {
             .into_par_iter()
             .map(|k| {
                 let mut acc = [1.0f32 + k as f32 * 1e-3; LANES];
-                let (a, b) = (std::hint::black_box(0.999_999f32), std::hint::black_box(1e-7f32));
+                let (a, b) = (
+                    std::hint::black_box(0.999_999f32),
+                    std::hint::black_box(1e-7f32),
+                );
                 for _ in 0..ITERS {
                     for x in acc.iter_mut() {
                         *x = *x * a + b;
@@ -72,9 +75,21 @@ pub fn cpu_peak_flops(threads: usize) -> f64 {
 }
 
 /// Runs the workload once on `backend`.
-pub fn run_bench(backend: &dyn Backend, threads: usize, platoons: u64, duration: f64, peak_flops: f64) -> crate::Result<BenchResult> {
+pub fn run_bench(
+    backend: &dyn Backend,
+    threads: usize,
+    platoons: u64,
+    duration: f64,
+    peak_flops: f64,
+) -> crate::Result<BenchResult> {
     let (cfg, draws) = workload(platoons, duration);
-    let lanes: Vec<Lane> = draws.iter().map(|d| Lane { draw: d, policy: Some(cfg.template.policy) }).collect();
+    let lanes: Vec<Lane> = draws
+        .iter()
+        .map(|d| Lane {
+            draw: d,
+            policy: Some(cfg.template.policy),
+        })
+        .collect();
     let steps = cfg.template.total_steps();
     let flops = super::flops::flops_per_vehicle_step(&cfg.lane_spec(&lanes[0]), steps.min(20_000));
     let t0 = std::time::Instant::now();
@@ -95,6 +110,10 @@ pub fn run_bench(backend: &dyn Backend, threads: usize, platoons: u64, duration:
         platoon_steps_per_s: platoon_steps / seconds,
         flops_per_vehicle_step: flops,
         peak_flops,
-        flop_fraction: if peak_flops > 0.0 { vps * flops / peak_flops } else { f64::NAN },
+        flop_fraction: if peak_flops > 0.0 {
+            vps * flops / peak_flops
+        } else {
+            f64::NAN
+        },
     })
 }

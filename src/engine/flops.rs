@@ -21,7 +21,9 @@ use num_traits::{Float, FloatConst, Num, NumCast, One, ToPrimitive, Zero};
 use std::cell::Cell;
 use std::fmt;
 use std::num::FpCategory;
-use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Rem, RemAssign, Sub, SubAssign};
+use std::ops::{
+    Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Rem, RemAssign, Sub, SubAssign,
+};
 
 thread_local! {
     static FLOPS: Cell<u64> = const { Cell::new(0) };
@@ -176,7 +178,14 @@ impl Float for Counted {
     fn epsilon() -> Self {
         Counted(f32::EPSILON)
     }
-    predicate!(is_nan, is_infinite, is_finite, is_normal, is_sign_positive, is_sign_negative);
+    predicate!(
+        is_nan,
+        is_infinite,
+        is_finite,
+        is_normal,
+        is_sign_positive,
+        is_sign_negative
+    );
     fn classify(self) -> FpCategory {
         self.0.classify()
     }
@@ -241,8 +250,22 @@ macro_rules! consts {
 
 impl FloatConst for Counted {
     consts!(
-        E, FRAC_1_PI, FRAC_1_SQRT_2, FRAC_2_PI, FRAC_2_SQRT_PI, FRAC_PI_2, FRAC_PI_3, FRAC_PI_4, FRAC_PI_6,
-        FRAC_PI_8, LN_10, LN_2, LOG10_E, LOG2_E, PI, SQRT_2,
+        E,
+        FRAC_1_PI,
+        FRAC_1_SQRT_2,
+        FRAC_2_PI,
+        FRAC_2_SQRT_PI,
+        FRAC_PI_2,
+        FRAC_PI_3,
+        FRAC_PI_4,
+        FRAC_PI_6,
+        FRAC_PI_8,
+        LN_10,
+        LN_2,
+        LOG10_E,
+        LOG2_E,
+        PI,
+        SQRT_2,
     );
 }
 

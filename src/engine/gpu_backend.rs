@@ -139,10 +139,10 @@ impl GpuBackend {
 
     /// Lanes per chunk for a platoon of `n` vehicles.
     fn chunk_lanes(&self, n: usize) -> usize {
-        let by_storage = self
-            .gpu
-            .limits()
-            .max_storage_elements(layout::max_lane_binding_bytes(n)) as usize;
+        let by_storage =
+            self.gpu
+                .limits()
+                .max_storage_elements(layout::max_lane_binding_bytes(n)) as usize;
         let wanted = self
             .options
             .chunk_lanes
@@ -177,9 +177,9 @@ impl GpuBackend {
         let gpu = &self.gpu;
         let input_buf = gpu.storage_buffer("lane inputs", &inputs)?;
         let state_buf = gpu.storage_buffer("lane states", &states)?;
-        let output_buf = gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
-        let dispatch_buf =
-            gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
+        let output_buf =
+            gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
+        let dispatch_buf = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
         let mut done = 0u32;
         while done < total_steps {
@@ -201,7 +201,9 @@ impl GpuBackend {
                 // aim at the target time, growing at most 8x per dispatch
                 let per_step = took.max(1e-6) / f64::from(now);
                 let want = (self.options.target_dispatch_s / per_step).floor();
-                *steps = want.clamp(1.0, 8.0 * f64::from(now)).min(f64::from(total_steps)) as u32;
+                *steps = want
+                    .clamp(1.0, 8.0 * f64::from(now))
+                    .min(f64::from(total_steps)) as u32;
             }
         }
         let out: Vec<u32> = gpu.read_buffer(&output_buf, wo * lanes.len())?;
@@ -250,7 +252,10 @@ impl Backend for GpuBackend {
         if i.driver.is_empty() {
             format!("{} ({}, {})", i.name, i.backend, i.device_type)
         } else {
-            format!("{} ({}, {}, {})", i.name, i.backend, i.device_type, i.driver)
+            format!(
+                "{} ({}, {}, {})",
+                i.name, i.backend, i.device_type, i.driver
+            )
         }
     }
 
@@ -268,9 +273,10 @@ impl Backend for GpuBackend {
             let x0 = layout::initial_positions(cfg);
             let chunk = self.chunk_lanes(n);
             // a short first dispatch (one diagnosis sample) measures the pace
-            let mut steps = self.options.steps_per_dispatch.unwrap_or_else(|| {
-                (cfg.template.steps_per_sample() as u32).clamp(1, 100)
-            });
+            let mut steps = self
+                .options
+                .steps_per_dispatch
+                .unwrap_or_else(|| (cfg.template.steps_per_sample() as u32).clamp(1, 100));
             for part in lanes.chunks(chunk) {
                 stats.chunks += 1;
                 out.extend(self.run_chunk(
@@ -443,7 +449,10 @@ pub fn bake_constants(
                     no + 1
                 ))
             })?;
-            out.push_str(&format!("const {name}: {ty} = {};\n", value.wgsl(name, ty)?));
+            out.push_str(&format!(
+                "const {name}: {ty} = {};\n",
+                value.wgsl(name, ty)?
+            ));
             continue;
         }
         out.push_str(line);
@@ -610,8 +619,13 @@ mod tests {
     fn a_missing_constant_is_an_error() {
         let mut values = host_constants(&config(Params::default())).unwrap();
         values.remove("VC_MASS");
-        let err = bake_constants(&wgsl::MODEL, &values).unwrap_err().to_string();
-        assert!(err.contains("VC_MASS") && err.starts_with("model.wgsl:"), "{err}");
+        let err = bake_constants(&wgsl::MODEL, &values)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("VC_MASS") && err.starts_with("model.wgsl:"),
+            "{err}"
+        );
     }
 
     /// (struct name, words per vehicle count `n`).
@@ -654,13 +668,31 @@ mod tests {
             params.platoon.initial_gaps = vec![6.0; n - 1];
             let src = KernelSource::campaign(&config(params)).unwrap();
             let m = wgsl::validate(&src.files()).unwrap().module;
-            assert_eq!(wgsl_struct_words(&m, "LaneInput"), layout::lane_input_words(n));
-            assert_eq!(wgsl_struct_words(&m, "LaneState"), layout::lane_state_words(n));
-            assert_eq!(wgsl_struct_words(&m, "LaneOutput"), layout::lane_output_words(n));
+            assert_eq!(
+                wgsl_struct_words(&m, "LaneInput"),
+                layout::lane_input_words(n)
+            );
+            assert_eq!(
+                wgsl_struct_words(&m, "LaneState"),
+                layout::lane_state_words(n)
+            );
+            assert_eq!(
+                wgsl_struct_words(&m, "LaneOutput"),
+                layout::lane_output_words(n)
+            );
             assert_eq!(wgsl_struct_words(&m, "Fault"), layout::FAULT_WORDS);
-            assert_eq!(wgsl_struct_words(&m, "WheelDrive"), layout::WHEEL_DRIVE_WORDS);
-            assert_eq!(wgsl_struct_words(&m, "VehicleState"), layout::VEHICLE_STATE_WORDS);
-            assert_eq!(wgsl_struct_words(&m, "WheelState"), layout::WHEEL_STATE_WORDS);
+            assert_eq!(
+                wgsl_struct_words(&m, "WheelDrive"),
+                layout::WHEEL_DRIVE_WORDS
+            );
+            assert_eq!(
+                wgsl_struct_words(&m, "VehicleState"),
+                layout::VEHICLE_STATE_WORDS
+            );
+            assert_eq!(
+                wgsl_struct_words(&m, "WheelState"),
+                layout::WHEEL_STATE_WORDS
+            );
             assert_eq!(wgsl_struct_words(&m, "Dispatch"), layout::DISPATCH_WORDS);
             use layout::{fault, input, output, state};
             for (st, member, word) in [

@@ -166,7 +166,9 @@ fn fixed_steps(x: f64) -> [u32; 2] {
         return [u32::MAX, u32::MAX];
     }
     let whole = x.floor();
-    let frac = ((x - whole) * 4_294_967_296.0).floor().min(f64::from(u32::MAX));
+    let frac = ((x - whole) * 4_294_967_296.0)
+        .floor()
+        .min(f64::from(u32::MAX));
     [whole as u32, frac as u32]
 }
 
@@ -397,7 +399,9 @@ mod tests {
     #[test]
     fn first_steps_follow_the_f64_comparison() {
         for dt in [1e-3, 1e-4, 0.01, 0.003, 1.0 / 3.0] {
-            for &t in &[0.0, -1.0, 1e-9, 0.1, 0.3, 1.0, 2.5, 10.0, 17.123_456, 29.999] {
+            for &t in &[
+                0.0, -1.0, 1e-9, 0.1, 0.3, 1.0, 2.5, 10.0, 17.123_456, 29.999,
+            ] {
                 let k = first_step_at(t, dt);
                 assert!(f64::from(k) * dt >= t, "dt {dt} t {t} k {k}");
                 if k > 0 {

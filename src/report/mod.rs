@@ -18,22 +18,29 @@ pub struct OutputDir {
     final_dir: PathBuf,
     staging: PathBuf,
     committed: bool,
+    /// Keep the staging folder when dropped uncommitted (resumable runs).
+    keep: bool,
+}
+
+fn split_out(dir: &Path) -> Result<(PathBuf, String)> {
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent)
+        .map_err(|e| Error::io(format!("creating {}", parent.display()), e))?;
+    let name = dir
+        .file_name()
+        .ok_or_else(|| Error::usage(format!("--out {}: not a folder name", dir.display())))?
+        .to_string_lossy()
+        .into_owned();
+    Ok((parent, name))
 }
 
 impl OutputDir {
     /// Creates the staging folder next to `dir` (nothing appears under `dir` yet).
     pub fn create(dir: &Path) -> Result<Self> {
-        let parent = match dir.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        fs::create_dir_all(&parent)
-            .map_err(|e| Error::io(format!("creating {}", parent.display()), e))?;
-        let name = dir
-            .file_name()
-            .ok_or_else(|| Error::usage(format!("--out {}: not a folder name", dir.display())))?
-            .to_string_lossy()
-            .into_owned();
+        let (parent, name) = split_out(dir)?;
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
         if staging.exists() {
             fs::remove_dir_all(&staging)
@@ -45,7 +52,53 @@ impl OutputDir {
             final_dir: dir.to_path_buf(),
             staging,
             committed: false,
+            keep: false,
         })
+    }
+
+    /// A staging folder with a fixed name (`.NAME.partial`) that survives an
+    /// interruption, so that `--resume` can continue from its complete chunks.
+    /// Without `resume`, a leftover partial folder is cleared first.
+    pub fn resumable(dir: &Path, resume: bool) -> Result<Self> {
+        let (parent, name) = split_out(dir)?;
+        let staging = parent.join(format!(".{name}.partial"));
+        if staging.exists() && !resume {
+            fs::remove_dir_all(&staging)
+                .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
+        }
+        fs::create_dir_all(&staging)
+            .map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
+        Ok(OutputDir {
+            final_dir: dir.to_path_buf(),
+            staging,
+            committed: false,
+            keep: true,
+        })
+    }
+
+    /// The staging folder.
+    pub fn staging(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Writes `file` durably: a temporary name, fsync, rename, fsync of the folder.
+    pub fn write_durable(&self, file: &str, bytes: &[u8]) -> Result<()> {
+        let tmp = self.path(&format!("{file}.tmp"));
+        {
+            let mut f = fs::File::create(&tmp)
+                .map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
+            f.write_all(bytes)
+                .and_then(|_| f.sync_all())
+                .map_err(|e| Error::io(format!("writing {}", tmp.display()), e))?;
+        }
+        let to = self.path(file);
+        fs::rename(&tmp, &to).map_err(|e| Error::io(format!("renaming {}", to.display()), e))?;
+        if let Some(parent) = to.parent() {
+            if let Ok(d) = fs::File::open(parent) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(())
     }
 
     /// Path of a file inside the staging folder.
@@ -87,7 +140,7 @@ impl OutputDir {
 
 impl Drop for OutputDir {
     fn drop(&mut self) {
-        if !self.committed {
+        if !self.committed && !self.keep {
             let _ = fs::remove_dir_all(&self.staging);
         }
     }
