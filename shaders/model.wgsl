@@ -264,30 +264,24 @@ fn split_fold(s: ptr<function, SplitState>) {
     }
 }
 
-// The RK4 stage state hi + (lo + h k).
-fn rk4_stage(s: ptr<function, SplitState>, h: f32, k: ptr<function, array<f32, 14>>) -> array<f32, 14> {
-    var out = (*s).hi;
-    for (var n = 0u; n < NS; n = n + 1u) {
-        out[n] = out[n] + ((*s).lo[n] + h * (*k)[n]);
-    }
-    return out;
-}
-
 // RK4 on the split state (src/sim/integrator.rs, rk4_step_split), with
-// f = vehicle_derivatives under the inputs held over the step.
+// f = vehicle_derivatives under the inputs held over the step: stages at
+// hi + (lo + h k), the increment added to lo only, then whole quanta folded.
+// The four stages share one call site (the compiler inlines every call).
 fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, inp: ptr<function, VehicleInputs>) {
     let half = dt * 0.5;
+    var ks: array<array<f32, 14>, 4>;
     var x = split_value(s);
-    var k1 = vehicle_derivatives(inp, &x);
-    x = rk4_stage(s, half, &k1);
-    var k2 = vehicle_derivatives(inp, &x);
-    x = rk4_stage(s, half, &k2);
-    var k3 = vehicle_derivatives(inp, &x);
-    x = rk4_stage(s, dt, &k3);
-    var k4 = vehicle_derivatives(inp, &x);
+    for (var stage = 0u; stage < 4u; stage = stage + 1u) {
+        ks[stage] = vehicle_derivatives(inp, &x);
+        let h = select(half, dt, stage == 2u);
+        for (var n = 0u; n < NS; n = n + 1u) {
+            x[n] = (*s).hi[n] + ((*s).lo[n] + h * ks[stage][n]);
+        }
+    }
     let sixth = dt / 6.0;
     for (var n = 0u; n < NS; n = n + 1u) {
-        (*s).lo[n] = (*s).lo[n] + sixth * (k1[n] + 2.0 * (k2[n] + k3[n]) + k4[n]);
+        (*s).lo[n] = (*s).lo[n] + sixth * (ks[0][n] + 2.0 * (ks[1][n] + ks[2][n]) + ks[3][n]);
     }
     split_fold(s);
 }

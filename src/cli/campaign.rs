@@ -246,6 +246,27 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             );
         });
     }
+    if a.resume && dir.join("summary.json").is_file() {
+        // a requeued task whose shard finished already: check it is this one
+        let info = platoon::campaign::merge::shard_info(&dir)?;
+        let want = shard.unwrap_or((1, 1));
+        if info.sha256 != spec.sha256
+            || info.seed != spec.seed
+            || (info.k, info.n) != want
+            || info.campaign_runs != spec.runs
+        {
+            return Err(Error::usage(format!(
+                "--resume: {} holds a finished result of another campaign, seed, run count or shard",
+                dir.display()
+            )));
+        }
+        println!(
+            "campaign {}: {} is already complete; nothing to resume",
+            spec.name,
+            dir.display()
+        );
+        return Ok(());
+    }
     if dir.exists() && !a.resume {
         return Err(Error::usage(format!(
             "--out {}: the folder exists already",
