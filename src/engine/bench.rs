@@ -20,6 +20,8 @@ pub struct BenchResult {
     pub flops_per_vehicle_step: f64,
     pub peak_flops: f64,
     pub flop_fraction: f64,
+    /// How `peak_flops` was measured (CPU: the FMA instruction set used).
+    pub peak_method: String,
 }
 
 /// The bench workload: `platoons` lanes of `duration` s.
@@ -43,35 +45,103 @@ pub fn workload(platoons: u64, duration: f64) -> (BatchConfig, Vec<RunDraw>) {
     (cfg, draws)
 }
 
-/// Peak single-precision multiply-add rate of this CPU with all threads of
-/// the global rayon pool [FLOP/s], from independent multiply-add chains that
-/// the compiler vectorises for the baseline target (no `target-cpu=native`).
+/// Peak single-precision FMA rate of this CPU with `threads` threads
+/// [FLOP/s, an FMA counting 2], from independent FMA chains. Uses AVX-512F or
+/// AVX2+FMA when the CPU has them (runtime detection; the shipped build
+/// targets plain x86-64), else the baseline multiply-add.
 pub fn cpu_peak_flops(threads: usize) -> f64 {
     use rayon::prelude::*;
-    const LANES: usize = 64;
-    const ITERS: usize = 2_000_000;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build();
     let run = || {
         let t0 = std::time::Instant::now();
-        let total: f32 = (0..threads)
-            .into_par_iter()
-            .map(|k| {
-                let mut acc = [1.0f32 + k as f32 * 1e-3; LANES];
-                let (a, b) = (
-                    std::hint::black_box(0.999_999f32),
-                    std::hint::black_box(1e-7f32),
-                );
-                for _ in 0..ITERS {
-                    for x in acc.iter_mut() {
-                        *x = *x * a + b;
-                    }
-                }
-                acc.iter().sum::<f32>()
-            })
-            .sum();
-        std::hint::black_box(total);
-        (2 * LANES * ITERS * threads) as f64 / t0.elapsed().as_secs_f64()
+        let flops: f64 = (0..threads.max(1)).into_par_iter().map(|k| fma_chains(k as f32)).sum();
+        flops / t0.elapsed().as_secs_f64()
     };
-    (0..3).map(|_| run()).fold(0.0, f64::max)
+    let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+    match pool {
+        Ok(p) => p.install(|| best(&run)),
+        Err(_) => best(&run),
+    }
+}
+
+/// Which FMA path [`cpu_peak_flops`] and the kernel can use here.
+pub fn cpu_simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return "avx2+fma";
+        }
+        "sse2"
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    "scalar"
+}
+
+const FMA_ITERS: usize = 4_000_000;
+
+/// Runs independent FMA chains for a while; returns the FLOPs done.
+fn fma_chains(seed: f32) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the feature was detected at run time.
+            return unsafe { fma_avx512(seed) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the features were detected at run time.
+            return unsafe { fma_avx2(seed) };
+        }
+    }
+    fma_portable(seed)
+}
+
+fn fma_portable(seed: f32) -> f64 {
+    const LANES: usize = 64;
+    let mut acc = [1.0f32 + seed * 1e-3; LANES];
+    let (a, b) = (std::hint::black_box(0.999_999f32), std::hint::black_box(1e-7f32));
+    for _ in 0..FMA_ITERS / 4 {
+        for x in acc.iter_mut() {
+            *x = *x * a + b;
+        }
+    }
+    std::hint::black_box(acc);
+    (2 * LANES * (FMA_ITERS / 4)) as f64
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_avx2(seed: f32) -> f64 {
+    use std::arch::x86_64::*;
+    // 10 independent chains hide the FMA latency (4-5 cycles, 2 ports)
+    let a = _mm256_set1_ps(std::hint::black_box(0.999_999));
+    let b = _mm256_set1_ps(std::hint::black_box(1e-7));
+    let mut r = [_mm256_set1_ps(1.0 + seed * 1e-3); 10];
+    for _ in 0..FMA_ITERS {
+        for x in r.iter_mut() {
+            *x = _mm256_fmadd_ps(*x, a, b);
+        }
+    }
+    std::hint::black_box(r);
+    (2 * 8 * 10 * FMA_ITERS) as f64
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_avx512(seed: f32) -> f64 {
+    use std::arch::x86_64::*;
+    let a = _mm512_set1_ps(std::hint::black_box(0.999_999));
+    let b = _mm512_set1_ps(std::hint::black_box(1e-7));
+    let mut r = [_mm512_set1_ps(1.0 + seed * 1e-3); 10];
+    for _ in 0..FMA_ITERS {
+        for x in r.iter_mut() {
+            *x = _mm512_fmadd_ps(*x, a, b);
+        }
+    }
+    std::hint::black_box(r);
+    (2 * 16 * 10 * FMA_ITERS) as f64
 }
 
 /// Runs the workload once on `backend`.
