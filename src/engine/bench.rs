@@ -185,5 +185,10 @@ pub fn run_bench(
         } else {
             f64::NAN
         },
+        peak_method: if backend.kind() == "cpu" {
+            format!("{} FMA chains, {threads} threads", cpu_simd_level())
+        } else {
+            "not measured".into()
+        },
     })
 }
