@@ -340,10 +340,10 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             "rate",
             "mean delay [s]"
         );
-        for (c, d) in &s.coverage {
-            if d.injected == 0 {
+        for c in platoon::faults::Component::ALL.map(|c| c.name()) {
+            let Some(d) = s.coverage.get(c).filter(|d| d.injected > 0) else {
                 continue;
-            }
+            };
             let (m, i) = structural
                 .iter()
                 .find(|x| x.0 == *c)

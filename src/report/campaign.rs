@@ -392,7 +392,11 @@ fn fmt(x: f64) -> String {
 
 fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> String {
     let mut out = String::new();
-    for (c, d) in &s.coverage {
+    // in the order of the paper's Table 1
+    for c in crate::faults::Component::ALL.map(|c| c.name()) {
+        let Some(d) = s.coverage.get(c) else {
+            continue;
+        };
         let d: &Detection = d;
         let (m, i) = structural
             .iter()
