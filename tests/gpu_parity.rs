@@ -658,3 +658,57 @@ fn tmp_debug_one() {
     }
     eprintln!("{:?}", gpu.last_run());
 }
+
+#[test]
+fn tmp_trace() {
+    let Some(b) = backend_or_skip("tmp") else {
+        return;
+    };
+    let gpu = b.gpu();
+    let spec = coverage();
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..1).map(|r| draw_run(&spec, r)).collect();
+    let lanes = lanes_of(&spec, &draws);
+    let lane = lanes[0];
+    let n = 4;
+    let src = KernelSource::campaign(&cfg).unwrap();
+    let program = gpu.compile("c", &src.files()).unwrap();
+    let kernel = gpu.kernel(&program, "run_lanes").unwrap();
+    let mut input = vec![0u32; layout::lane_input_words(n)];
+    layout::encode_lane_input(&cfg, &lane, &mut input).unwrap();
+    let x0 = layout::initial_positions(&cfg);
+    let mut st = vec![0u32; layout::lane_state_words(n)];
+    layout::initial_lane_state(&x0, &mut st);
+    let ib = gpu.storage_buffer("i", &input).unwrap();
+    let sb = gpu.storage_buffer("s", &st).unwrap();
+    let ob = gpu
+        .storage_buffer_zeroed("o", 4 * layout::lane_output_words(n) as u64)
+        .unwrap();
+    let db = gpu.uniform_buffer("d", &[1u32, 1, 0, 0]).unwrap();
+    let spec_l = cfg.lane_spec(&lane);
+    let mut sim = platoon::sim::PlatoonSim::<f32>::new(&spec_l);
+    let steps: usize = std::env::var("TMP_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(300);
+    let mut reported = 0;
+    for k in 0..steps {
+        gpu.dispatch(&kernel, &[&db, &ib, &sb, &ob], [1, 1, 1])
+            .unwrap();
+        sim.step();
+        let s: Vec<u32> = gpu.read_buffer(&sb, layout::lane_state_words(n)).unwrap();
+        assert_eq!(s[0], k as u32 + 1);
+        for v in 0..n {
+            let base = layout::LANE_STATE_HEADER_WORDS + v * layout::VEHICLE_STATE_WORDS;
+            let cpu = sim.state(v);
+            for c in 0..14 {
+                let g = f32::from_bits(s[base + c]) + f32::from_bits(s[base + 14 + c]);
+                let r = cpu[c];
+                if (g - r).abs() > 1e-4 * r.abs().max(1e-3) && reported < 20 {
+                    reported += 1;
+                    eprintln!("step {} vehicle {v} state {c}: GPU {g:e} CPU {r:e}", k + 1);
+                }
+            }
+        }
+    }
+}

@@ -55,7 +55,9 @@ fn draw_faults(m: &FaultModel, seed: u64, run: u64) -> Vec<Fault> {
         let period_u = rng.uniform_f64();
         let duty_u = rng.uniform_f64();
         let s_draw = rng.weighted_index(&m.sensor_modes).unwrap_or(0);
-        let _reserved = rng.next_u32();
+        // one word kept free for a future per-fault draw, so that adding it
+        // will not shift the draws of later faults
+        rng.next_u32();
 
         let vehicle = if m.same_vehicle && k > 0 {
             out[0].vehicle

@@ -1,7 +1,7 @@
 //! Campaign files (TOML). Every field is documented in `docs/campaigns.md`;
 //! unknown keys are errors; every error names the file, line and column.
 
-use crate::faults::{Component, SensorMode};
+use crate::faults::Component;
 use crate::fdi::Thresholds;
 use crate::mission::MissionCriteria;
 use crate::model::{Params, PlatoonParams, VehicleParams};
@@ -613,7 +613,6 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
         [1.0, 0.0, 0.0],
         "sensor_modes",
     )?;
-    let _ = SensorMode::Bias;
     Ok(FaultModel {
         per_platoon: (lo as u32, hi as u32),
         vehicles,

@@ -5,7 +5,7 @@ use super::stats::{distribution, paired, wilson, Distribution, Paired, Proportio
 use crate::engine::RunDraw;
 use crate::faults::Component;
 use crate::mission::Outcome;
-use crate::reconfig::{Policy, ReconfigurationPolicy};
+use crate::reconfig::Policy;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -206,7 +206,6 @@ impl Aggregator {
                     delays_by_component,
                     progress_values,
                 };
-                let _ = p.name();
                 (p, summary)
             })
             .collect()

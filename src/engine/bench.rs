@@ -51,10 +51,15 @@ pub fn workload(platoons: u64, duration: f64) -> (BatchConfig, Vec<RunDraw>) {
 /// targets plain x86-64), else the baseline multiply-add.
 pub fn cpu_peak_flops(threads: usize) -> f64 {
     use rayon::prelude::*;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build();
     let run = || {
         let t0 = std::time::Instant::now();
-        let flops: f64 = (0..threads.max(1)).into_par_iter().map(|k| fma_chains(k as f32)).sum();
+        let flops: f64 = (0..threads.max(1))
+            .into_par_iter()
+            .map(|k| fma_chains(k as f32))
+            .sum();
         flops / t0.elapsed().as_secs_f64()
     };
     let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
@@ -71,7 +76,8 @@ pub fn cpu_simd_level() -> &'static str {
         if std::arch::is_x86_feature_detected!("avx512f") {
             return "avx512f";
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
             return "avx2+fma";
         }
         "sse2"
@@ -90,7 +96,8 @@ fn fma_chains(seed: f32) -> f64 {
             // SAFETY: the feature was detected at run time.
             return unsafe { fma_avx512(seed) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
             // SAFETY: the features were detected at run time.
             return unsafe { fma_avx2(seed) };
         }
@@ -101,7 +108,10 @@ fn fma_chains(seed: f32) -> f64 {
 fn fma_portable(seed: f32) -> f64 {
     const LANES: usize = 64;
     let mut acc = [1.0f32 + seed * 1e-3; LANES];
-    let (a, b) = (std::hint::black_box(0.999_999f32), std::hint::black_box(1e-7f32));
+    let (a, b) = (
+        std::hint::black_box(0.999_999f32),
+        std::hint::black_box(1e-7f32),
+    );
     for _ in 0..FMA_ITERS / 4 {
         for x in acc.iter_mut() {
             *x = *x * a + b;

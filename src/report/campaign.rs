@@ -4,7 +4,7 @@
 use super::{csv_number, OutputDir};
 use crate::campaign::summary::{Detection, PolicySummary};
 use crate::campaign::{CampaignResult, CampaignSpec};
-use crate::reconfig::{Policy, ReconfigurationPolicy};
+use crate::reconfig::ReconfigurationPolicy;
 use crate::{Error, Result};
 use plotters::prelude::*;
 use serde_json::{json, Value};
@@ -554,6 +554,5 @@ pub fn write_campaign_reports(
         ],
     );
     out.write("report.html", html.as_bytes())?;
-    let _ = Policy::Paper;
     Ok(summary)
 }
