@@ -23,5 +23,8 @@ fn main() {
     let der = counted();
     let spec = platoon::sim::ScenarioSpec::seed(platoon::sim::ScenarioName::Normal).run;
     let total = platoon::engine::flops::flops_per_vehicle_step(&spec, 1000);
-    println!("vehicle_derivatives: {der} FLOP; x4 RK4 stages = {}; whole step per vehicle: {total:.0}", 4 * der);
+    println!(
+        "vehicle_derivatives: {der} FLOP; x4 RK4 stages = {}; whole step per vehicle: {total:.0}",
+        4 * der
+    );
 }

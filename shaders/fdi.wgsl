@@ -3,20 +3,6 @@
 // (thresholds, coherence vector, debounced latched decision) and the sensor
 // noise of src/sim/platoon_sim.rs (noise_block, noise_normals). Library file.
 
-// @host-constants-begin fdi
-// The largest f32 not above each f64 threshold: for an f32 residual r,
-// |r| <= TH_R1 exactly when the CPU's f64 test |r| <= r1 holds.
-const TH_R1: f32 = 1e0f;
-const TH_R2: f32 = 5e-1f;
-// Thresholds::debounce, at least 1.
-const TH_DEBOUNCE: u32 = 1u;
-// Integration steps per diagnosis sample.
-const STEPS_PER_SAMPLE: u32 = 10u;
-// Sensor noise standard deviations: current [A], wheel speed [rad/s].
-const NOISE_STD_I: f32 = 0e0f;
-const NOISE_STD_W: f32 = 0e0f;
-// @host-constants-end
-
 // streams::SENSOR_NOISE in src/rng.rs.
 const STREAM_SENSOR_NOISE: u32 = 3u;
 
@@ -81,10 +67,19 @@ fn is_finite(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
 }
 
+// Residual thresholds (Thresholds). The host gives, for each f64 threshold,
+// the largest f32 not above it: for an f32 residual r, |r| <= r1 here exactly
+// when the CPU's f64 test |r| <= r1 holds. debounce is at least 1.
+struct Thresholds {
+    r1: f32,
+    r2: f32,
+    debounce: u32,
+}
+
 // The coherence vector [bit(r1), bit(r2)]: a bit is 1 while |r| exceeds its
 // threshold; a non-finite residual is incoherent too.
-fn coherence_evaluate(r1: f32, r2: f32) -> vec2<bool> {
-    return vec2<bool>(!is_finite(r1) || !(abs(r1) <= TH_R1), !is_finite(r2) || !(abs(r2) <= TH_R2));
+fn coherence_evaluate(r1: f32, r2: f32, th: Thresholds) -> vec2<bool> {
+    return vec2<bool>(!is_finite(r1) || !(abs(r1) <= th.r1), !is_finite(r2) || !(abs(r2) <= th.r2));
 }
 
 // Debounced, latched decision "this wheel is faulty" (faulty: 0 or 1).
@@ -94,7 +89,7 @@ struct WheelDecision {
 }
 
 // Feeds one sample; true when the wheel is declared faulty now.
-fn wheel_decision_update(d: ptr<function, WheelDecision>, cv: vec2<bool>) -> bool {
+fn wheel_decision_update(d: ptr<function, WheelDecision>, cv: vec2<bool>, debounce: u32) -> bool {
     if ((*d).faulty != 0u) {
         return false;
     }
@@ -103,7 +98,7 @@ fn wheel_decision_update(d: ptr<function, WheelDecision>, cv: vec2<bool>) -> boo
     } else {
         (*d).consecutive = 0u;
     }
-    if ((*d).consecutive >= TH_DEBOUNCE) {
+    if ((*d).consecutive >= max(debounce, 1u)) {
         (*d).faulty = 1u;
         return true;
     }

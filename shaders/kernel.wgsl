@@ -9,42 +9,17 @@
 // the lane state is loaded from `lane_states` into private memory, stepped,
 // and stored back, so any number of dispatches gives the same result as one.
 // Buffer layouts: src/engine/layout.rs.
+//
+// Loops: software adapters (llvmpipe/lavapipe) end every loop of an
+// invocation once 65535 loop iterations have run in it, all loops together;
+// the host bounds the iterations of one step (gpu_backend.rs,
+// `loop_iterations_per_step`, which must follow the loops below) and keeps
+// each dispatch within that budget there.
 
 // @host-constants-begin kernel
-// Integration step [s] and number of steps of a run.
-const DT: f32 = 1e-3f;
-const TOTAL_STEPS: u32 = 30000u;
-// The campaign seed's (low, high) words.
-const SEED_LO: u32 = 0u;
-const SEED_HI: u32 = 0u;
-// The leader's voltage profile: LEAD_N points; from step LEAD_Kn on, U = LEAD_Un.
-const LEAD_N: u32 = 1u;
-const LEAD_K1: u32 = 4294967295u;
-const LEAD_K2: u32 = 4294967295u;
-const LEAD_K3: u32 = 4294967295u;
-const LEAD_K4: u32 = 4294967295u;
-const LEAD_K5: u32 = 4294967295u;
-const LEAD_K6: u32 = 4294967295u;
-const LEAD_K7: u32 = 4294967295u;
-const LEAD_U0: f32 = 6e1f;
-const LEAD_U1: f32 = 0e0f;
-const LEAD_U2: f32 = 0e0f;
-const LEAD_U3: f32 = 0e0f;
-const LEAD_U4: f32 = 0e0f;
-const LEAD_U5: f32 = 0e0f;
-const LEAD_U6: f32 = 0e0f;
-const LEAD_U7: f32 = 0e0f;
-// Extra steering of a removed vehicle's front wheels, with its cosine and sine
-// as the Rust model rounds them.
-const ALPHA_E: f32 = 1e-1f;
-const COS_ALPHA_E: f32 = 9.950042e-1f;
-const SIN_ALPHA_E: f32 = 9.983342e-2f;
-// Footprint and lane (mission monitors): half length, half width, half lane
-// width, and the squared sum of two footprints' circumradii.
-const HALF_LENGTH: f32 = 9.5e-1f;
-const HALF_WIDTH: f32 = 6e-1f;
-const HALF_LANE_WIDTH: f32 = 1.75e0f;
-const FOOTPRINT_R2: f32 = 5.05e0f;
+// Vehicles per platoon: the one value baked into the source (it sizes the
+// private arrays); everything else comes from the campaign buffer.
+const NV: u32 = 4u;
 // @host-constants-end
 
 const NW: u32 = NV * 4u;
@@ -52,6 +27,41 @@ const NONE: u32 = 4294967295u;
 const WORKGROUP_SIZE: u32 = 64u;
 
 // ---- buffers (src/engine/layout.rs) ----
+
+// What every lane of a campaign shares: the run template's constants, as the
+// Rust model rounds them, and times as step counts.
+struct Campaign {
+    vc: VehicleConsts,
+    nominal: WheelDrive,
+    law: Interdistance,
+    thresholds: Thresholds,
+    // Integration step [s], steps of a run, steps per diagnosis sample.
+    dt: f32,
+    total_steps: u32,
+    steps_per_sample: u32,
+    // The campaign seed's (low, high) words.
+    seed_lo: u32,
+    seed_hi: u32,
+    // Sensor noise standard deviations: current [A], wheel speed [rad/s].
+    noise_std_i: f32,
+    noise_std_w: f32,
+    // Extra steering of a removed vehicle's front wheels, with its cosine
+    // and sine as the Rust model rounds them.
+    alpha_e: f32,
+    cos_alpha_e: f32,
+    sin_alpha_e: f32,
+    // Footprint and lane: half length, half width, half lane width, and the
+    // squared sum of two footprints' circumradii.
+    half_length: f32,
+    half_width: f32,
+    half_lane_width: f32,
+    footprint_r2: f32,
+    // The leader's voltage profile: lead_n points; U = lead_u[n] from step
+    // lead_k[n] on.
+    lead_n: u32,
+    lead_k: array<u32, 8>,
+    lead_u: array<f32, 8>,
+}
 
 // What one lane simulates, written by the host.
 struct LaneInput {
@@ -126,13 +136,17 @@ struct Dispatch {
 }
 
 @group(0) @binding(0) var<uniform> dispatch: Dispatch;
-@group(0) @binding(1) var<storage, read> lane_inputs: array<LaneInput>;
-@group(0) @binding(2) var<storage, read_write> lane_states: array<LaneState>;
-@group(0) @binding(3) var<storage, read_write> lane_outputs: array<LaneOutput>;
+@group(0) @binding(1) var<storage, read> campaign: Campaign;
+@group(0) @binding(2) var<storage, read> lane_inputs: array<LaneInput>;
+@group(0) @binding(3) var<storage, read_write> lane_states: array<LaneState>;
+@group(0) @binding(4) var<storage, read_write> lane_outputs: array<LaneOutput>;
 
 // ---- the lane in private memory (PlatoonSim's fields) ----
 
-var<private> lane: LaneInput;
+var<private> cp: Campaign;
+// This invocation's lane: its input is read where needed, its state lives
+// in `sim` during the dispatch.
+var<private> lane: u32;
 var<private> sim: LaneState;
 // hi + lo rounded: what the derivatives, controllers and sensors see.
 var<private> state: array<array<f32, 14>, NV>;
@@ -149,16 +163,16 @@ fn is_removed(v: u32) -> bool {
     return sim.vehicles[v].config.removed != 0u;
 }
 
-// U_lead(t) at t = k dt (LeadProfile::voltage).
+// U_lead(t) at t = k dt (LeadProfile::voltage), unrolled (no loop).
 fn lead_voltage(k: u32) -> f32 {
-    var u = LEAD_U0;
-    if (LEAD_N > 1u && k >= LEAD_K1) { u = LEAD_U1; }
-    if (LEAD_N > 2u && k >= LEAD_K2) { u = LEAD_U2; }
-    if (LEAD_N > 3u && k >= LEAD_K3) { u = LEAD_U3; }
-    if (LEAD_N > 4u && k >= LEAD_K4) { u = LEAD_U4; }
-    if (LEAD_N > 5u && k >= LEAD_K5) { u = LEAD_U5; }
-    if (LEAD_N > 6u && k >= LEAD_K6) { u = LEAD_U6; }
-    if (LEAD_N > 7u && k >= LEAD_K7) { u = LEAD_U7; }
+    var u = cp.lead_u[0];
+    if (cp.lead_n > 1u && k >= cp.lead_k[1]) { u = cp.lead_u[1]; }
+    if (cp.lead_n > 2u && k >= cp.lead_k[2]) { u = cp.lead_u[2]; }
+    if (cp.lead_n > 3u && k >= cp.lead_k[3]) { u = cp.lead_u[3]; }
+    if (cp.lead_n > 4u && k >= cp.lead_k[4]) { u = cp.lead_u[4]; }
+    if (cp.lead_n > 5u && k >= cp.lead_k[5]) { u = cp.lead_u[5]; }
+    if (cp.lead_n > 6u && k >= cp.lead_k[6]) { u = cp.lead_u[6]; }
+    if (cp.lead_n > 7u && k >= cp.lead_k[7]) { u = cp.lead_u[7]; }
     return u;
 }
 
@@ -173,12 +187,13 @@ fn apply_faults(k: u32) {
     for (var w = 0u; w < NW; w = w + 1u) {
         effects[w] = wheel_fault_effect_default();
     }
-    for (var n = 0u; n < lane.n_faults; n = n + 1u) {
-        let f = lane.faults[n];
+    let n_faults = min(lane_inputs[lane].n_faults, MAX_FAULTS);
+    for (var n = 0u; n < n_faults; n = n + 1u) {
+        let f = lane_inputs[lane].faults[n];
         if (f.vehicle < NV && f.wheel < 4u) {
             let w = f.vehicle * 4u + f.wheel;
             var e = effects[w];
-            wheel_fault_effect_apply(&e, f, fault_severity(f, k, DT));
+            wheel_fault_effect_apply(&e, f, fault_severity(f, k, cp.dt));
             effects[w] = e;
         }
     }
@@ -194,7 +209,8 @@ fn command_voltages(k: u32) {
         if (pred == NONE) {
             u_cmd[v] = lead_voltage(k);
         } else {
-            u_cmd[v] = follower_voltage(u_cmd[pred], gap(pred, v), x_speed(state[pred]), x_speed(state[v]));
+            u_cmd[v] = follower_voltage(cp.law, u_cmd[pred], gap(pred, v), x_speed(state[pred]),
+                                        x_speed(state[v]));
         }
         pred = v;
     }
@@ -206,7 +222,7 @@ fn vehicle_inputs(v: u32) -> VehicleInputs {
     for (var j = 0u; j < 4u; j = j + 1u) {
         let w = v * 4u + j;
         let e = effects[w];
-        let base = lane.plant[w];
+        let base = lane_inputs[lane].plant[w];
         let freed = is_freed(v, j);
         inp.drive[j] = WheelDrive(base.r_m * e.r_m_factor, base.l_m * e.l_m_factor,
                                   select(base.k * e.k_factor, 0.0, freed),
@@ -217,17 +233,18 @@ fn vehicle_inputs(v: u32) -> VehicleInputs {
         inp.u[j] = cmd * e.u_factor;
         inp.tau_f[j] = e.tau_extra;
         let steer = removed && j < 2u;
-        inp.alpha[j] = select(0.0, ALPHA_E, steer);
-        inp.cos_alpha[j] = select(1.0, COS_ALPHA_E, steer);
-        inp.sin_alpha[j] = select(0.0, SIN_ALPHA_E, steer);
+        inp.alpha[j] = select(0.0, cp.alpha_e, steer);
+        inp.cos_alpha[j] = select(1.0, cp.cos_alpha_e, steer);
+        inp.sin_alpha[j] = select(0.0, cp.sin_alpha_e, steer);
     }
     return inp;
 }
 
 // Sensor samples after a step (k: the step count after it), fed to the ARR windows.
 fn sample_sensors(k: u32) {
-    let seed = vec2<u32>(SEED_LO, SEED_HI);
-    let run = vec2<u32>(lane.run_lo, lane.run_hi);
+    let seed = vec2<u32>(cp.seed_lo, cp.seed_hi);
+    let run = vec2<u32>(lane_inputs[lane].run_lo, lane_inputs[lane].run_hi);
+    let noise = lane_inputs[lane].noise != 0u;
     for (var v = 0u; v < NV; v = v + 1u) {
         var s = state[v];
         for (var j = 0u; j < 4u; j = j + 1u) {
@@ -237,19 +254,19 @@ fn sample_sensors(k: u32) {
             let held = win.last;
             var i = sensor_measure(e.i_bias, e.i_gain_factor, e.i_stuck, s[I0 + j], held.i);
             var wm = sensor_measure(e.w_bias, e.w_gain_factor, e.w_stuck, s[W0 + j], held.w);
-            if (lane.noise != 0u) {
+            if (noise) {
                 let z = noise_normals(seed, run, noise_block(k, NV, v, j));
                 if (!e.i_stuck) {
-                    i = i + NOISE_STD_I * z.x;
+                    i = i + cp.noise_std_i * z.x;
                 }
                 if (!e.w_stuck) {
-                    wm = wm + NOISE_STD_W * z.y;
+                    wm = wm + cp.noise_std_w * z.y;
                 }
             }
-            let f_l = estimated_tyre_force(VC_FMAX, VC_C_X, wheel_px(j), wheel_py(j),
-                                           inputs[v].cos_alpha[j], inputs[v].sin_alpha[j], VC_RAD,
+            let f_l = estimated_tyre_force(cp.vc.fmax, cp.vc.c_x, wheel_px(cp.vc, j), wheel_py(cp.vc, j),
+                                           inputs[v].cos_alpha[j], inputs[v].sin_alpha[j], cp.vc.rad,
                                            s[VX], s[VY], s[YAW], wm);
-            arr_window_accumulate(&win, DT, wheel_u_cmd[w], Measurement(i, wm, f_l));
+            arr_window_accumulate(&win, cp.dt, wheel_u_cmd[w], Measurement(i, wm, f_l));
             sim.wheels[w].window = win;
         }
     }
@@ -262,7 +279,7 @@ fn reconfigure(v: u32) {
             faulty = faulty | (1u << j);
         }
     }
-    let a = policy_decide(lane.policy, faulty, sim.vehicles[v].config);
+    let a = policy_decide(lane_inputs[lane].policy, faulty, sim.vehicles[v].config);
     if (a.kind == ACTION_FREE) {
         sim.vehicles[v].config.freed = sim.vehicles[v].config.freed | a.wheels;
         sim.cases = sim.cases | a.case_bit;
@@ -279,20 +296,20 @@ fn diagnose(k: u32) {
         for (var j = 0u; j < 4u; j = j + 1u) {
             let w = v * 4u + j;
             let freed = is_freed(v, j);
-            var model = nominal_drive();
+            var model = cp.nominal;
             if (freed) {
                 model.k = 0.0;
             }
             let win = sim.wheels[w].window;
-            let r = arr_window_residuals(win, model, VC_RAD);
+            let r = arr_window_residuals(win, model, cp.vc.rad);
             sim.wheels[w].window = arr_window_open(win.last);
             // freed wheels and removed vehicles are masked
             if (removed || freed) {
                 continue;
             }
-            let cv = coherence_evaluate(r.x, r.y);
+            let cv = coherence_evaluate(r.x, r.y, cp.thresholds);
             var decision = sim.wheels[w].decision;
-            if (wheel_decision_update(&decision, cv)) {
+            if (wheel_decision_update(&decision, cv, cp.thresholds.debounce)) {
                 newly = true;
                 sim.wheels[w].declared = k;
             }
@@ -306,8 +323,8 @@ fn diagnose(k: u32) {
 
 // Extent of footprint (sin, cos) = sc along an axis (Footprint::overlaps).
 fn footprint_extent(sc: vec2<f32>, axis: vec2<f32>) -> f32 {
-    return HALF_LENGTH * abs(sc.y * axis.x + sc.x * axis.y)
-        + HALF_WIDTH * abs(-sc.x * axis.x + sc.y * axis.y);
+    return cp.half_length * abs(sc.y * axis.x + sc.x * axis.y)
+        + cp.half_width * abs(-sc.x * axis.x + sc.y * axis.y);
 }
 
 // Separating-axis test of the oriented footprints of vehicles a and b
@@ -317,7 +334,7 @@ fn footprints_overlap(a: u32, b: u32) -> bool {
     let sb = sim.vehicles[b].split;
     let dx = (sb.hi[X] - sa.hi[X]) + (sb.lo[X] - sa.lo[X]);
     let dy = (sb.hi[Y] - sa.hi[Y]) + (sb.lo[Y] - sa.lo[Y]);
-    if (dx * dx + dy * dy > FOOTPRINT_R2) {
+    if (dx * dx + dy * dy > cp.footprint_r2) {
         return false;
     }
     let ta = m_sin_cos(state[a][THETA]);
@@ -336,7 +353,7 @@ fn footprints_overlap(a: u32, b: u32) -> bool {
 
 // A vehicle leaves the lane when |Y| + width/2 > lane_width/2.
 fn departs_lane(y: f32) -> bool {
-    return abs(y) + HALF_WIDTH > HALF_LANE_WIDTH;
+    return abs(y) + cp.half_width > cp.half_lane_width;
 }
 
 fn watch_mission(k: u32) {
@@ -381,13 +398,13 @@ fn step() {
         inputs[v] = vehicle_inputs(v);
         var inp = inputs[v];
         var s = sim.vehicles[v].split;
-        rk4_step_split(&s, DT, &inp);
+        rk4_step_split(&s, cp.dt, cp.vc, &inp);
         sim.vehicles[v].split = s;
         state[v] = split_value(&s);
     }
     sim.k = k + 1u;
     sample_sensors(sim.k);
-    if (sim.k % STEPS_PER_SAMPLE == 0u) {
+    if (sim.k % max(cp.steps_per_sample, 1u) == 0u) {
         for (var v = 0u; v < NV; v = v + 1u) {
             for (var n = 0u; n < NS; n = n + 1u) {
                 if (!is_finite(state[v][n])) {
@@ -439,13 +456,14 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
     if (i >= dispatch.lanes) {
         return;
     }
-    lane = lane_inputs[i];
+    cp = campaign;
+    lane = i;
     sim = lane_states[i];
     for (var v = 0u; v < NV; v = v + 1u) {
         var s = sim.vehicles[v].split;
         state[v] = split_value(&s);
     }
-    let end = min(sim.k + min(dispatch.steps, TOTAL_STEPS), TOTAL_STEPS);
+    let end = min(sim.k + min(dispatch.steps, cp.total_steps), cp.total_steps);
     while (sim.k < end && sim.diverged == 0u) {
         step();
     }

@@ -2,42 +2,15 @@
 // src/model/platoon.rs and src/sim/integrator.rs function by function, in f32
 // (the CPU backend's precision). Library file: no bindings, no entry point.
 //
-// The host (src/engine/gpu_backend.rs) rewrites every `const` between the
-// host-constants markers with the campaign's values, printed so that they
-// parse to the exact f32 the Rust model computes (`R::c(x)` = `x as f32`);
-// the values on disk are the documented defaults, so that the file
-// validates on its own.
+// The campaign's constants (VehicleConsts, the nominal WheelDrive, the
+// Interdistance law) are passed as arguments, as in Rust: the kernel reads
+// them from the campaign buffer, which the host fills with the exact f32
+// values the Rust model rounds (`R::c(x)` = `x as f32`).
 //
 // The transcendental functions are our own (m_exp, m_tanh, m_sin_cos): WGSL
 // leaves their accuracy loose (and `tanh` of a large argument is NaN on some
 // drivers), while these are within a couple of ulp of the libm the Rust
 // model calls, on every adapter.
-
-// @host-constants-begin model
-const NV: u32 = 4u;
-const VC_MASS: f32 = 3.5e2f;
-const VC_YAW_INERTIA: f32 = 1.4729166e2f;
-const VC_A: f32 = 6e-1f;
-const VC_B: f32 = 6e-1f;
-const VC_C: f32 = 5e-1f;
-const VC_RAD: f32 = 3e-1f;
-const VC_FMAX: f32 = 6.867e2f;
-const VC_C_X: f32 = 3e3f;
-const VC_C_Y: f32 = 1e3f;
-const VC_F_ROLL: f32 = 6.867e1f;
-const VC_C_AERO: f32 = 7.2e-1f;
-const VC_V_EPS: f32 = 1e-1f;
-const NOMINAL_R_M: f32 = 2.08e0f;
-const NOMINAL_L_M: f32 = 1e-2f;
-const NOMINAL_K: f32 = 2.4e0f;
-const NOMINAL_R_A: f32 = 5e-2f;
-const NOMINAL_J_A: f32 = 5e-1f;
-const LAW_S_REF: f32 = 5e0f;
-const LAW_K_S: f32 = 8e0f;
-const LAW_B_S: f32 = 2e0f;
-const LAW_U_MIN: f32 = -7.2e1f;
-const LAW_U_MAX: f32 = 7.2e1f;
-// @host-constants-end
 
 // State indices (src/model/vehicle.rs).
 const NS: u32 = 14u;
@@ -124,10 +97,6 @@ struct WheelDrive {
     j_a: f32,
 }
 
-fn nominal_drive() -> WheelDrive {
-    return WheelDrive(NOMINAL_R_M, NOMINAL_L_M, NOMINAL_K, NOMINAL_R_A, NOMINAL_J_A);
-}
-
 // (x_s, y_s): longitudinal and lateral slip speed at wheel (px, py).
 fn wheel_slip(px: f32, py: f32, cos_a: f32, sin_a: f32, rad: f32, vx: f32, vy: f32,
               r_yaw: f32, w: f32) -> vec2<f32> {
@@ -162,13 +131,32 @@ fn wheel_derivatives(d: WheelDrive, u: f32, i: f32, w: f32, rad: f32, f_l: f32,
 
 // ---- L1/L2: the vehicle body (src/model/vehicle.rs) ----
 
-// Wheel positions in the body frame: (a, c), (a, -c), (-b, c), (-b, -c).
-fn wheel_px(j: u32) -> f32 {
-    return select(-VC_B, VC_A, j < 2u);
+// Geometry and tyre constants of a vehicle (VehicleConsts; the wheel
+// positions px, py derive from a, b, c).
+struct VehicleConsts {
+    mass: f32,
+    yaw_inertia: f32,
+    a: f32,
+    b: f32,
+    c: f32,
+    rad: f32,
+    // Fmax = mu m g / 4
+    fmax: f32,
+    c_x: f32,
+    c_y: f32,
+    // c_rr m g
+    f_roll: f32,
+    c_aero: f32,
+    v_eps: f32,
 }
 
-fn wheel_py(j: u32) -> f32 {
-    return select(-VC_C, VC_C, (j & 1u) == 0u);
+// Wheel positions in the body frame: (a, c), (a, -c), (-b, c), (-b, -c).
+fn wheel_px(vc: VehicleConsts, j: u32) -> f32 {
+    return select(-vc.b, vc.a, j < 2u);
+}
+
+fn wheel_py(vc: VehicleConsts, j: u32) -> f32 {
+    return select(-vc.c, vc.c, (j & 1u) == 0u);
 }
 
 struct VehicleInputs {
@@ -181,31 +169,33 @@ struct VehicleInputs {
 }
 
 // Rolling plus aerodynamic resistance, smooth through zero speed.
-fn resistance(vx: f32) -> f32 {
-    return VC_F_ROLL * m_tanh(vx / VC_V_EPS) + VC_C_AERO * vx * abs(vx);
+fn resistance(vc: VehicleConsts, vx: f32) -> f32 {
+    return vc.f_roll * m_tanh(vx / vc.v_eps) + vc.c_aero * vx * abs(vx);
 }
 
 // Tyre forces of wheel j: (F_l, F_c, x_s, y_s).
-fn wheel_tyre(inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>, j: u32) -> vec4<f32> {
-    let slip = wheel_slip(wheel_px(j), wheel_py(j), (*inp).cos_alpha[j], (*inp).sin_alpha[j], VC_RAD,
-                          (*s)[VX], (*s)[VY], (*s)[YAW], (*s)[W0 + j]);
-    return vec4<f32>(tyre_force(VC_FMAX, VC_C_X, slip.x), tyre_force(VC_FMAX, VC_C_Y, slip.y),
+fn wheel_tyre(vc: VehicleConsts, inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>,
+              j: u32) -> vec4<f32> {
+    let slip = wheel_slip(wheel_px(vc, j), wheel_py(vc, j), (*inp).cos_alpha[j], (*inp).sin_alpha[j],
+                          vc.rad, (*s)[VX], (*s)[VY], (*s)[YAW], (*s)[W0 + j]);
+    return vec4<f32>(tyre_force(vc.fmax, vc.c_x, slip.x), tyre_force(vc.fmax, vc.c_y, slip.y),
                      slip.x, slip.y);
 }
 
 // Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
-fn vehicle_derivatives(inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>) -> array<f32, 14> {
+fn vehicle_derivatives(vc: VehicleConsts, inp: ptr<function, VehicleInputs>,
+                       s: ptr<function, array<f32, 14>>) -> array<f32, 14> {
     var ds: array<f32, 14>;
     var fx = 0.0;
     var fy = 0.0;
     var mz = 0.0;
     for (var j = 0u; j < 4u; j = j + 1u) {
-        let tyre = wheel_tyre(inp, s, j);
+        let tyre = wheel_tyre(vc, inp, s, j);
         let f_l = tyre.x;
         let f_c = tyre.y;
         let w = (*s)[W0 + j];
         let tau_f = (*inp).tau_f[j] * drag_sign(w);
-        let d = wheel_derivatives((*inp).drive[j], (*inp).u[j], (*s)[I0 + j], w, VC_RAD, f_l, tau_f);
+        let d = wheel_derivatives((*inp).drive[j], (*inp).u[j], (*s)[I0 + j], w, vc.rad, f_l, tau_f);
         ds[I0 + j] = d.x;
         ds[W0 + j] = d.y;
         // wheel frame -> body frame
@@ -215,15 +205,15 @@ fn vehicle_derivatives(inp: ptr<function, VehicleInputs>, s: ptr<function, array
         let f_yj = f_l * sa + f_c * ca;
         fx = fx + f_xj;
         fy = fy + f_yj;
-        mz = mz + (wheel_px(j) * f_yj - wheel_py(j) * f_xj);
+        mz = mz + (wheel_px(vc, j) * f_yj - wheel_py(vc, j) * f_xj);
     }
     let vx = (*s)[VX];
     let vy = (*s)[VY];
     let r = (*s)[YAW];
     // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
-    ds[VX] = (fx - resistance(vx)) / VC_MASS + vy * r;
-    ds[VY] = fy / VC_MASS - vx * r;
-    ds[YAW] = mz / VC_YAW_INERTIA;
+    ds[VX] = (fx - resistance(vc, vx)) / vc.mass + vy * r;
+    ds[VY] = fy / vc.mass - vx * r;
+    ds[YAW] = mz / vc.yaw_inertia;
     let sc = m_sin_cos((*s)[THETA]);
     let st = sc.x;
     let ct = sc.y;
@@ -268,12 +258,13 @@ fn split_fold(s: ptr<function, SplitState>) {
 // f = vehicle_derivatives under the inputs held over the step: stages at
 // hi + (lo + h k), the increment added to lo only, then whole quanta folded.
 // The four stages share one call site (the compiler inlines every call).
-fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, inp: ptr<function, VehicleInputs>) {
+fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, vc: VehicleConsts,
+                  inp: ptr<function, VehicleInputs>) {
     let half = dt * 0.5;
     var ks: array<array<f32, 14>, 4>;
     var x = split_value(s);
     for (var stage = 0u; stage < 4u; stage = stage + 1u) {
-        ks[stage] = vehicle_derivatives(inp, &x);
+        ks[stage] = vehicle_derivatives(vc, inp, &x);
         let h = select(half, dt, stage == 2u);
         for (var n = 0u; n < NS; n = n + 1u) {
             x[n] = (*s).hi[n] + ((*s).lo[n] + h * ks[stage][n]);
@@ -288,8 +279,18 @@ fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, inp: ptr<function, Vehi
 
 // ---- L2: the interdistance law (src/model/platoon.rs) ----
 
+// Constants of the interdistance law.
+struct Interdistance {
+    s_ref: f32,
+    k_s: f32,
+    b_s: f32,
+    u_min: f32,
+    u_max: f32,
+}
+
 // The follower's commanded voltage U^{i+1} = f(U^{i-1}).
-fn follower_voltage(u_pred_cmd: f32, gap: f32, xdot_pred: f32, xdot_self: f32) -> f32 {
-    let u = u_pred_cmd + LAW_K_S * (gap - LAW_S_REF) + LAW_B_S * (xdot_pred - xdot_self);
-    return min(max(u, LAW_U_MIN), LAW_U_MAX);
+fn follower_voltage(law: Interdistance, u_pred_cmd: f32, gap: f32, xdot_pred: f32,
+                    xdot_self: f32) -> f32 {
+    let u = u_pred_cmd + law.k_s * (gap - law.s_ref) + law.b_s * (xdot_pred - xdot_self);
+    return min(max(u, law.u_min), law.u_max);
 }

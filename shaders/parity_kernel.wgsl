@@ -1,7 +1,7 @@
 // Test entry points for tests/gpu_parity.rs: each evaluates one function of
 // the library files (model.wgsl, faults.wgsl, fdi.wgsl) on cases written by
 // the test, which compares the words with the Rust functions they mirror.
-// Compiled after the library files, with the host constants of a campaign.
+// Compiled after the library files.
 
 struct ParityParams {
     n: u32,
@@ -13,6 +13,7 @@ struct ParityParams {
 @group(0) @binding(0) var<uniform> parity: ParityParams;
 @group(0) @binding(1) var<storage, read> parity_in: array<u32>;
 @group(0) @binding(2) var<storage, read_write> parity_out: array<u32>;
+@group(0) @binding(3) var<storage, read> parity_vc: VehicleConsts;
 
 const PARITY_WG: u32 = 64u;
 
@@ -49,7 +50,7 @@ fn derivative_cases(@builtin(global_invocation_id) gid: vec3<u32>,
     for (var n = 0u; n < NS; n = n + 1u) {
         s[n] = in_f32(b + 40u + n);
     }
-    var ds = vehicle_derivatives(&inp, &s);
+    var ds = vehicle_derivatives(parity_vc, &inp, &s);
     for (var n = 0u; n < NS; n = n + 1u) {
         parity_out[14u * c + n] = bitcast<u32>(ds[n]);
     }

@@ -169,7 +169,7 @@ fn a_campaign_killed_mid_way_resumes_to_the_uninterrupted_result() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let done = count();
-    assert!(done >= 3 && done < 10, "{done} chunks");
+    assert!((3..10).contains(&done), "{done} chunks");
     assert!(!out.exists(), "a killed run left its result folder");
     let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args([

@@ -1,8 +1,10 @@
 //! The WGSL campaign kernel against the Rust `f32` model it mirrors: single
 //! functions (vehicle derivatives, the transcendental functions, sensor
-//! noise, fault severities) through `shaders/parity_kernel.wgsl`, then whole
-//! campaigns through `GpuBackend` and `CpuBackend`, and the GPU backend's
-//! independence of its chunk size and dispatch length.
+//! noise, fault severities) through `shaders/parity_kernel.wgsl`; whole
+//! campaigns (`campaigns/coverage.toml` at 256 runs, `campaigns/noise.toml`,
+//! short horizons) through `GpuBackend` and `CpuBackend`; the GPU backend's
+//! independence of its chunk size and dispatch length; and its refusal of a
+//! kernel the driver cut short.
 //!
 //! Tests that need an adapter fail when the environment variable `CI` is set
 //! (CI installs lavapipe, the software Vulkan driver) and print a notice and
@@ -50,8 +52,8 @@ fn coverage() -> CampaignSpec {
     CampaignSpec::load(&path).expect("campaigns/coverage.toml")
 }
 
-/// Runs `entry` of the parity kernel (compiled with `cfg`'s constants) over
-/// `n` cases and returns `out_words` words per case.
+/// Runs `entry` of the parity kernel over `n` cases (step `dt`, vehicle
+/// constants of `cfg`) and returns `out_words` words per case.
 fn run_parity(
     gpu: &Gpu,
     cfg: &BatchConfig,
@@ -60,17 +62,22 @@ fn run_parity(
     n: usize,
     out_words: usize,
 ) -> Vec<u32> {
-    let src = KernelSource::parity(cfg).unwrap();
+    let src = KernelSource::parity().unwrap();
     let program = gpu.compile("parity", &src.files()).unwrap();
     let kernel = gpu.kernel(&program, entry).unwrap();
     let params = [n as u32, (cfg.template.dt as f32).to_bits(), 0, 0];
+    let vc = layout::encode_vehicle_consts(&VehicleConsts::<f32>::from_params(
+        &cfg.template.params.vehicle,
+    ));
     let pb = gpu.uniform_buffer("parity params", &params).unwrap();
     let inb = gpu.storage_buffer("parity in", input).unwrap();
     let outb = gpu
         .storage_buffer_zeroed("parity out", 4 * (n * out_words) as u64)
         .unwrap();
+    let vcb = gpu.storage_buffer("parity vc", &vc).unwrap();
     let grid = gpu.dispatch_size_1d(&kernel, n as u64).unwrap();
-    gpu.dispatch(&kernel, &[&pb, &inb, &outb], grid).unwrap();
+    gpu.dispatch(&kernel, &[&pb, &inb, &outb, &vcb], grid)
+        .unwrap();
     gpu.read_buffer(&outb, n * out_words).unwrap()
 }
 
@@ -203,7 +210,7 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
             let g = f64::from(f32::from_bits(out[14 * i + c]));
             let r = f64::from(w[c]);
             let rel = (g - r).abs() / r.abs().max(5e-2 * terms[i][c]);
-            if !(rel <= 1e-5) {
+            if rel.is_nan() || rel > 1e-5 {
                 bad.push(format!(
                     "case {i} component {c}: GPU {g:e} Rust {r:e} (rel {rel:e})"
                 ));
@@ -242,9 +249,9 @@ fn wgsl_vehicle_derivatives_match_rust_f32() {
     );
 }
 
-fn ulps(a: f32, b: f64) -> f64 {
-    // distance in units of the f32 ulp at b
-    let ulp = f64::from(f32::EPSILON) * b.abs().max(f64::from(f32::MIN_POSITIVE));
+/// |a - b| in f32 ulps of `scale` (`2^-23 scale`).
+fn ulps(a: f32, b: f64, scale: f64) -> f64 {
+    let ulp = f64::from(f32::EPSILON) * scale.abs().max(f64::from(f32::MIN_POSITIVE));
     (f64::from(a) - b).abs() / ulp
 }
 
@@ -285,13 +292,15 @@ fn wgsl_math_functions_are_accurate() {
                 continue;
             }
             assert!(got[f].is_finite(), "function {f} of {x}: {}", got[f]);
-            // sin/cos near a zero: absolute error in ulps of 1
-            let e = if f == 1 || f == 2 {
-                ulps(got[f], reference[f].abs().max(0.5).copysign(reference[f]))
-                    .min(ulps(got[f], reference[f]))
+            // relative error, but near the zeros of sin and cos away from
+            // x = 0 (where the argument reduction leaves an absolute error)
+            // in ulps of 0.5
+            let scale = if (f == 1 || f == 2) && x.abs() > 1.0 {
+                reference[f].abs().max(0.5)
             } else {
-                ulps(got[f], reference[f])
+                reference[f]
             };
+            let e = ulps(got[f], reference[f], scale);
             worst[f] = worst[f].max(e);
             if got[f].to_bits() == rust[f].to_bits() {
                 same_as_rust[f] += 1;
@@ -454,19 +463,13 @@ fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
         .collect()
 }
 
-#[test]
-fn coverage_campaign_agrees_with_the_cpu_backend() {
-    let Some(gpu) = backend_or_skip("coverage_campaign_agrees_with_the_cpu_backend") else {
-        return;
-    };
-    let mut spec = coverage();
-    spec.runs = std::env::var("TMP_RUNS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(256);
-    let cfg = batch_config(&spec);
-    let draws: Vec<RunDraw> = (0..spec.runs).map(|r| draw_run(&spec, r)).collect();
-    let lanes = lanes_of(&spec, &draws);
+/// Runs `runs` runs of `spec` on both backends and compares the `runs.csv`
+/// rows: the outcome class must agree on at least 99 % of the (run, policy)
+/// rows, and the progress ratio within 1e-3 on at least 99 %.
+fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec, runs: u64) {
+    let cfg = batch_config(spec);
+    let draws: Vec<RunDraw> = (0..runs).map(|r| draw_run(spec, r)).collect();
+    let lanes = lanes_of(spec, &draws);
 
     let t = std::time::Instant::now();
     let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
@@ -479,9 +482,10 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
     let vehicle_steps =
         (lanes.len() as f64) * spec.params.platoon.vehicles as f64 * stats.steps as f64;
     eprintln!(
-        "{} lanes x {} steps x {} vehicles: GPU ({}) {gpu_s:.1} s = {:.3e} vehicle-steps/s \
-         ({} dispatches, {:.3} s in dispatches, longest {:.3} s); CPU ({}) {cpu_s:.1} s = {:.3e} \
-         vehicle-steps/s",
+        "{}: {} lanes x {} steps x {} vehicles: GPU ({}) {gpu_s:.1} s = {:.3e} vehicle-steps/s \
+         ({} dispatches, {:.1} s in dispatches = {:.3e} vehicle-steps/s, longest {:.3} s); \
+         CPU ({}) {cpu_s:.1} s = {:.3e} vehicle-steps/s",
+        spec.name,
         lanes.len(),
         stats.steps,
         spec.params.platoon.vehicles,
@@ -489,6 +493,7 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
         vehicle_steps / gpu_s,
         stats.dispatches,
         stats.dispatch_s,
+        vehicle_steps / stats.dispatch_s,
         stats.longest_dispatch_s,
         cpu.adapter(),
         vehicle_steps / cpu_s,
@@ -523,25 +528,23 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
                 class_differs.push(what.clone());
             }
             let dp = (mc.progress_ratio - mg.progress_ratio).abs();
-            if !(dp <= 1e-3) {
+            if dp.is_nan() || dp > 1e-3 {
                 progress_off.push(what.clone());
             }
-            if !(dp <= worst_progress.0) {
+            if dp.is_nan() || dp > worst_progress.0 {
                 worst_progress = (dp, what);
             }
         }
     }
     eprintln!(
         "{rows} rows: outcome class differs in {}, progress off by more than 1e-3 in {}; \
-         worst progress difference {:e} ({}); fault-free reference distances within {reference_worst:e} m",
+         worst progress difference {:e} ({}); fault-free reference distances within \
+         {reference_worst:e} m",
         class_differs.len(),
         progress_off.len(),
         worst_progress.0,
         worst_progress.1
     );
-    for w in class_differs.iter().chain(&progress_off).take(10) {
-        eprintln!("  {w}");
-    }
     let allowed = rows / 100;
     assert!(
         class_differs.len() <= allowed,
@@ -558,9 +561,87 @@ fn coverage_campaign_agrees_with_the_cpu_backend() {
         progress_off.join("\n")
     );
     assert!(
-        reference_worst < 0.05,
-        "reference distances differ by {reference_worst} m"
+        reference_worst < 1e-3,
+        "fault-free reference distances differ by {reference_worst} m"
     );
+}
+
+#[test]
+fn coverage_campaign_agrees_with_the_cpu_backend() {
+    let Some(gpu) = backend_or_skip("coverage_campaign_agrees_with_the_cpu_backend") else {
+        return;
+    };
+    let mut spec = coverage();
+    spec.runs = 256;
+    compare_with_the_cpu_backend(&gpu, &spec, spec.runs);
+}
+
+#[test]
+fn noisy_campaign_agrees_with_the_cpu_backend() {
+    let Some(gpu) = backend_or_skip("noisy_campaign_agrees_with_the_cpu_backend") else {
+        return;
+    };
+    // sensor noise drawn on the device (Philox) and on the host must give
+    // the same detections
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/noise.toml");
+    let spec = CampaignSpec::load(&path).expect("campaigns/noise.toml");
+    compare_with_the_cpu_backend(&gpu, &spec, 32);
+}
+
+#[test]
+fn a_kernel_cut_short_is_an_error() {
+    let Some(b) = backend_or_skip("a_kernel_cut_short_is_an_error") else {
+        return;
+    };
+    if b.info().hardware {
+        eprintln!("skipped: {} has no loop budget to exceed", b.adapter());
+        return;
+    }
+    // one dispatch for the whole horizon, past the software adapter's loop
+    // budget: the lanes stop early, which the backend must report
+    let b = b.with_options(GpuOptions {
+        steps_per_dispatch: Some(20_000),
+        loop_budget: Some(u64::MAX),
+        ..Default::default()
+    });
+    let mut spec = coverage();
+    spec.duration = 20.0;
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..2).map(|r| draw_run(&spec, r)).collect();
+    let err = b.run_lanes(&cfg, &lanes_of(&spec, &draws)).unwrap_err();
+    assert!(err.to_string().contains("cut the kernel short"), "{err}");
+}
+
+#[test]
+fn short_horizons_agree_with_the_cpu_backend() {
+    let Some(gpu) = backend_or_skip("short_horizons_agree_with_the_cpu_backend") else {
+        return;
+    };
+    let mut spec = coverage();
+    if let Some(f) = spec.faults.as_mut() {
+        f.onset_s = (0.0, 0.004);
+    }
+    let draws: Vec<RunDraw> = (0..4).map(|r| draw_run(&spec, r)).collect();
+    let cpu = CpuBackend::new(Some(1)).unwrap();
+    // no step, part of a diagnosis window, one sample, a few
+    for duration in [0.0, 0.004, 0.01, 0.05] {
+        spec.duration = duration;
+        let cfg = batch_config(&spec);
+        let lanes = lanes_of(&spec, &draws);
+        let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
+        let c = cpu.run_lanes(&cfg, &lanes).unwrap();
+        for (i, (a, b)) in c.iter().zip(&g).enumerate() {
+            let what = format!("{duration} s, lane {i}:\nCPU {a:?}\nGPU {b:?}");
+            assert!(
+                (a.leader_distance - b.leader_distance).abs() < 1e-9,
+                "{what}"
+            );
+            let (mut a, mut b) = (a.clone(), b.clone());
+            a.leader_distance = 0.0;
+            b.leader_distance = 0.0;
+            assert_eq!(bits(&a), bits(&b), "{what}");
+        }
+    }
 }
 
 /// LaneMetrics as bits, so that NaN equals NaN.
@@ -597,7 +678,7 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
         f.onset_s = (0.5, 6.0);
     }
     let cfg = batch_config(&spec);
-    let draws: Vec<RunDraw> = (0..40).map(|r| draw_run(&spec, r)).collect();
+    let draws: Vec<RunDraw> = (0..20).map(|r| draw_run(&spec, r)).collect();
     let lanes = lanes_of(&spec, &draws);
     drop(base);
     let run = |options: GpuOptions| -> Vec<Vec<u64>> {
@@ -608,107 +689,31 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
         eprintln!("{options:?}: {:?}", b.last_run());
         m.iter().map(bits).collect()
     };
+    // dispatch lengths below a software adapter's loop-budget cap (~70
+    // steps here), so that they differ there too
     let whole = run(GpuOptions::default());
     let small = run(GpuOptions {
         chunk_lanes: Some(7),
-        steps_per_dispatch: Some(1234),
+        steps_per_dispatch: Some(29),
         ..Default::default()
     });
     let odd = run(GpuOptions {
         chunk_lanes: Some(64),
-        steps_per_dispatch: Some(97),
+        steps_per_dispatch: Some(13),
         ..Default::default()
     });
     for (i, lane) in lanes.iter().enumerate() {
         assert_eq!(
             whole[i], small[i],
-            "lane {i} (run {}, {:?}): chunk of 7 / 1234 steps differs",
+            "lane {i} (run {}, {:?}): chunks of 7 lanes, 29 steps a dispatch differ",
             lane.draw.run, lane.policy
         );
         assert_eq!(
             whole[i], odd[i],
-            "lane {i} (run {}, {:?}): 97 steps per dispatch differs",
+            "lane {i} (run {}, {:?}): chunks of 64 lanes, 13 steps a dispatch differ",
             lane.draw.run, lane.policy
         );
     }
     // and the lanes are not all alike (the comparison can fail)
     assert!(whole.iter().any(|m| m != &whole[0]));
-}
-
-#[test]
-fn tmp_debug_one() {
-    let Some(gpu) = backend_or_skip("tmp") else {
-        return;
-    };
-    let mut spec = coverage();
-    spec.duration = std::env::var("TMP_DUR")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1.0);
-    let cfg = batch_config(&spec);
-    let draws: Vec<RunDraw> = (0..1).map(|r| draw_run(&spec, r)).collect();
-    let lanes = lanes_of(&spec, &draws);
-    let g = gpu.run_lanes(&cfg, &lanes).unwrap();
-    let c = CpuBackend::new(None)
-        .unwrap()
-        .run_lanes(&cfg, &lanes)
-        .unwrap();
-    for (a, b) in c.iter().zip(&g) {
-        eprintln!("CPU {a:?}\nGPU {b:?}\n");
-    }
-    eprintln!("{:?}", gpu.last_run());
-}
-
-#[test]
-fn tmp_trace() {
-    let Some(b) = backend_or_skip("tmp") else {
-        return;
-    };
-    let gpu = b.gpu();
-    let spec = coverage();
-    let cfg = batch_config(&spec);
-    let draws: Vec<RunDraw> = (0..1).map(|r| draw_run(&spec, r)).collect();
-    let lanes = lanes_of(&spec, &draws);
-    let lane = lanes[0];
-    let n = 4;
-    let src = KernelSource::campaign(&cfg).unwrap();
-    let program = gpu.compile("c", &src.files()).unwrap();
-    let kernel = gpu.kernel(&program, "run_lanes").unwrap();
-    let mut input = vec![0u32; layout::lane_input_words(n)];
-    layout::encode_lane_input(&cfg, &lane, &mut input).unwrap();
-    let x0 = layout::initial_positions(&cfg);
-    let mut st = vec![0u32; layout::lane_state_words(n)];
-    layout::initial_lane_state(&x0, &mut st);
-    let ib = gpu.storage_buffer("i", &input).unwrap();
-    let sb = gpu.storage_buffer("s", &st).unwrap();
-    let ob = gpu
-        .storage_buffer_zeroed("o", 4 * layout::lane_output_words(n) as u64)
-        .unwrap();
-    let db = gpu.uniform_buffer("d", &[1u32, 1, 0, 0]).unwrap();
-    let spec_l = cfg.lane_spec(&lane);
-    let mut sim = platoon::sim::PlatoonSim::<f32>::new(&spec_l);
-    let steps: usize = std::env::var("TMP_STEPS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(300);
-    let mut reported = 0;
-    for k in 0..steps {
-        gpu.dispatch(&kernel, &[&db, &ib, &sb, &ob], [1, 1, 1])
-            .unwrap();
-        sim.step();
-        let s: Vec<u32> = gpu.read_buffer(&sb, layout::lane_state_words(n)).unwrap();
-        assert_eq!(s[0], k as u32 + 1);
-        for v in 0..n {
-            let base = layout::LANE_STATE_HEADER_WORDS + v * layout::VEHICLE_STATE_WORDS;
-            let cpu = sim.state(v);
-            for c in 0..14 {
-                let g = f32::from_bits(s[base + c]) + f32::from_bits(s[base + 14 + c]);
-                let r = cpu[c];
-                if (g - r).abs() > 1e-4 * r.abs().max(1e-3) && reported < 20 {
-                    reported += 1;
-                    eprintln!("step {} vehicle {v} state {c}: GPU {g:e} CPU {r:e}", k + 1);
-                }
-            }
-        }
-    }
 }

@@ -326,7 +326,11 @@ impl EquationSystem {
         let nb = g.bonds.len();
         if x < 2 * nb {
             let b = &g.bonds[x / 2];
-            let what = if x % 2 == 0 { "effort" } else { "flow" };
+            let what = if x.is_multiple_of(2) {
+                "effort"
+            } else {
+                "flow"
+            };
             format!(
                 "the {what} of the bond {} -> {}",
                 g.name_of(b.from),

@@ -597,6 +597,41 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
         None => Ok(default),
         Some(r) => range_ok(ctx, r, what),
     };
+    let positive_range = |r: &Option<Spanned<(f64, f64)>>,
+                          what: &str,
+                          lo_ok: &dyn Fn(f64) -> bool,
+                          hi_ok: &dyn Fn(f64) -> bool,
+                          rule: &str|
+     -> Result<()> {
+        if let Some(r) = r {
+            let (lo, hi) = *r.get_ref();
+            if !lo_ok(lo) || !hi_ok(hi) {
+                return Err(ctx.err(r.span(), format!("{what}: [{lo}, {hi}]: {rule}")));
+            }
+        }
+        Ok(())
+    };
+    positive_range(
+        &f.incipient_ramp_s,
+        "faults.incipient_ramp_s",
+        &|x| x >= 0.0,
+        &|x| x >= 0.0,
+        "ramp durations must not be negative",
+    )?;
+    positive_range(
+        &f.intermittent_period_s,
+        "faults.intermittent_period_s",
+        &|x| x > 0.0,
+        &|x| x > 0.0,
+        "periods must be positive",
+    )?;
+    positive_range(
+        &f.intermittent_duty,
+        "faults.intermittent_duty",
+        &|x| (0.0..=1.0).contains(&x),
+        &|x| (0.0..=1.0).contains(&x),
+        "duties lie between 0 and 1",
+    )?;
     let profiles = ProfileModel {
         weights: profile_weights,
         incipient_ramp_s: opt_range(&f.incipient_ramp_s, (1.0, 10.0), "faults.incipient_ramp_s")?,

@@ -32,7 +32,7 @@ fn median(mut v: Vec<BenchResult>) -> BenchResult {
 }
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
-    if a.platoons == 0 || !(a.duration > 0.0) || a.repeat == 0 {
+    if a.platoons == 0 || a.duration.is_nan() || a.duration <= 0.0 || a.repeat == 0 {
         return Err(Error::usage(
             "--platoons, --duration and --repeat must be positive",
         ));

@@ -536,14 +536,14 @@ impl Gpu {
             return Ok(());
         }
         let end = offset + bytes.len() as u64;
-        if offset % wgpu::COPY_BUFFER_ALIGNMENT != 0 || end > buffer.size() {
+        if !offset.is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) || end > buffer.size() {
             return Err(Error::Other(format!(
                 "writing bytes {offset}..{end} of a {}-byte buffer: out of range or misaligned",
                 buffer.size()
             )));
         }
         let label = "writing a buffer";
-        if bytes.len() as u64 % wgpu::COPY_BUFFER_ALIGNMENT == 0 {
+        if (bytes.len() as u64).is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) {
             self.scoped(label, || self.queue.write_buffer(buffer, offset, bytes))
         } else {
             let mut padded = bytes.to_vec();
@@ -684,7 +684,7 @@ impl Gpu {
             return Ok(Vec::new());
         }
         let copy = bytes.div_ceil(wgpu::COPY_BUFFER_ALIGNMENT) * wgpu::COPY_BUFFER_ALIGNMENT;
-        if offset % wgpu::COPY_BUFFER_ALIGNMENT != 0 || offset + copy > buffer.size() {
+        if !offset.is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) || offset + copy > buffer.size() {
             return Err(Error::Other(format!(
                 "reading bytes {offset}..{} of a {}-byte buffer: out of range or misaligned",
                 offset + bytes,

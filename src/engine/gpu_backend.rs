@@ -5,12 +5,12 @@
 //! run on the device); the host only encodes the lanes, dispatches and
 //! decodes the per-lane metrics ([`super::layout`]).
 //!
-//! - **Constants.** The campaign's parameters are baked into the WGSL source:
-//!   the host rewrites the `const` lines between the `@host-constants`
-//!   markers of each shader file ([`KernelSource`]), printing every `f32` so
-//!   that it parses to the exact value the Rust model rounds (`x as f32`).
-//!   The platoon size is one of them, so private arrays have their real size.
-//!   A compiled kernel is cached per source.
+//! - **Source.** The platoon size is baked into the WGSL source (the host
+//!   rewrites the `const` lines between the `@host-constants` markers,
+//!   [`KernelSource`]), so private arrays have their real size; every other
+//!   constant travels in the campaign buffer, bit for bit as the Rust model
+//!   rounds it. One compiled kernel per platoon size is cached (and drivers
+//!   with a shader cache, such as Mesa's, keep it across processes).
 //! - **Chunks.** Lanes are split into chunks whose buffers fit the adapter's
 //!   storage-binding limit (and [`GpuOptions::chunk_lanes`]), so any
 //!   campaign runs in bounded memory.
@@ -19,8 +19,13 @@
 //!   to private memory at the start of a dispatch and stored at its end);
 //!   nothing is read back until the chunk is done. The step count per
 //!   dispatch is measured: a short first dispatch, then enough steps for
-//!   about [`GpuOptions::target_dispatch_s`] each. The results do not depend
-//!   on it, nor on the chunk size.
+//!   about [`GpuOptions::target_dispatch_s`] each. On software adapters it is
+//!   also capped by the loop budget of an invocation
+//!   ([`loop_iterations_per_step`]). The results depend on neither, nor on
+//!   the chunk size.
+//! - **Checks.** At the end of a chunk every lane must have reached the
+//!   horizon (or diverged); a driver that cut a shader short is an error,
+//!   never a silently wrong metric.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
@@ -30,9 +35,6 @@ use super::gpu::{DeviceInfo, Gpu, Kernel};
 use super::layout;
 use super::wgsl::{self, WgslFile};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
-use crate::model::platoon::Interdistance;
-use crate::model::vehicle::VehicleConsts;
-use crate::model::wheel::WheelDrive;
 use crate::{Error, Result};
 
 /// Tuning of the GPU backend (the defaults suit any adapter).
@@ -41,10 +43,14 @@ pub struct GpuOptions {
     /// Most lanes per chunk (`None`: as many as the adapter's buffers allow,
     /// up to [`GpuBackend::preferred_batch`]).
     pub chunk_lanes: Option<usize>,
-    /// Fixed steps per dispatch (`None`: measured, see `target_dispatch_s`).
+    /// Fixed steps per dispatch (`None`: measured, see `target_dispatch_s`),
+    /// within the loop budget.
     pub steps_per_dispatch: Option<u32>,
     /// Wall time aimed at per dispatch [s].
     pub target_dispatch_s: f64,
+    /// Loop iterations one invocation may run (`None`: [`SOFTWARE_LOOP_BUDGET`]
+    /// on software adapters, unlimited on hardware).
+    pub loop_budget: Option<u64>,
 }
 
 impl Default for GpuOptions {
@@ -53,6 +59,7 @@ impl Default for GpuOptions {
             chunk_lanes: None,
             steps_per_dispatch: None,
             target_dispatch_s: 0.15,
+            loop_budget: None,
         }
     }
 }
@@ -119,8 +126,8 @@ impl GpuBackend {
         self.stats.lock().map(|s| *s).unwrap_or_default()
     }
 
-    fn kernel_for(&self, cfg: &BatchConfig) -> Result<Arc<Kernel>> {
-        let source = KernelSource::campaign(cfg)?;
+    fn kernel_for(&self, n: usize) -> Result<Arc<Kernel>> {
+        let source = KernelSource::campaign(n)?;
         let key = source.text();
         let mut cache = self
             .kernel
@@ -133,8 +140,29 @@ impl GpuBackend {
         }
         let program = self.gpu.compile("platoon campaign", &source.files())?;
         let kernel = Arc::new(self.gpu.kernel(&program, "run_lanes")?);
+        self.warm_up(&kernel, n)?;
         *cache = Some((key, Arc::clone(&kernel)));
         Ok(kernel)
+    }
+
+    /// One dispatch over no lane: drivers that compile a pipeline at its
+    /// first use (lavapipe: tens of seconds for this kernel) do it here, not
+    /// in the first timed dispatch of a batch.
+    fn warm_up(&self, kernel: &Kernel, n: usize) -> Result<()> {
+        let gpu = &self.gpu;
+        let words = |w: usize| 4 * w as u64;
+        let dispatch = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
+        let campaign = gpu.storage_buffer_zeroed("campaign", words(layout::CAMPAIGN_WORDS))?;
+        let input = gpu.storage_buffer_zeroed("lane inputs", words(layout::lane_input_words(n)))?;
+        let state = gpu.storage_buffer_zeroed("lane states", words(layout::lane_state_words(n)))?;
+        let output =
+            gpu.storage_buffer_zeroed("lane outputs", words(layout::lane_output_words(n)))?;
+        gpu.dispatch(
+            kernel,
+            &[&dispatch, &campaign, &input, &state, &output],
+            [1, 1, 1],
+        )?;
+        gpu.wait()
     }
 
     /// Lanes per chunk for a platoon of `n` vehicles.
@@ -150,10 +178,12 @@ impl GpuBackend {
         wanted.min(by_storage).max(1)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn run_chunk(
         &self,
         kernel: &Kernel,
         cfg: &BatchConfig,
+        campaign: &wgpu::Buffer,
         lanes: &[Lane],
         x0: &[f64],
         total_steps: u32,
@@ -181,14 +211,27 @@ impl GpuBackend {
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
         let dispatch_buf = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
+        // steps within the loop budget of an invocation
+        let budget = self.options.loop_budget.unwrap_or(if gpu.info().hardware {
+            u64::MAX
+        } else {
+            SOFTWARE_LOOP_BUDGET
+        });
+        let faults = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
+        let noise = cfg.noise_std.0 > 0.0 || cfg.noise_std.1 > 0.0;
+        let per_step = loop_iterations_per_step(x0.len(), faults, noise);
+        let cap = (budget / per_step).clamp(1, u64::from(u32::MAX)) as u32;
+        // at least one dispatch, which writes the outputs (a horizon of 0 steps too)
         let mut done = 0u32;
-        while done < total_steps {
-            let now = (*steps).clamp(1, total_steps - done);
+        let mut first = true;
+        while first || done < total_steps {
+            first = false;
+            let now = (*steps).min(cap).max(1).min(total_steps - done);
             gpu.write_buffer(&dispatch_buf, 0, &[lanes.len() as u32, now, 0, 0])?;
             let started = Instant::now();
             gpu.dispatch(
                 kernel,
-                &[&dispatch_buf, &input_buf, &state_buf, &output_buf],
+                &[&dispatch_buf, campaign, &input_buf, &state_buf, &output_buf],
                 grid,
             )?;
             gpu.wait()?;
@@ -199,14 +242,26 @@ impl GpuBackend {
             done += now;
             if self.options.steps_per_dispatch.is_none() {
                 // aim at the target time, growing at most 8x per dispatch
-                let per_step = took.max(1e-6) / f64::from(now);
+                let per_step = took.max(1e-6) / f64::from(now.max(1));
                 let want = (self.options.target_dispatch_s / per_step).floor();
                 *steps = want
-                    .clamp(1.0, 8.0 * f64::from(now))
+                    .clamp(1.0, 8.0 * f64::from(now.max(1)))
                     .min(f64::from(total_steps)) as u32;
             }
         }
         let out: Vec<u32> = gpu.read_buffer(&output_buf, wo * lanes.len())?;
+        for (w, lane) in out.chunks_exact(wo).zip(lanes) {
+            let diverged = w[layout::output::FLAGS] & layout::output::FLAG_DIVERGED != 0;
+            let reached = w[layout::output::STEPS];
+            if reached != total_steps && !diverged {
+                return Err(Error::Other(format!(
+                    "{}: the lane of run {} stopped at step {reached} of {total_steps} without \
+                     diverging: the driver cut the kernel short",
+                    gpu.info().name,
+                    lane.draw.run
+                )));
+            }
+        }
         Ok(out
             .chunks_exact(wo)
             .map(|w| layout::decode_lane_output(w, x0, cfg.template.dt))
@@ -269,7 +324,10 @@ impl Backend for GpuBackend {
         };
         let mut out = Vec::with_capacity(lanes.len());
         if !lanes.is_empty() {
-            let kernel = self.kernel_for(cfg)?;
+            let kernel = self.kernel_for(n)?;
+            let campaign = self
+                .gpu
+                .storage_buffer("campaign", &layout::encode_campaign(cfg, total_steps))?;
             let x0 = layout::initial_positions(cfg);
             let chunk = self.chunk_lanes(n);
             // a short first dispatch (one diagnosis sample) measures the pace
@@ -282,6 +340,7 @@ impl Backend for GpuBackend {
                 out.extend(self.run_chunk(
                     &kernel,
                     cfg,
+                    &campaign,
                     part,
                     &x0,
                     total_steps,
@@ -313,7 +372,35 @@ impl Backend for GpuBackend {
     }
 }
 
-// ---- the kernel's source, with the campaign's constants baked in ----
+/// Loop iterations a software adapter lets one invocation run, all loops
+/// together (gallivm's `LP_MAX_TGSI_LOOP_ITERATIONS`: llvmpipe and lavapipe
+/// end every loop of an invocation past it).
+pub const SOFTWARE_LOOP_BUDGET: u64 = 65_535;
+
+/// An upper bound on the loop iterations of one step of `run_lanes` for `n`
+/// vehicles and at most `faults` faults per lane, counting every loop of
+/// kernel.wgsl and of the library functions it calls as if none were
+/// unrolled, and every step as a diagnosis sample.
+pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
+    let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
+    // rk4_step_split: split_value 14, 4 stages (the stage, 4 wheels, 14
+    // states), the increment 14, split_fold 14
+    let rk4 = 14 + 4 * (1 + 4 + 14) + 14 + 14;
+    let the_step_loop = 1;
+    // effects 4n; per fault 1 and intermittent_on's two loops of at most 8
+    let apply_faults = 4 * n + f * (1 + 16);
+    let command_voltages = n;
+    // per vehicle: the loop, vehicle_inputs 4, RK4, split_value 14
+    let integrate = n * (1 + 4 + rk4 + 14);
+    // per vehicle 1, per wheel 1 and philox4x32_10's 9 rounds
+    let sample_sensors = n + 4 * n * (1 + if noise { 9 } else { 0 });
+    // the divergence check, diagnose (and reconfigure's 4 wheels), the
+    // collision pairs with their 4 axes, the members
+    let diagnosis = n * (1 + 14) + n * (1 + 4 + 4) + n + n * n.saturating_sub(1) / 2 * 5 + n;
+    the_step_loop + apply_faults + command_voltages + integrate + sample_sensors + diagnosis
+}
+
+// ---- the kernel's source, with the platoon size baked in ----
 
 /// A value the host writes into a shader's `@host-constants` block.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -328,7 +415,7 @@ impl HostConst {
             (HostConst::U32(x), "u32") => Ok(format!("{x}u")),
             (HostConst::F32(x), "f32") if x.is_finite() => Ok(format!("{x:e}f")),
             (HostConst::F32(x), "f32") => Err(Error::Other(format!(
-                "shader constant {name} = {x}: the GPU backend needs finite parameters"
+                "shader constant {name} = {x}: not a finite number"
             ))),
             _ => Err(Error::Other(format!(
                 "shader constant {name}: declared {ty}, the host has {self:?}"
@@ -340,84 +427,15 @@ impl HostConst {
 const BLOCK_BEGIN: &str = "// @host-constants-begin";
 const BLOCK_END: &str = "// @host-constants-end";
 
-/// Every value of the `@host-constants` blocks of `shaders/` for a campaign.
-pub fn host_constants(cfg: &BatchConfig) -> Result<BTreeMap<&'static str, HostConst>> {
-    use HostConst::{F32, U32};
-    let (n, total_steps) = check_batch(cfg)?;
-    let spec = &cfg.template;
-    let p = &spec.params;
-    let vc = VehicleConsts::<f32>::from_params(&p.vehicle);
-    let nominal = WheelDrive::<f32>::from_params(&p.vehicle.motor);
-    let law = Interdistance::<f32>::from_params(&p.platoon);
-    let alpha_e = p.platoon.alpha_e as f32;
-    let r = 2.0 * (0.5 * p.vehicle.length).hypot(0.5 * p.vehicle.width);
-    let mut c: BTreeMap<&'static str, HostConst> = BTreeMap::new();
-    for (name, v) in [
-        // model.wgsl
-        ("NV", U32(n as u32)),
-        ("VC_MASS", F32(vc.mass)),
-        ("VC_YAW_INERTIA", F32(vc.yaw_inertia)),
-        ("VC_A", F32(vc.px[0])),
-        ("VC_B", F32(-vc.px[2])),
-        ("VC_C", F32(vc.py[0])),
-        ("VC_RAD", F32(vc.rad)),
-        ("VC_FMAX", F32(vc.fmax)),
-        ("VC_C_X", F32(vc.c_x)),
-        ("VC_C_Y", F32(vc.c_y)),
-        ("VC_F_ROLL", F32(vc.f_roll)),
-        ("VC_C_AERO", F32(vc.c_aero)),
-        ("VC_V_EPS", F32(vc.v_eps)),
-        ("NOMINAL_R_M", F32(nominal.r_m)),
-        ("NOMINAL_L_M", F32(nominal.l_m)),
-        ("NOMINAL_K", F32(nominal.k)),
-        ("NOMINAL_R_A", F32(nominal.r_a)),
-        ("NOMINAL_J_A", F32(nominal.j_a)),
-        ("LAW_S_REF", F32(law.s_ref)),
-        ("LAW_K_S", F32(law.k_s)),
-        ("LAW_B_S", F32(law.b_s)),
-        ("LAW_U_MIN", F32(law.u_min)),
-        ("LAW_U_MAX", F32(law.u_max)),
-        // fdi.wgsl
-        ("TH_R1", F32(layout::round_down_f32(spec.thresholds.r1))),
-        ("TH_R2", F32(layout::round_down_f32(spec.thresholds.r2))),
-        ("TH_DEBOUNCE", U32(spec.thresholds.debounce.max(1))),
-        (
-            "STEPS_PER_SAMPLE",
-            U32(u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX)),
-        ),
-        ("NOISE_STD_I", F32(cfg.noise_std.0 as f32)),
-        ("NOISE_STD_W", F32(cfg.noise_std.1 as f32)),
-        // kernel.wgsl
-        ("DT", F32(spec.dt as f32)),
-        ("TOTAL_STEPS", U32(total_steps)),
-        ("SEED_LO", U32(cfg.seed as u32)),
-        ("SEED_HI", U32((cfg.seed >> 32) as u32)),
-        ("ALPHA_E", F32(alpha_e)),
-        ("COS_ALPHA_E", F32(alpha_e.cos())),
-        ("SIN_ALPHA_E", F32(alpha_e.sin())),
-        ("HALF_LENGTH", F32((0.5 * p.vehicle.length) as f32)),
-        ("HALF_WIDTH", F32((0.5 * p.vehicle.width) as f32)),
-        ("HALF_LANE_WIDTH", F32((0.5 * p.platoon.lane_width) as f32)),
-        ("FOOTPRINT_R2", F32((r * r) as f32)),
-    ] {
-        c.insert(name, v);
+/// The values of the `@host-constants` blocks of `shaders/` for platoons of
+/// `n` vehicles.
+pub fn host_constants(n: usize) -> Result<BTreeMap<&'static str, HostConst>> {
+    if n == 0 || n > MAX_VEHICLES {
+        return Err(Error::Other(format!(
+            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
+        )));
     }
-    const LEAD_K: [&str; 8] = [
-        "LEAD_K0", "LEAD_K1", "LEAD_K2", "LEAD_K3", "LEAD_K4", "LEAD_K5", "LEAD_K6", "LEAD_K7",
-    ];
-    const LEAD_U: [&str; 8] = [
-        "LEAD_U0", "LEAD_U1", "LEAD_U2", "LEAD_U3", "LEAD_U4", "LEAD_U5", "LEAD_U6", "LEAD_U7",
-    ];
-    let points: Vec<(f64, f64)> = spec.lead.points().collect();
-    c.insert("LEAD_N", U32(points.len() as u32));
-    for k in 0..8 {
-        let (t, u) = points.get(k).copied().unwrap_or((f64::INFINITY, 0.0));
-        if k > 0 {
-            c.insert(LEAD_K[k], U32(layout::first_step_at(t, spec.dt)));
-        }
-        c.insert(LEAD_U[k], F32(u as f32));
-    }
-    Ok(c)
+    Ok(BTreeMap::from([("NV", HostConst::U32(n as u32))]))
 }
 
 /// `text` with the `const` lines of its `@host-constants` blocks rewritten
@@ -501,8 +519,8 @@ pub struct KernelSource {
 }
 
 impl KernelSource {
-    fn baked(cfg: &BatchConfig, files: &[WgslFile<'static>]) -> Result<Self> {
-        let values = host_constants(cfg)?;
+    fn baked(n: usize, files: &[WgslFile<'static>]) -> Result<Self> {
+        let values = host_constants(n)?;
         Ok(KernelSource {
             files: files
                 .iter()
@@ -511,18 +529,18 @@ impl KernelSource {
         })
     }
 
-    /// The campaign kernel (`run_lanes`).
-    pub fn campaign(cfg: &BatchConfig) -> Result<Self> {
+    /// The campaign kernel (`run_lanes`) for platoons of `n` vehicles.
+    pub fn campaign(n: usize) -> Result<Self> {
         let mut files = wgsl::LIBRARY.to_vec();
         files.push(wgsl::KERNEL);
-        Self::baked(cfg, &files)
+        Self::baked(n, &files)
     }
 
     /// The parity test kernel (`shaders/parity_kernel.wgsl`).
-    pub fn parity(cfg: &BatchConfig) -> Result<Self> {
+    pub fn parity() -> Result<Self> {
         let mut files = wgsl::LIBRARY.to_vec();
         files.push(wgsl::PARITY_KERNEL);
-        Self::baked(cfg, &files)
+        Self::baked(4, &files)
     }
 
     pub fn files(&self) -> Vec<WgslFile<'_>> {
@@ -532,7 +550,7 @@ impl KernelSource {
             .collect()
     }
 
-    /// All files concatenated (the cache key of a compiled kernel).
+    /// All files concatenated (the key of a compiled kernel).
     pub fn text(&self) -> String {
         self.files.iter().map(|(_, t)| t.as_str()).collect()
     }
@@ -566,70 +584,58 @@ mod tests {
 
     #[test]
     fn every_block_constant_has_a_host_value_and_back() {
-        let cfg = config(Params::default());
-        let values = host_constants(&cfg).unwrap();
+        let values = host_constants(4).unwrap();
         let mut files = wgsl::LIBRARY.to_vec();
         files.push(wgsl::KERNEL);
         files.push(wgsl::PARITY_KERNEL);
         let declared = declared_host_constants(&files);
         let given: BTreeSet<String> = values.keys().map(|s| s.to_string()).collect();
-        // LEAD_K0 is always step 0 and not declared
-        let given: BTreeSet<String> = given.into_iter().filter(|n| n != "LEAD_K0").collect();
         assert_eq!(declared, given);
-    }
-
-    /// The f32 value naga gives a module constant.
-    fn constant_f32(module: &naga::Module, name: &str) -> Option<f32> {
-        let (_, c) = module
-            .constants
-            .iter()
-            .find(|(_, c)| c.name.as_deref() == Some(name))?;
-        match module.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::F32(x)) => Some(x),
-            _ => None,
-        }
+        assert!(host_constants(0).is_err());
+        assert!(host_constants(MAX_VEHICLES + 1).is_err());
     }
 
     #[test]
-    fn baked_constants_parse_to_the_exact_f32() {
-        let mut params = Params::default();
-        // awkward values: not short decimals, negative, tiny
-        params.vehicle.mass = 351.123_456_789;
-        params.vehicle.c_aero = 0.1 + 0.2;
-        params.platoon.u_min = -71.987_654_321;
-        params.vehicle.v_eps = 1.0e-7 / 3.0;
-        let cfg = config(params);
-        let values = host_constants(&cfg).unwrap();
-        let src = KernelSource::campaign(&cfg).unwrap();
-        let v = wgsl::validate(&src.files()).unwrap();
-        let mut checked = 0;
-        for (name, value) in &values {
-            if let HostConst::F32(x) = value {
-                let got = constant_f32(&v.module, name)
-                    .unwrap_or_else(|| panic!("{name} is not an f32 literal"));
-                assert_eq!(got.to_bits(), x.to_bits(), "{name}: {got} vs {x}");
-                checked += 1;
-            }
+    fn the_platoon_size_is_baked_in() {
+        for n in [1usize, 4, 9] {
+            let src = KernelSource::campaign(n).unwrap();
+            assert!(src.text().contains(&format!("const NV: u32 = {n}u;")));
+            let v = wgsl::validate(&src.files()).unwrap();
+            let (_, c) = v
+                .module
+                .constants
+                .iter()
+                .find(|(_, c)| c.name.as_deref() == Some("NV"))
+                .unwrap();
+            assert!(matches!(
+                v.module.global_expressions[c.init],
+                naga::Expression::Literal(naga::Literal::U32(x)) if x as usize == n
+            ));
         }
-        assert!(checked > 30, "{checked}");
-        assert_eq!(constant_f32(&v.module, "VC_MASS"), Some(351.123_456_789f32));
     }
 
     #[test]
     fn a_missing_constant_is_an_error() {
-        let mut values = host_constants(&config(Params::default())).unwrap();
-        values.remove("VC_MASS");
-        let err = bake_constants(&wgsl::MODEL, &values)
+        let err = bake_constants(&wgsl::KERNEL, &BTreeMap::new())
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains("VC_MASS") && err.starts_with("model.wgsl:"),
+            err.contains("NV") && err.starts_with("kernel.wgsl:"),
             "{err}"
         );
     }
 
-    /// (struct name, words per vehicle count `n`).
-    fn wgsl_struct_words(module: &naga::Module, name: &str) -> usize {
+    #[test]
+    fn the_loop_bound_leaves_room_for_dispatches() {
+        // lavapipe ran 475 steps of 4 vehicles in one invocation before its
+        // loop budget ran out (138 iterations a step): the bound is above that
+        let b = loop_iterations_per_step(4, 1, false);
+        assert!(b >= 138 && SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
+        assert!(loop_iterations_per_step(4, 1, true) > b);
+        assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
+    }
+
+    fn struct_words(module: &naga::Module, name: &str) -> usize {
         let (_, ty) = module
             .types
             .iter()
@@ -662,40 +668,53 @@ mod tests {
 
     #[test]
     fn sizes_match_the_wgsl_structs() {
-        for n in [1usize, 4, 7] {
-            let mut params = Params::default();
-            params.platoon.vehicles = n;
-            params.platoon.initial_gaps = vec![6.0; n - 1];
-            let src = KernelSource::campaign(&config(params)).unwrap();
-            let m = wgsl::validate(&src.files()).unwrap().module;
+        for n in [1usize, 4, 7, MAX_VEHICLES] {
+            let m = wgsl::validate(&KernelSource::campaign(n).unwrap().files())
+                .unwrap()
+                .module;
+            assert_eq!(struct_words(&m, "LaneInput"), layout::lane_input_words(n));
+            assert_eq!(struct_words(&m, "LaneState"), layout::lane_state_words(n));
+            assert_eq!(struct_words(&m, "LaneOutput"), layout::lane_output_words(n));
+            assert_eq!(struct_words(&m, "Fault"), layout::FAULT_WORDS);
+            assert_eq!(struct_words(&m, "WheelDrive"), layout::WHEEL_DRIVE_WORDS);
             assert_eq!(
-                wgsl_struct_words(&m, "LaneInput"),
-                layout::lane_input_words(n)
-            );
-            assert_eq!(
-                wgsl_struct_words(&m, "LaneState"),
-                layout::lane_state_words(n)
-            );
-            assert_eq!(
-                wgsl_struct_words(&m, "LaneOutput"),
-                layout::lane_output_words(n)
-            );
-            assert_eq!(wgsl_struct_words(&m, "Fault"), layout::FAULT_WORDS);
-            assert_eq!(
-                wgsl_struct_words(&m, "WheelDrive"),
-                layout::WHEEL_DRIVE_WORDS
-            );
-            assert_eq!(
-                wgsl_struct_words(&m, "VehicleState"),
+                struct_words(&m, "VehicleState"),
                 layout::VEHICLE_STATE_WORDS
             );
+            assert_eq!(struct_words(&m, "WheelState"), layout::WHEEL_STATE_WORDS);
+            assert_eq!(struct_words(&m, "Dispatch"), layout::DISPATCH_WORDS);
+            assert_eq!(struct_words(&m, "Campaign"), layout::CAMPAIGN_WORDS);
             assert_eq!(
-                wgsl_struct_words(&m, "WheelState"),
-                layout::WHEEL_STATE_WORDS
+                struct_words(&m, "VehicleConsts"),
+                layout::VEHICLE_CONSTS_WORDS
             );
-            assert_eq!(wgsl_struct_words(&m, "Dispatch"), layout::DISPATCH_WORDS);
-            use layout::{fault, input, output, state};
+            use layout::{campaign, fault, input, output, state};
             for (st, member, word) in [
+                ("Campaign", "vc", campaign::VC),
+                ("Campaign", "nominal", campaign::NOMINAL),
+                ("Campaign", "law", campaign::LAW),
+                ("Campaign", "thresholds", campaign::THRESHOLDS),
+                ("Campaign", "dt", campaign::DT),
+                ("Campaign", "total_steps", campaign::TOTAL_STEPS),
+                ("Campaign", "steps_per_sample", campaign::STEPS_PER_SAMPLE),
+                ("Campaign", "seed_lo", campaign::SEED_LO),
+                ("Campaign", "seed_hi", campaign::SEED_HI),
+                ("Campaign", "noise_std_i", campaign::NOISE_STD_I),
+                ("Campaign", "noise_std_w", campaign::NOISE_STD_W),
+                ("Campaign", "alpha_e", campaign::ALPHA_E),
+                ("Campaign", "cos_alpha_e", campaign::COS_ALPHA_E),
+                ("Campaign", "sin_alpha_e", campaign::SIN_ALPHA_E),
+                ("Campaign", "half_length", campaign::HALF_LENGTH),
+                ("Campaign", "half_width", campaign::HALF_WIDTH),
+                ("Campaign", "half_lane_width", campaign::HALF_LANE_WIDTH),
+                ("Campaign", "footprint_r2", campaign::FOOTPRINT_R2),
+                ("Campaign", "lead_n", campaign::LEAD_N),
+                ("Campaign", "lead_k", campaign::LEAD_K),
+                ("Campaign", "lead_u", campaign::LEAD_U),
+                ("Thresholds", "debounce", 2),
+                ("Interdistance", "u_max", 4),
+                ("VehicleConsts", "a", 2),
+                ("VehicleConsts", "v_eps", 11),
                 ("LaneInput", "run_lo", input::RUN_LO),
                 ("LaneInput", "run_hi", input::RUN_HI),
                 ("LaneInput", "policy", input::POLICY),
@@ -737,6 +756,10 @@ mod tests {
                 ("Fault", "e0_int", fault::E0),
                 ("Fault", "p_int", fault::PERIOD),
                 ("Fault", "d_int", fault::DUTY),
+                ("VehicleState", "split", 0),
+                ("SplitState", "hi", 0),
+                ("SplitState", "lo", 14),
+                ("VehicleState", "config", 28),
             ] {
                 assert_eq!(member_word(&m, st, member), word, "{st}.{member} (n = {n})");
             }
@@ -746,9 +769,28 @@ mod tests {
                 member_word(&m, "LaneInput", "faults"),
                 layout::LANE_INPUT_HEADER_WORDS + 4 * n * layout::WHEEL_DRIVE_WORDS
             );
-            // hi[X] in VehicleState.split
-            assert_eq!(member_word(&m, "VehicleState", "split"), 0);
-            assert_eq!(member_word(&m, "SplitState", "hi"), 0);
         }
+    }
+
+    #[test]
+    fn the_campaign_buffer_holds_the_rust_f32_values() {
+        let mut params = Params::default();
+        params.vehicle.mass = 351.123_456_789;
+        let cfg = config(params);
+        let w = layout::encode_campaign(&cfg, 30_000);
+        let f = |i: usize| f32::from_bits(w[i]);
+        use layout::campaign::*;
+        assert_eq!(f(VC), 351.123_456_789_f64 as f32);
+        assert_eq!(f(VC + 6), (0.8 * 351.123_456_789 * 9.81 / 4.0) as f32);
+        assert_eq!(f(DT), 1e-3f32);
+        assert_eq!(w[TOTAL_STEPS], 30_000);
+        assert_eq!(w[STEPS_PER_SAMPLE], 10);
+        assert_eq!((w[SEED_LO], w[SEED_HI]), (0x9abc_def0, 0x1234_5678));
+        assert_eq!(w[LEAD_N], 2);
+        assert_eq!(&w[LEAD_K..LEAD_K + 3], &[0, 12_500, layout::NEVER]);
+        assert_eq!((f(LEAD_U), f(LEAD_U + 1)), (60.0, 30.0));
+        assert_eq!(f(COS_ALPHA_E), 0.1f32.cos());
+        assert_eq!(f(THRESHOLDS + 1), layout::round_down_f32(0.5));
+        assert_eq!(w[THRESHOLDS + 2], 1);
     }
 }

@@ -6,10 +6,11 @@
 //! structs are made of 4-byte scalars only, so their layout is plain
 //! declaration order with no padding but the explicit `_pad` fields; the
 //! sizes below are checked against naga's layout of the compiled kernel
-//! (`tests::sizes_match_the_wgsl_structs`).
+//! (`gpu_backend::tests::sizes_match_the_wgsl_structs`).
 //!
 //! | WGSL struct   | words                         | holds                                   |
 //! |---------------|-------------------------------|-----------------------------------------|
+//! | `Campaign`    | 56                            | constants shared by all lanes           |
 //! | `LaneInput`   | 8 + 20 n + 16 `MAX_FAULTS`     | run, policy, noise flag, plant, faults  |
 //! | `Fault`       | 16                            | one fault, times as step counts         |
 //! | `LaneState`   | 8 + 32 n + 64 n                | step, monitors, split states, ARR windows, decisions |
@@ -22,6 +23,8 @@
 
 use super::{BatchConfig, Lane, LaneMetrics};
 use crate::faults::{Component, Fault, Profile, SensorMode};
+use crate::model::platoon::Interdistance;
+use crate::model::vehicle::VehicleConsts;
 use crate::model::wheel::WheelDrive;
 use crate::{Error, Result};
 
@@ -42,10 +45,42 @@ pub const WHEEL_STATE_WORDS: usize = 16;
 pub const LANE_STATE_HEADER_WORDS: usize = 8;
 /// Words before `LaneOutput::declared`.
 pub const LANE_OUTPUT_HEADER_WORDS: usize = 12;
+/// Words of the `Campaign` buffer.
+pub const CAMPAIGN_WORDS: usize = 56;
+/// Words of `VehicleConsts`.
+pub const VEHICLE_CONSTS_WORDS: usize = 12;
+/// Points of the leader's voltage profile the campaign buffer holds
+/// (`LeadProfile::MAX_POINTS`).
+pub const LEAD_POINTS: usize = 8;
 /// Words of the `Dispatch` uniform.
 pub const DISPATCH_WORDS: usize = 4;
 /// "Never" for a step (`NONE` in the kernel).
 pub const NEVER: u32 = u32::MAX;
+
+/// `Campaign` fields.
+pub mod campaign {
+    pub const VC: usize = 0;
+    pub const NOMINAL: usize = 12;
+    pub const LAW: usize = 17;
+    pub const THRESHOLDS: usize = 22;
+    pub const DT: usize = 25;
+    pub const TOTAL_STEPS: usize = 26;
+    pub const STEPS_PER_SAMPLE: usize = 27;
+    pub const SEED_LO: usize = 28;
+    pub const SEED_HI: usize = 29;
+    pub const NOISE_STD_I: usize = 30;
+    pub const NOISE_STD_W: usize = 31;
+    pub const ALPHA_E: usize = 32;
+    pub const COS_ALPHA_E: usize = 33;
+    pub const SIN_ALPHA_E: usize = 34;
+    pub const HALF_LENGTH: usize = 35;
+    pub const HALF_WIDTH: usize = 36;
+    pub const HALF_LANE_WIDTH: usize = 37;
+    pub const FOOTPRINT_R2: usize = 38;
+    pub const LEAD_N: usize = 39;
+    pub const LEAD_K: usize = 40;
+    pub const LEAD_U: usize = 48;
+}
 
 /// `LaneInput` header fields.
 pub mod input {
@@ -144,7 +179,7 @@ pub fn first_step_at(t: f64, dt: f64) -> u32 {
         return 0;
     }
     let guess = (t / dt).ceil();
-    if !(guess < f64::from(u32::MAX)) {
+    if guess.is_nan() || guess >= f64::from(u32::MAX) {
         return NEVER;
     }
     let mut k = guess as u64;
@@ -159,7 +194,7 @@ pub fn first_step_at(t: f64, dt: f64) -> u32 {
 
 /// `x >= 0` steps as 32.32 fixed point (whole steps, 2^-32 steps), saturating.
 fn fixed_steps(x: f64) -> [u32; 2] {
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return [0, 0];
     }
     if x >= 4_294_967_296.0 {
@@ -190,6 +225,75 @@ pub fn round_down_f32(x: f64) -> f32 {
     } else {
         f32::from_bits(y.to_bits() + 1)
     }
+}
+
+/// The words of `VehicleConsts` (the Rust model's `f32` values).
+pub fn encode_vehicle_consts(vc: &VehicleConsts<f32>) -> [u32; VEHICLE_CONSTS_WORDS] {
+    [
+        vc.mass,
+        vc.yaw_inertia,
+        vc.px[0],
+        -vc.px[2],
+        vc.py[0],
+        vc.rad,
+        vc.fmax,
+        vc.c_x,
+        vc.c_y,
+        vc.f_roll,
+        vc.c_aero,
+        vc.v_eps,
+    ]
+    .map(f32::to_bits)
+}
+
+/// The `Campaign` buffer of a batch: every constant as the `f32` the Rust
+/// model rounds (`R::c(x)`, i.e. `x as f32`, or the `f32` structs it builds),
+/// thresholds rounded down ([`round_down_f32`]), times as steps.
+pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> [u32; CAMPAIGN_WORDS] {
+    use campaign::*;
+    let spec = &cfg.template;
+    let p = &spec.params;
+    let mut w = [0u32; CAMPAIGN_WORDS];
+    let vc = VehicleConsts::<f32>::from_params(&p.vehicle);
+    let d = WheelDrive::<f32>::from_params(&p.vehicle.motor);
+    let law = Interdistance::<f32>::from_params(&p.platoon);
+    let alpha_e = p.platoon.alpha_e as f32;
+    let r = 2.0 * (0.5 * p.vehicle.length).hypot(0.5 * p.vehicle.width);
+    for (k, x) in [d.r_m, d.l_m, d.k, d.r_a, d.j_a].into_iter().enumerate() {
+        w[NOMINAL + k] = f32::to_bits(x);
+    }
+    for (k, x) in [law.s_ref, law.k_s, law.b_s, law.u_min, law.u_max]
+        .into_iter()
+        .enumerate()
+    {
+        w[LAW + k] = f32::to_bits(x);
+    }
+    w[THRESHOLDS] = f32::to_bits(round_down_f32(spec.thresholds.r1));
+    w[THRESHOLDS + 1] = f32::to_bits(round_down_f32(spec.thresholds.r2));
+    w[DT] = f32::to_bits(spec.dt as f32);
+    w[NOISE_STD_I] = f32::to_bits(cfg.noise_std.0 as f32);
+    w[NOISE_STD_W] = f32::to_bits(cfg.noise_std.1 as f32);
+    w[ALPHA_E] = f32::to_bits(alpha_e);
+    w[COS_ALPHA_E] = f32::to_bits(alpha_e.cos());
+    w[SIN_ALPHA_E] = f32::to_bits(alpha_e.sin());
+    w[HALF_LENGTH] = f32::to_bits((0.5 * p.vehicle.length) as f32);
+    w[HALF_WIDTH] = f32::to_bits((0.5 * p.vehicle.width) as f32);
+    w[HALF_LANE_WIDTH] = f32::to_bits((0.5 * p.platoon.lane_width) as f32);
+    w[FOOTPRINT_R2] = f32::to_bits((r * r) as f32);
+    let points: Vec<(f64, f64)> = spec.lead.points().collect();
+    for k in 0..LEAD_POINTS {
+        let (t, u) = points.get(k).copied().unwrap_or((f64::INFINITY, 0.0));
+        w[LEAD_U + k] = f32::to_bits(u as f32);
+        w[LEAD_K + k] = if k == 0 { 0 } else { first_step_at(t, spec.dt) };
+    }
+    w[VC..VC + VEHICLE_CONSTS_WORDS].copy_from_slice(&encode_vehicle_consts(&vc));
+    w[THRESHOLDS + 2] = spec.thresholds.debounce.max(1);
+    w[TOTAL_STEPS] = total_steps;
+    w[STEPS_PER_SAMPLE] = u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX);
+    w[SEED_LO] = cfg.seed as u32;
+    w[SEED_HI] = (cfg.seed >> 32) as u32;
+    w[LEAD_N] = points.len().min(LEAD_POINTS) as u32;
+    w
 }
 
 fn component_id(c: Component) -> u32 {

@@ -288,7 +288,7 @@ impl<R: RngReal> PlatoonSim<R> {
         self.step as f64 * self.dt64
     }
     pub fn is_diagnosis_sample(&self) -> bool {
-        self.step % self.steps_per_sample == 0
+        self.step.is_multiple_of(self.steps_per_sample)
     }
     pub fn diverged(&self) -> bool {
         self.diverged

@@ -318,7 +318,7 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
                 }
             }
         }
-        if sim.step_count() % out_every == 0 {
+        if sim.step_count().is_multiple_of(out_every) {
             row(&sim, &mut buf);
             ts.rows.push(buf.clone());
         }
