@@ -42,14 +42,14 @@ fn power_balance_closes_over_the_normal_run() {
     let e = r.energy.expect("audit");
     // every loss is a loss, and the run did real work
     for (name, x) in [
-        ("winding", e.winding),
-        ("axle", e.axle),
-        ("slip", e.slip),
-        ("road", e.road),
+        ("winding", e.energy.winding),
+        ("axle", e.energy.axle),
+        ("slip", e.energy.slip),
+        ("road", e.energy.road),
     ] {
         assert!(x > 0.0, "{name} loss {x}");
     }
-    assert!(e.supplied > 1e5, "supplied {}", e.supplied);
+    assert!(e.energy.supplied > 1e5, "supplied {}", e.energy.supplied);
     assert!(e.kinetic_end > e.kinetic_start);
     assert!(
         e.relative_imbalance().abs() < 5e-3,

@@ -211,23 +211,27 @@ fn plot_err(e: impl std::fmt::Display) -> Error {
     Error::Other(format!("plot: {e}"))
 }
 
-/// Success rate per policy with its Wilson interval.
-pub fn success_svg(r: &CampaignResult) -> Result<String> {
+/// One point and interval per category: `(category, low, point, high)`.
+fn interval_chart(
+    title: &str,
+    y_desc: &str,
+    names: &[&str],
+    y_max: f64,
+    items: &[(usize, f64, f64, f64)],
+    color: RGBColor,
+    width: u32,
+) -> Result<String> {
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (720, 380)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (width, 390)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let n = r.policies.len();
-        let names: Vec<&str> = r.policies.iter().map(|(p, _)| p.name()).collect();
+        let n = names.len().max(1);
         let mut c = ChartBuilder::on(&root)
-            .caption(
-                "Mission success per policy (95 % Wilson interval)",
-                ("sans-serif", 18),
-            )
+            .caption(title, ("sans-serif", 18))
             .margin(14)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..1.05f64)
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..y_max)
             .map_err(plot_err)?;
         c.configure_mesh()
             .x_labels(n)
@@ -239,28 +243,43 @@ pub fn success_svg(r: &CampaignResult) -> Result<String> {
                     String::new()
                 }
             })
-            .y_desc("success rate")
+            .y_desc(y_desc)
             .disable_x_mesh()
             .draw()
             .map_err(plot_err)?;
-        for (k, (_, s)) in r.policies.iter().enumerate() {
+        for &(k, lo, mid, hi) in items {
             let x = k as f64;
-            let blue = RGBColor(31, 119, 180);
             c.draw_series(std::iter::once(PathElement::new(
-                vec![(x, s.success.ci_low), (x, s.success.ci_high)],
-                blue.stroke_width(2),
+                vec![(x, lo), (x, hi)],
+                color.stroke_width(3),
             )))
             .map_err(plot_err)?;
-            c.draw_series(std::iter::once(Circle::new(
-                (x, s.success.rate),
-                5,
-                blue.filled(),
-            )))
-            .map_err(plot_err)?;
+            c.draw_series(std::iter::once(Circle::new((x, mid), 5, color.filled())))
+                .map_err(plot_err)?;
         }
         root.present().map_err(plot_err)?;
     }
     Ok(svg)
+}
+
+/// Success rate per policy with its Wilson interval.
+pub fn success_svg(r: &CampaignResult) -> Result<String> {
+    let names: Vec<&str> = r.policies.iter().map(|(p, _)| p.name()).collect();
+    let items: Vec<_> = r
+        .policies
+        .iter()
+        .enumerate()
+        .map(|(k, (_, s))| (k, s.success.ci_low, s.success.rate, s.success.ci_high))
+        .collect();
+    interval_chart(
+        "Mission success per policy (95 % Wilson interval)",
+        "success rate",
+        &names,
+        1.05,
+        &items,
+        RGBColor(31, 119, 180),
+        720,
+    )
 }
 
 /// Histograms of the progress ratio, one line per policy.
@@ -309,77 +328,34 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
 
 /// Detection delay per component: median and 5-95 % range (first policy).
 pub fn delays_svg(r: &CampaignResult) -> Result<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, 400)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let Some((policy, s)) = r.policies.first() else {
-            return Ok(String::new());
-        };
-        let rows: Vec<(&str, Vec<f64>)> = s
-            .delays_by_component
-            .iter()
-            .map(|(c, d)| {
-                let mut d = d.clone();
-                d.sort_by(f64::total_cmp);
-                (c.name(), d)
-            })
-            .collect();
-        let ymax = rows
-            .iter()
-            .flat_map(|(_, d)| d.last().copied())
-            .fold(0.05f64, f64::max)
-            * 1.1;
-        let names: Vec<&str> = rows.iter().map(|(n, _)| *n).collect();
-        let mut c = ChartBuilder::on(&root)
-            .caption(
-                format!(
-                    "Detection delay per component ({}; median, 5-95 %)",
-                    policy.name()
-                ),
-                ("sans-serif", 18),
-            )
-            .margin(14)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-0.5f64..(rows.len() as f64 - 0.5), 0f64..ymax)
-            .map_err(plot_err)?;
-        c.configure_mesh()
-            .x_labels(rows.len())
-            .x_label_formatter(&|x| {
-                let k = x.round();
-                if (x - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < names.len() {
-                    names[k as usize].to_string()
-                } else {
-                    String::new()
-                }
-            })
-            .y_desc("delay [s]")
-            .disable_x_mesh()
-            .draw()
-            .map_err(plot_err)?;
-        let q = crate::campaign::stats::quantile_sorted;
-        for (k, (_, d)) in rows.iter().enumerate() {
-            if d.is_empty() {
-                continue;
-            }
-            let x = k as f64;
-            let red = RGBColor(214, 39, 40);
-            c.draw_series(std::iter::once(PathElement::new(
-                vec![(x, q(d, 0.05)), (x, q(d, 0.95))],
-                red.stroke_width(3),
-            )))
-            .map_err(plot_err)?;
-            c.draw_series(std::iter::once(Circle::new(
-                (x, q(d, 0.5)),
-                5,
-                red.filled(),
-            )))
-            .map_err(plot_err)?;
+    let Some((policy, s)) = r.policies.first() else {
+        return Ok(String::new());
+    };
+    let q = crate::campaign::stats::quantile_sorted;
+    let mut names = Vec::new();
+    let mut items = Vec::new();
+    let mut y_max = 0.05f64;
+    for (k, (c, d)) in s.delays_by_component.iter().enumerate() {
+        names.push(c.name());
+        let mut d = d.clone();
+        d.sort_by(f64::total_cmp);
+        if let Some(&last) = d.last() {
+            y_max = y_max.max(last * 1.1);
+            items.push((k, q(&d, 0.05), q(&d, 0.5), q(&d, 0.95)));
         }
-        root.present().map_err(plot_err)?;
     }
-    Ok(svg)
+    interval_chart(
+        &format!(
+            "Detection delay per component ({}; median, 5-95 %)",
+            policy.name()
+        ),
+        "delay [s]",
+        &names,
+        y_max,
+        &items,
+        RGBColor(214, 39, 40),
+        900,
+    )
 }
 
 fn fmt(x: f64) -> String {

@@ -25,12 +25,12 @@ pub fn summary_json(r: &ScenarioResult) -> serde_json::Value {
     let run = &spec.run;
     let energy = r.energy.map(|e| {
         json!({
-            "supplied_J": e.supplied,
-            "winding_loss_J": e.winding,
-            "axle_loss_J": e.axle,
-            "slip_loss_J": e.slip,
-            "fault_drag_loss_J": e.drag,
-            "road_loss_J": e.road,
+            "supplied_J": e.energy.supplied,
+            "winding_loss_J": e.energy.winding,
+            "axle_loss_J": e.energy.axle,
+            "slip_loss_J": e.energy.slip,
+            "fault_drag_loss_J": e.energy.drag,
+            "road_loss_J": e.energy.road,
             "kinetic_change_J": e.kinetic_end - e.kinetic_start,
             "magnetic_change_J": e.magnetic_end - e.magnetic_start,
             "relative_imbalance": e.relative_imbalance(),

@@ -74,12 +74,8 @@ pub fn vehicle_energy<R: Real>(
 /// Energies integrated over a run (trapezoidal in the step), summed over vehicles [J].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct EnergyAudit {
-    pub supplied: f64,
-    pub winding: f64,
-    pub axle: f64,
-    pub slip: f64,
-    pub drag: f64,
-    pub road: f64,
+    /// The integrals of the power flows [J].
+    pub energy: PowerFlows,
     pub kinetic_start: f64,
     pub kinetic_end: f64,
     pub magnetic_start: f64,
@@ -89,37 +85,24 @@ pub struct EnergyAudit {
 impl EnergyAudit {
     /// Adds one step: `before`/`after` are the flows at its two ends.
     pub fn add_step(&mut self, before: &PowerFlows, after: &PowerFlows, dt: f64) {
-        let mut acc = PowerFlows {
-            supplied: self.supplied,
-            winding: self.winding,
-            axle: self.axle,
-            slip: self.slip,
-            drag: self.drag,
-            road: self.road,
-        };
-        acc.add_scaled(before, 0.5 * dt);
-        acc.add_scaled(after, 0.5 * dt);
-        self.supplied = acc.supplied;
-        self.winding = acc.winding;
-        self.axle = acc.axle;
-        self.slip = acc.slip;
-        self.drag = acc.drag;
-        self.road = acc.road;
+        self.energy.add_scaled(before, 0.5 * dt);
+        self.energy.add_scaled(after, 0.5 * dt);
     }
 
     /// Losses plus the change of stored energy [J].
     pub fn accounted(&self) -> f64 {
-        self.winding
-            + self.axle
-            + self.slip
-            + self.drag
-            + self.road
+        let e = &self.energy;
+        e.winding
+            + e.axle
+            + e.slip
+            + e.drag
+            + e.road
             + (self.kinetic_end - self.kinetic_start)
             + (self.magnetic_end - self.magnetic_start)
     }
 
     /// `(supplied - accounted) / supplied`.
     pub fn relative_imbalance(&self) -> f64 {
-        (self.supplied - self.accounted()) / self.supplied
+        (self.energy.supplied - self.accounted()) / self.energy.supplied
     }
 }
