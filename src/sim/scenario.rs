@@ -287,7 +287,8 @@ pub fn leader_distance<R: RngReal>(spec: &RunSpec) -> f64 {
 /// Runs a scenario in precision `R`, recording every output sample.
 pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     spec.validate()?;
-    let reference_distance = leader_distance::<R>(&spec.fault_free().run);
+    // the fault-free twin of a fault-free run is the run itself
+    let twin = (!spec.run.faults.is_empty()).then(|| leader_distance::<R>(&spec.fault_free().run));
     let run = &spec.run;
     let mut sim = PlatoonSim::<R>::new(run);
     sim.enable_energy_audit();
@@ -323,6 +324,10 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
             ts.rows.push(buf.clone());
         }
     }
+    let reference_distance = twin.unwrap_or_else(|| match sim.leader() {
+        Some(l) => sim.x(l) - sim.x_start(l),
+        None => 0.0,
+    });
     let mission = sim.mission_record(reference_distance);
     Ok(ScenarioResult {
         name: spec.name,
