@@ -8,19 +8,10 @@
 use platoon::engine::gpu::{self, BindingKind, Gpu};
 use platoon::engine::wgsl::WgslFile;
 
-fn ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
-}
+mod common;
 
 fn gpu_or_skip(test: &str) -> Option<Gpu> {
-    match Gpu::new(false) {
-        Ok(gpu) => Some(gpu),
-        Err(e) if ci() => panic!("{test}: CI is set but no adapter could be opened: {e}"),
-        Err(e) => {
-            eprintln!("{test}: skipped (no adapter; set CI to make this a failure): {e}");
-            None
-        }
-    }
+    common::adapter_or_skip(test, || Gpu::new(false))
 }
 
 const DOUBLE_KERNEL: WgslFile<'static> = WgslFile {
@@ -60,7 +51,7 @@ fn list_devices_finds_an_adapter_under_ci() {
         assert!(!d.name.is_empty() && !d.backend.is_empty(), "{d:?}");
         assert_eq!(d.hardware, d.device_type != "Cpu", "{d:?}");
     }
-    if ci() {
+    if common::ci() {
         assert!(!devices.is_empty(), "CI is set but no adapter was found");
     }
 }
@@ -78,7 +69,7 @@ fn select_adapter_finds_a_listed_adapter() {
                 "{info:?} not in {listed:?}"
             );
         }
-        Err(e) if ci() => panic!("CI is set but select_adapter(false) failed: {e}"),
+        Err(e) if common::ci() => panic!("CI is set but select_adapter(false) failed: {e}"),
         Err(e) => {
             assert!(e.to_string().starts_with("no GPU adapter found"), "{e}");
             eprintln!("skipped: {e}");

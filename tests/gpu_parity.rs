@@ -29,22 +29,12 @@ use platoon::reconfig::ReconfigurationPolicy;
 use platoon::rng::{streams, RunRng};
 use platoon::sim::platoon_sim::{noise_block, noise_normals};
 
-fn ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
-}
+mod common;
 
 fn backend_or_skip(test: &str) -> Option<GpuBackend> {
-    match GpuBackend::new(false) {
-        Ok(b) => {
-            eprintln!("{test}: adapter {}", b.adapter());
-            Some(b)
-        }
-        Err(e) if ci() => panic!("{test}: CI is set but no adapter could be opened: {e}"),
-        Err(e) => {
-            eprintln!("{test}: skipped (no adapter; set CI to make this a failure): {e}");
-            None
-        }
-    }
+    let b = common::adapter_or_skip(test, || GpuBackend::new(false))?;
+    eprintln!("{test}: adapter {}", b.adapter());
+    Some(b)
 }
 
 fn coverage() -> CampaignSpec {

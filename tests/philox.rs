@@ -53,24 +53,16 @@ fn a_stream_is_the_philox_of_its_counters() {
 }
 
 #[cfg(feature = "gpu")]
+mod common;
+
+#[cfg(feature = "gpu")]
 mod gpu {
     use super::*;
     use platoon::engine::gpu::Gpu;
     use platoon::engine::wgsl;
 
-    fn ci() -> bool {
-        std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
-    }
-
     fn gpu_or_skip(test: &str) -> Option<Gpu> {
-        match Gpu::new(false) {
-            Ok(gpu) => Some(gpu),
-            Err(e) if ci() => panic!("{test}: CI is set but no adapter could be opened: {e}"),
-            Err(e) => {
-                eprintln!("{test}: skipped (no adapter; set CI to make this a failure): {e}");
-                None
-            }
-        }
+        crate::common::adapter_or_skip(test, || Gpu::new(false))
     }
 
     /// `RngTestParams` of `shaders/rng_test_kernel.wgsl`.

@@ -36,3 +36,24 @@ pub fn column(r: &ScenarioResult, name: &str) -> Vec<f64> {
 pub fn last(v: &[f64]) -> f64 {
     *v.last().expect("non-empty")
 }
+
+/// True when the environment variable `CI` is set (non-empty, not `0`/`false`).
+pub fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && v != "false")
+}
+
+/// Opens a GPU resource for `test`. Without one, the test fails under CI
+/// (which installs lavapipe) and prints a notice and passes otherwise.
+pub fn adapter_or_skip<T, E: std::fmt::Display>(
+    test: &str,
+    open: impl FnOnce() -> Result<T, E>,
+) -> Option<T> {
+    match open() {
+        Ok(x) => Some(x),
+        Err(e) if ci() => panic!("{test}: CI is set but no adapter could be opened: {e}"),
+        Err(e) => {
+            eprintln!("{test}: skipped (no adapter; set CI to make this a failure): {e}");
+            None
+        }
+    }
+}
