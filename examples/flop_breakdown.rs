@@ -2,7 +2,7 @@
 use platoon::engine::flops::{counted, reset, Counted};
 use platoon::model::vehicle::{vehicle_derivatives, VehicleConsts, VehicleInputs, NS};
 use platoon::model::wheel::WheelDrive;
-use platoon::real::Real;
+use platoon::real::Arith;
 
 fn main() {
     let p = platoon::model::Params::default();

@@ -44,6 +44,7 @@
 //! `uniform_range_f32`) agree only to a few ulp.
 
 use crate::real::Real;
+use num_traits::Float;
 
 /// Philox4x32 round multipliers (Random123 `PHILOX_M4x32_0/1`).
 pub const PHILOX_M4X32_0: u32 = 0xD251_1F53;
@@ -149,7 +150,7 @@ pub fn u32_below(x: u32, n: u32) -> u32 {
 #[inline]
 pub fn box_muller<R: Real>(u1: R, u2: R) -> R {
     let two = R::c(2.0);
-    (-two * u1.ln()).sqrt() * (R::PI() * (two * u2 - R::one())).cos()
+    (-two * u1.ln()).sqrt() * Float::cos(R::PI() * (two * u2 - R::one()))
 }
 
 /// Converting a word to a float of the model's precision, so generic model

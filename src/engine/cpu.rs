@@ -1,9 +1,56 @@
-//! The CPU backend: the `f32` model of `sim::PlatoonSim`, one lane per rayon task.
+//! The CPU backend: batches of [`simd::LANES`] lanes stepped together by the
+//! SIMD kernel ([`super::simd`]), one batch per rayon task; or, for reference
+//! and comparison, the scalar `f32` model of `sim::PlatoonSim`, one lane per
+//! task. Both give bit-identical metrics.
 
+use super::simd::{self, SimdLevel};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
 use crate::sim::PlatoonSim;
 
-/// Runs one lane to the horizon (or until it diverges).
+/// Which CPU kernel runs the lanes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CpuKernel {
+    /// The SIMD kernel at this instruction-set level.
+    Simd(SimdLevel),
+    /// `PlatoonSim<f32>`, one lane at a time.
+    Scalar,
+}
+
+impl CpuKernel {
+    /// The SIMD kernel at the widest level this CPU has.
+    pub fn detect() -> CpuKernel {
+        CpuKernel::Simd(SimdLevel::detect())
+    }
+
+    /// `auto`, `avx512`, `avx2`, `baseline` or `scalar`; an error for a
+    /// level this CPU does not have.
+    pub fn parse(s: &str) -> Result<CpuKernel, String> {
+        match s {
+            "auto" => Ok(CpuKernel::detect()),
+            "scalar" => Ok(CpuKernel::Scalar),
+            _ => match SimdLevel::from_name(s) {
+                Some(l) if l.available() => Ok(CpuKernel::Simd(l)),
+                Some(l) => Err(format!(
+                    "this CPU cannot run the {} kernel (it has {})",
+                    l.name(),
+                    SimdLevel::detect().name()
+                )),
+                None => Err(format!(
+                    "unknown CPU kernel {s:?}: expected auto, avx512, avx2, baseline or scalar"
+                )),
+            },
+        }
+    }
+
+    pub fn name(self) -> String {
+        match self {
+            CpuKernel::Simd(l) => format!("simd {} x{}", l.name(), simd::LANES),
+            CpuKernel::Scalar => "scalar".into(),
+        }
+    }
+}
+
+/// Runs one lane to the horizon (or until it diverges) on the scalar model.
 pub fn run_lane(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
     let spec = cfg.lane_spec(lane);
     let mut sim = PlatoonSim::<f32>::new(&spec);
@@ -18,40 +65,31 @@ pub fn run_lane(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
 
 /// The metrics of a finished simulation.
 pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
-    let n = sim.vehicles();
     let leader_distance = sim
         .leader()
         .map(|l| sim.x(l) - sim.x_start(l))
         .unwrap_or(0.0);
-    let m = &sim.monitor;
-    LaneMetrics {
+    LaneMetrics::from_supervisor(
+        sim.supervisor(),
+        sim.vehicles(),
         leader_distance,
-        collision: m.collision.is_some(),
-        lane_departure: m.lane_departure.is_some(),
-        diverged: sim.diverged(),
-        vehicles_removed: (0..n).filter(|&v| sim.config(v).removed).count() as u32,
-        wheels_freed: (0..n).map(|v| sim.config(v).freed.len()).sum(),
-        cases: sim
-            .reconfigurations
-            .iter()
-            .fold(0, |acc, r| acc | LaneMetrics::case_bit(r.case)),
-        min_gap: m.min_gap,
-        max_abs_y: m.max_abs_y,
-        collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
-        departure_t: m.lane_departure.map(|d| d.0).unwrap_or(f64::NAN),
-        declared_t: (0..n)
-            .map(|v| std::array::from_fn(|j| sim.declared_at(v, j).unwrap_or(f64::NAN)))
-            .collect(),
-    }
+        sim.diverged(),
+    )
 }
 
-/// rayon over lanes; `threads = None` uses rayon's global pool.
+/// rayon over batches of lanes; `threads = None` uses rayon's global pool.
 pub struct CpuBackend {
     pool: Option<rayon::ThreadPool>,
+    kernel: CpuKernel,
 }
 
 impl CpuBackend {
+    /// The SIMD kernel at the widest level this CPU has.
     pub fn new(threads: Option<usize>) -> crate::Result<Self> {
+        Self::with_kernel(threads, CpuKernel::detect())
+    }
+
+    pub fn with_kernel(threads: Option<usize>, kernel: CpuKernel) -> crate::Result<Self> {
         let pool = match threads {
             None => None,
             Some(t) => Some(
@@ -61,7 +99,11 @@ impl CpuBackend {
                     .map_err(|e| crate::Error::Other(format!("thread pool: {e}")))?,
             ),
         };
-        Ok(CpuBackend { pool })
+        Ok(CpuBackend { pool, kernel })
+    }
+
+    pub fn kernel(&self) -> CpuKernel {
+        self.kernel
     }
 
     pub fn threads(&self) -> usize {
@@ -77,17 +119,31 @@ impl Backend for CpuBackend {
         "cpu"
     }
     fn adapter(&self) -> String {
-        format!("cpu ({} threads, rayon, f32)", self.threads())
+        format!(
+            "cpu ({} threads, rayon, f32, {})",
+            self.threads(),
+            self.kernel.name()
+        )
     }
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>> {
         use rayon::prelude::*;
-        let work = || lanes.par_iter().map(|l| run_lane(cfg, l)).collect();
+        let work = || match self.kernel {
+            CpuKernel::Scalar => lanes.par_iter().map(|l| run_lane(cfg, l)).collect(),
+            CpuKernel::Simd(level) => lanes
+                .par_chunks(simd::LANES)
+                .flat_map_iter(|group| simd::run_batch(cfg, group, level))
+                .collect(),
+        };
         Ok(match &self.pool {
             Some(p) => p.install(work),
             None => work(),
         })
     }
     fn preferred_batch(&self) -> usize {
-        64 * self.threads()
+        match self.kernel {
+            CpuKernel::Scalar => 64 * self.threads(),
+            // four batches per thread: balance without long tails
+            CpuKernel::Simd(_) => 4 * simd::LANES * self.threads(),
+        }
     }
 }

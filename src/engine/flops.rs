@@ -269,10 +269,64 @@ impl FloatConst for Counted {
     );
 }
 
-impl crate::real::Real for Counted {
+impl crate::mathf::MathOps for Counted {
+    fn k(x: f32) -> Self {
+        Counted(x)
+    }
+    fn floor_(self) -> Self {
+        tally(1);
+        Counted(self.0.floor())
+    }
+    fn abs_(self) -> Self {
+        tally(1);
+        Counted(self.0.abs())
+    }
+    fn pow2i(self) -> Self {
+        // float-to-int, integer add, shift
+        tally(3);
+        Counted(self.0.pow2i())
+    }
+    fn pick(cond: bool, a: Self, b: Self) -> Self {
+        tally(1);
+        if cond {
+            a
+        } else {
+            b
+        }
+    }
+    fn with_sign_of(self, sign: Self) -> Self {
+        tally(1);
+        Counted(self.0.copysign(sign.0))
+    }
+}
+
+/// The model's functions on `Counted` run the same [`crate::mathf`] code as
+/// on `f32`, so `tanh`, `sin` and `cos` count the operations they perform.
+impl crate::real::Arith for Counted {
     fn c(x: f64) -> Self {
         Counted(x as f32)
     }
+    fn tanh(self) -> Self {
+        crate::mathf::tanh(self)
+    }
+    fn sin_cos(self) -> (Self, Self) {
+        crate::mathf::sin_cos(self)
+    }
+    fn floor(self) -> Self {
+        tally(1);
+        Counted(self.0.floor())
+    }
+    fn abs(self) -> Self {
+        tally(1);
+        Counted(self.0.abs())
+    }
+    fn clamp_to(self, lo: Self, hi: Self) -> Self {
+        tally(2);
+        Counted(self.0.max(lo.0).min(hi.0))
+    }
+}
+
+impl crate::real::Real for Counted {
     fn f64(self) -> f64 {
         self.0 as f64
     }

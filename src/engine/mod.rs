@@ -15,6 +15,7 @@ pub mod gpu;
 pub mod gpu_backend;
 #[cfg(feature = "gpu")]
 pub mod layout;
+pub mod simd;
 #[cfg(feature = "gpu")]
 pub mod wgsl;
 
@@ -73,6 +74,36 @@ pub struct LaneMetrics {
 }
 
 impl LaneMetrics {
+    /// The metrics of a finished run from its supervisor (decisions,
+    /// reconfigurations, monitors) and the final leader's distance.
+    pub fn from_supervisor(
+        sup: &crate::sim::supervisor::Supervisor,
+        n: usize,
+        leader_distance: f64,
+        diverged: bool,
+    ) -> LaneMetrics {
+        let m = &sup.monitor;
+        LaneMetrics {
+            leader_distance,
+            collision: m.collision.is_some(),
+            lane_departure: m.lane_departure.is_some(),
+            diverged,
+            vehicles_removed: (0..n).filter(|&v| sup.config(v).removed).count() as u32,
+            wheels_freed: (0..n).map(|v| sup.config(v).freed.len()).sum(),
+            cases: sup
+                .reconfigurations
+                .iter()
+                .fold(0, |acc, r| acc | LaneMetrics::case_bit(r.case)),
+            min_gap: m.min_gap,
+            max_abs_y: m.max_abs_y,
+            collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
+            departure_t: m.lane_departure.map(|d| d.0).unwrap_or(f64::NAN),
+            declared_t: (0..n)
+                .map(|v| std::array::from_fn(|j| sup.declared_at(v, j).unwrap_or(f64::NAN)))
+                .collect(),
+        }
+    }
+
     /// Bit of a case label in [`LaneMetrics::cases`].
     pub fn case_bit(label: &str) -> u32 {
         match label {

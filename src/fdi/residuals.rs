@@ -12,7 +12,7 @@
 //! reads the simulator's derivatives. Mirrored by `shaders/fdi.wgsl`.
 
 use crate::model::wheel::{tyre_force, wheel_slip, WheelDrive};
-use crate::real::Real;
+use crate::real::Arith;
 
 /// One sensor sample of one wheel, with what the diagnoser knows besides.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -29,7 +29,7 @@ pub struct Measurement<R> {
 /// measured wheel speed and the inertial sensor's `vx, vy, r`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn estimated_tyre_force<R: Real>(
+pub fn estimated_tyre_force<R: Arith>(
     fmax: R,
     c_x: R,
     px: R,
@@ -61,7 +61,7 @@ pub struct ArrWindow<R> {
     pub span: R,
 }
 
-impl<R: Real> ArrWindow<R> {
+impl<R: Arith> ArrWindow<R> {
     /// Opens a window at sample `m`.
     pub fn open(m: Measurement<R>) -> Self {
         ArrWindow {
@@ -87,7 +87,7 @@ impl<R: Real> ArrWindow<R> {
     /// parameters, `k = 0` for a freed wheel) and wheel radius `rad`.
     #[inline(always)]
     pub fn residuals(&self, d: &WheelDrive<R>, rad: R) -> (R, R) {
-        let inv_t = R::one() / self.span;
+        let inv_t = R::c(1.0) / self.span;
         // ARR1: U - R_m i - L_m di/dt - k w = 0
         let r1 = (self.int_u
             - d.r_m * self.int_i

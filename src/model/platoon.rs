@@ -5,8 +5,6 @@
 //! `U_self = clamp(U_pred_cmd + K_s (s - s_ref) + B_s (Xdot_pred - Xdot_self), U_min, U_max)`.
 //! The information bond is one-way: the follower never acts on its predecessor.
 
-use crate::real::Real;
-
 /// Constants of the interdistance law in the working precision.
 #[derive(Debug, Clone, Copy)]
 pub struct Interdistance<R> {
@@ -17,7 +15,7 @@ pub struct Interdistance<R> {
     pub u_max: R,
 }
 
-impl<R: Real> Interdistance<R> {
+impl<R: crate::real::Arith> Interdistance<R> {
     pub fn from_params(p: &crate::model::PlatoonParams) -> Self {
         Interdistance {
             s_ref: R::c(p.s_ref),
@@ -31,7 +29,7 @@ impl<R: Real> Interdistance<R> {
 
 /// The follower's commanded voltage (the paper's `U^{i+1} = f(U^{i-1})`).
 #[inline(always)]
-pub fn follower_voltage<R: Real>(
+pub fn follower_voltage<R: crate::real::Arith>(
     law: &Interdistance<R>,
     u_pred_cmd: R,
     gap: R,
@@ -39,7 +37,7 @@ pub fn follower_voltage<R: Real>(
     xdot_self: R,
 ) -> R {
     let u = u_pred_cmd + law.k_s * (gap - law.s_ref) + law.b_s * (xdot_pred - xdot_self);
-    u.max(law.u_min).min(law.u_max)
+    u.clamp_to(law.u_min, law.u_max)
 }
 
 /// The leader's voltage profile `U_lead(t)`: piecewise constant, at most

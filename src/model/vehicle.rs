@@ -6,7 +6,7 @@
 //! `f32` keeps centimetre accuracy over kilometres (see [`SplitState`]).
 
 use super::wheel::{drag_sign, tyre_force, wheel_derivatives, wheel_slip, WheelDrive};
-use crate::real::Real;
+use crate::real::Arith;
 
 /// Number of states of one vehicle.
 pub const NS: usize = 14;
@@ -43,7 +43,7 @@ pub struct VehicleConsts<R> {
     pub v_eps: R,
 }
 
-impl<R: Real> VehicleConsts<R> {
+impl<R: Arith> VehicleConsts<R> {
     pub fn from_params(v: &crate::model::VehicleParams) -> Self {
         let c = R::c;
         VehicleConsts {
@@ -79,13 +79,13 @@ pub struct VehicleInputs<R> {
 
 /// Rolling plus aerodynamic resistance, smooth through zero speed.
 #[inline(always)]
-pub fn resistance<R: Real>(vc: &VehicleConsts<R>, vx: R) -> R {
+pub fn resistance<R: Arith>(vc: &VehicleConsts<R>, vx: R) -> R {
     vc.f_roll * (vx / vc.v_eps).tanh() + vc.c_aero * vx * vx.abs()
 }
 
 /// Tyre forces of wheel `j`: `(F_l, F_c, x_s, y_s)`.
 #[inline(always)]
-pub fn wheel_tyre<R: Real>(
+pub fn wheel_tyre<R: Arith>(
     vc: &VehicleConsts<R>,
     inp: &VehicleInputs<R>,
     s: &[R; NS],
@@ -112,13 +112,13 @@ pub fn wheel_tyre<R: Real>(
 
 /// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
 #[inline(always)]
-pub fn vehicle_derivatives<R: Real>(
+pub fn vehicle_derivatives<R: Arith>(
     vc: &VehicleConsts<R>,
     inp: &VehicleInputs<R>,
     s: &[R; NS],
 ) -> [R; NS] {
-    let mut ds = [R::zero(); NS];
-    let (mut fx, mut fy, mut mz) = (R::zero(), R::zero(), R::zero());
+    let mut ds = [R::c(0.0); NS];
+    let (mut fx, mut fy, mut mz) = (R::c(0.0), R::c(0.0), R::c(0.0));
     for j in 0..4 {
         let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
         let w = s[W0 + j];
@@ -162,13 +162,13 @@ pub struct SplitState<R> {
     pub lo: [R; NS],
 }
 
-impl<R: Real> SplitState<R> {
+impl<R: Arith> SplitState<R> {
     /// `2^-6`: `hi` stays exact in `f32` up to `2^18` (262 km, 262144 A, ...).
     pub const QUANTUM: f64 = 1.0 / 64.0;
 
     pub fn new(s: &[R; NS]) -> Self {
         let mut out = SplitState {
-            hi: [R::zero(); NS],
+            hi: [R::c(0.0); NS],
             lo: *s,
         };
         out.fold();
@@ -185,11 +185,6 @@ impl<R: Real> SplitState<R> {
         s
     }
 
-    /// Entry `n` in `f64`, without rounding.
-    pub fn exact(&self, n: usize) -> f64 {
-        self.hi[n].f64() + self.lo[n].f64()
-    }
-
     /// Moves whole quanta from `lo` to `hi`.
     #[inline(always)]
     pub fn fold(&mut self) {
@@ -203,8 +198,15 @@ impl<R: Real> SplitState<R> {
     }
 }
 
+impl<R: crate::real::Real> SplitState<R> {
+    /// Entry `n` in `f64`, without rounding.
+    pub fn exact(&self, n: usize) -> f64 {
+        self.hi[n].f64() + self.lo[n].f64()
+    }
+}
+
 /// Speed of a vehicle along the road's X axis [m/s].
 #[inline(always)]
-pub fn x_speed<R: Real>(s: &[R; NS]) -> R {
+pub fn x_speed<R: Arith>(s: &[R; NS]) -> R {
     s[VX] * s[THETA].cos() - s[VY] * s[THETA].sin()
 }

@@ -5,7 +5,7 @@
 //! tyre: slip R-elements `R_x`, `R_y` with friction-limited forces.
 //! These functions are mirrored one-to-one by `shaders/model.wgsl`.
 
-use crate::real::Real;
+use crate::real::Arith;
 
 /// Effective parameters of one wheel drive for the plant (after faults and
 /// reconfiguration) or for the diagnoser (nominal, after reconfiguration).
@@ -18,7 +18,7 @@ pub struct WheelDrive<R> {
     pub j_a: R,
 }
 
-impl<R: Real> WheelDrive<R> {
+impl<R: Arith> WheelDrive<R> {
     pub fn from_params(m: &crate::model::MotorParams) -> Self {
         WheelDrive {
             r_m: R::c(m.r_m),
@@ -34,7 +34,7 @@ impl<R: Real> WheelDrive<R> {
 /// returns `(x_s, y_s)`, longitudinal and lateral slip speed [m/s].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn wheel_slip<R: Real>(
+pub fn wheel_slip<R: Arith>(
     px: R,
     py: R,
     cos_a: R,
@@ -56,13 +56,13 @@ pub fn wheel_slip<R: Real>(
 
 /// Friction-limited slip R-element: `F = Fmax tanh(C slip / Fmax)`.
 #[inline(always)]
-pub fn tyre_force<R: Real>(fmax: R, c: R, slip: R) -> R {
+pub fn tyre_force<R: Arith>(fmax: R, c: R, slip: R) -> R {
     fmax * (c * slip / fmax).tanh()
 }
 
 /// Smooth sign used by the extra load torque of a `tau` fault (rad/s scale 1).
 #[inline(always)]
-pub fn drag_sign<R: Real>(w: R) -> R {
+pub fn drag_sign<R: Arith>(w: R) -> R {
     w.tanh()
 }
 
@@ -71,7 +71,7 @@ pub fn drag_sign<R: Real>(w: R) -> R {
 /// `u` is the applied voltage, `f_l` the tyre's longitudinal force, `tau_f`
 /// an extra load torque (fault), already signed against the rotation.
 #[inline(always)]
-pub fn wheel_derivatives<R: Real>(
+pub fn wheel_derivatives<R: Arith>(
     d: &WheelDrive<R>,
     u: R,
     i: R,

@@ -7,12 +7,12 @@
 //! and far smaller on the slow body modes. See `docs/parameters.md`.
 
 use crate::model::vehicle::{SplitState, NS};
-use crate::real::Real;
+use crate::real::Arith;
 
 /// RK4 on a [`SplitState`]: stages are evaluated at `hi + (lo + h k)` and the
 /// step's increment is added to `lo` only, then whole quanta are folded.
 #[inline(always)]
-pub fn rk4_step_split<R: Real>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]) -> [R; NS]) {
+pub fn rk4_step_split<R: Arith>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]) -> [R; NS]) {
     let half = dt * R::c(0.5);
     let stage = |h: R, k: &[R; NS]| {
         let mut out = s.hi;
@@ -34,7 +34,7 @@ pub fn rk4_step_split<R: Real>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]
 
 /// One RK4 step of `ds/dt = f(s)` with step `dt`; `f` must not allocate.
 #[inline(always)]
-pub fn rk4_step<R: Real, const N: usize>(
+pub fn rk4_step<R: Arith, const N: usize>(
     s: &[R; N],
     dt: R,
     f: impl Fn(&[R; N]) -> [R; N],
@@ -53,7 +53,7 @@ pub fn rk4_step<R: Real, const N: usize>(
 }
 
 #[inline(always)]
-fn axpy<R: Real, const N: usize>(s: &[R; N], h: R, k: &[R; N]) -> [R; N] {
+fn axpy<R: Arith, const N: usize>(s: &[R; N], h: R, k: &[R; N]) -> [R; N] {
     let mut out = *s;
     for n in 0..N {
         out[n] += h * k[n];

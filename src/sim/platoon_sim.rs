@@ -14,10 +14,11 @@
 
 use super::energy::{vehicle_energy, vehicle_power, EnergyAudit};
 use super::integrator::rk4_step_split;
+use super::supervisor::{Geometry, Supervisor};
 use crate::faults::{Fault, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
-use crate::fdi::{ArrWindow, CoherenceVector, Measurement, Thresholds, WheelDecision, WheelSet};
-use crate::mission::{departs_lane, Footprint, MissionRecord};
+use crate::fdi::{ArrWindow, Measurement, Thresholds};
+use crate::mission::MissionRecord;
 use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
 use crate::model::vehicle::{
     vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY,
@@ -25,7 +26,8 @@ use crate::model::vehicle::{
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
-use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
+use crate::real::Arith;
+use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
 use serde::Serialize;
 
@@ -79,6 +81,12 @@ pub fn noise_normals<R: RngReal>(seed: u64, run: u64, block: u32) -> (R, R) {
         box_muller(R::open_uniform_from_u32(w[0]), R::uniform_from_u32(w[1])),
         box_muller(R::open_uniform_from_u32(w[2]), R::uniform_from_u32(w[3])),
     )
+}
+
+/// X gap between vehicles `a` (ahead) and `b`, exact in the split representation.
+#[inline(always)]
+pub fn gap<R: crate::real::Arith>(a: &SplitState<R>, b: &SplitState<R>) -> R {
+    (a.hi[X] - b.hi[X]) + (a.lo[X] - b.lo[X])
 }
 
 impl RunSpec {
@@ -137,19 +145,13 @@ pub struct PlatoonSim<R: RngReal> {
     nominal: WheelDrive<R>,
     plant: Vec<[WheelDrive<R>; 4]>,
     lead: LeadProfile,
-    thresholds: Thresholds,
-    policy: Policy,
     faults: Vec<Fault>,
-    width: f64,
-    length: f64,
-    lane_width: f64,
     alpha_e: R,
     /// The integrated state, exact as `hi + lo`.
     split: Vec<SplitState<R>>,
     /// `hi + lo` rounded: what the derivatives, controllers and sensors see.
     state: Vec<[R; NS]>,
     x0: Vec<f64>,
-    config: Vec<VehicleConfig>,
     u_cmd: Vec<R>,
     wheel_u_cmd: Vec<[R; 4]>,
     inputs: Vec<VehicleInputs<R>>,
@@ -157,15 +159,8 @@ pub struct PlatoonSim<R: RngReal> {
     held: Vec<[(R, R); 4]>,
     windows: Vec<[ArrWindow<R>; 4]>,
     residuals: Vec<[[R; 2]; 4]>,
-    decisions: Vec<[WheelDecision; 4]>,
-    crossed: Vec<[[bool; 2]; 4]>,
-    /// When each wheel was declared faulty (NaN: never).
-    declared_t: Vec<[f64; 4]>,
+    sup: Supervisor,
     noise: Option<SensorNoise>,
-    pub detections: Vec<Detection>,
-    pub declarations: Vec<Detection>,
-    pub reconfigurations: Vec<Reconfiguration>,
-    pub monitor: Monitor,
     diverged: bool,
     audit: Option<EnergyAudit>,
 }
@@ -217,17 +212,11 @@ impl<R: RngReal> PlatoonSim<R> {
             nominal,
             plant,
             lead: spec.lead,
-            thresholds: spec.thresholds,
-            policy: spec.policy,
             faults: spec.faults.clone(),
-            width: p.vehicle.width,
-            length: p.vehicle.length,
-            lane_width: p.platoon.lane_width,
             alpha_e: R::c(p.platoon.alpha_e),
             split,
             state,
             x0,
-            config: vec![VehicleConfig::default(); n],
             u_cmd: vec![R::zero(); n],
             wheel_u_cmd: vec![[R::zero(); 4]; n],
             inputs: vec![zero_inputs; n],
@@ -235,21 +224,19 @@ impl<R: RngReal> PlatoonSim<R> {
             held: vec![[(R::zero(), R::zero()); 4]; n],
             windows: vec![[ArrWindow::open(m0); 4]; n],
             residuals: vec![[[R::zero(); 2]; 4]; n],
-            decisions: vec![[WheelDecision::default(); 4]; n],
-            crossed: vec![[[false; 2]; 4]; n],
-            declared_t: vec![[f64::NAN; 4]; n],
             noise: spec
                 .noise
                 .filter(|z| z.current_std > 0.0 || z.speed_std > 0.0),
-            detections: Vec::with_capacity(8 * n),
-            declarations: Vec::with_capacity(4 * n),
-            reconfigurations: Vec::with_capacity(n),
-            monitor: Monitor {
-                collision: None,
-                lane_departure: None,
-                min_gap: f64::INFINITY,
-                max_abs_y: 0.0,
-            },
+            sup: Supervisor::new(
+                n,
+                spec.thresholds,
+                spec.policy,
+                Geometry {
+                    length: p.vehicle.length,
+                    width: p.vehicle.width,
+                    lane_width: p.platoon.lane_width,
+                },
+            ),
             diverged: false,
             audit: None,
         }
@@ -309,10 +296,10 @@ impl<R: RngReal> PlatoonSim<R> {
         x_speed(&self.state[v]).f64()
     }
     pub fn in_platoon(&self, v: usize) -> bool {
-        !self.config[v].removed
+        !self.sup.config(v).removed
     }
     pub fn config(&self, v: usize) -> VehicleConfig {
-        self.config[v]
+        self.sup.config(v)
     }
     /// Applied voltage of wheel `j` during the last step.
     pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
@@ -324,18 +311,21 @@ impl<R: RngReal> PlatoonSim<R> {
     }
     /// The current platoon leader (first member), if any.
     pub fn leader(&self) -> Option<usize> {
-        (0..self.n).find(|&v| !self.config[v].removed)
+        self.sup.leader()
+    }
+
+    /// Decisions, reconfigurations and monitors so far.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
     }
     /// Platoon members in order, leader first.
     pub fn members(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.n).filter(|&v| !self.config[v].removed)
+        (0..self.n).filter(|&v| !self.sup.config(v).removed)
     }
 
-    /// X gap between vehicles `a` (ahead) and `b`, exact in the split representation.
     #[inline(always)]
     fn gap(&self, a: usize, b: usize) -> R {
-        let (sa, sb) = (&self.split[a], &self.split[b]);
-        (sa.hi[X] - sb.hi[X]) + (sa.lo[X] - sb.lo[X])
+        gap(&self.split[a], &self.split[b])
     }
 
     /// The mission record so far (progress against a reference leader distance).
@@ -345,11 +335,11 @@ impl<R: RngReal> PlatoonSim<R> {
             None => 0.0,
         };
         MissionRecord {
-            collision: self.monitor.collision.is_some(),
-            lane_departure: self.monitor.lane_departure.is_some(),
+            collision: self.sup.monitor.collision.is_some(),
+            lane_departure: self.sup.monitor.lane_departure.is_some(),
             progress_ratio: progress,
-            vehicles_removed: self.config.iter().filter(|c| c.removed).count() as u32,
-            wheels_freed: self.config.iter().map(|c| c.freed.len()).sum(),
+            vehicles_removed: (0..self.n).filter(|&v| self.sup.config(v).removed).count() as u32,
+            wheels_freed: (0..self.n).map(|v| self.sup.config(v).freed.len()).sum(),
             diverged: self.diverged,
         }
     }
@@ -406,7 +396,7 @@ impl<R: RngReal> PlatoonSim<R> {
     fn command_voltages(&mut self, t: f64) {
         let mut pred: Option<usize> = None;
         for v in 0..self.n {
-            if self.config[v].removed {
+            if self.sup.config(v).removed {
                 self.u_cmd[v] = R::zero();
                 continue;
             }
@@ -425,7 +415,7 @@ impl<R: RngReal> PlatoonSim<R> {
     }
 
     fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<R> {
-        let cfg = self.config[v];
+        let cfg = self.sup.config(v);
         let mut inp = self.inputs[v];
         for j in 0..4 {
             let e = &self.effects[v][j];
@@ -453,8 +443,8 @@ impl<R: RngReal> PlatoonSim<R> {
                 R::zero()
             };
             inp.alpha[j] = alpha;
-            inp.cos_alpha[j] = alpha.cos();
-            inp.sin_alpha[j] = alpha.sin();
+            inp.cos_alpha[j] = Arith::cos(alpha);
+            inp.sin_alpha[j] = Arith::sin(alpha);
         }
         inp
     }
@@ -504,11 +494,10 @@ impl<R: RngReal> PlatoonSim<R> {
     }
 
     fn diagnose(&mut self, t: f64) {
-        let th = self.thresholds;
         for v in 0..self.n {
-            let cfg = self.config[v];
-            let mut newly = false;
-            for j in 0..4 {
+            let cfg = self.sup.config(v);
+            let mut res = [(0.0, 0.0); 4];
+            for (j, rj) in res.iter_mut().enumerate() {
                 let mut model = self.nominal;
                 if cfg.freed.contains(j) {
                     model.k = R::zero();
@@ -516,116 +505,24 @@ impl<R: RngReal> PlatoonSim<R> {
                 let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
                 self.residuals[v][j] = [r1, r2];
                 self.windows[v][j] = ArrWindow::open(self.windows[v][j].last);
-                // freed wheels and removed vehicles are masked
-                if cfg.removed || cfg.freed.contains(j) {
-                    continue;
-                }
-                let cv = CoherenceVector::evaluate(r1.f64(), r2.f64(), &th);
-                for (b, name) in ["r1", "r2"].into_iter().enumerate() {
-                    if cv.0[b] && !self.crossed[v][j][b] {
-                        self.crossed[v][j][b] = true;
-                        self.detections.push(Detection {
-                            vehicle: v + 1,
-                            wheel: j + 1,
-                            residual: name,
-                            t,
-                        });
-                    }
-                }
-                if self.decisions[v][j].update(cv, th.debounce) {
-                    newly = true;
-                    self.declared_t[v][j] = t;
-                    self.declarations.push(Detection {
-                        vehicle: v + 1,
-                        wheel: j + 1,
-                        residual: if cv.0[0] { "r1" } else { "r2" },
-                        t,
-                    });
-                }
+                *rj = (r1.f64(), r2.f64());
             }
-            if newly {
-                self.reconfigure(v, t);
-            }
-        }
-    }
-
-    fn reconfigure(&mut self, v: usize, t: f64) {
-        let mut faulty = WheelSet::EMPTY;
-        for j in 0..4 {
-            if self.decisions[v][j].faulty {
-                faulty.insert(j);
-            }
-        }
-        match self.policy.decide(faulty, self.config[v]) {
-            Action::Nothing => {}
-            Action::Free { wheels, case } => {
-                let new = wheels.minus(self.config[v].freed);
-                self.config[v].freed = self.config[v].freed.union(wheels);
-                self.reconfigurations.push(Reconfiguration {
-                    vehicle: v + 1,
-                    case: case.label(),
-                    wheels_freed: new.numbers(),
-                    removed: false,
-                    t,
-                });
-            }
-            Action::Remove { case } => {
-                self.config[v].removed = true;
-                self.reconfigurations.push(Reconfiguration {
-                    vehicle: v + 1,
-                    case: Case::label(case),
-                    wheels_freed: Vec::new(),
-                    removed: true,
-                    t,
-                });
-            }
-        }
-    }
-
-    fn footprint(&self, v: usize) -> Footprint {
-        Footprint {
-            x: self.x(v),
-            y: self.y(v),
-            theta: self.state[v][THETA].f64(),
-            half_length: 0.5 * self.length,
-            half_width: 0.5 * self.width,
+            self.sup.diagnose_vehicle(v, &res, t);
         }
     }
 
     fn watch_mission(&mut self, t: f64) {
-        if self.monitor.collision.is_none() {
-            'outer: for a in 0..self.n {
-                let fa = self.footprint(a);
-                for b in a + 1..self.n {
-                    if fa.overlaps(&self.footprint(b)) {
-                        self.monitor.collision = Some((t, a + 1, b + 1));
-                        break 'outer;
-                    }
-                }
-            }
-        }
-        let mut prev: Option<usize> = None;
-        for v in 0..self.n {
-            if self.config[v].removed {
-                continue;
-            }
-            let y = self.y(v);
-            self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
-            if self.monitor.lane_departure.is_none() && departs_lane(y, self.width, self.lane_width)
-            {
-                self.monitor.lane_departure = Some((t, v + 1));
-            }
-            if let Some(p) = prev {
-                self.monitor.min_gap = self.monitor.min_gap.min(self.gap(p, v).f64());
-            }
-            prev = Some(v);
-        }
+        let (split, state) = (&self.split, &self.state);
+        self.sup.watch_mission(
+            t,
+            |v| (split[v].exact(X), split[v].exact(Y), state[v][THETA].f64()),
+            |a, b| gap(&split[a], &split[b]).f64(),
+        );
     }
 
     /// When wheel `j` of vehicle `v` was declared faulty, if it was.
     pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
-        let t = self.declared_t[v][j];
-        (!t.is_nan()).then_some(t)
+        self.sup.declared_at(v, j)
     }
 
     /// Body velocities `(vx, vy, r)` and heading of vehicle `v`.

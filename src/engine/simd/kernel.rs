@@ -1,0 +1,498 @@
+//! The SIMD batch kernel: `W` platoon runs stepped together, one per lane.
+//!
+//! This is `sim::PlatoonSim<f32>::step` in struct-of-arrays form, written with
+//! the same model functions (instantiated on [`Lanes`]) in the same order,
+//! so that every lane reproduces the scalar run bit for bit (tested in
+//! `tests/simd_parity.rs`). What differs per lane (plant parameters, faults,
+//! policy, reconfigurations, noise) is data: masks and per-lane factors.
+//! The discrete part (decisions, policy, monitors) runs per lane in the shared
+//! [`Supervisor`] once per diagnosis period.
+
+use super::lanes::{Lanes, Mask};
+use crate::engine::{BatchConfig, Lane, LaneMetrics};
+use crate::faults::{Fault, WheelFaultEffect};
+use crate::fdi::residuals::estimated_tyre_force;
+use crate::fdi::{ArrWindow, Measurement};
+use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
+use crate::model::vehicle::{
+    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY,
+    W0, X, Y, YAW,
+};
+use crate::model::wheel::WheelDrive;
+use crate::real::Arith;
+use crate::sim::integrator::rk4_step_split;
+use crate::sim::platoon_sim::{noise_block, noise_normals, SensorNoise};
+use crate::sim::supervisor::{Geometry, Supervisor};
+
+/// What the active faults do to one wheel, per lane (identity when healthy).
+#[derive(Clone, Copy)]
+struct WheelFactors<const W: usize> {
+    r_m: Lanes<W>,
+    l_m: Lanes<W>,
+    k: Lanes<W>,
+    r_a: Lanes<W>,
+    j_a: Lanes<W>,
+    u: Lanes<W>,
+    tau: Lanes<W>,
+    /// `1 + gain` and bias of the current and speed sensors.
+    i_gain1: Lanes<W>,
+    i_bias: Lanes<W>,
+    i_stuck: Mask<W>,
+    w_gain1: Lanes<W>,
+    w_bias: Lanes<W>,
+    w_stuck: Mask<W>,
+}
+
+impl<const W: usize> WheelFactors<W> {
+    fn identity() -> Self {
+        let one = Lanes::splat(1.0);
+        let zero = Lanes::splat(0.0);
+        WheelFactors {
+            r_m: one,
+            l_m: one,
+            k: one,
+            r_a: one,
+            j_a: one,
+            u: one,
+            tau: zero,
+            i_gain1: one,
+            i_bias: zero,
+            i_stuck: [false; W],
+            w_gain1: one,
+            w_bias: zero,
+            w_stuck: [false; W],
+        }
+    }
+
+    /// Lane `l` takes the effect `e` (the conversions of the scalar path).
+    fn set_lane(&mut self, l: usize, e: &WheelFaultEffect) {
+        self.r_m.0[l] = e.r_m_factor as f32;
+        self.l_m.0[l] = e.l_m_factor as f32;
+        self.k.0[l] = e.k_factor as f32;
+        self.r_a.0[l] = e.r_a_factor as f32;
+        self.j_a.0[l] = e.j_a_factor as f32;
+        self.u.0[l] = e.u_factor as f32;
+        self.tau.0[l] = e.tau_extra as f32;
+        self.i_gain1.0[l] = (1.0 + e.sensor_i.gain) as f32;
+        self.i_bias.0[l] = e.sensor_i.bias as f32;
+        self.i_stuck[l] = e.sensor_i.stuck;
+        self.w_gain1.0[l] = (1.0 + e.sensor_w.gain) as f32;
+        self.w_bias.0[l] = e.sensor_w.bias as f32;
+        self.w_stuck[l] = e.sensor_w.stuck;
+    }
+}
+
+/// `W` runs of one batch configuration, stepped together.
+pub struct Batch<const W: usize> {
+    n: usize,
+    /// Lanes that carry a real run (the rest repeat the last one).
+    active: usize,
+    dt: Lanes<W>,
+    dt64: f64,
+    steps_per_sample: u64,
+    total_steps: u64,
+    step: u64,
+    consts: VehicleConsts<Lanes<W>>,
+    law: Interdistance<Lanes<W>>,
+    nominal: WheelDrive<f32>,
+    lead: LeadProfile,
+    alpha_e: f32,
+    sin_cos_alpha_e: (f32, f32),
+    split: Vec<SplitState<Lanes<W>>>,
+    state: Vec<[Lanes<W>; NS]>,
+    x0: Vec<f64>,
+    plant: Vec<[WheelDrive<Lanes<W>>; 4]>,
+    freed: Vec<[Mask<W>; 4]>,
+    removed: Vec<Mask<W>>,
+    factors: Vec<[WheelFactors<W>; 4]>,
+    u_cmd: Vec<Lanes<W>>,
+    wheel_u_cmd: Vec<[Lanes<W>; 4]>,
+    inputs: Vec<VehicleInputs<Lanes<W>>>,
+    held: Vec<[(Lanes<W>, Lanes<W>); 4]>,
+    windows: Vec<[ArrWindow<Lanes<W>>; 4]>,
+    sup: Vec<Supervisor>,
+    faults: Vec<Vec<Fault>>,
+    /// Distinct `(vehicle, wheel)` with a fault, per lane.
+    fault_wheels: Vec<Vec<(usize, usize)>>,
+    noise: Vec<Option<SensorNoise>>,
+    any_noise: bool,
+    /// Metrics of lanes that diverged, taken when they did.
+    finished: Vec<Option<LaneMetrics>>,
+}
+
+impl<const W: usize> Batch<W> {
+    /// A batch of `lanes` (1 to `W`) of `cfg`.
+    pub fn new(cfg: &BatchConfig, lanes: &[Lane]) -> Self {
+        assert!(!lanes.is_empty() && lanes.len() <= W, "1 to {W} lanes");
+        let specs: Vec<_> = (0..W)
+            .map(|l| cfg.lane_spec(&lanes[l.min(lanes.len() - 1)]))
+            .collect();
+        let spec = &specs[0];
+        let p = &spec.params;
+        let n = p.platoon.vehicles;
+        let nominal32 = WheelDrive::<f32>::from_params(&p.vehicle.motor);
+        let nominal = WheelDrive::<Lanes<W>>::from_params(&p.vehicle.motor);
+        let mut plant = vec![[nominal; 4]; n];
+        for (l, s) in specs.iter().enumerate() {
+            if let Some(pl) = &s.plant {
+                for (v, wheels) in pl.iter().enumerate().take(n) {
+                    for (j, m) in wheels.iter().enumerate() {
+                        let d = WheelDrive::<f32>::from_params(m);
+                        let pv = &mut plant[v][j];
+                        pv.r_m.0[l] = d.r_m;
+                        pv.l_m.0[l] = d.l_m;
+                        pv.k.0[l] = d.k;
+                        pv.r_a.0[l] = d.r_a;
+                        pv.j_a.0[l] = d.j_a;
+                    }
+                }
+            }
+        }
+        let zero = Lanes::<W>::splat(0.0);
+        let mut split = Vec::with_capacity(n);
+        let mut x0 = vec![0.0; n];
+        let mut x = 0.0;
+        for (v, x0v) in x0.iter_mut().enumerate() {
+            if v > 0 {
+                x -= p.platoon.initial_gaps[v - 1];
+            }
+            *x0v = x;
+            let mut s = SplitState::new(&[zero; NS]);
+            s.hi[X] = Lanes::c(x);
+            s.fold();
+            split.push(s);
+        }
+        let state = split.iter().map(|s| s.value()).collect();
+        let zero_inputs = VehicleInputs {
+            drive: [nominal; 4],
+            u: [zero; 4],
+            tau_f: [zero; 4],
+            alpha: [zero; 4],
+            cos_alpha: [Lanes::splat(1.0); 4],
+            sin_alpha: [zero; 4],
+        };
+        let geometry = Geometry {
+            length: p.vehicle.length,
+            width: p.vehicle.width,
+            lane_width: p.platoon.lane_width,
+        };
+        let faults: Vec<Vec<Fault>> = specs
+            .iter()
+            .map(|s| {
+                s.faults
+                    .iter()
+                    .filter(|f| f.vehicle < n && f.wheel < 4)
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let fault_wheels = faults
+            .iter()
+            .map(|fs| {
+                let mut w: Vec<(usize, usize)> = fs.iter().map(|f| (f.vehicle, f.wheel)).collect();
+                w.sort_unstable();
+                w.dedup();
+                w
+            })
+            .collect();
+        let noise: Vec<_> = specs
+            .iter()
+            .map(|s| s.noise.filter(|z| z.current_std > 0.0 || z.speed_std > 0.0))
+            .collect();
+        let alpha_e = p.platoon.alpha_e as f32;
+        Batch {
+            n,
+            active: lanes.len(),
+            dt: Lanes::c(spec.dt),
+            dt64: spec.dt,
+            steps_per_sample: spec.steps_per_sample(),
+            total_steps: spec.total_steps(),
+            step: 0,
+            consts: VehicleConsts::from_params(&p.vehicle),
+            law: Interdistance::from_params(&p.platoon),
+            nominal: nominal32,
+            lead: spec.lead,
+            alpha_e,
+            sin_cos_alpha_e: crate::mathf::sin_cos(alpha_e),
+            split,
+            state,
+            x0,
+            plant,
+            freed: vec![[[false; W]; 4]; n],
+            removed: vec![[false; W]; n],
+            factors: vec![[WheelFactors::identity(); 4]; n],
+            u_cmd: vec![zero; n],
+            wheel_u_cmd: vec![[zero; 4]; n],
+            inputs: vec![zero_inputs; n],
+            held: vec![[(zero, zero); 4]; n],
+            windows: vec![[ArrWindow::open(Measurement::default()); 4]; n],
+            sup: specs
+                .iter()
+                .map(|s| Supervisor::new(n, s.thresholds, s.policy, geometry))
+                .collect(),
+            any_noise: noise.iter().any(|z| z.is_some()),
+            noise,
+            faults,
+            fault_wheels,
+            finished: vec![None; W],
+        }
+    }
+
+    /// Runs every lane to the horizon; the metrics of the real lanes.
+    #[inline(always)]
+    pub fn run(mut self) -> Vec<LaneMetrics> {
+        for _ in 0..self.total_steps {
+            self.step();
+            if self.finished[..self.active].iter().all(|f| f.is_some()) {
+                break;
+            }
+        }
+        (0..self.active)
+            .map(|l| {
+                self.finished[l]
+                    .take()
+                    .unwrap_or_else(|| self.metrics(l, false))
+            })
+            .collect()
+    }
+
+    /// One step of every lane (`PlatoonSim::step`).
+    #[inline(always)]
+    pub fn step(&mut self) {
+        let t = self.step as f64 * self.dt64;
+        self.apply_faults(t);
+        self.command_voltages(t);
+        let dt = self.dt;
+        for v in 0..self.n {
+            let inp = self.vehicle_inputs(v);
+            self.inputs[v] = inp;
+            let consts = self.consts;
+            rk4_step_split(
+                &mut self.split[v],
+                dt,
+                #[inline(always)]
+                |s| vehicle_derivatives(&consts, &inp, s),
+            );
+            self.state[v] = self.split[v].value();
+        }
+        self.step += 1;
+        self.sample_sensors();
+        if self.step.is_multiple_of(self.steps_per_sample) {
+            let t_now = self.step as f64 * self.dt64;
+            self.check_divergence();
+            self.diagnose(t_now);
+            self.watch_mission(t_now);
+        }
+    }
+
+    #[inline(never)]
+    fn apply_faults(&mut self, t: f64) {
+        for l in 0..W {
+            for &(v, j) in &self.fault_wheels[l] {
+                let mut e = WheelFaultEffect::default();
+                for f in self.faults[l]
+                    .iter()
+                    .filter(|f| f.vehicle == v && f.wheel == j)
+                {
+                    e.apply(f, f.severity(t));
+                }
+                self.factors[v][j].set_lane(l, &e);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn command_voltages(&mut self, t: f64) {
+        let zero = Lanes::splat(0.0);
+        let lead = Lanes::c(self.lead.voltage(t));
+        let mut has_pred = [false; W];
+        let (mut pu, mut p_hi, mut p_lo, mut p_xd) = (zero, zero, zero, zero);
+        for v in 0..self.n {
+            let xd = x_speed(&self.state[v]);
+            let sp = &self.split[v];
+            let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
+            let follow = follower_voltage(&self.law, pu, gap, p_xd, xd);
+            let u = Lanes::select(&has_pred, follow, lead);
+            let removed = self.removed[v];
+            let u = Lanes::select(&removed, zero, u);
+            self.u_cmd[v] = u;
+            let member: Mask<W> = std::array::from_fn(|l| !removed[l]);
+            pu = Lanes::select(&member, u, pu);
+            p_hi = Lanes::select(&member, sp.hi[X], p_hi);
+            p_lo = Lanes::select(&member, sp.lo[X], p_lo);
+            p_xd = Lanes::select(&member, xd, p_xd);
+            for l in 0..W {
+                has_pred[l] |= member[l];
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<Lanes<W>> {
+        let zero = Lanes::splat(0.0);
+        let one = Lanes::splat(1.0);
+        let mut inp = self.inputs[v];
+        let removed = &self.removed[v];
+        for j in 0..4 {
+            let f = &self.factors[v][j];
+            let base = &self.plant[v][j];
+            let freed = &self.freed[v][j];
+            inp.drive[j] = WheelDrive {
+                r_m: base.r_m * f.r_m,
+                l_m: base.l_m * f.l_m,
+                k: Lanes::select(freed, zero, base.k * f.k),
+                r_a: base.r_a * f.r_a,
+                j_a: base.j_a * f.j_a,
+            };
+            let cmd = Lanes::select(freed, zero, self.u_cmd[v]);
+            self.wheel_u_cmd[v][j] = cmd;
+            inp.u[j] = cmd * f.u;
+            inp.tau_f[j] = f.tau;
+            if j < 2 {
+                let (s, c) = self.sin_cos_alpha_e;
+                inp.alpha[j] = Lanes::select(removed, Lanes::splat(self.alpha_e), zero);
+                inp.cos_alpha[j] = Lanes::select(removed, Lanes::splat(c), one);
+                inp.sin_alpha[j] = Lanes::select(removed, Lanes::splat(s), zero);
+            } else {
+                inp.alpha[j] = zero;
+                inp.cos_alpha[j] = one;
+                inp.sin_alpha[j] = zero;
+            }
+        }
+        inp
+    }
+
+    #[inline(always)]
+    fn sample_sensors(&mut self) {
+        let c = self.consts;
+        for v in 0..self.n {
+            let s = self.state[v];
+            for j in 0..4 {
+                let f = &self.factors[v][j];
+                let (held_i, held_w) = self.held[v][j];
+                let mut i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
+                let mut w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
+                if self.any_noise {
+                    self.add_noise(v, j, &mut i, &mut w);
+                }
+                self.held[v][j] = (i, w);
+                let inp = &self.inputs[v];
+                let f_l = estimated_tyre_force(
+                    c.fmax,
+                    c.c_x,
+                    c.px[j],
+                    c.py[j],
+                    inp.cos_alpha[j],
+                    inp.sin_alpha[j],
+                    c.rad,
+                    s[VX],
+                    s[VY],
+                    s[YAW],
+                    w,
+                );
+                self.windows[v][j].accumulate(
+                    self.dt,
+                    self.wheel_u_cmd[v][j],
+                    Measurement { i, w, f_l },
+                );
+            }
+        }
+    }
+
+    /// Sensor noise, per lane from its own Philox stream (`noise_normals`).
+    #[inline(never)]
+    fn add_noise(&self, v: usize, j: usize, i: &mut Lanes<W>, w: &mut Lanes<W>) {
+        let f = &self.factors[v][j];
+        for l in 0..W {
+            if let Some(z) = self.noise[l] {
+                let (ni, nw) =
+                    noise_normals::<f32>(z.seed, z.run, noise_block(self.step, self.n, v, j));
+                if !f.i_stuck[l] {
+                    i.0[l] += z.current_std as f32 * ni;
+                }
+                if !f.w_stuck[l] {
+                    w.0[l] += z.speed_std as f32 * nw;
+                }
+            }
+        }
+    }
+
+    #[inline(never)]
+    fn check_divergence(&mut self) {
+        for l in 0..W {
+            if self.finished[l].is_some() {
+                continue;
+            }
+            let bad = self
+                .state
+                .iter()
+                .any(|s| s.iter().any(|x| !x.0[l].is_finite()));
+            if bad {
+                self.finished[l] = Some(self.metrics(l, true));
+            }
+        }
+    }
+
+    #[inline(never)]
+    fn diagnose(&mut self, t: f64) {
+        let zero = Lanes::splat(0.0);
+        let nom = self.nominal;
+        for v in 0..self.n {
+            let mut r = [(Lanes::<W>::default(), Lanes::<W>::default()); 4];
+            for (j, rj) in r.iter_mut().enumerate() {
+                let model = WheelDrive {
+                    r_m: Lanes::splat(nom.r_m),
+                    l_m: Lanes::splat(nom.l_m),
+                    k: Lanes::select(&self.freed[v][j], zero, Lanes::splat(nom.k)),
+                    r_a: Lanes::splat(nom.r_a),
+                    j_a: Lanes::splat(nom.j_a),
+                };
+                *rj = self.windows[v][j].residuals(&model, self.consts.rad);
+                self.windows[v][j] = ArrWindow::open(self.windows[v][j].last);
+            }
+            for l in 0..W {
+                if self.finished[l].is_some() {
+                    continue;
+                }
+                let res = r.map(|(r1, r2)| (r1.0[l] as f64, r2.0[l] as f64));
+                if self.sup[l].diagnose_vehicle(v, &res, t) {
+                    let cfg = self.sup[l].config(v);
+                    for j in 0..4 {
+                        self.freed[v][j][l] = cfg.freed.contains(j);
+                    }
+                    self.removed[v][l] = cfg.removed;
+                }
+            }
+        }
+    }
+
+    fn exact(&self, v: usize, n: usize, l: usize) -> f64 {
+        self.split[v].hi[n].0[l] as f64 + self.split[v].lo[n].0[l] as f64
+    }
+
+    #[inline(never)]
+    fn watch_mission(&mut self, t: f64) {
+        for l in 0..W {
+            if self.finished[l].is_some() {
+                continue;
+            }
+            let (split, state) = (&self.split, &self.state);
+            let exact =
+                |v: usize, n: usize| split[v].hi[n].0[l] as f64 + split[v].lo[n].0[l] as f64;
+            self.sup[l].watch_mission(
+                t,
+                |v| (exact(v, X), exact(v, Y), state[v][THETA].0[l] as f64),
+                |a, b| crate::sim::platoon_sim::gap(&split[a], &split[b]).0[l] as f64,
+            );
+        }
+    }
+
+    fn metrics(&self, l: usize, diverged: bool) -> LaneMetrics {
+        let sup = &self.sup[l];
+        let leader_distance = sup
+            .leader()
+            .map(|ld| self.exact(ld, X, l) - self.x0[ld])
+            .unwrap_or(0.0);
+        LaneMetrics::from_supervisor(sup, self.n, leader_distance, diverged)
+    }
+}

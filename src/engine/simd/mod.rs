@@ -1,0 +1,112 @@
+//! The CPU kernel, SIMD across platoons: [`kernel::Batch`] steps
+//! [`LANES`] runs together in struct-of-arrays form ([`lanes::Lanes`]).
+//!
+//! One shipped binary (plain x86-64, no `target-cpu=native`) compiles the
+//! kernel three times: for AVX-512, for AVX2 and for the baseline (SSE2), and
+//! picks at run time the widest the CPU has ([`SimdLevel::detect`]). The
+//! three compute bit-identical results: no fused multiply-add, no
+//! reassociation, the same scalar operations per lane (tested).
+
+pub mod kernel;
+pub mod lanes;
+
+use super::{BatchConfig, Lane, LaneMetrics};
+
+/// Platoons per batch: one AVX-512 register of `f32`, two of AVX2.
+pub const LANES: usize = 16;
+
+/// The instruction set the kernel is compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimdLevel {
+    /// AVX-512F (+VL, DQ, BW), 16 `f32` per register.
+    Avx512,
+    /// AVX2 (+FMA available, not used for results), 8 `f32` per register.
+    Avx2,
+    /// x86-64 baseline SSE2, or any other architecture: what the compiler does.
+    Baseline,
+}
+
+impl SimdLevel {
+    /// The widest level this CPU runs.
+    pub fn detect() -> SimdLevel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512bw")
+            {
+                return SimdLevel::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return SimdLevel::Avx2;
+            }
+        }
+        SimdLevel::Baseline
+    }
+
+    /// Whether this CPU can run `self`.
+    pub fn available(self) -> bool {
+        matches!(
+            (self, SimdLevel::detect()),
+            (SimdLevel::Baseline, _)
+                | (SimdLevel::Avx2, SimdLevel::Avx2 | SimdLevel::Avx512)
+                | (SimdLevel::Avx512, SimdLevel::Avx512)
+        )
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SimdLevel::Avx512 => "avx512",
+            SimdLevel::Avx2 => "avx2",
+            SimdLevel::Baseline => "baseline",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<SimdLevel> {
+        [SimdLevel::Avx512, SimdLevel::Avx2, SimdLevel::Baseline]
+            .into_iter()
+            .find(|l| l.name() == s)
+    }
+}
+
+/// Runs up to [`LANES`] lanes as one batch at `level`; results in lane order.
+///
+/// # Panics
+/// If `level` is not [`SimdLevel::available`] here, or `lanes` is empty or
+/// longer than [`LANES`].
+pub fn run_batch(cfg: &BatchConfig, lanes: &[Lane], level: SimdLevel) -> Vec<LaneMetrics> {
+    assert!(
+        level.available(),
+        "{} is not available on this CPU",
+        level.name()
+    );
+    match level {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the features were detected at run time (`available`).
+        SimdLevel::Avx512 => unsafe { run_avx512(cfg, lanes) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { run_avx2(cfg, lanes) },
+        _ => run_generic(cfg, lanes),
+    }
+}
+
+#[inline(always)]
+fn run_generic(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
+    kernel::Batch::<LANES>::new(cfg, lanes).run()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+unsafe fn run_avx512(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
+    run_generic(cfg, lanes)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+unsafe fn run_avx2(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
+    run_generic(cfg, lanes)
+}

@@ -1,0 +1,256 @@
+//! Vectorisable single-precision `tanh`, `sin` and `cos`.
+//!
+//! The `f32` model calls these instead of libm, in the scalar path
+//! (`PlatoonSim<f32>`) and in every lane of the SIMD kernel alike, so both
+//! compute bit for bit the same numbers. They are straight-line code (range
+//! reduction, a polynomial, selects), written once over [`MathOps`] so that
+//! LLVM vectorises them across lanes, and so that `engine::flops::Counted`
+//! counts the operations they really perform.
+//!
+//! Error bounds, checked by the tests below against `f64` libm:
+//! - [`tanh`]: at most [`TANH_MAX_ULP`] units in the last place over all of
+//!   `f32` (tested densely on `|x| <= 10` and at the extremes); exactly odd;
+//!   `tanh(NaN)` is NaN.
+//! - [`sin_cos`]: absolute error at most [`SIN_COS_MAX_ABS`] for
+//!   `|x| <= 8192` (Cody-Waite reduction by `pi/2` in three parts; beyond
+//!   that the reduction loses accuracy, and headings never get there).
+//!
+//! The `f64` reference model keeps libm.
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Largest error of [`tanh`] in units in the last place (tested).
+pub const TANH_MAX_ULP: u32 = 3;
+/// Largest absolute error of [`sin_cos`] for `|x| <= 8192` (tested).
+pub const SIN_COS_MAX_ABS: f32 = 1.2e-7;
+
+/// The operations the functions below use: plain IEEE arithmetic plus exact
+/// helpers (`floor`, `abs`, a power of two from an integral value, a select).
+pub trait MathOps:
+    Copy
+    + PartialOrd
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    fn k(x: f32) -> Self;
+    fn floor_(self) -> Self;
+    fn abs_(self) -> Self;
+    /// `2^self` for an integral `self` in `[-126, 127]`, built from the exponent bits.
+    fn pow2i(self) -> Self;
+    /// `if cond { a } else { b }`.
+    fn pick(cond: bool, a: Self, b: Self) -> Self;
+    /// `|self|` with the sign of `sign`.
+    fn with_sign_of(self, sign: Self) -> Self;
+}
+
+impl MathOps for f32 {
+    #[inline(always)]
+    fn k(x: f32) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn floor_(self) -> Self {
+        self.floor()
+    }
+    #[inline(always)]
+    fn abs_(self) -> Self {
+        self.abs()
+    }
+    #[inline(always)]
+    fn pow2i(self) -> Self {
+        // `self + 2^23 + 127` puts the integer `self + 127` in the low
+        // mantissa bits (exactly, for integral `self`); no float-to-int
+        // conversion, whose saturation would not vectorise.
+        const MAGIC: f32 = 8_388_608.0 + 127.0;
+        let biased = (self + MAGIC).to_bits().wrapping_sub(0x4B00_0000);
+        f32::from_bits(biased << 23)
+    }
+    #[inline(always)]
+    fn pick(cond: bool, a: Self, b: Self) -> Self {
+        if cond {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn with_sign_of(self, sign: Self) -> Self {
+        self.copysign(sign)
+    }
+}
+
+#[allow(clippy::excessive_precision)] // exact decimal expansions of the f32 values
+const LN2_HI: f32 = 0.693_145_751_953_125; // 16 significant bits: k * LN2_HI is exact
+#[allow(clippy::excessive_precision)]
+const LN2_LO: f32 = 1.428_606_765_330_187e-6;
+const INV_LN2: f32 = std::f32::consts::LOG2_E;
+
+/// `tanh(x)`, within [`TANH_MAX_ULP`] ulp.
+///
+/// `tanh|x| = E / (E + 2)` with `E = expm1(2|x|)`; `expm1` by the reduction
+/// `y = k ln2 + r`, `|r| <= ln2 / 2`, and the degree-8 Taylor polynomial of
+/// `expm1(r)` (truncation below 1.5e-8 relative), `E = 2^k p + (2^k - 1)`,
+/// which is exact cancellation-free for `k = 0` (small `x`). `|x|` is clamped
+/// at 9, where `tanh` is 1 in `f32`.
+#[inline(always)]
+pub fn tanh<T: MathOps>(x: T) -> T {
+    let a = x.abs_();
+    // NaN > 9 is false: NaN goes through and comes out NaN
+    let a = T::pick(a > T::k(9.0), T::k(9.0), a);
+    let y = a + a;
+    let kk = (y * T::k(INV_LN2) + T::k(0.5)).floor_();
+    let r = (y - kk * T::k(LN2_HI)) - kk * T::k(LN2_LO);
+    let p = T::k(1.0 / 40320.0);
+    let p = p * r + T::k(1.0 / 5040.0);
+    let p = p * r + T::k(1.0 / 720.0);
+    let p = p * r + T::k(1.0 / 120.0);
+    let p = p * r + T::k(1.0 / 24.0);
+    let p = p * r + T::k(1.0 / 6.0);
+    let p = p * r + T::k(0.5);
+    let p = r + (r * r) * p;
+    let two_k = kk.pow2i();
+    let e = two_k * p + (two_k - T::k(1.0));
+    (e / (e + T::k(2.0))).with_sign_of(x)
+}
+
+// pi/2 in three parts (Cephes' pi/4 split, doubled): k * P1 and k * P2 are
+// exact for |k| < 2^13.
+#[allow(clippy::excessive_precision)]
+const P1: f32 = 1.570_312_5;
+#[allow(clippy::excessive_precision)]
+const P2: f32 = 4.837_512_969_970_703e-4;
+#[allow(clippy::excessive_precision)]
+const P3: f32 = 7.549_789_954_891_882e-8;
+
+/// `(sin x, cos x)`, within [`SIN_COS_MAX_ABS`] for `|x| <= 8192`.
+///
+/// `x = k pi/2 + r`, `|r| <= pi/4`; Taylor polynomials of degree 9 (sin) and
+/// 10 (cos) on `r` (truncation below 2.5e-9), then the quadrant `k mod 4`
+/// picks and signs them.
+#[inline(always)]
+pub fn sin_cos<T: MathOps>(x: T) -> (T, T) {
+    let kk = (x * T::k(std::f32::consts::FRAC_2_PI) + T::k(0.5)).floor_();
+    let r = ((x - kk * T::k(P1)) - kk * T::k(P2)) - kk * T::k(P3);
+    let r2 = r * r;
+    let s = T::k(1.0 / 362_880.0);
+    let s = s * r2 - T::k(1.0 / 5040.0);
+    let s = s * r2 + T::k(1.0 / 120.0);
+    let s = s * r2 - T::k(1.0 / 6.0);
+    let s = r + (r * r2) * s;
+    let c = T::k(-1.0 / 3_628_800.0);
+    let c = c * r2 + T::k(1.0 / 40320.0);
+    let c = c * r2 - T::k(1.0 / 720.0);
+    let c = c * r2 + T::k(1.0 / 24.0);
+    let c = c * r2 - T::k(0.5);
+    let c = T::k(1.0) + r2 * c;
+    // quadrant q = k mod 4, exactly, in floats
+    let q = kk - T::k(4.0) * (kk * T::k(0.25)).floor_();
+    let odd = (q == T::k(1.0)) | (q == T::k(3.0));
+    let sin_neg = q >= T::k(2.0);
+    let cos_neg = (q == T::k(1.0)) | (q == T::k(2.0));
+    let (sv, cv) = (T::pick(odd, c, s), T::pick(odd, s, c));
+    (T::pick(sin_neg, -sv, sv), T::pick(cos_neg, -cv, cv))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Distance in units in the last place between `a` and the `f64` value `b`.
+    fn ulp_err(a: f32, b: f64) -> f64 {
+        let bf = b as f32;
+        let ulp = if bf == 0.0 {
+            f32::from_bits(1) as f64
+        } else {
+            let u = f32::from_bits(bf.abs().to_bits() + 1) as f64 - bf.abs() as f64;
+            u.max(f32::MIN_POSITIVE as f64 * f32::EPSILON as f64)
+        };
+        (a as f64 - b).abs() / ulp
+    }
+
+    #[test]
+    fn tanh_within_its_bound() {
+        let mut worst = (0.0f64, 0.0f32);
+        let mut check = |x: f32| {
+            let e = ulp_err(tanh(x), (x as f64).tanh());
+            if e > worst.0 {
+                worst = (e, x);
+            }
+            assert_eq!(tanh(-x).to_bits(), (-tanh(x)).to_bits(), "odd at {x}");
+        };
+        // dense on [-10, 10]
+        let n = 2_000_000;
+        for i in 0..=n {
+            check(-10.0 + 20.0 * i as f32 / n as f32);
+        }
+        // every binade from tiny to huge
+        for e in -140..=127 {
+            for m in [1.0f32, 1.1, 1.3, 1.5, 1.7, 1.9, 1.999] {
+                let x = m * 2f32.powi(e);
+                if x.is_finite() {
+                    check(x);
+                }
+            }
+        }
+        check(f32::MAX);
+        check(f32::MIN_POSITIVE);
+        eprintln!("tanh: worst {} ulp at x = {}", worst.0, worst.1);
+        assert!(
+            worst.0 <= TANH_MAX_ULP as f64,
+            "tanh: {} ulp at x = {}",
+            worst.0,
+            worst.1
+        );
+        assert!(tanh(f32::NAN).is_nan());
+        assert_eq!(tanh(f32::INFINITY), 1.0);
+        assert_eq!(tanh(f32::NEG_INFINITY), -1.0);
+        assert_eq!(tanh(0.0f32).to_bits(), 0.0f32.to_bits());
+        assert_eq!(tanh(-0.0f32).to_bits(), (-0.0f32).to_bits());
+    }
+
+    #[test]
+    fn sin_cos_within_its_bound() {
+        let mut worst = 0.0f64;
+        let n = 4_000_000;
+        for i in 0..=n {
+            // dense near the origin, then out to 8192
+            let t = i as f64 / n as f64;
+            for x in [(t - 0.5) * 20.0, (t - 0.5) * 2.0 * 8192.0] {
+                let xf = x as f32;
+                let (s, c) = sin_cos(xf);
+                let (se, ce) = (xf as f64).sin_cos();
+                worst = worst.max((s as f64 - se).abs()).max((c as f64 - ce).abs());
+            }
+        }
+        eprintln!("sin_cos: worst abs error {worst:e}");
+        assert!(
+            worst <= SIN_COS_MAX_ABS as f64,
+            "sin_cos: abs error {worst:e}"
+        );
+        // exact where it must be
+        assert_eq!(sin_cos(0.0f32), (0.0, 1.0));
+        let (s, c) = sin_cos(f32::NAN);
+        assert!(s.is_nan() && c.is_nan());
+    }
+
+    #[test]
+    fn pow2i_is_exact_over_its_range() {
+        for k in -126..=127 {
+            assert_eq!((k as f32).pow2i(), 2f32.powi(k), "2^{k}");
+        }
+    }
+
+    #[test]
+    fn small_angles_keep_relative_accuracy() {
+        // sin x ~ x for the small steering and heading angles of the model
+        for e in -30..-3 {
+            let x = 1.3 * 2f32.powi(e);
+            let (s, c) = sin_cos(x);
+            assert!(ulp_err(s, (x as f64).sin()) <= 1.0, "sin {x}");
+            assert!(ulp_err(c, (x as f64).cos()) <= 1.0, "cos {x}");
+        }
+    }
+}

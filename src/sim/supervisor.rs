@@ -1,0 +1,194 @@
+//! The discrete part of one platoon run: per-wheel decisions, the
+//! reconfiguration policy and the mission monitors.
+//!
+//! Shared by the scalar simulator ([`super::PlatoonSim`]) and every lane of
+//! the SIMD kernel (`engine::simd`), which both feed it residuals and poses
+//! at each diagnosis sample: the decision logic exists once.
+
+use super::platoon_sim::{Detection, Monitor, Reconfiguration};
+use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
+use crate::mission::{departs_lane, Footprint};
+use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
+
+/// Geometry the monitors need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geometry {
+    pub length: f64,
+    pub width: f64,
+    pub lane_width: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    n: usize,
+    thresholds: Thresholds,
+    policy: Policy,
+    geometry: Geometry,
+    config: Vec<VehicleConfig>,
+    decisions: Vec<[WheelDecision; 4]>,
+    crossed: Vec<[[bool; 2]; 4]>,
+    /// When each wheel was declared faulty (NaN: never).
+    declared_t: Vec<[f64; 4]>,
+    pub detections: Vec<Detection>,
+    pub declarations: Vec<Detection>,
+    pub reconfigurations: Vec<Reconfiguration>,
+    pub monitor: Monitor,
+}
+
+impl Supervisor {
+    pub fn new(n: usize, thresholds: Thresholds, policy: Policy, geometry: Geometry) -> Self {
+        Supervisor {
+            n,
+            thresholds,
+            policy,
+            geometry,
+            config: vec![VehicleConfig::default(); n],
+            decisions: vec![[WheelDecision::default(); 4]; n],
+            crossed: vec![[[false; 2]; 4]; n],
+            declared_t: vec![[f64::NAN; 4]; n],
+            detections: Vec::with_capacity(8 * n),
+            declarations: Vec::with_capacity(4 * n),
+            reconfigurations: Vec::with_capacity(n),
+            monitor: Monitor {
+                collision: None,
+                lane_departure: None,
+                min_gap: f64::INFINITY,
+                max_abs_y: 0.0,
+            },
+        }
+    }
+
+    pub fn config(&self, v: usize) -> VehicleConfig {
+        self.config[v]
+    }
+
+    /// The current platoon leader (first member), if any.
+    pub fn leader(&self) -> Option<usize> {
+        (0..self.n).find(|&v| !self.config[v].removed)
+    }
+
+    /// When wheel `j` of vehicle `v` was declared faulty, if it was.
+    pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
+        let t = self.declared_t[v][j];
+        (!t.is_nan()).then_some(t)
+    }
+
+    /// Feeds vehicle `v`'s residuals `(r1, r2)` per wheel at the sample `t`;
+    /// freed wheels and removed vehicles are masked. Returns true when the
+    /// policy changed the vehicle's configuration.
+    pub fn diagnose_vehicle(&mut self, v: usize, residuals: &[(f64, f64); 4], t: f64) -> bool {
+        let th = self.thresholds;
+        let cfg = self.config[v];
+        let mut newly = false;
+        for (j, &(r1, r2)) in residuals.iter().enumerate() {
+            if cfg.removed || cfg.freed.contains(j) {
+                continue;
+            }
+            let cv = CoherenceVector::evaluate(r1, r2, &th);
+            for (b, name) in ["r1", "r2"].into_iter().enumerate() {
+                if cv.0[b] && !self.crossed[v][j][b] {
+                    self.crossed[v][j][b] = true;
+                    self.detections.push(Detection {
+                        vehicle: v + 1,
+                        wheel: j + 1,
+                        residual: name,
+                        t,
+                    });
+                }
+            }
+            if self.decisions[v][j].update(cv, th.debounce) {
+                newly = true;
+                self.declared_t[v][j] = t;
+                self.declarations.push(Detection {
+                    vehicle: v + 1,
+                    wheel: j + 1,
+                    residual: if cv.0[0] { "r1" } else { "r2" },
+                    t,
+                });
+            }
+        }
+        newly && self.reconfigure(v, t)
+    }
+
+    fn reconfigure(&mut self, v: usize, t: f64) -> bool {
+        let mut faulty = WheelSet::EMPTY;
+        for j in 0..4 {
+            if self.decisions[v][j].faulty {
+                faulty.insert(j);
+            }
+        }
+        match self.policy.decide(faulty, self.config[v]) {
+            Action::Nothing => false,
+            Action::Free { wheels, case } => {
+                let new = wheels.minus(self.config[v].freed);
+                self.config[v].freed = self.config[v].freed.union(wheels);
+                self.reconfigurations.push(Reconfiguration {
+                    vehicle: v + 1,
+                    case: case.label(),
+                    wheels_freed: new.numbers(),
+                    removed: false,
+                    t,
+                });
+                true
+            }
+            Action::Remove { case } => {
+                self.config[v].removed = true;
+                self.reconfigurations.push(Reconfiguration {
+                    vehicle: v + 1,
+                    case: Case::label(case),
+                    wheels_freed: Vec::new(),
+                    removed: true,
+                    t,
+                });
+                true
+            }
+        }
+    }
+
+    /// Updates the monitors at the sample `t` from each vehicle's pose
+    /// `(X, Y, theta)` and the X gap between two vehicles (ahead, behind).
+    pub fn watch_mission(
+        &mut self,
+        t: f64,
+        pose: impl Fn(usize) -> (f64, f64, f64),
+        gap: impl Fn(usize, usize) -> f64,
+    ) {
+        let g = self.geometry;
+        let footprint = |v: usize| {
+            let (x, y, theta) = pose(v);
+            Footprint {
+                x,
+                y,
+                theta,
+                half_length: 0.5 * g.length,
+                half_width: 0.5 * g.width,
+            }
+        };
+        if self.monitor.collision.is_none() {
+            'outer: for a in 0..self.n {
+                let fa = footprint(a);
+                for b in a + 1..self.n {
+                    if fa.overlaps(&footprint(b)) {
+                        self.monitor.collision = Some((t, a + 1, b + 1));
+                        break 'outer;
+                    }
+                }
+            }
+        }
+        let mut prev: Option<usize> = None;
+        for v in 0..self.n {
+            if self.config[v].removed {
+                continue;
+            }
+            let y = pose(v).1;
+            self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
+            if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
+                self.monitor.lane_departure = Some((t, v + 1));
+            }
+            if let Some(p) = prev {
+                self.monitor.min_gap = self.monitor.min_gap.min(gap(p, v));
+            }
+            prev = Some(v);
+        }
+    }
+}
