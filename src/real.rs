@@ -44,9 +44,25 @@ pub trait Arith:
     fn abs(self) -> Self;
     /// `self` limited to `[lo, hi]` as `self.max(lo).min(hi)` of `f32`/`f64`.
     fn clamp_to(self, lo: Self, hi: Self) -> Self;
+    /// Whether any value (any lane) is non-zero.
+    fn any_nonzero(self) -> bool;
+    /// `v` where `self` is non-zero, `+0` elsewhere.
+    fn where_nonzero(self, v: Self) -> Self;
 }
 
 impl Arith for f64 {
+    #[inline(always)]
+    fn any_nonzero(self) -> bool {
+        self != 0.0
+    }
+    #[inline(always)]
+    fn where_nonzero(self, v: Self) -> Self {
+        if self != 0.0 {
+            v
+        } else {
+            0.0
+        }
+    }
     #[inline(always)]
     fn c(x: f64) -> Self {
         x
@@ -82,6 +98,18 @@ impl Arith for f64 {
 }
 
 impl Arith for f32 {
+    #[inline(always)]
+    fn any_nonzero(self) -> bool {
+        self != 0.0
+    }
+    #[inline(always)]
+    fn where_nonzero(self, v: Self) -> Self {
+        if self != 0.0 {
+            v
+        } else {
+            0.0
+        }
+    }
     #[inline(always)]
     fn c(x: f64) -> Self {
         x as f32

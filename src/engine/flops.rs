@@ -303,6 +303,17 @@ impl crate::mathf::MathOps for Counted {
 /// The model's functions on `Counted` run the same [`crate::mathf`] code as
 /// on `f32`, so `tanh`, `sin` and `cos` count the operations they perform.
 impl crate::real::Arith for Counted {
+    fn any_nonzero(self) -> bool {
+        self.0 != 0.0
+    }
+    fn where_nonzero(self, v: Self) -> Self {
+        tally(1);
+        if self.0 != 0.0 {
+            v
+        } else {
+            Counted(0.0)
+        }
+    }
     fn c(x: f64) -> Self {
         Counted(x as f32)
     }

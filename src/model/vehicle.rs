@@ -21,6 +21,23 @@ pub const X: usize = 11;
 pub const Y: usize = 12;
 pub const THETA: usize = 13;
 
+/// Runs `$body` with `$n` = 0, 1, ..., `NS - 1`, written out.
+///
+/// For the loops over the state in the integrator's hot path: written as a
+/// `for` loop over `[Lanes; NS]`, LLVM unrolls the inner loop over the lanes
+/// and then vectorises the loop over the states, with gathers and scatters
+/// (4x slower); written out, each statement vectorises along the lanes.
+#[macro_export]
+macro_rules! each_state {
+    ($n:ident => $body:expr) => {
+        $crate::each_state!(@ $n, $body; 0 1 2 3 4 5 6 7 8 9 10 11 12 13)
+    };
+    (@ $n:ident, $body:expr; $($i:literal)*) => {{
+        const _: () = assert!($crate::model::vehicle::NS == 14);
+        $( { let $n: usize = $i; $body; } )*
+    }};
+}
+
 /// Axle partner of each wheel (0-based): 1<->2, 3<->4 in the paper's numbering.
 pub const AXLE_PARTNER: [usize; 4] = [1, 0, 3, 2];
 
@@ -122,7 +139,12 @@ pub fn vehicle_derivatives<R: Arith>(
     for j in 0..4 {
         let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
         let w = s[W0 + j];
-        let tau_f = inp.tau_f[j] * drag_sign(w);
+        // the extra torque of a `tau` fault: its tanh only where there is one
+        let tau_f = if inp.tau_f[j].any_nonzero() {
+            inp.tau_f[j].where_nonzero(inp.tau_f[j] * drag_sign(w))
+        } else {
+            R::c(0.0)
+        };
         let (di, dw) = wheel_derivatives(&inp.drive[j], inp.u[j], s[I0 + j], w, vc.rad, f_l, tau_f);
         ds[I0 + j] = di;
         ds[W0 + j] = dw;
@@ -179,9 +201,7 @@ impl<R: Arith> SplitState<R> {
     #[inline(always)]
     pub fn value(&self) -> [R; NS] {
         let mut s = self.hi;
-        for (x, lo) in s.iter_mut().zip(&self.lo) {
-            *x += *lo;
-        }
+        crate::each_state!(n => s[n] += self.lo[n]);
         s
     }
 
@@ -190,11 +210,11 @@ impl<R: Arith> SplitState<R> {
     pub fn fold(&mut self) {
         let q = R::c(Self::QUANTUM);
         let inv_q = R::c(1.0 / Self::QUANTUM);
-        for n in 0..NS {
+        crate::each_state!(n => {
             let whole = (self.lo[n] * inv_q).floor() * q;
             self.hi[n] += whole;
             self.lo[n] -= whole;
-        }
+        });
     }
 }
 

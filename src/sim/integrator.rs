@@ -16,9 +16,7 @@ pub fn rk4_step_split<R: Arith>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS
     let half = dt * R::c(0.5);
     let stage = |h: R, k: &[R; NS]| {
         let mut out = s.hi;
-        for n in 0..NS {
-            out[n] += s.lo[n] + h * k[n];
-        }
+        crate::each_state!(n => out[n] += s.lo[n] + h * k[n]);
         out
     };
     let k1 = f(&s.value());
@@ -26,9 +24,8 @@ pub fn rk4_step_split<R: Arith>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS
     let k3 = f(&stage(half, &k2));
     let k4 = f(&stage(dt, &k3));
     let sixth = dt / R::c(6.0);
-    for n in 0..NS {
-        s.lo[n] += sixth * (k1[n] + R::c(2.0) * (k2[n] + k3[n]) + k4[n]);
-    }
+    let two = R::c(2.0);
+    crate::each_state!(n => s.lo[n] += sixth * (k1[n] + two * (k2[n] + k3[n]) + k4[n]));
     s.fold();
 }
 

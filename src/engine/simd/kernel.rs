@@ -264,14 +264,13 @@ impl<const W: usize> Batch<W> {
         self.command_voltages(t);
         let dt = self.dt;
         for v in 0..self.n {
-            let inp = self.vehicle_inputs(v);
-            self.inputs[v] = inp;
-            let consts = self.consts;
+            self.inputs[v] = self.vehicle_inputs(v);
+            let (consts, inp) = (&self.consts, &self.inputs[v]);
             rk4_step_split(
                 &mut self.split[v],
                 dt,
                 #[inline(always)]
-                |s| vehicle_derivatives(&consts, &inp, s),
+                |s| vehicle_derivatives(consts, inp, s),
             );
             self.state[v] = self.split[v].value();
         }

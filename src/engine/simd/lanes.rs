@@ -105,6 +105,22 @@ impl<const W: usize> Neg for Lanes<W> {
 
 impl<const W: usize> Arith for Lanes<W> {
     #[inline(always)]
+    fn any_nonzero(self) -> bool {
+        let mut any = false;
+        for x in self.0 {
+            any |= x != 0.0;
+        }
+        any
+    }
+    #[inline(always)]
+    fn where_nonzero(self, v: Self) -> Self {
+        let mut o = [0.0; W];
+        for i in 0..W {
+            o[i] = if self.0[i] != 0.0 { v.0[i] } else { 0.0 };
+        }
+        Lanes(o)
+    }
+    #[inline(always)]
     fn c(x: f64) -> Self {
         Lanes::splat(x as f32)
     }
