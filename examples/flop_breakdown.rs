@@ -15,6 +15,8 @@ fn main() {
         alpha: [Counted::c(0.0); 4],
         cos_alpha: [Counted::c(1.0); 4],
         sin_alpha: [Counted::c(0.0); 4],
+        inv_l_m: [Counted::c(1.0) / d.l_m; 4],
+        inv_j_a: [Counted::c(1.0) / d.j_a; 4],
     };
     let mut s = [Counted::c(0.1); NS];
     s[8] = Counted::c(6.0);

@@ -83,6 +83,8 @@ fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32
         alpha: [0.0; 4],
         cos_alpha: [1.0; 4],
         sin_alpha: [0.0; 4],
+        inv_l_m: [0.0; 4],
+        inv_j_a: [0.0; 4],
     };
     let steer = u(0.0, 1.0);
     for j in 0..4 {
@@ -109,6 +111,7 @@ fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32
         inp.cos_alpha[j] = a.cos();
         inp.sin_alpha[j] = a.sin();
     }
+    inp.update_reciprocals();
     let mut s = [0f32; NS];
     let big = u(0.0, 1.0) < 0.05;
     for j in 0..4 {

@@ -31,7 +31,7 @@ pub struct Measurement<R> {
 #[allow(clippy::too_many_arguments)]
 pub fn estimated_tyre_force<R: Arith>(
     fmax: R,
-    c_x: R,
+    c_x_over_fmax: R,
     px: R,
     py: R,
     cos_a: R,
@@ -43,7 +43,7 @@ pub fn estimated_tyre_force<R: Arith>(
     w_meas: R,
 ) -> R {
     let (xs, _) = wheel_slip(px, py, cos_a, sin_a, rad, vx, vy, r_yaw, w_meas);
-    tyre_force(fmax, c_x, xs)
+    tyre_force(fmax, c_x_over_fmax, xs)
 }
 
 /// Running integrals of one wheel over the current diagnosis window.

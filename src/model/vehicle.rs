@@ -58,6 +58,14 @@ pub struct VehicleConsts<R> {
     pub f_roll: R,
     pub c_aero: R,
     pub v_eps: R,
+    /// Reciprocals and ratios, rounded once from `f64`: the step multiplies
+    /// where the equations divide by a constant.
+    pub inv_mass: R,
+    pub inv_yaw_inertia: R,
+    /// `C_x / Fmax`, `C_y / Fmax`.
+    pub c_x_over_fmax: R,
+    pub c_y_over_fmax: R,
+    pub inv_v_eps: R,
 }
 
 impl<R: Arith> VehicleConsts<R> {
@@ -75,6 +83,11 @@ impl<R: Arith> VehicleConsts<R> {
             f_roll: c(v.c_rr * v.mass * v.g),
             c_aero: c(v.c_aero),
             v_eps: c(v.v_eps),
+            inv_mass: c(1.0 / v.mass),
+            inv_yaw_inertia: c(1.0 / v.yaw_inertia),
+            c_x_over_fmax: c(v.c_x / (v.mu * v.mass * v.g / 4.0)),
+            c_y_over_fmax: c(v.c_y / (v.mu * v.mass * v.g / 4.0)),
+            inv_v_eps: c(1.0 / v.v_eps),
         }
     }
 }
@@ -92,12 +105,26 @@ pub struct VehicleInputs<R> {
     pub alpha: [R; 4],
     pub cos_alpha: [R; 4],
     pub sin_alpha: [R; 4],
+    /// `1 / L_m` and `1 / J_a` of `drive`, once per step instead of per stage.
+    pub inv_l_m: [R; 4],
+    pub inv_j_a: [R; 4],
+}
+
+impl<R: Arith> VehicleInputs<R> {
+    /// Sets `inv_l_m` and `inv_j_a` from `drive`.
+    #[inline(always)]
+    pub fn update_reciprocals(&mut self) {
+        for j in 0..4 {
+            self.inv_l_m[j] = R::c(1.0) / self.drive[j].l_m;
+            self.inv_j_a[j] = R::c(1.0) / self.drive[j].j_a;
+        }
+    }
 }
 
 /// Rolling plus aerodynamic resistance, smooth through zero speed.
 #[inline(always)]
 pub fn resistance<R: Arith>(vc: &VehicleConsts<R>, vx: R) -> R {
-    vc.f_roll * (vx / vc.v_eps).tanh() + vc.c_aero * vx * vx.abs()
+    vc.f_roll * (vx * vc.inv_v_eps).tanh() + vc.c_aero * vx * vx.abs()
 }
 
 /// Tyre forces of wheel `j`: `(F_l, F_c, x_s, y_s)`.
@@ -120,8 +147,8 @@ pub fn wheel_tyre<R: Arith>(
         s[W0 + j],
     );
     (
-        tyre_force(vc.fmax, vc.c_x, xs),
-        tyre_force(vc.fmax, vc.c_y, ys),
+        tyre_force(vc.fmax, vc.c_x_over_fmax, xs),
+        tyre_force(vc.fmax, vc.c_y_over_fmax, ys),
         xs,
         ys,
     )
@@ -145,7 +172,17 @@ pub fn vehicle_derivatives<R: Arith>(
         } else {
             R::c(0.0)
         };
-        let (di, dw) = wheel_derivatives(&inp.drive[j], inp.u[j], s[I0 + j], w, vc.rad, f_l, tau_f);
+        let (di, dw) = wheel_derivatives(
+            &inp.drive[j],
+            inp.inv_l_m[j],
+            inp.inv_j_a[j],
+            inp.u[j],
+            s[I0 + j],
+            w,
+            vc.rad,
+            f_l,
+            tau_f,
+        );
         ds[I0 + j] = di;
         ds[W0 + j] = dw;
         // wheel frame -> body frame
@@ -158,9 +195,9 @@ pub fn vehicle_derivatives<R: Arith>(
     }
     let (vx, vy, r) = (s[VX], s[VY], s[YAW]);
     // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
-    ds[VX] = (fx - resistance(vc, vx)) / vc.mass + vy * r;
-    ds[VY] = fy / vc.mass - vx * r;
-    ds[YAW] = mz / vc.yaw_inertia;
+    ds[VX] = (fx - resistance(vc, vx)) * vc.inv_mass + vy * r;
+    ds[VY] = fy * vc.inv_mass - vx * r;
+    ds[YAW] = mz * vc.inv_yaw_inertia;
     let (st, ct) = s[THETA].sin_cos();
     ds[X] = vx * ct - vy * st;
     ds[Y] = vx * st + vy * ct;

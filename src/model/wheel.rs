@@ -54,10 +54,11 @@ pub fn wheel_slip<R: Arith>(
     (rad * w - x_w, -y_w)
 }
 
-/// Friction-limited slip R-element: `F = Fmax tanh(C slip / Fmax)`.
+/// Friction-limited slip R-element: `F = Fmax tanh(C slip / Fmax)`, with
+/// `c_over_fmax = C / Fmax` precomputed.
 #[inline(always)]
-pub fn tyre_force<R: Arith>(fmax: R, c: R, slip: R) -> R {
-    fmax * (c * slip / fmax).tanh()
+pub fn tyre_force<R: Arith>(fmax: R, c_over_fmax: R, slip: R) -> R {
+    fmax * (c_over_fmax * slip).tanh()
 }
 
 /// Smooth sign used by the extra load torque of a `tau` fault (rad/s scale 1).
@@ -69,10 +70,14 @@ pub fn drag_sign<R: Arith>(w: R) -> R {
 /// Wheel state derivatives `(di/dt, dw/dt)` from the two 1-junctions of Fig. 4(b).
 ///
 /// `u` is the applied voltage, `f_l` the tyre's longitudinal force, `tau_f`
-/// an extra load torque (fault), already signed against the rotation.
+/// an extra load torque (fault), already signed against the rotation;
+/// `inv_l_m = 1 / L_m`, `inv_j_a = 1 / J_a` of `d`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub fn wheel_derivatives<R: Arith>(
     d: &WheelDrive<R>,
+    inv_l_m: R,
+    inv_j_a: R,
     u: R,
     i: R,
     w: R,
@@ -81,8 +86,8 @@ pub fn wheel_derivatives<R: Arith>(
     tau_f: R,
 ) -> (R, R) {
     // L_m di/dt = U - R_m i - k w
-    let di = (u - d.r_m * i - d.k * w) / d.l_m;
+    let di = (u - d.r_m * i - d.k * w) * inv_l_m;
     // J_a dw/dt = k i - R_a w - rad F_l - tau_f
-    let dw = (d.k * i - d.r_a * w - rad * f_l - tau_f) / d.j_a;
+    let dw = (d.k * i - d.r_a * w - rad * f_l - tau_f) * inv_j_a;
     (di, dw)
 }

@@ -199,6 +199,8 @@ impl<R: RngReal> PlatoonSim<R> {
             alpha: [R::zero(); 4],
             cos_alpha: [R::one(); 4],
             sin_alpha: [R::zero(); 4],
+            inv_l_m: [R::one() / nominal.l_m; 4],
+            inv_j_a: [R::one() / nominal.j_a; 4],
         };
         let m0 = Measurement::default();
         PlatoonSim {
@@ -446,6 +448,7 @@ impl<R: RngReal> PlatoonSim<R> {
             inp.cos_alpha[j] = Arith::cos(alpha);
             inp.sin_alpha[j] = Arith::sin(alpha);
         }
+        inp.update_reciprocals();
         inp
     }
 
@@ -473,7 +476,7 @@ impl<R: RngReal> PlatoonSim<R> {
                 let inp = &self.inputs[v];
                 let f_l = estimated_tyre_force(
                     c.fmax,
-                    c.c_x,
+                    c.c_x_over_fmax,
                     c.px[j],
                     c.py[j],
                     inp.cos_alpha[j],

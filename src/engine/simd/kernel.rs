@@ -170,6 +170,8 @@ impl<const W: usize> Batch<W> {
             alpha: [zero; 4],
             cos_alpha: [Lanes::splat(1.0); 4],
             sin_alpha: [zero; 4],
+            inv_l_m: [Lanes::splat(1.0) / nominal.l_m; 4],
+            inv_j_a: [Lanes::splat(1.0) / nominal.j_a; 4],
         };
         let geometry = Geometry {
             length: p.vehicle.length,
@@ -358,6 +360,7 @@ impl<const W: usize> Batch<W> {
                 inp.sin_alpha[j] = zero;
             }
         }
+        inp.update_reciprocals();
         inp
     }
 
@@ -378,7 +381,7 @@ impl<const W: usize> Batch<W> {
                 let inp = &self.inputs[v];
                 let f_l = estimated_tyre_force(
                     c.fmax,
-                    c.c_x,
+                    c.c_x_over_fmax,
                     c.px[j],
                     c.py[j],
                     inp.cos_alpha[j],
