@@ -44,6 +44,8 @@ pub trait MathOps:
     fn pick(cond: bool, a: Self, b: Self) -> Self;
     /// `|self|` with the sign of `sign`.
     fn with_sign_of(self, sign: Self) -> Self;
+    /// `self * a + b` with one rounding.
+    fn fma(self, a: Self, b: Self) -> Self;
 }
 
 impl MathOps for f32 {
@@ -80,6 +82,10 @@ impl MathOps for f32 {
     fn with_sign_of(self, sign: Self) -> Self {
         self.copysign(sign)
     }
+    #[inline(always)]
+    fn fma(self, a: Self, b: Self) -> Self {
+        self.mul_add(a, b)
+    }
 }
 
 #[allow(clippy::excessive_precision)] // exact decimal expansions of the f32 values
@@ -101,18 +107,18 @@ pub fn tanh<T: MathOps>(x: T) -> T {
     // NaN > 9 is false: NaN goes through and comes out NaN
     let a = T::pick(a > T::k(9.0), T::k(9.0), a);
     let y = a + a;
-    let kk = (y * T::k(INV_LN2) + T::k(0.5)).floor_();
-    let r = (y - kk * T::k(LN2_HI)) - kk * T::k(LN2_LO);
+    let kk = y.fma(T::k(INV_LN2), T::k(0.5)).floor_();
+    let r = kk.fma(T::k(-LN2_LO), kk.fma(T::k(-LN2_HI), y));
     let p = T::k(1.0 / 40320.0);
-    let p = p * r + T::k(1.0 / 5040.0);
-    let p = p * r + T::k(1.0 / 720.0);
-    let p = p * r + T::k(1.0 / 120.0);
-    let p = p * r + T::k(1.0 / 24.0);
-    let p = p * r + T::k(1.0 / 6.0);
-    let p = p * r + T::k(0.5);
-    let p = r + (r * r) * p;
+    let p = p.fma(r, T::k(1.0 / 5040.0));
+    let p = p.fma(r, T::k(1.0 / 720.0));
+    let p = p.fma(r, T::k(1.0 / 120.0));
+    let p = p.fma(r, T::k(1.0 / 24.0));
+    let p = p.fma(r, T::k(1.0 / 6.0));
+    let p = p.fma(r, T::k(0.5));
+    let p = (r * r).fma(p, r);
     let two_k = kk.pow2i();
-    let e = two_k * p + (two_k - T::k(1.0));
+    let e = two_k.fma(p, two_k - T::k(1.0));
     (e / (e + T::k(2.0))).with_sign_of(x)
 }
 
@@ -132,20 +138,20 @@ const P3: f32 = 7.549_789_954_891_882e-8;
 /// picks and signs them.
 #[inline(always)]
 pub fn sin_cos<T: MathOps>(x: T) -> (T, T) {
-    let kk = (x * T::k(std::f32::consts::FRAC_2_PI) + T::k(0.5)).floor_();
-    let r = ((x - kk * T::k(P1)) - kk * T::k(P2)) - kk * T::k(P3);
+    let kk = x.fma(T::k(std::f32::consts::FRAC_2_PI), T::k(0.5)).floor_();
+    let r = kk.fma(T::k(-P3), kk.fma(T::k(-P2), kk.fma(T::k(-P1), x)));
     let r2 = r * r;
     let s = T::k(1.0 / 362_880.0);
-    let s = s * r2 - T::k(1.0 / 5040.0);
-    let s = s * r2 + T::k(1.0 / 120.0);
-    let s = s * r2 - T::k(1.0 / 6.0);
-    let s = r + (r * r2) * s;
+    let s = s.fma(r2, T::k(-1.0 / 5040.0));
+    let s = s.fma(r2, T::k(1.0 / 120.0));
+    let s = s.fma(r2, T::k(-1.0 / 6.0));
+    let s = (r * r2).fma(s, r);
     let c = T::k(-1.0 / 3_628_800.0);
-    let c = c * r2 + T::k(1.0 / 40320.0);
-    let c = c * r2 - T::k(1.0 / 720.0);
-    let c = c * r2 + T::k(1.0 / 24.0);
-    let c = c * r2 - T::k(0.5);
-    let c = T::k(1.0) + r2 * c;
+    let c = c.fma(r2, T::k(1.0 / 40320.0));
+    let c = c.fma(r2, T::k(-1.0 / 720.0));
+    let c = c.fma(r2, T::k(1.0 / 24.0));
+    let c = c.fma(r2, T::k(-0.5));
+    let c = r2.fma(c, T::k(1.0));
     // quadrant q = k mod 4, exactly, in floats
     let q = kk - T::k(4.0) * (kk * T::k(0.25)).floor_();
     let odd = (q == T::k(1.0)) | (q == T::k(3.0));

@@ -10,7 +10,7 @@ use platoon::campaign::runner::batch_config;
 use platoon::campaign::sampling::draw_run;
 use platoon::campaign::CampaignSpec;
 use platoon::engine::cpu::{run_lane, CpuBackend, CpuKernel};
-use platoon::engine::simd::{run_batch, SimdLevel, LANES};
+use platoon::engine::simd::{run_batch, SimdLevel};
 use platoon::engine::{Backend, Lane, LaneMetrics, RunDraw};
 
 fn load(path: &str) -> CampaignSpec {
@@ -76,7 +76,7 @@ fn compare(spec_path: &str, runs: u64, duration: f64) -> usize {
     let mut events = 0;
     for level in levels() {
         let simd: Vec<String> = lanes
-            .chunks(LANES)
+            .chunks(level.lanes())
             .flat_map(|g| run_batch(&cfg, g, level))
             .map(|m| {
                 events += (m.cases != 0) as usize;
@@ -125,7 +125,8 @@ fn a_diverging_run_stops_where_the_scalar_one_does() {
     let cfg = batch_config(&spec);
     let draws: Vec<RunDraw> = (0..3).map(|r| draw_run(&spec, r)).collect();
     let lanes = lanes_of(&spec, &draws);
-    let m = run_batch(&cfg, &lanes[..lanes.len().min(LANES)], SimdLevel::Baseline);
+    let level = SimdLevel::Baseline;
+    let m = run_batch(&cfg, &lanes[..lanes.len().min(level.lanes())], level);
     assert!(
         m.iter().any(|m| m.diverged),
         "tests/data/diverge.toml must diverge"

@@ -1,7 +1,7 @@
 //! `platoon bench`.
 
 use platoon::engine::bench::{cpu_peak_flops, run_bench, BenchResult};
-use platoon::engine::cpu::CpuBackend;
+use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::Error;
 
 #[derive(clap::Args, Debug)]
@@ -18,6 +18,10 @@ pub struct BenchArgs {
     /// CPU threads (default: all).
     #[arg(long)]
     threads: Option<usize>,
+    /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
+    /// baseline (SSE2) or scalar (one platoon at a time, the reference).
+    #[arg(long, default_value = "auto")]
+    cpu_kernel: String,
     /// Repetitions; the median is reported.
     #[arg(long, default_value_t = 3)]
     repeat: usize,
@@ -39,7 +43,8 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     }
     let mut results = Vec::new();
     if a.backend != "gpu" {
-        let cpu = CpuBackend::new(a.threads)?;
+        let kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
+        let cpu = CpuBackend::with_kernel(a.threads, kernel)?;
         let threads = cpu.threads();
         eprintln!("bench: measuring the CPU's f32 multiply-add peak ({threads} threads)...");
         let peak = cpu_peak_flops(threads);

@@ -1,7 +1,7 @@
 //! `platoon campaign run FILE`.
 
 use platoon::campaign::{run_campaign, CampaignSpec, RunOptions};
-use platoon::engine::cpu::CpuBackend;
+use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
 use platoon::reconfig::ReconfigurationPolicy;
 use platoon::report::{self, OutputDir};
@@ -61,6 +61,10 @@ pub struct RunArgs {
     /// CPU threads (default: all).
     #[arg(long)]
     threads: Option<usize>,
+    /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
+    /// baseline or scalar; all give bit-identical results.
+    #[arg(long, default_value = "auto")]
+    cpu_kernel: String,
     /// Runs per chunk (default: the backend's choice).
     #[arg(long, default_value_t = 0)]
     chunk: usize,
@@ -135,13 +139,17 @@ fn parse_shard(s: &str) -> Result<(u64, u64), Error> {
 }
 
 /// Chooses the backend for `--backend`.
-pub fn select_backend(kind: &str, threads: Option<usize>) -> Result<Box<dyn Backend>, Error> {
+pub fn select_backend(
+    kind: &str,
+    threads: Option<usize>,
+    cpu_kernel: CpuKernel,
+) -> Result<Box<dyn Backend>, Error> {
     match kind {
-        "cpu" => Ok(Box::new(CpuBackend::new(threads)?)),
+        "cpu" => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
         "gpu" => gpu_backend(false),
         _ => match gpu_backend(true) {
             Ok(b) => Ok(b),
-            Err(_) => Ok(Box::new(CpuBackend::new(threads)?)),
+            Err(_) => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
         },
     }
 }
@@ -215,7 +223,8 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     } else {
         a.shard.as_deref().map(parse_shard).transpose()?
     };
-    let backend = select_backend(&a.backend, a.threads)?;
+    let cpu_kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
+    let backend = select_backend(&a.backend, a.threads, cpu_kernel)?;
     let dir = a
         .out
         .clone()

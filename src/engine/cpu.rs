@@ -1,4 +1,4 @@
-//! The CPU backend: batches of [`simd::LANES`] lanes stepped together by the
+//! The CPU backend: batches of `SimdLevel::lanes()` lanes stepped together by the
 //! SIMD kernel ([`super::simd`]), one batch per rayon task; or, for reference
 //! and comparison, the scalar `f32` model of `sim::PlatoonSim`, one lane per
 //! task. Both give bit-identical metrics.
@@ -44,7 +44,7 @@ impl CpuKernel {
 
     pub fn name(self) -> String {
         match self {
-            CpuKernel::Simd(l) => format!("simd {} x{}", l.name(), simd::LANES),
+            CpuKernel::Simd(l) => format!("simd {} x{}", l.name(), l.lanes()),
             CpuKernel::Scalar => "scalar".into(),
         }
     }
@@ -130,7 +130,7 @@ impl Backend for CpuBackend {
         let work = || match self.kernel {
             CpuKernel::Scalar => lanes.par_iter().map(|l| run_lane(cfg, l)).collect(),
             CpuKernel::Simd(level) => lanes
-                .par_chunks(simd::LANES)
+                .par_chunks(level.lanes())
                 .flat_map_iter(|group| simd::run_batch(cfg, group, level))
                 .collect(),
         };
@@ -143,7 +143,7 @@ impl Backend for CpuBackend {
         match self.kernel {
             CpuKernel::Scalar => 64 * self.threads(),
             // four batches per thread: balance without long tails
-            CpuKernel::Simd(_) => 4 * simd::LANES * self.threads(),
+            CpuKernel::Simd(l) => 4 * l.lanes() * self.threads(),
         }
     }
 }

@@ -298,6 +298,10 @@ impl crate::mathf::MathOps for Counted {
         tally(1);
         Counted(self.0.copysign(sign.0))
     }
+    fn fma(self, a: Self, b: Self) -> Self {
+        tally(2);
+        Counted(self.0.mul_add(a.0, b.0))
+    }
 }
 
 /// The model's functions on `Counted` run the same [`crate::mathf`] code as

@@ -1,5 +1,7 @@
 //! The CPU kernel, SIMD across platoons: [`kernel::Batch`] steps
-//! [`LANES`] runs together in struct-of-arrays form ([`lanes::Lanes`]).
+//! [`SimdLevel::lanes`] runs together in struct-of-arrays form
+//! ([`lanes::Lanes`]): two AVX-512 registers of `f32` per model variable,
+//! or two AVX2 registers (measured best in `BENCHMARKS.md`).
 //!
 //! One shipped binary (plain x86-64, no `target-cpu=native`) compiles the
 //! kernel three times: for AVX-512, for AVX2 and for the baseline (SSE2), and
@@ -13,7 +15,7 @@ pub mod lanes;
 use super::{BatchConfig, Lane, LaneMetrics};
 
 /// Platoons per batch: one AVX-512 register of `f32`, two of AVX2.
-pub const LANES: usize = 16;
+pub const LANES: usize = 32;
 
 /// The instruction set the kernel is compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,6 +59,14 @@ impl SimdLevel {
         )
     }
 
+    /// Platoons per batch at this level.
+    pub fn lanes(self) -> usize {
+        match self {
+            SimdLevel::Avx512 => 32,
+            SimdLevel::Avx2 | SimdLevel::Baseline => 16,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             SimdLevel::Avx512 => "avx512",
@@ -72,11 +82,11 @@ impl SimdLevel {
     }
 }
 
-/// Runs up to [`LANES`] lanes as one batch at `level`; results in lane order.
+/// Runs up to `level.lanes()` lanes as one batch at `level`; results in lane order.
 ///
 /// # Panics
 /// If `level` is not [`SimdLevel::available`] here, or `lanes` is empty or
-/// longer than [`LANES`].
+/// longer than `level.lanes()`.
 pub fn run_batch(cfg: &BatchConfig, lanes: &[Lane], level: SimdLevel) -> Vec<LaneMetrics> {
     assert!(
         level.available(),
@@ -90,23 +100,23 @@ pub fn run_batch(cfg: &BatchConfig, lanes: &[Lane], level: SimdLevel) -> Vec<Lan
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         SimdLevel::Avx2 => unsafe { run_avx2(cfg, lanes) },
-        _ => run_generic(cfg, lanes),
+        _ => run_generic::<16>(cfg, lanes),
     }
 }
 
 #[inline(always)]
-fn run_generic(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    kernel::Batch::<LANES>::new(cfg, lanes).run()
+fn run_generic<const W: usize>(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
+    kernel::Batch::<W>::new(cfg, lanes).run()
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx512(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic(cfg, lanes)
+    run_generic::<32>(cfg, lanes)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx2(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic(cfg, lanes)
+    run_generic::<16>(cfg, lanes)
 }
