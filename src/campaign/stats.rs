@@ -2,6 +2,7 @@
 //! paired comparison of two policies on the same draws (McNemar).
 
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// z of a two-sided 95 % interval.
 pub const Z95: f64 = 1.959963984540054;
@@ -78,6 +79,169 @@ pub fn distribution(values: &mut [f64]) -> Distribution {
         p05: quantile_sorted(values, 0.05),
         p50: quantile_sorted(values, 0.50),
         p95: quantile_sorted(values, 0.95),
+    }
+}
+
+/// A sample kept in memory bounded independently of its size: the values
+/// themselves up to [`Sample::EXACT_CAP`] (exact type-7 quantiles), beyond
+/// that a logarithmic histogram whose bucket representatives are within a
+/// relative error [`Sample::REL_ERR`] of every value they stand for (the
+/// DDSketch construction). The count and the mean are always exact (the sum
+/// is taken in insertion order, so a merge that replays the rows in run order
+/// reproduces it bit for bit).
+#[derive(Debug, Clone)]
+pub struct Sample {
+    n: u64,
+    sum: f64,
+    /// `Some` while exact.
+    values: Option<Vec<f64>>,
+    /// Bucket index -> count, for positive and (by magnitude) negative values.
+    pos: BTreeMap<i32, u64>,
+    neg: BTreeMap<i32, u64>,
+    zeros: u64,
+    nans: u64,
+}
+
+impl Sample {
+    /// Values kept exactly (512 KiB of `f64`).
+    pub const EXACT_CAP: usize = 1 << 16;
+    /// Relative error of a quantile once the sample is bucketed.
+    pub const REL_ERR: f64 = 5e-4;
+
+    pub fn new() -> Self {
+        Sample {
+            n: 0,
+            sum: 0.0,
+            values: Some(Vec::new()),
+            pos: BTreeMap::new(),
+            neg: BTreeMap::new(),
+            zeros: 0,
+            nans: 0,
+        }
+    }
+
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Whether the quantiles are exact.
+    pub fn is_exact(&self) -> bool {
+        self.values.is_some()
+    }
+
+    fn gamma() -> f64 {
+        (1.0 + Self::REL_ERR) / (1.0 - Self::REL_ERR)
+    }
+
+    fn bucket(&mut self, x: f64) {
+        if x.is_nan() {
+            self.nans += 1;
+        } else if x == 0.0 {
+            self.zeros += 1;
+        } else {
+            let k = (x.abs().ln() / Self::gamma().ln()).ceil() as i32;
+            *(if x > 0.0 {
+                &mut self.pos
+            } else {
+                &mut self.neg
+            })
+            .entry(k)
+            .or_default() += 1;
+        }
+    }
+
+    /// The value a bucket stands for: within `REL_ERR` of all its members.
+    fn representative(k: i32) -> f64 {
+        let g = Self::gamma();
+        2.0 * g.powi(k) / (g + 1.0)
+    }
+
+    pub fn push(&mut self, x: f64) {
+        self.n += 1;
+        self.sum += x;
+        match &mut self.values {
+            Some(v) if v.len() < Self::EXACT_CAP => v.push(x),
+            Some(_) => {
+                for y in self.values.take().unwrap_or_default() {
+                    self.bucket(y);
+                }
+                self.bucket(x);
+            }
+            None => self.bucket(x),
+        }
+    }
+
+    /// `(value, count)` in increasing order (NaN last): the values
+    /// themselves, or the buckets' representatives.
+    pub fn weighted(&self) -> Vec<(f64, u64)> {
+        if let Some(v) = &self.values {
+            let mut v = v.clone();
+            v.sort_by(f64::total_cmp);
+            return v.into_iter().map(|x| (x, 1)).collect();
+        }
+        let mut out: Vec<(f64, u64)> = self
+            .neg
+            .iter()
+            .rev()
+            .map(|(&k, &c)| (-Self::representative(k), c))
+            .collect();
+        if self.zeros > 0 {
+            out.push((0.0, self.zeros));
+        }
+        out.extend(self.pos.iter().map(|(&k, &c)| (Self::representative(k), c)));
+        if self.nans > 0 {
+            out.push((f64::NAN, self.nans));
+        }
+        out
+    }
+
+    /// The value of order statistic `i` (0-based) of the weighted list.
+    fn order_statistic(w: &[(f64, u64)], i: u64) -> f64 {
+        let mut seen = 0;
+        for &(x, c) in w {
+            seen += c;
+            if i < seen {
+                return x;
+            }
+        }
+        f64::NAN
+    }
+
+    /// Quantile `q`, type 7 (exact while [`Sample::is_exact`]).
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            return f64::NAN;
+        }
+        let w = self.weighted();
+        let h = (self.n - 1) as f64 * q.clamp(0.0, 1.0);
+        let lo = h.floor() as u64;
+        let hi = (lo + 1).min(self.n - 1);
+        let (a, b) = (Self::order_statistic(&w, lo), Self::order_statistic(&w, hi));
+        a + (h - lo as f64) * (b - a)
+    }
+
+    pub fn distribution(&self) -> Distribution {
+        Distribution {
+            n: self.n,
+            mean: if self.n == 0 {
+                f64::NAN
+            } else {
+                self.sum / self.n as f64
+            },
+            p05: self.quantile(0.05),
+            p50: self.quantile(0.50),
+            p95: self.quantile(0.95),
+        }
+    }
+}
+
+impl Default for Sample {
+    fn default() -> Self {
+        Sample::new()
     }
 }
 
@@ -187,6 +351,52 @@ mod tests {
         // var = (12 - 64/100) / 100^2 = 0.001136
         let half = Z95 * 0.001136f64.sqrt();
         assert!((p.ci_high - (0.08 + half)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_sample_is_exact_then_bounded() {
+        let mut v = vec![4.0, 1.0, 3.0, 2.0, 5.0];
+        let mut s = Sample::new();
+        for &x in &v {
+            s.push(x);
+        }
+        let d = distribution(&mut v);
+        assert_eq!(s.distribution(), d);
+        // past the cap: bounded memory, quantiles within REL_ERR of the exact ones
+        let n = 3 * Sample::EXACT_CAP;
+        let xs: Vec<f64> = (0..n)
+            .map(|i| 0.3 + ((i as f64 * 0.618_034).fract()).powi(3) * 0.9)
+            .collect();
+        let mut s = Sample::new();
+        for &x in &xs {
+            s.push(x);
+        }
+        assert!(!s.is_exact());
+        assert!(s.pos.len() < 10_000, "{} buckets", s.pos.len());
+        let mut sorted = xs.clone();
+        sorted.sort_by(f64::total_cmp);
+        for q in [0.0, 0.05, 0.5, 0.95, 1.0] {
+            let exact = quantile_sorted(&sorted, q);
+            let approx = s.quantile(q);
+            assert!(
+                (approx - exact).abs() <= Sample::REL_ERR * exact.abs() + 1e-12,
+                "q {q}: {approx} vs {exact}"
+            );
+        }
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        assert!((s.distribution().mean - mean).abs() < 1e-12);
+        // signs, zeros and NaN keep their order
+        let mut s = Sample::new();
+        for i in 0..(Sample::EXACT_CAP + 10) {
+            s.push(match i % 4 {
+                0 => -2.0,
+                1 => 0.0,
+                _ => 3.0,
+            });
+        }
+        assert!((s.quantile(0.0) + 2.0).abs() <= 2.0 * Sample::REL_ERR);
+        assert_eq!(s.quantile(0.4), 0.0);
+        assert!((s.quantile(1.0) - 3.0).abs() <= 3.0 * Sample::REL_ERR);
     }
 
     #[test]

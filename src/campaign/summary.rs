@@ -1,7 +1,7 @@
 //! Reduction of run rows to the campaign's statistics (`summary.json`).
 
 use super::metrics::RunMetrics;
-use super::stats::{distribution, paired, wilson, Distribution, Paired, Proportion, Z95};
+use super::stats::{paired, wilson, Distribution, Paired, Proportion, Sample, Z95};
 use crate::engine::RunDraw;
 use crate::faults::Component;
 use crate::mission::Outcome;
@@ -14,10 +14,10 @@ use std::collections::BTreeMap;
 struct PolicyAcc {
     runs: u64,
     outcomes: [u64; 4],
-    progress: Vec<f64>,
+    progress: Sample,
     injected: u64,
     detected: u64,
-    delays: Vec<f64>,
+    delays: Sample,
     false_alarm_runs: u64,
     coverage: [ComponentAcc; 9],
     cases: [u64; 5],
@@ -29,7 +29,7 @@ struct PolicyAcc {
 struct ComponentAcc {
     injected: u64,
     detected: u64,
-    delays: Vec<f64>,
+    delays: Sample,
 }
 
 /// Collects rows, run by run.
@@ -69,16 +69,17 @@ pub struct PolicySummary {
     /// This policy's success minus the paper's, on the same draws.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub paired_vs_paper: Option<Paired>,
-    /// Delays of every detected fault, kept for the plots (not serialised).
+    /// Delays of every detected fault, for the plots (not serialised).
     #[serde(skip)]
-    pub delays_by_component: Vec<(Component, Vec<f64>)>,
+    pub delays_by_component: Vec<(Component, Sample)>,
+    /// Progress ratios of the valid runs, for the plots (not serialised).
     #[serde(skip)]
-    pub progress_values: Vec<f64>,
+    pub progress_sample: Sample,
 }
 
-fn detection(injected: u64, detected: u64, delays: &mut [f64]) -> Detection {
+fn detection(injected: u64, detected: u64, delays: &Sample) -> Detection {
     let p = wilson(detected, injected, Z95);
-    let d = distribution(delays);
+    let d = delays.distribution();
     Detection {
         injected,
         detected,
@@ -168,7 +169,7 @@ impl Aggregator {
         self.policies
             .iter()
             .zip(self.acc)
-            .map(|(&p, mut a)| {
+            .map(|(&p, a)| {
                 let valid = a.runs - a.outcomes[3];
                 let ok = a.outcomes[0] + a.outcomes[1];
                 let names = ["nominal", "degraded", "failed", "diverged"];
@@ -176,23 +177,20 @@ impl Aggregator {
                 let mut delays_by_component = Vec::new();
                 let coverage = Component::ALL
                     .iter()
-                    .zip(a.coverage.iter_mut())
+                    .zip(a.coverage)
                     .map(|(c, acc)| {
-                        delays_by_component.push((*c, acc.delays.clone()));
-                        (
-                            c.name(),
-                            detection(acc.injected, acc.detected, &mut acc.delays),
-                        )
+                        let d = detection(acc.injected, acc.detected, &acc.delays);
+                        delays_by_component.push((*c, acc.delays));
+                        (c.name(), d)
                     })
                     .collect();
                 let case_names = ["I", "II", "III", "free", "remove"];
-                let progress_values = a.progress.clone();
                 let summary = PolicySummary {
                     runs: a.runs,
                     success: wilson(ok, valid, Z95),
                     outcomes,
-                    progress_ratio: distribution(&mut a.progress),
-                    detection: detection(a.injected, a.detected, &mut a.delays),
+                    progress_ratio: a.progress.distribution(),
+                    detection: detection(a.injected, a.detected, &a.delays),
                     false_alarm_runs: a.false_alarm_runs,
                     false_alarm: wilson(a.false_alarm_runs, valid, Z95),
                     coverage,
@@ -204,7 +202,7 @@ impl Aggregator {
                     paired_vs_paper: (has_paper && p != Policy::Paper && a.vs_paper.0 > 0)
                         .then(|| paired(a.vs_paper.0, a.vs_paper.1, a.vs_paper.2)),
                     delays_by_component,
-                    progress_values,
+                    progress_sample: a.progress,
                 };
                 (p, summary)
             })

@@ -291,13 +291,13 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
             let bins = 40;
             let (lo, hi) = (0.0, 1.1);
             let mut h = vec![0u64; bins];
-            for &v in &s.progress_values {
+            for (v, count) in s.progress_sample.weighted() {
                 let b = (((v - lo) / (hi - lo)) * bins as f64)
                     .floor()
                     .clamp(0.0, bins as f64 - 1.0) as usize;
-                h[b] += 1;
+                h[b] += count;
             }
-            let total = s.progress_values.len().max(1) as f64;
+            let total = s.progress_sample.len().max(1) as f64;
             let points = h
                 .iter()
                 .enumerate()
@@ -331,17 +331,14 @@ pub fn delays_svg(r: &CampaignResult) -> Result<String> {
     let Some((policy, s)) = r.policies.first() else {
         return Ok(String::new());
     };
-    let q = crate::campaign::stats::quantile_sorted;
     let mut names = Vec::new();
     let mut items = Vec::new();
     let mut y_max = 0.05f64;
     for (k, (c, d)) in s.delays_by_component.iter().enumerate() {
         names.push(c.name());
-        let mut d = d.clone();
-        d.sort_by(f64::total_cmp);
-        if let Some(&last) = d.last() {
-            y_max = y_max.max(last * 1.1);
-            items.push((k, q(&d, 0.05), q(&d, 0.5), q(&d, 0.95)));
+        if !d.is_empty() {
+            y_max = y_max.max(d.quantile(1.0) * 1.1);
+            items.push((k, d.quantile(0.05), d.quantile(0.5), d.quantile(0.95)));
         }
     }
     interval_chart(
