@@ -20,11 +20,12 @@
 // Vehicles per platoon: the one value baked into the source (it sizes the
 // private arrays); everything else comes from the campaign buffer.
 const NV: u32 = 4u;
+// Invocations per workgroup (one lane each): GpuOptions::workgroup_size.
+const WORKGROUP_SIZE: u32 = 64u;
 // @host-constants-end
 
 const NW: u32 = NV * 4u;
 const NONE: u32 = 4294967295u;
-const WORKGROUP_SIZE: u32 = 64u;
 
 // ---- buffers (src/engine/layout.rs) ----
 

@@ -25,6 +25,10 @@ pub struct BenchArgs {
     /// Repetitions; the median is reported.
     #[arg(long, default_value_t = 3)]
     repeat: usize,
+    /// GPU: invocations per workgroup; a comma-separated list measures each
+    /// (the mapping study of BENCHMARKS.md).
+    #[arg(long, default_value = "64", value_delimiter = ',')]
+    workgroup_size: Vec<u32>,
     /// One JSON object per backend instead of the table.
     #[arg(long)]
     json: bool,
@@ -59,7 +63,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     }
     if a.backend != "cpu" {
         match gpu(&a) {
-            Ok(r) => results.push(r),
+            Ok(r) => results.extend(r),
             Err(e) if a.backend == "all" => eprintln!("bench: no GPU backend measured: {e}"),
             Err(e) => return Err(e),
         }
@@ -85,21 +89,48 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                 100.0 * r.flop_fraction,
                 r.peak_flops
             );
+            if let (Some(k), Some(wg)) = (r.kernel_seconds, r.workgroup_size) {
+                println!(
+                    "     workgroup {wg}: {k:.3} s in the kernel (timestamp queries), {:.3e} vehicle-steps/s of kernel time",
+                    r.vehicle_steps_per_s * r.seconds / k
+                );
+            }
         }
     }
     Ok(())
 }
 
 #[cfg(feature = "gpu")]
-fn gpu(a: &BenchArgs) -> Result<BenchResult, Error> {
-    let g = platoon::engine::gpu_backend::GpuBackend::new(false)?;
-    let runs = (0..a.repeat)
-        .map(|_| run_bench(&g, 0, a.platoons, a.duration, f64::NAN))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(median(runs))
+fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
+    use platoon::engine::gpu_backend::{GpuBackend, GpuOptions};
+    if a.workgroup_size.iter().any(|&w| w == 0 || w > 1024) {
+        return Err(Error::usage("--workgroup-size: 1 to 1024 invocations"));
+    }
+    let mut g = GpuBackend::new(false)?;
+    let mut out = Vec::new();
+    for &wg in &a.workgroup_size {
+        g = g.with_options(GpuOptions {
+            workgroup_size: wg,
+            ..GpuOptions::default()
+        });
+        eprintln!(
+            "bench: gpu, workgroup {wg}, {} platoons x {} s...",
+            a.platoons, a.duration
+        );
+        let runs = (0..a.repeat)
+            .map(|_| {
+                let mut r = run_bench(&g, 0, a.platoons, a.duration, f64::NAN)?;
+                r.kernel_seconds = g.last_run().kernel_s;
+                r.workgroup_size = Some(wg);
+                Ok(r)
+            })
+            .collect::<Result<Vec<_>, Error>>()?;
+        out.push(median(runs));
+    }
+    Ok(out)
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu(_a: &BenchArgs) -> Result<BenchResult, Error> {
+fn gpu(_a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
     Err(Error::Other("built without the `gpu` feature".into()))
 }

@@ -22,6 +22,13 @@ pub struct BenchResult {
     pub flop_fraction: f64,
     /// How `peak_flops` was measured (CPU: the FMA instruction set used).
     pub peak_method: String,
+    /// GPU: device time in the kernel from timestamp queries [s], where the
+    /// adapter has them (`seconds` is end to end).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kernel_seconds: Option<f64>,
+    /// GPU: invocations (lanes) per workgroup.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub workgroup_size: Option<u32>,
 }
 
 /// The bench workload: `platoons` lanes of `duration` s.
@@ -200,5 +207,7 @@ pub fn run_bench(
         } else {
             "not measured".into()
         },
+        kernel_seconds: None,
+        workgroup_size: None,
     })
 }

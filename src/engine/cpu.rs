@@ -50,8 +50,10 @@ impl CpuKernel {
     }
 }
 
-/// Runs one lane to the horizon (or until it diverges) on the scalar model.
+/// Runs one lane to the horizon (or until it diverges) on the scalar model,
+/// under [`simd::FlushDenormals`] as the SIMD kernel.
 pub fn run_lane(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
+    let _ftz = simd::FlushDenormals::new();
     let spec = cfg.lane_spec(lane);
     let mut sim = PlatoonSim::<f32>::new(&spec);
     for _ in 0..spec.total_steps() {

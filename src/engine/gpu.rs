@@ -231,6 +231,17 @@ pub struct Gpu {
     limits: ComputeLimits,
     /// Errors no error scope caught (wgpu's default is to panic on them).
     uncaptured: Arc<Mutex<Vec<String>>>,
+    /// Timestamp queries around each dispatch, where the adapter has them.
+    timestamps: Option<Timestamps>,
+}
+
+/// Two timestamps (start and end of the compute pass) and where they resolve.
+#[derive(Debug)]
+struct Timestamps {
+    queries: wgpu::QuerySet,
+    resolved: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick.
+    period_ns: f64,
 }
 
 fn wgpu_err(context: &str, e: impl std::fmt::Display) -> Error {
@@ -251,12 +262,14 @@ impl Gpu {
     }
 
     /// A device on `adapter`, with the adapter's own limits (so buffers can
-    /// be as large as it allows) and no optional feature.
+    /// be as large as it allows) and one optional feature: timestamp queries,
+    /// where the adapter has them.
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<Self> {
         let info = DeviceInfo::from(&adapter.get_info());
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("platoon"),
-            required_features: wgpu::Features::empty(),
+            required_features: features,
             required_limits: adapter.limits(),
             memory_hints: wgpu::MemoryHints::Performance,
             ..Default::default()
@@ -270,6 +283,22 @@ impl Gpu {
             }
         }));
         let limits = ComputeLimits::of(&device.limits());
+        let timestamps = features
+            .contains(wgpu::Features::TIMESTAMP_QUERY)
+            .then(|| Timestamps {
+                queries: device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("dispatch timestamps"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: 2,
+                }),
+                resolved: device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("resolved timestamps"),
+                    size: 16,
+                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                }),
+                period_ns: f64::from(queue.get_timestamp_period()),
+            });
         Ok(Gpu {
             adapter,
             device,
@@ -277,7 +306,23 @@ impl Gpu {
             info,
             limits,
             uncaptured,
+            timestamps,
         })
+    }
+
+    /// Whether dispatches are timed on the device.
+    pub fn has_timestamps(&self) -> bool {
+        self.timestamps.is_some()
+    }
+
+    /// Device time of the last [`Gpu::dispatch`] from its timestamps [s]
+    /// (`None` without timestamp queries); waits for it.
+    pub fn last_kernel_seconds(&self) -> Result<Option<f64>> {
+        let Some(ts) = &self.timestamps else {
+            return Ok(None);
+        };
+        let t: Vec<u64> = self.read_buffer(&ts.resolved, 2)?;
+        Ok(Some(t[1].saturating_sub(t[0]) as f64 * ts.period_ns * 1e-9))
     }
 
     pub fn info(&self) -> &DeviceInfo {
@@ -642,11 +687,20 @@ impl Gpu {
             {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some(&kernel.label),
-                    timestamp_writes: None,
+                    timestamp_writes: self.timestamps.as_ref().map(|ts| {
+                        wgpu::ComputePassTimestampWrites {
+                            query_set: &ts.queries,
+                            beginning_of_pass_write_index: Some(0),
+                            end_of_pass_write_index: Some(1),
+                        }
+                    }),
                 });
                 pass.set_pipeline(&kernel.pipeline);
                 pass.set_bind_group(0, &bind_group, &[]);
                 pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+            }
+            if let Some(ts) = &self.timestamps {
+                encoder.resolve_query_set(&ts.queries, 0..2, &ts.resolved, 0);
             }
             self.queue.submit([encoder.finish()]);
         })

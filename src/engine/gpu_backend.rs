@@ -51,6 +51,8 @@ pub struct GpuOptions {
     /// Loop iterations one invocation may run (`None`: [`SOFTWARE_LOOP_BUDGET`]
     /// on software adapters, unlimited on hardware).
     pub loop_budget: Option<u64>,
+    /// Invocations (lanes) per workgroup.
+    pub workgroup_size: u32,
 }
 
 impl Default for GpuOptions {
@@ -60,6 +62,7 @@ impl Default for GpuOptions {
             steps_per_dispatch: None,
             target_dispatch_s: 0.15,
             loop_budget: None,
+            workgroup_size: DEFAULT_WORKGROUP_SIZE,
         }
     }
 }
@@ -78,6 +81,9 @@ pub struct RunStats {
     pub longest_dispatch_s: f64,
     /// Wall time of the whole call, compilation included [s].
     pub total_s: f64,
+    /// Time the device spent in the kernel, from timestamp queries (`None`
+    /// where the adapter has none) [s].
+    pub kernel_s: Option<f64>,
 }
 
 pub struct GpuBackend {
@@ -127,7 +133,7 @@ impl GpuBackend {
     }
 
     fn kernel_for(&self, n: usize) -> Result<Arc<Kernel>> {
-        let source = KernelSource::campaign(n)?;
+        let source = KernelSource::campaign_with(n, self.options.workgroup_size)?;
         let key = source.text();
         let mut cache = self
             .kernel
@@ -236,6 +242,9 @@ impl GpuBackend {
             )?;
             gpu.wait()?;
             let took = started.elapsed().as_secs_f64();
+            if let Some(k) = gpu.last_kernel_seconds()? {
+                *stats.kernel_s.get_or_insert(0.0) += k;
+            }
             stats.dispatches += 1;
             stats.dispatch_s += took;
             stats.longest_dispatch_s = stats.longest_dispatch_s.max(took);
@@ -430,13 +439,33 @@ const BLOCK_END: &str = "// @host-constants-end";
 /// The values of the `@host-constants` blocks of `shaders/` for platoons of
 /// `n` vehicles.
 pub fn host_constants(n: usize) -> Result<BTreeMap<&'static str, HostConst>> {
+    host_constants_with(n, DEFAULT_WORKGROUP_SIZE)
+}
+
+/// The host constants for platoons of `n` vehicles and `workgroup_size`
+/// invocations per workgroup.
+pub fn host_constants_with(
+    n: usize,
+    workgroup_size: u32,
+) -> Result<BTreeMap<&'static str, HostConst>> {
     if n == 0 || n > MAX_VEHICLES {
         return Err(Error::Other(format!(
             "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
         )));
     }
-    Ok(BTreeMap::from([("NV", HostConst::U32(n as u32))]))
+    if workgroup_size == 0 || workgroup_size > 1024 {
+        return Err(Error::Other(format!(
+            "a workgroup of {workgroup_size} invocations: expected 1 to 1024"
+        )));
+    }
+    Ok(BTreeMap::from([
+        ("NV", HostConst::U32(n as u32)),
+        ("WORKGROUP_SIZE", HostConst::U32(workgroup_size)),
+    ]))
 }
+
+/// Invocations per workgroup unless [`GpuOptions::workgroup_size`] says otherwise.
+pub const DEFAULT_WORKGROUP_SIZE: u32 = 64;
 
 /// `text` with the `const` lines of its `@host-constants` blocks rewritten
 /// from `values`; every constant of a block must have a value.
@@ -519,8 +548,8 @@ pub struct KernelSource {
 }
 
 impl KernelSource {
-    fn baked(n: usize, files: &[WgslFile<'static>]) -> Result<Self> {
-        let values = host_constants(n)?;
+    fn baked(n: usize, workgroup_size: u32, files: &[WgslFile<'static>]) -> Result<Self> {
+        let values = host_constants_with(n, workgroup_size)?;
         Ok(KernelSource {
             files: files
                 .iter()
@@ -531,16 +560,21 @@ impl KernelSource {
 
     /// The campaign kernel (`run_lanes`) for platoons of `n` vehicles.
     pub fn campaign(n: usize) -> Result<Self> {
+        Self::campaign_with(n, DEFAULT_WORKGROUP_SIZE)
+    }
+
+    /// The campaign kernel with `workgroup_size` invocations per workgroup.
+    pub fn campaign_with(n: usize, workgroup_size: u32) -> Result<Self> {
         let mut files = wgsl::LIBRARY.to_vec();
         files.push(wgsl::KERNEL);
-        Self::baked(n, &files)
+        Self::baked(n, workgroup_size, &files)
     }
 
     /// The parity test kernel (`shaders/parity_kernel.wgsl`).
     pub fn parity() -> Result<Self> {
         let mut files = wgsl::LIBRARY.to_vec();
         files.push(wgsl::PARITY_KERNEL);
-        Self::baked(4, &files)
+        Self::baked(4, DEFAULT_WORKGROUP_SIZE, &files)
     }
 
     pub fn files(&self) -> Vec<WgslFile<'_>> {

@@ -82,7 +82,60 @@ impl SimdLevel {
     }
 }
 
-/// Runs up to `level.lanes()` lanes as one batch at `level`; results in lane order.
+/// Flush-to-zero and denormals-are-zero on this thread while alive (x86-64;
+/// elsewhere nothing), restored on drop.
+///
+/// Currents of freed wheels and of removed vehicles decay exponentially
+/// towards zero and pass through the `f32` subnormal range, which x86
+/// handles in microcode (tens of times slower per operation, for the whole
+/// vector). Values below 1.2e-38 carry no physics, and GPUs flush them too.
+/// On the shipped campaigns the effect was within the machine's noise
+/// (`BENCHMARKS.md`); the guard keeps a pathological campaign from paying it.
+/// Both CPU kernels (SIMD and scalar) run under it, so they stay
+/// bit-identical.
+pub struct FlushDenormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl FlushDenormals {
+    #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the only stable access to MXCSR
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+            // SAFETY: SSE is part of x86-64; only the FTZ (bit 15) and DAZ
+            // (bit 6) modes change, no exception is unmasked.
+            unsafe {
+                let saved = _mm_getcsr();
+                _mm_setcsr(saved | 0x8040);
+                FlushDenormals { saved }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        FlushDenormals {}
+    }
+}
+
+impl Default for FlushDenormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushDenormals {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the mode word read in `new`.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved)
+        }
+    }
+}
+
+/// Runs up to `level.lanes()` lanes as one batch at `level`; results in lane
+/// order (under [`FlushDenormals`]).
 ///
 /// # Panics
 /// If `level` is not [`SimdLevel::available`] here, or `lanes` is empty or
