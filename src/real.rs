@@ -44,6 +44,10 @@ pub trait Arith:
     fn abs(self) -> Self;
     /// `self` limited to `[lo, hi]` as `self.max(lo).min(hi)` of `f32`/`f64`.
     fn clamp_to(self, lo: Self, hi: Self) -> Self;
+    /// `self * a + b` with one rounding (a fused multiply-add; the SIMD
+    /// levels with FMA hardware use the instruction, the others libm's `fma`,
+    /// which rounds the same).
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// Whether any value (any lane) is non-zero.
     fn any_nonzero(self) -> bool;
     /// `v` where `self` is non-zero, `+0` elsewhere.
@@ -51,6 +55,10 @@ pub trait Arith:
 }
 
 impl Arith for f64 {
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
+    }
     #[inline(always)]
     fn any_nonzero(self) -> bool {
         self != 0.0
@@ -98,6 +106,10 @@ impl Arith for f64 {
 }
 
 impl Arith for f32 {
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f32::mul_add(self, a, b)
+    }
     #[inline(always)]
     fn any_nonzero(self) -> bool {
         self != 0.0

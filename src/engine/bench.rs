@@ -69,7 +69,7 @@ pub fn cpu_peak_flops(threads: usize) -> f64 {
             .sum();
         flops / t0.elapsed().as_secs_f64()
     };
-    let best = |f: &dyn Fn() -> f64| (0..3).map(|_| f()).fold(0.0, f64::max);
+    let best = |f: &dyn Fn() -> f64| (0..7).map(|_| f()).fold(0.0, f64::max);
     match pool {
         Ok(p) => p.install(|| best(&run)),
         Err(_) => best(&run),

@@ -54,6 +54,24 @@ impl CpuKernel {
 /// under [`simd::FlushDenormals`] as the SIMD kernel.
 pub fn run_lane(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
     let _ftz = simd::FlushDenormals::new();
+    #[cfg(target_arch = "x86_64")]
+    if SimdLevel::Avx2.available() {
+        // SAFETY: AVX2 and FMA were detected at run time.
+        return unsafe { run_lane_fma(cfg, lane) };
+    }
+    run_lane_generic(cfg, lane)
+}
+
+/// [`run_lane_generic`] compiled for FMA hardware (same results: `mul_add`
+/// rounds once either way).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_lane_fma(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
+    run_lane_generic(cfg, lane)
+}
+
+#[inline(always)]
+fn run_lane_generic(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
     let spec = cfg.lane_spec(lane);
     let mut sim = PlatoonSim::<f32>::new(&spec);
     for _ in 0..spec.total_steps() {

@@ -307,6 +307,10 @@ impl crate::mathf::MathOps for Counted {
 /// The model's functions on `Counted` run the same [`crate::mathf`] code as
 /// on `f32`, so `tanh`, `sin` and `cos` count the operations they perform.
 impl crate::real::Arith for Counted {
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        tally(2);
+        Counted(self.0.mul_add(a.0, b.0))
+    }
     fn any_nonzero(self) -> bool {
         self.0 != 0.0
     }

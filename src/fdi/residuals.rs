@@ -75,10 +75,10 @@ impl<R: Arith> ArrWindow<R> {
     #[inline(always)]
     pub fn accumulate(&mut self, dt: R, u_cmd: R, m: Measurement<R>) {
         let h = dt * R::c(0.5);
-        self.int_u += dt * u_cmd;
-        self.int_i += h * (self.last.i + m.i);
-        self.int_w += h * (self.last.w + m.w);
-        self.int_fl += h * (self.last.f_l + m.f_l);
+        self.int_u = dt.mul_add(u_cmd, self.int_u);
+        self.int_i = h.mul_add(self.last.i + m.i, self.int_i);
+        self.int_w = h.mul_add(self.last.w + m.w, self.int_w);
+        self.int_fl = h.mul_add(self.last.f_l + m.f_l, self.int_fl);
         self.last = m;
         self.span += dt;
     }

@@ -36,7 +36,10 @@ pub fn follower_voltage<R: crate::real::Arith>(
     xdot_pred: R,
     xdot_self: R,
 ) -> R {
-    let u = u_pred_cmd + law.k_s * (gap - law.s_ref) + law.b_s * (xdot_pred - xdot_self);
+    let u = law.b_s.mul_add(
+        xdot_pred - xdot_self,
+        law.k_s.mul_add(gap - law.s_ref, u_pred_cmd),
+    );
     u.clamp_to(law.u_min, law.u_max)
 }
 

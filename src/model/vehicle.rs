@@ -124,7 +124,8 @@ impl<R: Arith> VehicleInputs<R> {
 /// Rolling plus aerodynamic resistance, smooth through zero speed.
 #[inline(always)]
 pub fn resistance<R: Arith>(vc: &VehicleConsts<R>, vx: R) -> R {
-    vc.f_roll * (vx * vc.inv_v_eps).tanh() + vc.c_aero * vx * vx.abs()
+    vc.f_roll
+        .mul_add((vx * vc.inv_v_eps).tanh(), vc.c_aero * vx * vx.abs())
 }
 
 /// Tyre forces of wheel `j`: `(F_l, F_c, x_s, y_s)`.
@@ -187,20 +188,20 @@ pub fn vehicle_derivatives<R: Arith>(
         ds[W0 + j] = dw;
         // wheel frame -> body frame
         let (ca, sa) = (inp.cos_alpha[j], inp.sin_alpha[j]);
-        let f_xj = f_l * ca - f_c * sa;
-        let f_yj = f_l * sa + f_c * ca;
+        let f_xj = f_l.mul_add(ca, -(f_c * sa));
+        let f_yj = f_l.mul_add(sa, f_c * ca);
         fx += f_xj;
         fy += f_yj;
-        mz += vc.px[j] * f_yj - vc.py[j] * f_xj;
+        mz = vc.px[j].mul_add(f_yj, (-vc.py[j]).mul_add(f_xj, mz));
     }
     let (vx, vy, r) = (s[VX], s[VY], s[YAW]);
     // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
-    ds[VX] = (fx - resistance(vc, vx)) * vc.inv_mass + vy * r;
-    ds[VY] = fy * vc.inv_mass - vx * r;
+    ds[VX] = (fx - resistance(vc, vx)).mul_add(vc.inv_mass, vy * r);
+    ds[VY] = fy.mul_add(vc.inv_mass, -(vx * r));
     ds[YAW] = mz * vc.inv_yaw_inertia;
     let (st, ct) = s[THETA].sin_cos();
-    ds[X] = vx * ct - vy * st;
-    ds[Y] = vx * st + vy * ct;
+    ds[X] = vx.mul_add(ct, -(vy * st));
+    ds[Y] = vx.mul_add(st, vy * ct);
     ds[THETA] = r;
     ds
 }
@@ -265,5 +266,5 @@ impl<R: crate::real::Real> SplitState<R> {
 /// Speed of a vehicle along the road's X axis [m/s].
 #[inline(always)]
 pub fn x_speed<R: Arith>(s: &[R; NS]) -> R {
-    s[VX] * s[THETA].cos() - s[VY] * s[THETA].sin()
+    s[VX].mul_add(s[THETA].cos(), -(s[VY] * s[THETA].sin()))
 }

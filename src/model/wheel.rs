@@ -46,12 +46,12 @@ pub fn wheel_slip<R: Arith>(
     w: R,
 ) -> (R, R) {
     // velocity of the wheel centre, body frame
-    let v_wx = vx - r_yaw * py;
-    let v_wy = vy + r_yaw * px;
+    let v_wx = (-r_yaw).mul_add(py, vx);
+    let v_wy = r_yaw.mul_add(px, vy);
     // wheel frame
-    let x_w = v_wx * cos_a + v_wy * sin_a;
-    let y_w = -v_wx * sin_a + v_wy * cos_a;
-    (rad * w - x_w, -y_w)
+    let x_w = v_wx.mul_add(cos_a, v_wy * sin_a);
+    let y_w = (-v_wx).mul_add(sin_a, v_wy * cos_a);
+    (rad.mul_add(w, -x_w), -y_w)
 }
 
 /// Friction-limited slip R-element: `F = Fmax tanh(C slip / Fmax)`, with
@@ -86,8 +86,8 @@ pub fn wheel_derivatives<R: Arith>(
     tau_f: R,
 ) -> (R, R) {
     // L_m di/dt = U - R_m i - k w
-    let di = (u - d.r_m * i - d.k * w) * inv_l_m;
+    let di = (-d.k).mul_add(w, (-d.r_m).mul_add(i, u)) * inv_l_m;
     // J_a dw/dt = k i - R_a w - rad F_l - tau_f
-    let dw = (d.k * i - d.r_a * w - rad * f_l - tau_f) * inv_j_a;
+    let dw = ((-rad).mul_add(f_l, (-d.r_a).mul_add(w, d.k * i)) - tau_f) * inv_j_a;
     (di, dw)
 }

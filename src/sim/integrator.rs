@@ -14,19 +14,26 @@ use crate::real::Arith;
 #[inline(always)]
 pub fn rk4_step_split<R: Arith>(s: &mut SplitState<R>, dt: R, f: impl Fn(&[R; NS]) -> [R; NS]) {
     let half = dt * R::c(0.5);
-    let stage = |h: R, k: &[R; NS]| {
-        let mut out = s.hi;
-        crate::each_state!(n => out[n] += s.lo[n] + h * k[n]);
-        out
-    };
     let k1 = f(&s.value());
-    let k2 = f(&stage(half, &k1));
-    let k3 = f(&stage(half, &k2));
-    let k4 = f(&stage(dt, &k3));
+    let k2 = f(&stage(s, half, &k1));
+    let k3 = f(&stage(s, half, &k2));
+    let k4 = f(&stage(s, dt, &k3));
     let sixth = dt / R::c(6.0);
     let two = R::c(2.0);
-    crate::each_state!(n => s.lo[n] += sixth * (k1[n] + two * (k2[n] + k3[n]) + k4[n]));
+    crate::each_state!(n => {
+        s.lo[n] = sixth.mul_add(two.mul_add(k2[n] + k3[n], k1[n]) + k4[n], s.lo[n])
+    });
     s.fold();
+}
+
+/// The stage point `hi + (lo + h k)`. A function, not a closure: a closure
+/// is compiled on its own, without the instruction set of the SIMD kernel
+/// it is inlined into, and its `mul_add` would become a libm call.
+#[inline(always)]
+fn stage<R: Arith>(s: &SplitState<R>, h: R, k: &[R; NS]) -> [R; NS] {
+    let mut out = s.hi;
+    crate::each_state!(n => out[n] += h.mul_add(k[n], s.lo[n]));
+    out
 }
 
 /// One RK4 step of `ds/dt = f(s)` with step `dt`; `f` must not allocate.

@@ -346,7 +346,10 @@ impl<R: RngReal> PlatoonSim<R> {
         }
     }
 
-    /// Advances one integration step.
+    /// Advances one integration step. Inlined, like the parts of the step
+    /// below, so that a caller compiled for FMA hardware (the CPU backend's
+    /// scalar kernel) gets fused multiply-adds as instructions.
+    #[inline(always)]
     pub fn step(&mut self) {
         if self.diverged {
             return;
@@ -362,9 +365,12 @@ impl<R: RngReal> PlatoonSim<R> {
                 .audit
                 .map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
             let consts = self.consts;
-            rk4_step_split(&mut self.split[v], dt, |s| {
-                vehicle_derivatives(&consts, &inp, s)
-            });
+            rk4_step_split(
+                &mut self.split[v],
+                dt,
+                #[inline(always)]
+                |s| vehicle_derivatives(&consts, &inp, s),
+            );
             self.state[v] = self.split[v].value();
             if let (Some(a), Some(b)) = (self.audit.as_mut(), before) {
                 let after = vehicle_power(&consts, &inp, &self.state[v]);
@@ -395,6 +401,7 @@ impl<R: RngReal> PlatoonSim<R> {
         }
     }
 
+    #[inline(always)]
     fn command_voltages(&mut self, t: f64) {
         let mut pred: Option<usize> = None;
         for v in 0..self.n {
@@ -416,6 +423,7 @@ impl<R: RngReal> PlatoonSim<R> {
         }
     }
 
+    #[inline(always)]
     fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<R> {
         let cfg = self.sup.config(v);
         let mut inp = self.inputs[v];
@@ -453,6 +461,7 @@ impl<R: RngReal> PlatoonSim<R> {
     }
 
     /// Sensor samples after a step, fed to the ARR windows.
+    #[inline(always)]
     fn sample_sensors(&mut self) {
         let c = self.consts;
         for v in 0..self.n {

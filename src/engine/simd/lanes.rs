@@ -105,6 +105,14 @@ impl<const W: usize> Neg for Lanes<W> {
 
 impl<const W: usize> Arith for Lanes<W> {
     #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        let mut o = [0.0; W];
+        for i in 0..W {
+            o[i] = self.0[i].mul_add(a.0[i], b.0[i]);
+        }
+        Lanes(o)
+    }
+    #[inline(always)]
     fn any_nonzero(self) -> bool {
         let mut any = false;
         for x in self.0 {
