@@ -40,10 +40,10 @@ fn arr_window_open(m: Measurement) -> ArrWindow {
 // (trapezoidal integrals).
 fn arr_window_accumulate(win: ptr<function, ArrWindow>, dt: f32, u_cmd: f32, m: Measurement) {
     let h = dt * 0.5;
-    (*win).int_u = (*win).int_u + dt * u_cmd;
-    (*win).int_i = (*win).int_i + h * ((*win).last.i + m.i);
-    (*win).int_w = (*win).int_w + h * ((*win).last.w + m.w);
-    (*win).int_fl = (*win).int_fl + h * ((*win).last.f_l + m.f_l);
+    (*win).int_u = fma(dt, u_cmd, (*win).int_u);
+    (*win).int_i = fma(h, (*win).last.i + m.i, (*win).int_i);
+    (*win).int_w = fma(h, (*win).last.w + m.w, (*win).int_w);
+    (*win).int_fl = fma(h, (*win).last.f_l + m.f_l, (*win).int_fl);
     (*win).last = m;
     (*win).span = (*win).span + dt;
 }

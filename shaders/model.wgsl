@@ -101,6 +101,7 @@ struct WheelDrive {
 fn wheel_slip(px: f32, py: f32, cos_a: f32, sin_a: f32, rad: f32, vx: f32, vy: f32,
               r_yaw: f32, w: f32) -> vec2<f32> {
     // velocity of the wheel centre, body frame
+    // (not fused, as in Rust: the slip cancels)
     let v_wx = vx - r_yaw * py;
     let v_wy = vy + r_yaw * px;
     // wheel frame
@@ -123,9 +124,9 @@ fn drag_sign(w: f32) -> f32 {
 fn wheel_derivatives(d: WheelDrive, u: f32, i: f32, w: f32, rad: f32, f_l: f32,
                      tau_f: f32) -> vec2<f32> {
     // L_m di/dt = U - R_m i - k w
-    let di = (u - d.r_m * i - d.k * w) / d.l_m;
+    let di = fma(-d.k, w, fma(-d.r_m, i, u)) / d.l_m;
     // J_a dw/dt = k i - R_a w - rad F_l - tau_f
-    let dw = (d.k * i - d.r_a * w - rad * f_l - tau_f) / d.j_a;
+    let dw = (fma(-rad, f_l, fma(-d.r_a, w, d.k * i)) - tau_f) / d.j_a;
     return vec2<f32>(di, dw);
 }
 
@@ -170,7 +171,7 @@ struct VehicleInputs {
 
 // Rolling plus aerodynamic resistance, smooth through zero speed.
 fn resistance(vc: VehicleConsts, vx: f32) -> f32 {
-    return vc.f_roll * m_tanh(vx / vc.v_eps) + vc.c_aero * vx * abs(vx);
+    return fma(vc.f_roll, m_tanh(vx / vc.v_eps), vc.c_aero * vx * abs(vx));
 }
 
 // Tyre forces of wheel j: (F_l, F_c, x_s, y_s).
@@ -201,24 +202,24 @@ fn vehicle_derivatives(vc: VehicleConsts, inp: ptr<function, VehicleInputs>,
         // wheel frame -> body frame
         let ca = (*inp).cos_alpha[j];
         let sa = (*inp).sin_alpha[j];
-        let f_xj = f_l * ca - f_c * sa;
-        let f_yj = f_l * sa + f_c * ca;
+        let f_xj = fma(f_l, ca, -(f_c * sa));
+        let f_yj = fma(f_l, sa, f_c * ca);
         fx = fx + f_xj;
         fy = fy + f_yj;
-        mz = mz + (wheel_px(vc, j) * f_yj - wheel_py(vc, j) * f_xj);
+        mz = fma(wheel_px(vc, j), f_yj, fma(-wheel_py(vc, j), f_xj, mz));
     }
     let vx = (*s)[VX];
     let vy = (*s)[VY];
     let r = (*s)[YAW];
     // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
-    ds[VX] = (fx - resistance(vc, vx)) / vc.mass + vy * r;
-    ds[VY] = fy / vc.mass - vx * r;
+    ds[VX] = fma(fx - resistance(vc, vx), 1.0 / vc.mass, vy * r);
+    ds[VY] = fma(fy, 1.0 / vc.mass, -(vx * r));
     ds[YAW] = mz / vc.yaw_inertia;
     let sc = m_sin_cos((*s)[THETA]);
     let st = sc.x;
     let ct = sc.y;
-    ds[X] = vx * ct - vy * st;
-    ds[Y] = vx * st + vy * ct;
+    ds[X] = fma(vx, ct, -(vy * st));
+    ds[Y] = fma(vx, st, vy * ct);
     ds[THETA] = r;
     return ds;
 }
@@ -226,7 +227,7 @@ fn vehicle_derivatives(vc: VehicleConsts, inp: ptr<function, VehicleInputs>,
 // Speed of a vehicle along the road's X axis.
 fn x_speed(s: array<f32, 14>) -> f32 {
     let sc = m_sin_cos(s[THETA]);
-    return s[VX] * sc.y - s[VY] * sc.x;
+    return fma(s[VX], sc.y, -(s[VY] * sc.x));
 }
 
 // ---- the split state (SplitState in src/model/vehicle.rs) ----
@@ -267,12 +268,12 @@ fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, vc: VehicleConsts,
         ks[stage] = vehicle_derivatives(vc, inp, &x);
         let h = select(half, dt, stage == 2u);
         for (var n = 0u; n < NS; n = n + 1u) {
-            x[n] = (*s).hi[n] + ((*s).lo[n] + h * ks[stage][n]);
+            x[n] = (*s).hi[n] + fma(h, ks[stage][n], (*s).lo[n]);
         }
     }
     let sixth = dt / 6.0;
     for (var n = 0u; n < NS; n = n + 1u) {
-        (*s).lo[n] = (*s).lo[n] + sixth * (ks[0][n] + 2.0 * (ks[1][n] + ks[2][n]) + ks[3][n]);
+        (*s).lo[n] = fma(sixth, fma(2.0, ks[1][n] + ks[2][n], ks[0][n]) + ks[3][n], (*s).lo[n]);
     }
     split_fold(s);
 }
@@ -291,6 +292,6 @@ struct Interdistance {
 // The follower's commanded voltage U^{i+1} = f(U^{i-1}).
 fn follower_voltage(law: Interdistance, u_pred_cmd: f32, gap: f32, xdot_pred: f32,
                     xdot_self: f32) -> f32 {
-    let u = u_pred_cmd + law.k_s * (gap - law.s_ref) + law.b_s * (xdot_pred - xdot_self);
+    let u = fma(law.b_s, xdot_pred - xdot_self, fma(law.k_s, gap - law.s_ref, u_pred_cmd));
     return min(max(u, law.u_min), law.u_max);
 }

@@ -45,13 +45,17 @@ pub fn wheel_slip<R: Arith>(
     r_yaw: R,
     w: R,
 ) -> (R, R) {
+    // No fused multiply-add here: `rad w - x_w` cancels when the tyre rolls
+    // (slip ~1e-3 of the speeds), which amplifies any rounding difference a
+    // thousandfold, and a GPU whose `fma` is not fused (lavapipe's is not)
+    // would then disagree with the CPU by 1e-4 of the tyre force.
     // velocity of the wheel centre, body frame
-    let v_wx = (-r_yaw).mul_add(py, vx);
-    let v_wy = r_yaw.mul_add(px, vy);
+    let v_wx = vx - r_yaw * py;
+    let v_wy = vy + r_yaw * px;
     // wheel frame
-    let x_w = v_wx.mul_add(cos_a, v_wy * sin_a);
-    let y_w = (-v_wx).mul_add(sin_a, v_wy * cos_a);
-    (rad.mul_add(w, -x_w), -y_w)
+    let x_w = v_wx * cos_a + v_wy * sin_a;
+    let y_w = -v_wx * sin_a + v_wy * cos_a;
+    (rad * w - x_w, -y_w)
 }
 
 /// Friction-limited slip R-element: `F = Fmax tanh(C slip / Fmax)`, with
