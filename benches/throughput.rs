@@ -1,5 +1,6 @@
-//! `cargo bench`: the CPU backend's throughput and the machine's f32
-//! multiply-add peak (the same measurement as `platoon bench --backend cpu`).
+//! `cargo bench`: the CPU backend's throughput (the SIMD kernel at the widest
+//! level this CPU has) and the machine's f32 multiply-add peak (the same
+//! measurement as `platoon bench --backend cpu`).
 //! Results are recorded by hand in BENCHMARKS.md with the machine and date.
 
 use platoon::engine::bench::{cpu_peak_flops, run_bench};
@@ -8,7 +9,8 @@ use platoon::engine::cpu::CpuBackend;
 fn main() {
     // `cargo test --benches` runs this too: keep that quick
     let quick = std::env::args().any(|a| a == "--test" || a == "--list");
-    let (platoons, duration, repeat) = if quick { (4, 0.5, 1) } else { (64, 10.0, 5) };
+    // 1024 platoons: 32 batches of 32 lanes, enough to keep both threads busy
+    let (platoons, duration, repeat) = if quick { (4, 0.5, 1) } else { (1024, 10.0, 5) };
     for threads in [1, rayon::current_num_threads()] {
         let cpu = CpuBackend::new(Some(threads)).expect("thread pool");
         let peak = cpu_peak_flops(threads);

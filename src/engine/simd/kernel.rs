@@ -243,6 +243,8 @@ impl<const W: usize> Batch<W> {
     /// Runs every lane to the horizon; the metrics of the real lanes.
     #[inline(always)]
     pub fn run(mut self) -> Vec<LaneMetrics> {
+        // the kernel sets its own floating-point mode: no caller can forget it
+        let _ftz = super::FlushDenormals::new();
         for _ in 0..self.total_steps {
             self.step();
             if self.finished[..self.active].iter().all(|f| f.is_some()) {

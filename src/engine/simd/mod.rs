@@ -85,14 +85,12 @@ impl SimdLevel {
 /// Flush-to-zero and denormals-are-zero on this thread while alive (x86-64;
 /// elsewhere nothing), restored on drop.
 ///
-/// Currents of freed wheels and of removed vehicles decay exponentially
-/// towards zero and pass through the `f32` subnormal range, which x86
-/// handles in microcode (tens of times slower per operation, for the whole
-/// vector). Values below 1.2e-38 carry no physics, and GPUs flush them too.
-/// On the shipped campaigns the effect was within the machine's noise
-/// (`BENCHMARKS.md`); the guard keeps a pathological campaign from paying it.
-/// Both CPU kernels (SIMD and scalar) run under it, so they stay
-/// bit-identical.
+/// The current of a freed wheel decays exponentially (`exp(-R_m t / L_m)`)
+/// and then lives in the `f32` subnormal range, which x86 handles in
+/// microcode, for the whole vector: lanes reconfigured by the `paper` policy
+/// ran 2.3x slower without this (`BENCHMARKS.md`). Values below 1.2e-38 carry
+/// no physics, and GPUs flush them too. Both CPU kernels (SIMD and scalar)
+/// run under it, so they stay bit-identical.
 pub struct FlushDenormals {
     #[cfg(target_arch = "x86_64")]
     saved: u32,
@@ -117,6 +115,12 @@ impl FlushDenormals {
     }
 }
 
+/// Whether subnormal `f32` results are flushed to zero on this thread now.
+pub fn denormals_flushed() -> bool {
+    let tiny = std::hint::black_box(f32::MIN_POSITIVE);
+    tiny * std::hint::black_box(0.5f32) == 0.0
+}
+
 impl Default for FlushDenormals {
     fn default() -> Self {
         Self::new()
@@ -135,7 +139,7 @@ impl Drop for FlushDenormals {
 }
 
 /// Runs up to `level.lanes()` lanes as one batch at `level`; results in lane
-/// order (under [`FlushDenormals`]).
+/// order (`Batch::run` sets [`FlushDenormals`]).
 ///
 /// # Panics
 /// If `level` is not [`SimdLevel::available`] here, or `lanes` is empty or
@@ -172,4 +176,20 @@ unsafe fn run_avx512(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx2(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
     run_generic::<16>(cfg, lanes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_guard_flushes_subnormals_and_restores_the_mode() {
+        let before = denormals_flushed();
+        {
+            let _g = FlushDenormals::new();
+            #[cfg(target_arch = "x86_64")]
+            assert!(denormals_flushed());
+        }
+        assert_eq!(denormals_flushed(), before);
+    }
 }
