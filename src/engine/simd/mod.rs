@@ -98,6 +98,7 @@ pub struct FlushDenormals {
 
 impl FlushDenormals {
     #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the only stable access to MXCSR
+    #[inline(never)] // a call: the operations after it see the new mode
     pub fn new() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
@@ -116,6 +117,9 @@ impl FlushDenormals {
 }
 
 /// Whether subnormal `f32` results are flushed to zero on this thread now.
+/// (Not inlined: LLVM does not order floating-point operations against a
+/// change of MXCSR, a call does.)
+#[inline(never)]
 pub fn denormals_flushed() -> bool {
     let tiny = std::hint::black_box(f32::MIN_POSITIVE);
     tiny * std::hint::black_box(0.5f32) == 0.0
@@ -129,6 +133,7 @@ impl Default for FlushDenormals {
 
 impl Drop for FlushDenormals {
     #[allow(deprecated)]
+    #[inline(never)]
     fn drop(&mut self) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: restores the mode word read in `new`.
