@@ -54,23 +54,42 @@ pub trait Arith:
     fn where_nonzero(self, v: Self) -> Self;
 }
 
-impl Arith for f64 {
-    #[inline(always)]
-    fn mul_add(self, a: Self, b: Self) -> Self {
-        f64::mul_add(self, a, b)
-    }
-    #[inline(always)]
-    fn any_nonzero(self) -> bool {
-        self != 0.0
-    }
-    #[inline(always)]
-    fn where_nonzero(self, v: Self) -> Self {
-        if self != 0.0 {
-            v
-        } else {
-            0.0
+/// What `f32` and `f64` do alike.
+macro_rules! scalar_arith_common {
+    ($t:ty) => {
+        #[inline(always)]
+        fn mul_add(self, a: Self, b: Self) -> Self {
+            <$t>::mul_add(self, a, b)
         }
-    }
+        #[inline(always)]
+        fn any_nonzero(self) -> bool {
+            self != 0.0
+        }
+        #[inline(always)]
+        fn where_nonzero(self, v: Self) -> Self {
+            if self != 0.0 {
+                v
+            } else {
+                0.0
+            }
+        }
+        #[inline(always)]
+        fn floor(self) -> Self {
+            <$t>::floor(self)
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            <$t>::abs(self)
+        }
+        #[inline(always)]
+        fn clamp_to(self, lo: Self, hi: Self) -> Self {
+            self.max(lo).min(hi)
+        }
+    };
+}
+
+impl Arith for f64 {
+    scalar_arith_common!(f64);
     #[inline(always)]
     fn c(x: f64) -> Self {
         x
@@ -91,37 +110,10 @@ impl Arith for f64 {
     fn cos(self) -> Self {
         f64::cos(self)
     }
-    #[inline(always)]
-    fn floor(self) -> Self {
-        f64::floor(self)
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        f64::abs(self)
-    }
-    #[inline(always)]
-    fn clamp_to(self, lo: Self, hi: Self) -> Self {
-        self.max(lo).min(hi)
-    }
 }
 
 impl Arith for f32 {
-    #[inline(always)]
-    fn mul_add(self, a: Self, b: Self) -> Self {
-        f32::mul_add(self, a, b)
-    }
-    #[inline(always)]
-    fn any_nonzero(self) -> bool {
-        self != 0.0
-    }
-    #[inline(always)]
-    fn where_nonzero(self, v: Self) -> Self {
-        if self != 0.0 {
-            v
-        } else {
-            0.0
-        }
-    }
+    scalar_arith_common!(f32);
     #[inline(always)]
     fn c(x: f64) -> Self {
         x as f32
@@ -133,18 +125,6 @@ impl Arith for f32 {
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
         crate::mathf::sin_cos(self)
-    }
-    #[inline(always)]
-    fn floor(self) -> Self {
-        f32::floor(self)
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        f32::abs(self)
-    }
-    #[inline(always)]
-    fn clamp_to(self, lo: Self, hi: Self) -> Self {
-        self.max(lo).min(hi)
     }
 }
 

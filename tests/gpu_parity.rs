@@ -441,19 +441,7 @@ fn wgsl_fault_severity_matches_rust_f64() {
 
 /// The lanes of draws: reference first, then each policy (the runner's order).
 fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
-    draws
-        .iter()
-        .flat_map(|d| {
-            std::iter::once(Lane {
-                draw: d,
-                policy: None,
-            })
-            .chain(spec.policies.iter().map(move |&p| Lane {
-                draw: d,
-                policy: Some(p),
-            }))
-        })
-        .collect()
+    Lane::of_runs(draws, &spec.policies)
 }
 
 /// Runs `runs` runs of `spec` on both backends and compares the `runs.csv`

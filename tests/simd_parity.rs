@@ -19,19 +19,7 @@ fn load(path: &str) -> CampaignSpec {
 }
 
 fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
-    draws
-        .iter()
-        .flat_map(|d| {
-            std::iter::once(Lane {
-                draw: d,
-                policy: None,
-            })
-            .chain(spec.policies.iter().map(move |&p| Lane {
-                draw: d,
-                policy: Some(p),
-            }))
-        })
-        .collect()
+    Lane::of_runs(draws, &spec.policies)
 }
 
 /// Every field, floats by their bits (NaN marks "never").

@@ -241,19 +241,7 @@ pub fn run_campaign(
             resumed += end - start;
         } else {
             let draws: Vec<RunDraw> = (start..end).map(|r| draw_run(spec, r)).collect();
-            let lanes: Vec<Lane> = draws
-                .iter()
-                .flat_map(|d| {
-                    std::iter::once(Lane {
-                        draw: d,
-                        policy: None,
-                    })
-                    .chain(spec.policies.iter().map(move |&p| Lane {
-                        draw: d,
-                        policy: Some(p),
-                    }))
-                })
-                .collect();
+            let lanes = Lane::of_runs(&draws, &spec.policies);
             let metrics = backend.run_lanes(&cfg, &lanes)?;
             let mut all_rows = Vec::with_capacity(draws.len() * spec.policies.len());
             for (k, d) in draws.iter().enumerate() {

@@ -7,15 +7,17 @@
 //! | `+ - * neg abs min max floor` and comparisons-free selects | 1 |
 //! | `mul_add` | 2 |
 //! | `/`, `recip`, `sqrt` | 4 |
-//! | `exp`, `ln`, `sin`, `cos` | 8 |
-//! | `sin_cos` | 12 |
-//! | `tanh` | 10 |
+//! | `exp`, `ln`, `sin`, `cos` (of `num_traits::Float`) | 8 |
+//! | `sin_cos` (of `num_traits::Float`) | 12 |
+//! | `tanh` (of `num_traits::Float`) | 10 |
 //! | `atan2`, `powf`, others | 16 |
 //!
-//! (Costs in single-precision instructions of a GPU's FMA pipe, where a
-//! special-function unit call plus range reduction is ~8 and `tanh` is an `exp`
-//! and a division.) Only arithmetic in the working precision is counted; the
-//! `f64` bookkeeping of the CPU host (reports, monitors) is not.
+//! The model calls `tanh`, `sin` and `cos` through [`crate::real::Arith`],
+//! which on `Counted` runs the code of [`crate::mathf`] and so counts the
+//! operations it really performs (`tanh` 37, `sin_cos` 39); the fixed costs
+//! above are for the `Float` methods (the sensor noise's Box-Muller). Only
+//! arithmetic in the working precision is counted; the `f64` bookkeeping of
+//! the CPU host (reports, monitors) is not.
 
 use num_traits::{Float, FloatConst, Num, NumCast, One, ToPrimitive, Zero};
 use std::cell::Cell;
@@ -386,6 +388,18 @@ mod tests {
         assert!((c.0 - (6.0 + 2.0 / 3.0)).abs() < 1e-6);
         let _ = c.tanh();
         assert_eq!(counted(), 16);
+    }
+
+    #[test]
+    fn transcendentals_count_what_mathf_does() {
+        // BENCHMARKS.md quotes these two figures
+        use crate::real::Arith;
+        reset();
+        let _ = Arith::tanh(Counted(0.3));
+        assert_eq!(counted(), 37);
+        reset();
+        let _ = Arith::sin_cos(Counted(0.3));
+        assert_eq!(counted(), 39);
     }
 
     #[test]

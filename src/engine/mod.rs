@@ -51,6 +51,26 @@ pub struct Lane<'a> {
     pub policy: Option<Policy>,
 }
 
+impl<'a> Lane<'a> {
+    /// The lanes of a campaign's runs, run by run: the fault-free reference,
+    /// then one lane per policy (the layout `campaign::runner` reads back).
+    pub fn of_runs(draws: &'a [RunDraw], policies: &[Policy]) -> Vec<Lane<'a>> {
+        draws
+            .iter()
+            .flat_map(|d| {
+                std::iter::once(Lane {
+                    draw: d,
+                    policy: None,
+                })
+                .chain(policies.iter().map(move |&p| Lane {
+                    draw: d,
+                    policy: Some(p),
+                }))
+            })
+            .collect()
+    }
+}
+
 /// What a lane reports (the same from every backend).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LaneMetrics {
