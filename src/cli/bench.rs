@@ -89,6 +89,9 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                 100.0 * r.flop_fraction,
                 r.peak_flops
             );
+            if let Some(b) = r.bytes_per_vehicle_step {
+                println!("     {b:.0} bytes moved per vehicle-step");
+            }
             if let (Some(k), Some(wg)) = (r.kernel_seconds, r.workgroup_size) {
                 println!(
                     "     workgroup {wg}: {k:.3} s in the kernel (timestamp queries), {:.3e} vehicle-steps/s of kernel time",

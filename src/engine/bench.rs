@@ -22,6 +22,9 @@ pub struct BenchResult {
     pub flop_fraction: f64,
     /// How `peak_flops` was measured (CPU: the FMA instruction set used).
     pub peak_method: String,
+    /// Bytes moved per vehicle-step (`Backend::bytes_per_vehicle_step`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bytes_per_vehicle_step: Option<f64>,
     /// GPU: device time in the kernel from timestamp queries [s], where the
     /// adapter has them (`seconds` is end to end).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -207,6 +210,7 @@ pub fn run_bench(
         } else {
             "not measured".into()
         },
+        bytes_per_vehicle_step: backend.bytes_per_vehicle_step(n as usize),
         kernel_seconds: None,
         workgroup_size: None,
     })

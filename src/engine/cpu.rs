@@ -159,6 +159,12 @@ impl Backend for CpuBackend {
             None => work(),
         })
     }
+    fn bytes_per_vehicle_step(&self, _vehicles: usize) -> Option<f64> {
+        match self.kernel {
+            CpuKernel::Simd(l) => Some(l.bytes_per_vehicle_step() as f64),
+            CpuKernel::Scalar => None,
+        }
+    }
     fn preferred_batch(&self) -> usize {
         match self.kernel {
             CpuKernel::Scalar => 64 * self.threads(),

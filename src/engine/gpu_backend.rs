@@ -365,6 +365,21 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
+    fn bytes_per_vehicle_step(&self, vehicles: usize) -> Option<f64> {
+        let st = self.last_run();
+        if st.dispatches == 0 || st.lanes == 0 || vehicles == 0 {
+            return None;
+        }
+        // per lane and dispatch: the state read and written, the inputs
+        // read, the outputs written; over the lane-steps of the run
+        let words = 2 * layout::lane_state_words(vehicles)
+            + layout::lane_input_words(vehicles)
+            + layout::lane_output_words(vehicles);
+        let lane_dispatches = st.dispatches as f64 * st.lanes as f64 / st.chunks.max(1) as f64;
+        let vehicle_steps = st.lanes as f64 * st.steps as f64 * vehicles as f64;
+        Some(4.0 * words as f64 * lane_dispatches / vehicle_steps)
+    }
+
     fn preferred_batch(&self) -> usize {
         // enough lanes to fill a GPU; a software adapter gains nothing from more
         let wanted = if self.gpu.info().hardware {

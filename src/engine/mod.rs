@@ -172,4 +172,11 @@ pub trait Backend: Sync {
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
     /// A good number of lanes per call (bounded memory, good occupancy).
     fn preferred_batch(&self) -> usize;
+    /// Bytes moved per vehicle-step by the last `run_lanes` (CPU: the
+    /// kernel's arrays a step reads and writes; GPU: device-memory traffic of
+    /// the lane buffers per dispatch, spread over its steps); `None` where
+    /// not known.
+    fn bytes_per_vehicle_step(&self, _vehicles: usize) -> Option<f64> {
+        None
+    }
 }

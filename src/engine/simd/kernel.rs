@@ -120,6 +120,24 @@ pub struct Batch<const W: usize> {
     finished: Vec<Option<LaneMetrics>>,
 }
 
+/// Bytes of the per-vehicle arrays a step reads and writes, per lane: the
+/// state a vehicle-step touches (all of it L1/L2-resident).
+pub fn bytes_per_vehicle_step<const W: usize>() -> usize {
+    use std::mem::size_of;
+    let per_vehicle = size_of::<SplitState<Lanes<W>>>()
+        + size_of::<[Lanes<W>; NS]>()
+        + size_of::<[WheelDrive<Lanes<W>>; 4]>()
+        + size_of::<[Mask<W>; 4]>()
+        + size_of::<Mask<W>>()
+        + size_of::<[WheelFactors<W>; 4]>()
+        + size_of::<Lanes<W>>()
+        + size_of::<[Lanes<W>; 4]>()
+        + size_of::<VehicleInputs<Lanes<W>>>()
+        + size_of::<[(Lanes<W>, Lanes<W>); 4]>()
+        + size_of::<[ArrWindow<Lanes<W>>; 4]>();
+    per_vehicle / W
+}
+
 impl<const W: usize> Batch<W> {
     /// A batch of `lanes` (1 to `W`) of `cfg`.
     pub fn new(cfg: &BatchConfig, lanes: &[Lane]) -> Self {

@@ -67,6 +67,15 @@ impl SimdLevel {
         }
     }
 
+    /// What one vehicle-step of one lane reads and writes in the batch's
+    /// arrays at this level [bytes] (see [`kernel::bytes_per_vehicle_step`]).
+    pub fn bytes_per_vehicle_step(self) -> usize {
+        match self {
+            SimdLevel::Avx512 => kernel::bytes_per_vehicle_step::<32>(),
+            SimdLevel::Avx2 | SimdLevel::Baseline => kernel::bytes_per_vehicle_step::<16>(),
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             SimdLevel::Avx512 => "avx512",
