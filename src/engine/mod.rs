@@ -2,9 +2,10 @@
 //!
 //! A lane is one (run, policy) pair, or the run's fault-free reference. Every
 //! backend produces the same [`LaneMetrics`] for the same [`Lane`]: the CPU
-//! backend ([`cpu`]) runs the `f32` model of `sim::PlatoonSim` over rayon;
-//! the GPU backend runs `shaders/kernel.wgsl`, which mirrors it function by
-//! function. No backend writes trajectories: only these per-run metrics.
+//! backend ([`cpu`]) runs the SIMD kernel ([`simd`]: the `f32` model of
+//! `sim::PlatoonSim`, bit for bit, many lanes per batch) over rayon; the GPU
+//! backend runs `shaders/kernel.wgsl`, which mirrors it function by function.
+//! No backend writes trajectories: only these per-run metrics.
 
 pub mod bench;
 pub mod cpu;
