@@ -140,3 +140,51 @@ fn reconfigured_summary_records_case_i() {
     assert_eq!(c["vehicle"], 1);
     assert_eq!(c["t"], s["detections"][0]["t"]);
 }
+
+#[test]
+fn bench_json_has_the_interface_fields() {
+    let o = platoon(&[
+        "bench",
+        "--backend",
+        "cpu",
+        "--platoons",
+        "40",
+        "--duration",
+        "0.05",
+        "--repeat",
+        "1",
+        "--json",
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON object");
+    for key in [
+        "backend",
+        "adapter",
+        "threads",
+        "platoons",
+        "steps",
+        "seconds",
+        "vehicle_steps_per_s",
+        "flops_per_vehicle_step",
+        "peak_flops",
+        "flop_fraction",
+        "bytes_per_vehicle_step",
+    ] {
+        assert!(v.get(key).is_some(), "no {key} in {stdout}");
+    }
+    assert_eq!(v["backend"], "cpu");
+    assert_eq!(v["platoons"], 40);
+    assert_eq!(v["steps"], 50);
+    let f = v["flop_fraction"].as_f64().unwrap();
+    assert!(f > 0.0 && f < 1.0, "{f}");
+    // an unknown kernel is bad usage
+    let o = platoon(&["bench", "--backend", "cpu", "--cpu-kernel", "avx9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("avx9"));
+}

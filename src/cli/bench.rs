@@ -9,8 +9,9 @@ pub struct BenchArgs {
     /// Backends to measure: all (those present), cpu or gpu.
     #[arg(long, default_value = "all", value_parser = ["all", "cpu", "gpu"])]
     backend: String,
-    /// Platoons (lanes) per measurement.
-    #[arg(long, default_value_t = 64)]
+    /// Platoons (lanes) per measurement (1024: 32 SIMD batches, enough for
+    /// every CPU thread and for a GPU's occupancy to show).
+    #[arg(long, default_value_t = 1024)]
     platoons: u64,
     /// Simulated seconds per platoon.
     #[arg(long, default_value_t = 10.0)]
