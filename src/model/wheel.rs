@@ -47,8 +47,9 @@ pub fn wheel_slip<R: Arith>(
 ) -> (R, R) {
     // No fused multiply-add here: `rad w - x_w` cancels when the tyre rolls
     // (slip ~1e-3 of the speeds), which amplifies any rounding difference a
-    // thousandfold, and a GPU whose `fma` is not fused (lavapipe's is not)
-    // would then disagree with the CPU by 1e-4 of the tyre force.
+    // thousandfold, and a GPU whose `fma` is not fused (lavapipe's results
+    // did not change when the WGSL used `fma`) would then disagree with the
+    // CPU by 1e-4 of the tyre force.
     // velocity of the wheel centre, body frame
     let v_wx = vx - r_yaw * py;
     let v_wy = vy + r_yaw * px;
