@@ -4,7 +4,8 @@
 //! (and of [`crate::mathf`] for `tanh`, `sin`, `cos`), so that, inlined into a
 //! function compiled for AVX2 or AVX-512, LLVM turns it into vector
 //! instructions, and each lane computes bit for bit what the scalar `f32`
-//! model computes. Nothing here reassociates or fuses.
+//! model computes. Nothing here reassociates, and only `mul_add` fuses (as
+//! `f32::mul_add` does in the scalar model).
 
 #![allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
 

@@ -6,8 +6,10 @@
 //! One shipped binary (plain x86-64, no `target-cpu=native`) compiles the
 //! kernel three times: for AVX-512, for AVX2 and for the baseline (SSE2), and
 //! picks at run time the widest the CPU has ([`SimdLevel::detect`]). The
-//! three compute bit-identical results: no fused multiply-add, no
-//! reassociation, the same scalar operations per lane (tested).
+//! three compute bit-identical results: no reassociation, the same scalar
+//! operations per lane, fused multiply-adds exactly where the model writes
+//! `mul_add` (the FMA instruction on AVX2/AVX-512, libm's correctly rounded
+//! `fma` on the baseline, the same bits; tested).
 
 pub mod kernel;
 pub mod lanes;
