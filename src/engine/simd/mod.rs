@@ -24,7 +24,7 @@ pub const LANES: usize = 32;
 pub enum SimdLevel {
     /// AVX-512F (+VL, DQ, BW), 16 `f32` per register.
     Avx512,
-    /// AVX2 (+FMA available, not used for results), 8 `f32` per register.
+    /// AVX2 and FMA, 8 `f32` per register.
     Avx2,
     /// x86-64 baseline SSE2, or any other architecture: what the compiler does.
     Baseline,
