@@ -284,7 +284,7 @@ impl crate::mathf::MathOps for Counted {
         Counted(self.0.abs())
     }
     fn pow2i(self) -> Self {
-        // float-to-int, integer add, shift
+        // a float add, an integer subtract, a shift
         tally(3);
         Counted(self.0.pow2i())
     }
@@ -310,8 +310,7 @@ impl crate::mathf::MathOps for Counted {
 /// on `f32`, so `tanh`, `sin` and `cos` count the operations they perform.
 impl crate::real::Arith for Counted {
     fn mul_add(self, a: Self, b: Self) -> Self {
-        tally(2);
-        Counted(self.0.mul_add(a.0, b.0))
+        crate::mathf::MathOps::fma(self, a, b)
     }
     fn any_nonzero(self) -> bool {
         self.0 != 0.0
@@ -334,12 +333,10 @@ impl crate::real::Arith for Counted {
         crate::mathf::sin_cos(self)
     }
     fn floor(self) -> Self {
-        tally(1);
-        Counted(self.0.floor())
+        crate::mathf::MathOps::floor_(self)
     }
     fn abs(self) -> Self {
-        tally(1);
-        Counted(self.0.abs())
+        crate::mathf::MathOps::abs_(self)
     }
     fn clamp_to(self, lo: Self, hi: Self) -> Self {
         tally(2);
