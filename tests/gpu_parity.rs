@@ -646,6 +646,7 @@ fn bits(m: &LaneMetrics) -> Vec<u64> {
 
 #[test]
 fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
+    // nor does the workgroup size; and dispatches are timed where they can be
     let Some(base) = backend_or_skip("chunk_size_and_dispatch_length_do_not_change_the_metrics")
     else {
         return;
@@ -667,7 +668,13 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
             .expect("a second device")
             .with_options(options);
         let m = b.run_lanes(&cfg, &lanes).expect("GPU lanes");
-        eprintln!("{options:?}: {:?}", b.last_run());
+        let st = b.last_run();
+        eprintln!("{options:?}: {st:?}");
+        if b.gpu().has_timestamps() {
+            // device time is part of the wall time (10 %: clock domains)
+            let k = st.kernel_s.expect("timed dispatches");
+            assert!(k > 0.0 && k <= 1.1 * st.total_s, "{st:?}");
+        }
         m.iter().map(bits).collect()
     };
     // dispatch lengths below a software adapter's loop-budget cap (~70
@@ -681,6 +688,7 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
     let odd = run(GpuOptions {
         chunk_lanes: Some(64),
         steps_per_dispatch: Some(13),
+        workgroup_size: 32,
         ..Default::default()
     });
     for (i, lane) in lanes.iter().enumerate() {
@@ -691,7 +699,7 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
         );
         assert_eq!(
             whole[i], odd[i],
-            "lane {i} (run {}, {:?}): chunks of 64 lanes, 13 steps a dispatch differ",
+            "lane {i} (run {}, {:?}): chunks of 64 lanes, 13 steps a dispatch, workgroups of 32 differ",
             lane.draw.run, lane.policy
         );
     }
