@@ -211,20 +211,31 @@ impl Sample {
         f64::NAN
     }
 
-    /// Quantile `q`, type 7 (exact while [`Sample::is_exact`]).
-    pub fn quantile(&self, q: f64) -> f64 {
-        if self.n == 0 {
-            return f64::NAN;
+    /// Quantiles `qs`, type 7 (exact while [`Sample::is_exact`]), from one
+    /// sort of the values or one pass over the buckets.
+    pub fn quantiles<const K: usize>(&self, qs: [f64; K]) -> [f64; K] {
+        if let Some(v) = &self.values {
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            return qs.map(|q| quantile_sorted(&sorted, q));
         }
         let w = self.weighted();
-        let h = (self.n - 1) as f64 * q.clamp(0.0, 1.0);
-        let lo = h.floor() as u64;
-        let hi = (lo + 1).min(self.n - 1);
-        let (a, b) = (Self::order_statistic(&w, lo), Self::order_statistic(&w, hi));
-        a + (h - lo as f64) * (b - a)
+        qs.map(|q| {
+            let h = (self.n - 1) as f64 * q.clamp(0.0, 1.0);
+            let lo = h.floor() as u64;
+            let hi = (lo + 1).min(self.n - 1);
+            let (a, b) = (Self::order_statistic(&w, lo), Self::order_statistic(&w, hi));
+            a + (h - lo as f64) * (b - a)
+        })
+    }
+
+    /// Quantile `q`, type 7 (exact while [`Sample::is_exact`]).
+    pub fn quantile(&self, q: f64) -> f64 {
+        self.quantiles([q])[0]
     }
 
     pub fn distribution(&self) -> Distribution {
+        let [p05, p50, p95] = self.quantiles([0.05, 0.50, 0.95]);
         Distribution {
             n: self.n,
             mean: if self.n == 0 {
@@ -232,9 +243,9 @@ impl Sample {
             } else {
                 self.sum / self.n as f64
             },
-            p05: self.quantile(0.05),
-            p50: self.quantile(0.50),
-            p95: self.quantile(0.95),
+            p05,
+            p50,
+            p95,
         }
     }
 }

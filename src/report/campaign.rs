@@ -337,8 +337,9 @@ pub fn delays_svg(r: &CampaignResult) -> Result<String> {
     for (k, (c, d)) in s.delays_by_component.iter().enumerate() {
         names.push(c.name());
         if !d.is_empty() {
-            y_max = y_max.max(d.quantile(1.0) * 1.1);
-            items.push((k, d.quantile(0.05), d.quantile(0.5), d.quantile(0.95)));
+            let [lo, mid, hi, max] = d.quantiles([0.05, 0.5, 0.95, 1.0]);
+            y_max = y_max.max(max * 1.1);
+            items.push((k, lo, mid, hi));
         }
     }
     interval_chart(
