@@ -160,6 +160,22 @@ impl Fault {
             }
         }
     }
+
+    /// The first instant from `t` on at which [`Fault::severity`] may differ
+    /// from `severity(t)`: it is constant on `[t, next_change(t))`. `t`
+    /// itself where it may change at once (a ramp under way, an intermittent
+    /// fault), so that a caller re-evaluating at every later step is exact.
+    pub fn next_change(&self, t: f64) -> f64 {
+        if t < self.onset_s {
+            return self.onset_s;
+        }
+        match self.profile {
+            Profile::Abrupt => f64::INFINITY,
+            // the ramp is monotone in t: once at 1, it stays there
+            Profile::Incipient { .. } if self.severity(t) == 1.0 => f64::INFINITY,
+            Profile::Incipient { .. } | Profile::Intermittent { .. } => t,
+        }
+    }
 }
 
 /// What the active faults do to one wheel at one instant (identity when healthy).
@@ -260,6 +276,47 @@ mod tests {
         assert_eq!(f.severity(10.4), 1.0);
         assert_eq!(f.severity(10.6), 0.0);
         assert_eq!(f.severity(12.1), 1.0);
+    }
+
+    #[test]
+    fn severity_is_constant_until_next_change() {
+        let profiles = [
+            Profile::Abrupt,
+            Profile::Incipient { ramp_s: 0.0 },
+            Profile::Incipient { ramp_s: 0.3 },
+            Profile::Intermittent {
+                period_s: 0.2,
+                duty: 0.5,
+            },
+        ];
+        for profile in profiles {
+            let f = Fault {
+                profile,
+                onset_s: 0.25,
+                ..Fault::paper()
+            };
+            // the steps of a run with dt = 1 ms
+            let ts: Vec<f64> = (0..2000).map(|k| k as f64 * 1e-3).collect();
+            let mut settled = 0;
+            for (a, &t) in ts.iter().enumerate() {
+                let next = f.next_change(t);
+                assert!(next >= t, "{profile:?} at {t}");
+                for &u in ts[a..].iter().take_while(|&&u| u < next) {
+                    assert_eq!(f.severity(u), f.severity(t), "{profile:?}: {t} -> {u}");
+                }
+                settled += (next == f64::INFINITY) as usize;
+            }
+            // abrupt and ramped faults settle (from the onset, from the ramp's end)
+            let expect = match profile {
+                Profile::Intermittent { .. } => 0,
+                Profile::Incipient { ramp_s } => 2000 - 250 - (ramp_s * 1e3).round() as usize,
+                Profile::Abrupt => 1750,
+            };
+            assert!(
+                settled.abs_diff(expect) <= 1,
+                "{profile:?}: {settled} vs {expect}"
+            );
+        }
     }
 
     #[test]

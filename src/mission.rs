@@ -18,7 +18,11 @@ impl Footprint {
     /// Separating-axis test of two oriented rectangles.
     pub fn overlaps(&self, o: &Footprint) -> bool {
         let (dx, dy) = (o.x - self.x, o.y - self.y);
-        let r = self.half_length.hypot(self.half_width) + o.half_length.hypot(o.half_width);
+        // bounding circles, a quick rejection; widened by 1e-9 so that no
+        // rounding of the square roots rejects a pair the test below accepts
+        let radius =
+            |f: &Footprint| (f.half_length * f.half_length + f.half_width * f.half_width).sqrt();
+        let r = (radius(self) + radius(o)) * (1.0 + 1e-9);
         if dx * dx + dy * dy > r * r {
             return false;
         }

@@ -71,6 +71,19 @@ impl<R: Arith> ArrWindow<R> {
         }
     }
 
+    /// Opens the next window at the latest sample, in place
+    /// (`*self = ArrWindow::open(self.last)`).
+    #[inline(always)]
+    pub fn reopen(&mut self) {
+        let zero = R::default();
+        self.int_u = zero;
+        self.int_i = zero;
+        self.int_w = zero;
+        self.int_fl = zero;
+        self.start = self.last;
+        self.span = zero;
+    }
+
     /// Adds one step of length `dt`: `u_cmd` held over it, `m` the new sample.
     #[inline(always)]
     pub fn accumulate(&mut self, dt: R, u_cmd: R, m: Measurement<R>) {
@@ -101,5 +114,31 @@ impl<R: Arith> ArrWindow<R> {
             - rad * self.int_fl)
             * inv_t;
         (r1, r2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reopen_is_open_at_the_last_sample() {
+        let m0 = Measurement {
+            i: 1.0f32,
+            w: 2.0,
+            f_l: 3.0,
+        };
+        let mut w = ArrWindow::open(m0);
+        for k in 1..5 {
+            let m = Measurement {
+                i: k as f32,
+                w: 0.5 * k as f32,
+                f_l: -(k as f32),
+            };
+            w.accumulate(1e-3, 60.0, m);
+        }
+        let mut r = w;
+        r.reopen();
+        assert_eq!(r, ArrWindow::open(w.last));
     }
 }

@@ -38,6 +38,21 @@ macro_rules! each_state {
     }};
 }
 
+/// Runs `$body` with `$j` = 0, 1, 2, 3 (the wheels), written out.
+///
+/// For the same reason as [`each_state!`]: a `for j in 0..4` over lane
+/// vectors gets vectorised along the wheels, with 4-wide gathers and
+/// scatters, instead of along the lanes.
+#[macro_export]
+macro_rules! each_wheel {
+    ($j:ident => $body:expr) => {
+        $crate::each_wheel!(@ $j, $body; 0 1 2 3)
+    };
+    (@ $j:ident, $body:expr; $($i:literal)*) => {{
+        $( { let $j: usize = $i; $body; } )*
+    }};
+}
+
 /// Axle partner of each wheel (0-based): 1<->2, 3<->4 in the paper's numbering.
 pub const AXLE_PARTNER: [usize; 4] = [1, 0, 3, 2];
 
@@ -114,10 +129,10 @@ impl<R: Arith> VehicleInputs<R> {
     /// Sets `inv_l_m` and `inv_j_a` from `drive`.
     #[inline(always)]
     pub fn update_reciprocals(&mut self) {
-        for j in 0..4 {
+        crate::each_wheel!(j => {
             self.inv_l_m[j] = R::c(1.0) / self.drive[j].l_m;
             self.inv_j_a[j] = R::c(1.0) / self.drive[j].j_a;
-        }
+        });
     }
 }
 
@@ -164,7 +179,7 @@ pub fn vehicle_derivatives<R: Arith>(
 ) -> [R; NS] {
     let mut ds = [R::c(0.0); NS];
     let (mut fx, mut fy, mut mz) = (R::c(0.0), R::c(0.0), R::c(0.0));
-    for j in 0..4 {
+    crate::each_wheel!(j => {
         let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
         let w = s[W0 + j];
         // the extra torque of a `tau` fault: its tanh only where there is one
@@ -193,7 +208,7 @@ pub fn vehicle_derivatives<R: Arith>(
         fx += f_xj;
         fy += f_yj;
         mz = vc.px[j].mul_add(f_yj, (-vc.py[j]).mul_add(f_xj, mz));
-    }
+    });
     let (vx, vy, r) = (s[VX], s[VY], s[YAW]);
     // m (dvx/dt - vy r) = sum F_x - F_res ;  m (dvy/dt + vx r) = sum F_y ;  J dr/dt = sum M
     ds[VX] = (fx - resistance(vc, vx)).mul_add(vc.inv_mass, vy * r);

@@ -516,7 +516,7 @@ impl<R: RngReal> PlatoonSim<R> {
                 }
                 let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
                 self.residuals[v][j] = [r1, r2];
-                self.windows[v][j] = ArrWindow::open(self.windows[v][j].last);
+                self.windows[v][j].reopen();
                 *rj = (r1.f64(), r2.f64());
             }
             self.sup.diagnose_vehicle(v, &res, t);

@@ -114,6 +114,9 @@ pub struct Batch<const W: usize> {
     faults: Vec<Vec<Fault>>,
     /// Distinct `(vehicle, wheel)` with a fault, per lane.
     fault_wheels: Vec<Vec<(usize, usize)>>,
+    /// Per lane, the time from which its fault effects must be evaluated
+    /// again ([`Fault::next_change`]); until then they are unchanged.
+    faults_next: [f64; W],
     noise: Vec<Option<SensorNoise>>,
     any_noise: bool,
     /// Metrics of lanes that diverged, taken when they did.
@@ -254,6 +257,7 @@ impl<const W: usize> Batch<W> {
             noise,
             faults,
             fault_wheels,
+            faults_next: [0.0; W],
             finished: vec![None; W],
         }
     }
@@ -286,7 +290,7 @@ impl<const W: usize> Batch<W> {
         self.command_voltages(t);
         let dt = self.dt;
         for v in 0..self.n {
-            self.inputs[v] = self.vehicle_inputs(v);
+            self.update_inputs(v);
             let (consts, inp) = (&self.consts, &self.inputs[v]);
             rk4_step_split(
                 &mut self.split[v],
@@ -309,6 +313,14 @@ impl<const W: usize> Batch<W> {
     #[inline(never)]
     fn apply_faults(&mut self, t: f64) {
         for l in 0..W {
+            // the lane's factors are those of an earlier step until then
+            if t < self.faults_next[l] {
+                continue;
+            }
+            self.faults_next[l] = self.faults[l]
+                .iter()
+                .map(|f| f.next_change(t))
+                .fold(f64::INFINITY, f64::min);
             for &(v, j) in &self.fault_wheels[l] {
                 let mut e = WheelFaultEffect::default();
                 for f in self.faults[l]
@@ -348,13 +360,15 @@ impl<const W: usize> Batch<W> {
         }
     }
 
+    /// Sets `self.inputs[v]` for this step, in place: a copy of the inputs
+    /// (48 lane vectors) costs LLVM a `memcpy`.
     #[inline(always)]
-    fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<Lanes<W>> {
+    fn update_inputs(&mut self, v: usize) {
         let zero = Lanes::splat(0.0);
         let one = Lanes::splat(1.0);
-        let mut inp = self.inputs[v];
+        let inp = &mut self.inputs[v];
         let removed = &self.removed[v];
-        for j in 0..4 {
+        crate::each_wheel!(j => {
             let f = &self.factors[v][j];
             let base = &self.plant[v][j];
             let freed = &self.freed[v][j];
@@ -379,17 +393,16 @@ impl<const W: usize> Batch<W> {
                 inp.cos_alpha[j] = one;
                 inp.sin_alpha[j] = zero;
             }
-        }
+        });
         inp.update_reciprocals();
-        inp
     }
 
     #[inline(always)]
     fn sample_sensors(&mut self) {
-        let c = self.consts;
+        let c = &self.consts;
         for v in 0..self.n {
-            let s = self.state[v];
-            for j in 0..4 {
+            let s = &self.state[v];
+            crate::each_wheel!(j => {
                 let f = &self.factors[v][j];
                 let (held_i, held_w) = self.held[v][j];
                 let mut i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
@@ -417,7 +430,7 @@ impl<const W: usize> Batch<W> {
                     self.wheel_u_cmd[v][j],
                     Measurement { i, w, f_l },
                 );
-            }
+            });
         }
     }
 
@@ -441,15 +454,17 @@ impl<const W: usize> Batch<W> {
 
     #[inline(never)]
     fn check_divergence(&mut self) {
-        for l in 0..W {
-            if self.finished[l].is_some() {
-                continue;
+        // one pass over the states, along the lanes
+        let mut bad = [false; W];
+        for s in &self.state {
+            for x in s {
+                for l in 0..W {
+                    bad[l] |= !x.0[l].is_finite();
+                }
             }
-            let bad = self
-                .state
-                .iter()
-                .any(|s| s.iter().any(|x| !x.0[l].is_finite()));
-            if bad {
+        }
+        for l in 0..W {
+            if bad[l] && self.finished[l].is_none() {
                 self.finished[l] = Some(self.metrics(l, true));
             }
         }
@@ -470,13 +485,15 @@ impl<const W: usize> Batch<W> {
                     j_a: Lanes::splat(nom.j_a),
                 };
                 *rj = self.windows[v][j].residuals(&model, self.consts.rad);
-                self.windows[v][j] = ArrWindow::open(self.windows[v][j].last);
+                self.windows[v][j].reopen();
             }
             for l in 0..W {
                 if self.finished[l].is_some() {
                     continue;
                 }
-                let res = r.map(|(r1, r2)| (r1.0[l] as f64, r2.0[l] as f64));
+                // by index: `r.map` would copy all of `r` for every lane
+                let res: [(f64, f64); 4] =
+                    std::array::from_fn(|j| (r[j].0 .0[l] as f64, r[j].1 .0[l] as f64));
                 if self.sup[l].diagnose_vehicle(v, &res, t) {
                     let cfg = self.sup[l].config(v);
                     for j in 0..4 {
