@@ -24,6 +24,9 @@ pub struct Supervisor {
     thresholds: Thresholds,
     policy: Policy,
     geometry: Geometry,
+    /// Centre distance beyond which two footprints cannot overlap (the
+    /// bounding-circle rejection of `Footprint::overlaps` for this geometry).
+    reach: f64,
     config: Vec<VehicleConfig>,
     decisions: Vec<[WheelDecision; 4]>,
     crossed: Vec<[[bool; 2]; 4]>,
@@ -42,6 +45,11 @@ impl Supervisor {
             thresholds,
             policy,
             geometry,
+            reach: {
+                let (hl, hw) = (0.5 * geometry.length, 0.5 * geometry.width);
+                let radius = (hl * hl + hw * hw).sqrt();
+                (radius + radius) * (1.0 + 1e-9)
+            },
             config: vec![VehicleConfig::default(); n],
             decisions: vec![[WheelDecision::default(); 4]; n],
             crossed: vec![[[false; 2]; 4]; n],
@@ -71,6 +79,15 @@ impl Supervisor {
     pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
         let t = self.declared_t[v][j];
         (!t.is_nan()).then_some(t)
+    }
+
+    /// Whether a wheel of vehicle `v` not yet declared faulty has a debounce
+    /// count running. When it has none and every residual is within its
+    /// threshold, [`Self::diagnose_vehicle`] changes nothing and returns false.
+    pub fn counting(&self, v: usize) -> bool {
+        self.decisions[v]
+            .iter()
+            .any(|d| !d.faulty && d.consecutive > 0)
     }
 
     /// Feeds vehicle `v`'s residuals `(r1, r2)` per wheel at the sample `t`;
@@ -165,10 +182,18 @@ impl Supervisor {
             }
         };
         if self.monitor.collision.is_none() {
+            // the bounding-circle rejection of `Footprint::overlaps`, its
+            // radius computed once (most pairs end here)
+            let reach = self.reach;
             'outer: for a in 0..self.n {
                 let fa = footprint(a);
                 for b in a + 1..self.n {
-                    if fa.overlaps(&footprint(b)) {
+                    let fb = footprint(b);
+                    let (dx, dy) = (fb.x - fa.x, fb.y - fa.y);
+                    if dx * dx + dy * dy > reach * reach {
+                        continue;
+                    }
+                    if fa.overlaps(&fb) {
                         self.monitor.collision = Some((t, a + 1, b + 1));
                         break 'outer;
                     }
@@ -189,6 +214,91 @@ impl Supervisor {
                 self.monitor.min_gap = self.monitor.min_gap.min(gap(p, v));
             }
             prev = Some(v);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::RunRng;
+
+    fn geometry() -> Geometry {
+        Geometry {
+            length: 4.0,
+            width: 1.8,
+            lane_width: 3.5,
+        }
+    }
+
+    /// What the SIMD kernel relies on to skip a lane: with no debounce count
+    /// running and every residual within its threshold, `diagnose_vehicle`
+    /// changes nothing.
+    #[test]
+    fn quiet_samples_change_nothing() {
+        let th = Thresholds {
+            r1: 1.0,
+            r2: 0.5,
+            debounce: 3,
+        };
+        let mut sup = Supervisor::new(2, th, Policy::Paper, geometry());
+        let mut rng = RunRng::new(7, 0, 0);
+        let mut skipped = 0;
+        for k in 0..4000 {
+            let t = k as f64 * 0.01;
+            for v in 0..2 {
+                // mostly quiet, sometimes a burst above the thresholds
+                let scale = if rng.uniform_f64() < 0.1 { 3.0 } else { 0.9 };
+                let res: [(f64, f64); 4] = std::array::from_fn(|_| {
+                    let a = (2.0 * rng.uniform_f64() - 1.0) * scale;
+                    (a * th.r1, a * th.r2)
+                });
+                let within = res
+                    .iter()
+                    .all(|&(a, b)| a.abs() <= th.r1 && b.abs() <= th.r2);
+                let quiet = within && !sup.counting(v);
+                let before = format!("{sup:?}");
+                let changed = sup.diagnose_vehicle(v, &res, t);
+                if quiet {
+                    assert!(!changed);
+                    assert_eq!(format!("{sup:?}"), before, "sample {k}, vehicle {v}");
+                    skipped += 1;
+                }
+            }
+        }
+        assert!(skipped > 500, "{skipped}");
+        assert!(
+            !sup.declarations.is_empty(),
+            "the bursts must declare something"
+        );
+    }
+
+    /// The prefilter of `watch_mission` finds the collisions `overlaps` finds.
+    #[test]
+    fn collision_prefilter_keeps_every_overlap() {
+        let g = geometry();
+        let mut rng = RunRng::new(11, 0, 0);
+        for _ in 0..20000 {
+            let pa = (0.0, 0.0, 0.3 * (rng.uniform_f64() - 0.5));
+            let pb = (
+                8.0 * (rng.uniform_f64() - 0.5),
+                4.0 * (rng.uniform_f64() - 0.5),
+                rng.uniform_f64() * 6.3,
+            );
+            let fp = |p: (f64, f64, f64)| Footprint {
+                x: p.0,
+                y: p.1,
+                theta: p.2,
+                half_length: 0.5 * g.length,
+                half_width: 0.5 * g.width,
+            };
+            let mut sup = Supervisor::new(2, Thresholds::default(), Policy::Paper, g);
+            sup.watch_mission(1.0, |v| if v == 0 { pa } else { pb }, |_, _| 1.0);
+            assert_eq!(
+                sup.monitor.collision.is_some(),
+                fp(pa).overlaps(&fp(pb)),
+                "{pa:?} {pb:?}"
+            );
         }
     }
 }

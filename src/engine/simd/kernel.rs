@@ -117,10 +117,24 @@ pub struct Batch<const W: usize> {
     /// Per lane, the time from which its fault effects must be evaluated
     /// again ([`Fault::next_change`]); until then they are unchanged.
     faults_next: [f64; W],
+    /// Each lane's thresholds of `|r1|` and `|r2|`, rounded down to `f32`:
+    /// a residual within them is within the lane's `f64` thresholds.
+    th_r1: Lanes<W>,
+    th_r2: Lanes<W>,
     noise: Vec<Option<SensorNoise>>,
     any_noise: bool,
     /// Metrics of lanes that diverged, taken when they did.
     finished: Vec<Option<LaneMetrics>>,
+}
+
+/// The largest `f32` not above `x` (NaN for NaN).
+fn f32_at_most(x: f64) -> f32 {
+    let y = x as f32;
+    if y as f64 > x {
+        y.next_down()
+    } else {
+        y
+    }
 }
 
 /// Bytes of the per-vehicle arrays a step reads and writes, per lane: the
@@ -258,6 +272,8 @@ impl<const W: usize> Batch<W> {
             faults,
             fault_wheels,
             faults_next: [0.0; W],
+            th_r1: Lanes(std::array::from_fn(|l| f32_at_most(specs[l].thresholds.r1))),
+            th_r2: Lanes(std::array::from_fn(|l| f32_at_most(specs[l].thresholds.r2))),
             finished: vec![None; W],
         }
     }
@@ -470,13 +486,17 @@ impl<const W: usize> Batch<W> {
         }
     }
 
-    #[inline(never)]
+    /// The residuals of every wheel, along the lanes, then the decisions
+    /// per lane ([`Self::decide`]).
+    #[inline(always)]
     fn diagnose(&mut self, t: f64) {
         let zero = Lanes::splat(0.0);
         let nom = self.nominal;
         for v in 0..self.n {
-            let mut r = [(Lanes::<W>::default(), Lanes::<W>::default()); 4];
-            for (j, rj) in r.iter_mut().enumerate() {
+            let mut r = [(zero, zero); 4];
+            // lanes whose eight residuals are all within the thresholds
+            let mut within = [true; W];
+            crate::each_wheel!(j => {
                 let model = WheelDrive {
                     r_m: Lanes::splat(nom.r_m),
                     l_m: Lanes::splat(nom.l_m),
@@ -484,23 +504,36 @@ impl<const W: usize> Batch<W> {
                     r_a: Lanes::splat(nom.r_a),
                     j_a: Lanes::splat(nom.j_a),
                 };
-                *rj = self.windows[v][j].residuals(&model, self.consts.rad);
+                r[j] = self.windows[v][j].residuals(&model, self.consts.rad);
                 self.windows[v][j].reopen();
+                let (r1, r2) = r[j];
+                for l in 0..W {
+                    // false for NaN, as it must be
+                    within[l] &= (r1.0[l].abs() <= self.th_r1.0[l]) & (r2.0[l].abs() <= self.th_r2.0[l]);
+                }
+            });
+            self.decide(v, &r, &within, t);
+        }
+    }
+
+    /// Feeds vehicle `v`'s residuals to each lane's supervisor and applies
+    /// what its policy decides. A lane whose residuals are all within the
+    /// thresholds and whose wheels have no debounce count running is
+    /// skipped: [`Supervisor::diagnose_vehicle`] would change nothing there.
+    #[inline(never)]
+    fn decide(&mut self, v: usize, r: &[(Lanes<W>, Lanes<W>); 4], within: &Mask<W>, t: f64) {
+        for l in 0..W {
+            if self.finished[l].is_some() || (within[l] && !self.sup[l].counting(v)) {
+                continue;
             }
-            for l in 0..W {
-                if self.finished[l].is_some() {
-                    continue;
+            let res: [(f64, f64); 4] =
+                std::array::from_fn(|j| (r[j].0 .0[l] as f64, r[j].1 .0[l] as f64));
+            if self.sup[l].diagnose_vehicle(v, &res, t) {
+                let cfg = self.sup[l].config(v);
+                for j in 0..4 {
+                    self.freed[v][j][l] = cfg.freed.contains(j);
                 }
-                // by index: `r.map` would copy all of `r` for every lane
-                let res: [(f64, f64); 4] =
-                    std::array::from_fn(|j| (r[j].0 .0[l] as f64, r[j].1 .0[l] as f64));
-                if self.sup[l].diagnose_vehicle(v, &res, t) {
-                    let cfg = self.sup[l].config(v);
-                    for j in 0..4 {
-                        self.freed[v][j][l] = cfg.freed.contains(j);
-                    }
-                    self.removed[v][l] = cfg.removed;
-                }
+                self.removed[v][l] = cfg.removed;
             }
         }
     }
@@ -521,7 +554,12 @@ impl<const W: usize> Batch<W> {
             self.sup[l].watch_mission(
                 t,
                 |v| (exact(v, X), exact(v, Y), state[v][THETA].0[l] as f64),
-                |a, b| crate::sim::platoon_sim::gap(&split[a], &split[b]).0[l] as f64,
+                // `platoon_sim::gap` on lane `l` alone (on `Lanes` it would
+                // compute every lane for each one)
+                |a, b| {
+                    let (pa, pb) = (&split[a], &split[b]);
+                    ((pa.hi[X].0[l] - pb.hi[X].0[l]) + (pa.lo[X].0[l] - pb.lo[X].0[l])) as f64
+                },
             );
         }
     }
