@@ -38,8 +38,10 @@ pub trait MathOps:
     fn k(x: f32) -> Self;
     fn floor_(self) -> Self;
     fn abs_(self) -> Self;
-    /// `2^self` for an integral `self` in `[-126, 127]`, built from the exponent bits.
-    fn pow2i(self) -> Self;
+    /// `2^k` for `self = SHIFT + k` ([`SHIFT`]), `k` integral in `[-126, 127]`:
+    /// the low mantissa bits of `self` hold `k + 127`, shifted into the
+    /// exponent field (one integer shift).
+    fn pow2_of_shifted(self) -> Self;
     /// `if cond { a } else { b }`.
     fn pick(cond: bool, a: Self, b: Self) -> Self;
     /// `|self|` with the sign of `sign`.
@@ -62,13 +64,11 @@ impl MathOps for f32 {
         self.abs()
     }
     #[inline(always)]
-    fn pow2i(self) -> Self {
-        // `self + 2^23 + 127` puts the integer `self + 127` in the low
-        // mantissa bits (exactly, for integral `self`); no float-to-int
-        // conversion, whose saturation would not vectorise.
-        const MAGIC: f32 = 8_388_608.0 + 127.0;
-        let biased = (self + MAGIC).to_bits().wrapping_sub(0x4B00_0000);
-        f32::from_bits(biased << 23)
+    fn pow2_of_shifted(self) -> Self {
+        // bits of SHIFT + k = 0x4B00_0000 + k + 127; the shift drops the
+        // 0x4B00_0000 (no float-to-int conversion, whose saturation would
+        // not vectorise)
+        f32::from_bits(self.to_bits() << 23)
     }
     #[inline(always)]
     fn pick(cond: bool, a: Self, b: Self) -> Self {
@@ -94,10 +94,16 @@ const LN2_HI: f32 = 0.693_145_751_953_125; // 16 significant bits: k * LN2_HI is
 const LN2_LO: f32 = 1.428_606_765_330_187e-6;
 const INV_LN2: f32 = std::f32::consts::LOG2_E;
 
+/// `2^23 + 127`: `fma(z, c, SHIFT) = SHIFT + round(z c)` (to nearest, in the
+/// unit place of `[2^23, 2^24)`) for `|z c| < 2^22`, with the integer in the
+/// low mantissa bits; `that - SHIFT` is the rounded value, exactly.
+pub const SHIFT: f32 = 8_388_608.0 + 127.0;
+
 /// `tanh(x)`, within [`TANH_MAX_ULP`] ulp.
 ///
 /// `tanh|x| = E / (E + 2)` with `E = expm1(2|x|)`; `expm1` by the reduction
-/// `y = k ln2 + r`, `|r| <= ln2 / 2`, and the degree-8 Taylor polynomial of
+/// `y = k ln2 + r`, `k = round(y / ln2)` (by [`SHIFT`], which also gives
+/// `2^k`), `|r| <= ln2 / 2`, and the degree-8 Taylor polynomial of
 /// `expm1(r)` (truncation below 1.5e-8 relative), `E = 2^k p + (2^k - 1)`,
 /// which is exact cancellation-free for `k = 0` (small `x`). `|x|` is clamped
 /// at 9, where `tanh` is 1 in `f32`.
@@ -107,7 +113,8 @@ pub fn tanh<T: MathOps>(x: T) -> T {
     // NaN > 9 is false: NaN goes through and comes out NaN
     let a = T::pick(a > T::k(9.0), T::k(9.0), a);
     let y = a + a;
-    let kk = y.fma(T::k(INV_LN2), T::k(0.5)).floor_();
+    let shifted = y.fma(T::k(INV_LN2), T::k(SHIFT));
+    let kk = shifted - T::k(SHIFT);
     let r = kk.fma(T::k(-LN2_LO), kk.fma(T::k(-LN2_HI), y));
     let p = T::k(1.0 / 40320.0);
     let p = p.fma(r, T::k(1.0 / 5040.0));
@@ -117,7 +124,7 @@ pub fn tanh<T: MathOps>(x: T) -> T {
     let p = p.fma(r, T::k(1.0 / 6.0));
     let p = p.fma(r, T::k(0.5));
     let p = (r * r).fma(p, r);
-    let two_k = kk.pow2i();
+    let two_k = shifted.pow2_of_shifted();
     let e = two_k.fma(p, two_k - T::k(1.0));
     (e / (e + T::k(2.0))).with_sign_of(x)
 }
@@ -243,9 +250,21 @@ mod tests {
     }
 
     #[test]
-    fn pow2i_is_exact_over_its_range() {
+    fn pow2_of_shifted_is_exact_over_its_range() {
         for k in -126..=127 {
-            assert_eq!((k as f32).pow2i(), 2f32.powi(k), "2^{k}");
+            let shifted = k as f32 + SHIFT;
+            assert_eq!(shifted - SHIFT, k as f32);
+            assert_eq!(shifted.pow2_of_shifted(), 2f32.powi(k), "2^{k}");
+        }
+        // the rounding of the reduction: to nearest
+        for (z, k) in [
+            (0.49f32, 0.0f32),
+            (0.51, 1.0),
+            (2.49, 2.0),
+            (2.51, 3.0),
+            (25.9, 26.0),
+        ] {
+            assert_eq!(z.mul_add(1.0, SHIFT) - SHIFT, k, "{z}");
         }
     }
 

@@ -14,7 +14,7 @@
 //!
 //! The model calls `tanh`, `sin` and `cos` through [`crate::real::Arith`],
 //! which on `Counted` runs the code of [`crate::mathf`] and so counts the
-//! operations it really performs (`tanh` 37, `sin_cos` 39); the fixed costs
+//! operations it really performs (`tanh` 35, `sin_cos` 39); the fixed costs
 //! above are for the `Float` methods (the sensor noise's Box-Muller). Only
 //! arithmetic in the working precision is counted; the `f64` bookkeeping of
 //! the CPU host (reports, monitors) is not.
@@ -283,10 +283,10 @@ impl crate::mathf::MathOps for Counted {
         tally(1);
         Counted(self.0.abs())
     }
-    fn pow2i(self) -> Self {
-        // a float add, an integer subtract, a shift
-        tally(3);
-        Counted(self.0.pow2i())
+    fn pow2_of_shifted(self) -> Self {
+        // one integer shift
+        tally(1);
+        Counted(self.0.pow2_of_shifted())
     }
     fn pick(cond: bool, a: Self, b: Self) -> Self {
         tally(1);
@@ -393,7 +393,7 @@ mod tests {
         use crate::real::Arith;
         reset();
         let _ = Arith::tanh(Counted(0.3));
-        assert_eq!(counted(), 37);
+        assert_eq!(counted(), 35);
         reset();
         let _ = Arith::sin_cos(Counted(0.3));
         assert_eq!(counted(), 39);

@@ -81,13 +81,17 @@ impl Supervisor {
         (!t.is_nan()).then_some(t)
     }
 
-    /// Whether a wheel of vehicle `v` not yet declared faulty has a debounce
-    /// count running. When it has none and every residual is within its
-    /// threshold, [`Self::diagnose_vehicle`] changes nothing and returns false.
+    /// Whether a wheel of vehicle `v` that is diagnosed (not freed, vehicle
+    /// not removed) and not yet declared faulty has a debounce count running.
+    /// When none has and every diagnosed wheel's residuals are within the
+    /// thresholds, [`Self::diagnose_vehicle`] changes nothing and returns false.
     pub fn counting(&self, v: usize) -> bool {
-        self.decisions[v]
-            .iter()
-            .any(|d| !d.faulty && d.consecutive > 0)
+        let cfg = self.config[v];
+        !cfg.removed
+            && self.decisions[v]
+                .iter()
+                .enumerate()
+                .any(|(j, d)| !cfg.freed.contains(j) && !d.faulty && d.consecutive > 0)
     }
 
     /// Feeds vehicle `v`'s residuals `(r1, r2)` per wheel at the sample `t`;

@@ -121,6 +121,9 @@ pub struct Batch<const W: usize> {
     /// a residual within them is within the lane's `f64` thresholds.
     th_r1: Lanes<W>,
     th_r2: Lanes<W>,
+    /// [`Supervisor::counting`] per vehicle and lane, as of its last call
+    /// (only `diagnose_vehicle(v, ..)` changes what it depends on).
+    counting: Vec<Mask<W>>,
     noise: Vec<Option<SensorNoise>>,
     any_noise: bool,
     /// Metrics of lanes that diverged, taken when they did.
@@ -272,6 +275,7 @@ impl<const W: usize> Batch<W> {
             faults,
             fault_wheels,
             faults_next: [0.0; W],
+            counting: vec![[false; W]; n],
             th_r1: Lanes(std::array::from_fn(|l| f32_at_most(specs[l].thresholds.r1))),
             th_r2: Lanes(std::array::from_fn(|l| f32_at_most(specs[l].thresholds.r2))),
             finished: vec![None; W],
@@ -468,19 +472,27 @@ impl<const W: usize> Batch<W> {
         }
     }
 
-    #[inline(never)]
+    /// Lanes with a non-finite state, found along the lanes (in the kernel's
+    /// instruction set); their metrics are taken in [`Self::finish_diverged`].
+    #[inline(always)]
     fn check_divergence(&mut self) {
-        // one pass over the states, along the lanes
         let mut bad = [false; W];
         for s in &self.state {
             for x in s {
-                for l in 0..W {
-                    bad[l] |= !x.0[l].is_finite();
+                for (b, x) in bad.iter_mut().zip(&x.0) {
+                    *b |= !x.is_finite();
                 }
             }
         }
-        for l in 0..W {
-            if bad[l] && self.finished[l].is_none() {
+        if bad.iter().any(|&b| b) {
+            self.finish_diverged(&bad);
+        }
+    }
+
+    #[inline(never)]
+    fn finish_diverged(&mut self, bad: &Mask<W>) {
+        for (l, &bad) in bad.iter().enumerate() {
+            if bad && self.finished[l].is_none() {
                 self.finished[l] = Some(self.metrics(l, true));
             }
         }
@@ -494,7 +506,8 @@ impl<const W: usize> Batch<W> {
         let nom = self.nominal;
         for v in 0..self.n {
             let mut r = [(zero, zero); 4];
-            // lanes whose eight residuals are all within the thresholds
+            // lanes whose diagnosed wheels' residuals are all within the
+            // thresholds (a freed wheel's, a removed vehicle's are not diagnosed)
             let mut within = [true; W];
             crate::each_wheel!(j => {
                 let model = WheelDrive {
@@ -507,11 +520,16 @@ impl<const W: usize> Batch<W> {
                 r[j] = self.windows[v][j].residuals(&model, self.consts.rad);
                 self.windows[v][j].reopen();
                 let (r1, r2) = r[j];
-                for l in 0..W {
+                let th = self.th_r1.0.iter().zip(&self.th_r2.0);
+                let wheel = r1.0.iter().zip(&r2.0).zip(&self.freed[v][j]);
+                for ((w, ((r1, r2), freed)), (t1, t2)) in within.iter_mut().zip(wheel).zip(th) {
                     // false for NaN, as it must be
-                    within[l] &= (r1.0[l].abs() <= self.th_r1.0[l]) & (r2.0[l].abs() <= self.th_r2.0[l]);
+                    *w &= *freed | ((r1.abs() <= *t1) & (r2.abs() <= *t2));
                 }
             });
+            for (w, removed) in within.iter_mut().zip(&self.removed[v]) {
+                *w |= *removed;
+            }
             self.decide(v, &r, &within, t);
         }
     }
@@ -522,13 +540,15 @@ impl<const W: usize> Batch<W> {
     /// skipped: [`Supervisor::diagnose_vehicle`] would change nothing there.
     #[inline(never)]
     fn decide(&mut self, v: usize, r: &[(Lanes<W>, Lanes<W>); 4], within: &Mask<W>, t: f64) {
-        for l in 0..W {
-            if self.finished[l].is_some() || (within[l] && !self.sup[l].counting(v)) {
+        for (l, &within) in within.iter().enumerate() {
+            if self.finished[l].is_some() || (within && !self.counting[v][l]) {
                 continue;
             }
             let res: [(f64, f64); 4] =
                 std::array::from_fn(|j| (r[j].0 .0[l] as f64, r[j].1 .0[l] as f64));
-            if self.sup[l].diagnose_vehicle(v, &res, t) {
+            let changed = self.sup[l].diagnose_vehicle(v, &res, t);
+            self.counting[v][l] = self.sup[l].counting(v);
+            if changed {
                 let cfg = self.sup[l].config(v);
                 for j in 0..4 {
                     self.freed[v][j][l] = cfg.freed.contains(j);
