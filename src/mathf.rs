@@ -11,6 +11,8 @@
 //! - [`tanh`]: at most [`TANH_MAX_ULP`] units in the last place over all of
 //!   `f32` (tested densely on `|x| <= 10` and at the extremes); exactly odd;
 //!   `tanh(NaN)` is NaN.
+//! - [`ln`] (Box-Muller's logarithm): at most [`LN_MAX_ULP`] ulp over the
+//!   positive normals.
 //! - [`sin_cos`]: absolute error at most [`SIN_COS_MAX_ABS`] for
 //!   `|x| <= 8192` (Cody-Waite reduction by `pi/2` in three parts; beyond
 //!   that the reduction loses accuracy, and headings never get there).
@@ -21,6 +23,8 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// Largest error of [`tanh`] in units in the last place (tested).
 pub const TANH_MAX_ULP: u32 = 3;
+/// Largest error of [`ln`] in units in the last place (tested).
+pub const LN_MAX_ULP: u32 = 1;
 /// Largest absolute error of [`sin_cos`] for `|x| <= 8192` (tested).
 pub const SIN_COS_MAX_ABS: f32 = 1.2e-7;
 
@@ -46,6 +50,9 @@ pub trait MathOps:
     fn pick(cond: bool, a: Self, b: Self) -> Self;
     /// `|self|` with the sign of `sign`.
     fn with_sign_of(self, sign: Self) -> Self;
+    /// `(m, e)` with `self = m 2^e`, `m` in `[0.5, 1)`, for a positive normal
+    /// `self` (from the bits: a mask, an or, a shift and a conversion).
+    fn frexp_(self) -> (Self, Self);
     /// `self * a + b` with one rounding.
     fn fma(self, a: Self, b: Self) -> Self;
 }
@@ -85,6 +92,12 @@ impl MathOps for f32 {
     #[inline(always)]
     fn fma(self, a: Self, b: Self) -> Self {
         self.mul_add(a, b)
+    }
+    #[inline(always)]
+    fn frexp_(self) -> (Self, Self) {
+        let bits = self.to_bits();
+        let m = f32::from_bits((bits & 0x807F_FFFF) | 0x3F00_0000);
+        (m, ((bits >> 23) & 0xFF) as i32 as f32 - 126.0)
     }
 }
 
@@ -127,6 +140,36 @@ pub fn tanh<T: MathOps>(x: T) -> T {
     let two_k = shifted.pow2_of_shifted();
     let e = two_k.fma(p, two_k - T::k(1.0));
     (e / (e + T::k(2.0))).with_sign_of(x)
+}
+
+/// `ln x` for a positive normal `x`, within [`LN_MAX_ULP`] ulp (tested
+/// exhaustively on the uniforms `k / 2^24` the sensor noise draws, and
+/// densely over all positive normals); `ln 1 = 0` exactly.
+///
+/// Cephes' `logf`: `x = m 2^e` with `m` in `[sqrt(1/2), sqrt(2))`, `f = m - 1`
+/// (exact), `ln(1 + f) = f - f^2/2 + f^3 P(f)` with Cephes' degree-8 `P`, and
+/// `e ln 2` in two parts. Zero, negative, subnormal, infinite and NaN
+/// arguments are outside its domain (the noise never draws them).
+#[inline(always)]
+pub fn ln<T: MathOps>(x: T) -> T {
+    let (m, e) = x.frexp_();
+    let small = m < T::k(std::f32::consts::FRAC_1_SQRT_2);
+    let e = T::pick(small, e - T::k(1.0), e);
+    let f = T::pick(small, m + m - T::k(1.0), m - T::k(1.0));
+    let z = f * f;
+    let p = T::k(7.037_683_6e-2);
+    let p = p.fma(f, T::k(-1.151_461e-1));
+    let p = p.fma(f, T::k(1.167_699_84e-1));
+    let p = p.fma(f, T::k(-1.242_014_1e-1));
+    let p = p.fma(f, T::k(1.424_932_3e-1));
+    let p = p.fma(f, T::k(-1.666_805_8e-1));
+    let p = p.fma(f, T::k(2.000_071_4e-1));
+    let p = p.fma(f, T::k(-2.499_999_4e-1));
+    let p = p.fma(f, T::k(3.333_333e-1));
+    let y = f * z * p;
+    let y = e.fma(T::k(-2.121_944_4e-4), y);
+    let y = z.fma(T::k(-0.5), y);
+    e.fma(T::k(0.693_359_4), f + y)
 }
 
 // pi/2 in three parts (Cephes' pi/4 split, doubled): k * P1 and k * P2 are
@@ -222,6 +265,36 @@ mod tests {
         assert_eq!(tanh(f32::NEG_INFINITY), -1.0);
         assert_eq!(tanh(0.0f32).to_bits(), 0.0f32.to_bits());
         assert_eq!(tanh(-0.0f32).to_bits(), (-0.0f32).to_bits());
+    }
+
+    #[test]
+    fn ln_within_its_bound() {
+        let mut worst = (0.0f64, 0.0f32);
+        let mut check = |x: f32| {
+            let e = ulp_err(ln(x), (x as f64).ln());
+            if e > worst.0 {
+                worst = (e, x);
+            }
+        };
+        // every open uniform the noise draws: (k + 1) / 2^24
+        for k in 1..=(1u32 << 24) {
+            check(k as f32 * (1.0 / 16_777_216.0));
+        }
+        // every binade of the positive normals, densely
+        for e in -126..=127 {
+            for i in 0..4096 {
+                check((1.0 + i as f32 / 4096.0) * 2f32.powi(e));
+            }
+        }
+        check(f32::MAX);
+        eprintln!("ln: worst {} ulp at x = {}", worst.0, worst.1);
+        assert!(
+            worst.0 <= LN_MAX_ULP as f64,
+            "ln: {} ulp at x = {}",
+            worst.0,
+            worst.1
+        );
+        assert_eq!(ln(1.0f32), 0.0);
     }
 
     #[test]

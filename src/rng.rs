@@ -44,7 +44,6 @@
 //! `uniform_range_f32`) agree only to a few ulp.
 
 use crate::real::Real;
-use num_traits::Float;
 
 /// Philox4x32 round multipliers (Random123 `PHILOX_M4x32_0/1`).
 pub const PHILOX_M4X32_0: u32 = 0xD251_1F53;
@@ -112,6 +111,38 @@ pub fn philox4x32_10(ctr: [u32; 4], key: [u32; 2]) -> [u32; 4] {
     philox4x32_r(10, ctr, key)
 }
 
+/// [`philox4x32_10`] of `W` counters under `W` keys at once, word by word
+/// along the lanes (`ctr[word][lane]`): straight-line loops over the lanes
+/// that LLVM vectorises (the 32x32->64-bit products as `vpmuludq`). Each
+/// lane's block is bit for bit the scalar one (tested).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
+pub fn philox4x32_10_lanes<const W: usize>(
+    ctr: [[u32; W]; 4],
+    key: [[u32; W]; 2],
+) -> [[u32; W]; 4] {
+    let (mut c, mut k) = (ctr, key);
+    for r in 0..10 {
+        if r > 0 {
+            for l in 0..W {
+                k[0][l] = k[0][l].wrapping_add(PHILOX_W32_0);
+                k[1][l] = k[1][l].wrapping_add(PHILOX_W32_1);
+            }
+        }
+        let mut o = [[0u32; W]; 4];
+        for l in 0..W {
+            let (hi0, lo0) = mulhilo(PHILOX_M4X32_0, c[0][l]);
+            let (hi1, lo1) = mulhilo(PHILOX_M4X32_1, c[2][l]);
+            o[0][l] = hi1 ^ c[1][l] ^ k[0][l];
+            o[1][l] = lo1;
+            o[2][l] = hi0 ^ c[3][l] ^ k[1][l];
+            o[3][l] = lo0;
+        }
+        c = o;
+    }
+    c
+}
+
 /// `[0, 1)` from the top 24 bits: exact in `f32`, the same bits as WGSL's
 /// `u32_to_uniform_f32`.
 #[inline(always)]
@@ -147,10 +178,12 @@ pub fn u32_below(x: u32, n: u32) -> u32 {
 
 /// Box-Muller, cosine branch: `sqrt(-2 ln u1) cos(pi (2 u2 - 1))`. The angle
 /// is kept in `[-pi, pi)`, where WGSL's `cos` has its tightest error bound.
-#[inline]
-pub fn box_muller<R: Real>(u1: R, u2: R) -> R {
+/// `ln` and `cos` are [`RngReal`]'s: libm in `f64`, [`crate::mathf`] in
+/// `f32` (so that the SIMD kernel draws the same noise along its lanes).
+#[inline(always)]
+pub fn box_muller<R: RngReal>(u1: R, u2: R) -> R {
     let two = R::c(2.0);
-    (-two * u1.ln()).sqrt() * Float::cos(R::PI() * (two * u2 - R::one()))
+    (-two * u1.ln_()).sqrt() * (R::PI() * (two * u2 - R::one())).cos_()
 }
 
 /// Converting a word to a float of the model's precision, so generic model
@@ -160,6 +193,10 @@ pub trait RngReal: Real {
     fn uniform_from_u32(x: u32) -> Self;
     /// `(0, 1]`.
     fn open_uniform_from_u32(x: u32) -> Self;
+    /// The logarithm of [`box_muller`].
+    fn ln_(self) -> Self;
+    /// The cosine of [`box_muller`].
+    fn cos_(self) -> Self;
 }
 
 impl RngReal for f32 {
@@ -171,6 +208,14 @@ impl RngReal for f32 {
     fn open_uniform_from_u32(x: u32) -> Self {
         u32_to_open_uniform_f32(x)
     }
+    #[inline(always)]
+    fn ln_(self) -> Self {
+        crate::mathf::ln(self)
+    }
+    #[inline(always)]
+    fn cos_(self) -> Self {
+        crate::mathf::sin_cos(self).1
+    }
 }
 
 impl RngReal for f64 {
@@ -181,6 +226,14 @@ impl RngReal for f64 {
     #[inline(always)]
     fn open_uniform_from_u32(x: u32) -> Self {
         u32_to_open_uniform_f64(x)
+    }
+    #[inline(always)]
+    fn ln_(self) -> Self {
+        self.ln()
+    }
+    #[inline(always)]
+    fn cos_(self) -> Self {
+        self.cos()
     }
 }
 
@@ -387,6 +440,29 @@ mod tests {
             [0xd16cfe09, 0x94fdcceb, 0x5001e420, 0x24126ea1],
         ),
     ];
+
+    #[test]
+    fn philox_along_lanes_is_the_scalar_block() {
+        let mut g = RunRng::new(3, 1, 0);
+        for _ in 0..50 {
+            let ctr: [[u32; 32]; 4] =
+                std::array::from_fn(|_| std::array::from_fn(|_| g.next_u32()));
+            let key: [[u32; 32]; 2] =
+                std::array::from_fn(|_| std::array::from_fn(|_| g.next_u32()));
+            let out = philox4x32_10_lanes(ctr, key);
+            for l in 0..32 {
+                let want = philox4x32_10(
+                    [ctr[0][l], ctr[1][l], ctr[2][l], ctr[3][l]],
+                    [key[0][l], key[1][l]],
+                );
+                assert_eq!(
+                    [out[0][l], out[1][l], out[2][l], out[3][l]],
+                    want,
+                    "lane {l}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn philox_known_answers() {

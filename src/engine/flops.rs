@@ -13,9 +13,11 @@
 //! | `atan2`, `powf`, others | 16 |
 //!
 //! The model calls `tanh`, `sin` and `cos` through [`crate::real::Arith`],
-//! which on `Counted` runs the code of [`crate::mathf`] and so counts the
-//! operations it really performs (`tanh` 35, `sin_cos` 39); the fixed costs
-//! above are for the `Float` methods (the sensor noise's Box-Muller). Only
+//! and the sensor noise's Box-Muller its `ln` and `cos` through
+//! [`crate::rng::RngReal`], which on `Counted` run the code of
+//! [`crate::mathf`] and so count the operations they really perform (`tanh`
+//! 35, `sin_cos` 39); the fixed costs above are for the `Float` methods,
+//! which the kernel no longer calls. Only
 //! arithmetic in the working precision is counted; the `f64` bookkeeping of
 //! the CPU host (reports, monitors) is not.
 
@@ -304,6 +306,12 @@ impl crate::mathf::MathOps for Counted {
         tally(2);
         Counted(self.0.mul_add(a.0, b.0))
     }
+    fn frexp_(self) -> (Self, Self) {
+        // a mask, an or, a shift, a conversion, a subtraction
+        tally(5);
+        let (m, e) = self.0.frexp_();
+        (Counted(m), Counted(e))
+    }
 }
 
 /// The model's functions on `Counted` run the same [`crate::mathf`] code as
@@ -357,6 +365,13 @@ impl crate::rng::RngReal for Counted {
     }
     fn open_uniform_from_u32(x: u32) -> Self {
         Counted(crate::rng::u32_to_open_uniform_f32(x))
+    }
+    // the f32 code, counted
+    fn ln_(self) -> Self {
+        crate::mathf::ln(self)
+    }
+    fn cos_(self) -> Self {
+        crate::mathf::sin_cos(self).1
     }
 }
 

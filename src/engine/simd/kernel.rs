@@ -20,8 +20,12 @@ use crate::model::vehicle::{
 };
 use crate::model::wheel::WheelDrive;
 use crate::real::Arith;
+use crate::rng::{
+    box_muller, philox4x32_10_lanes, seed_key, stream_counter, streams, u32_to_open_uniform_f32,
+    u32_to_uniform_f32,
+};
 use crate::sim::integrator::rk4_step_split;
-use crate::sim::platoon_sim::{noise_block, noise_normals, SensorNoise};
+use crate::sim::platoon_sim::{noise_block, SensorNoise};
 use crate::sim::supervisor::{Geometry, Supervisor};
 
 /// What the active faults do to one wheel, per lane (identity when healthy).
@@ -82,6 +86,41 @@ impl<const W: usize> WheelFactors<W> {
     }
 }
 
+/// The sensor noise of each lane (`SensorNoise`), along the lanes; lanes
+/// without noise are off (and draw from key 0, unused).
+struct NoiseLanes<const W: usize> {
+    on: Mask<W>,
+    /// Philox key (`seed_key`) and the run's counter words (`stream_counter`).
+    key: [[u32; W]; 2],
+    run: [[u32; W]; 2],
+    current_std: Lanes<W>,
+    speed_std: Lanes<W>,
+}
+
+impl<const W: usize> NoiseLanes<W> {
+    fn new(noise: &[Option<SensorNoise>]) -> Self {
+        let mut z = NoiseLanes {
+            on: [false; W],
+            key: [[0; W]; 2],
+            run: [[0; W]; 2],
+            current_std: Lanes::splat(0.0),
+            speed_std: Lanes::splat(0.0),
+        };
+        for (l, n) in noise.iter().enumerate() {
+            if let Some(n) = n {
+                let key = seed_key(n.seed);
+                let ctr = stream_counter(n.run, streams::SENSOR_NOISE, 0);
+                z.on[l] = true;
+                (z.key[0][l], z.key[1][l]) = (key[0], key[1]);
+                (z.run[0][l], z.run[1][l]) = (ctr[2], ctr[3]);
+                z.current_std.0[l] = n.current_std as f32;
+                z.speed_std.0[l] = n.speed_std as f32;
+            }
+        }
+        z
+    }
+}
+
 /// `W` runs of one batch configuration, stepped together.
 pub struct Batch<const W: usize> {
     n: usize,
@@ -124,7 +163,7 @@ pub struct Batch<const W: usize> {
     /// [`Supervisor::counting`] per vehicle and lane, as of its last call
     /// (only `diagnose_vehicle(v, ..)` changes what it depends on).
     counting: Vec<Mask<W>>,
-    noise: Vec<Option<SensorNoise>>,
+    noise: NoiseLanes<W>,
     any_noise: bool,
     /// Metrics of lanes that diverged, taken when they did.
     finished: Vec<Option<LaneMetrics>>,
@@ -271,7 +310,7 @@ impl<const W: usize> Batch<W> {
                 .map(|s| Supervisor::new(n, s.thresholds, s.policy, geometry))
                 .collect(),
             any_noise: noise.iter().any(|z| z.is_some()),
-            noise,
+            noise: NoiseLanes::new(&noise),
             faults,
             fault_wheels,
             faults_next: [0.0; W],
@@ -454,20 +493,34 @@ impl<const W: usize> Batch<W> {
         }
     }
 
-    /// Sensor noise, per lane from its own Philox stream (`noise_normals`).
-    #[inline(never)]
+    /// Sensor noise, each lane from its own Philox stream, drawn for every
+    /// lane at once: `noise_normals` along the lanes (the same bits).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
     fn add_noise(&self, v: usize, j: usize, i: &mut Lanes<W>, w: &mut Lanes<W>) {
+        let z = &self.noise;
+        let block = noise_block(self.step, self.n, v, j);
+        let ctr = [[block; W], [streams::SENSOR_NOISE; W], z.run[0], z.run[1]];
+        let words = philox4x32_10_lanes(ctr, z.key);
         let f = &self.factors[v][j];
         for l in 0..W {
-            if let Some(z) = self.noise[l] {
-                let (ni, nw) =
-                    noise_normals::<f32>(z.seed, z.run, noise_block(self.step, self.n, v, j));
-                if !f.i_stuck[l] {
-                    i.0[l] += z.current_std as f32 * ni;
-                }
-                if !f.w_stuck[l] {
-                    w.0[l] += z.speed_std as f32 * nw;
-                }
+            let ni = box_muller(
+                u32_to_open_uniform_f32(words[0][l]),
+                u32_to_uniform_f32(words[1][l]),
+            );
+            let nw = box_muller(
+                u32_to_open_uniform_f32(words[2][l]),
+                u32_to_uniform_f32(words[3][l]),
+            );
+            let (ni, nw) = (
+                i.0[l] + z.current_std.0[l] * ni,
+                w.0[l] + z.speed_std.0[l] * nw,
+            );
+            if z.on[l] && !f.i_stuck[l] {
+                i.0[l] = ni;
+            }
+            if z.on[l] && !f.w_stuck[l] {
+                w.0[l] = nw;
             }
         }
     }
