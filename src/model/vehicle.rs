@@ -281,5 +281,7 @@ impl<R: crate::real::Real> SplitState<R> {
 /// Speed of a vehicle along the road's X axis [m/s].
 #[inline(always)]
 pub fn x_speed<R: Arith>(s: &[R; NS]) -> R {
-    s[VX].mul_add(s[THETA].cos(), -(s[VY] * s[THETA].sin()))
+    // one sin_cos, not a sin and a cos (the counted FLOPs are what runs)
+    let (st, ct) = s[THETA].sin_cos();
+    s[VX].mul_add(ct, -(s[VY] * st))
 }

@@ -147,6 +147,10 @@ pub struct PlatoonSim<R: RngReal> {
     lead: LeadProfile,
     faults: Vec<Fault>,
     alpha_e: R,
+    /// `(sin, cos)` of `alpha_e`, once: the inputs select them, as the SIMD
+    /// kernel does (evaluating them per wheel and step cost 312 FLOP per
+    /// vehicle-step, which the kernel never spent).
+    sin_cos_alpha_e: (R, R),
     /// The integrated state, exact as `hi + lo`.
     split: Vec<SplitState<R>>,
     /// `hi + lo` rounded: what the derivatives, controllers and sensors see.
@@ -216,6 +220,7 @@ impl<R: RngReal> PlatoonSim<R> {
             lead: spec.lead,
             faults: spec.faults.clone(),
             alpha_e: R::c(p.platoon.alpha_e),
+            sin_cos_alpha_e: Arith::sin_cos(R::c(p.platoon.alpha_e)),
             split,
             state,
             x0,
@@ -403,23 +408,22 @@ impl<R: RngReal> PlatoonSim<R> {
 
     #[inline(always)]
     fn command_voltages(&mut self, t: f64) {
-        let mut pred: Option<usize> = None;
+        // the predecessor and its X speed, each vehicle's computed once (as
+        // the SIMD kernel does)
+        let mut pred: Option<(usize, R)> = None;
         for v in 0..self.n {
             if self.sup.config(v).removed {
                 self.u_cmd[v] = R::zero();
                 continue;
             }
+            let xd = x_speed(&self.state[v]);
             self.u_cmd[v] = match pred {
                 None => R::c(self.lead.voltage(t)),
-                Some(p) => follower_voltage(
-                    &self.law,
-                    self.u_cmd[p],
-                    self.gap(p, v),
-                    x_speed(&self.state[p]),
-                    x_speed(&self.state[v]),
-                ),
+                Some((p, p_xd)) => {
+                    follower_voltage(&self.law, self.u_cmd[p], self.gap(p, v), p_xd, xd)
+                }
             };
-            pred = Some(v);
+            pred = Some((v, xd));
         }
     }
 
@@ -447,14 +451,15 @@ impl<R: RngReal> PlatoonSim<R> {
             self.wheel_u_cmd[v][j] = cmd;
             inp.u[j] = cmd * R::c(e.u_factor);
             inp.tau_f[j] = R::c(e.tau_extra);
-            let alpha = if cfg.removed && j < 2 {
-                self.alpha_e
+            // steered: the front wheels of a removed vehicle
+            let (alpha, (sin_a, cos_a)) = if cfg.removed && j < 2 {
+                (self.alpha_e, self.sin_cos_alpha_e)
             } else {
-                R::zero()
+                (R::zero(), (R::zero(), R::one()))
             };
             inp.alpha[j] = alpha;
-            inp.cos_alpha[j] = Arith::cos(alpha);
-            inp.sin_alpha[j] = Arith::sin(alpha);
+            inp.cos_alpha[j] = cos_a;
+            inp.sin_alpha[j] = sin_a;
         }
         inp.update_reciprocals();
         inp
