@@ -160,6 +160,9 @@ pub struct PlatoonSim<R: RngReal> {
     wheel_u_cmd: Vec<[R; 4]>,
     inputs: Vec<VehicleInputs<R>>,
     effects: Vec<[WheelFaultEffect; 4]>,
+    /// Whether a vehicle's fault effects or configuration changed since its
+    /// inputs were last derived from them.
+    inputs_stale: Vec<bool>,
     held: Vec<[(R, R); 4]>,
     windows: Vec<[ArrWindow<R>; 4]>,
     residuals: Vec<[[R; 2]; 4]>,
@@ -228,6 +231,7 @@ impl<R: RngReal> PlatoonSim<R> {
             wheel_u_cmd: vec![[R::zero(); 4]; n],
             inputs: vec![zero_inputs; n],
             effects: vec![[WheelFaultEffect::default(); 4]; n],
+            inputs_stale: vec![true; n],
             held: vec![[(R::zero(), R::zero()); 4]; n],
             windows: vec![[ArrWindow::open(m0); 4]; n],
             residuals: vec![[[R::zero(); 2]; 4]; n],
@@ -396,12 +400,14 @@ impl<R: RngReal> PlatoonSim<R> {
     }
 
     fn apply_faults(&mut self, t: f64) {
-        for e in self.effects.iter_mut() {
-            *e = [WheelFaultEffect::default(); 4];
-        }
-        for f in &self.faults {
-            if f.vehicle < self.n && f.wheel < 4 {
-                self.effects[f.vehicle][f.wheel].apply(f, f.severity(t));
+        for v in 0..self.n {
+            let mut e = [WheelFaultEffect::default(); 4];
+            for f in self.faults.iter().filter(|f| f.vehicle == v && f.wheel < 4) {
+                e[f.wheel].apply(f, f.severity(t));
+            }
+            if e != self.effects[v] {
+                self.effects[v] = e;
+                self.inputs_stale[v] = true;
             }
         }
     }
@@ -431,37 +437,47 @@ impl<R: RngReal> PlatoonSim<R> {
     fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<R> {
         let cfg = self.sup.config(v);
         let mut inp = self.inputs[v];
-        for j in 0..4 {
-            let e = &self.effects[v][j];
-            let base = self.plant[v][j];
-            let freed = cfg.freed.contains(j);
-            inp.drive[j] = WheelDrive {
-                r_m: base.r_m * R::c(e.r_m_factor),
-                l_m: base.l_m * R::c(e.l_m_factor),
-                k: if freed {
-                    R::zero()
+        // what depends on the faults and the configuration only, when they
+        // changed (as in the SIMD kernel, whose work the FLOP count counts)
+        if self.inputs_stale[v] {
+            self.inputs_stale[v] = false;
+            for j in 0..4 {
+                let e = &self.effects[v][j];
+                let base = self.plant[v][j];
+                inp.drive[j] = WheelDrive {
+                    r_m: base.r_m * R::c(e.r_m_factor),
+                    l_m: base.l_m * R::c(e.l_m_factor),
+                    k: if cfg.freed.contains(j) {
+                        R::zero()
+                    } else {
+                        base.k * R::c(e.k_factor)
+                    },
+                    r_a: base.r_a * R::c(e.r_a_factor),
+                    j_a: base.j_a * R::c(e.j_a_factor),
+                };
+                inp.tau_f[j] = R::c(e.tau_extra);
+                // steered: the front wheels of a removed vehicle
+                let (alpha, (sin_a, cos_a)) = if cfg.removed && j < 2 {
+                    (self.alpha_e, self.sin_cos_alpha_e)
                 } else {
-                    base.k * R::c(e.k_factor)
-                },
-                r_a: base.r_a * R::c(e.r_a_factor),
-                j_a: base.j_a * R::c(e.j_a_factor),
-            };
-            // a freed wheel's drive is disconnected: nothing is commanded to it
-            let cmd = if freed { R::zero() } else { self.u_cmd[v] };
-            self.wheel_u_cmd[v][j] = cmd;
-            inp.u[j] = cmd * R::c(e.u_factor);
-            inp.tau_f[j] = R::c(e.tau_extra);
-            // steered: the front wheels of a removed vehicle
-            let (alpha, (sin_a, cos_a)) = if cfg.removed && j < 2 {
-                (self.alpha_e, self.sin_cos_alpha_e)
-            } else {
-                (R::zero(), (R::zero(), R::one()))
-            };
-            inp.alpha[j] = alpha;
-            inp.cos_alpha[j] = cos_a;
-            inp.sin_alpha[j] = sin_a;
+                    (R::zero(), (R::zero(), R::one()))
+                };
+                inp.alpha[j] = alpha;
+                inp.cos_alpha[j] = cos_a;
+                inp.sin_alpha[j] = sin_a;
+            }
+            inp.update_reciprocals();
         }
-        inp.update_reciprocals();
+        for j in 0..4 {
+            // a freed wheel's drive is disconnected: nothing is commanded to it
+            let cmd = if cfg.freed.contains(j) {
+                R::zero()
+            } else {
+                self.u_cmd[v]
+            };
+            self.wheel_u_cmd[v][j] = cmd;
+            inp.u[j] = cmd * R::c(self.effects[v][j].u_factor);
+        }
         inp
     }
 
@@ -524,7 +540,9 @@ impl<R: RngReal> PlatoonSim<R> {
                 self.windows[v][j].reopen();
                 *rj = (r1.f64(), r2.f64());
             }
-            self.sup.diagnose_vehicle(v, &res, t);
+            if self.sup.diagnose_vehicle(v, &res, t) {
+                self.inputs_stale[v] = true;
+            }
         }
     }
 

@@ -147,6 +147,9 @@ pub struct Batch<const W: usize> {
     u_cmd: Vec<Lanes<W>>,
     wheel_u_cmd: Vec<[Lanes<W>; 4]>,
     inputs: Vec<VehicleInputs<Lanes<W>>>,
+    /// Whether a vehicle's faults or configuration changed since its inputs
+    /// were last derived from them.
+    inputs_stale: Vec<bool>,
     held: Vec<[(Lanes<W>, Lanes<W>); 4]>,
     windows: Vec<[ArrWindow<Lanes<W>>; 4]>,
     sup: Vec<Supervisor>,
@@ -303,6 +306,7 @@ impl<const W: usize> Batch<W> {
             u_cmd: vec![zero; n],
             wheel_u_cmd: vec![[zero; 4]; n],
             inputs: vec![zero_inputs; n],
+            inputs_stale: vec![true; n],
             held: vec![[(zero, zero); 4]; n],
             windows: vec![[ArrWindow::open(Measurement::default()); 4]; n],
             sup: specs
@@ -389,6 +393,7 @@ impl<const W: usize> Batch<W> {
                     e.apply(f, f.severity(t));
                 }
                 self.factors[v][j].set_lane(l, &e);
+                self.inputs_stale[v] = true;
             }
         }
     }
@@ -427,33 +432,39 @@ impl<const W: usize> Batch<W> {
         let one = Lanes::splat(1.0);
         let inp = &mut self.inputs[v];
         let removed = &self.removed[v];
+        // what depends on the faults and the configuration only, when they
+        // changed (the scalar path does the same, see `PlatoonSim`)
+        if self.inputs_stale[v] {
+            self.inputs_stale[v] = false;
+            crate::each_wheel!(j => {
+                let f = &self.factors[v][j];
+                let base = &self.plant[v][j];
+                inp.drive[j] = WheelDrive {
+                    r_m: base.r_m * f.r_m,
+                    l_m: base.l_m * f.l_m,
+                    k: Lanes::select(&self.freed[v][j], zero, base.k * f.k),
+                    r_a: base.r_a * f.r_a,
+                    j_a: base.j_a * f.j_a,
+                };
+                inp.tau_f[j] = f.tau;
+                if j < 2 {
+                    let (s, c) = self.sin_cos_alpha_e;
+                    inp.alpha[j] = Lanes::select(removed, Lanes::splat(self.alpha_e), zero);
+                    inp.cos_alpha[j] = Lanes::select(removed, Lanes::splat(c), one);
+                    inp.sin_alpha[j] = Lanes::select(removed, Lanes::splat(s), zero);
+                } else {
+                    inp.alpha[j] = zero;
+                    inp.cos_alpha[j] = one;
+                    inp.sin_alpha[j] = zero;
+                }
+            });
+            inp.update_reciprocals();
+        }
         crate::each_wheel!(j => {
-            let f = &self.factors[v][j];
-            let base = &self.plant[v][j];
-            let freed = &self.freed[v][j];
-            inp.drive[j] = WheelDrive {
-                r_m: base.r_m * f.r_m,
-                l_m: base.l_m * f.l_m,
-                k: Lanes::select(freed, zero, base.k * f.k),
-                r_a: base.r_a * f.r_a,
-                j_a: base.j_a * f.j_a,
-            };
-            let cmd = Lanes::select(freed, zero, self.u_cmd[v]);
+            let cmd = Lanes::select(&self.freed[v][j], zero, self.u_cmd[v]);
             self.wheel_u_cmd[v][j] = cmd;
-            inp.u[j] = cmd * f.u;
-            inp.tau_f[j] = f.tau;
-            if j < 2 {
-                let (s, c) = self.sin_cos_alpha_e;
-                inp.alpha[j] = Lanes::select(removed, Lanes::splat(self.alpha_e), zero);
-                inp.cos_alpha[j] = Lanes::select(removed, Lanes::splat(c), one);
-                inp.sin_alpha[j] = Lanes::select(removed, Lanes::splat(s), zero);
-            } else {
-                inp.alpha[j] = zero;
-                inp.cos_alpha[j] = one;
-                inp.sin_alpha[j] = zero;
-            }
+            inp.u[j] = cmd * self.factors[v][j].u;
         });
-        inp.update_reciprocals();
     }
 
     #[inline(always)]
@@ -607,6 +618,7 @@ impl<const W: usize> Batch<W> {
                     self.freed[v][j][l] = cfg.freed.contains(j);
                 }
                 self.removed[v][l] = cfg.removed;
+                self.inputs_stale[v] = true;
             }
         }
     }
