@@ -227,14 +227,23 @@ mod tests {
         (a as f64 - b).abs() / ulp
     }
 
+    /// The largest error in ulp seen so far, and where.
+    struct Worst(f64, f32);
+
+    impl Worst {
+        fn see(&mut self, x: f32, got: f32, want: f64) {
+            let e = ulp_err(got, want);
+            if e > self.0 {
+                *self = Worst(e, x);
+            }
+        }
+    }
+
     #[test]
     fn tanh_within_its_bound() {
-        let mut worst = (0.0f64, 0.0f32);
+        let mut worst = Worst(0.0, 0.0);
         let mut check = |x: f32| {
-            let e = ulp_err(tanh(x), (x as f64).tanh());
-            if e > worst.0 {
-                worst = (e, x);
-            }
+            worst.see(x, tanh(x), (x as f64).tanh());
             assert_eq!(tanh(-x).to_bits(), (-tanh(x)).to_bits(), "odd at {x}");
         };
         // dense on [-10, 10]
@@ -269,13 +278,8 @@ mod tests {
 
     #[test]
     fn ln_within_its_bound() {
-        let mut worst = (0.0f64, 0.0f32);
-        let mut check = |x: f32| {
-            let e = ulp_err(ln(x), (x as f64).ln());
-            if e > worst.0 {
-                worst = (e, x);
-            }
-        };
+        let mut worst = Worst(0.0, 0.0);
+        let mut check = |x: f32| worst.see(x, ln(x), (x as f64).ln());
         // every open uniform the noise draws: (k + 1) / 2^24
         for k in 1..=(1u32 << 24) {
             check(k as f32 * (1.0 / 16_777_216.0));

@@ -60,7 +60,12 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         let runs = (0..a.repeat)
             .map(|_| run_bench(&cpu, threads, a.platoons, a.duration, peak))
             .collect::<Result<Vec<_>, _>>()?;
-        results.push(median(runs));
+        // the peak once more after the kernel, the better of the two: on a
+        // shared host a single measurement can fall far below the machine's
+        eprintln!("bench: measuring the peak again...");
+        let mut r = median(runs);
+        r.set_peak(peak.max(cpu_peak_flops(threads)));
+        results.push(r);
     }
     if a.backend != "cpu" {
         match gpu(&a) {

@@ -164,6 +164,18 @@ unsafe fn fma_avx512(seed: f32) -> f64 {
     (2 * 16 * 10 * FMA_ITERS) as f64
 }
 
+impl BenchResult {
+    /// Sets the peak and the fraction of it reached.
+    pub fn set_peak(&mut self, peak_flops: f64) {
+        self.peak_flops = peak_flops;
+        self.flop_fraction = if peak_flops > 0.0 {
+            self.vehicle_steps_per_s * self.flops_per_vehicle_step / peak_flops
+        } else {
+            f64::NAN
+        };
+    }
+}
+
 /// Runs the workload once on `backend`.
 pub fn run_bench(
     backend: &dyn Backend,
