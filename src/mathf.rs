@@ -237,6 +237,16 @@ mod tests {
                 *self = Worst(e, x);
             }
         }
+
+        fn assert_within(&self, name: &str, bound_ulp: u32) {
+            eprintln!("{name}: worst {} ulp at x = {}", self.0, self.1);
+            assert!(
+                self.0 <= bound_ulp as f64,
+                "{name}: {} ulp at x = {}",
+                self.0,
+                self.1
+            );
+        }
     }
 
     #[test]
@@ -262,13 +272,7 @@ mod tests {
         }
         check(f32::MAX);
         check(f32::MIN_POSITIVE);
-        eprintln!("tanh: worst {} ulp at x = {}", worst.0, worst.1);
-        assert!(
-            worst.0 <= TANH_MAX_ULP as f64,
-            "tanh: {} ulp at x = {}",
-            worst.0,
-            worst.1
-        );
+        worst.assert_within("tanh", TANH_MAX_ULP);
         assert!(tanh(f32::NAN).is_nan());
         assert_eq!(tanh(f32::INFINITY), 1.0);
         assert_eq!(tanh(f32::NEG_INFINITY), -1.0);
@@ -291,13 +295,7 @@ mod tests {
             }
         }
         check(f32::MAX);
-        eprintln!("ln: worst {} ulp at x = {}", worst.0, worst.1);
-        assert!(
-            worst.0 <= LN_MAX_ULP as f64,
-            "ln: {} ulp at x = {}",
-            worst.0,
-            worst.1
-        );
+        worst.assert_within("ln", LN_MAX_ULP);
         assert_eq!(ln(1.0f32), 0.0);
     }
 
