@@ -284,7 +284,7 @@ mod tests {
     fn ln_within_its_bound() {
         let mut worst = Worst(0.0, 0.0);
         let mut check = |x: f32| worst.see(x, ln(x), (x as f64).ln());
-        // every open uniform the noise draws: (k + 1) / 2^24
+        // every open uniform the noise draws: k / 2^24, k = 1..=2^24
         for k in 1..=(1u32 << 24) {
             check(k as f32 * (1.0 / 16_777_216.0));
         }
