@@ -15,15 +15,26 @@ pub struct Footprint {
 }
 
 impl Footprint {
-    /// Separating-axis test of two oriented rectangles.
-    pub fn overlaps(&self, o: &Footprint) -> bool {
-        let (dx, dy) = (o.x - self.x, o.y - self.y);
-        // bounding circles, a quick rejection; widened by 1e-9 so that no
-        // rounding of the square roots rejects a pair the test below accepts
+    /// Centre distance beyond which `self` and `o` cannot overlap: the sum
+    /// of their bounding circles' radii, widened by 1e-9 so that no rounding
+    /// of the square roots rejects a pair the separating-axis test accepts.
+    pub fn reach(&self, o: &Footprint) -> f64 {
         let radius =
             |f: &Footprint| (f.half_length * f.half_length + f.half_width * f.half_width).sqrt();
-        let r = (radius(self) + radius(o)) * (1.0 + 1e-9);
-        if dx * dx + dy * dy > r * r {
+        (radius(self) + radius(o)) * (1.0 + 1e-9)
+    }
+
+    /// Separating-axis test of two oriented rectangles.
+    pub fn overlaps(&self, o: &Footprint) -> bool {
+        self.overlaps_within(o, self.reach(o))
+    }
+
+    /// [`Footprint::overlaps`] with `reach = self.reach(o)` given (one value
+    /// for every pair of one geometry): a quick rejection by the bounding
+    /// circles, then the separating-axis test.
+    pub fn overlaps_within(&self, o: &Footprint, reach: f64) -> bool {
+        let (dx, dy) = (o.x - self.x, o.y - self.y);
+        if dx * dx + dy * dy > reach * reach {
             return false;
         }
         let axes = |f: &Footprint| {

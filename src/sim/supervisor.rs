@@ -24,8 +24,7 @@ pub struct Supervisor {
     thresholds: Thresholds,
     policy: Policy,
     geometry: Geometry,
-    /// Centre distance beyond which two footprints cannot overlap (the
-    /// bounding-circle rejection of `Footprint::overlaps` for this geometry).
+    /// `Footprint::reach` of two footprints of this geometry.
     reach: f64,
     config: Vec<VehicleConfig>,
     decisions: Vec<[WheelDecision; 4]>,
@@ -46,9 +45,14 @@ impl Supervisor {
             policy,
             geometry,
             reach: {
-                let (hl, hw) = (0.5 * geometry.length, 0.5 * geometry.width);
-                let radius = (hl * hl + hw * hw).sqrt();
-                (radius + radius) * (1.0 + 1e-9)
+                let f = Footprint {
+                    x: 0.0,
+                    y: 0.0,
+                    theta: 0.0,
+                    half_length: 0.5 * geometry.length,
+                    half_width: 0.5 * geometry.width,
+                };
+                f.reach(&f)
             },
             config: vec![VehicleConfig::default(); n],
             decisions: vec![[WheelDecision::default(); 4]; n],
@@ -186,18 +190,10 @@ impl Supervisor {
             }
         };
         if self.monitor.collision.is_none() {
-            // the bounding-circle rejection of `Footprint::overlaps`, its
-            // radius computed once (most pairs end here)
-            let reach = self.reach;
             'outer: for a in 0..self.n {
                 let fa = footprint(a);
                 for b in a + 1..self.n {
-                    let fb = footprint(b);
-                    let (dx, dy) = (fb.x - fa.x, fb.y - fa.y);
-                    if dx * dx + dy * dy > reach * reach {
-                        continue;
-                    }
-                    if fa.overlaps(&fb) {
+                    if fa.overlaps_within(&footprint(b), self.reach) {
                         self.monitor.collision = Some((t, a + 1, b + 1));
                         break 'outer;
                     }
@@ -277,7 +273,8 @@ mod tests {
         );
     }
 
-    /// The prefilter of `watch_mission` finds the collisions `overlaps` finds.
+    /// With the reach computed once, `watch_mission` finds the collisions
+    /// `overlaps` finds.
     #[test]
     fn collision_prefilter_keeps_every_overlap() {
         let g = geometry();
