@@ -126,6 +126,14 @@ pub struct VehicleInputs<R> {
 }
 
 impl<R: Arith> VehicleInputs<R> {
+    /// Which wheels have an extra load torque (`tau_f` non-zero in some
+    /// lane): [`vehicle_derivatives_with`] evaluates its `tanh` only there.
+    /// Constant over a step, so a step asks once, not in every RK4 stage.
+    #[inline(always)]
+    pub fn tau_wheels(&self) -> [bool; 4] {
+        std::array::from_fn(|j| self.tau_f[j].any_nonzero())
+    }
+
     /// Sets `inv_l_m` and `inv_j_a` from `drive`.
     #[inline(always)]
     pub fn update_reciprocals(&mut self) {
@@ -177,13 +185,28 @@ pub fn vehicle_derivatives<R: Arith>(
     inp: &VehicleInputs<R>,
     s: &[R; NS],
 ) -> [R; NS] {
+    vehicle_derivatives_with(vc, inp, inp.tau_wheels(), s)
+}
+
+/// [`vehicle_derivatives`] with `tau_on = inp.tau_wheels()` given, for an
+/// integrator that evaluates several stages with the same inputs (on 32
+/// lanes the test is a compare and a mask reduction per wheel and stage,
+/// about 9 % of a step's vector instructions when made in every stage).
+#[inline(always)]
+pub fn vehicle_derivatives_with<R: Arith>(
+    vc: &VehicleConsts<R>,
+    inp: &VehicleInputs<R>,
+    tau_on: [bool; 4],
+    s: &[R; NS],
+) -> [R; NS] {
+    debug_assert_eq!(tau_on, inp.tau_wheels());
     let mut ds = [R::c(0.0); NS];
     let (mut fx, mut fy, mut mz) = (R::c(0.0), R::c(0.0), R::c(0.0));
     crate::each_wheel!(j => {
         let (f_l, f_c, _, _) = wheel_tyre(vc, inp, s, j);
         let w = s[W0 + j];
         // the extra torque of a `tau` fault: its tanh only where there is one
-        let tau_f = if inp.tau_f[j].any_nonzero() {
+        let tau_f = if tau_on[j] {
             inp.tau_f[j].where_nonzero(inp.tau_f[j] * drag_sign(w))
         } else {
             R::c(0.0)

@@ -21,8 +21,8 @@ use crate::fdi::{ArrWindow, Measurement, Thresholds};
 use crate::mission::MissionRecord;
 use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
 use crate::model::vehicle::{
-    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY,
-    W0, X, Y, YAW,
+    vehicle_derivatives_with, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX,
+    VY, W0, X, Y, YAW,
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
@@ -374,11 +374,12 @@ impl<R: RngReal> PlatoonSim<R> {
                 .audit
                 .map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
             let consts = self.consts;
+            let tau_on = inp.tau_wheels();
             rk4_step_split(
                 &mut self.split[v],
                 dt,
                 #[inline(always)]
-                |s| vehicle_derivatives(&consts, &inp, s),
+                |s| vehicle_derivatives_with(&consts, &inp, tau_on, s),
             );
             self.state[v] = self.split[v].value();
             if let (Some(a), Some(b)) = (self.audit.as_mut(), before) {

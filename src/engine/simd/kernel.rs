@@ -15,8 +15,8 @@ use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement};
 use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
 use crate::model::vehicle::{
-    vehicle_derivatives, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX, VY,
-    W0, X, Y, YAW,
+    vehicle_derivatives_with, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX,
+    VY, W0, X, Y, YAW,
 };
 use crate::model::wheel::WheelDrive;
 use crate::real::Arith;
@@ -355,16 +355,19 @@ impl<const W: usize> Batch<W> {
         for v in 0..self.n {
             self.update_inputs(v);
             let (consts, inp) = (&self.consts, &self.inputs[v]);
+            let tau_on = inp.tau_wheels();
             rk4_step_split(
                 &mut self.split[v],
                 dt,
                 #[inline(always)]
-                |s| vehicle_derivatives(consts, inp, s),
+                |s| vehicle_derivatives_with(consts, inp, tau_on, s),
             );
             self.state[v] = self.split[v].value();
+            // the sensors of the step's end, while the out-of-order core
+            // still overlaps them with the next vehicle's stages
+            self.sample_sensors(v, self.step + 1);
         }
         self.step += 1;
-        self.sample_sensors();
         if self.step.is_multiple_of(self.steps_per_sample) {
             let t_now = self.step as f64 * self.dt64;
             self.check_divergence();
@@ -467,10 +470,12 @@ impl<const W: usize> Batch<W> {
         });
     }
 
+    /// Vehicle `v`'s sensor samples at the end of step `step` (counted from
+    /// 1), into its ARR windows.
     #[inline(always)]
-    fn sample_sensors(&mut self) {
+    fn sample_sensors(&mut self, v: usize, step: u64) {
         let c = &self.consts;
-        for v in 0..self.n {
+        {
             let s = &self.state[v];
             crate::each_wheel!(j => {
                 let f = &self.factors[v][j];
@@ -478,7 +483,7 @@ impl<const W: usize> Batch<W> {
                 let mut i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
                 let mut w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
                 if self.any_noise {
-                    self.add_noise(v, j, &mut i, &mut w);
+                    self.add_noise(step, v, j, &mut i, &mut w);
                 }
                 self.held[v][j] = (i, w);
                 let inp = &self.inputs[v];
@@ -508,9 +513,9 @@ impl<const W: usize> Batch<W> {
     /// lane at once: `noise_normals` along the lanes (the same bits).
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
-    fn add_noise(&self, v: usize, j: usize, i: &mut Lanes<W>, w: &mut Lanes<W>) {
+    fn add_noise(&self, step: u64, v: usize, j: usize, i: &mut Lanes<W>, w: &mut Lanes<W>) {
         let z = &self.noise;
-        let block = noise_block(self.step, self.n, v, j);
+        let block = noise_block(step, self.n, v, j);
         let ctr = [[block; W], [streams::SENSOR_NOISE; W], z.run[0], z.run[1]];
         let words = philox4x32_10_lanes(ctr, z.key);
         let f = &self.factors[v][j];
