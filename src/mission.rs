@@ -37,17 +37,15 @@ impl Footprint {
         if dx * dx + dy * dy > reach * reach {
             return false;
         }
-        let axes = |f: &Footprint| {
-            let (s, c) = f.theta.sin_cos();
-            [(c, s), (-s, c)]
-        };
-        let extent = |f: &Footprint, (ax, ay): (f64, f64)| {
-            let (s, c) = f.theta.sin_cos();
+        // each heading's sine and cosine once (not once per axis and extent)
+        let (sa, so) = (self.theta.sin_cos(), o.theta.sin_cos());
+        let axes = |(s, c): (f64, f64)| [(c, s), (-s, c)];
+        let extent = |f: &Footprint, (s, c): (f64, f64), (ax, ay): (f64, f64)| {
             f.half_length * (c * ax + s * ay).abs() + f.half_width * (-s * ax + c * ay).abs()
         };
-        for axis in axes(self).into_iter().chain(axes(o)) {
+        for axis in axes(sa).into_iter().chain(axes(so)) {
             let dist = (dx * axis.0 + dy * axis.1).abs();
-            if dist > extent(self, axis) + extent(o, axis) {
+            if dist > extent(self, sa, axis) + extent(o, so, axis) {
                 return false;
             }
         }
