@@ -179,8 +179,13 @@ impl Supervisor {
         gap: impl Fn(usize, usize) -> f64,
     ) {
         let g = self.geometry;
+        // every pose once (the pair loop below would ask for each twice or more)
+        let mut poses = [(0.0, 0.0, 0.0); crate::model::MAX_VEHICLES];
+        for (v, p) in poses[..self.n].iter_mut().enumerate() {
+            *p = pose(v);
+        }
         let footprint = |v: usize| {
-            let (x, y, theta) = pose(v);
+            let (x, y, theta) = poses[v];
             Footprint {
                 x,
                 y,
@@ -205,7 +210,7 @@ impl Supervisor {
             if self.config[v].removed {
                 continue;
             }
-            let y = pose(v).1;
+            let y = poses[v].1;
             self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
             if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
                 self.monitor.lane_departure = Some((t, v + 1));

@@ -480,11 +480,14 @@ impl<const W: usize> Batch<W> {
             crate::each_wheel!(j => {
                 let f = &self.factors[v][j];
                 let (held_i, held_w) = self.held[v][j];
-                let mut i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
-                let mut w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
-                if self.any_noise {
-                    self.add_noise(step, v, j, &mut i, &mut w);
-                }
+                let i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
+                let w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
+                // by value, not through `&mut`: that kept `i` and `w` in memory
+                let (i, w) = if self.any_noise {
+                    self.add_noise(step, v, j, i, w)
+                } else {
+                    (i, w)
+                };
                 self.held[v][j] = (i, w);
                 let inp = &self.inputs[v];
                 let f_l = estimated_tyre_force(
@@ -509,11 +512,19 @@ impl<const W: usize> Batch<W> {
         }
     }
 
-    /// Sensor noise, each lane from its own Philox stream, drawn for every
-    /// lane at once: `noise_normals` along the lanes (the same bits).
+    /// `(i, w)` with sensor noise, each lane from its own Philox stream,
+    /// drawn for every lane at once: `noise_normals` along the lanes (the
+    /// same bits).
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
-    fn add_noise(&self, step: u64, v: usize, j: usize, i: &mut Lanes<W>, w: &mut Lanes<W>) {
+    fn add_noise(
+        &self,
+        step: u64,
+        v: usize,
+        j: usize,
+        mut i: Lanes<W>,
+        mut w: Lanes<W>,
+    ) -> (Lanes<W>, Lanes<W>) {
         let z = &self.noise;
         let block = noise_block(step, self.n, v, j);
         let ctr = [[block; W], [streams::SENSOR_NOISE; W], z.run[0], z.run[1]];
@@ -539,6 +550,7 @@ impl<const W: usize> Batch<W> {
                 w.0[l] = nw;
             }
         }
+        (i, w)
     }
 
     /// Lanes with a non-finite state, found along the lanes (in the kernel's
