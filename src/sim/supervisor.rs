@@ -206,11 +206,10 @@ impl Supervisor {
             }
         }
         let mut prev: Option<usize> = None;
-        for v in 0..self.n {
+        for (v, &(_, y, _)) in poses[..self.n].iter().enumerate() {
             if self.config[v].removed {
                 continue;
             }
-            let y = poses[v].1;
             self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
             if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
                 self.monitor.lane_departure = Some((t, v + 1));
