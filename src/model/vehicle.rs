@@ -190,8 +190,9 @@ pub fn vehicle_derivatives<R: Arith>(
 
 /// [`vehicle_derivatives`] with `tau_on = inp.tau_wheels()` given, for an
 /// integrator that evaluates several stages with the same inputs (on 32
-/// lanes the test is a compare and a mask reduction per wheel and stage,
-/// about 9 % of a step's vector instructions when made in every stage).
+/// lanes the test is a compare and a mask reduction per wheel: made in
+/// every stage, about 9 % of the micro-ops on the 512-bit arithmetic ports
+/// of the SIMD kernel's vehicle loop, in llvm-mca's model of it).
 #[inline(always)]
 pub fn vehicle_derivatives_with<R: Arith>(
     vc: &VehicleConsts<R>,

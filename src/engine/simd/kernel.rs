@@ -475,41 +475,39 @@ impl<const W: usize> Batch<W> {
     #[inline(always)]
     fn sample_sensors(&mut self, v: usize, step: u64) {
         let c = &self.consts;
-        {
-            let s = &self.state[v];
-            crate::each_wheel!(j => {
-                let f = &self.factors[v][j];
-                let (held_i, held_w) = self.held[v][j];
-                let i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
-                let w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
-                // by value, not through `&mut`: that kept `i` and `w` in memory
-                let (i, w) = if self.any_noise {
-                    self.add_noise(step, v, j, i, w)
-                } else {
-                    (i, w)
-                };
-                self.held[v][j] = (i, w);
-                let inp = &self.inputs[v];
-                let f_l = estimated_tyre_force(
-                    c.fmax,
-                    c.c_x_over_fmax,
-                    c.px[j],
-                    c.py[j],
-                    inp.cos_alpha[j],
-                    inp.sin_alpha[j],
-                    c.rad,
-                    s[VX],
-                    s[VY],
-                    s[YAW],
-                    w,
-                );
-                self.windows[v][j].accumulate(
-                    self.dt,
-                    self.wheel_u_cmd[v][j],
-                    Measurement { i, w, f_l },
-                );
-            });
-        }
+        let s = &self.state[v];
+        crate::each_wheel!(j => {
+            let f = &self.factors[v][j];
+            let (held_i, held_w) = self.held[v][j];
+            let i = Lanes::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
+            let w = Lanes::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
+            // by value, not through `&mut`: that kept `i` and `w` in memory
+            let (i, w) = if self.any_noise {
+                self.add_noise(step, v, j, i, w)
+            } else {
+                (i, w)
+            };
+            self.held[v][j] = (i, w);
+            let inp = &self.inputs[v];
+            let f_l = estimated_tyre_force(
+                c.fmax,
+                c.c_x_over_fmax,
+                c.px[j],
+                c.py[j],
+                inp.cos_alpha[j],
+                inp.sin_alpha[j],
+                c.rad,
+                s[VX],
+                s[VY],
+                s[YAW],
+                w,
+            );
+            self.windows[v][j].accumulate(
+                self.dt,
+                self.wheel_u_cmd[v][j],
+                Measurement { i, w, f_l },
+            );
+        });
     }
 
     /// `(i, w)` with sensor noise, each lane from its own Philox stream,
