@@ -115,31 +115,42 @@ pub const SHIFT: f32 = 8_388_608.0 + 127.0;
 /// `tanh(x)`, within [`TANH_MAX_ULP`] ulp.
 ///
 /// `tanh|x| = E / (E + 2)` with `E = expm1(2|x|)`; `expm1` by the reduction
-/// `y = k ln2 + r`, `k = round(y / ln2)` (by [`SHIFT`], which also gives
-/// `2^k`), `|r| <= ln2 / 2`, and the degree-8 Taylor polynomial of
+/// `2|x| = k ln2 + r`, `k = round(2|x| / ln2)` (by [`SHIFT`], which also
+/// gives `2^k`), `|r| <= ln2 / 2`, and the degree-8 Taylor polynomial of
 /// `expm1(r)` (truncation below 1.5e-8 relative), `E = 2^k p + (2^k - 1)`,
 /// which is exact cancellation-free for `k = 0` (small `x`). `|x|` is clamped
 /// at 9, where `tanh` is 1 in `f32`.
+///
+/// Everything is computed at half scale, `r / 2`, `E / 2` and
+/// `tanh = (E/2) / (E/2 + 1)`, with the polynomial's coefficients scaled
+/// by powers of two: scaling by 2 commutes with rounding, so this gives the
+/// bits of the full-scale evaluation (tested on every `f32`) without its
+/// `2|x|` (one addition fewer; the `2^k - 1` becomes a fused `2^k/2 - 1/2`).
 #[inline(always)]
 pub fn tanh<T: MathOps>(x: T) -> T {
     let a = x.abs_();
     // NaN > 9 is false: NaN goes through and comes out NaN
     let a = T::pick(a > T::k(9.0), T::k(9.0), a);
-    let y = a + a;
-    let shifted = y.fma(T::k(INV_LN2), T::k(SHIFT));
+    // SHIFT + round(2|x| / ln2)
+    let shifted = a.fma(T::k(2.0 * INV_LN2), T::k(SHIFT));
     let kk = shifted - T::k(SHIFT);
-    let r = kk.fma(T::k(-LN2_LO), kk.fma(T::k(-LN2_HI), y));
-    let p = T::k(1.0 / 40320.0);
-    let p = p.fma(r, T::k(1.0 / 5040.0));
-    let p = p.fma(r, T::k(1.0 / 720.0));
-    let p = p.fma(r, T::k(1.0 / 120.0));
-    let p = p.fma(r, T::k(1.0 / 24.0));
-    let p = p.fma(r, T::k(1.0 / 6.0));
-    let p = p.fma(r, T::k(0.5));
-    let p = (r * r).fma(p, r);
+    // r / 2
+    let rh = kk.fma(T::k(-0.5 * LN2_LO), kk.fma(T::k(-0.5 * LN2_HI), a));
+    // 2^(n-1) times the Horner value p_n of the Taylor coefficients
+    // 1/n!, ..., 1/8! in r: the same roundings, scaled
+    let p = T::k(128.0 / 40320.0);
+    let p = p.fma(rh, T::k(64.0 / 5040.0));
+    let p = p.fma(rh, T::k(32.0 / 720.0));
+    let p = p.fma(rh, T::k(16.0 / 120.0));
+    let p = p.fma(rh, T::k(8.0 / 24.0));
+    let p = p.fma(rh, T::k(4.0 / 6.0));
+    let p = p.fma(rh, T::k(1.0));
+    // expm1(r) / 2 = r/2 + (r/2)^2 (2 p_2)
+    let p = (rh * rh).fma(p, rh);
     let two_k = shifted.pow2_of_shifted();
-    let e = two_k.fma(p, two_k - T::k(1.0));
-    (e / (e + T::k(2.0))).with_sign_of(x)
+    // E / 2 = 2^k expm1(r) / 2 + (2^k / 2 - 1/2)
+    let e = two_k.fma(p, two_k.fma(T::k(0.5), T::k(-0.5)));
+    (e / (e + T::k(1.0))).with_sign_of(x)
 }
 
 /// `ln x` for a positive normal `x`, within [`LN_MAX_ULP`] ulp (tested
@@ -278,6 +289,59 @@ mod tests {
         assert_eq!(tanh(f32::NEG_INFINITY), -1.0);
         assert_eq!(tanh(0.0f32).to_bits(), 0.0f32.to_bits());
         assert_eq!(tanh(-0.0f32).to_bits(), (-0.0f32).to_bits());
+    }
+
+    /// [`tanh`] as first written, at full scale (`2|x|`, `r`, `E`,
+    /// `E / (E + 2)`): the half-scale version must give its bits.
+    fn full_scale_tanh(x: f32) -> f32 {
+        let a = x.abs();
+        let a = if a > 9.0 { 9.0 } else { a };
+        let y = a + a;
+        let shifted = y.mul_add(INV_LN2, SHIFT);
+        let kk = shifted - SHIFT;
+        let r = kk.mul_add(-LN2_LO, kk.mul_add(-LN2_HI, y));
+        let mut p: f32 = 1.0 / 40320.0;
+        for c in [
+            1.0 / 5040.0,
+            1.0 / 720.0,
+            1.0 / 120.0,
+            1.0 / 24.0,
+            1.0 / 6.0,
+            0.5,
+        ] {
+            p = p.mul_add(r, c);
+        }
+        let p = (r * r).mul_add(p, r);
+        let two_k = shifted.pow2_of_shifted();
+        let e = two_k.mul_add(p, two_k - 1.0);
+        (e / (e + 2.0)).copysign(x)
+    }
+
+    fn tanh_is_full_scale_on(bits: impl Iterator<Item = u32>) {
+        let mut differ = 0u64;
+        for b in bits {
+            let x = f32::from_bits(b);
+            let (half, full) = (tanh(x), full_scale_tanh(x));
+            if half.to_bits() != full.to_bits() && !(half.is_nan() && full.is_nan()) {
+                eprintln!("tanh({x:e}) = {half:e}, full scale {full:e}");
+                differ += 1;
+            }
+        }
+        assert_eq!(differ, 0);
+    }
+
+    #[test]
+    fn half_scale_tanh_has_the_bits_of_full_scale() {
+        // every 61st f32 (every binade, both signs, NaNs and infinities)
+        tanh_is_full_scale_on((0..=u32::MAX).step_by(61));
+    }
+
+    /// Every `f32` (5 minutes in release; passed when the half scale was
+    /// introduced): `cargo test --release -- --ignored half_scale`.
+    #[test]
+    #[ignore]
+    fn half_scale_tanh_has_the_bits_of_full_scale_everywhere() {
+        tanh_is_full_scale_on(0..=u32::MAX);
     }
 
     #[test]
