@@ -124,7 +124,8 @@ pub const SHIFT: f32 = 8_388_608.0 + 127.0;
 /// Everything is computed at half scale, `r / 2`, `E / 2` and
 /// `tanh = (E/2) / (E/2 + 1)`, with the polynomial's coefficients scaled
 /// by powers of two: scaling by 2 commutes with rounding, so this gives the
-/// bits of the full-scale evaluation (tested on every `f32`) without its
+/// bits of the full-scale evaluation (tested on every 61st `f32`, and on
+/// all of them under `--ignored`) without its
 /// `2|x|` (one addition fewer; the `2^k - 1` becomes a fused `2^k/2 - 1/2`).
 #[inline(always)]
 pub fn tanh<T: MathOps>(x: T) -> T {
@@ -332,8 +333,10 @@ mod tests {
 
     #[test]
     fn half_scale_tanh_has_the_bits_of_full_scale() {
-        // every 61st f32 (every binade, both signs, NaNs and infinities)
-        tanh_is_full_scale_on((0..=u32::MAX).step_by(61));
+        // every 61st f32 (every binade, both signs, NaNs), the zeros, the
+        // infinities and the smallest subnormals
+        let special = [0, 1, 0x7F80_0000, 0x8000_0000, 0x8000_0001, 0xFF80_0000];
+        tanh_is_full_scale_on((0..=u32::MAX).step_by(61).chain(special));
     }
 
     /// Every `f32` (5 minutes in release; passed when the half scale was
