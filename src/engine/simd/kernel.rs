@@ -30,24 +30,24 @@ use crate::sim::supervisor::{Geometry, Supervisor};
 
 /// What the active faults do to one wheel, per lane (identity when healthy).
 #[derive(Clone, Copy)]
-struct WheelFactors<const W: usize> {
-    r_m: Lanes<W>,
-    l_m: Lanes<W>,
-    k: Lanes<W>,
-    r_a: Lanes<W>,
-    j_a: Lanes<W>,
-    u: Lanes<W>,
-    tau: Lanes<W>,
+struct WheelFactors<const W: usize, const S: bool> {
+    r_m: Lanes<W, S>,
+    l_m: Lanes<W, S>,
+    k: Lanes<W, S>,
+    r_a: Lanes<W, S>,
+    j_a: Lanes<W, S>,
+    u: Lanes<W, S>,
+    tau: Lanes<W, S>,
     /// `1 + gain` and bias of the current and speed sensors.
-    i_gain1: Lanes<W>,
-    i_bias: Lanes<W>,
+    i_gain1: Lanes<W, S>,
+    i_bias: Lanes<W, S>,
     i_stuck: Mask<W>,
-    w_gain1: Lanes<W>,
-    w_bias: Lanes<W>,
+    w_gain1: Lanes<W, S>,
+    w_bias: Lanes<W, S>,
     w_stuck: Mask<W>,
 }
 
-impl<const W: usize> WheelFactors<W> {
+impl<const W: usize, const S: bool> WheelFactors<W, S> {
     fn identity() -> Self {
         let one = Lanes::splat(1.0);
         let zero = Lanes::splat(0.0);
@@ -88,16 +88,16 @@ impl<const W: usize> WheelFactors<W> {
 
 /// The sensor noise of each lane (`SensorNoise`), along the lanes; lanes
 /// without noise are off (and draw from key 0, unused).
-struct NoiseLanes<const W: usize> {
+struct NoiseLanes<const W: usize, const S: bool> {
     on: Mask<W>,
     /// Philox key (`seed_key`) and the run's counter words (`stream_counter`).
     key: [[u32; W]; 2],
     run: [[u32; W]; 2],
-    current_std: Lanes<W>,
-    speed_std: Lanes<W>,
+    current_std: Lanes<W, S>,
+    speed_std: Lanes<W, S>,
 }
 
-impl<const W: usize> NoiseLanes<W> {
+impl<const W: usize, const S: bool> NoiseLanes<W, S> {
     fn new(noise: &[Option<SensorNoise>]) -> Self {
         let mut z = NoiseLanes {
             on: [false; W],
@@ -121,37 +121,39 @@ impl<const W: usize> NoiseLanes<W> {
     }
 }
 
-/// `W` runs of one batch configuration, stepped together.
-pub struct Batch<const W: usize> {
+/// `W` runs of one batch configuration, stepped together; `S` chooses how
+/// [`Lanes`] compute `mul_add` (`true`: the `f64` emulation of the baseline
+/// build, see [`super::soft_fma`]; the same bits either way).
+pub struct Batch<const W: usize, const S: bool> {
     n: usize,
     /// Lanes that carry a real run (the rest repeat the last one).
     active: usize,
-    dt: Lanes<W>,
+    dt: Lanes<W, S>,
     dt64: f64,
     steps_per_sample: u64,
     total_steps: u64,
     step: u64,
-    consts: VehicleConsts<Lanes<W>>,
-    law: Interdistance<Lanes<W>>,
+    consts: VehicleConsts<Lanes<W, S>>,
+    law: Interdistance<Lanes<W, S>>,
     nominal: WheelDrive<f32>,
     lead: LeadProfile,
     alpha_e: f32,
     sin_cos_alpha_e: (f32, f32),
-    split: Vec<SplitState<Lanes<W>>>,
-    state: Vec<[Lanes<W>; NS]>,
+    split: Vec<SplitState<Lanes<W, S>>>,
+    state: Vec<[Lanes<W, S>; NS]>,
     x0: Vec<f64>,
-    plant: Vec<[WheelDrive<Lanes<W>>; 4]>,
+    plant: Vec<[WheelDrive<Lanes<W, S>>; 4]>,
     freed: Vec<[Mask<W>; 4]>,
     removed: Vec<Mask<W>>,
-    factors: Vec<[WheelFactors<W>; 4]>,
-    u_cmd: Vec<Lanes<W>>,
-    wheel_u_cmd: Vec<[Lanes<W>; 4]>,
-    inputs: Vec<VehicleInputs<Lanes<W>>>,
+    factors: Vec<[WheelFactors<W, S>; 4]>,
+    u_cmd: Vec<Lanes<W, S>>,
+    wheel_u_cmd: Vec<[Lanes<W, S>; 4]>,
+    inputs: Vec<VehicleInputs<Lanes<W, S>>>,
     /// Whether a vehicle's faults or configuration changed since its inputs
     /// were last derived from them.
     inputs_stale: Vec<bool>,
-    held: Vec<[(Lanes<W>, Lanes<W>); 4]>,
-    windows: Vec<[ArrWindow<Lanes<W>>; 4]>,
+    held: Vec<[(Lanes<W, S>, Lanes<W, S>); 4]>,
+    windows: Vec<[ArrWindow<Lanes<W, S>>; 4]>,
     sup: Vec<Supervisor>,
     faults: Vec<Vec<Fault>>,
     /// Distinct `(vehicle, wheel)` with a fault, per lane.
@@ -161,12 +163,12 @@ pub struct Batch<const W: usize> {
     faults_next: [f64; W],
     /// Each lane's thresholds of `|r1|` and `|r2|`, rounded down to `f32`:
     /// a residual within them is within the lane's `f64` thresholds.
-    th_r1: Lanes<W>,
-    th_r2: Lanes<W>,
+    th_r1: Lanes<W, S>,
+    th_r2: Lanes<W, S>,
     /// [`Supervisor::counting`] per vehicle and lane, as of its last call
     /// (only `diagnose_vehicle(v, ..)` changes what it depends on).
     counting: Vec<Mask<W>>,
-    noise: NoiseLanes<W>,
+    noise: NoiseLanes<W, S>,
     any_noise: bool,
     /// Metrics of lanes that diverged, taken when they did.
     finished: Vec<Option<LaneMetrics>>,
@@ -191,7 +193,7 @@ pub fn bytes_per_vehicle_step<const W: usize>() -> usize {
         + size_of::<[WheelDrive<Lanes<W>>; 4]>()
         + size_of::<[Mask<W>; 4]>()
         + size_of::<Mask<W>>()
-        + size_of::<[WheelFactors<W>; 4]>()
+        + size_of::<[WheelFactors<W, false>; 4]>()
         + size_of::<Lanes<W>>()
         + size_of::<[Lanes<W>; 4]>()
         + size_of::<VehicleInputs<Lanes<W>>>()
@@ -200,7 +202,7 @@ pub fn bytes_per_vehicle_step<const W: usize>() -> usize {
     per_vehicle / W
 }
 
-impl<const W: usize> Batch<W> {
+impl<const W: usize, const S: bool> Batch<W, S> {
     /// A batch of `lanes` (1 to `W`) of `cfg`.
     pub fn new(cfg: &BatchConfig, lanes: &[Lane]) -> Self {
         assert!(!lanes.is_empty() && lanes.len() <= W, "1 to {W} lanes");
@@ -211,7 +213,7 @@ impl<const W: usize> Batch<W> {
         let p = &spec.params;
         let n = p.platoon.vehicles;
         let nominal32 = WheelDrive::<f32>::from_params(&p.vehicle.motor);
-        let nominal = WheelDrive::<Lanes<W>>::from_params(&p.vehicle.motor);
+        let nominal = WheelDrive::<Lanes<W, S>>::from_params(&p.vehicle.motor);
         let mut plant = vec![[nominal; 4]; n];
         for (l, s) in specs.iter().enumerate() {
             if let Some(pl) = &s.plant {
@@ -228,7 +230,7 @@ impl<const W: usize> Batch<W> {
                 }
             }
         }
-        let zero = Lanes::<W>::splat(0.0);
+        let zero = Lanes::<W, S>::splat(0.0);
         let mut split = Vec::with_capacity(n);
         let mut x0 = vec![0.0; n];
         let mut x = 0.0;
@@ -520,9 +522,9 @@ impl<const W: usize> Batch<W> {
         step: u64,
         v: usize,
         j: usize,
-        mut i: Lanes<W>,
-        mut w: Lanes<W>,
-    ) -> (Lanes<W>, Lanes<W>) {
+        mut i: Lanes<W, S>,
+        mut w: Lanes<W, S>,
+    ) -> (Lanes<W, S>, Lanes<W, S>) {
         let z = &self.noise;
         let block = noise_block(step, self.n, v, j);
         let ctr = [[block; W], [streams::SENSOR_NOISE; W], z.run[0], z.run[1]];
@@ -618,7 +620,7 @@ impl<const W: usize> Batch<W> {
     /// thresholds and whose wheels have no debounce count running is
     /// skipped: [`Supervisor::diagnose_vehicle`] would change nothing there.
     #[inline(never)]
-    fn decide(&mut self, v: usize, r: &[(Lanes<W>, Lanes<W>); 4], within: &Mask<W>, t: f64) {
+    fn decide(&mut self, v: usize, r: &[(Lanes<W, S>, Lanes<W, S>); 4], within: &Mask<W>, t: f64) {
         for (l, &within) in within.iter().enumerate() {
             if self.finished[l].is_some() || (within && !self.counting[v][l]) {
                 continue;

@@ -8,11 +8,14 @@
 //! picks at run time the widest the CPU has ([`SimdLevel::detect`]). The
 //! three compute bit-identical results: no reassociation, the same scalar
 //! operations per lane, fused multiply-adds exactly where the model writes
-//! `mul_add` (the FMA instruction on AVX2/AVX-512, libm's correctly rounded
-//! `fma` on the baseline, the same bits; tested).
+//! `mul_add` (the FMA instruction on AVX2/AVX-512; on the x86-64 baseline,
+//! which has no FMA instruction, the `f64` emulation of [`soft_fma`] across
+//! the lanes, with `f32::mul_add` for the rare inputs it could round
+//! differently: the same bits; tested).
 
 pub mod kernel;
 pub mod lanes;
+pub mod soft_fma;
 
 use super::{BatchConfig, Lane, LaneMetrics};
 
@@ -173,25 +176,35 @@ pub fn run_batch(cfg: &BatchConfig, lanes: &[Lane], level: SimdLevel) -> Vec<Lan
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         SimdLevel::Avx2 => unsafe { run_avx2(cfg, lanes) },
-        _ => run_generic::<16>(cfg, lanes),
+        _ => run_generic::<16, BASELINE_EMULATES_FMA>(cfg, lanes),
     }
 }
 
+/// Whether the baseline build computes `mul_add` with the `f64` emulation
+/// of [`soft_fma`] (x86-64 without FMA in the build: SSE2, where
+/// `f32::mul_add` is a library call per lane) rather than `f32::mul_add`
+/// (other architectures, whose baseline has an FMA instruction).
+pub const BASELINE_EMULATES_FMA: bool =
+    cfg!(all(target_arch = "x86_64", not(target_feature = "fma")));
+
 #[inline(always)]
-fn run_generic<const W: usize>(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    kernel::Batch::<W>::new(cfg, lanes).run()
+fn run_generic<const W: usize, const S: bool>(
+    cfg: &BatchConfig,
+    lanes: &[Lane],
+) -> Vec<LaneMetrics> {
+    kernel::Batch::<W, S>::new(cfg, lanes).run()
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx512(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic::<32>(cfg, lanes)
+    run_generic::<32, false>(cfg, lanes)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx2(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic::<16>(cfg, lanes)
+    run_generic::<16, false>(cfg, lanes)
 }
 
 #[cfg(test)]
