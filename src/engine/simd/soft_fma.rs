@@ -18,8 +18,10 @@
 //!   the sum itself and rounds once. Exactness is tested as in libm's
 //!   `fmaf`: `r - x a == b` and `r - b == x a`.
 //! - Results in the `f32` subnormal range (fewer bits than 24, so another
-//!   halfway pattern), and NaN or infinite results (whose payloads and
-//!   signs the hardware rules decide), also go to `f32::mul_add`.
+//!   halfway pattern), and NaN or infinite results, also go to
+//!   `f32::mul_add`. (For NaN this is caution: in every case the tests
+//!   draw, the `f64` operations propagate the payload as the FMA does; the
+//!   fallback makes that independent of which operand order LLVM emits.)
 //!
 //! [`fma`] returns the result and whether the lane needs that fallback; the
 //! callers ([`super::lanes::Lanes`] with `S = true`) compute all lanes,
@@ -292,8 +294,9 @@ mod tests {
                 check(t, s, -s);
             }
         }
+        eprintln!("soft_fma: the fallback was needed {needed} times");
         assert!(
-            needed > 10_000,
+            needed > 100_000,
             "the f64 value alone was wrong only {needed} times: the draws miss the cases they are for"
         );
     }
