@@ -224,7 +224,11 @@ impl<const W: usize, const S: bool> Arith for Lanes<W, S> {
     }
     #[inline(always)]
     fn floor(self) -> Self {
-        self.map(f32::floor)
+        if S {
+            self.map(soft_fma::floor)
+        } else {
+            self.map(f32::floor)
+        }
     }
     #[inline(always)]
     fn abs(self) -> Self {

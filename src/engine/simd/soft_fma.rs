@@ -1,5 +1,6 @@
 //! Fused multiply-add for the baseline (SSE2) kernel, which has no FMA
-//! instruction: vectorisable, and bit-identical to `f32::mul_add`.
+//! instruction: vectorisable, and bit-identical to `f32::mul_add`; and
+//! [`floor`], which SSE2 has no instruction for either.
 //!
 //! Without FMA hardware `f32::mul_add` is a library call per value (`fmaf`,
 //! software on such CPUs), and every call spills the vector registers: the
@@ -48,6 +49,28 @@ pub fn fma(x: f32, a: f32, b: f32) -> (f32, bool) {
     let e = (bits >> 52) as u32 & 0x7FF;
     let unusual = (e.wrapping_sub(1) < 896) | (e == 0x7FF);
     (r as f32, (halfway & inexact) | unusual)
+}
+
+/// `x.floor()` without a rounding instruction (SSE2 has none, and
+/// `f32::floor` is then a `floorf` call per lane): `|x| + 2^23 - 2^23`
+/// rounds `|x| < 2^23` to an integer (exactly, in the default
+/// round-to-nearest mode), the sign goes back on, and one is taken off
+/// where that rounded up; larger `|x|`, infinities and NaN are their own
+/// floor. The same bits as `f32::floor` (tested), with one difference in
+/// `floorf`'s disfavour: under denormals-are-zero a negative subnormal is
+/// `-0`, as the AVX2 and AVX-512 builds' rounding instruction gives it,
+/// where `floorf`, working on the bits, gives `-1`.
+#[inline(always)]
+pub fn floor(x: f32) -> f32 {
+    const TWO_23: f32 = 8_388_608.0;
+    let a = x.abs();
+    let t = ((a + TWO_23) - TWO_23).copysign(x);
+    let f = if t > x { t - 1.0 } else { t };
+    if a < TWO_23 {
+        f
+    } else {
+        x
+    }
 }
 
 /// An `f32` of [`crate::mathf`]'s functions evaluated with [`fma`], and
@@ -124,7 +147,7 @@ impl MathOps for Checked {
     }
     #[inline(always)]
     fn floor_(self) -> Self {
-        self.with(self.v.floor_())
+        self.with(floor(self.v))
     }
     #[inline(always)]
     fn abs_(self) -> Self {
@@ -183,6 +206,54 @@ mod tests {
         got.to_bits() == want.to_bits()
     }
 
+    /// Every 7th `f32` (all binades, both signs, NaNs), the neighbours of
+    /// integers and of `2^23`, and the specials, against `f32::floor`; and
+    /// under denormals-are-zero, subnormals give a signed zero.
+    #[test]
+    fn floor_is_the_floor() {
+        let check = |x: f32| {
+            let x = std::hint::black_box(x);
+            let (got, want) = (floor(x), x.floor());
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "floor({x:e}) = {want:e}, soft {got:e}"
+            );
+        };
+        for b in (0..=u32::MAX).step_by(7) {
+            check(f32::from_bits(b));
+        }
+        for n in -70_000i32..70_000 {
+            for base in [n as f32, n as f32 * 128.0 + 8_388_608.0 - 70_000.0 * 128.0] {
+                for d in [-2i32, -1, 0, 1, 2] {
+                    check(f32::from_bits((base.to_bits() as i32 + d) as u32));
+                    check(-f32::from_bits((base.to_bits() as i32 + d) as u32));
+                }
+            }
+        }
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1e-45,
+            -1e-45,
+            f32::INFINITY,
+            -f32::INFINITY,
+            f32::MAX,
+            f32::MIN,
+        ] {
+            check(x);
+        }
+        let _daz = FlushDenormals::new();
+        for b in [1u32, 0x40_0000, 0x7F_FFFF] {
+            let x = std::hint::black_box(f32::from_bits(b)); // not folded at compile time
+            assert_eq!(floor(x).to_bits(), 0.0f32.to_bits());
+            assert_eq!(floor(-x).to_bits(), (-0.0f32).to_bits());
+        }
+        check(-1.5);
+        check(2.5);
+    }
+
     /// The double-rounding case the halfway test exists for:
     /// `x a = 2^-24 - 2^-70` (from `(1 + 2^-23)(1 - 2^-23) 2^-24`) plus
     /// `b = 1 + 2^-23`. The sum is just below halfway between `1 + 2^-23` and
@@ -215,6 +286,8 @@ mod tests {
         let mut rng = RunRng::new(0x5eed, 0, 0);
         let mut needed = 0usize;
         let mut check = |x: f32, a: f32, b: f32| {
+            // not folded at compile time, where flush-to-zero is unknown
+            let (x, a, b) = std::hint::black_box((x, a, b));
             let want = x.mul_add(a, b);
             let got = emulated(x, a, b);
             assert!(
