@@ -178,25 +178,35 @@ pub fn u32_below(x: u32, n: u32) -> u32 {
 
 /// Box-Muller, cosine branch: `sqrt(-2 ln u1) cos(pi (2 u2 - 1))`. The angle
 /// is kept in `[-pi, pi)`, where WGSL's `cos` has its tightest error bound.
-/// `ln` and `cos` are [`RngReal`]'s: libm in `f64`, [`crate::mathf`] in
+/// `ln` and `cos` are [`BoxMullerOps`]': libm in `f64`, [`crate::mathf`] in
 /// `f32` (so that the SIMD kernel draws the same noise along its lanes).
 #[inline(always)]
-pub fn box_muller<R: RngReal>(u1: R, u2: R) -> R {
-    let two = R::c(2.0);
-    (-two * u1.ln_()).sqrt() * (R::PI() * (two * u2 - R::one())).cos_()
+pub fn box_muller<R: BoxMullerOps>(u1: R, u2: R) -> R {
+    let (one, two, pi) = R::one_two_pi();
+    (-two * u1.ln_()).sqrt_() * (pi * (two * u2 - one)).cos_()
 }
 
-/// Converting a word to a float of the model's precision, so generic model
-/// code draws what the matching WGSL or CPU path draws.
-pub trait RngReal: Real {
-    /// `[0, 1)`.
-    fn uniform_from_u32(x: u32) -> Self;
-    /// `(0, 1]`.
-    fn open_uniform_from_u32(x: u32) -> Self;
+/// What [`box_muller`] computes with: every [`RngReal`], and the baseline
+/// SIMD kernel's flagged `f32` (`engine::simd::soft_fma::Checked`).
+pub trait BoxMullerOps:
+    Copy + std::ops::Mul<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Neg<Output = Self>
+{
+    /// `1`, `2` and `pi` in this precision.
+    fn one_two_pi() -> (Self, Self, Self);
     /// The logarithm of [`box_muller`].
     fn ln_(self) -> Self;
     /// The cosine of [`box_muller`].
     fn cos_(self) -> Self;
+    fn sqrt_(self) -> Self;
+}
+
+/// Converting a word to a float of the model's precision, so generic model
+/// code draws what the matching WGSL or CPU path draws.
+pub trait RngReal: Real + BoxMullerOps {
+    /// `[0, 1)`.
+    fn uniform_from_u32(x: u32) -> Self;
+    /// `(0, 1]`.
+    fn open_uniform_from_u32(x: u32) -> Self;
 }
 
 impl RngReal for f32 {
@@ -208,6 +218,13 @@ impl RngReal for f32 {
     fn open_uniform_from_u32(x: u32) -> Self {
         u32_to_open_uniform_f32(x)
     }
+}
+
+impl BoxMullerOps for f32 {
+    #[inline(always)]
+    fn one_two_pi() -> (Self, Self, Self) {
+        (1.0, 2.0, std::f32::consts::PI)
+    }
     #[inline(always)]
     fn ln_(self) -> Self {
         crate::mathf::ln(self)
@@ -215,6 +232,10 @@ impl RngReal for f32 {
     #[inline(always)]
     fn cos_(self) -> Self {
         crate::mathf::sin_cos(self).1
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.sqrt()
     }
 }
 
@@ -227,6 +248,13 @@ impl RngReal for f64 {
     fn open_uniform_from_u32(x: u32) -> Self {
         u32_to_open_uniform_f64(x)
     }
+}
+
+impl BoxMullerOps for f64 {
+    #[inline(always)]
+    fn one_two_pi() -> (Self, Self, Self) {
+        (1.0, 2.0, std::f64::consts::PI)
+    }
     #[inline(always)]
     fn ln_(self) -> Self {
         self.ln()
@@ -234,6 +262,10 @@ impl RngReal for f64 {
     #[inline(always)]
     fn cos_(self) -> Self {
         self.cos()
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.sqrt()
     }
 }
 

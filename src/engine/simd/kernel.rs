@@ -9,6 +9,7 @@
 //! [`Supervisor`] once per diagnosis period.
 
 use super::lanes::{Lanes, Mask};
+use super::soft_fma::Checked;
 use crate::engine::{BatchConfig, Lane, LaneMetrics};
 use crate::faults::{Fault, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
@@ -119,6 +120,57 @@ impl<const W: usize, const S: bool> NoiseLanes<W, S> {
         }
         z
     }
+}
+
+/// The two standard normals per lane of one noise block (current, speed):
+/// `noise_normals` along the lanes, in `f32` (the same bits).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
+fn normals<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    let (mut ni, mut nw) = ([0.0; W], [0.0; W]);
+    for l in 0..W {
+        ni[l] = box_muller(
+            u32_to_open_uniform_f32(words[0][l]),
+            u32_to_uniform_f32(words[1][l]),
+        );
+        nw[l] = box_muller(
+            u32_to_open_uniform_f32(words[2][l]),
+            u32_to_uniform_f32(words[3][l]),
+        );
+    }
+    (ni, nw)
+}
+
+/// [`normals`] with the emulated multiply-adds of the baseline build
+/// (`S = true`, [`super::soft_fma`]), and its `f32` form for the rare block that
+/// needs the fallback.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn normals_checked<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    let (mut ni, mut nw) = ([0.0; W], [0.0; W]);
+    let mut fallback = false;
+    for l in 0..W {
+        let x = box_muller(
+            Checked::new(u32_to_open_uniform_f32(words[0][l])),
+            Checked::new(u32_to_uniform_f32(words[1][l])),
+        );
+        let y = box_muller(
+            Checked::new(u32_to_open_uniform_f32(words[2][l])),
+            Checked::new(u32_to_uniform_f32(words[3][l])),
+        );
+        (ni[l], nw[l]) = (x.v, y.v);
+        fallback |= x.fallback | y.fallback;
+    }
+    if fallback {
+        return normals_fallback(words);
+    }
+    (ni, nw)
+}
+
+#[cold]
+#[inline(never)]
+fn normals_fallback<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    normals(words)
 }
 
 /// `W` runs of one batch configuration, stepped together; `S` chooses how
@@ -529,19 +581,16 @@ impl<const W: usize, const S: bool> Batch<W, S> {
         let block = noise_block(step, self.n, v, j);
         let ctr = [[block; W], [streams::SENSOR_NOISE; W], z.run[0], z.run[1]];
         let words = philox4x32_10_lanes(ctr, z.key);
+        let (ni, nw) = if S {
+            normals_checked(&words)
+        } else {
+            normals(&words)
+        };
         let f = &self.factors[v][j];
         for l in 0..W {
-            let ni = box_muller(
-                u32_to_open_uniform_f32(words[0][l]),
-                u32_to_uniform_f32(words[1][l]),
-            );
-            let nw = box_muller(
-                u32_to_open_uniform_f32(words[2][l]),
-                u32_to_uniform_f32(words[3][l]),
-            );
             let (ni, nw) = (
-                i.0[l] + z.current_std.0[l] * ni,
-                w.0[l] + z.speed_std.0[l] * nw,
+                i.0[l] + z.current_std.0[l] * ni[l],
+                w.0[l] + z.speed_std.0[l] * nw[l],
             );
             if z.on[l] && !f.i_stuck[l] {
                 i.0[l] = ni;
@@ -673,5 +722,43 @@ impl<const W: usize, const S: bool> Batch<W, S> {
             .map(|ld| self.exact(ld, X, l) - self.x0[ld])
             .unwrap_or(0.0);
         LaneMetrics::from_supervisor(sup, self.n, leader_distance, diverged)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The baseline build's noise (emulated multiply-adds) draws the bits
+    /// of the `f32` one, on 200,000 lanes of Philox words. The comparison
+    /// is of the emulated values: blocks that take the fallback (none
+    /// here) compute `normals` itself.
+    #[test]
+    fn checked_normals_are_the_f32_normals() {
+        let mut rng = crate::rng::RunRng::new(7, 0, 0);
+        let mut fallbacks = 0;
+        for _ in 0..12_500 {
+            let words: [[u32; 16]; 4] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.next_u32()));
+            let (a, b) = normals_checked(&words);
+            let (c, d) = normals(&words);
+            for l in 0..16 {
+                assert_eq!(a[l].to_bits(), c[l].to_bits(), "current, lane {l}");
+                assert_eq!(b[l].to_bits(), d[l].to_bits(), "speed, lane {l}");
+            }
+            let flagged = (0..16).any(|l| {
+                let bm = |k: usize| {
+                    box_muller(
+                        Checked::new(u32_to_open_uniform_f32(words[k][l])),
+                        Checked::new(u32_to_uniform_f32(words[k + 1][l])),
+                    )
+                    .fallback
+                };
+                bm(0) || bm(2)
+            });
+            fallbacks += flagged as usize;
+        }
+        eprintln!("normals: {fallbacks} of 12500 blocks took the fallback");
+        assert!(fallbacks < 12_500, "every block took the fallback");
     }
 }

@@ -31,6 +31,7 @@
 //! functions, so `tanh` and `sin_cos` vectorise the same way.
 
 use crate::mathf::MathOps;
+use crate::rng::BoxMullerOps;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// `x a + b` rounded once, as `f32::mul_add` gives it, unless the flag is
@@ -183,6 +184,26 @@ impl MathOps for Checked {
             v,
             fallback: self.fallback | a.fallback | b.fallback | fallback,
         }
+    }
+}
+
+impl BoxMullerOps for Checked {
+    #[inline(always)]
+    fn one_two_pi() -> (Self, Self, Self) {
+        let (one, two, pi) = f32::one_two_pi();
+        (Checked::new(one), Checked::new(two), Checked::new(pi))
+    }
+    #[inline(always)]
+    fn ln_(self) -> Self {
+        crate::mathf::ln(self)
+    }
+    #[inline(always)]
+    fn cos_(self) -> Self {
+        crate::mathf::sin_cos(self).1
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.with(self.v.sqrt())
     }
 }
 
