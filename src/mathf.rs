@@ -55,6 +55,8 @@ pub trait MathOps:
     fn frexp_(self) -> (Self, Self);
     /// `self * a + b` with one rounding.
     fn fma(self, a: Self, b: Self) -> Self;
+    /// The correctly rounded square root (the IEEE operation).
+    fn sqrt_(self) -> Self;
 }
 
 impl MathOps for f32 {
@@ -92,6 +94,10 @@ impl MathOps for f32 {
     #[inline(always)]
     fn fma(self, a: Self, b: Self) -> Self {
         self.mul_add(a, b)
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.sqrt()
     }
     #[inline(always)]
     fn frexp_(self) -> (Self, Self) {

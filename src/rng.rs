@@ -220,10 +220,13 @@ impl RngReal for f32 {
     }
 }
 
-impl BoxMullerOps for f32 {
+/// The `f32` code: [`crate::mathf`]'s `ln` and `cos`, for `f32` and for
+/// the other [`crate::mathf::MathOps`] types (the counting float, the
+/// baseline kernel's `Checked`), so that they compute the same operations.
+impl<T: crate::mathf::MathOps> BoxMullerOps for T {
     #[inline(always)]
     fn one_two_pi() -> (Self, Self, Self) {
-        (1.0, 2.0, std::f32::consts::PI)
+        (T::k(1.0), T::k(2.0), T::k(std::f32::consts::PI))
     }
     #[inline(always)]
     fn ln_(self) -> Self {
@@ -235,7 +238,7 @@ impl BoxMullerOps for f32 {
     }
     #[inline(always)]
     fn sqrt_(self) -> Self {
-        self.sqrt()
+        crate::mathf::MathOps::sqrt_(self)
     }
 }
 

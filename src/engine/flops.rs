@@ -277,6 +277,9 @@ impl crate::mathf::MathOps for Counted {
     fn k(x: f32) -> Self {
         Counted(x)
     }
+    fn sqrt_(self) -> Self {
+        Float::sqrt(self)
+    }
     fn floor_(self) -> Self {
         tally(1);
         Counted(self.0.floor())
@@ -365,22 +368,6 @@ impl crate::rng::RngReal for Counted {
     }
     fn open_uniform_from_u32(x: u32) -> Self {
         Counted(crate::rng::u32_to_open_uniform_f32(x))
-    }
-}
-
-impl crate::rng::BoxMullerOps for Counted {
-    fn one_two_pi() -> (Self, Self, Self) {
-        (Counted(1.0), Counted(2.0), Counted(std::f32::consts::PI))
-    }
-    // the f32 code, counted
-    fn ln_(self) -> Self {
-        crate::mathf::ln(self)
-    }
-    fn cos_(self) -> Self {
-        crate::mathf::sin_cos(self).1
-    }
-    fn sqrt_(self) -> Self {
-        Float::sqrt(self)
     }
 }
 

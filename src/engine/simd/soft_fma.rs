@@ -31,7 +31,6 @@
 //! functions, so `tanh` and `sin_cos` vectorise the same way.
 
 use crate::mathf::MathOps;
-use crate::rng::BoxMullerOps;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// `x a + b` rounded once, as `f32::mul_add` gives it, unless the flag is
@@ -178,32 +177,16 @@ impl MathOps for Checked {
         (self.with(m), self.with(e))
     }
     #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.with(self.v.sqrt())
+    }
+    #[inline(always)]
     fn fma(self, a: Self, b: Self) -> Self {
         let (v, fallback) = fma(self.v, a.v, b.v);
         Checked {
             v,
             fallback: self.fallback | a.fallback | b.fallback | fallback,
         }
-    }
-}
-
-impl BoxMullerOps for Checked {
-    #[inline(always)]
-    fn one_two_pi() -> (Self, Self, Self) {
-        let (one, two, pi) = f32::one_two_pi();
-        (Checked::new(one), Checked::new(two), Checked::new(pi))
-    }
-    #[inline(always)]
-    fn ln_(self) -> Self {
-        crate::mathf::ln(self)
-    }
-    #[inline(always)]
-    fn cos_(self) -> Self {
-        crate::mathf::sin_cos(self).1
-    }
-    #[inline(always)]
-    fn sqrt_(self) -> Self {
-        self.with(self.v.sqrt())
     }
 }
 
