@@ -17,7 +17,9 @@
 //!   boundaries of `f32` rounding are such halfway points, and rounding to
 //!   `f64` never moves a value across one, only onto it. An exact `r` is
 //!   the sum itself and rounds once. Exactness is tested as in libm's
-//!   `fmaf`: `r - x a == b` and `r - b == x a`.
+//!   `fmaf`: `r - x a == b` and `r - b == x a`. Of the two differences the
+//!   one that subtracts the larger operand is exact (the lemma behind
+//!   Fast2Sum), so an inexact `r` fails that comparison.
 //! - Results in the `f32` subnormal range (fewer bits than 24, so another
 //!   halfway pattern), and NaN or infinite results, also go to
 //!   `f32::mul_add`. (For NaN this is caution: in every case the tests
