@@ -32,7 +32,7 @@ fn assert_bad_usage(args: &[&str], needle: &str) {
 fn bad_scenario_input_exits_2_and_writes_nothing() {
     assert_bad_usage(&["scenario", "normal", "--dt", "0"], "--dt");
     assert_bad_usage(&["scenario", "normal", "--dt", "-0.001"], "--dt");
-    assert_bad_usage(&["scenario", "normal", "--dt", "0.5"], "stability");
+    assert_bad_usage(&["scenario", "normal", "--dt", "0.006"], "stability");
     assert_bad_usage(&["scenario", "normal", "--duration", "-5"], "--duration");
     assert_bad_usage(&["scenario", "normal", "--duration", "abc"], "duration");
     assert_bad_usage(&["scenario", "highway"], "unknown scenario 'highway'");

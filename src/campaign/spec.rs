@@ -379,16 +379,6 @@ impl CampaignSpec {
                 .unwrap_or(0);
             return Err(ctx.err(at..at, m));
         }
-        if dt > params.rk4_stability_limit() {
-            return Err(ctx.err(
-                h.dt_s.span(),
-                format!(
-                    "dt_s {dt} is above the RK4 stability limit {:.4} s of this parameter set",
-                    params.rk4_stability_limit()
-                ),
-            ));
-        }
-
         let s = &raw.spread;
         let spread = Spread {
             r_m: non_negative(&ctx, &s.r_m, "spread.r_m")?,
@@ -443,7 +433,7 @@ impl CampaignSpec {
                 "mission.min_progress must not exceed mission.nominal_progress",
             ));
         }
-        Ok(CampaignSpec {
+        let spec = CampaignSpec {
             path: path.to_path_buf(),
             name: h.name.clone(),
             description: h.description.clone(),
@@ -461,7 +451,10 @@ impl CampaignSpec {
             noise,
             thresholds,
             criteria,
-        })
+        };
+        crate::sim::step_check::check_step(&spec.run_template(Policy::None))
+            .map_err(|e| ctx.err(h.dt_s.span(), format!("dt_s {}", e.explain(dt))))?;
+        Ok(spec)
     }
 
     /// Nominal run template (no faults, nominal plant) for `policy`.

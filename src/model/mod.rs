@@ -4,6 +4,7 @@
 
 pub mod params;
 pub mod platoon;
+pub mod stability;
 pub mod traffic;
 pub mod vehicle;
 pub mod wheel;

@@ -229,21 +229,15 @@ impl Params {
         serde_json::to_value(self).expect("params serialise")
     }
 
-    /// Fastest eigenvalue magnitude of the linearised model [1/s], used to bound `dt`.
-    ///
-    /// The stiff modes are the wheel-slip mode (`rad^2 C_x / J_a + 4 C_x / m`) and
-    /// the winding (`R_m / L_m`); see `docs/parameters.md`.
+    /// Largest eigenvalue modulus of the linearised vehicle model over its
+    /// operating points [1/s] (see [`crate::model::stability`]).
     pub fn fastest_rate(&self) -> f64 {
-        let v = &self.vehicle;
-        let m = &v.motor;
-        let slip = v.wheel_radius * v.wheel_radius * v.c_x / m.j_a + 4.0 * v.c_x / v.mass;
-        let electric = m.r_m / m.l_m;
-        let lateral = 4.0 * v.c_y / v.mass + 4.0 * v.c_y * v.a.max(v.b).powi(2) / v.yaw_inertia;
-        slip.max(electric).max(lateral)
+        crate::model::stability::step_limit(self).fastest_rate
     }
 
-    /// Largest stable RK4 step for this parameter set [s] (|lambda dt| <= 2.78 on the real axis).
+    /// Largest stable RK4 step for this parameter set [s]: the eigenvalues of
+    /// the linearised vehicle model against RK4's stability region.
     pub fn rk4_stability_limit(&self) -> f64 {
-        2.78 / self.fastest_rate()
+        crate::model::stability::step_limit(self).dt_max
     }
 }

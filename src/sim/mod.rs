@@ -4,6 +4,7 @@ pub mod energy;
 pub mod integrator;
 pub mod platoon_sim;
 pub mod scenario;
+pub mod step_check;
 pub mod supervisor;
 
 pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec, SensorNoise};

@@ -9,7 +9,7 @@ use crate::mission::{MissionCriteria, MissionRecord, Outcome};
 use crate::model::platoon::LeadProfile;
 use crate::model::traffic::Traffic;
 use crate::model::Params;
-use crate::reconfig::Policy;
+use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::RngReal;
 use crate::{Error, Result};
 
@@ -135,16 +135,6 @@ impl ScenarioSpec {
                 r.dt
             )));
         }
-        let limit = r.params.rk4_stability_limit();
-        if r.dt > limit {
-            return Err(Error::usage(format!(
-                "--dt {} s is above the RK4 stability limit of {:.4} s for this parameter set \
-                 (fastest mode {:.0} 1/s)",
-                r.dt,
-                limit,
-                r.params.fastest_rate()
-            )));
-        }
         if !(r.duration.is_finite() && r.duration > 0.0) {
             return Err(Error::usage(format!(
                 "--duration must be a positive number of seconds, got {}",
@@ -164,13 +154,19 @@ impl ScenarioSpec {
             )));
         }
         r.params.validate().map_err(Error::usage)?;
+        super::step_check::check_step(r)
+            .map_err(|e| Error::usage(format!("--dt {}", e.explain(r.dt))))?;
         Ok(())
     }
 
-    /// The same platoon without faults: the reference for the progress ratio.
+    /// The same platoon without faults, sensor noise or reconfiguration
+    /// (policy `none`): the reference for the progress ratio. It runs no
+    /// policy, so a false alarm of the run cannot shorten its reference.
     pub fn fault_free(&self) -> ScenarioSpec {
         let mut s = self.clone();
         s.run.faults.clear();
+        s.run.noise = None;
+        s.run.policy = Policy::None;
         s
     }
 }
@@ -287,8 +283,10 @@ pub fn leader_distance<R: RngReal>(spec: &RunSpec) -> f64 {
 /// Runs a scenario in precision `R`, recording every output sample.
 pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     spec.validate()?;
-    // the fault-free twin of a fault-free run is the run itself
-    let twin = (!spec.run.faults.is_empty()).then(|| leader_distance::<R>(&spec.fault_free().run));
+    // the fault-free twin of a run without faults, noise and policy is the run itself
+    let is_own_twin =
+        spec.run.faults.is_empty() && spec.run.noise.is_none() && spec.run.policy == Policy::None;
+    let twin = (!is_own_twin).then(|| leader_distance::<R>(&spec.fault_free().run));
     let run = &spec.run;
     let mut sim = PlatoonSim::<R>::new(run);
     sim.enable_energy_audit();
@@ -303,15 +301,21 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     row(&sim, &mut buf);
     ts.rows.push(buf.clone());
     let mut max_residual = [0.0f64; 2];
+    // the configuration the diagnoser masks a sample's residuals with: the one
+    // before the step, since a wheel freed at a sample was unmasked there
+    let mut masks: Vec<VehicleConfig> = (0..n).map(|v| sim.config(v)).collect();
     for _ in 0..total {
+        for (v, m) in masks.iter_mut().enumerate() {
+            *m = sim.config(v);
+        }
         sim.step();
         if sim.diverged() {
             break;
         }
         if sim.is_diagnosis_sample() {
-            for v in sim.members() {
+            for (v, cfg) in masks.iter().enumerate().filter(|(_, c)| !c.removed) {
                 for j in 0..4 {
-                    if !sim.config(v).freed.contains(j) {
+                    if !cfg.freed.contains(j) {
                         let (r1, r2) = sim.residual(v, j);
                         max_residual[0] = max_residual[0].max(r1.abs());
                         max_residual[1] = max_residual[1].max(r2.abs());

@@ -1,0 +1,332 @@
+//! The largest integration step the model admits: eigenvalues of the
+//! linearised vehicle model at its operating points, against the stability
+//! region of the classical Runge-Kutta method (RK4).
+//!
+//! The vehicle's 14 equations are linearised by central differences of
+//! [`vehicle_derivatives`] (`f64`) at operating points that cover what a run
+//! meets: at rest, on the way up to cruise and at cruise, each with all four
+//! wheels driven, with the front axle freed (Case I: `k = 0`) and as a
+//! removed vehicle (no voltage, front wheels steered by `alpha_e`), under the
+//! leader's cruise voltage and the supply voltage. (The stiff modes, the
+//! winding and the tyre slip, do not stiffen with speed: slip is a speed
+//! difference, and the tyre's `tanh` is steepest at zero slip, so the first
+//! seconds of a run hold the stiffest states.) For every eigenvalue
+//! `lambda` with a negative real part, the largest `h` with
+//! `|R(lambda s)| <= 1` for every `s` in `(0, h]` is found, where
+//! `R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` is RK4's amplification factor
+//! (complex eigenvalues included, so oscillatory modes get their own,
+//! tighter bound than the real-axis `2.785 / |lambda|`). The step limit is
+//! the smallest such `h`. The platoon's interdistance law acts once per step
+//! on held commands (not inside the RK4 stages), and its modes are slow
+//! (seconds), so the vehicle's modes set the limit.
+
+use super::vehicle::{vehicle_derivatives, VehicleConsts, VehicleInputs, NS};
+use super::wheel::WheelDrive;
+use super::Params;
+use nalgebra::{Complex, SMatrix};
+
+/// The step limit of a parameter set and the mode that sets it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLimit {
+    /// Largest stable RK4 step [s].
+    pub dt_max: f64,
+    /// The eigenvalue that sets it [1/s].
+    pub eigenvalue: Complex<f64>,
+    /// The operating point where it was found.
+    pub point: &'static str,
+    /// Largest eigenvalue modulus over all operating points [1/s].
+    pub fastest_rate: f64,
+}
+
+/// RK4's amplification factor `R(z)` for `y' = lambda y`, `z = lambda h`.
+pub fn rk4_amplification(z: Complex<f64>) -> Complex<f64> {
+    let one = Complex::new(1.0, 0.0);
+    one + z * (one + z * (Complex::new(0.5, 0.0) + z * (one / 6.0 + z / 24.0)))
+}
+
+/// Largest `h` such that `|R(lambda s)| <= 1` for every `s` in `(0, h]`;
+/// `None` for an eigenvalue without a negative real part (a neutral mode,
+/// such as position or heading, or a growing one: no step makes RK4 damp it).
+pub fn rk4_step_bound(lambda: Complex<f64>) -> Option<f64> {
+    if lambda.re >= 0.0 || lambda.norm() == 0.0 {
+        return None;
+    }
+    let stable = |h: f64| rk4_amplification(lambda * h).norm() <= 1.0;
+    // the region reaches at most |z| = 2.9 (its extent on the real axis is
+    // 2.785, on the imaginary axis 2 sqrt 2); scan the ray, then bisect
+    let end = 3.0 / lambda.norm();
+    let n = 3000;
+    let mut lo = 0.0;
+    for k in 1..=n {
+        let h = end * k as f64 / n as f64;
+        if !stable(h) {
+            let mut hi = h;
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if stable(mid) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            return Some(lo);
+        }
+        lo = h;
+    }
+    Some(end)
+}
+
+/// Jacobian `d f / d x` of the vehicle equations at state `s`, by central
+/// differences.
+pub fn jacobian(
+    vc: &VehicleConsts<f64>,
+    inp: &VehicleInputs<f64>,
+    s: &[f64; NS],
+) -> SMatrix<f64, NS, NS> {
+    let mut jac = SMatrix::<f64, NS, NS>::zeros();
+    for c in 0..NS {
+        let h = 1e-6 * s[c].abs().max(1.0);
+        let (mut up, mut down) = (*s, *s);
+        up[c] += h;
+        down[c] -= h;
+        let (fu, fd) = (
+            vehicle_derivatives(vc, inp, &up),
+            vehicle_derivatives(vc, inp, &down),
+        );
+        for r in 0..NS {
+            jac[(r, c)] = (fu[r] - fd[r]) / (2.0 * h);
+        }
+    }
+    jac
+}
+
+/// How a vehicle is configured at an operating point.
+#[derive(Debug, Clone, Copy)]
+enum Config {
+    Driven,
+    FrontFreed,
+    Removed,
+}
+
+fn inputs(p: &Params, cfg: Config, u: f64) -> VehicleInputs<f64> {
+    let nominal = WheelDrive::<f64>::from_params(&p.vehicle.motor);
+    let mut inp = VehicleInputs {
+        drive: [nominal; 4],
+        u: [u; 4],
+        tau_f: [0.0; 4],
+        alpha: [0.0; 4],
+        cos_alpha: [1.0; 4],
+        sin_alpha: [0.0; 4],
+        inv_l_m: [0.0; 4],
+        inv_j_a: [0.0; 4],
+    };
+    match cfg {
+        Config::Driven => {}
+        Config::FrontFreed => {
+            for j in 0..2 {
+                inp.drive[j].k = 0.0;
+                inp.u[j] = 0.0;
+            }
+        }
+        Config::Removed => {
+            let a = p.platoon.alpha_e;
+            inp.u = [0.0; 4];
+            for j in 0..2 {
+                inp.alpha[j] = a;
+                inp.cos_alpha[j] = a.cos();
+                inp.sin_alpha[j] = a.sin();
+            }
+        }
+    }
+    inp.update_reciprocals();
+    inp
+}
+
+/// Smallest RK4 bound over the eigenvalues at one state, with the eigenvalue
+/// and the largest modulus.
+fn bound_at(
+    vc: &VehicleConsts<f64>,
+    inp: &VehicleInputs<f64>,
+    s: &[f64; NS],
+) -> (f64, Complex<f64>, f64) {
+    let eig = jacobian(vc, inp, s).complex_eigenvalues();
+    let mut best = (f64::INFINITY, Complex::new(0.0, 0.0), 0.0f64);
+    for &l in eig.iter() {
+        best.2 = best.2.max(l.norm());
+        if let Some(h) = rk4_step_bound(l) {
+            if h < best.0 {
+                best.0 = h;
+                best.1 = l;
+            }
+        }
+    }
+    best
+}
+
+fn rk4(vc: &VehicleConsts<f64>, inp: &VehicleInputs<f64>, s: &mut [f64; NS], h: f64) {
+    let f = |x: &[f64; NS]| vehicle_derivatives(vc, inp, x);
+    let add = |x: &[f64; NS], k: &[f64; NS], a: f64| std::array::from_fn(|i| x[i] + a * k[i]);
+    let k1 = f(s);
+    let k2 = f(&add(s, &k1, h / 2.0));
+    let k3 = f(&add(s, &k2, h / 2.0));
+    let k4 = f(&add(s, &k3, h));
+    for i in 0..NS {
+        s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
+
+/// The RK4 step limit of a parameter set (see the module's documentation).
+pub fn step_limit(p: &Params) -> StepLimit {
+    let vc = VehicleConsts::<f64>::from_params(&p.vehicle);
+    let mut out = StepLimit {
+        dt_max: f64::INFINITY,
+        eigenvalue: Complex::new(0.0, 0.0),
+        point: "",
+        fastest_rate: 0.0,
+    };
+    let mut consider = |b: (f64, Complex<f64>, f64), point: &'static str| {
+        out.fastest_rate = out.fastest_rate.max(b.2);
+        if b.0 < out.dt_max {
+            out.dt_max = b.0;
+            out.eigenvalue = b.1;
+            out.point = point;
+        }
+    };
+    let rest = [0.0; NS];
+    // the way to cruise, integrated well inside the bound at rest
+    let snapshots = [0.01, 0.1, 1.0, 3.0];
+    let points = [
+        (Config::Driven, p.platoon.u_lead, "driven, lead voltage"),
+        (Config::Driven, p.platoon.u_max, "driven, supply voltage"),
+        (
+            Config::FrontFreed,
+            p.platoon.u_lead,
+            "front axle freed, lead voltage",
+        ),
+        (
+            Config::FrontFreed,
+            p.platoon.u_max,
+            "front axle freed, supply voltage",
+        ),
+    ];
+    for (cfg, u, name) in points {
+        let inp = inputs(p, cfg, u);
+        let at_rest = bound_at(&vc, &inp, &rest);
+        consider(at_rest, name);
+        let h = (0.5 / at_rest.2.max(1.0)).min(1e-3);
+        let mut s = rest;
+        let mut t = 0.0;
+        for &ts in &snapshots {
+            while t < ts {
+                rk4(&vc, &inp, &mut s, h);
+                t += h;
+            }
+            if s.iter().all(|x| x.is_finite()) {
+                consider(bound_at(&vc, &inp, &s), name);
+            }
+        }
+        if matches!(cfg, Config::Driven) && s.iter().all(|x| x.is_finite()) {
+            // leaving the platoon from this state: no voltage, steered
+            let removed = inputs(p, Config::Removed, 0.0);
+            consider(
+                bound_at(&vc, &removed, &s),
+                "removed vehicle, leaving at speed",
+            );
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn real_axis_bound_is_rk4s() {
+        // RK4's stability interval on the negative real axis is [-2.7853, 0]
+        let h = rk4_step_bound(Complex::new(-1.0, 0.0)).unwrap();
+        assert!((h - 2.785_293_563_405_282).abs() < 1e-9, "{h}");
+    }
+
+    #[test]
+    fn imaginary_axis_bound_is_two_sqrt_two() {
+        // a lightly damped oscillation: the bound tends to 2 sqrt 2 / |lambda|
+        let h = rk4_step_bound(Complex::new(-1e-9, 1.0)).unwrap();
+        assert!((h - 2.0 * 2f64.sqrt()).abs() < 1e-3, "{h}");
+    }
+
+    #[test]
+    fn neutral_and_growing_modes_have_no_bound() {
+        assert_eq!(rk4_step_bound(Complex::new(0.0, 0.0)), None);
+        assert_eq!(rk4_step_bound(Complex::new(0.5, 3.0)), None);
+    }
+
+    #[test]
+    fn bound_is_the_edge_of_the_region() {
+        // property: along many rays, |R| <= 1 just inside the bound and > 1 just outside
+        for k in 1..200 {
+            let phi = std::f64::consts::FRAC_PI_2 * (1.0 + k as f64 / 200.0);
+            let lambda = Complex::from_polar(37.0, phi);
+            let h = rk4_step_bound(lambda).unwrap();
+            assert!(rk4_amplification(lambda * h * (1.0 - 1e-9)).norm() <= 1.0);
+            assert!(rk4_amplification(lambda * h * (1.0 + 1e-6)).norm() > 1.0);
+            for s in 1..100 {
+                let z = lambda * h * (s as f64 / 100.0);
+                assert!(
+                    rk4_amplification(z).norm() <= 1.0 + 1e-12,
+                    "ray {phi}, s {s}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_the_wheel_equations_at_rest() {
+        // at rest the winding's entries are exact: di/di = -R_m / L_m,
+        // di/dw = -k / L_m, dw/di = k / J_a
+        let p = Params::default();
+        let vc = VehicleConsts::<f64>::from_params(&p.vehicle);
+        let inp = inputs(&p, Config::Driven, 60.0);
+        let jac = jacobian(&vc, &inp, &[0.0; NS]);
+        let m = &p.vehicle.motor;
+        for j in 0..4 {
+            let (i, w) = (super::super::vehicle::I0 + j, super::super::vehicle::W0 + j);
+            assert!((jac[(i, i)] + m.r_m / m.l_m).abs() < 1e-6 * m.r_m / m.l_m);
+            assert!((jac[(i, w)] + m.k / m.l_m).abs() < 1e-6 * m.k / m.l_m);
+            assert!((jac[(w, i)] - m.k / m.j_a).abs() < 1e-6 * m.k / m.j_a);
+        }
+    }
+
+    #[test]
+    fn limit_of_the_defaults_is_the_slip_mode() {
+        let l = step_limit(&Params::default());
+        // the wheel-slip mode rad^2 C_x / J_a + 4 C_x / m = 574 1/s sets it
+        assert!(l.dt_max > 4.0e-3 && l.dt_max < 5.2e-3, "{l:?}");
+        assert!(l.fastest_rate > 500.0 && l.fastest_rate < 700.0, "{l:?}");
+    }
+
+    #[test]
+    fn a_stiffer_tyre_lowers_the_limit_in_proportion() {
+        let p = Params::default();
+        let mut q = p.clone();
+        q.vehicle.c_x *= 10.0;
+        let (a, b) = (step_limit(&p).dt_max, step_limit(&q).dt_max);
+        assert!(b < a / 5.0, "{a} {b}");
+    }
+
+    #[test]
+    fn rk4_is_stable_below_the_limit_and_unstable_above() {
+        // the true test of the limit: integrate the linearised model at the
+        // limiting point with steps just below and just above it
+        for q in [Params::default(), {
+            let mut q = Params::default();
+            q.vehicle.motor.l_m = 1e-4; // the winding becomes the fastest mode
+            q
+        }] {
+            let l = step_limit(&q);
+            let lambda = l.eigenvalue;
+            assert!(rk4_amplification(lambda * l.dt_max * 0.999).norm() <= 1.0);
+            assert!(rk4_amplification(lambda * l.dt_max * 1.01).norm() > 1.0);
+        }
+    }
+}
