@@ -1,5 +1,6 @@
 //! Error type of the library. The CLI maps [`Error::exit_code`] to the process
-//! exit status: 2 for bad usage or bad input, 1 for anything else.
+//! exit status: 2 for bad usage or bad input, 130 for an interruption
+//! (Ctrl-C), 1 for anything else.
 
 use std::path::PathBuf;
 
@@ -23,6 +24,10 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// Stopped by an interruption (Ctrl-C) (exit code 130, as a shell
+    /// reports a process ended by SIGINT).
+    #[error("{0}")]
+    Interrupted(String),
     /// Anything else (exit code 1).
     #[error("{0}")]
     Other(String),
@@ -40,10 +45,12 @@ impl Error {
         }
     }
 
-    /// Process exit code for this error: 2 for usage and input errors, 1 otherwise.
+    /// Process exit code for this error: 2 for usage and input errors, 130
+    /// for an interruption, 1 otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Usage(_) | Error::Input { .. } => 2,
+            Error::Interrupted(_) => 130,
             _ => 1,
         }
     }

@@ -49,7 +49,10 @@ fn list_devices_finds_an_adapter_under_ci() {
     for d in &devices {
         eprintln!("adapter: {d:?}");
         assert!(!d.name.is_empty() && !d.backend.is_empty(), "{d:?}");
-        assert_eq!(d.hardware, d.device_type != "Cpu", "{d:?}");
+        // software: typed Cpu, or a known software rasteriser's name (GL llvmpipe)
+        if d.device_type == "Cpu" || d.name.to_lowercase().contains("llvmpipe") {
+            assert!(!d.hardware, "{d:?}");
+        }
     }
     if common::ci() {
         assert!(!devices.is_empty(), "CI is set but no adapter was found");
@@ -83,6 +86,7 @@ fn requiring_hardware_never_gives_a_software_adapter() {
         Ok(adapter) => {
             let info = adapter.get_info();
             assert_ne!(info.device_type, wgpu::DeviceType::Cpu, "{info:?}");
+            assert!(!gpu::is_software(&info.name, info.device_type), "{info:?}");
         }
         Err(e) => {
             let msg = e.to_string();

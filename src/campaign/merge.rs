@@ -40,8 +40,85 @@ fn bad(msg: String) -> Error {
     Error::Usage(msg)
 }
 
-/// Reads a shard folder's `summary.json`.
+/// The files of a campaign output that a merge reads: each must be listed
+/// in its manifest.
+pub const MERGED_INPUTS: [&str; 4] = ["campaign.toml", "runs.csv", "faults.csv", "summary.json"];
+
+/// Verifies a campaign output folder against its `manifest.json`: every
+/// file listed there exists with its size and SHA-256, and the files a merge
+/// reads are listed. Returns the manifest. A missing manifest, a missing or
+/// changed file is a usage error naming the folder and the file.
+pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
+    use crate::report::campaign::{file_digest, MANIFEST};
+    let p = dir.join(MANIFEST);
+    let text = match std::fs::read_to_string(&p) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(bad(format!(
+                "{}: no {MANIFEST}: not a complete campaign output (interrupted, or written by a version without manifests)",
+                dir.display()
+            )))
+        }
+        Err(e) => return Err(bad(format!("{}: {e}", p.display()))),
+    };
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Input {
+        path: p.clone(),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    })?;
+    let Some(files) = v["files"].as_object() else {
+        return Err(bad(format!("{}: {MANIFEST} has no 'files'", dir.display())));
+    };
+    for name in MERGED_INPUTS {
+        if !files.contains_key(name) {
+            return Err(bad(format!(
+                "{}: {MANIFEST} does not list {name}",
+                dir.display()
+            )));
+        }
+    }
+    for (name, want) in files {
+        let plain = Path::new(name)
+            .file_name()
+            .is_some_and(|n| n == name.as_str());
+        let (Some(sha), Some(bytes)) = (want["sha256"].as_str(), want["bytes"].as_u64()) else {
+            return Err(bad(format!(
+                "{}: {MANIFEST}: entry {name} has no valid 'sha256' and 'bytes'",
+                dir.display()
+            )));
+        };
+        if !plain || name == MANIFEST {
+            return Err(bad(format!(
+                "{}: {MANIFEST}: '{name}' is not a file of this folder",
+                dir.display()
+            )));
+        }
+        let fp = dir.join(name);
+        let (got, size) = match file_digest(&fp) {
+            Ok(d) => d,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(bad(format!(
+                    "{}: {name} is listed in {MANIFEST} but missing",
+                    dir.display()
+                )))
+            }
+            Err(e) => return Err(bad(format!("{}: {e}", fp.display()))),
+        };
+        if size != bytes || got != sha {
+            return Err(bad(format!(
+                "{}: {name} does not match {MANIFEST} ({size} bytes, SHA-256 {got}; the manifest says {bytes} bytes, {sha}): it changed after it was written",
+                dir.display()
+            )));
+        }
+    }
+    Ok(v)
+}
+
+/// Reads a shard folder's `summary.json`, after verifying the folder
+/// against its manifest ([`verify_manifest`]).
 pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
+    let manifest = verify_manifest(dir)?;
     let p = dir.join("summary.json");
     let text = std::fs::read_to_string(&p)
         .map_err(|e| bad(format!("{}: not a campaign output ({e})", dir.display())))?;
@@ -58,6 +135,20 @@ pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
         ))
     };
     let u = |x: &serde_json::Value, k: &str| x.as_u64().ok_or_else(|| field(k));
+    for (a, b, k) in [
+        (&v["campaign_sha256"], &manifest["campaign_sha256"], "campaign_sha256"),
+        (&v["seed"], &manifest["seed"], "seed"),
+        (&v["campaign_runs"], &manifest["campaign_runs"], "campaign_runs"),
+        (&v["shard"], &manifest["shard"], "shard"),
+        (&v["run_range"], &manifest["run_range"], "run_range"),
+    ] {
+        if a != b {
+            return Err(bad(format!(
+                "{}: summary.json and manifest.json disagree on '{k}' ({a} vs {b})",
+                dir.display()
+            )));
+        }
+    }
     Ok(ShardInfo {
         dir: dir.to_path_buf(),
         sha256: v["campaign_sha256"]
@@ -377,9 +468,62 @@ pub(crate) fn concatenate(
     f.sync_all().map_err(|e| Error::io(name, e))
 }
 
-/// Merges shard folders into `out`; returns the campaign and the merged result.
-pub fn merge(dirs: &[PathBuf], out: &OutputDir) -> Result<(CampaignSpec, CampaignResult)> {
-    let shards = check_shards(dirs.iter().map(|d| shard_info(d)).collect::<Result<_>>()?)?;
+/// `path` made absolute, symbolic links resolved as far as it exists.
+fn resolved(path: &Path) -> PathBuf {
+    if let Ok(p) = path.canonicalize() {
+        return p;
+    }
+    match (path.parent(), path.file_name()) {
+        (Some(parent), Some(name)) => {
+            let parent = if parent.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                parent
+            };
+            resolved(parent).join(name)
+        }
+        _ => std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()),
+    }
+}
+
+/// Checks a merge's `--out` before anything is written: not one of the
+/// shard folders, not inside one nor containing one, and not an existing
+/// folder with files in it.
+pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
+    let o = resolved(out);
+    for d in dirs {
+        let r = resolved(d);
+        let why = if r == o {
+            "is"
+        } else if o.starts_with(&r) {
+            "is inside"
+        } else if r.starts_with(&o) {
+            "contains"
+        } else {
+            continue;
+        };
+        return Err(bad(format!(
+            "--out {}: {why} the input shard {}; merge into a new folder",
+            out.display(),
+            d.display()
+        )));
+    }
+    if out.exists() {
+        let empty = std::fs::read_dir(out).is_ok_and(|mut e| e.next().is_none());
+        if !out.is_dir() || !empty {
+            return Err(bad(format!(
+                "--out {}: exists and is not an empty folder; merge into a new folder",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Merges shards (from [`shard_info`], so verified against their manifests)
+/// into `out`; returns the campaign and the merged result.
+pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, CampaignResult)> {
+    let shards = check_shards(shards)?;
     let first = &shards[0];
     let toml_path = first.dir.join("campaign.toml");
     let text = std::fs::read_to_string(&toml_path)

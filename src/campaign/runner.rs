@@ -163,21 +163,49 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
     }
 }
 
+/// For `--resume`: checks that `out`'s staging folder is empty or a partial
+/// result of this campaign file (a `campaign.toml` with the same SHA-256),
+/// before anything is written into it; anything else is refused.
+pub fn check_resumable(spec: &CampaignSpec, out: &OutputDir) -> Result<()> {
+    let staging = out.staging();
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(staging)
+        .map_err(|e| Error::io(format!("reading {}", staging.display()), e))?
+    {
+        let e = e.map_err(|e| Error::io(format!("reading {}", staging.display()), e))?;
+        if e.file_name() != crate::report::LOCK_FILE {
+            names.push(e.file_name());
+        }
+    }
+    if names.is_empty() {
+        return Ok(());
+    }
+    match std::fs::read(out.path("campaign.toml")) {
+        Ok(b) if super::spec::sha256_hex(&b) == spec.sha256 => Ok(()),
+        _ => Err(Error::Usage(format!(
+            "--resume: {} is not a partial result of this campaign file (no campaign.toml with its SHA-256 {}); nothing was written",
+            staging.display(),
+            spec.sha256
+        ))),
+    }
+}
+
 /// Runs the campaign's runs (or its shard) on `backend` into `out`.
 ///
 /// Each chunk of runs is written durably to `chunks/` in the staging folder
 /// (temporary name, fsync, rename); with `opts.resume`, complete chunks left
 /// by an interrupted run are read back instead of recomputed. At the end the
 /// chunks are concatenated into `runs.csv` and `faults.csv`.
-/// `progress(done, total)` is called after each chunk; `cancel` stops between
-/// chunks with [`Error::Other`] ("interrupted").
+/// `progress(done, total, resumed)` is called after each chunk (`resumed`:
+/// how many of the `done` runs were read back rather than computed by this
+/// process); `cancel` stops between chunks with [`Error::Interrupted`].
 pub fn run_campaign(
     spec: &CampaignSpec,
     backend: &dyn Backend,
     opts: &RunOptions,
     out: &OutputDir,
     cancel: &AtomicBool,
-    progress: &mut dyn FnMut(u64, u64),
+    progress: &mut dyn FnMut(u64, u64, u64),
 ) -> Result<CampaignResult> {
     let started = std::time::Instant::now();
     let range = shard_range(spec.runs, opts.shard);
@@ -221,10 +249,10 @@ pub fn run_campaign(
     let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;
     let mut resumed = 0;
-    progress(0, total);
+    progress(0, total, 0);
     while start < range.end {
         if cancel.load(Ordering::SeqCst) {
-            return Err(Error::Other(format!(
+            return Err(Error::Interrupted(format!(
                 "interrupted: complete chunks kept in {}; run again with --resume to continue",
                 out.staging().display()
             )));
@@ -267,7 +295,7 @@ pub fn run_campaign(
         run_parts.push(rp);
         fault_parts.push(fp);
         start = end;
-        progress(start - range.start, total);
+        progress(start - range.start, total, resumed);
     }
     super::merge::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
     super::merge::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;

@@ -36,7 +36,8 @@ pub struct RunArgs {
     /// Output folder (default: a new folder under results/).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// auto: a hardware GPU if there is one, else the CPU; gpu: any adapter (software Vulkan too); cpu.
+    /// auto: a hardware GPU if there is one, else the CPU (never a software adapter);
+    /// gpu: the best adapter, Vulkan first, software ones too (with a warning); cpu.
     #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
     backend: String,
     /// Overrides the file's run count.
@@ -146,7 +147,17 @@ pub fn select_backend(
 ) -> Result<Box<dyn Backend>, Error> {
     match kind {
         "cpu" => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
-        "gpu" => gpu_backend(false),
+        "gpu" => {
+            let b = gpu_backend(false)?;
+            if b.software() {
+                eprintln!(
+                    "warning: --backend gpu: no hardware adapter; using the software adapter {}, usually far slower than --backend cpu",
+                    b.adapter()
+                );
+            }
+            Ok(b)
+        }
+        // hardware only: auto never takes a software adapter over the CPU
         _ => match gpu_backend(true) {
             Ok(b) => Ok(b),
             Err(_) => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
@@ -176,20 +187,23 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
 }
 
 fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
-    // validate everything before the output folder exists
+    use platoon::campaign::merge;
+    // validate everything (manifests first) before the output folder exists
+    merge::check_out(&a.dirs, &a.out)?;
     let shards = a
         .dirs
         .iter()
-        .map(|d| platoon::campaign::merge::shard_info(d))
+        .map(|d| merge::shard_info(d))
         .collect::<Result<Vec<_>, _>>()?;
-    let shards = platoon::campaign::merge::check_shards(shards)?;
+    let shards = merge::check_shards(shards)?;
+    let n_shards = shards.len();
     let out = OutputDir::create(&a.out)?;
-    let (spec, result) = platoon::campaign::merge::merge(&a.dirs, &out)?;
+    let (spec, result) = merge::merge(shards, &out)?;
     report::campaign::write_campaign_reports(&spec, &result, (1, 1), &out)?;
     let dir = out.commit()?;
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies) into {}",
-        shards.len(),
+        n_shards,
         spec.name,
         spec.runs,
         spec.policies.len(),
@@ -255,9 +269,15 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             );
         });
     }
-    if a.resume && dir.join("summary.json").is_file() {
+    if a.resume && dir.exists() {
         // a requeued task whose shard finished already: check it is this one
-        let info = platoon::campaign::merge::shard_info(&dir)?;
+        // (its manifest verified); any other existing folder is refused
+        let info = platoon::campaign::merge::shard_info(&dir).map_err(|e| {
+            Error::usage(format!(
+                "--resume: --out {} exists and is not a finished result of this campaign ({e}); nothing was written",
+                dir.display()
+            ))
+        })?;
         let want = shard.unwrap_or((1, 1));
         if info.sha256 != spec.sha256
             || info.seed != spec.seed
@@ -283,6 +303,9 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         )));
     }
     let out = OutputDir::resumable(&dir, a.resume)?;
+    if a.resume {
+        platoon::campaign::runner::check_resumable(&spec, &out)?;
+    }
     let text = std::fs::read(&a.file)
         .map_err(|e| Error::io(format!("reading {}", a.file.display()), e))?;
     out.write("campaign.toml", &text)?;
@@ -299,19 +322,21 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         &opts,
         &out,
         &cancel,
-        &mut |d, t| progress.update(d, t),
+        &mut |d, t, r| progress.update(d, t, r),
     )?;
     progress.finish();
     let shard_id = shard.unwrap_or((1, 1));
     report::campaign::write_campaign_reports(&spec, &result, shard_id, &out)?;
     let dir = out.commit()?;
+    // the rate counts the runs this process computed, not those resumed
+    let computed = total - result.resumed_runs;
     println!(
         "campaign {}: {} runs x {} policies in {:.1} s ({:.1} runs/s) on {} ({})",
         spec.name,
         total,
         spec.policies.len(),
         result.seconds,
-        total as f64 / result.seconds.max(1e-9),
+        computed as f64 / result.seconds.max(1e-9),
         result.backend_kind,
         result.adapter
     );
@@ -385,6 +410,7 @@ struct Progress {
     bar: Option<indicatif::ProgressBar>,
     last: std::time::Instant,
     start: std::time::Instant,
+    resumed: u64,
 }
 
 impl Progress {
@@ -403,18 +429,27 @@ impl Progress {
             bar,
             last: std::time::Instant::now(),
             start: std::time::Instant::now(),
+            resumed: 0,
         }
     }
 
-    fn update(&mut self, done: u64, total: u64) {
+    /// `resumed` of the `done` runs were read back, not computed: they count
+    /// in the position but not in the rate.
+    fn update(&mut self, done: u64, total: u64, resumed: u64) {
         if let Some(b) = &self.bar {
             b.set_position(done);
+            if self.resumed != resumed {
+                // the bar's rate counts position steps: restart it after
+                // the jump over the resumed runs
+                self.resumed = resumed;
+                b.reset_eta();
+            }
             return;
         }
         if self.last.elapsed().as_secs_f64() >= 5.0 || (done == total && done > 0) {
             self.last = std::time::Instant::now();
             let el = self.start.elapsed().as_secs_f64();
-            let rate = done as f64 / el.max(1e-9);
+            let rate = (done - resumed) as f64 / el.max(1e-9);
             let eta = if rate > 0.0 {
                 (total - done) as f64 / rate
             } else {

@@ -98,13 +98,43 @@ fn run(cli: Cli) -> Result<(), Error> {
     }
 }
 
+/// The CPU backend as `devices` lists it.
+fn cpu_entry() -> (usize, serde_json::Value) {
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let kernel = format!(
+        "rayon, f32, {}",
+        platoon::engine::cpu::CpuKernel::detect().name()
+    );
+    let v = serde_json::json!({
+        "kind": "cpu",
+        "name": "cpu",
+        "device_type": "Cpu",
+        "backend": "cpu",
+        "driver": kernel,
+        "hardware": true,
+        "threads": threads,
+    });
+    (threads, v)
+}
+
 #[cfg(feature = "gpu")]
 fn devices(json: bool) -> Result<(), Error> {
     let list = platoon::engine::gpu::list_devices()?;
+    let (threads, cpu) = cpu_entry();
     if json {
+        // every adapter (kind "gpu": what --backend gpu chooses from), then the CPU
+        let mut all = Vec::new();
+        for d in &list {
+            let mut v = serde_json::to_value(d).map_err(|e| Error::Other(e.to_string()))?;
+            v["kind"] = "gpu".into();
+            all.push(v);
+        }
+        all.push(cpu);
         println!(
             "{}",
-            serde_json::to_string_pretty(&list).map_err(|e| Error::Other(e.to_string()))?
+            serde_json::to_string_pretty(&all).map_err(|e| Error::Other(e.to_string()))?
         );
         return Ok(());
     }
@@ -121,17 +151,18 @@ fn devices(json: bool) -> Result<(), Error> {
             if d.hardware { "" } else { " (software)" }
         );
     }
-    println!(
-        "cpu: {} threads (rayon), always available",
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    );
+    println!("cpu: {threads} threads (rayon), always available");
     Ok(())
 }
 
 #[cfg(not(feature = "gpu"))]
-fn devices(_json: bool) -> Result<(), Error> {
+fn devices(json: bool) -> Result<(), Error> {
+    let (threads, cpu) = cpu_entry();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&vec![cpu]).map_err(|e| Error::Other(e.to_string()))?);
+        return Ok(());
+    }
     println!("built without the `gpu` feature: only the CPU backend is available");
+    println!("cpu: {threads} threads (rayon), always available");
     Ok(())
 }

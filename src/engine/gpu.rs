@@ -21,7 +21,7 @@ pub struct DeviceInfo {
     pub device_type: String,
     pub backend: String,
     pub driver: String,
-    /// True for real hardware (not a software rasteriser).
+    /// True for real hardware, false for a software rasteriser ([`is_software`]).
     pub hardware: bool,
 }
 
@@ -33,9 +33,78 @@ impl From<&wgpu::AdapterInfo> for DeviceInfo {
             device_type: format!("{:?}", info.device_type),
             backend: info.backend.to_string(),
             driver: driver.trim().to_string(),
-            hardware: info.device_type != wgpu::DeviceType::Cpu,
+            hardware: !is_software(&info.name, info.device_type),
         }
     }
+}
+
+/// Names of software rasterisers, which do not always say so in their
+/// device type (Mesa's llvmpipe through GL can report `Other`).
+const SOFTWARE_NAMES: [&str; 5] = [
+    "llvmpipe",
+    "lavapipe",
+    "softpipe",
+    "swiftshader",
+    "microsoft basic render",
+];
+
+/// True for a software adapter: device type `Cpu`, or a name of a known
+/// software rasteriser (lavapipe, llvmpipe, softpipe, SwiftShader, WARP).
+pub fn is_software(name: &str, device_type: wgpu::DeviceType) -> bool {
+    let name = name.to_lowercase();
+    device_type == wgpu::DeviceType::Cpu || SOFTWARE_NAMES.iter().any(|s| name.contains(s))
+}
+
+/// What adapter choice looks at.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AdapterDesc {
+    pub name: String,
+    pub device_type: wgpu::DeviceType,
+    pub backend: wgpu::Backend,
+    /// The adapter runs compute shaders.
+    pub compute: bool,
+}
+
+/// Preference among adapters, smaller first: hardware before software;
+/// then Vulkan, then the other native APIs (Metal, DX12), then GL (whose
+/// compute path is slower, and on Mesa's llvmpipe slower by far than the CPU
+/// backend); then discrete, integrated, virtual, other GPUs.
+pub fn rank(d: &AdapterDesc) -> (u8, u8, u8) {
+    let software = u8::from(is_software(&d.name, d.device_type));
+    let backend = match d.backend {
+        wgpu::Backend::Vulkan => 0,
+        wgpu::Backend::Metal | wgpu::Backend::Dx12 => 1,
+        wgpu::Backend::Gl => 2,
+        _ => 3,
+    };
+    let device = match d.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    };
+    (software, backend, device)
+}
+
+/// The index of the adapter to use among `all`: the best by [`rank`] of
+/// those that run compute shaders, are hardware when `require_hardware`, and
+/// whose name contains `wanted_name` (lowercase) when given; the first of
+/// equals.
+pub fn choose_adapter(
+    all: &[AdapterDesc],
+    require_hardware: bool,
+    wanted_name: Option<&str>,
+) -> Option<usize> {
+    all.iter()
+        .enumerate()
+        .filter(|(_, d)| {
+            d.compute
+                && (!require_hardware || !is_software(&d.name, d.device_type))
+                && wanted_name.is_none_or(|w| d.name.to_lowercase().contains(w))
+        })
+        .min_by_key(|(k, d)| (rank(d), *k))
+        .map(|(k, _)| k)
 }
 
 /// An instance over every backend compiled in (`WGPU_BACKEND` narrows it,
@@ -57,65 +126,46 @@ pub fn list_devices() -> crate::Result<Vec<DeviceInfo>> {
         .collect())
 }
 
-/// Preference among adapters: real GPUs first, then virtual ones, then
-/// software rasterisers; native APIs before GL.
-fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
-    let device = match info.device_type {
-        wgpu::DeviceType::DiscreteGpu => 0,
-        wgpu::DeviceType::IntegratedGpu => 1,
-        wgpu::DeviceType::VirtualGpu => 2,
-        wgpu::DeviceType::Other => 3,
-        wgpu::DeviceType::Cpu => 4,
-    };
-    let backend = match info.backend {
-        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 0,
-        _ => 1,
-    };
-    (device, backend)
-}
-
-/// The best adapter able to run compute shaders; with `require_hardware`,
-/// software adapters (lavapipe, llvmpipe, WARP) are refused. `WGPU_ADAPTER_NAME`
-/// (a case-insensitive substring of the name, as in wgpu's examples) picks
-/// one by name.
+/// The best adapter able to run compute shaders ([`choose_adapter`]); with
+/// `require_hardware`, software adapters (lavapipe, llvmpipe, WARP) are
+/// refused. `WGPU_ADAPTER_NAME` (a case-insensitive substring of the name,
+/// as in wgpu's examples) picks one by name.
 pub fn select_adapter(require_hardware: bool) -> Result<wgpu::Adapter> {
-    let all = adapters();
+    let mut all = adapters();
     let wanted_name = std::env::var("WGPU_ADAPTER_NAME")
         .ok()
         .map(|s| s.to_lowercase());
-    let mut found: Vec<String> = Vec::new();
-    let mut candidates: Vec<(wgpu::Adapter, wgpu::AdapterInfo)> = Vec::new();
-    for adapter in all {
-        let info = adapter.get_info();
-        found.push(format!(
-            "{} ({:?}, {})",
-            info.name, info.device_type, info.backend
-        ));
-        let compute = adapter
-            .get_downlevel_capabilities()
-            .flags
-            .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS);
-        let hardware_ok = !require_hardware || info.device_type != wgpu::DeviceType::Cpu;
-        let name_ok = wanted_name
-            .as_ref()
-            .is_none_or(|w| info.name.to_lowercase().contains(w));
-        if compute && hardware_ok && name_ok {
-            candidates.push((adapter, info));
-        }
-    }
-    candidates.sort_by_key(|(_, info)| rank(info));
-    match candidates.into_iter().next() {
-        Some((adapter, _)) => Ok(adapter),
+    let descs: Vec<AdapterDesc> = all
+        .iter()
+        .map(|a| {
+            let info = a.get_info();
+            AdapterDesc {
+                name: info.name,
+                device_type: info.device_type,
+                backend: info.backend,
+                compute: a
+                    .get_downlevel_capabilities()
+                    .flags
+                    .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS),
+            }
+        })
+        .collect();
+    match choose_adapter(&descs, require_hardware, wanted_name.as_deref()) {
+        Some(k) => Ok(all.swap_remove(k)),
         None => {
             let what = if require_hardware {
                 "no GPU adapter found (hardware required)"
             } else {
                 "no GPU adapter found"
             };
-            let seen = if found.is_empty() {
+            let seen = if descs.is_empty() {
                 "none".to_string()
             } else {
-                found.join(", ")
+                descs
+                    .iter()
+                    .map(|d| format!("{} ({:?}, {})", d.name, d.device_type, d.backend))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             };
             let name = match &wanted_name {
                 Some(w) => format!("; WGPU_ADAPTER_NAME={w}"),
@@ -789,6 +839,69 @@ mod tests {
         assert_eq!(padded_size(1), 16);
         assert_eq!(padded_size(17), 20);
         assert_eq!(padded_size(64), 64);
+    }
+
+    #[test]
+    fn adapter_choice_prefers_hardware_then_vulkan_and_auto_never_takes_software() {
+        use wgpu::{Backend as B, DeviceType as T};
+        let a = |name: &str, device_type, backend| AdapterDesc {
+            name: name.into(),
+            device_type,
+            backend,
+            compute: true,
+        };
+        let lavapipe = a("llvmpipe (LLVM 15.0.6, 256 bits)", T::Cpu, B::Vulkan);
+        // Mesa's GL llvmpipe, as GL may report it: not typed Cpu
+        let gl_llvmpipe = a("llvmpipe (LLVM 15.0.6, 256 bits)", T::Other, B::Gl);
+        let gl_llvmpipe_cpu = a("llvmpipe (LLVM 15.0.6, 256 bits)", T::Cpu, B::Gl);
+        let swiftshader = a("SwiftShader Device (Subzero)", T::Other, B::Vulkan);
+        let warp = a("Microsoft Basic Render Driver", T::IntegratedGpu, B::Dx12);
+        let nv_vk = a("NVIDIA H100 80GB HBM3", T::DiscreteGpu, B::Vulkan);
+        let nv_gl = a("NVIDIA H100 80GB HBM3/PCIe/SSE2", T::DiscreteGpu, B::Gl);
+        let intel_vk = a("Intel(R) UHD Graphics 630", T::IntegratedGpu, B::Vulkan);
+        let intel_gl = a("Mesa Intel(R) UHD Graphics 630", T::IntegratedGpu, B::Gl);
+        let mut no_compute = a("NVIDIA old", T::DiscreteGpu, B::Vulkan);
+        no_compute.compute = false;
+        for d in [&lavapipe, &gl_llvmpipe, &gl_llvmpipe_cpu, &swiftshader, &warp] {
+            assert!(is_software(&d.name, d.device_type), "{d:?}");
+        }
+        for d in [&nv_vk, &nv_gl, &intel_vk, &intel_gl] {
+            assert!(!is_software(&d.name, d.device_type), "{d:?}");
+        }
+        // (adapters in enumeration order, pick for --backend gpu, pick for auto)
+        let cases: Vec<(Vec<&AdapterDesc>, Option<&AdapterDesc>, Option<&AdapterDesc>)> = vec![
+            // the reported case: GL llvmpipe listed first, lavapipe after
+            (vec![&gl_llvmpipe, &lavapipe], Some(&lavapipe), None),
+            (vec![&gl_llvmpipe_cpu, &lavapipe], Some(&lavapipe), None),
+            (vec![&lavapipe, &gl_llvmpipe], Some(&lavapipe), None),
+            // only GL software: --backend gpu may take it, auto never
+            (vec![&gl_llvmpipe], Some(&gl_llvmpipe), None),
+            (vec![&swiftshader, &gl_llvmpipe], Some(&swiftshader), None),
+            (vec![&warp], Some(&warp), None),
+            // hardware beats software whatever the API
+            (vec![&lavapipe, &intel_gl], Some(&intel_gl), Some(&intel_gl)),
+            (vec![&gl_llvmpipe, &lavapipe, &nv_gl], Some(&nv_gl), Some(&nv_gl)),
+            // Vulkan beats GL on the same hardware
+            (vec![&nv_gl, &nv_vk, &lavapipe], Some(&nv_vk), Some(&nv_vk)),
+            (vec![&intel_gl, &intel_vk], Some(&intel_vk), Some(&intel_vk)),
+            // discrete before integrated under one API
+            (vec![&intel_vk, &nv_vk], Some(&nv_vk), Some(&nv_vk)),
+            // no compute, no choice
+            (vec![&no_compute], None, None),
+            (vec![&no_compute, &lavapipe], Some(&lavapipe), None),
+            (vec![], None, None),
+        ];
+        for (list, gpu, auto) in cases {
+            let all: Vec<AdapterDesc> = list.iter().map(|d| (*d).clone()).collect();
+            let pick = |hw| choose_adapter(&all, hw, None).map(|k| &all[k]);
+            assert_eq!(pick(false), gpu, "--backend gpu over {list:?}");
+            assert_eq!(pick(true), auto, "auto over {list:?}");
+        }
+        // a name filter narrows the choice, still never to software for auto
+        let all = vec![nv_vk.clone(), lavapipe.clone(), intel_gl.clone()];
+        assert_eq!(choose_adapter(&all, false, Some("llvmpipe")), Some(1));
+        assert_eq!(choose_adapter(&all, true, Some("llvmpipe")), None);
+        assert_eq!(choose_adapter(&all, true, Some("intel")), Some(2));
     }
 
     #[test]

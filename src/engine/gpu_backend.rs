@@ -311,6 +311,10 @@ impl Backend for GpuBackend {
         "gpu"
     }
 
+    fn software(&self) -> bool {
+        !self.gpu.info().hardware
+    }
+
     fn adapter(&self) -> String {
         let i = self.gpu.info();
         if i.driver.is_empty() {

@@ -169,6 +169,11 @@ pub trait Backend: Sync {
     fn kind(&self) -> &'static str;
     /// The adapter or CPU description.
     fn adapter(&self) -> String;
+    /// True on a software GPU adapter (lavapipe, llvmpipe): usually far
+    /// slower than the CPU backend.
+    fn software(&self) -> bool {
+        false
+    }
     /// Runs every lane; results in lane order.
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
     /// A good number of lanes per call (bounded memory, good occupancy).

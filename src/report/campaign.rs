@@ -364,6 +364,23 @@ fn fmt(x: f64) -> String {
     }
 }
 
+/// `text` for HTML element content and attribute values: `&`, `<`, `>`,
+/// `"` and `'` replaced by their character references.
+pub fn html_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for ch in text.chars() {
+        match ch {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> String {
     let mut out = String::new();
     // in the order of the paper's Table 1
@@ -377,6 +394,7 @@ fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> Stri
             .find(|(n, _, _)| n == c)
             .map(|(_, m, i)| (if *m { "yes" } else { "no" }, if *i { "yes" } else { "no" }))
             .unwrap_or(("?", "?"));
+        let c = html_escape(c);
         out += &format!(
             "<tr><td>{c}</td><td>{m}</td><td>{i}</td><td>{}</td><td>{}</td><td>{} [{}, {}]</td><td>{}</td><td>{}</td></tr>\n",
             d.injected,
@@ -409,7 +427,7 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
             .unwrap_or_else(|| "–".into());
         policy_rows += &format!(
             "<tr><td>{}</td><td>{}</td><td>{} [{}, {}]</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{paired}</td></tr>\n",
-            p.name(),
+            html_escape(p.name()),
             s.runs,
             fmt(s.success.rate),
             fmt(s.success.ci_low),
@@ -430,14 +448,19 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
         .map(|(p, s)| {
             format!(
                 "<h3>{}</h3><table><tr><th>component</th><th>monitorable</th><th>isolable</th><th>injected</th><th>detected</th><th>rate [95 % CI]</th><th>mean delay [s]</th><th>p95 delay [s]</th></tr>\n{}</table>",
-                p.name(),
+                html_escape(p.name()),
                 coverage_rows(s, &structural)
             )
         })
         .collect::<String>();
     let figures: String = svgs
         .iter()
-        .map(|(title, svg)| format!("<figure><figcaption>{title}</figcaption>{svg}</figure>\n"))
+        .map(|(title, svg)| {
+            format!(
+                "<figure><figcaption>{}</figcaption>{svg}</figure>\n",
+                html_escape(title)
+            )
+        })
         .collect();
     format!(
         r#"<!DOCTYPE html>
@@ -457,18 +480,19 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
 {figures}
 </body></html>
 "#,
-        name = spec.name,
-        description = spec.description,
+        // every text from a file or a driver is escaped; numbers are not text
+        name = html_escape(&spec.name),
+        description = html_escape(&spec.description),
         lo = r.runs.start,
         hi = r.runs.end,
         total = spec.runs,
         seed = spec.seed,
         horizon = spec.duration,
         dt = spec.dt,
-        kind = r.backend_kind,
-        adapter = r.adapter,
+        kind = html_escape(r.backend_kind),
+        adapter = html_escape(&r.adapter),
         secs = r.seconds,
-        sha = spec.sha256,
+        sha = html_escape(&spec.sha256),
     )
 }
 
@@ -528,5 +552,72 @@ pub fn write_campaign_reports(
         ],
     );
     out.write("report.html", html.as_bytes())?;
+    write_manifest(spec, r, shard, out)?;
     Ok(summary)
+}
+
+/// The name of a campaign output folder's manifest.
+pub const MANIFEST: &str = "manifest.json";
+
+/// SHA-256 (lowercase hex) and size in bytes of the file at `path`.
+pub fn file_digest(path: &std::path::Path) -> std::io::Result<(String, u64)> {
+    use sha2::Digest;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let bytes = std::io::copy(&mut f, &mut h)?;
+    Ok((
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+        bytes,
+    ))
+}
+
+/// Writes `manifest.json`, last: the campaign's identity (campaign file
+/// SHA-256, seed, run count, shard, run range) and the SHA-256 and size of
+/// every other file in the folder, so that `campaign merge` can refuse a
+/// shard whose files changed after they were written.
+pub fn write_manifest(
+    spec: &CampaignSpec,
+    r: &CampaignResult,
+    shard: (u64, u64),
+    out: &OutputDir,
+) -> Result<()> {
+    let staging = out.staging();
+    let read_err = |e| Error::io(format!("reading {}", staging.display()), e);
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(staging).map_err(read_err)? {
+        let e = e.map_err(read_err)?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name == MANIFEST || name == super::LOCK_FILE {
+            continue;
+        }
+        if !e.file_type().map_err(read_err)?.is_file() {
+            return Err(Error::Other(format!(
+                "{}: unexpected entry {name} in a campaign output",
+                staging.display()
+            )));
+        }
+        names.push(name);
+    }
+    names.sort();
+    let mut files = serde_json::Map::new();
+    for name in names {
+        let p = out.path(&name);
+        let (sha, bytes) =
+            file_digest(&p).map_err(|e| Error::io(format!("reading {}", p.display()), e))?;
+        files.insert(name, json!({"sha256": sha, "bytes": bytes}));
+    }
+    let manifest = json!({
+        "schema_version": 1,
+        "campaign": spec.name,
+        "campaign_sha256": spec.sha256,
+        "seed": spec.seed,
+        "campaign_runs": spec.runs,
+        "shard": {"k": shard.0, "n": shard.1},
+        "run_range": [r.runs.start, r.runs.end],
+        "files": files,
+    });
+    out.write_durable(
+        MANIFEST,
+        &serde_json::to_vec_pretty(&manifest).map_err(|e| Error::Other(e.to_string()))?,
+    )
 }

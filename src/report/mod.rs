@@ -20,6 +20,51 @@ pub struct OutputDir {
     committed: bool,
     /// Keep the staging folder when dropped uncommitted (resumable runs).
     keep: bool,
+    /// The staging folder itself, opened and exclusively locked (resumable
+    /// folders, whose name is fixed); released when this value is dropped.
+    lock: Option<fs::File>,
+}
+
+/// The file in a locked staging folder that names the process holding it.
+pub const LOCK_FILE: &str = ".lock";
+
+/// Locks `staging` (an advisory `flock` on the folder itself, so that the
+/// lock stays on the folder when it is renamed into place) without waiting;
+/// a folder locked by another process is an error naming its PID.
+fn lock_staging(staging: &Path, out: &Path) -> Result<fs::File> {
+    let what = |e| Error::io(format!("locking {}", staging.display()), e);
+    let dir = fs::File::open(staging).map_err(what)?;
+    match dir.try_lock() {
+        Ok(()) => Ok(dir),
+        Err(fs::TryLockError::WouldBlock) => {
+            // the holder writes its PID right after taking the lock
+            let mut pid = String::new();
+            for _ in 0..40 {
+                pid = fs::read_to_string(staging.join(LOCK_FILE))
+                    .unwrap_or_default()
+                    .trim()
+                    .to_string();
+                if !pid.is_empty() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(25));
+            }
+            if pid.is_empty() {
+                pid = "unknown".into();
+            }
+            Err(Error::usage(format!(
+                "--out {}: in use by PID {pid} (its staging folder {} is locked); wait for it to finish or stop it",
+                out.display(),
+                staging.display()
+            )))
+        }
+        Err(fs::TryLockError::Error(e)) => Err(what(e)),
+    }
+}
+
+/// True when `dir` is a folder with nothing in it.
+fn is_empty_dir(dir: &Path) -> bool {
+    fs::read_dir(dir).is_ok_and(|mut d| d.next().is_none())
 }
 
 fn split_out(dir: &Path) -> Result<(PathBuf, String)> {
@@ -53,27 +98,54 @@ impl OutputDir {
             staging,
             committed: false,
             keep: false,
+            lock: None,
         })
     }
 
     /// A staging folder with a fixed name (`.NAME.partial`) that survives an
     /// interruption, so that `--resume` can continue from its complete chunks.
-    /// Without `resume`, a leftover partial folder is cleared first.
+    /// The folder is locked for as long as this value lives ([`LOCK_FILE`]
+    /// names the holder's PID): a second process on the same folder is
+    /// refused ("in use by PID N") before it touches anything. Without
+    /// `resume`, a leftover partial folder is then cleared.
     pub fn resumable(dir: &Path, resume: bool) -> Result<Self> {
         let (parent, name) = split_out(dir)?;
         let staging = parent.join(format!(".{name}.partial"));
-        if staging.exists() && !resume {
-            fs::remove_dir_all(&staging)
-                .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
-        }
         fs::create_dir_all(&staging)
             .map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
+        let lock = lock_staging(&staging, dir)?;
+        if !resume {
+            let entries = fs::read_dir(&staging)
+                .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
+            for entry in entries {
+                let p = entry
+                    .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?
+                    .path();
+                let r = if p.is_dir() {
+                    fs::remove_dir_all(&p)
+                } else {
+                    fs::remove_file(&p)
+                };
+                r.map_err(|e| Error::io(format!("clearing {}", p.display()), e))?;
+            }
+        }
+        fs::write(
+            staging.join(LOCK_FILE),
+            format!("{}\n", std::process::id()),
+        )
+        .map_err(|e| Error::io(format!("writing {}", staging.display()), e))?;
         Ok(OutputDir {
             final_dir: dir.to_path_buf(),
             staging,
             committed: false,
             keep: true,
+            lock: Some(lock),
         })
+    }
+
+    /// The final folder.
+    pub fn final_dir(&self) -> &Path {
+        &self.final_dir
     }
 
     /// The staging folder.
@@ -117,18 +189,40 @@ impl OutputDir {
     }
 
     /// Moves every staged file to its final name; returns the final folder.
+    ///
+    /// The final folder must not exist or be empty: results are never
+    /// written beside (or over) files already there. The staged folder is
+    /// renamed into place in one step where it can be; where it cannot (an
+    /// existing empty folder on another file system, a mount point) the
+    /// files are moved one by one, `manifest.json` last.
     pub fn commit(mut self) -> Result<PathBuf> {
-        if !self.final_dir.exists() {
-            fs::rename(&self.staging, &self.final_dir).map_err(|e| {
-                Error::io(format!("moving results to {}", self.final_dir.display()), e)
-            })?;
-        } else {
-            let entries =
-                fs::read_dir(&self.staging).map_err(|e| Error::io("reading staging folder", e))?;
-            for entry in entries {
-                let entry = entry.map_err(|e| Error::io("reading staging folder", e))?;
-                let to = self.final_dir.join(entry.file_name());
-                fs::rename(entry.path(), &to)
+        if self.lock.is_some() {
+            let _ = fs::remove_file(self.path(LOCK_FILE));
+        }
+        let refuse = |d: &Path| {
+            Error::usage(format!(
+                "--out {}: the folder exists and is not empty; nothing was written into it",
+                d.display()
+            ))
+        };
+        if self.final_dir.exists() && !is_empty_dir(&self.final_dir) {
+            return Err(refuse(&self.final_dir));
+        }
+        if let Err(e) = fs::rename(&self.staging, &self.final_dir) {
+            if !is_empty_dir(&self.final_dir) {
+                return Err(if self.final_dir.exists() {
+                    refuse(&self.final_dir)
+                } else {
+                    Error::io(format!("moving results to {}", self.final_dir.display()), e)
+                });
+            }
+            let mut entries: Vec<PathBuf> = fs::read_dir(&self.staging)
+                .and_then(|d| d.map(|e| e.map(|e| e.path())).collect())
+                .map_err(|e| Error::io("reading staging folder", e))?;
+            entries.sort_by_key(|p| p.file_name().is_some_and(|n| n == "manifest.json"));
+            for from in entries {
+                let to = self.final_dir.join(from.file_name().unwrap_or_default());
+                fs::rename(&from, &to)
                     .map_err(|e| Error::io(format!("moving {}", to.display()), e))?;
             }
             let _ = fs::remove_dir(&self.staging);
@@ -142,6 +236,9 @@ impl Drop for OutputDir {
     fn drop(&mut self) {
         if !self.committed && !self.keep {
             let _ = fs::remove_dir_all(&self.staging);
+        } else if !self.committed && self.lock.is_some() {
+            // a kept staging folder: leave it as it was, without our PID
+            let _ = fs::remove_file(self.path(LOCK_FILE));
         }
     }
 }
