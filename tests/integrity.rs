@@ -103,10 +103,20 @@ fn assert_manifest_verifies(dir: &Path) {
     for (name, want) in files {
         let bytes = std::fs::read(dir.join(name)).unwrap();
         assert_eq!(want["bytes"].as_u64(), Some(bytes.len() as u64), "{name}");
-        assert_eq!(want["sha256"].as_str(), Some(sha256_hex(&bytes).as_str()), "{name}");
+        assert_eq!(
+            want["sha256"].as_str(),
+            Some(sha256_hex(&bytes).as_str()),
+            "{name}"
+        );
     }
     let s = json(&dir.join("summary.json"));
-    for k in ["campaign_sha256", "seed", "campaign_runs", "shard", "run_range"] {
+    for k in [
+        "campaign_sha256",
+        "seed",
+        "campaign_runs",
+        "shard",
+        "run_range",
+    ] {
         assert_eq!(m[k], s[k], "{dir:?}: manifest {k}");
     }
     assert_eq!(
@@ -158,7 +168,11 @@ fn merge_refuses_a_shard_file_with_one_digit_altered() {
         let digits = digit_offsets(&original);
         assert!(digits.len() >= 3, "{file} has digits");
         // first, middle and last digit of the body, each moved by one
-        for &k in &[digits[0], digits[digits.len() / 2], digits[digits.len() - 1]] {
+        for &k in &[
+            digits[0],
+            digits[digits.len() / 2],
+            digits[digits.len() - 1],
+        ] {
             let mut bytes = original.clone();
             bytes[k] = b'0' + (bytes[k] - b'0' + 1) % 10;
             std::fs::write(victim.join(file), &bytes).unwrap();
@@ -167,14 +181,21 @@ fn merge_refuses_a_shard_file_with_one_digit_altered() {
             let err = String::from_utf8_lossy(&o.stderr);
             assert_eq!(o.status.code(), Some(2), "{file}@{k}: {}", text(&o));
             assert!(
-                err.contains(&format!("{}: {file} does not match manifest.json", victim.display())),
+                err.contains(&format!(
+                    "{}: {file} does not match manifest.json",
+                    victim.display()
+                )),
                 "{file}@{k}: {err}"
             );
             assert!(!out.exists(), "{file}@{k}: a merged folder was written");
             std::fs::write(victim.join(file), &original).unwrap();
         }
     }
-    assert_eq!(tree(root), before, "a refused merge wrote or left something");
+    assert_eq!(
+        tree(root),
+        before,
+        "a refused merge wrote or left something"
+    );
 
     // a missing file, a missing manifest, a truncated file: refused too
     type Damage = fn(&Path);
@@ -307,8 +328,14 @@ fn resume_refuses_a_folder_that_is_not_a_partial_result_of_this_campaign() {
         (&empty, "is not a finished result of this campaign"),
         (&tampered, "runs.csv does not match manifest.json"),
         (&other, "finished result of another campaign"),
-        (&staged_foreign, "is not a partial result of this campaign file"),
-        (&staged_other, "is not a partial result of this campaign file"),
+        (
+            &staged_foreign,
+            "is not a partial result of this campaign file",
+        ),
+        (
+            &staged_other,
+            "is not a partial result of this campaign file",
+        ),
     ];
     let before = tree(root);
     for (out, needle) in cases {
@@ -340,7 +367,10 @@ fn chunk_files(partial: &Path) -> Vec<PathBuf> {
 fn wait_for(what: &str, child: &mut std::process::Child, mut ok: impl FnMut() -> bool) {
     let start = Instant::now();
     while !ok() {
-        assert!(start.elapsed() < Duration::from_secs(120), "{what}: timed out");
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "{what}: timed out"
+        );
         assert!(
             child.try_wait().unwrap().is_none(),
             "{what}: the campaign finished first"
@@ -391,7 +421,9 @@ fn a_second_process_on_the_same_out_is_refused_and_leaves_the_first_alone() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    wait_for("two chunks", &mut first, || chunk_files(&partial).len() >= 2);
+    wait_for("two chunks", &mut first, || {
+        chunk_files(&partial).len() >= 2
+    });
     let pid = first.id();
     for extra in [&[][..], &["--resume"][..]] {
         let mut args = LONG.to_vec();
@@ -422,7 +454,11 @@ fn a_second_process_on_the_same_out_is_refused_and_leaves_the_first_alone() {
     let (code, err) = wait_exit(&mut first);
     assert_eq!(code, Some(130), "{err}");
     // the lock went with the first process: the second may now resume
-    let o = platoon(&run_args("tests/data/small.toml", &out, &[&LONG[..], &["--resume"]].concat()));
+    let o = platoon(&run_args(
+        "tests/data/small.toml",
+        &out,
+        &[&LONG[..], &["--resume"]].concat(),
+    ));
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_manifest_verifies(&out);
 }
@@ -443,15 +479,23 @@ fn ctrl_c_exits_130_keeps_chunks_and_resume_gives_the_same_bytes_and_its_own_rat
         .spawn()
         .unwrap();
     // most of the runs done, so that a rate over all runs would be far off
-    wait_for("30 chunks", &mut child, || chunk_files(&partial).len() >= 30);
+    wait_for("30 chunks", &mut child, || {
+        chunk_files(&partial).len() >= 30
+    });
     sigint(&child);
     let (code, err) = wait_exit(&mut child);
     assert_eq!(code, Some(130), "{err}");
-    assert!(err.contains("interrupted") && err.contains("--resume"), "{err}");
+    assert!(
+        err.contains("interrupted") && err.contains("--resume"),
+        "{err}"
+    );
     assert!(!out.exists());
     let kept = chunk_files(&partial).len();
     assert!((30..40).contains(&kept), "{kept} chunks kept");
-    assert!(!partial.join(".lock").exists(), "the PID file outlived the process");
+    assert!(
+        !partial.join(".lock").exists(),
+        "the PID file outlived the process"
+    );
     let o = platoon(&run_args(
         "tests/data/small.toml",
         &out,
@@ -541,8 +585,18 @@ k = [0.2, 0.6]
     let out = dir.path().join("r");
     run_ok(file.to_str().unwrap(), &out, &[]);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    for raw in ["<script", "</script>", "</p><h1>", "<h1>big", "alert('d')", "\"quoted\""] {
-        assert!(!html.contains(raw), "report.html contains {raw:?} unescaped");
+    for raw in [
+        "<script",
+        "</script>",
+        "</p><h1>",
+        "<h1>big",
+        "alert('d')",
+        "\"quoted\"",
+    ] {
+        assert!(
+            !html.contains(raw),
+            "report.html contains {raw:?} unescaped"
+        );
     }
     for escaped in [
         "x&lt;script&gt;alert(1)&lt;/script&gt;",

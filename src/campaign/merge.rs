@@ -136,9 +136,17 @@ pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
     };
     let u = |x: &serde_json::Value, k: &str| x.as_u64().ok_or_else(|| field(k));
     for (a, b, k) in [
-        (&v["campaign_sha256"], &manifest["campaign_sha256"], "campaign_sha256"),
+        (
+            &v["campaign_sha256"],
+            &manifest["campaign_sha256"],
+            "campaign_sha256",
+        ),
         (&v["seed"], &manifest["seed"], "seed"),
-        (&v["campaign_runs"], &manifest["campaign_runs"], "campaign_runs"),
+        (
+            &v["campaign_runs"],
+            &manifest["campaign_runs"],
+            "campaign_runs",
+        ),
         (&v["shard"], &manifest["shard"], "shard"),
         (&v["run_range"], &manifest["run_range"], "run_range"),
     ] {

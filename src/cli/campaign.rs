@@ -149,11 +149,8 @@ pub fn select_backend(
         "cpu" => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
         "gpu" => {
             let b = gpu_backend(false)?;
-            if b.software() {
-                eprintln!(
-                    "warning: --backend gpu: no hardware adapter; using the software adapter {}, usually far slower than --backend cpu",
-                    b.adapter()
-                );
+            if let Some(w) = software_warning(b.as_ref()) {
+                eprintln!("{w}");
             }
             Ok(b)
         }
@@ -163,6 +160,17 @@ pub fn select_backend(
             Err(_) => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
         },
     }
+}
+
+/// The warning `--backend gpu` prints when its choice is a software adapter
+/// (chosen only when there is no hardware one).
+fn software_warning(b: &dyn Backend) -> Option<String> {
+    b.software().then(|| {
+        format!(
+            "warning: --backend gpu: no hardware adapter; using the software adapter {}, usually far slower than --backend cpu",
+            b.adapter()
+        )
+    })
 }
 
 #[cfg(feature = "gpu")]
@@ -477,6 +485,42 @@ mod tests {
                 .find(|(n, _)| *n == k)
                 .map(|(_, v)| v.to_string())
         }
+    }
+
+    struct Fake(bool);
+    impl Backend for Fake {
+        fn kind(&self) -> &'static str {
+            "gpu"
+        }
+        fn adapter(&self) -> String {
+            "llvmpipe (gl)".into()
+        }
+        fn software(&self) -> bool {
+            self.0
+        }
+        fn run_lanes(
+            &self,
+            _: &platoon::engine::BatchConfig,
+            _: &[platoon::engine::Lane<'_>],
+        ) -> Result<Vec<platoon::engine::LaneMetrics>, Error> {
+            Err(Error::Other("fake".into()))
+        }
+        fn preferred_batch(&self) -> usize {
+            1
+        }
+    }
+
+    #[test]
+    fn a_software_adapter_gets_a_warning_naming_it() {
+        let w = software_warning(&Fake(true)).expect("a warning");
+        assert!(
+            w.starts_with("warning: --backend gpu") && w.contains("llvmpipe (gl)"),
+            "{w}"
+        );
+        assert_eq!(software_warning(&Fake(false)), None);
+        // the CPU backend is never software
+        let cpu = CpuBackend::with_kernel(Some(1), CpuKernel::Scalar).unwrap();
+        assert_eq!(software_warning(&cpu), None);
     }
 
     #[test]

@@ -159,7 +159,10 @@ fn devices(json: bool) -> Result<(), Error> {
 fn devices(json: bool) -> Result<(), Error> {
     let (threads, cpu) = cpu_entry();
     if json {
-        println!("{}", serde_json::to_string_pretty(&vec![cpu]).map_err(|e| Error::Other(e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&vec![cpu]).map_err(|e| Error::Other(e.to_string()))?
+        );
         return Ok(());
     }
     println!("built without the `gpu` feature: only the CPU backend is available");

@@ -862,14 +862,24 @@ mod tests {
         let intel_gl = a("Mesa Intel(R) UHD Graphics 630", T::IntegratedGpu, B::Gl);
         let mut no_compute = a("NVIDIA old", T::DiscreteGpu, B::Vulkan);
         no_compute.compute = false;
-        for d in [&lavapipe, &gl_llvmpipe, &gl_llvmpipe_cpu, &swiftshader, &warp] {
+        for d in [
+            &lavapipe,
+            &gl_llvmpipe,
+            &gl_llvmpipe_cpu,
+            &swiftshader,
+            &warp,
+        ] {
             assert!(is_software(&d.name, d.device_type), "{d:?}");
         }
         for d in [&nv_vk, &nv_gl, &intel_vk, &intel_gl] {
             assert!(!is_software(&d.name, d.device_type), "{d:?}");
         }
         // (adapters in enumeration order, pick for --backend gpu, pick for auto)
-        let cases: Vec<(Vec<&AdapterDesc>, Option<&AdapterDesc>, Option<&AdapterDesc>)> = vec![
+        let cases: Vec<(
+            Vec<&AdapterDesc>,
+            Option<&AdapterDesc>,
+            Option<&AdapterDesc>,
+        )> = vec![
             // the reported case: GL llvmpipe listed first, lavapipe after
             (vec![&gl_llvmpipe, &lavapipe], Some(&lavapipe), None),
             (vec![&gl_llvmpipe_cpu, &lavapipe], Some(&lavapipe), None),
@@ -880,7 +890,11 @@ mod tests {
             (vec![&warp], Some(&warp), None),
             // hardware beats software whatever the API
             (vec![&lavapipe, &intel_gl], Some(&intel_gl), Some(&intel_gl)),
-            (vec![&gl_llvmpipe, &lavapipe, &nv_gl], Some(&nv_gl), Some(&nv_gl)),
+            (
+                vec![&gl_llvmpipe, &lavapipe, &nv_gl],
+                Some(&nv_gl),
+                Some(&nv_gl),
+            ),
             // Vulkan beats GL on the same hardware
             (vec![&nv_gl, &nv_vk, &lavapipe], Some(&nv_vk), Some(&nv_vk)),
             (vec![&intel_gl, &intel_vk], Some(&intel_vk), Some(&intel_vk)),

@@ -129,11 +129,8 @@ impl OutputDir {
                 r.map_err(|e| Error::io(format!("clearing {}", p.display()), e))?;
             }
         }
-        fs::write(
-            staging.join(LOCK_FILE),
-            format!("{}\n", std::process::id()),
-        )
-        .map_err(|e| Error::io(format!("writing {}", staging.display()), e))?;
+        fs::write(staging.join(LOCK_FILE), format!("{}\n", std::process::id()))
+            .map_err(|e| Error::io(format!("writing {}", staging.display()), e))?;
         Ok(OutputDir {
             final_dir: dir.to_path_buf(),
             staging,
