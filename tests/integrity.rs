@@ -658,3 +658,42 @@ fn devices_json_lists_the_cpu_and_auto_never_takes_a_software_adapter() {
         );
     }
 }
+
+#[test]
+fn scenario_refuses_an_out_folder_with_files_before_running() {
+    let dir = tempfile::tempdir().unwrap();
+    let foreign = dir.path().join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("summary.json"), b"{\"mine\": true}").unwrap();
+    let before = tree(dir.path());
+    let o = platoon(&[
+        "scenario",
+        "normal",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--out",
+        foreign.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        err.contains("--out") && err.contains("not an empty folder"),
+        "{err}"
+    );
+    assert_eq!(tree(dir.path()), before);
+    // an empty folder receives the results
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let o = platoon(&[
+        "scenario",
+        "normal",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--out",
+        empty.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(empty.join("summary.json").is_file());
+}

@@ -516,16 +516,7 @@ pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
             d.display()
         )));
     }
-    if out.exists() {
-        let empty = std::fs::read_dir(out).is_ok_and(|mut e| e.next().is_none());
-        if !out.is_dir() || !empty {
-            return Err(bad(format!(
-                "--out {}: exists and is not an empty folder; merge into a new folder",
-                out.display()
-            )));
-        }
-    }
-    Ok(())
+    crate::report::check_out_free(out)
 }
 
 /// Merges shards (from [`shard_info`], so verified against their manifests)

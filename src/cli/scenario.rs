@@ -45,6 +45,9 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         spec.run.dt,
         a.precision
     );
+    if let Some(dir) = &a.out {
+        report::check_out_free(dir)?;
+    }
     let result = if a.precision == "f32" {
         run_scenario::<f32>(&spec)?
     } else {

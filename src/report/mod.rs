@@ -67,6 +67,19 @@ fn is_empty_dir(dir: &Path) -> bool {
     fs::read_dir(dir).is_ok_and(|mut d| d.next().is_none())
 }
 
+/// Checks, before any work, that `--out dir` can receive results: it does
+/// not exist or is an empty folder ([`OutputDir::commit`] refuses anything
+/// else, so this only says so early).
+pub fn check_out_free(dir: &Path) -> Result<()> {
+    if dir.exists() && !is_empty_dir(dir) {
+        return Err(Error::usage(format!(
+            "--out {}: exists and is not an empty folder; results are never written beside other files",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
 fn split_out(dir: &Path) -> Result<(PathBuf, String)> {
     let parent = match dir.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
