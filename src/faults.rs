@@ -71,6 +71,90 @@ impl Component {
     pub fn is_sensor(self) -> bool {
         matches!(self, Component::SensorI | Component::SensorW)
     }
+
+    /// The physical range of a magnitude `d` of this component (for a
+    /// sensor, in `mode`; a stuck sensor ignores `d`). See
+    /// [`MagnitudeRange`] and `docs/campaigns.md`.
+    pub fn magnitude_range(self, mode: SensorMode) -> MagnitudeRange {
+        let relative = |lo: f64, lo_open: bool, why: &'static str| MagnitudeRange {
+            lo,
+            lo_open,
+            hi: MAX_RELATIVE_MAGNITUDE,
+            why,
+        };
+        match self {
+            Component::Um => MagnitudeRange {
+                lo: -1.0,
+                lo_open: false,
+                hi: 1.0,
+                why: "U = U_cmd (1 - d) stays between 0 and 2 U_cmd",
+            },
+            Component::K => MagnitudeRange {
+                lo: -1.0,
+                lo_open: false,
+                hi: 1.0,
+                why: "k (1 - d) stays between 0 and 2 k",
+            },
+            Component::Rm => relative(-1.0, true, "R_m (1 + d) stays positive"),
+            Component::Lm => relative(-1.0, true, "L_m (1 + d) stays positive"),
+            Component::Ja => relative(-1.0, true, "J_a (1 + d) stays positive"),
+            Component::Ra => relative(-1.0, false, "R_a (1 + d) stays non-negative"),
+            Component::Tau => MagnitudeRange {
+                lo: 0.0,
+                lo_open: false,
+                hi: MAX_TAU,
+                why: "a load torque [N m] against the rotation",
+            },
+            Component::SensorI | Component::SensorW => match mode {
+                SensorMode::Gain => relative(-1.0, false, "the gain 1 + d stays non-negative"),
+                SensorMode::Bias | SensorMode::Stuck => MagnitudeRange {
+                    lo: -MAX_SENSOR_BIAS,
+                    lo_open: false,
+                    hi: MAX_SENSOR_BIAS,
+                    why: "a bias [A or rad/s]",
+                },
+            },
+        }
+    }
+}
+
+/// Largest relative magnitude of a parameter or sensor-gain fault: the
+/// parameter at most 101 times its nominal value.
+pub const MAX_RELATIVE_MAGNITUDE: f64 = 100.0;
+/// Largest absolute sensor bias [A for `D_f:i`, rad/s for `D_f:w`].
+pub const MAX_SENSOR_BIAS: f64 = 1000.0;
+/// Largest extra load torque of a `tau` fault [N m] (the nominal motor's
+/// stall torque is about 70 N m).
+pub const MAX_TAU: f64 = 1000.0;
+
+/// Where a fault magnitude `d` keeps the faulty quantity physical:
+/// `lo <= d <= hi` (`lo < d` when `lo_open`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MagnitudeRange {
+    pub lo: f64,
+    pub lo_open: bool,
+    pub hi: f64,
+    /// What the range keeps true, for messages.
+    pub why: &'static str,
+}
+
+impl MagnitudeRange {
+    pub fn contains(&self, d: f64) -> bool {
+        d.is_finite()
+            && (if self.lo_open {
+                d > self.lo
+            } else {
+                d >= self.lo
+            })
+            && d <= self.hi
+    }
+}
+
+impl std::fmt::Display for MagnitudeRange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let open = if self.lo_open { "(" } else { "[" };
+        write!(f, "{open}{}, {}]", self.lo, self.hi)
+    }
 }
 
 /// How a sensor fault corrupts the measurement (the plant stays healthy).

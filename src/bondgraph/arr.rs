@@ -29,7 +29,6 @@ use super::equations::{
 };
 use super::expr::Expr;
 use super::graph::BondGraph;
-use crate::Error;
 use std::collections::{BTreeSet, VecDeque};
 
 /// Where a relation comes from.
@@ -122,10 +121,14 @@ pub fn diagnose(g: &BondGraph) -> crate::Result<Diagnosis> {
                         arrs.push(make_arr(g, &sys, r.normalized_sign(), support, &at))
                     }
                     Err(eqs) => {
-                        return Err(Error::Other(format!(
-                            "algebraic loop through {} while deriving the ARR at {place}",
-                            sys.element_names(g, &eqs).join(", ")
-                        )))
+                        let names = sys.element_names(g, &eqs);
+                        return Err(g.error_at_name(
+                            &names,
+                            format!(
+                                "algebraic loop through {} while deriving the ARR at {place}",
+                                names.join(", ")
+                            ),
+                        ));
                     }
                 }
             }

@@ -72,7 +72,9 @@ impl CausalAssignment {
 }
 
 /// SCAP on the physical model (detectors are passive taps). A causal conflict
-/// is an [`Error::Other`] naming the elements involved.
+/// is an error naming the elements involved, located at the element or
+/// junction where it shows ([`BondGraph::error_at`]: file, line and column
+/// for a parsed model).
 pub fn assign_causality(g: &BondGraph, preference: Preference) -> crate::Result<CausalAssignment> {
     Scap::new(g, preference, false).run()
 }
@@ -143,7 +145,7 @@ impl<'a> Scap<'a> {
             }
             Ok(())
         } else {
-            Err(Error::Other(msg))
+            Err(self.g.error_at(at, msg))
         }
     }
 

@@ -575,11 +575,17 @@ pub fn state_equations(g: &BondGraph) -> crate::Result<StateEquations> {
         let d = ex
             .substitute(&st.derivative, &mut support)
             .map_err(|e| match e {
-                ExpandError::Loop(eqs) => Error::Other(format!(
-                    "algebraic loop through {} (while deriving d({})/dt)",
-                    sys.element_names(g, &eqs).join(", "),
-                    st.name
-                )),
+                ExpandError::Loop(eqs) => {
+                    let names = sys.element_names(g, &eqs);
+                    g.error_at_name(
+                        &names,
+                        format!(
+                            "algebraic loop through {} (while deriving d({})/dt)",
+                            names.join(", "),
+                            st.name
+                        ),
+                    )
+                }
                 ExpandError::Undetermined(x) => Error::Other(format!(
                     "{} is not determined by the model (while deriving d({})/dt)",
                     sys.describe_unknown(g, x),

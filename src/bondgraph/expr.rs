@@ -621,7 +621,11 @@ impl fmt::Display for Expr {
 /// caller reclassifies signals. Errors carry the 0-based character offset.
 pub fn parse_expr(src: &str) -> Result<Expr, (usize, String)> {
     let chars: Vec<char> = src.chars().collect();
-    let mut p = ExprParser { c: &chars, i: 0 };
+    let mut p = ExprParser {
+        c: &chars,
+        i: 0,
+        depth: 0,
+    };
     let e = p.sum()?;
     p.skip_ws();
     if p.i < chars.len() {
@@ -630,12 +634,32 @@ pub fn parse_expr(src: &str) -> Result<Expr, (usize, String)> {
     Ok(e)
 }
 
+/// The functions an expression may call (those [`Expr::eval`] knows).
+pub const FUNCTIONS: [&str; 7] = ["cos", "sin", "tan", "tanh", "exp", "sqrt", "abs"];
+
+/// Deepest nesting of parentheses, calls and unary minus signs in one
+/// expression (the parser recurses on each).
+pub const MAX_DEPTH: usize = 64;
+
 struct ExprParser<'a> {
     c: &'a [char],
     i: usize,
+    depth: usize,
 }
 
 impl ExprParser<'_> {
+    /// Enters one nesting level at the current offset.
+    fn enter(&mut self) -> Result<(), (usize, String)> {
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            return Err((
+                self.i,
+                format!("expression nested deeper than {MAX_DEPTH} levels"),
+            ));
+        }
+        Ok(())
+    }
+
     fn skip_ws(&mut self) {
         while self.i < self.c.len() && self.c[self.i].is_whitespace() {
             self.i += 1;
@@ -677,8 +701,11 @@ impl ExprParser<'_> {
 
     fn unary(&mut self) -> Result<Expr, (usize, String)> {
         if self.peek() == Some('-') {
+            self.enter()?;
             self.i += 1;
-            return Ok(self.unary()?.neg());
+            let e = self.unary()?.neg();
+            self.depth -= 1;
+            return Ok(e);
         }
         self.atom()
     }
@@ -688,12 +715,14 @@ impl ExprParser<'_> {
         match self.peek() {
             None => Err((self.i, "expression ends too early".into())),
             Some('(') => {
+                self.enter()?;
                 self.i += 1;
                 let e = self.sum()?;
                 if self.peek() != Some(')') {
                     return Err((self.i, "expected ')'".into()));
                 }
                 self.i += 1;
+                self.depth -= 1;
                 Ok(e)
             }
             Some(ch) if ch.is_ascii_digit() || ch == '.' => {
@@ -721,12 +750,23 @@ impl ExprParser<'_> {
                 }
                 let name: String = self.c[s0..self.i].iter().collect();
                 if self.peek() == Some('(') {
+                    if !FUNCTIONS.contains(&name.as_str()) {
+                        return Err((
+                            s0,
+                            format!(
+                                "unknown function '{name}': expected one of {}",
+                                FUNCTIONS.join(", ")
+                            ),
+                        ));
+                    }
+                    self.enter()?;
                     self.i += 1;
                     let a = self.sum()?;
                     if self.peek() != Some(')') {
                         return Err((self.i, "expected ')'".into()));
                     }
                     self.i += 1;
+                    self.depth -= 1;
                     Ok(Expr::call(&name, a))
                 } else {
                     Ok(Expr::sym(&name, SymKind::Param))
@@ -808,5 +848,48 @@ mod tests {
         assert!((v - (-1.5 + 1.0)).abs() < 1e-12);
         assert!(parse_expr("a*").is_err());
         assert_eq!(parse_expr("a $ b").unwrap_err().0, 2);
+    }
+
+    #[test]
+    fn nesting_is_limited_at_every_depth_and_kind() {
+        // (((x))), -(-(x)), cos(cos(x)), ---x: accepted up to MAX_DEPTH, refused above
+        type Nest = fn(usize) -> String;
+        let kinds: [(&str, Nest); 4] = [
+            ("parens", |n| format!("{}x{}", "(".repeat(n), ")".repeat(n))),
+            ("minus", |n| format!("{}x", "-".repeat(n))),
+            ("calls", |n| {
+                format!("{}x{}", "cos(".repeat(n), ")".repeat(n))
+            }),
+            ("mixed", |n| {
+                format!("{}x{}", "-(".repeat(n / 2), ")".repeat(n / 2))
+            }),
+        ];
+        for (what, nest) in kinds {
+            for n in [1, 2, MAX_DEPTH - 1, MAX_DEPTH] {
+                assert!(parse_expr(&nest(n)).is_ok(), "{what} {n}");
+            }
+            for n in [MAX_DEPTH + 2, 1000, 200_000] {
+                let (at, m) = parse_expr(&nest(n)).unwrap_err();
+                assert!(m.contains("nested deeper"), "{what} {n}: {m}");
+                assert!(at <= n, "{what} {n}: offset {at}");
+            }
+        }
+    }
+
+    #[test]
+    fn only_known_functions_are_accepted() {
+        for f in FUNCTIONS {
+            assert!(parse_expr(&format!("2*{f}(x)")).is_ok(), "{f}");
+        }
+        for (src, at) in [
+            ("foo(x)", 0),
+            ("2*bar(x)", 2),
+            ("a + cosh(x)", 4),
+            ("d(x)", 0),
+        ] {
+            let (off, m) = parse_expr(src).unwrap_err();
+            assert_eq!(off, at, "{src}: {m}");
+            assert!(m.contains("unknown function"), "{src}: {m}");
+        }
     }
 }

@@ -132,6 +132,8 @@ pub struct Element {
     pub explicit_param: bool,
     /// 1-based line of the declaration (0 when built in code).
     pub line: usize,
+    /// 1-based column of the name in its declaration (0 when built in code).
+    pub column: usize,
     /// Declaration order among elements and detectors (component order).
     pub seq: usize,
 }
@@ -201,6 +203,9 @@ pub enum ComponentRef {
 #[derive(Debug, Clone, Default)]
 pub struct BondGraph {
     pub name: String,
+    /// The model file it was parsed from (empty when built in code): errors
+    /// about a declared element name it, the line and the column.
+    pub path: std::path::PathBuf,
     pub elements: Vec<Element>,
     pub bonds: Vec<Bond>,
     pub detectors: Vec<Detector>,
@@ -214,6 +219,29 @@ impl BondGraph {
         BondGraph {
             name: name.to_string(),
             ..Default::default()
+        }
+    }
+
+    /// An error about node `n`: located at its declaration
+    /// ([`crate::Error::Input`], exit code 2) when the graph was parsed from
+    /// a file, else [`crate::Error::Other`].
+    pub fn error_at(&self, n: NodeId, message: String) -> crate::Error {
+        match self.elements.get(n) {
+            Some(e) if e.line > 0 && !self.path.as_os_str().is_empty() => crate::Error::Input {
+                path: self.path.clone(),
+                line: e.line,
+                column: e.column.max(1),
+                message,
+            },
+            _ => crate::Error::Other(message),
+        }
+    }
+
+    /// [`BondGraph::error_at`] the first of `names` that is a node.
+    pub fn error_at_name(&self, names: &[String], message: String) -> crate::Error {
+        match names.iter().find_map(|n| self.node(n)) {
+            Some(n) => self.error_at(n, message),
+            None => crate::Error::Other(message),
         }
     }
 
@@ -253,6 +281,7 @@ impl BondGraph {
             param,
             explicit_param,
             line: 0,
+            column: 0,
             seq,
         });
         Ok(self.elements.len() - 1)

@@ -177,6 +177,7 @@ impl Parser<'_> {
             .add_element(name, kind, param)
             .map_err(|m| self.err(line, col, m))?;
         self.g.elements[n].line = line;
+        self.g.elements[n].column = col;
         self.decl.push((line, col));
         Ok(n)
     }
@@ -421,9 +422,11 @@ pub fn parse_model(text: &str, path: &Path) -> crate::Result<BondGraph> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "model".into());
+    let mut g = BondGraph::new(&stem);
+    g.path = path.to_path_buf();
     let mut p = Parser {
         path,
-        g: BondGraph::new(&stem),
+        g,
         decl: Vec::new(),
         bonds: Vec::new(),
         detectors: Vec::new(),

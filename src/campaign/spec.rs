@@ -1,7 +1,7 @@
 //! Campaign files (TOML). Every field is documented in `docs/campaigns.md`;
 //! unknown keys are errors; every error names the file, line and column.
 
-use crate::faults::Component;
+use crate::faults::{Component, SensorMode};
 use crate::fdi::Thresholds;
 use crate::mission::MissionCriteria;
 use crate::model::{Params, PlatoonParams, VehicleParams};
@@ -31,15 +31,35 @@ struct RawCampaign {
     #[serde(default)]
     noise: RawNoise,
     #[serde(default)]
-    fdi: Option<Thresholds>,
+    fdi: Option<RawFdi>,
     #[serde(default)]
-    mission: Option<MissionCriteria>,
+    mission: Option<RawMission>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFdi {
+    #[serde(default)]
+    r1: Option<Spanned<f64>>,
+    #[serde(default)]
+    r2: Option<Spanned<f64>>,
+    #[serde(default)]
+    debounce: Option<Spanned<i64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMission {
+    #[serde(default)]
+    min_progress: Option<Spanned<f64>>,
+    #[serde(default)]
+    nominal_progress: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawHeader {
-    name: String,
+    name: Spanned<String>,
     #[serde(default)]
     description: String,
     runs: Spanned<i64>,
@@ -82,34 +102,34 @@ struct RawSpread {
 #[serde(deny_unknown_fields)]
 struct RawLead {
     /// `[[t_s, U_V], ...]`, piecewise constant.
-    profile: Spanned<Vec<(f64, f64)>>,
+    profile: Spanned<Vec<Spanned<Vec<f64>>>>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawFaults {
-    per_platoon: Spanned<(i64, i64)>,
+    per_platoon: Spanned<Vec<i64>>,
     #[serde(default)]
     vehicles: Option<Spanned<Vec<i64>>>,
     #[serde(default)]
     wheels: Option<Spanned<Vec<i64>>>,
-    onset_s: Spanned<(f64, f64)>,
+    onset_s: Spanned<Vec<f64>>,
     #[serde(default)]
-    distinct_wheels: bool,
+    distinct_wheels: Option<Spanned<bool>>,
     #[serde(default)]
     same_vehicle: bool,
     #[serde(default)]
     simultaneous: bool,
     components: Spanned<BTreeMap<String, Spanned<f64>>>,
-    magnitude: BTreeMap<String, Spanned<(f64, f64)>>,
+    magnitude: BTreeMap<String, Spanned<Vec<f64>>>,
     #[serde(default)]
     profiles: Option<Spanned<BTreeMap<String, f64>>>,
     #[serde(default)]
-    incipient_ramp_s: Option<Spanned<(f64, f64)>>,
+    incipient_ramp_s: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
-    intermittent_period_s: Option<Spanned<(f64, f64)>>,
+    intermittent_period_s: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
-    intermittent_duty: Option<Spanned<(f64, f64)>>,
+    intermittent_duty: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
     sensor_modes: Option<Spanned<BTreeMap<String, f64>>>,
 }
@@ -197,7 +217,19 @@ pub struct CampaignSpec {
     pub noise: Noise,
     pub thresholds: Thresholds,
     pub criteria: MissionCriteria,
+    /// 1-based (line, column) of `runs` in the file, for messages about the
+    /// run count ((1, 1) when built in code).
+    pub runs_location: (usize, usize),
 }
+
+/// Most runs one process (one shard, or an unsharded campaign) takes on
+/// without `--allow-huge`; beyond it, shard the campaign.
+pub const MAX_RUNS_PER_PROCESS: u64 = 10_000_000;
+
+/// The throughput the work estimate of [`CampaignSpec::check_work`] assumes
+/// [platoon-steps/s]: the CPU backend on a small two-core machine
+/// (BENCHMARKS.md), so a rough figure, not a promise.
+pub const ASSUMED_PLATOON_STEPS_PER_S: f64 = 1e7;
 
 /// 1-based (line, column) of byte offset `at` in `text`.
 pub fn line_col(text: &str, at: usize) -> (usize, usize) {
@@ -258,8 +290,22 @@ fn merge_table<T: serde::de::DeserializeOwned + serde::Serialize>(
     })
 }
 
-fn range_ok(ctx: &Ctx, r: &Spanned<(f64, f64)>, what: &str) -> Result<(f64, f64)> {
-    let (lo, hi) = *r.get_ref();
+/// The two elements of a `[a, b]` pair (exactly two).
+fn pair<T: Copy + std::fmt::Debug>(ctx: &Ctx, r: &Spanned<Vec<T>>, what: &str) -> Result<(T, T)> {
+    match r.get_ref().as_slice() {
+        [a, b] => Ok((*a, *b)),
+        v => Err(ctx.err(
+            r.span(),
+            format!(
+                "{what}: expected a pair [lo, hi] of exactly two numbers, got {} ({v:?})",
+                v.len()
+            ),
+        )),
+    }
+}
+
+fn range_ok(ctx: &Ctx, r: &Spanned<Vec<f64>>, what: &str) -> Result<(f64, f64)> {
+    let (lo, hi) = pair(ctx, r, what)?;
     if !(lo.is_finite() && hi.is_finite()) {
         return Err(ctx.err(r.span(), format!("{what}: bounds must be finite numbers")));
     }
@@ -308,6 +354,8 @@ impl CampaignSpec {
             ctx.err(span, e.message().to_string())
         })?;
         let h = &raw.campaign;
+        crate::report::check_output_name(h.name.get_ref())
+            .map_err(|m| ctx.err(h.name.span(), format!("name: {m}")))?;
         if *h.runs.get_ref() <= 0 {
             return Err(ctx.err(
                 h.runs.span(),
@@ -325,6 +373,8 @@ impl CampaignSpec {
                 format!("duration_s must be at least one step, got {duration}"),
             ));
         }
+        let steps = crate::sim::scenario::horizon_steps(duration, dt)
+            .map_err(|m| ctx.err(h.duration_s.span(), format!("duration_s: {m}")))?;
         let diag = *h.diag_period_s.get_ref();
         if !(diag.is_finite() && diag >= dt) {
             return Err(ctx.err(
@@ -332,6 +382,17 @@ impl CampaignSpec {
                 format!("diag_period_s must be at least dt_s, got {diag}"),
             ));
         }
+        if diag > duration {
+            return Err(ctx.err(
+                h.diag_period_s.span(),
+                format!(
+                    "diag_period_s {diag} s is longer than the horizon duration_s {duration} s: \
+                     no residual window would ever close"
+                ),
+            ));
+        }
+        let per_sample = crate::sim::scenario::horizon_steps(diag, dt)
+            .map_err(|m| ctx.err(h.diag_period_s.span(), format!("diag_period_s: {m}")))?;
         if h.policies.get_ref().is_empty() {
             return Err(ctx.err(h.policies.span(), "policies must name at least one policy (paper, none, free-faulty-only, remove-vehicle)"));
         }
@@ -411,13 +472,29 @@ impl CampaignSpec {
 
         let lead = match &raw.lead {
             None => crate::model::platoon::LeadProfile::constant(params.platoon.u_lead),
-            Some(l) => crate::model::platoon::LeadProfile::steps(l.profile.get_ref())
-                .map_err(|m| ctx.err(l.profile.span(), format!("lead.profile: {m}")))?,
+            Some(l) => {
+                let mut points = Vec::new();
+                for p in l.profile.get_ref() {
+                    let (t, u) = pair(&ctx, p, "lead.profile: a point [t_s, U_V]")?;
+                    if !(t.is_finite() && u.is_finite() && u.abs() <= MAX_LEAD_VOLTAGE) {
+                        return Err(ctx.err(
+                            p.span(),
+                            format!(
+                                "lead.profile: the point [{t}, {u}] needs a finite time and a \
+                                 voltage between -{MAX_LEAD_VOLTAGE} and {MAX_LEAD_VOLTAGE} V"
+                            ),
+                        ));
+                    }
+                    points.push((t, u));
+                }
+                crate::model::platoon::LeadProfile::steps(&points)
+                    .map_err(|m| ctx.err(l.profile.span(), format!("lead.profile: {m}")))?
+            }
         };
 
         let faults = match &raw.faults {
             None => None,
-            Some(f) => Some(fault_model(&ctx, f, &params)?),
+            Some(f) => Some(fault_model(&ctx, f, &params, duration)?),
         };
         let noise = Noise {
             current_std_a: non_negative(&ctx, &raw.noise.current_std_a, "noise.current_std_a")?,
@@ -427,25 +504,11 @@ impl CampaignSpec {
                 "noise.speed_std_rad_s",
             )?,
         };
-        let thresholds = raw.fdi.unwrap_or_default();
-        if !(thresholds.r1 > 0.0 && thresholds.r2 > 0.0) {
-            let at = text.find("[fdi]").unwrap_or(0);
-            return Err(ctx.err(at..at, "fdi.r1 and fdi.r2 must be positive"));
-        }
-        let criteria = raw.mission.unwrap_or_default();
-        if criteria.min_progress.is_nan()
-            || criteria.nominal_progress.is_nan()
-            || criteria.min_progress > criteria.nominal_progress
-        {
-            let at = text.find("[mission]").unwrap_or(0);
-            return Err(ctx.err(
-                at..at,
-                "mission.min_progress must not exceed mission.nominal_progress",
-            ));
-        }
+        let thresholds = fdi_thresholds(&ctx, raw.fdi.as_ref(), steps / per_sample)?;
+        let criteria = mission_criteria(&ctx, raw.mission.as_ref())?;
         Ok(CampaignSpec {
             path: path.to_path_buf(),
-            name: h.name.clone(),
+            name: h.name.get_ref().clone(),
             description: h.description.clone(),
             sha256: sha256_hex(text.as_bytes()),
             runs: *h.runs.get_ref() as u64,
@@ -461,7 +524,35 @@ impl CampaignSpec {
             noise,
             thresholds,
             criteria,
+            runs_location: line_col(text, h.runs.span().start),
         })
+    }
+
+    /// Refuses work that one process should not take on: more than
+    /// [`MAX_RUNS_PER_PROCESS`] runs (`runs_here`, this process's slice)
+    /// unless `allow_huge`. The message says what the work would take.
+    pub fn check_work(&self, runs_here: u64, allow_huge: bool) -> std::result::Result<(), String> {
+        if allow_huge || runs_here <= MAX_RUNS_PER_PROCESS {
+            return Ok(());
+        }
+        let lanes = self.policies.len() as f64 + 1.0;
+        let steps = (self.duration / self.dt).round();
+        let work = runs_here as f64 * lanes * steps;
+        let hours = work / ASSUMED_PLATOON_STEPS_PER_S / 3600.0;
+        let shards = runs_here.div_ceil(MAX_RUNS_PER_PROCESS);
+        Err(format!(
+            "{runs_here} runs in one process is above the limit of {MAX_RUNS_PER_PROCESS}: \
+             {runs_here} runs x {lanes} lanes ({} policies and the fault-free reference) x \
+             {steps} steps = {work:.3e} platoon-steps, about {} at {:.0e} platoon-steps/s; \
+             split it over machines with --shard K/N (N >= {shards}), or pass --allow-huge",
+            self.policies.len(),
+            if hours >= 48.0 {
+                format!("{:.3e} days", hours / 24.0)
+            } else {
+                format!("{hours:.1} hours")
+            },
+            ASSUMED_PLATOON_STEPS_PER_S
+        ))
     }
 
     /// Nominal run template (no faults, nominal plant) for `policy`.
@@ -481,8 +572,88 @@ impl CampaignSpec {
     }
 }
 
-fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> {
-    let (lo, hi) = *f.per_platoon.get_ref();
+/// Largest magnitude of a leader voltage in `[lead] profile` [V].
+pub const MAX_LEAD_VOLTAGE: f64 = 1000.0;
+
+fn fdi_thresholds(ctx: &Ctx, raw: Option<&RawFdi>, samples: u64) -> Result<Thresholds> {
+    let mut th = Thresholds::default();
+    let Some(raw) = raw else { return Ok(th) };
+    for (x, dst, name) in [(&raw.r1, &mut th.r1, "r1"), (&raw.r2, &mut th.r2, "r2")] {
+        if let Some(x) = x {
+            let v = *x.get_ref();
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ctx.err(
+                    x.span(),
+                    format!("fdi.{name} must be a positive finite threshold, got {v}"),
+                ));
+            }
+            *dst = v;
+        }
+    }
+    if let Some(d) = &raw.debounce {
+        let v = *d.get_ref();
+        if v < 1 {
+            return Err(ctx.err(
+                d.span(),
+                format!("fdi.debounce must be at least 1 sample, got {v}"),
+            ));
+        }
+        if v as u64 > samples {
+            return Err(ctx.err(
+                d.span(),
+                format!(
+                    "fdi.debounce {v} is more than the {samples} diagnosis samples of the horizon: \
+                     no wheel could ever be declared faulty"
+                ),
+            ));
+        }
+        th.debounce = v as u32;
+    }
+    Ok(th)
+}
+
+fn mission_criteria(ctx: &Ctx, raw: Option<&RawMission>) -> Result<MissionCriteria> {
+    let mut c = MissionCriteria::default();
+    let Some(raw) = raw else { return Ok(c) };
+    for (x, dst, name) in [
+        (&raw.min_progress, &mut c.min_progress, "min_progress"),
+        (
+            &raw.nominal_progress,
+            &mut c.nominal_progress,
+            "nominal_progress",
+        ),
+    ] {
+        if let Some(x) = x {
+            let v = *x.get_ref();
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ctx.err(
+                    x.span(),
+                    format!("mission.{name} must be a non-negative progress ratio, got {v}"),
+                ));
+            }
+            *dst = v;
+        }
+    }
+    if c.min_progress > c.nominal_progress {
+        let at = raw
+            .min_progress
+            .as_ref()
+            .or(raw.nominal_progress.as_ref())
+            .map(|x| x.span())
+            .unwrap_or(0..0);
+        return Err(ctx.err(
+            at,
+            format!(
+                "mission.min_progress {} must not exceed mission.nominal_progress {}",
+                c.min_progress, c.nominal_progress
+            ),
+        ));
+    }
+    Ok(c)
+}
+
+fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params, duration: f64) -> Result<FaultModel> {
+    let (lo, hi) = pair(ctx, &f.per_platoon, "faults.per_platoon")?;
     if lo < 0 || hi < lo || hi > 16 {
         return Err(ctx.err(
             f.per_platoon.span(),
@@ -497,25 +668,50 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
                 if l.get_ref().is_empty() {
                     return Err(ctx.err(l.span(), format!("faults.{what} must not be empty")));
                 }
-                l.get_ref()
-                    .iter()
-                    .map(|&x| {
-                        if x >= 1 && x <= max {
-                            Ok((x - 1) as usize)
-                        } else {
-                            Err(ctx.err(
-                                l.span(),
-                                format!("faults.{what}: {x} is not between 1 and {max}"),
-                            ))
-                        }
-                    })
-                    .collect()
+                let mut out: Vec<usize> = Vec::new();
+                for &x in l.get_ref() {
+                    if !(x >= 1 && x <= max) {
+                        return Err(ctx.err(
+                            l.span(),
+                            format!("faults.{what}: {x} is not between 1 and {max}"),
+                        ));
+                    }
+                    if out.contains(&((x - 1) as usize)) {
+                        return Err(
+                            ctx.err(l.span(), format!("faults.{what}: {x} is listed twice"))
+                        );
+                    }
+                    out.push((x - 1) as usize);
+                }
+                Ok(out)
             }
         }
     };
     let vehicles = pick(&f.vehicles, n, "vehicles")?;
     let wheels = pick(&f.wheels, 4, "wheels")?;
+    if let Some(d) = f.distinct_wheels.as_ref().filter(|d| *d.get_ref()) {
+        // all faults of a run may land on one vehicle (same_vehicle, or by draw)
+        if hi as usize > wheels.len() {
+            return Err(ctx.err(
+                d.span(),
+                format!(
+                    "faults.distinct_wheels cannot be honoured: up to {hi} faults per run \
+                     (faults.per_platoon) but only {} candidate wheels on a vehicle",
+                    wheels.len()
+                ),
+            ));
+        }
+    }
     let onset_s = range_ok(ctx, &f.onset_s, "faults.onset_s")?;
+    if onset_s.0 < 0.0 || onset_s.1 > duration {
+        return Err(ctx.err(
+            f.onset_s.span(),
+            format!(
+                "faults.onset_s [{}, {}]: onsets lie between 0 and the horizon duration_s {duration} s",
+                onset_s.0, onset_s.1
+            ),
+        ));
+    }
     let mut weights = [0.0; 9];
     for (name, w) in f.components.get_ref() {
         let c = Component::from_name(name).ok_or_else(|| {
@@ -529,30 +725,6 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
             f.components.span(),
             "faults.components: at least one weight must be positive",
         ));
-    }
-    let mut magnitude = [(0.0, 0.0); 9];
-    for (k, c) in Component::ALL.iter().enumerate() {
-        if weights[k] > 0.0 {
-            let r = f.magnitude.get(c.name()).ok_or_else(|| {
-                let at = ctx.text.find("[faults.magnitude").unwrap_or(0);
-                ctx.err(
-                    at..at,
-                    format!(
-                        "faults.magnitude: component '{}' has a weight but no magnitude range",
-                        c.name()
-                    ),
-                )
-            })?;
-            magnitude[k] = range_ok(ctx, r, &format!("faults.magnitude.\"{}\"", c.name()))?;
-        }
-    }
-    for (name, r) in &f.magnitude {
-        if Component::from_name(name).is_none() {
-            return Err(ctx.err(
-                r.span(),
-                format!("faults.magnitude: unknown component '{name}'"),
-            ));
-        }
     }
     let weights3 = |m: &Option<Spanned<BTreeMap<String, f64>>>,
                     names: [&str; 3],
@@ -587,73 +759,113 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> 
         }
         Ok(out)
     };
-    let profile_weights = weights3(
-        &f.profiles,
-        ["abrupt", "incipient", "intermittent"],
-        [1.0, 0.0, 0.0],
-        "profiles",
-    )?;
-    let opt_range = |r: &Option<Spanned<(f64, f64)>>, default: (f64, f64), what: &str| match r {
-        None => Ok(default),
-        Some(r) => range_ok(ctx, r, what),
-    };
-    let positive_range = |r: &Option<Spanned<(f64, f64)>>,
-                          what: &str,
-                          lo_ok: &dyn Fn(f64) -> bool,
-                          hi_ok: &dyn Fn(f64) -> bool,
-                          rule: &str|
-     -> Result<()> {
-        if let Some(r) = r {
-            let (lo, hi) = *r.get_ref();
-            if !lo_ok(lo) || !hi_ok(hi) {
-                return Err(ctx.err(r.span(), format!("{what}: [{lo}, {hi}]: {rule}")));
-            }
-        }
-        Ok(())
-    };
-    positive_range(
-        &f.incipient_ramp_s,
-        "faults.incipient_ramp_s",
-        &|x| x >= 0.0,
-        &|x| x >= 0.0,
-        "ramp durations must not be negative",
-    )?;
-    positive_range(
-        &f.intermittent_period_s,
-        "faults.intermittent_period_s",
-        &|x| x > 0.0,
-        &|x| x > 0.0,
-        "periods must be positive",
-    )?;
-    positive_range(
-        &f.intermittent_duty,
-        "faults.intermittent_duty",
-        &|x| (0.0..=1.0).contains(&x),
-        &|x| (0.0..=1.0).contains(&x),
-        "duties lie between 0 and 1",
-    )?;
-    let profiles = ProfileModel {
-        weights: profile_weights,
-        incipient_ramp_s: opt_range(&f.incipient_ramp_s, (1.0, 10.0), "faults.incipient_ramp_s")?,
-        intermittent_period_s: opt_range(
-            &f.intermittent_period_s,
-            (1.0, 5.0),
-            "faults.intermittent_period_s",
-        )?,
-        intermittent_duty: opt_range(&f.intermittent_duty, (0.2, 0.5), "faults.intermittent_duty")?,
-    };
     let sensor_modes = weights3(
         &f.sensor_modes,
         ["bias", "gain", "stuck"],
         [1.0, 0.0, 0.0],
         "sensor_modes",
     )?;
+    let mut magnitude = [(0.0, 0.0); 9];
+    for (k, c) in Component::ALL.iter().enumerate() {
+        if weights[k] > 0.0 {
+            let r = f.magnitude.get(c.name()).ok_or_else(|| {
+                let at = ctx.text.find("[faults.magnitude").unwrap_or(0);
+                ctx.err(
+                    at..at,
+                    format!(
+                        "faults.magnitude: component '{}' has a weight but no magnitude range",
+                        c.name()
+                    ),
+                )
+            })?;
+            let what = format!("faults.magnitude.\"{}\"", c.name());
+            let (lo, hi) = range_ok(ctx, r, &what)?;
+            // the whole range must be physical, in every sensor mode drawn
+            let modes: &[SensorMode] = if c.is_sensor() {
+                &[SensorMode::Bias, SensorMode::Gain, SensorMode::Stuck]
+            } else {
+                &[SensorMode::Bias]
+            };
+            for (m, &mode) in modes.iter().enumerate() {
+                if c.is_sensor() && sensor_modes[m] <= 0.0 {
+                    continue;
+                }
+                let ok = c.magnitude_range(mode);
+                if !(ok.contains(lo) && ok.contains(hi)) {
+                    let as_mode = if c.is_sensor() {
+                        format!(" (sensor mode {mode:?})").to_lowercase()
+                    } else {
+                        String::new()
+                    };
+                    return Err(ctx.err(
+                        r.span(),
+                        format!(
+                            "{what} [{lo}, {hi}]: magnitudes{as_mode} must lie in {ok} ({})",
+                            ok.why
+                        ),
+                    ));
+                }
+            }
+            magnitude[k] = (lo, hi);
+        }
+    }
+    for (name, r) in &f.magnitude {
+        if Component::from_name(name).is_none() {
+            return Err(ctx.err(
+                r.span(),
+                format!("faults.magnitude: unknown component '{name}'"),
+            ));
+        }
+    }
+    let profile_weights = weights3(
+        &f.profiles,
+        ["abrupt", "incipient", "intermittent"],
+        [1.0, 0.0, 0.0],
+        "profiles",
+    )?;
+    let opt_range = |r: &Option<Spanned<Vec<f64>>>,
+                     default: (f64, f64),
+                     what: &str,
+                     ok: &dyn Fn(f64) -> bool,
+                     rule: &str|
+     -> Result<(f64, f64)> {
+        let Some(r) = r else { return Ok(default) };
+        let (lo, hi) = range_ok(ctx, r, what)?;
+        if !ok(lo) || !ok(hi) {
+            return Err(ctx.err(r.span(), format!("{what}: [{lo}, {hi}]: {rule}")));
+        }
+        Ok((lo, hi))
+    };
+    let profiles = ProfileModel {
+        weights: profile_weights,
+        incipient_ramp_s: opt_range(
+            &f.incipient_ramp_s,
+            (1.0, 10.0),
+            "faults.incipient_ramp_s",
+            &|x| x >= 0.0,
+            "ramp durations must not be negative",
+        )?,
+        intermittent_period_s: opt_range(
+            &f.intermittent_period_s,
+            (1.0, 5.0),
+            "faults.intermittent_period_s",
+            &|x| x > 0.0,
+            "periods must be positive",
+        )?,
+        intermittent_duty: opt_range(
+            &f.intermittent_duty,
+            (0.2, 0.5),
+            "faults.intermittent_duty",
+            &|x| (0.0..=1.0).contains(&x),
+            "duties lie between 0 and 1",
+        )?,
+    };
     Ok(FaultModel {
         per_platoon: (lo as u32, hi as u32),
         vehicles,
         wheels,
         onset_s,
-        distinct_wheels: f.distinct_wheels,
+        distinct_wheels: f.distinct_wheels.as_ref().is_some_and(|d| *d.get_ref()),
         same_vehicle: f.same_vehicle,
         simultaneous: f.simultaneous,
         weights,

@@ -11,29 +11,37 @@ pub struct BenchArgs {
     backend: String,
     /// Platoons (lanes) per measurement (1024: 32 SIMD batches, enough for
     /// every CPU thread and for a GPU's occupancy to show).
-    #[arg(long, default_value_t = 1024)]
+    /// At most 1,048,576 (all lanes are in memory at once).
+    #[arg(long, default_value_t = 1024, allow_hyphen_values = true,
+          value_parser = clap::builder::RangedU64ValueParser::<u64>::new().range(1..=MAX_PLATOONS))]
     platoons: u64,
-    /// Simulated seconds per platoon.
-    #[arg(long, default_value_t = 10.0)]
+    /// Simulated seconds per platoon (a whole number of 1 ms steps, at most
+    /// 10,000,000 steps).
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true, value_parser = super::positive_f64)]
     duration: f64,
-    /// CPU threads (default: all).
-    #[arg(long)]
+    /// CPU threads, 1 to 1024 (default: all).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
     /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
     /// baseline (SSE2) or scalar (one platoon at a time, the reference).
     #[arg(long, default_value = "auto")]
     cpu_kernel: String,
-    /// Repetitions; the median is reported.
-    #[arg(long, default_value_t = 3)]
+    /// Repetitions, 1 to 1000; the median is reported.
+    #[arg(long, default_value_t = 3, allow_hyphen_values = true,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     repeat: usize,
-    /// GPU: invocations per workgroup; a comma-separated list measures each
-    /// (the mapping study of BENCHMARKS.md).
-    #[arg(long, default_value = "64", value_delimiter = ',')]
+    /// GPU: invocations per workgroup, 1 to 1024; a comma-separated list
+    /// measures each (the mapping study of BENCHMARKS.md).
+    #[arg(long, default_value = "64", value_delimiter = ',', allow_hyphen_values = true,
+          value_parser = clap::value_parser!(u32).range(1..=1024))]
     workgroup_size: Vec<u32>,
     /// One JSON object per backend instead of the table.
     #[arg(long)]
     json: bool,
 }
+
+/// Most platoons of one `platoon bench` measurement.
+const MAX_PLATOONS: u64 = 1 << 20;
 
 fn median(mut v: Vec<BenchResult>) -> BenchResult {
     v.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
@@ -41,11 +49,9 @@ fn median(mut v: Vec<BenchResult>) -> BenchResult {
 }
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
-    if a.platoons == 0 || a.duration.is_nan() || a.duration <= 0.0 || a.repeat == 0 {
-        return Err(Error::usage(
-            "--platoons, --duration and --repeat must be positive",
-        ));
-    }
+    // the parsers refuse zero and negative values; the horizon must be whole steps
+    platoon::sim::scenario::horizon_steps(a.duration, platoon::sim::scenario::DEFAULT_DT)
+        .map_err(|m| Error::usage(format!("--duration {}: {m}", a.duration)))?;
     let mut results = Vec::new();
     if a.backend != "gpu" {
         let kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;

@@ -40,10 +40,10 @@ pub struct RunArgs {
     #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
     backend: String,
     /// Overrides the file's run count.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::positive_u64)]
     runs: Option<u64>,
     /// Overrides the file's seed.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
     seed: Option<u64>,
     /// Runs only the K-th of N contiguous slices of run indices (K from 1 to N).
     #[arg(long, value_name = "K/N")]
@@ -53,22 +53,30 @@ pub struct RunArgs {
     #[arg(long, conflicts_with = "shard")]
     shard_from_env: bool,
     /// N for --shard-from-env when the environment does not give it (Kubernetes Indexed Jobs).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = super::positive_u64)]
     shard_count: Option<u64>,
     /// Continues an interrupted run into the same --out folder from its complete chunks.
     #[arg(long, requires = "out")]
     resume: bool,
-    /// CPU threads (default: all).
-    #[arg(long)]
+    /// CPU threads, 1 to 1024 (default: all).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
     /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
     /// baseline or scalar; all give bit-identical results.
     #[arg(long, default_value = "auto")]
     cpu_kernel: String,
-    /// Runs per chunk (default: the backend's choice).
-    #[arg(long, default_value_t = 0)]
+    /// Runs per chunk, 1 to 1,000,000 (default or 0: the backend's choice).
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_CHUNK))]
     chunk: usize,
+    /// Takes on more than 10,000,000 runs in this one process (see
+    /// docs/campaigns.md; shards are the better way).
+    #[arg(long)]
+    allow_huge: bool,
 }
+
+/// Most runs per chunk (`--chunk`): a chunk's draws and rows are in memory.
+const MAX_CHUNK: u64 = 1_000_000;
 
 /// `(K, N)` from the variables of a Slurm job array or a Kubernetes Indexed Job.
 pub fn shard_from_env(
@@ -97,16 +105,40 @@ pub fn shard_from_env(
                 ))
             }
         };
-        (
-            id.checked_sub(min).ok_or_else(|| {
-                Error::usage("--shard-from-env: SLURM_ARRAY_TASK_ID below SLURM_ARRAY_TASK_MIN")
-            })? + 1,
-            n,
-        )
+        let k = id.checked_sub(min).ok_or_else(|| {
+            Error::usage(format!(
+                "--shard-from-env: SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"
+            ))
+        })? + 1;
+        if n == 0 {
+            return Err(Error::usage(
+                "--shard-from-env: the array has no tasks (a shard count of 0)",
+            ));
+        }
+        if k > n {
+            return Err(Error::usage(format!(
+                "--shard-from-env: SLURM_ARRAY_TASK_ID={id} is task {k} of an array of {n} tasks \
+                 starting at {min} (SLURM_ARRAY_TASK_MIN{}): expected a task id from {min} to {}",
+                if var("SLURM_ARRAY_TASK_MIN").is_some() {
+                    ""
+                } else {
+                    " unset, taken as 0"
+                },
+                min + n - 1
+            )));
+        }
+        (k, n)
     } else if let Some(idx) = num("JOB_COMPLETION_INDEX")? {
         let n = count.ok_or_else(|| {
             Error::usage("--shard-from-env: JOB_COMPLETION_INDEX needs --shard-count N")
         })?;
+        if idx >= n {
+            return Err(Error::usage(format!(
+                "--shard-from-env: JOB_COMPLETION_INDEX={idx} (0-based) is not below --shard-count {n}: \
+                 expected an index from 0 to {}",
+                n.saturating_sub(1)
+            )));
+        }
         (idx + 1, n)
     } else {
         return Err(Error::usage(
@@ -177,6 +209,7 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
 
 fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
     // validate everything before the output folder exists
+    report::check_out_dir(&a.out)?;
     let shards = a
         .dirs
         .iter()
@@ -209,10 +242,10 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
 
 fn run_cmd(a: RunArgs) -> Result<(), Error> {
     let mut spec = CampaignSpec::load(&a.file)?;
+    if let Some(out) = &a.out {
+        report::check_out_dir(out)?;
+    }
     if let Some(r) = a.runs {
-        if r == 0 {
-            return Err(Error::usage("--runs must be at least 1"));
-        }
         spec.runs = r;
     }
     if let Some(s) = a.seed {
@@ -223,13 +256,23 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     } else {
         a.shard.as_deref().map(parse_shard).transpose()?
     };
+    let range = platoon::campaign::shard_range(spec.runs, shard);
+    spec.check_work(range.end - range.start, a.allow_huge)
+        .map_err(|m| match a.runs {
+            Some(r) => Error::usage(format!("--runs {r}: {m}")),
+            None => Error::Input {
+                path: a.file.clone(),
+                line: spec.runs_location.0,
+                column: spec.runs_location.1,
+                message: format!("runs = {}: {m}", spec.runs),
+            },
+        })?;
     let cpu_kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
     let backend = select_backend(&a.backend, a.threads, cpu_kernel)?;
     let dir = a
         .out
         .clone()
         .unwrap_or_else(|| report::default_out_dir(&spec.name));
-    let range = platoon::campaign::shard_range(spec.runs, shard);
     eprintln!(
         "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
         spec.name,

@@ -58,6 +58,54 @@ struct DevicesArgs {
     json: bool,
 }
 
+/// Most CPU threads a `--threads` may ask for.
+pub const MAX_THREADS: usize = 1024;
+
+/// Value parsers for numeric flags: with `allow_hyphen_values`, a negative
+/// number reaches them and clap's message names the flag and says what is
+/// expected ("invalid value '-1' for '--runs <RUNS>': ...").
+fn integer(s: &str, what: &str) -> Result<u64, String> {
+    let t = s.trim();
+    if t.starts_with('-') && t[1..].chars().all(|c| c.is_ascii_digit()) && t.len() > 1 {
+        return Err(format!("expected {what}, got a negative number"));
+    }
+    t.parse::<u64>()
+        .map_err(|_| format!("expected {what} (digits only, at most {})", u64::MAX))
+}
+
+/// A whole number >= 1.
+pub fn positive_u64(s: &str) -> Result<u64, String> {
+    match integer(s, "a positive whole number")? {
+        0 => Err("expected a positive whole number, got 0".into()),
+        n => Ok(n),
+    }
+}
+
+/// A whole number >= 0.
+pub fn non_negative_u64(s: &str) -> Result<u64, String> {
+    integer(s, "a non-negative whole number")
+}
+
+/// A thread count, 1 to [`MAX_THREADS`].
+pub fn thread_count(s: &str) -> Result<usize, String> {
+    let n = integer(s, &format!("a thread count from 1 to {MAX_THREADS}"))?;
+    if n == 0 || n > MAX_THREADS as u64 {
+        return Err(format!(
+            "expected a thread count from 1 to {MAX_THREADS}, got {n}"
+        ));
+    }
+    Ok(n as usize)
+}
+
+/// A finite number > 0.
+pub fn positive_f64(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("expected a positive finite number, got {x}")),
+        Err(_) => Err("expected a positive finite number".into()),
+    }
+}
+
 /// Runs the CLI; returns the process exit code.
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {

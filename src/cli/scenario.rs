@@ -37,6 +37,9 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         spec.run.diag_period = spec.run.diag_period.max(dt);
     }
     spec.validate()?;
+    if let Some(out) = &a.out {
+        report::check_out_dir(out)?;
+    }
     eprintln!(
         "scenario {}: {} vehicles, {} s, dt {} s, {}",
         name.name(),

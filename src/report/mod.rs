@@ -146,8 +146,79 @@ impl Drop for OutputDir {
     }
 }
 
-/// `results/<prefix>-YYYYMMDD-HHMMSS` (UTC), the default `--out`.
+/// Longest name of a default output folder's prefix (a campaign `name`).
+pub const MAX_OUTPUT_NAME: usize = 64;
+
+/// Checks a name that prefixes a default output folder (a campaign `name`):
+/// 1 to [`MAX_OUTPUT_NAME`] ASCII letters, digits, `_`, `-` and `.`, not
+/// starting with `.` or `-`, so that the folder stays one level under
+/// `results/`. The message says what is expected.
+pub fn check_output_name(name: &str) -> std::result::Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() {
+        return Err("must not be empty (it names the output folder under results/)".into());
+    }
+    if name.len() > MAX_OUTPUT_NAME {
+        return Err(format!(
+            "{} characters, at most {MAX_OUTPUT_NAME} (it names the output folder under results/)",
+            name.len()
+        ));
+    }
+    if let Some(c) = name.chars().find(|&c| !ok_char(c)) {
+        return Err(format!(
+            "'{name}' has the character {c:?}; a name is made of ASCII letters, digits, '_', '-' \
+             and '.' (it names the output folder under results/)"
+        ));
+    }
+    if name.starts_with('.') || name.starts_with('-') {
+        return Err(format!(
+            "'{name}' must not start with '.' or '-' (it names the output folder under results/)"
+        ));
+    }
+    Ok(())
+}
+
+/// Checks an `--out` folder before any work: not empty, and neither it nor
+/// a folder above it is an existing file. Errors are usage errors naming
+/// `--out`.
+pub fn check_out_dir(dir: &Path) -> Result<()> {
+    if dir.as_os_str().is_empty() || dir.file_name().is_none() {
+        return Err(Error::usage(format!(
+            "--out '{}': expected a folder name",
+            dir.display()
+        )));
+    }
+    for a in dir.ancestors() {
+        if a.as_os_str().is_empty() {
+            continue;
+        }
+        if a.exists() && !a.is_dir() {
+            return Err(Error::usage(if a == dir {
+                format!(
+                    "--out {}: a file exists there, expected a folder",
+                    dir.display()
+                )
+            } else {
+                format!(
+                    "--out {}: {} is a file, not a folder",
+                    dir.display(),
+                    a.display()
+                )
+            }));
+        }
+    }
+    Ok(())
+}
+
+/// `results/<prefix>-YYYYMMDD-HHMMSS` (UTC), the default `--out`. A prefix
+/// that [`check_output_name`] refuses (callers check it first) is replaced
+/// by `run`, so the folder stays under `results/`.
 pub fn default_out_dir(prefix: &str) -> PathBuf {
+    let prefix = if check_output_name(prefix).is_ok() {
+        prefix
+    } else {
+        "run"
+    };
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())

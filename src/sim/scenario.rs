@@ -65,6 +65,37 @@ pub const DEFAULT_DURATION: f64 = 60.0;
 pub const DEFAULT_STOP_DURATION: f64 = 90.0;
 /// When the leader stops in the stop scenario [s].
 pub const STOP_TIME: f64 = 55.0;
+/// Most integration steps of one run (a scenario, a campaign lane, a bench
+/// platoon): 2.8 h of simulated time at the default step. Step counts travel
+/// as `u32` to the GPU kernel and stay exact in `f32` (below 2^24).
+pub const MAX_STEPS: u64 = 10_000_000;
+/// Most memory a scenario's recorded time series may take [bytes] (1 GiB;
+/// the CSV file is larger still).
+pub const MAX_TIMESERIES_BYTES: u64 = 1 << 30;
+
+/// The step count of a horizon `duration` at step `dt` (both positive and
+/// finite): a whole number of steps, at least one, at most [`MAX_STEPS`].
+/// The message says what is wrong, without naming the key or flag.
+pub fn horizon_steps(duration: f64, dt: f64) -> std::result::Result<u64, String> {
+    let n = duration / dt;
+    if !(n.is_finite() && n <= MAX_STEPS as f64 + 0.5) {
+        return Err(format!(
+            "{duration} s at a step of {dt} s is {n:.3e} steps, above the limit of {MAX_STEPS} \
+             steps per run (at this step: at most {} s)",
+            MAX_STEPS as f64 * dt
+        ));
+    }
+    let k = n.round();
+    if k < 1.0 {
+        return Err(format!("{duration} s is shorter than one step of {dt} s"));
+    }
+    if (n - k).abs() > 1e-6 {
+        return Err(format!(
+            "{duration} s is not a whole number of steps of {dt} s ({n} steps)"
+        ));
+    }
+    Ok(k as u64)
+}
 
 /// A scenario: the run plus the mission criteria and output sampling.
 #[derive(Debug, Clone)]
@@ -157,6 +188,29 @@ impl ScenarioSpec {
                 r.duration, r.dt
             )));
         }
+        // the recorded time series first: its size is what a user can act on
+        let bytes = self.timeseries_bytes();
+        if bytes > MAX_TIMESERIES_BYTES as f64 {
+            let per_s = bytes / r.duration;
+            return Err(Error::usage(format!(
+                "--duration {} s: the time series would take {} in memory ({:.3e} rows of {} \
+                 columns, one per {} s), above the limit of {}; at most about {:.0} s can be \
+                 recorded",
+                r.duration,
+                human_bytes(bytes),
+                (r.duration / self.output_period).floor() + 1.0,
+                columns(r.params.platoon.vehicles).len(),
+                self.output_period,
+                human_bytes(MAX_TIMESERIES_BYTES as f64),
+                MAX_TIMESERIES_BYTES as f64 / per_s
+            )));
+        }
+        horizon_steps(r.duration, r.dt).map_err(|m| {
+            Error::usage(format!(
+                "--duration {} s / --dt {} s: {m}",
+                r.duration, r.dt
+            ))
+        })?;
         if !(r.diag_period.is_finite() && r.diag_period >= r.dt) {
             return Err(Error::usage(format!(
                 "the diagnosis period ({} s) must be at least one step ({} s)",
@@ -165,6 +219,16 @@ impl ScenarioSpec {
         }
         r.params.validate().map_err(Error::usage)?;
         Ok(())
+    }
+
+    /// Bytes the recorded time series takes in memory (rows of `f64`s, each
+    /// row a `Vec`), from the horizon alone (no allocation).
+    pub fn timeseries_bytes(&self) -> f64 {
+        let r = &self.run;
+        let out_every = (self.output_period / r.dt).round().max(1.0);
+        let rows = (r.duration / r.dt / out_every).floor() + 1.0;
+        let cols = columns(r.params.platoon.vehicles).len() as f64;
+        rows * (cols * 8.0 + std::mem::size_of::<Vec<f64>>() as f64)
     }
 
     /// The same platoon without faults: the reference for the progress ratio.
@@ -209,6 +273,19 @@ pub struct ScenarioResult {
     pub energy: Option<EnergyAudit>,
     /// Largest `|r1|`, `|r2|` over all masked-off-free wheels and samples.
     pub max_residual: [f64; 2],
+}
+
+/// `1.5 GiB`, `2.4 PB`: a size for messages.
+fn human_bytes(b: f64) -> String {
+    if b >= 1e15 {
+        format!("{:.1} PB", b / 1e15)
+    } else if b >= 1e12 {
+        format!("{:.1} TB", b / 1e12)
+    } else if b >= (1u64 << 30) as f64 {
+        format!("{:.1} GiB", b / (1u64 << 30) as f64)
+    } else {
+        format!("{:.1} MiB", b / (1u64 << 20) as f64)
+    }
 }
 
 fn columns(n: usize) -> Vec<String> {
