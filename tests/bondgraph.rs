@@ -391,7 +391,9 @@ fn causal_conflict_is_an_error_naming_the_elements() {
         s.contains("causal conflict") && s.contains("F1") && s.contains("F2") && s.contains("'j'"),
         "{s}"
     );
-    assert_eq!(e.exit_code(), 1);
+    // bad input: exit code 2, located at the second source
+    assert_eq!(e.exit_code(), 2);
+    assert!(s.starts_with("test.bg:3:4: "), "{s}");
     // the FSM refuses the model with the same message
     let e = fault_signature_matrix(&g, false).unwrap_err();
     assert!(e.to_string().contains("F2"), "{e}");

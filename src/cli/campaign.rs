@@ -117,7 +117,7 @@ pub fn shard_from_env(
         }
         if k > n {
             return Err(Error::usage(format!(
-                "--shard-from-env: SLURM_ARRAY_TASK_ID={id} is task {k} of an array of {n} tasks \
+                "--shard-from-env: SLURM_ARRAY_TASK_ID={id} is outside an array of {n} tasks \
                  starting at {min} (SLURM_ARRAY_TASK_MIN{}): expected a task id from {min} to {}",
                 if var("SLURM_ARRAY_TASK_MIN").is_some() {
                     ""

@@ -86,7 +86,7 @@ pub fn horizon_steps(duration: f64, dt: f64) -> std::result::Result<u64, String>
         ));
     }
     let k = n.round();
-    if k < 1.0 {
+    if n < 1.0 - 1e-6 {
         return Err(format!("{duration} s is shorter than one step of {dt} s"));
     }
     if (n - k).abs() > 1e-6 {
@@ -226,7 +226,7 @@ impl ScenarioSpec {
     pub fn timeseries_bytes(&self) -> f64 {
         let r = &self.run;
         let out_every = (self.output_period / r.dt).round().max(1.0);
-        let rows = (r.duration / r.dt / out_every).floor() + 1.0;
+        let rows = (r.duration / (out_every * r.dt)).floor() + 1.0;
         let cols = columns(r.params.platoon.vehicles).len() as f64;
         rows * (cols * 8.0 + std::mem::size_of::<Vec<f64>>() as f64)
     }
