@@ -951,3 +951,19 @@ fn scenario_horizons_fit_in_memory_and_in_steps() {
     let m = spec(1e12, 1e-3).validate().unwrap_err().to_string();
     assert!(m.contains("PB in memory"), "{m}");
 }
+
+#[test]
+fn shipped_and_test_campaigns_are_still_accepted() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut n = 0;
+    for dir in ["campaigns", "tests/data"] {
+        for e in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                CampaignSpec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 5, "{n} campaign files");
+}

@@ -871,7 +871,11 @@ mod tests {
             for n in [MAX_DEPTH + 2, 1000, 200_000] {
                 let (at, m) = parse_expr(&nest(n)).unwrap_err();
                 assert!(m.contains("nested deeper"), "{what} {n}: {m}");
-                assert!(at <= n, "{what} {n}: offset {at}");
+                // at the opener of level MAX_DEPTH + 1
+                let src: Vec<char> = nest(n).chars().collect();
+                let depth = src[..at].iter().filter(|&&c| c == '(' || c == '-').count();
+                assert!(matches!(src[at], '(' | '-'), "{what} {n}: offset {at}");
+                assert_eq!(depth, MAX_DEPTH, "{what} {n}: offset {at}");
             }
         }
     }
