@@ -967,3 +967,64 @@ fn shipped_and_test_campaigns_are_still_accepted() {
     }
     assert!(n >= 5, "{n} campaign files");
 }
+
+#[test]
+fn flags_at_their_limits_are_accepted() {
+    // a whole small campaign at the edges: one run, one thread, the largest chunk, seed 0
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join(RUN), GOOD).unwrap();
+    let o = platoon_in(
+        dir.path(),
+        &[
+            "campaign",
+            "run",
+            RUN,
+            "--backend",
+            "cpu",
+            "--runs",
+            "1",
+            "--threads",
+            "1",
+            "--chunk",
+            "1000000",
+            "--seed",
+            "0",
+            "--out",
+            "out",
+        ],
+        &[],
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(dir.path().join("out/summary.json").is_file());
+    // the default output folder is one level under results/, named by the campaign
+    let o = platoon_in(
+        dir.path(),
+        &[
+            "campaign",
+            "run",
+            RUN,
+            "--backend",
+            "cpu",
+            "--runs",
+            "1",
+            "--threads",
+            "1024",
+        ],
+        &[],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let made: Vec<_> = std::fs::read_dir(dir.path().join("results"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert!(
+        made.len() == 1 && made[0].starts_with("bad-input-"),
+        "{made:?}"
+    );
+}

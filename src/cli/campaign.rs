@@ -521,6 +521,30 @@ mod tests {
         assert!(s(&[("JOB_COMPLETION_INDEX", "5")], Some(5)).is_err());
         assert!(s(&[("JOB_COMPLETION_INDEX", "1")], None).is_err());
         assert!(s(&[], Some(3)).is_err());
+        // the last task of an array is accepted, one beyond is named by its variables
+        let slurm = |id: &'static str, min: Option<&'static str>| {
+            let mut p = vec![("SLURM_ARRAY_TASK_ID", id), ("SLURM_ARRAY_TASK_COUNT", "3")];
+            p.extend(min.map(|m| ("SLURM_ARRAY_TASK_MIN", m)));
+            shard_from_env(env(&p), None)
+        };
+        assert_eq!(slurm("2", None).unwrap(), (3, 3));
+        assert_eq!(slurm("3", Some("1")).unwrap(), (3, 3));
+        for (id, min, range) in [("3", None, "from 0 to 2"), ("4", Some("1"), "from 1 to 3")] {
+            let m = slurm(id, min).unwrap_err().to_string();
+            assert!(
+                m.contains(&format!("SLURM_ARRAY_TASK_ID={id}")) && m.contains(range),
+                "{m}"
+            );
+            assert!(!m.contains("/3"), "{m}");
+        }
+        assert!(slurm("0", Some("1")).is_err());
+        let m = s(&[("JOB_COMPLETION_INDEX", "5")], Some(5))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("JOB_COMPLETION_INDEX=5") && m.contains("from 0 to 4"),
+            "{m}"
+        );
         assert_eq!(parse_shard("2/8").unwrap(), (2, 8));
         assert!(
             parse_shard("0/8").is_err() && parse_shard("9/8").is_err() && parse_shard("x").is_err()
