@@ -517,7 +517,7 @@ const FLAG_CASES: &[FlagCase] = &[
         &[
             "campaign", "run", RUN, "--runs", "20000001", "--shard", "2/2",
         ],
-        &["--runs 20000001", "10000001 runs in one process"],
+        &["--runs 20000001", "10000001 runs in one process", "(N >= 3)"],
     ),
     // scenario horizons: the time series would not fit, not whole steps, no end
     flags(

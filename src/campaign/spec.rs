@@ -539,7 +539,8 @@ impl CampaignSpec {
         let steps = (self.duration / self.dt).round();
         let work = runs_here as f64 * lanes * steps;
         let hours = work / ASSUMED_PLATOON_STEPS_PER_S / 3600.0;
-        let shards = runs_here.div_ceil(MAX_RUNS_PER_PROCESS);
+        // shards of the whole campaign that each stay within the limit
+        let shards = self.runs.max(runs_here).div_ceil(MAX_RUNS_PER_PROCESS);
         Err(format!(
             "{runs_here} runs in one process is above the limit of {MAX_RUNS_PER_PROCESS}: \
              {runs_here} runs x {lanes} lanes ({} policies and the fault-free reference) x \
