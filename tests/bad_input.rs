@@ -278,6 +278,17 @@ const FILE_CASES: &[FileCase] = &[
         "profile = [|[0, 1e300]]",
         "voltage",
     ),
+    // sensor noise: negative, astronomical
+    case(
+        &[("[fdi]", "[noise]\ncurrent_std_a = 1e300\n\n[fdi]")],
+        "current_std_a = |1e300",
+        "largest sensor noise",
+    ),
+    case(
+        &[("[fdi]", "[noise]\nspeed_std_rad_s = -0.1\n\n[fdi]")],
+        "speed_std_rad_s = |-0.1",
+        "non-negative",
+    ),
     // horizons: not whole steps, beyond any practical step count
     case(
         &[("duration_s = 5.0", "duration_s = 5.0005")],
@@ -517,7 +528,11 @@ const FLAG_CASES: &[FlagCase] = &[
         &[
             "campaign", "run", RUN, "--runs", "20000001", "--shard", "2/2",
         ],
-        &["--runs 20000001", "10000001 runs in one process", "(N >= 3)"],
+        &[
+            "--runs 20000001",
+            "10000001 runs in one process",
+            "(N >= 3)",
+        ],
     ),
     // scenario horizons: the time series would not fit, not whole steps, no end
     flags(

@@ -496,13 +496,19 @@ impl CampaignSpec {
             None => None,
             Some(f) => Some(fault_model(&ctx, f, &params, duration)?),
         };
+        let noise_std = |x: &Spanned<f64>, what: &str| -> Result<f64> {
+            let v = non_negative(&ctx, x, what)?;
+            if v > MAX_NOISE_STD {
+                return Err(ctx.err(
+                    x.span(),
+                    format!("{what} {v} is above the largest sensor noise, {MAX_NOISE_STD}"),
+                ));
+            }
+            Ok(v)
+        };
         let noise = Noise {
-            current_std_a: non_negative(&ctx, &raw.noise.current_std_a, "noise.current_std_a")?,
-            speed_std_rad_s: non_negative(
-                &ctx,
-                &raw.noise.speed_std_rad_s,
-                "noise.speed_std_rad_s",
-            )?,
+            current_std_a: noise_std(&raw.noise.current_std_a, "noise.current_std_a")?,
+            speed_std_rad_s: noise_std(&raw.noise.speed_std_rad_s, "noise.speed_std_rad_s")?,
         };
         let thresholds = fdi_thresholds(&ctx, raw.fdi.as_ref(), steps / per_sample)?;
         let criteria = mission_criteria(&ctx, raw.mission.as_ref())?;
@@ -572,6 +578,10 @@ impl CampaignSpec {
         }
     }
 }
+
+/// Largest standard deviation of sensor noise [A, rad/s] (as large as the
+/// largest sensor bias, `faults::MAX_SENSOR_BIAS`).
+pub const MAX_NOISE_STD: f64 = crate::faults::MAX_SENSOR_BIAS;
 
 /// Largest magnitude of a leader voltage in `[lead] profile` [V].
 pub const MAX_LEAD_VOLTAGE: f64 = 1000.0;

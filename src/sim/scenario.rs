@@ -202,7 +202,7 @@ impl ScenarioSpec {
                 columns(r.params.platoon.vehicles).len(),
                 self.output_period,
                 human_bytes(MAX_TIMESERIES_BYTES as f64),
-                MAX_TIMESERIES_BYTES as f64 / per_s
+                (MAX_TIMESERIES_BYTES as f64 / per_s).min(MAX_STEPS as f64 * r.dt)
             )));
         }
         horizon_steps(r.duration, r.dt).map_err(|m| {
