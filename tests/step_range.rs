@@ -9,10 +9,11 @@ use platoon::sim::step_check::{
 };
 use platoon::sim::{run_scenario, ScenarioName, ScenarioSpec};
 
+/// A seed scenario at step `dt` over about `duration` (a whole number of steps).
 fn spec(name: ScenarioName, dt: f64, duration: f64) -> ScenarioSpec {
     let mut s = ScenarioSpec::seed(name);
     s.run.dt = dt;
-    s.run.duration = duration;
+    s.run.duration = (duration / dt).round() * dt;
     s
 }
 
@@ -109,7 +110,8 @@ fn overridden_parameters_get_their_own_limits() {
         let top = largest_diagnosable_step(&s.run);
         assert!(top > 0.0 && top <= l.dt_max, "{name}: {top} {l:?}");
         for dt in [top, top * 0.3] {
-            s.run.dt = dt;
+            s = spec(ScenarioName::Normal, dt, 6.0);
+            set(&mut s.run.params);
             assert!(fault_free_residuals(&s.run).ratio <= DIAGNOSIS_MARGIN);
             s.validate().expect("accepted");
             let r = run_scenario::<f32>(&s).unwrap();
