@@ -216,10 +216,14 @@ pub fn step_limit(p: &Params) -> StepLimit {
         let h = (0.5 / at_rest.2.max(1.0)).min(1e-3);
         let mut s = rest;
         let mut t = 0.0;
+        // a very stiff parameter set gets a short way (its stiffest state is
+        // the start anyway), so the analysis stays a few milliseconds
+        let mut budget = 20_000u32;
         for &ts in &snapshots {
-            while t < ts {
+            while t < ts && budget > 0 {
                 rk4(&vc, &inp, &mut s, h);
                 t += h;
+                budget -= 1;
             }
             if s.iter().all(|x| x.is_finite()) {
                 consider(bound_at(&vc, &inp, &s), name);
