@@ -1046,3 +1046,84 @@ fn flags_at_their_limits_are_accepted() {
         "{made:?}"
     );
 }
+
+/// A campaign that overrides one parameter: `[table]` `key = value`.
+fn with_param(table: &str, key: &str, value: f64) -> String {
+    format!(
+        "[campaign]\nname = \"p\"\nruns = 2\nseed = 1\nduration_s = 5.0\npolicies = [\"paper\"]\n\n\
+         [{table}]\n{key} = {value:?}\n"
+    )
+}
+
+#[test]
+fn parameter_overrides_are_plausible_or_refused_at_their_line() {
+    use platoon::model::params::{MAX_GAP, MAX_VOLTAGE, PLAUSIBLE_FACTOR};
+    use platoon::model::Params;
+    let d = Params::default();
+    let (v, m, p) = (&d.vehicle, &d.vehicle.motor, &d.platoon);
+    // (table, key, default, may be zero)
+    let cases = [
+        ("vehicle", "mass", v.mass, false),
+        ("vehicle", "yaw_inertia", v.yaw_inertia, false),
+        ("vehicle", "a", v.a, false),
+        ("vehicle", "wheel_radius", v.wheel_radius, false),
+        ("vehicle", "mu", v.mu, false),
+        ("vehicle", "c_x", v.c_x, false),
+        ("vehicle", "c_y", v.c_y, false),
+        ("vehicle", "c_rr", v.c_rr, true),
+        ("vehicle", "c_aero", v.c_aero, true),
+        ("vehicle.motor", "r_m", m.r_m, false),
+        ("vehicle.motor", "l_m", m.l_m, false),
+        ("vehicle.motor", "k", m.k, false),
+        ("vehicle.motor", "r_a", m.r_a, true),
+        ("vehicle.motor", "j_a", m.j_a, false),
+        ("platoon", "k_s", p.k_s, true),
+        ("platoon", "b_s", p.b_s, true),
+        ("platoon", "lane_width", p.lane_width, false),
+    ];
+    for (table, key, def, zero_ok) in cases {
+        let mut bad = vec![def * PLAUSIBLE_FACTOR * 1.01, 1e300, f64::MAX];
+        if !zero_ok {
+            bad.push(def / PLAUSIBLE_FACTOR / 1.01);
+        }
+        for x in bad {
+            let text = with_param(table, key, x);
+            let (l, _, msg) = refused_at(&text, key);
+            assert_eq!(l, 9, "{table}.{key} = {x}: located at its line: {msg}");
+            assert!(msg.contains(key), "{table}.{key} = {x}: {msg}");
+        }
+        // the edge of the range itself is not refused as implausible (it may
+        // still be refused for the step it needs, a different reason)
+        for x in [def * PLAUSIBLE_FACTOR, def / PLAUSIBLE_FACTOR] {
+            match parse(&with_param(table, key, x)) {
+                Ok(_) => {}
+                Err(e) => assert!(
+                    !e.to_string().contains("plausible"),
+                    "{table}.{key} = {x}: {e}"
+                ),
+            }
+        }
+    }
+    // accepted outright, well inside
+    for (table, key, x) in [
+        ("vehicle", "mass", v.mass * 2.0),
+        ("vehicle.motor", "r_m", m.r_m * 0.5),
+        ("platoon", "k_s", 0.0),
+        ("platoon", "u_lead", MAX_VOLTAGE / 20.0),
+    ] {
+        parse(&with_param(table, key, x)).unwrap_or_else(|e| panic!("{key} = {x}: {e}"));
+    }
+    for (key, x) in [
+        ("u_min", -MAX_VOLTAGE * 1.01),
+        ("u_max", MAX_VOLTAGE * 1.01),
+        ("u_lead", 1e300),
+        ("alpha_e", 1.6),
+        ("alpha_e", -2.0),
+    ] {
+        let (l, _, msg) = refused_at(&with_param("platoon", key, x), key);
+        assert_eq!(l, 9, "{key} = {x}: {msg}");
+    }
+    let gaps = "[campaign]\nname = \"p\"\nruns = 2\nseed = 1\nduration_s = 5.0\npolicies = [\"paper\"]\n\n[platoon]\ninitial_gaps = [7.0, 20000.0, 6.5]\n";
+    let (_, _, msg) = refused_at(gaps, "gaps");
+    assert!(msg.contains(&format!("{MAX_GAP}")), "{msg}");
+}

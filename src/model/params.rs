@@ -86,6 +86,16 @@ pub struct PlatoonParams {
     pub alpha_e: f64,
 }
 
+/// How far from its default (either way) a parameter may be set: beyond it
+/// the value is taken for a typo or a unit slip, not for a vehicle.
+pub const PLAUSIBLE_FACTOR: f64 = 1e3;
+
+/// Largest voltage magnitude of the drives' limits and the lead voltage [V].
+pub const MAX_VOLTAGE: f64 = 1000.0;
+
+/// Largest initial gap [m].
+pub const MAX_GAP: f64 = 10_000.0;
+
 /// Every parameter of one run.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -174,10 +184,33 @@ impl Params {
             ("platoon.s_ref", self.platoon.s_ref),
             ("platoon.lane_width", self.platoon.lane_width),
         ];
+        // the defaults, for the plausible range of each value
+        let d = Params::default();
+        let named = |p: &Params| -> serde_json::Value { serde_json::to_value(p).expect("params") };
+        let defaults = named(&d);
+        let default_of = |name: &str| -> f64 {
+            let mut v = &defaults;
+            for part in name.split('.') {
+                v = &v[part];
+            }
+            v.as_f64().unwrap_or(f64::NAN)
+        };
+        let plausible = |name: &str, x: f64| -> Result<(), String> {
+            let def = default_of(name);
+            let (lo, hi) = (def / PLAUSIBLE_FACTOR, def * PLAUSIBLE_FACTOR);
+            if x > hi || (x > 0.0 && x < lo) {
+                return Err(format!(
+                    "{name} {x} is outside the plausible range [{lo:e}, {hi:e}] \
+                     ({PLAUSIBLE_FACTOR:e} times the default {def} either way)"
+                ));
+            }
+            Ok(())
+        };
         for (name, x) in positive {
             if !(x.is_finite() && x > 0.0) {
                 return Err(format!("{name} must be a positive number, got {x}"));
             }
+            plausible(name, x)?;
         }
         for (name, x) in [
             ("vehicle.c_rr", v.c_rr),
@@ -189,6 +222,24 @@ impl Params {
             if !(x.is_finite() && x >= 0.0) {
                 return Err(format!("{name} must be a non-negative number, got {x}"));
             }
+            plausible(name, x)?;
+        }
+        for (name, x) in [
+            ("platoon.u_min", self.platoon.u_min),
+            ("platoon.u_max", self.platoon.u_max),
+            ("platoon.u_lead", self.platoon.u_lead),
+        ] {
+            if !(x.is_finite() && x.abs() <= MAX_VOLTAGE) {
+                return Err(format!(
+                    "{name} must be a voltage between -{MAX_VOLTAGE} and {MAX_VOLTAGE} V, got {x}"
+                ));
+            }
+        }
+        let a = self.platoon.alpha_e;
+        if !(a.is_finite() && a.abs() < std::f64::consts::FRAC_PI_2) {
+            return Err(format!(
+                "platoon.alpha_e must be a steering angle in (-pi/2, pi/2) rad, got {a}"
+            ));
         }
         let p = &self.platoon;
         if p.vehicles == 0 || p.vehicles > crate::model::MAX_VEHICLES {
@@ -208,10 +259,10 @@ impl Params {
         if let Some(g) = p
             .initial_gaps
             .iter()
-            .find(|g| !(g.is_finite() && **g > v.length))
+            .find(|g| !(g.is_finite() && **g > v.length && **g <= MAX_GAP))
         {
             return Err(format!(
-                "platoon.initial_gaps: every gap must exceed the vehicle length {} m, got {g}",
+                "platoon.initial_gaps: every gap must exceed the vehicle length {} m and be at most {MAX_GAP} m, got {g}",
                 v.length
             ));
         }

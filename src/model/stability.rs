@@ -149,7 +149,20 @@ fn bound_at(
     inp: &VehicleInputs<f64>,
     s: &[f64; NS],
 ) -> (f64, Complex<f64>, f64) {
-    let eig = jacobian(vc, inp, s).complex_eigenvalues();
+    let jac = jacobian(vc, inp, s);
+    if !jac.iter().all(|x| x.is_finite()) {
+        return (0.0, Complex::new(f64::NAN, 0.0), f64::INFINITY);
+    }
+    // the QR iteration does not converge on every matrix (nalgebra's
+    // `complex_eigenvalues` then loops forever, seen with R_m x 1000):
+    // bounded here, with a conservative bound if it fails. Every eigenvalue
+    // lies within the infinity norm of the matrix, and RK4's region holds
+    // the part of the disc of radius 2.5 in the left half-plane.
+    let Some(schur) = nalgebra::Schur::try_new(jac, 1e-13, 10_000) else {
+        let norm = jac.abs().row_sum().max();
+        return (2.5 / norm, Complex::new(-norm, 0.0), norm);
+    };
+    let eig = schur.complex_eigenvalues();
     let mut best = (f64::INFINITY, Complex::new(0.0, 0.0), 0.0f64);
     for &l in eig.iter() {
         best.2 = best.2.max(l.norm());
@@ -257,6 +270,27 @@ mod tests {
         // a lightly damped oscillation: the bound tends to 2 sqrt 2 / |lambda|
         let h = rk4_step_bound(Complex::new(-1e-9, 1.0)).unwrap();
         assert!((h - 2.0 * 2f64.sqrt()).abs() < 1e-3, "{h}");
+    }
+
+    #[test]
+    fn the_disc_of_radius_2_5_is_inside_the_region() {
+        // the fallback bound's claim
+        for k in 0..=400 {
+            let phi = std::f64::consts::FRAC_PI_2 * (1.0 + k as f64 / 400.0);
+            for r in 1..=250 {
+                let z = Complex::from_polar(r as f64 / 100.0, phi);
+                assert!(rk4_amplification(z).norm() <= 1.0 + 1e-12, "{z}");
+            }
+        }
+    }
+
+    #[test]
+    fn extreme_parameter_sets_get_a_limit_quickly() {
+        // R_m x 1000 made the unbounded QR iteration loop forever
+        let mut p = Params::default();
+        p.vehicle.motor.r_m *= 1e3;
+        let l = step_limit(&p);
+        assert!(l.dt_max > 0.0 && l.dt_max < 2e-5, "{l:?}");
     }
 
     #[test]

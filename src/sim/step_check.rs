@@ -123,6 +123,20 @@ impl StepRefusal {
                  (eigenvalue {:.0}{:+.0}i 1/s of the linearised vehicle, {})",
                 l.dt_max, l.eigenvalue.re, l.eigenvalue.im, l.point
             ),
+            StepRefusal::Diagnosis { worst: w, largest } if *largest == 0.0 => format!(
+                "{dt} s: without any fault, the fault-free residual {} reaches {:.3} (threshold {}) \
+                 on vehicle {} wheel {} at t = {:.3} s, and no step down to {:.2e} s brings it \
+                 within {:.0} % of the threshold: the parameters, thresholds or lead profile make \
+                 the diagnoser raise false alarms whatever the step",
+                w.residual,
+                w.value,
+                w.threshold,
+                w.vehicle,
+                w.wheel,
+                w.t,
+                dt / 64.0,
+                DIAGNOSIS_MARGIN * 100.0
+            ),
             StepRefusal::Diagnosis { worst: w, largest } => format!(
                 "{dt} s is too coarse for the diagnoser: without any fault, the trapezoidal ARR \
                  integrals alone give {} = {:.3} (threshold {}) on vehicle {} wheel {} at t = {:.3} s, \
@@ -162,7 +176,8 @@ pub fn check_step(spec: &RunSpec) -> Result<(), StepRefusal> {
 /// The largest step (to about 1 %) up to the RK4 stability limit at which
 /// `spec`'s fault-free residuals stay within [`DIAGNOSIS_MARGIN`] of their
 /// thresholds, by bisection (the ratio grows with the step); 0 if none
-/// down to a 4096th of the stability limit passes.
+/// down to a 64th of `spec.dt` passes (a parameter set whose residuals are
+/// not a discretisation effect).
 pub fn largest_diagnosable_step(spec: &RunSpec) -> f64 {
     let passes = |dt: f64| {
         let mut s = spec.clone();
@@ -175,7 +190,7 @@ pub fn largest_diagnosable_step(spec: &RunSpec) -> f64 {
         return hi;
     }
     let mut lo = hi.min(spec.dt);
-    for _ in 0..12 {
+    for _ in 0..6 {
         if passes(lo) {
             break;
         }
