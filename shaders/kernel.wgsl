@@ -62,6 +62,13 @@ struct Campaign {
     lead_n: u32,
     lead_k: array<u32, 8>,
     lead_u: array<f32, 8>,
+    // Nominal k / rad: the feed-forward's back-EMF per unit of speed.
+    k_over_rad: f32,
+    // Lane keeping (1: on) and its gains k_y, k_theta and steering limit.
+    lateral: u32,
+    k_y: f32,
+    k_theta: f32,
+    max_steer: f32,
 }
 
 // What one lane simulates, written by the host.
@@ -200,6 +207,13 @@ fn apply_faults(k: u32) {
     }
 }
 
+// Whether a vehicle at lateral offset y is in the lane (model::platoon::in_lane).
+fn in_lane(y: f32) -> bool {
+    return abs(y) + cp.half_width <= cp.half_lane_width;
+}
+
+// A follower's predecessor is the last member before it that is in the lane;
+// with none it drives on the leader's profile.
 fn command_voltages(k: u32) {
     var pred = NONE;
     for (var v = 0u; v < NV; v = v + 1u) {
@@ -210,16 +224,31 @@ fn command_voltages(k: u32) {
         if (pred == NONE) {
             u_cmd[v] = lead_voltage(k);
         } else {
-            u_cmd[v] = follower_voltage(cp.law, u_cmd[pred], gap(pred, v), x_speed(state[pred]),
-                                        x_speed(state[v]));
+            let p_xd = x_speed(state[pred]);
+            let freed = countOneBits(sim.vehicles[pred].config.freed);
+            var ff = u_cmd[pred];
+            if (freed != 0u) {
+                ff = feed_forward(u_cmd[pred], 0.25 * f32(freed), cp.k_over_rad, p_xd);
+            }
+            u_cmd[v] = follower_voltage(cp.law, ff, gap(pred, v), p_xd, x_speed(state[v]));
         }
-        pred = v;
+        if (in_lane(state[v][Y])) {
+            pred = v;
+        }
     }
 }
 
 fn vehicle_inputs(v: u32) -> VehicleInputs {
     let removed = is_removed(v);
     var inp: VehicleInputs;
+    // lane keeping of a member's front wheels: (alpha, cos, sin)
+    let keep = cp.lateral != 0u && !removed;
+    var lk = vec3<f32>(0.0, 1.0, 0.0);
+    if (keep) {
+        let a = lane_keeping_steer(cp.k_y, cp.k_theta, cp.max_steer, state[v][Y], state[v][THETA]);
+        let sc = m_sin_cos(a);
+        lk = vec3<f32>(a, sc.y, sc.x);
+    }
     for (var j = 0u; j < 4u; j = j + 1u) {
         let w = v * 4u + j;
         let e = effects[w];
@@ -237,6 +266,11 @@ fn vehicle_inputs(v: u32) -> VehicleInputs {
         inp.alpha[j] = select(0.0, cp.alpha_e, steer);
         inp.cos_alpha[j] = select(1.0, cp.cos_alpha_e, steer);
         inp.sin_alpha[j] = select(0.0, cp.sin_alpha_e, steer);
+        if (keep && j < 2u) {
+            inp.alpha[j] = lk.x;
+            inp.cos_alpha[j] = lk.y;
+            inp.sin_alpha[j] = lk.z;
+        }
     }
     return inp;
 }
@@ -379,11 +413,14 @@ fn watch_mission(k: u32) {
         if (sim.departure_k == NONE && departs_lane(y)) {
             sim.departure_k = k;
         }
+        // the gap a follower keeps: to its predecessor
         if (prev != NONE) {
             let g = gap(prev, v);
             sim.min_gap = select(sim.min_gap, g, g < sim.min_gap);
         }
-        prev = v;
+        if (in_lane(state[v][Y])) {
+            prev = v;
+        }
     }
 }
 

@@ -295,3 +295,14 @@ fn follower_voltage(law: Interdistance, u_pred_cmd: f32, gap: f32, xdot_pred: f3
     let u = fma(law.b_s, xdot_pred - xdot_self, fma(law.k_s, gap - law.s_ref, u_pred_cmd));
     return min(max(u, law.u_min), law.u_max);
 }
+
+// The predecessor's command as a four-wheel voltage (feed_forward): with
+// `missing` = freed / 4 of its wheels freed.
+fn feed_forward(u_pred_cmd: f32, missing: f32, k_over_rad: f32, xdot_pred: f32) -> f32 {
+    return fma(missing, k_over_rad * xdot_pred - u_pred_cmd, u_pred_cmd);
+}
+
+// The lane-keeping steering angle of the front wheels (lane_keeping_steer).
+fn lane_keeping_steer(k_y: f32, k_theta: f32, max_steer: f32, y: f32, theta: f32) -> f32 {
+    return min(max(-fma(k_y, y, k_theta * theta), -max_steer), max_steer);
+}

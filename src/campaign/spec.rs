@@ -34,6 +34,22 @@ struct RawCampaign {
     fdi: Option<Thresholds>,
     #[serde(default)]
     mission: Option<MissionCriteria>,
+    #[serde(default)]
+    control: Option<RawControl>,
+}
+
+/// `[control]`: the optional lane keeping (`model::platoon::LateralControl`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawControl {
+    #[serde(default)]
+    lateral: Option<Spanned<bool>>,
+    #[serde(default)]
+    k_y: Option<Spanned<f64>>,
+    #[serde(default)]
+    k_theta: Option<Spanned<f64>>,
+    #[serde(default)]
+    max_steer: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -197,6 +213,8 @@ pub struct CampaignSpec {
     pub noise: Noise,
     pub thresholds: Thresholds,
     pub criteria: MissionCriteria,
+    /// Lane keeping (`[control] lateral = true`); `None`: open-loop steering.
+    pub lateral: Option<crate::model::platoon::LateralControl>,
 }
 
 /// 1-based (line, column) of byte offset `at` in `text`.
@@ -443,6 +461,10 @@ impl CampaignSpec {
                 "mission.min_progress must not exceed mission.nominal_progress",
             ));
         }
+        let lateral = match &raw.control {
+            None => None,
+            Some(c) => control(&ctx, c)?,
+        };
         Ok(CampaignSpec {
             path: path.to_path_buf(),
             name: h.name.clone(),
@@ -461,6 +483,7 @@ impl CampaignSpec {
             noise,
             thresholds,
             criteria,
+            lateral,
         })
     }
 
@@ -477,8 +500,49 @@ impl CampaignSpec {
             lead: self.lead,
             faults: Vec::new(),
             noise: None,
+            lateral: self.lateral,
         }
     }
+}
+
+/// `[control]`: lane keeping when `lateral = true`, with the gains given
+/// (each checked where it is written) or the documented defaults.
+fn control(ctx: &Ctx, c: &RawControl) -> Result<Option<crate::model::platoon::LateralControl>> {
+    let on = c.lateral.as_ref().is_some_and(|l| *l.get_ref());
+    let gains = [
+        ("k_y", &c.k_y),
+        ("k_theta", &c.k_theta),
+        ("max_steer", &c.max_steer),
+    ];
+    if !on {
+        if let Some((name, Some(x))) = gains.iter().find(|(_, x)| x.is_some()) {
+            return Err(ctx.err(
+                x.span(),
+                format!("control.{name} has no effect unless control.lateral = true"),
+            ));
+        }
+        return Ok(None);
+    }
+    let mut lat = crate::model::platoon::LateralControl::default();
+    for (name, x) in gains {
+        let Some(x) = x else { continue };
+        let v = *x.get_ref();
+        match name {
+            "k_y" => lat.k_y = v,
+            "k_theta" => lat.k_theta = v,
+            _ => lat.max_steer = v,
+        }
+        // each gain checked alone, so that the message points at it
+        let mut one = crate::model::platoon::LateralControl::default();
+        match name {
+            "k_y" => one.k_y = v,
+            "k_theta" => one.k_theta = v,
+            _ => one.max_steer = v,
+        }
+        one.validate()
+            .map_err(|m| ctx.err(x.span(), format!("control.{m}")))?;
+    }
+    Ok(Some(lat))
 }
 
 fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params) -> Result<FaultModel> {

@@ -23,6 +23,11 @@ pub struct ScenarioArgs {
     /// Skip the SVG plots.
     #[arg(long)]
     no_plots: bool,
+    /// Lane keeping: every platoon member steers its front wheels from its
+    /// lateral offset and heading (default gains, docs/campaigns.md
+    /// `[control]`); off by default (the paper's open-loop steering).
+    #[arg(long)]
+    lane_keeping: bool,
 }
 
 pub fn run(a: ScenarioArgs) -> Result<(), Error> {
@@ -36,14 +41,18 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         spec.output_period = spec.output_period.max(dt);
         spec.run.diag_period = spec.run.diag_period.max(dt);
     }
+    if a.lane_keeping {
+        spec.run.lateral = Some(platoon::model::platoon::LateralControl::default());
+    }
     spec.validate()?;
     eprintln!(
-        "scenario {}: {} vehicles, {} s, dt {} s, {}",
+        "scenario {}: {} vehicles, {} s, dt {} s, {}{}",
         name.name(),
         spec.run.params.platoon.vehicles,
         spec.run.duration,
         spec.run.dt,
-        a.precision
+        a.precision,
+        if a.lane_keeping { ", lane keeping" } else { "" }
     );
     let result = if a.precision == "f32" {
         run_scenario::<f32>(&spec)?

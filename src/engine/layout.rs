@@ -10,7 +10,7 @@
 //!
 //! | WGSL struct   | words                         | holds                                   |
 //! |---------------|-------------------------------|-----------------------------------------|
-//! | `Campaign`    | 56                            | constants shared by all lanes           |
+//! | `Campaign`    | 61                            | constants shared by all lanes           |
 //! | `LaneInput`   | 8 + 20 n + 16 `MAX_FAULTS`     | run, policy, noise flag, plant, faults  |
 //! | `Fault`       | 16                            | one fault, times as step counts         |
 //! | `LaneState`   | 8 + 32 n + 64 n                | step, monitors, split states, ARR windows, decisions |
@@ -46,7 +46,7 @@ pub const LANE_STATE_HEADER_WORDS: usize = 8;
 /// Words before `LaneOutput::declared`.
 pub const LANE_OUTPUT_HEADER_WORDS: usize = 12;
 /// Words of the `Campaign` buffer.
-pub const CAMPAIGN_WORDS: usize = 56;
+pub const CAMPAIGN_WORDS: usize = 61;
 /// Words of `VehicleConsts`.
 pub const VEHICLE_CONSTS_WORDS: usize = 12;
 /// Points of the leader's voltage profile the campaign buffer holds
@@ -80,6 +80,11 @@ pub mod campaign {
     pub const LEAD_N: usize = 39;
     pub const LEAD_K: usize = 40;
     pub const LEAD_U: usize = 48;
+    pub const K_OVER_RAD: usize = 56;
+    pub const LATERAL: usize = 57;
+    pub const K_Y: usize = 58;
+    pub const K_THETA: usize = 59;
+    pub const MAX_STEER: usize = 60;
 }
 
 /// `LaneInput` header fields.
@@ -293,6 +298,13 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> [u32; CAMPAIGN_WO
     w[SEED_LO] = cfg.seed as u32;
     w[SEED_HI] = (cfg.seed >> 32) as u32;
     w[LEAD_N] = points.len().min(LEAD_POINTS) as u32;
+    w[K_OVER_RAD] = f32::to_bits((p.vehicle.motor.k / p.vehicle.wheel_radius) as f32);
+    if let Some(lat) = &spec.lateral {
+        w[LATERAL] = 1;
+        w[K_Y] = f32::to_bits(lat.k_y as f32);
+        w[K_THETA] = f32::to_bits(lat.k_theta as f32);
+        w[MAX_STEER] = f32::to_bits(lat.max_steer as f32);
+    }
     w
 }
 

@@ -4,6 +4,13 @@
 //! spring-dashpot realised by its own motors:
 //! `U_self = clamp(U_pred_cmd + K_s (s - s_ref) + B_s (Xdot_pred - Xdot_self), U_min, U_max)`.
 //! The information bond is one-way: the follower never acts on its predecessor.
+//!
+//! A follower's predecessor is the nearest platoon member ahead of it (in
+//! platoon order) that is [`in_lane`]; a follower with none drives on the
+//! leader's profile, as the leader does (its range sensor has nothing to
+//! track). `U_pred_cmd` is the predecessor's command as a four-wheel voltage
+//! ([`feed_forward`]). Optionally, every member steers its front wheels to
+//! keep the lane ([`LateralControl`]).
 
 /// Constants of the interdistance law in the working precision.
 #[derive(Debug, Clone, Copy)]
@@ -41,6 +48,100 @@ pub fn follower_voltage<R: crate::real::Arith>(
         law.k_s.mul_add(gap - law.s_ref, u_pred_cmd),
     );
     u.clamp_to(law.u_min, law.u_max)
+}
+
+/// Whether a vehicle at lateral offset `y` is in the lane: its footprint
+/// lies within the lane, `|Y| + width/2 <= lane_width/2`, evaluated in the
+/// working precision on the sampled (rounded) state, with `half_width` and
+/// `half_lane_width` the constants rounded once (`R::c(0.5 * width)`, as the
+/// SIMD kernel and the WGSL kernel's `in_lane` do). The complement of
+/// `mission::departs_lane` (which the monitors evaluate in `f64` on the
+/// exact position), up to that rounding.
+#[inline(always)]
+pub fn in_lane<R: crate::real::Arith + PartialOrd>(y: R, half_width: R, half_lane_width: R) -> bool {
+    y.abs() + half_width <= half_lane_width
+}
+
+/// The predecessor's command as the voltage that drives four wheels the way
+/// its command drives its own: with `missing = freed / 4` of its wheels
+/// freed, `U_pred + missing (k/rad Xdot_pred - U_pred)`, so that at equal
+/// speed the follower's four motors deliver the torque of the
+/// predecessor's driven ones (`(4 - freed)(U_pred - k w) = 4 (U_ff - k w)`,
+/// `w = Xdot_pred / rad`, tyre slip neglected). `k_over_rad` is the nominal
+/// `k / rad` [V s/m]. With no wheel freed it is `U_pred` itself (bit for bit).
+#[inline(always)]
+pub fn feed_forward<R: crate::real::Arith>(u_pred_cmd: R, missing: R, k_over_rad: R, xdot_pred: R) -> R {
+    missing.mul_add(k_over_rad * xdot_pred - u_pred_cmd, u_pred_cmd)
+}
+
+/// The optional lane keeping of every platoon member (off by default): the
+/// front wheels steer by `alpha = clamp(-(k_y Y + k_theta theta), -max_steer,
+/// max_steer)` from the sampled lateral offset `Y` and heading `theta`. A
+/// removed vehicle does not keep the lane (it steers `alpha_e` out of it).
+/// Defaults: a critically damped lateral mode of about 1.2 rad/s at the
+/// cruise speed (bicycle model: `Y'' = v^2/(a+b) alpha`; 6 m/s, `a + b` =
+/// 1.2 m), saturated at `alpha_e`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LateralControl {
+    /// Gain on the lateral offset [rad/m].
+    pub k_y: f64,
+    /// Gain on the heading [rad/rad].
+    pub k_theta: f64,
+    /// Steering limit [rad].
+    pub max_steer: f64,
+}
+
+impl Default for LateralControl {
+    fn default() -> Self {
+        LateralControl {
+            k_y: 0.05,
+            k_theta: 0.5,
+            max_steer: 0.1,
+        }
+    }
+}
+
+impl LateralControl {
+    /// Checks the gains; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, x) in [("k_y", self.k_y), ("k_theta", self.k_theta)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(format!("{name} must be a non-negative number, got {x}"));
+            }
+        }
+        let m = self.max_steer;
+        if !(m.is_finite() && m > 0.0 && m < std::f64::consts::FRAC_PI_2) {
+            return Err(format!(
+                "max_steer must be a number of radians in (0, pi/2), got {m}"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// [`LateralControl`] in the working precision.
+#[derive(Debug, Clone, Copy)]
+pub struct LateralGains<R> {
+    pub k_y: R,
+    pub k_theta: R,
+    pub max_steer: R,
+}
+
+impl<R: crate::real::Arith> LateralGains<R> {
+    pub fn from_control(c: &LateralControl) -> Self {
+        LateralGains {
+            k_y: R::c(c.k_y),
+            k_theta: R::c(c.k_theta),
+            max_steer: R::c(c.max_steer),
+        }
+    }
+}
+
+/// The lane-keeping steering angle of the front wheels [rad].
+#[inline(always)]
+pub fn lane_keeping_steer<R: crate::real::Arith>(g: &LateralGains<R>, y: R, theta: R) -> R {
+    (-g.k_y.mul_add(y, g.k_theta * theta)).clamp_to(-g.max_steer, g.max_steer)
 }
 
 /// The leader's voltage profile `U_lead(t)`: piecewise constant, at most

@@ -35,6 +35,7 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
         "thresholds": spec.thresholds,
         "mission": spec.criteria,
         "noise": {"current_std_a": spec.noise.current_std_a, "speed_std_rad_s": spec.noise.speed_std_rad_s},
+        "lateral_control": spec.lateral,
         "seconds": r.seconds,
         "policies": policies,
     })

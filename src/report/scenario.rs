@@ -88,6 +88,7 @@ pub fn summary_json(r: &ScenarioResult) -> serde_json::Value {
         "diverged": r.mission.diverged,
         "faults": faults,
         "thresholds": run.thresholds,
+        "lateral_control": run.lateral,
         "energy_balance": energy,
         "parameters": parameters,
     })

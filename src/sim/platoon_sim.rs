@@ -19,7 +19,10 @@ use crate::faults::{Fault, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
 use crate::mission::MissionRecord;
-use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
+use crate::model::platoon::{
+    feed_forward, follower_voltage, in_lane, lane_keeping_steer, Interdistance, LateralControl,
+    LateralGains, LeadProfile,
+};
 use crate::model::vehicle::{
     vehicle_derivatives_with, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX,
     VY, W0, X, Y, YAW,
@@ -49,6 +52,9 @@ pub struct RunSpec {
     pub faults: Vec<Fault>,
     /// White Gaussian sensor noise, drawn from the run's Philox stream.
     pub noise: Option<SensorNoise>,
+    /// Lane keeping of the platoon members (`None`: open-loop steering, the
+    /// paper's figures).
+    pub lateral: Option<LateralControl>,
 }
 
 /// Sensor noise of one run: standard deviations and the keys of its stream.
@@ -128,7 +134,8 @@ pub struct Monitor {
     pub collision: Option<(f64, usize, usize)>,
     /// First lane departure of a platoon member: `(t, vehicle)`, 1-based.
     pub lane_departure: Option<(f64, usize)>,
-    /// Smallest centre-to-centre X gap between consecutive platoon members [m].
+    /// Smallest centre-to-centre X gap of a follower to its predecessor
+    /// (the member it follows, see `model::platoon`) [m].
     pub min_gap: f64,
     /// Largest `|Y|` of a platoon member [m].
     pub max_abs_y: f64,
@@ -142,6 +149,12 @@ pub struct PlatoonSim<R: RngReal> {
     step: u64,
     consts: VehicleConsts<R>,
     law: Interdistance<R>,
+    /// Nominal `k / rad` (the feed-forward's back-EMF per unit of speed).
+    k_over_rad: R,
+    /// `R::c(width / 2)`, `R::c(lane_width / 2)`: the lane predicate's constants.
+    half_width: R,
+    half_lane_width: R,
+    lateral: Option<LateralGains<R>>,
     nominal: WheelDrive<R>,
     plant: Vec<[WheelDrive<R>; 4]>,
     lead: LeadProfile,
@@ -218,6 +231,10 @@ impl<R: RngReal> PlatoonSim<R> {
             step: 0,
             consts,
             law: Interdistance::from_params(&p.platoon),
+            k_over_rad: R::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
+            half_width: R::c(0.5 * p.vehicle.width),
+            half_lane_width: R::c(0.5 * p.platoon.lane_width),
+            lateral: spec.lateral.as_ref().map(LateralGains::from_control),
             nominal,
             plant,
             lead: spec.lead,
@@ -308,6 +325,21 @@ impl<R: RngReal> PlatoonSim<R> {
     }
     pub fn in_platoon(&self, v: usize) -> bool {
         !self.sup.config(v).removed
+    }
+    /// Whether vehicle `v` is in the lane ([`in_lane`] on its sampled state).
+    pub fn in_lane(&self, v: usize) -> bool {
+        in_lane(self.state[v][Y], self.half_width, self.half_lane_width)
+    }
+    /// The member vehicle `v` follows at the next step: the nearest platoon
+    /// member before it that is in the lane; `None` when it drives on the
+    /// leader's profile (or is removed).
+    pub fn predecessor(&self, v: usize) -> Option<usize> {
+        if self.sup.config(v).removed {
+            return None;
+        }
+        (0..v)
+            .rev()
+            .find(|&p| !self.sup.config(p).removed && self.in_lane(p))
     }
     pub fn config(&self, v: usize) -> VehicleConfig {
         self.sup.config(v)
@@ -415,11 +447,12 @@ impl<R: RngReal> PlatoonSim<R> {
 
     #[inline(always)]
     fn command_voltages(&mut self, t: f64) {
-        // the predecessor and its X speed, each vehicle's computed once (as
-        // the SIMD kernel does)
+        // the predecessor (the last member so far that is in the lane) and
+        // its X speed, each vehicle's computed once (as the SIMD kernel does)
         let mut pred: Option<(usize, R)> = None;
         for v in 0..self.n {
-            if self.sup.config(v).removed {
+            let cfg = self.sup.config(v);
+            if cfg.removed {
                 self.u_cmd[v] = R::zero();
                 continue;
             }
@@ -427,10 +460,23 @@ impl<R: RngReal> PlatoonSim<R> {
             self.u_cmd[v] = match pred {
                 None => R::c(self.lead.voltage(t)),
                 Some((p, p_xd)) => {
-                    follower_voltage(&self.law, self.u_cmd[p], self.gap(p, v), p_xd, xd)
+                    let freed = self.sup.config(p).freed.len();
+                    let ff = if freed == 0 {
+                        self.u_cmd[p]
+                    } else {
+                        feed_forward(
+                            self.u_cmd[p],
+                            R::c(0.25 * freed as f64),
+                            self.k_over_rad,
+                            p_xd,
+                        )
+                    };
+                    follower_voltage(&self.law, ff, self.gap(p, v), p_xd, xd)
                 }
             };
-            pred = Some((v, xd));
+            if self.in_lane(v) {
+                pred = Some((v, xd));
+            }
         }
     }
 
@@ -468,6 +514,18 @@ impl<R: RngReal> PlatoonSim<R> {
                 inp.sin_alpha[j] = sin_a;
             }
             inp.update_reciprocals();
+        }
+        // lane keeping: the front wheels' steering from the sampled Y and
+        // theta, every step (a removed vehicle keeps alpha_e)
+        if let (Some(g), false) = (&self.lateral, cfg.removed) {
+            let s = &self.state[v];
+            let alpha = lane_keeping_steer(g, s[Y], s[THETA]);
+            let (sin_a, cos_a) = Arith::sin_cos(alpha);
+            for j in 0..2 {
+                inp.alpha[j] = alpha;
+                inp.cos_alpha[j] = cos_a;
+                inp.sin_alpha[j] = sin_a;
+            }
         }
         for j in 0..4 {
             // a freed wheel's drive is disconnected: nothing is commanded to it
@@ -549,9 +607,11 @@ impl<R: RngReal> PlatoonSim<R> {
 
     fn watch_mission(&mut self, t: f64) {
         let (split, state) = (&self.split, &self.state);
+        let (hw, hlw) = (self.half_width, self.half_lane_width);
         self.sup.watch_mission(
             t,
             |v| (split[v].exact(X), split[v].exact(Y), state[v][THETA].f64()),
+            |v| in_lane(state[v][Y], hw, hlw),
             |a, b| gap(&split[a], &split[b]).f64(),
         );
     }

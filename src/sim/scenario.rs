@@ -120,6 +120,7 @@ impl ScenarioSpec {
                 lead,
                 faults,
                 noise: None,
+                lateral: None,
             },
             criteria: MissionCriteria::default(),
             output_period: DEFAULT_DIAG_PERIOD,
@@ -214,7 +215,17 @@ pub struct ScenarioResult {
 fn columns(n: usize) -> Vec<String> {
     let mut c = vec!["t".to_string()];
     for v in 1..=n {
-        for q in ["X", "Y", "theta", "vx", "vy", "yaw_rate", "in_platoon"] {
+        for q in [
+            "X",
+            "Y",
+            "theta",
+            "vx",
+            "vy",
+            "yaw_rate",
+            "in_platoon",
+            "in_lane",
+            "predecessor",
+        ] {
             c.push(format!("veh{v}.{q}"));
         }
         for j in 1..=4 {
@@ -239,6 +250,13 @@ fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     let n = sim.vehicles();
     for v in 0..n {
         let (vx, vy, r, th) = sim.body(v);
+        // the vehicle it follows (1-based), 0 on the leader's profile,
+        // undefined once removed
+        let pred = match (sim.in_platoon(v), sim.predecessor(v)) {
+            (false, _) => f64::NAN,
+            (true, None) => 0.0,
+            (true, Some(p)) => (p + 1) as f64,
+        };
         out.extend([
             sim.x(v),
             sim.y(v),
@@ -247,6 +265,8 @@ fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
             vy,
             r,
             sim.in_platoon(v) as u8 as f64,
+            sim.in_lane(v) as u8 as f64,
+            pred,
         ]);
         let s = sim.state(v);
         for j in 0..4 {
@@ -260,10 +280,21 @@ fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
             ]);
         }
     }
-    for v in 0..n.saturating_sub(1) {
-        out.push(sim.x(v) - sim.x(v + 1));
+    // gap{v}: the gap vehicle v + 1 keeps, to the vehicle it follows
+    // (vehicle v unless one between them was removed or left the lane);
+    // undefined while it drives on the leader's profile or once removed
+    for v in 1..n {
+        out.push(match sim.predecessor(v) {
+            Some(p) => sim.x(p) - sim.x(v),
+            None => f64::NAN,
+        });
     }
-    let t = Traffic::from_members(sim.members().map(|v| (sim.x(v), sim.xdot(v))));
+    // the vehicles on the road: members in the lane
+    let t = Traffic::from_members(
+        sim.members()
+            .filter(|&v| sim.in_lane(v))
+            .map(|v| (sim.x(v), sim.xdot(v))),
+    );
     let nan = f64::NAN;
     out.extend([
         t.density_per_km().unwrap_or(nan),

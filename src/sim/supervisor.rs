@@ -171,11 +171,14 @@ impl Supervisor {
     }
 
     /// Updates the monitors at the sample `t` from each vehicle's pose
-    /// `(X, Y, theta)` and the X gap between two vehicles (ahead, behind).
+    /// `(X, Y, theta)`, whether it is in the lane (`model::platoon::in_lane`
+    /// on the sampled state: who follows whom) and the X gap between two
+    /// vehicles (ahead, behind).
     pub fn watch_mission(
         &mut self,
         t: f64,
         pose: impl Fn(usize) -> (f64, f64, f64),
+        in_lane: impl Fn(usize) -> bool,
         gap: impl Fn(usize, usize) -> f64,
     ) {
         let g = self.geometry;
@@ -214,10 +217,13 @@ impl Supervisor {
             if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
                 self.monitor.lane_departure = Some((t, v + 1));
             }
+            // the gap a follower keeps: to its predecessor
             if let Some(p) = prev {
                 self.monitor.min_gap = self.monitor.min_gap.min(gap(p, v));
             }
-            prev = Some(v);
+            if in_lane(v) {
+                prev = Some(v);
+            }
         }
     }
 }
@@ -298,7 +304,7 @@ mod tests {
                 half_width: 0.5 * g.width,
             };
             let mut sup = Supervisor::new(2, Thresholds::default(), Policy::Paper, g);
-            sup.watch_mission(1.0, |v| if v == 0 { pa } else { pb }, |_, _| 1.0);
+            sup.watch_mission(1.0, |v| if v == 0 { pa } else { pb }, |_| true, |_, _| 1.0);
             assert_eq!(
                 sup.monitor.collision.is_some(),
                 fp(pa).overlaps(&fp(pb)),

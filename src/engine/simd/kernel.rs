@@ -14,7 +14,10 @@ use crate::engine::{BatchConfig, Lane, LaneMetrics};
 use crate::faults::{Fault, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement};
-use crate::model::platoon::{follower_voltage, Interdistance, LeadProfile};
+use crate::model::platoon::{
+    feed_forward, follower_voltage, in_lane, lane_keeping_steer, Interdistance, LateralGains,
+    LeadProfile,
+};
 use crate::model::vehicle::{
     vehicle_derivatives_with, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX,
     VY, W0, X, Y, YAW,
@@ -187,6 +190,11 @@ pub struct Batch<const W: usize, const S: bool> {
     step: u64,
     consts: VehicleConsts<Lanes<W, S>>,
     law: Interdistance<Lanes<W, S>>,
+    /// `PlatoonSim`'s `k_over_rad`, `half_width`, `half_lane_width`, `lateral`.
+    k_over_rad: Lanes<W, S>,
+    half_width: f32,
+    half_lane_width: f32,
+    lateral: Option<LateralGains<Lanes<W, S>>>,
     nominal: WheelDrive<f32>,
     lead: LeadProfile,
     alpha_e: f32,
@@ -197,6 +205,8 @@ pub struct Batch<const W: usize, const S: bool> {
     plant: Vec<[WheelDrive<Lanes<W, S>>; 4]>,
     freed: Vec<[Mask<W>; 4]>,
     removed: Vec<Mask<W>>,
+    /// Freed wheels over 4, per vehicle and lane (the feed-forward's `missing`).
+    missing: Vec<Lanes<W, S>>,
     factors: Vec<[WheelFactors<W, S>; 4]>,
     u_cmd: Vec<Lanes<W, S>>,
     wheel_u_cmd: Vec<[Lanes<W, S>; 4]>,
@@ -346,6 +356,10 @@ impl<const W: usize, const S: bool> Batch<W, S> {
             step: 0,
             consts: VehicleConsts::from_params(&p.vehicle),
             law: Interdistance::from_params(&p.platoon),
+            k_over_rad: Lanes::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
+            half_width: (0.5 * p.vehicle.width) as f32,
+            half_lane_width: (0.5 * p.platoon.lane_width) as f32,
+            lateral: spec.lateral.as_ref().map(LateralGains::from_control),
             nominal: nominal32,
             lead: spec.lead,
             alpha_e,
@@ -356,6 +370,7 @@ impl<const W: usize, const S: bool> Batch<W, S> {
             plant,
             freed: vec![[[false; W]; 4]; n],
             removed: vec![[false; W]; n],
+            missing: vec![zero; n],
             factors: vec![[WheelFactors::identity(); 4]; n],
             u_cmd: vec![zero; n],
             wheel_u_cmd: vec![[zero; 4]; n],
@@ -460,21 +475,32 @@ impl<const W: usize, const S: bool> Batch<W, S> {
         let zero = Lanes::splat(0.0);
         let lead = Lanes::c(self.lead.voltage(t));
         let mut has_pred = [false; W];
-        let (mut pu, mut p_hi, mut p_lo, mut p_xd) = (zero, zero, zero, zero);
+        let (mut pu, mut p_hi, mut p_lo, mut p_xd, mut pm) = (zero, zero, zero, zero, zero);
         for v in 0..self.n {
             let xd = x_speed(&self.state[v]);
             let sp = &self.split[v];
             let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
-            let follow = follower_voltage(&self.law, pu, gap, p_xd, xd);
+            // the predecessor's command itself where none of its wheels is freed
+            let none_freed: Mask<W> = std::array::from_fn(|l| pm.0[l] == 0.0);
+            let ff = Lanes::select(
+                &none_freed,
+                pu,
+                feed_forward(pu, pm, self.k_over_rad, p_xd),
+            );
+            let follow = follower_voltage(&self.law, ff, gap, p_xd, xd);
             let u = Lanes::select(&has_pred, follow, lead);
             let removed = self.removed[v];
             let u = Lanes::select(&removed, zero, u);
             self.u_cmd[v] = u;
-            let member: Mask<W> = std::array::from_fn(|l| !removed[l]);
+            // the next vehicles' predecessor: a member in the lane
+            let y = &self.state[v][Y];
+            let (hw, hlw) = (self.half_width, self.half_lane_width);
+            let member: Mask<W> = std::array::from_fn(|l| !removed[l] && in_lane(y.0[l], hw, hlw));
             pu = Lanes::select(&member, u, pu);
             p_hi = Lanes::select(&member, sp.hi[X], p_hi);
             p_lo = Lanes::select(&member, sp.lo[X], p_lo);
             p_xd = Lanes::select(&member, xd, p_xd);
+            pm = Lanes::select(&member, self.missing[v], pm);
             for l in 0..W {
                 has_pred[l] |= member[l];
             }
@@ -516,6 +542,19 @@ impl<const W: usize, const S: bool> Batch<W, S> {
                 }
             });
             inp.update_reciprocals();
+        }
+        // lane keeping (`PlatoonSim::vehicle_inputs`): every step, along the
+        // lanes; a removed vehicle's lanes keep alpha_e
+        if let Some(g) = &self.lateral {
+            let s = &self.state[v];
+            let alpha = lane_keeping_steer(g, s[Y], s[THETA]);
+            let (sin_a, cos_a) = alpha.sin_cos();
+            let (se, ce) = self.sin_cos_alpha_e;
+            for j in 0..2 {
+                inp.alpha[j] = Lanes::select(removed, Lanes::splat(self.alpha_e), alpha);
+                inp.cos_alpha[j] = Lanes::select(removed, Lanes::splat(ce), cos_a);
+                inp.sin_alpha[j] = Lanes::select(removed, Lanes::splat(se), sin_a);
+            }
         }
         crate::each_wheel!(j => {
             let cmd = Lanes::select(&self.freed[v][j], zero, self.u_cmd[v]);
@@ -684,6 +723,7 @@ impl<const W: usize, const S: bool> Batch<W, S> {
                     self.freed[v][j][l] = cfg.freed.contains(j);
                 }
                 self.removed[v][l] = cfg.removed;
+                self.missing[v].0[l] = 0.25 * cfg.freed.len() as f32;
                 self.inputs_stale[v] = true;
             }
         }
@@ -700,11 +740,13 @@ impl<const W: usize, const S: bool> Batch<W, S> {
                 continue;
             }
             let (split, state) = (&self.split, &self.state);
+            let (hw, hlw) = (self.half_width, self.half_lane_width);
             let exact =
                 |v: usize, n: usize| split[v].hi[n].0[l] as f64 + split[v].lo[n].0[l] as f64;
             self.sup[l].watch_mission(
                 t,
                 |v| (exact(v, X), exact(v, Y), state[v][THETA].0[l] as f64),
+                |v| in_lane(state[v][Y].0[l], hw, hlw),
                 // `platoon_sim::gap` on lane `l` alone (on `Lanes` it would
                 // compute every lane for each one)
                 |a, b| {

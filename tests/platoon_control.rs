@@ -1,0 +1,278 @@
+//! The platoon's control logic off the defaults (issue 14, items 3, 4, 6):
+//! followers track only a predecessor in the lane, the feed-forward is the
+//! predecessor's effective drive, and the optional lane keeping.
+
+mod common;
+use common::*;
+use platoon::engine::cpu::run_lane;
+use platoon::engine::simd::{run_batch, SimdLevel};
+use platoon::engine::{Lane, LaneMetrics, RunDraw};
+use platoon::faults::Component;
+use platoon::model::platoon::LateralControl;
+use platoon::reconfig::{Policy, ReconfigurationPolicy};
+use platoon::sim::{run_scenario, PlatoonSim, ScenarioName, ScenarioResult, ScenarioSpec};
+use std::path::Path;
+
+fn scenario(name: ScenarioName, lateral: bool) -> ScenarioResult {
+    let mut s = ScenarioSpec::seed(name);
+    if lateral {
+        s.run.lateral = Some(LateralControl::default());
+    }
+    run_scenario::<f64>(&s).expect("scenario runs")
+}
+
+fn with_faults(
+    faults: Vec<platoon::faults::Fault>,
+    policy: Policy,
+    duration: f64,
+) -> ScenarioResult {
+    let mut s = ScenarioSpec::seed(ScenarioName::Reconfigured);
+    s.run.faults = faults;
+    s.run.policy = policy;
+    s.run.duration = duration;
+    run_scenario::<f64>(&s).expect("scenario runs")
+}
+
+/// Row by row, for every vehicle: `in_lane` is the footprint-in-lane test
+/// on `Y`, `predecessor` is the nearest member before it in the lane (0:
+/// none), `gap{v}` is the gap to it, and the traffic values are those of the
+/// members in the lane.
+fn check_the_relations(r: &ScenarioResult) {
+    let p = &r.spec.run.params;
+    let (hw, hlw) = (0.5 * p.vehicle.width, 0.5 * p.platoon.lane_width);
+    let n = p.platoon.vehicles;
+    let col = |q: &str| column(r, q);
+    let (xs, ys, lane, member, pred): (Vec<_>, Vec<_>, Vec<_>, Vec<_>, Vec<_>) = (
+        (1..=n).map(|v| col(&format!("veh{v}.X"))).collect(),
+        (1..=n).map(|v| col(&format!("veh{v}.Y"))).collect(),
+        (1..=n).map(|v| col(&format!("veh{v}.in_lane"))).collect(),
+        (1..=n).map(|v| col(&format!("veh{v}.in_platoon"))).collect(),
+        (1..=n).map(|v| col(&format!("veh{v}.predecessor"))).collect(),
+    );
+    let gaps: Vec<Vec<f64>> = (1..n).map(|v| col(&format!("gap{v}"))).collect();
+    let density = col("traffic.density");
+    for k in 0..xs[0].len() {
+        let mut expect_pred = None;
+        let mut on_road = Vec::new();
+        for v in 0..n {
+            let in_lane = ys[v][k].abs() + hw <= hlw;
+            assert_eq!(lane[v][k], in_lane as u8 as f64, "row {k}, vehicle {}", v + 1);
+            if member[v][k] == 0.0 {
+                assert!(pred[v][k].is_nan(), "row {k}: removed vehicle {}", v + 1);
+                continue;
+            }
+            let want = expect_pred.map_or(0.0, |p: usize| (p + 1) as f64);
+            assert_eq!(pred[v][k], want, "row {k}, predecessor of {}", v + 1);
+            if v > 0 {
+                let g = gaps[v - 1][k];
+                match expect_pred {
+                    Some(p) => assert_eq!(g, xs[p][k] - xs[v][k], "row {k}, gap{v}"),
+                    None => assert!(g.is_nan(), "row {k}: gap{v} {g} without predecessor"),
+                }
+            }
+            if in_lane {
+                expect_pred = Some(v);
+                on_road.push(xs[v][k]);
+            }
+        }
+        if on_road.len() >= 2 {
+            let want =
+                1000.0 * (on_road.len() - 1) as f64 / (on_road[0] - on_road[on_road.len() - 1]);
+            assert!(
+                (density[k] - want).abs() <= 1e-9 * want.abs(),
+                "row {k}: density {} for {want}",
+                density[k]
+            );
+        } else {
+            assert!(density[k].is_nan(), "row {k}: density of one vehicle");
+        }
+    }
+}
+
+#[test]
+fn faulty_the_followers_lose_the_departed_leader_and_keep_their_lane() {
+    let r = scenario(ScenarioName::Faulty, false);
+    check_the_relations(&r);
+    let t = column(&r, "t");
+    let lane1 = column(&r, "veh1.in_lane");
+    let k_out = lane1.iter().position(|&x| x == 0.0).expect("the leader leaves the lane");
+    eprintln!("leader out of the lane from t = {} s", t[k_out]);
+    assert!(t[k_out] > 10.0 && t[k_out] < 20.0, "{}", t[k_out]);
+    assert_eq!(column(&r, "veh1.in_platoon")[k_out], 1.0, "still a member");
+    // it never comes back within the horizon: vehicle 2 drives on the profile
+    let pred2 = column(&r, "veh2.predecessor");
+    assert!(pred2[k_out..].iter().all(|&p| p == 0.0));
+    assert!(column(&r, "gap1")[k_out..].iter().all(|g| g.is_nan()));
+    // nobody drives backwards, the followers stay in the lane at safe gaps
+    let s_ref = r.spec.run.params.platoon.s_ref;
+    for v in 2..=4 {
+        let vx = column(&r, &format!("veh{v}.vx"));
+        let lo = vx.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(lo > -1e-3, "vehicle {v} drives backwards ({lo} m/s)");
+        assert!(column(&r, &format!("veh{v}.in_lane")).iter().all(|&x| x == 1.0));
+    }
+    for g in 2..=3 {
+        let gap = column(&r, &format!("gap{g}"));
+        let lo = gap.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(lo > 2.0, "gap{g} down to {lo}");
+        assert!((last(&gap) - s_ref).abs() < 0.05 * s_ref, "gap{g} ends at {}", last(&gap));
+    }
+    // traffic: three vehicles on the road, 5 m apart, at cruise speed
+    let density = last(&column(&r, "traffic.density"));
+    let flow = column(&r, "traffic.flow");
+    assert!((density - 200.0).abs() < 10.0, "density {density}");
+    assert!(flow.iter().filter(|f| !f.is_nan()).all(|&f| f >= 0.0));
+    let x1 = column(&r, "veh1.X");
+    let x2 = column(&r, "veh2.X");
+    let y1 = column(&r, "veh1.Y");
+    if let Some(k) = (0..x1.len()).find(|&k| x1[k] < x2[k]) {
+        eprintln!(
+            "X1 < X2 from t = {} s (Y1 = {:.2} m); at 60 s X1 - X2 = {:.2} m, Y1 = {:.2} m",
+            t[k],
+            y1[k],
+            last(&x1) - last(&x2),
+            last(&y1)
+        );
+    }
+    // how close the departed leader comes to a follower, centre to centre
+    let (mut closest, mut at) = (f64::INFINITY, 0.0);
+    for v in 2..=4 {
+        let (xv, yv) = (column(&r, &format!("veh{v}.X")), column(&r, &format!("veh{v}.Y")));
+        for k in k_out..x1.len() {
+            let d = (x1[k] - xv[k]).hypot(y1[k] - yv[k]);
+            if d < closest {
+                (closest, at) = (d, t[k]);
+            }
+        }
+    }
+    eprintln!("closest approach of the departed leader to a follower after it left: {closest:.2} m at {at} s");
+    eprintln!(
+        "final X {:?}, collision {:?}, departure {:?}, min_gap {}",
+        r.final_x, r.monitor.collision, r.monitor.lane_departure, r.monitor.min_gap
+    );
+    assert!(r.monitor.collision.is_none(), "{:?}", r.monitor.collision);
+    assert!(r.monitor.min_gap > 2.0, "min gap {}", r.monitor.min_gap);
+    assert_eq!(r.outcome, platoon::mission::Outcome::Failed);
+}
+
+#[test]
+fn every_seed_scenario_keeps_the_relations() {
+    for name in [ScenarioName::Normal, ScenarioName::Reconfigured, ScenarioName::Stop] {
+        check_the_relations(&scenario(name, false));
+    }
+    // a removal (Case III) re-links the platoon
+    let faults = (1..=3).map(|j| fault(2, j, Component::K, 0.5, 10.0)).collect();
+    let r = with_faults(faults, Policy::Paper, 30.0);
+    assert!(r.reconfigurations.iter().any(|c| c.removed));
+    check_the_relations(&r);
+}
+
+/// The steady gaps after the leader's wheels are freed: 1 (free-faulty-only)
+/// or 2 (Case I); the feed-forward is the predecessor's effective drive.
+#[test]
+fn the_steady_gap_returns_to_the_reference_after_freeing_wheels() {
+    let s_ref = 5.0;
+    for (policy, freed) in [(Policy::Paper, 2usize), (Policy::FreeFaultyOnly, 1)] {
+        let mut s = ScenarioSpec::seed(ScenarioName::Reconfigured);
+        s.run.policy = policy;
+        // lane keeping, so that the leader on three wheels stays in the lane
+        s.run.lateral = Some(LateralControl::default());
+        let r = run_scenario::<f64>(&s).unwrap();
+        let c = &r.reconfigurations[0];
+        assert_eq!((c.vehicle, c.wheels_freed.len()), (1, freed), "{c:?}");
+        for g in 1..=3 {
+            let gap = column(&r, &format!("gap{g}"));
+            eprintln!("{} freed {freed}: gap{g} ends at {:.4} m", policy.name(), last(&gap));
+            assert!(
+                (last(&gap) - s_ref).abs() < 0.02,
+                "{}: gap{g} ends at {} m",
+                policy.name(),
+                last(&gap)
+            );
+        }
+    }
+}
+
+#[test]
+fn lane_keeping_holds_the_reconfigured_leader_in_its_lane() {
+    // 1000 s at dt 1 ms, f32 (what the campaigns run): open loop, the
+    // reconfigured leader leaves the lane; with lane keeping it stays in it
+    let mut out = Vec::new();
+    for lateral in [false, true] {
+        let mut s = ScenarioSpec::seed(ScenarioName::Reconfigured);
+        s.run.duration = 1000.0;
+        if lateral {
+            s.run.lateral = Some(LateralControl::default());
+        }
+        let mut sim = PlatoonSim::<f32>::new(&s.run);
+        let mut left = None;
+        let mut max_y = 0f64;
+        for _ in 0..s.run.total_steps() {
+            sim.step();
+            if sim.is_diagnosis_sample() {
+                max_y = max_y.max(sim.y(0).abs());
+                if left.is_none() && !sim.in_lane(0) {
+                    left = Some(sim.time());
+                }
+            }
+        }
+        eprintln!(
+            "lateral {lateral}: leader left the lane at {left:?}, max |Y| {max_y:.3} m, \
+             X {:.1} m, collision {:?}",
+            sim.x(0),
+            sim.supervisor().monitor.collision
+        );
+        out.push((left, max_y, sim.supervisor().monitor));
+    }
+    assert!(out[0].0.is_some(), "open loop: the leader should leave the lane");
+    assert_eq!(out[1].0, None, "lane keeping: the leader left the lane");
+    assert!(out[1].1 < 0.05, "lane keeping: max |Y| {}", out[1].1);
+    assert!(out[1].2.lane_departure.is_none() && out[1].2.collision.is_none());
+}
+
+fn load(path: &str) -> platoon::campaign::CampaignSpec {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    platoon::campaign::CampaignSpec::load(&p).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn bits(m: &LaneMetrics) -> String {
+    format!("{m:?} {:x} {:x}", m.leader_distance.to_bits(), m.min_gap.to_bits())
+}
+
+/// The SIMD kernel with lane keeping on is the scalar `PlatoonSim<f32>`, bit
+/// for bit, at every instruction-set level (lane departures and
+/// re-linking included: the coverage campaign's faults make vehicles leave).
+#[test]
+fn lane_keeping_simd_is_bit_identical() {
+    let mut departures = 0;
+    for (path, runs, duration) in [
+        ("campaigns/policies.toml", 8, 25.0),
+        ("campaigns/coverage.toml", 16, 12.0),
+    ] {
+        for lateral in [false, true] {
+            let mut spec = load(path);
+            spec.duration = duration;
+            spec.lateral = lateral.then(LateralControl::default);
+            let cfg = platoon::campaign::runner::batch_config(&spec);
+            let draws: Vec<RunDraw> = (0..runs)
+                .map(|r| platoon::campaign::sampling::draw_run(&spec, r))
+                .collect();
+            let lanes = Lane::of_runs(&draws, &spec.policies);
+            let scalar: Vec<String> = lanes.iter().map(|l| bits(&run_lane(&cfg, l))).collect();
+            for level in [SimdLevel::Avx512, SimdLevel::Avx2, SimdLevel::Baseline] {
+                if !level.available() {
+                    continue;
+                }
+                let simd: Vec<LaneMetrics> = lanes
+                    .chunks(level.lanes())
+                    .flat_map(|g| run_batch(&cfg, g, level))
+                    .collect();
+                departures += simd.iter().filter(|m| m.lane_departure).count();
+                for (i, (a, b)) in scalar.iter().zip(simd.iter().map(bits)).enumerate() {
+                    assert_eq!(a, &b, "{path}, lateral {lateral}, {}, lane {i}", level.name());
+                }
+            }
+        }
+    }
+    assert!(departures > 0, "no lane departure: the predicate went untested");
+}
