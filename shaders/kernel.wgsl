@@ -207,9 +207,10 @@ fn apply_faults(k: u32) {
     }
 }
 
-// Whether a vehicle at lateral offset y is in the lane (model::platoon::in_lane).
+// Whether a vehicle at lateral offset y is in the lane for the followers'
+// range sensors: some of its footprint is on the lane (model::platoon::in_lane).
 fn in_lane(y: f32) -> bool {
-    return abs(y) + cp.half_width <= cp.half_lane_width;
+    return abs(y) - cp.half_width < cp.half_lane_width;
 }
 
 // A follower's predecessor is the last member before it that is in the lane;

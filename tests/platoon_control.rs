@@ -33,8 +33,8 @@ fn with_faults(
     run_scenario::<f64>(&s).expect("scenario runs")
 }
 
-/// Row by row, for every vehicle: `in_lane` is the footprint-in-lane test
-/// on `Y`, `predecessor` is the nearest member before it in the lane (0:
+/// Row by row, for every vehicle: `in_lane` is the some-of-the-footprint-
+/// on-the-lane test on `Y`, `predecessor` is the nearest member before it in the lane (0:
 /// none), `gap{v}` is the gap to it, and the traffic values are those of the
 /// members in the lane.
 fn check_the_relations(r: &ScenarioResult) {
@@ -55,7 +55,7 @@ fn check_the_relations(r: &ScenarioResult) {
         let mut expect_pred = None;
         let mut on_road = Vec::new();
         for v in 0..n {
-            let in_lane = ys[v][k].abs() + hw <= hlw;
+            let in_lane = ys[v][k].abs() - hw < hlw;
             assert_eq!(lane[v][k], in_lane as u8 as f64, "row {k}, vehicle {}", v + 1);
             if member[v][k] == 0.0 {
                 assert!(pred[v][k].is_nan(), "row {k}: removed vehicle {}", v + 1);
@@ -205,22 +205,21 @@ fn lane_keeping_holds_the_reconfigured_leader_in_its_lane() {
             s.run.lateral = Some(LateralControl::default());
         }
         let mut sim = PlatoonSim::<f32>::new(&s.run);
-        let mut left = None;
         let mut max_y = 0f64;
         for _ in 0..s.run.total_steps() {
             sim.step();
             if sim.is_diagnosis_sample() {
                 max_y = max_y.max(sim.y(0).abs());
-                if left.is_none() && !sim.in_lane(0) {
-                    left = Some(sim.time());
-                }
             }
         }
+        let m = sim.supervisor().monitor;
+        let left = m.lane_departure.map(|(t, _)| t);
         eprintln!(
-            "lateral {lateral}: leader left the lane at {left:?}, max |Y| {max_y:.3} m, \
-             X {:.1} m, collision {:?}",
+            "lateral {lateral}: lane departure at {left:?}, leader's max |Y| {max_y:.2e} m, \
+             X {:.1} m, collision {:?}, in the lane for its follower at the end: {}",
             sim.x(0),
-            sim.supervisor().monitor.collision
+            m.collision,
+            sim.in_lane(0)
         );
         out.push((left, max_y, sim.supervisor().monitor));
     }

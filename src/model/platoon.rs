@@ -50,16 +50,19 @@ pub fn follower_voltage<R: crate::real::Arith>(
     u.clamp_to(law.u_min, law.u_max)
 }
 
-/// Whether a vehicle at lateral offset `y` is in the lane: its footprint
-/// lies within the lane, `|Y| + width/2 <= lane_width/2`, evaluated in the
-/// working precision on the sampled (rounded) state, with `half_width` and
-/// `half_lane_width` the constants rounded once (`R::c(0.5 * width)`, as the
-/// SIMD kernel and the WGSL kernel's `in_lane` do). The complement of
-/// `mission::departs_lane` (which the monitors evaluate in `f64` on the
-/// exact position), up to that rounding.
+/// Whether a vehicle at lateral offset `y` is in the lane, for the
+/// followers' range sensors: some of its footprint is on the lane,
+/// `|Y| - width/2 < lane_width/2`, evaluated in the working precision on the
+/// sampled (rounded) state, with `half_width` and `half_lane_width` the
+/// constants rounded once (`R::c(0.5 * width)`, as the SIMD kernel and the
+/// WGSL kernel's `in_lane` do). A vehicle is lost to its follower only once
+/// it has left the lane entirely (a follower that let go of a vehicle still
+/// half in its lane would drive into it); the mission's lane-departure
+/// monitor (`mission::departs_lane`) fires earlier, as soon as any of it
+/// crosses the lane's edge.
 #[inline(always)]
 pub fn in_lane<R: crate::real::Arith + PartialOrd>(y: R, half_width: R, half_lane_width: R) -> bool {
-    y.abs() + half_width <= half_lane_width
+    y.abs() - half_width < half_lane_width
 }
 
 /// The predecessor's command as the voltage that drives four wheels the way
