@@ -101,7 +101,17 @@ fn check_timeseries(path: &Path, n: usize) {
     let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
     let mut expected = vec!["t".to_string()];
     for v in 1..=n {
-        for q in ["X", "Y", "theta", "vx", "vy", "yaw_rate", "in_platoon"] {
+        for q in [
+            "X",
+            "Y",
+            "theta",
+            "vx",
+            "vy",
+            "yaw_rate",
+            "in_platoon",
+            "in_lane",
+            "predecessor",
+        ] {
             expected.push(format!("veh{v}.{q}"));
         }
         for j in 1..=4 {

@@ -12,6 +12,7 @@ use platoon::model::platoon::LateralControl;
 use platoon::reconfig::{Policy, ReconfigurationPolicy};
 use platoon::sim::{run_scenario, PlatoonSim, ScenarioName, ScenarioResult, ScenarioSpec};
 use std::path::Path;
+use std::process::Command;
 
 fn scenario(name: ScenarioName, lateral: bool) -> ScenarioResult {
     let mut s = ScenarioSpec::seed(name);
@@ -274,4 +275,109 @@ fn lane_keeping_simd_is_bit_identical() {
         }
     }
     assert!(departures > 0, "no lane departure: the predicate went untested");
+}
+
+const CAMPAIGN: &str = r#"[campaign]
+name = "control"
+runs = 2
+seed = 1
+duration_s = 1.0
+policies = ["paper"]
+"#;
+
+fn platoon(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Every bad `[control]` table: exit code 2, the message names the file,
+/// the line of the offending key and the key, and nothing is written.
+#[test]
+fn bad_control_tables_exit_2_name_the_key_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    // (the [control] table, 1-based line within it of the culprit, needle)
+    let cases: &[(&str, usize, &str)] = &[
+        ("lateral = \"yes\"", 1, "bool"),
+        ("lateral = true\nk_y = -0.1", 2, "control.k_y must be a non-negative number"),
+        ("lateral = true\nk_y = nan", 2, "control.k_y"),
+        ("lateral = true\nk_theta = -1", 2, "control.k_theta"),
+        ("lateral = true\nk_theta = inf", 2, "control.k_theta"),
+        ("lateral = true\nmax_steer = 0.0", 2, "control.max_steer"),
+        ("lateral = true\nmax_steer = 1.6", 2, "control.max_steer"),
+        ("lateral = true\nmax_steer = -0.1", 2, "control.max_steer"),
+        ("k_y = 0.1", 1, "control.k_y has no effect unless control.lateral = true"),
+        ("lateral = false\nmax_steer = 0.2", 2, "control.max_steer has no effect"),
+        ("lateral = true\ngain = 1.0", 2, "unknown field `gain`"),
+    ];
+    let header_lines = CAMPAIGN.lines().count() + 1;
+    for (i, (table, line, needle)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&path, format!("{CAMPAIGN}[control]\n{table}\n")).unwrap();
+        let out = dir.path().join(format!("out{i}"));
+        let o = platoon(&[
+            "campaign",
+            "run",
+            path.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{table}: {stderr}");
+        let at = format!("{}:{}:", path.display(), header_lines + line);
+        assert!(stderr.contains(&at), "{table}: expected {at} in {stderr}");
+        assert!(stderr.contains(needle), "{table}: expected {needle:?} in {stderr}");
+        assert!(!out.exists(), "{table}: {} was written", out.display());
+    }
+}
+
+#[test]
+fn control_tables_and_the_scenario_flag_turn_lane_keeping_on() {
+    let parse = |extra: &str| {
+        platoon::campaign::CampaignSpec::parse(Path::new("c.toml"), &format!("{CAMPAIGN}{extra}"))
+            .unwrap()
+            .lateral
+    };
+    assert_eq!(parse(""), None);
+    assert_eq!(parse("[control]\n"), None);
+    assert_eq!(parse("[control]\nlateral = false\n"), None);
+    assert_eq!(parse("[control]\nlateral = true\n"), Some(LateralControl::default()));
+    assert_eq!(
+        parse("[control]\nlateral = true\nk_y = 0.1\nmax_steer = 0.2\n"),
+        Some(LateralControl {
+            k_y: 0.1,
+            max_steer: 0.2,
+            ..LateralControl::default()
+        })
+    );
+    let dir = tempfile::tempdir().unwrap();
+    for flag in [false, true] {
+        let out = dir.path().join(format!("s{flag}"));
+        let mut args = vec![
+            "scenario",
+            "reconfigured",
+            "--duration",
+            "0.5",
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if flag {
+            args.push("--lane-keeping");
+        }
+        let o = platoon(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let lc = &s["lateral_control"];
+        if flag {
+            assert_eq!(lc["k_y"], 0.05, "{lc}");
+            assert_eq!(lc["max_steer"], 0.1, "{lc}");
+        } else {
+            assert!(lc.is_null(), "{lc}");
+        }
+    }
 }

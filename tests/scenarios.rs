@@ -72,7 +72,7 @@ fn normal_leader_reaches_the_papers_375_m() {
 }
 
 #[test]
-fn faulty_r1_fires_at_once_leader_leaves_lane_and_gap1_goes_negative() {
+fn faulty_r1_fires_at_once_leader_leaves_lane_and_is_overtaken_off_the_road() {
     let r = run(ScenarioName::Faulty);
     let first = r.detections.first().expect("a detection");
     assert_eq!((first.vehicle, first.wheel, first.residual), (1, 1, "r1"));
@@ -93,12 +93,14 @@ fn faulty_r1_fires_at_once_leader_leaves_lane_and_gap1_goes_negative() {
         y.iter().any(|y| y.abs() > half_lane),
         "leader stays in the lane"
     );
-    let gap1 = column(&r, "gap1");
-    assert!(
-        gap1.iter().any(|&g| g < 0.0),
-        "gap1 never negative (min {})",
-        gap1.iter().cloned().fold(f64::INFINITY, f64::min)
-    );
+    // the paper's negative gap: vehicle 2, which lost the departed leader
+    // and drives on the leader's profile, overtakes it while it is off the
+    // road (see tests/platoon_control.rs for the details)
+    let (x1, x2) = (column(&r, "veh1.X"), column(&r, "veh2.X"));
+    let k = (0..x1.len()).find(|&k| x1[k] < x2[k]).expect("X1 - X2 never negative");
+    assert!(y[k].abs() > half_lane, "overtaken in the lane");
+    assert_eq!(column(&r, "veh2.predecessor")[k], 0.0);
+    assert!(r.monitor.collision.is_none(), "{:?}", r.monitor.collision);
     assert_eq!(r.outcome, platoon::mission::Outcome::Failed);
 }
 

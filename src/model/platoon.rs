@@ -210,3 +210,107 @@ impl LeadProfile {
         (0..self.n).map(|k| (self.t[k], self.u[k]))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::departs_lane;
+
+    /// Over a sweep of offsets: symmetric, lost only beyond `(lane + width)/2`
+    /// (within the rounding), and consistent with the departure monitor: a
+    /// vehicle wholly in the lane is tracked, one that is not tracked has
+    /// departed.
+    #[test]
+    fn in_lane_is_some_of_the_footprint_on_the_lane() {
+        let (w, lw) = (1.2, 3.5);
+        let edge = 0.5 * (lw + w);
+        for k in -60_000..=60_000 {
+            let y = k as f64 * 1e-4;
+            let a = in_lane(y, 0.5 * w, 0.5 * lw);
+            assert_eq!(a, in_lane(-y, 0.5 * w, 0.5 * lw), "{y}");
+            assert_eq!(a, in_lane(y as f32, 0.5 * w as f32, 0.5 * lw as f32), "f32 {y}");
+            if (y.abs() - edge).abs() > 1e-9 {
+                assert_eq!(a, y.abs() < edge, "{y}");
+            }
+            if !departs_lane(y, w, lw) {
+                assert!(a, "{y}: wholly in the lane but lost");
+            }
+            if !a {
+                assert!(departs_lane(y, w, lw), "{y}");
+            }
+        }
+        assert!(!in_lane(f64::NAN, 0.6, 1.75));
+    }
+
+    #[test]
+    fn feed_forward_is_the_predecessors_effective_drive() {
+        let k_over_rad = 2.4 / 0.3;
+        let mut rng = crate::rng::RunRng::new(3, 0, 0);
+        for _ in 0..10_000 {
+            let u = 144.0 * rng.uniform_f64() - 72.0;
+            let xd = 10.0 * rng.uniform_f64();
+            // no wheel freed: the command itself, bit for bit
+            assert_eq!(feed_forward(u, 0.0, k_over_rad, xd).to_bits(), u.to_bits());
+            let (u32_, xd32) = (u as f32, xd as f32);
+            assert_eq!(
+                feed_forward(u32_, 0.0, k_over_rad as f32, xd32).to_bits(),
+                u32_.to_bits()
+            );
+            // driven wheels x (U - k w) equal at the same speed
+            for freed in 1..=4 {
+                let ff = feed_forward(u, 0.25 * freed as f64, k_over_rad, xd);
+                let bemf = k_over_rad * xd;
+                let lhs = (4 - freed) as f64 * (u - bemf);
+                let rhs = 4.0 * (ff - bemf);
+                assert!((lhs - rhs).abs() < 1e-12 * (1.0 + lhs.abs()), "{lhs} {rhs}");
+            }
+        }
+    }
+
+    #[test]
+    fn lane_keeping_steers_back_to_the_centre_and_saturates() {
+        let c = LateralControl::default();
+        let g = LateralGains::<f64>::from_control(&c);
+        assert_eq!(lane_keeping_steer(&g, 0.0, 0.0), 0.0);
+        for k in -500..=500 {
+            let y = k as f64 * 0.02;
+            for theta in [-0.3, -0.01, 0.0, 0.01, 0.3] {
+                let a = lane_keeping_steer(&g, y, theta);
+                assert!(a.abs() <= c.max_steer, "{y} {theta}: {a}");
+                let raw = -(c.k_y * y + c.k_theta * theta);
+                if raw.abs() < c.max_steer {
+                    assert!((a - raw).abs() < 1e-15, "{y} {theta}");
+                } else {
+                    assert_eq!(a, c.max_steer.copysign(raw), "{y} {theta}");
+                }
+            }
+        }
+        // left of the centre (Y > 0), heading straight: steer right (alpha < 0)
+        assert!(lane_keeping_steer(&g, 0.5, 0.0) < 0.0);
+    }
+
+    #[test]
+    fn lateral_gains_are_validated() {
+        assert!(LateralControl::default().validate().is_ok());
+        let bad = [
+            (f64::NAN, 0.5, 0.1, "k_y"),
+            (-0.1, 0.5, 0.1, "k_y"),
+            (0.05, f64::INFINITY, 0.1, "k_theta"),
+            (0.05, -1.0, 0.1, "k_theta"),
+            (0.05, 0.5, 0.0, "max_steer"),
+            (0.05, 0.5, -0.1, "max_steer"),
+            (0.05, 0.5, 1.6, "max_steer"),
+            (0.05, 0.5, f64::NAN, "max_steer"),
+        ];
+        for (k_y, k_theta, max_steer, key) in bad {
+            let e = LateralControl {
+                k_y,
+                k_theta,
+                max_steer,
+            }
+            .validate()
+            .unwrap_err();
+            assert!(e.starts_with(key), "{e}");
+        }
+    }
+}
