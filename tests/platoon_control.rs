@@ -168,28 +168,43 @@ fn every_seed_scenario_keeps_the_relations() {
     check_the_relations(&r);
 }
 
-/// The steady gaps after the leader's wheels are freed: 1 (free-faulty-only)
-/// or 2 (Case I); the feed-forward is the predecessor's effective drive.
+/// The steady gaps after a predecessor's wheels are freed: 1
+/// (free-faulty-only) or 2 (Case I), on the leader or on vehicle 2; the
+/// feed-forward is the predecessor's effective drive. Every gap behind a
+/// vehicle with freed wheels returns to `s_ref` (before: 4.13 m after Case I).
 #[test]
 fn the_steady_gap_returns_to_the_reference_after_freeing_wheels() {
     let s_ref = 5.0;
-    for (policy, freed) in [(Policy::Paper, 2usize), (Policy::FreeFaultyOnly, 1)] {
+    // (vehicle with the fault, policy, wheels freed, lane keeping)
+    for (vehicle, policy, freed, lateral) in [
+        (1, Policy::Paper, 2usize, false),
+        (1, Policy::Paper, 2, true),
+        (1, Policy::FreeFaultyOnly, 1, true),
+        (2, Policy::Paper, 2, true),
+        (2, Policy::FreeFaultyOnly, 1, true),
+    ] {
         let mut s = ScenarioSpec::seed(ScenarioName::Reconfigured);
+        s.run.faults = vec![fault(vehicle, 1, Component::Um, 35.0 / 60.0, 10.0)];
         s.run.policy = policy;
-        // lane keeping, so that the leader on three wheels stays in the lane
-        s.run.lateral = Some(LateralControl::default());
+        // lane keeping holds a vehicle on three wheels in the lane
+        s.run.lateral = lateral.then(LateralControl::default);
         let r = run_scenario::<f64>(&s).unwrap();
         let c = &r.reconfigurations[0];
-        assert_eq!((c.vehicle, c.wheels_freed.len()), (1, freed), "{c:?}");
+        assert_eq!((c.vehicle, c.wheels_freed.len()), (vehicle, freed), "{c:?}");
         for g in 1..=3 {
             let gap = column(&r, &format!("gap{g}"));
-            eprintln!("{} freed {freed}: gap{g} ends at {:.4} m", policy.name(), last(&gap));
-            assert!(
-                (last(&gap) - s_ref).abs() < 0.02,
-                "{}: gap{g} ends at {} m",
+            let what = format!(
+                "fault on vehicle {vehicle}, {}, lane keeping {lateral}: gap{g} ends at {:.4} m",
                 policy.name(),
                 last(&gap)
             );
+            eprintln!("{what}");
+            // the gaps behind the vehicle with freed wheels (its own gap is
+            // left to the feedback: the law knows nothing of a follower's
+            // own freed wheels)
+            if g >= vehicle {
+                assert!((last(&gap) - s_ref).abs() < 0.02, "{what}");
+            }
         }
     }
 }
