@@ -396,3 +396,60 @@ fn control_tables_and_the_scenario_flag_turn_lane_keeping_on() {
         }
     }
 }
+
+/// The WGSL kernel with lane keeping on (and with in-lane tracking and the
+/// feed-forward, always on) against the CPU backend: the policies campaign,
+/// whose faults make open-loop vehicles leave the lane and lane keeping
+/// steer every step. Outcome class and progress ratio (within 1e-3) agree
+/// on every row; the GPU's `fma` and `m_sin_cos` need not round as the
+/// CPU's do, so the comparison is that of `tests/gpu_parity.rs`.
+#[cfg(feature = "gpu")]
+#[test]
+fn lane_keeping_gpu_agrees_with_the_cpu_backend() {
+    use platoon::campaign::metrics::run_metrics;
+    use platoon::engine::cpu::CpuBackend;
+    use platoon::engine::gpu_backend::GpuBackend;
+    use platoon::engine::Backend;
+    let Some(gpu) = adapter_or_skip("lane_keeping_gpu_agrees_with_the_cpu_backend", || {
+        GpuBackend::new(false)
+    }) else {
+        return;
+    };
+    eprintln!("adapter {}", gpu.adapter());
+    let cpu = CpuBackend::new(None).unwrap();
+    let mut departures = [0usize; 2];
+    for (i, lateral) in [false, true].into_iter().enumerate() {
+        let mut spec = load("campaigns/policies.toml");
+        spec.duration = 25.0;
+        spec.lateral = lateral.then(LateralControl::default);
+        let cfg = platoon::campaign::runner::batch_config(&spec);
+        let draws: Vec<RunDraw> = (0..12)
+            .map(|r| platoon::campaign::sampling::draw_run(&spec, r))
+            .collect();
+        let lanes = Lane::of_runs(&draws, &spec.policies);
+        let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
+        let c = cpu.run_lanes(&cfg, &lanes).expect("CPU lanes");
+        let per_run = spec.policies.len() + 1;
+        for (r, d) in draws.iter().enumerate() {
+            let (lc, lg) = (&c[r * per_run..][..per_run], &g[r * per_run..][..per_run]);
+            for (p, &policy) in spec.policies.iter().enumerate() {
+                let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria);
+                let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria);
+                let what = format!(
+                    "lateral {lateral}, run {r} {}: CPU {:?} {} GPU {:?} {}",
+                    policy.name(),
+                    mc.outcome,
+                    mc.progress_ratio,
+                    mg.outcome,
+                    mg.progress_ratio
+                );
+                assert_eq!(mc.outcome, mg.outcome, "{what}");
+                assert!((mc.progress_ratio - mg.progress_ratio).abs() < 1e-3, "{what}");
+                assert_eq!(lc[p + 1].lane_departure, lg[p + 1].lane_departure, "{what}");
+                departures[i] += lc[p + 1].lane_departure as usize;
+            }
+        }
+    }
+    eprintln!("lane departures (open loop, lane keeping): {departures:?}");
+    assert!(departures[0] > 0, "open loop: no lane departure, the test is vacuous");
+}

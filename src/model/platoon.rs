@@ -228,9 +228,13 @@ mod tests {
             let y = k as f64 * 1e-4;
             let a = in_lane(y, 0.5 * w, 0.5 * lw);
             assert_eq!(a, in_lane(-y, 0.5 * w, 0.5 * lw), "{y}");
-            assert_eq!(a, in_lane(y as f32, 0.5 * w as f32, 0.5 * lw as f32), "f32 {y}");
             if (y.abs() - edge).abs() > 1e-9 {
                 assert_eq!(a, y.abs() < edge, "{y}");
+            }
+            // f32 agrees but within its rounding of the edge
+            if (y.abs() - edge).abs() > 1e-6 {
+                let a32 = in_lane(y as f32, (0.5 * w) as f32, (0.5 * lw) as f32);
+                assert_eq!(a, a32, "f32 {y}");
             }
             if !departs_lane(y, w, lw) {
                 assert!(a, "{y}: wholly in the lane but lost");
