@@ -47,8 +47,12 @@ fn check_the_relations(r: &ScenarioResult) {
         (1..=n).map(|v| col(&format!("veh{v}.X"))).collect(),
         (1..=n).map(|v| col(&format!("veh{v}.Y"))).collect(),
         (1..=n).map(|v| col(&format!("veh{v}.in_lane"))).collect(),
-        (1..=n).map(|v| col(&format!("veh{v}.in_platoon"))).collect(),
-        (1..=n).map(|v| col(&format!("veh{v}.predecessor"))).collect(),
+        (1..=n)
+            .map(|v| col(&format!("veh{v}.in_platoon")))
+            .collect(),
+        (1..=n)
+            .map(|v| col(&format!("veh{v}.predecessor")))
+            .collect(),
     );
     let gaps: Vec<Vec<f64>> = (1..n).map(|v| col(&format!("gap{v}"))).collect();
     let density = col("traffic.density");
@@ -57,7 +61,12 @@ fn check_the_relations(r: &ScenarioResult) {
         let mut on_road = Vec::new();
         for v in 0..n {
             let in_lane = ys[v][k].abs() - hw < hlw;
-            assert_eq!(lane[v][k], in_lane as u8 as f64, "row {k}, vehicle {}", v + 1);
+            assert_eq!(
+                lane[v][k],
+                in_lane as u8 as f64,
+                "row {k}, vehicle {}",
+                v + 1
+            );
             if member[v][k] == 0.0 {
                 assert!(pred[v][k].is_nan(), "row {k}: removed vehicle {}", v + 1);
                 continue;
@@ -96,7 +105,10 @@ fn faulty_the_followers_lose_the_departed_leader_and_keep_their_lane() {
     check_the_relations(&r);
     let t = column(&r, "t");
     let lane1 = column(&r, "veh1.in_lane");
-    let k_out = lane1.iter().position(|&x| x == 0.0).expect("the leader leaves the lane");
+    let k_out = lane1
+        .iter()
+        .position(|&x| x == 0.0)
+        .expect("the leader leaves the lane");
     eprintln!("leader out of the lane from t = {} s", t[k_out]);
     assert!(t[k_out] > 10.0 && t[k_out] < 20.0, "{}", t[k_out]);
     assert_eq!(column(&r, "veh1.in_platoon")[k_out], 1.0, "still a member");
@@ -110,13 +122,19 @@ fn faulty_the_followers_lose_the_departed_leader_and_keep_their_lane() {
         let vx = column(&r, &format!("veh{v}.vx"));
         let lo = vx.iter().cloned().fold(f64::INFINITY, f64::min);
         assert!(lo > -1e-3, "vehicle {v} drives backwards ({lo} m/s)");
-        assert!(column(&r, &format!("veh{v}.in_lane")).iter().all(|&x| x == 1.0));
+        assert!(column(&r, &format!("veh{v}.in_lane"))
+            .iter()
+            .all(|&x| x == 1.0));
     }
     for g in 2..=3 {
         let gap = column(&r, &format!("gap{g}"));
         let lo = gap.iter().cloned().fold(f64::INFINITY, f64::min);
         assert!(lo > 2.0, "gap{g} down to {lo}");
-        assert!((last(&gap) - s_ref).abs() < 0.05 * s_ref, "gap{g} ends at {}", last(&gap));
+        assert!(
+            (last(&gap) - s_ref).abs() < 0.05 * s_ref,
+            "gap{g} ends at {}",
+            last(&gap)
+        );
     }
     // traffic: three vehicles on the road, 5 m apart, at cruise speed
     let density = last(&column(&r, "traffic.density"));
@@ -138,7 +156,10 @@ fn faulty_the_followers_lose_the_departed_leader_and_keep_their_lane() {
     // how close the departed leader comes to a follower, centre to centre
     let (mut closest, mut at) = (f64::INFINITY, 0.0);
     for v in 2..=4 {
-        let (xv, yv) = (column(&r, &format!("veh{v}.X")), column(&r, &format!("veh{v}.Y")));
+        let (xv, yv) = (
+            column(&r, &format!("veh{v}.X")),
+            column(&r, &format!("veh{v}.Y")),
+        );
         for k in k_out..x1.len() {
             let d = (x1[k] - xv[k]).hypot(y1[k] - yv[k]);
             if d < closest {
@@ -158,11 +179,17 @@ fn faulty_the_followers_lose_the_departed_leader_and_keep_their_lane() {
 
 #[test]
 fn every_seed_scenario_keeps_the_relations() {
-    for name in [ScenarioName::Normal, ScenarioName::Reconfigured, ScenarioName::Stop] {
+    for name in [
+        ScenarioName::Normal,
+        ScenarioName::Reconfigured,
+        ScenarioName::Stop,
+    ] {
         check_the_relations(&scenario(name, false));
     }
     // a removal (Case III) re-links the platoon
-    let faults = (1..=3).map(|j| fault(2, j, Component::K, 0.5, 10.0)).collect();
+    let faults = (1..=3)
+        .map(|j| fault(2, j, Component::K, 0.5, 10.0))
+        .collect();
     let r = with_faults(faults, Policy::Paper, 30.0);
     assert!(r.reconfigurations.iter().any(|c| c.removed));
     check_the_relations(&r);
@@ -239,7 +266,10 @@ fn lane_keeping_holds_the_reconfigured_leader_in_its_lane() {
         );
         out.push((left, max_y, sim.supervisor().monitor));
     }
-    assert!(out[0].0.is_some(), "open loop: the leader should leave the lane");
+    assert!(
+        out[0].0.is_some(),
+        "open loop: the leader should leave the lane"
+    );
     assert_eq!(out[1].0, None, "lane keeping: the leader left the lane");
     assert!(out[1].1 < 0.05, "lane keeping: max |Y| {}", out[1].1);
     assert!(out[1].2.lane_departure.is_none() && out[1].2.collision.is_none());
@@ -251,7 +281,11 @@ fn load(path: &str) -> platoon::campaign::CampaignSpec {
 }
 
 fn bits(m: &LaneMetrics) -> String {
-    format!("{m:?} {:x} {:x}", m.leader_distance.to_bits(), m.min_gap.to_bits())
+    format!(
+        "{m:?} {:x} {:x}",
+        m.leader_distance.to_bits(),
+        m.min_gap.to_bits()
+    )
 }
 
 /// The SIMD kernel with lane keeping on is the scalar `PlatoonSim<f32>`, bit
@@ -284,12 +318,20 @@ fn lane_keeping_simd_is_bit_identical() {
                     .collect();
                 departures += simd.iter().filter(|m| m.lane_departure).count();
                 for (i, (a, b)) in scalar.iter().zip(simd.iter().map(bits)).enumerate() {
-                    assert_eq!(a, &b, "{path}, lateral {lateral}, {}, lane {i}", level.name());
+                    assert_eq!(
+                        a,
+                        &b,
+                        "{path}, lateral {lateral}, {}, lane {i}",
+                        level.name()
+                    );
                 }
             }
         }
     }
-    assert!(departures > 0, "no lane departure: the predicate went untested");
+    assert!(
+        departures > 0,
+        "no lane departure: the predicate went untested"
+    );
 }
 
 const CAMPAIGN: &str = r#"[campaign]
@@ -315,15 +357,27 @@ fn bad_control_tables_exit_2_name_the_key_and_write_nothing() {
     // (the [control] table, 1-based line within it of the culprit, needle)
     let cases: &[(&str, usize, &str)] = &[
         ("lateral = \"yes\"", 1, "bool"),
-        ("lateral = true\nk_y = -0.1", 2, "control.k_y must be a non-negative number"),
+        (
+            "lateral = true\nk_y = -0.1",
+            2,
+            "control.k_y must be a non-negative number",
+        ),
         ("lateral = true\nk_y = nan", 2, "control.k_y"),
         ("lateral = true\nk_theta = -1", 2, "control.k_theta"),
         ("lateral = true\nk_theta = inf", 2, "control.k_theta"),
         ("lateral = true\nmax_steer = 0.0", 2, "control.max_steer"),
         ("lateral = true\nmax_steer = 1.6", 2, "control.max_steer"),
         ("lateral = true\nmax_steer = -0.1", 2, "control.max_steer"),
-        ("k_y = 0.1", 1, "control.k_y has no effect unless control.lateral = true"),
-        ("lateral = false\nmax_steer = 0.2", 2, "control.max_steer has no effect"),
+        (
+            "k_y = 0.1",
+            1,
+            "control.k_y has no effect unless control.lateral = true",
+        ),
+        (
+            "lateral = false\nmax_steer = 0.2",
+            2,
+            "control.max_steer has no effect",
+        ),
         ("lateral = true\ngain = 1.0", 2, "unknown field `gain`"),
     ];
     let header_lines = CAMPAIGN.lines().count() + 1;
@@ -344,7 +398,10 @@ fn bad_control_tables_exit_2_name_the_key_and_write_nothing() {
         assert_eq!(o.status.code(), Some(2), "{table}: {stderr}");
         let at = format!("{}:{}:", path.display(), header_lines + line);
         assert!(stderr.contains(&at), "{table}: expected {at} in {stderr}");
-        assert!(stderr.contains(needle), "{table}: expected {needle:?} in {stderr}");
+        assert!(
+            stderr.contains(needle),
+            "{table}: expected {needle:?} in {stderr}"
+        );
         assert!(!out.exists(), "{table}: {} was written", out.display());
     }
 }
@@ -359,7 +416,10 @@ fn control_tables_and_the_scenario_flag_turn_lane_keeping_on() {
     assert_eq!(parse(""), None);
     assert_eq!(parse("[control]\n"), None);
     assert_eq!(parse("[control]\nlateral = false\n"), None);
-    assert_eq!(parse("[control]\nlateral = true\n"), Some(LateralControl::default()));
+    assert_eq!(
+        parse("[control]\nlateral = true\n"),
+        Some(LateralControl::default())
+    );
     assert_eq!(
         parse("[control]\nlateral = true\nk_y = 0.1\nmax_steer = 0.2\n"),
         Some(LateralControl {
@@ -384,7 +444,12 @@ fn control_tables_and_the_scenario_flag_turn_lane_keeping_on() {
             args.push("--lane-keeping");
         }
         let o = platoon(&args);
-        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let s: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
         let lc = &s["lateral_control"];
@@ -444,12 +509,18 @@ fn lane_keeping_gpu_agrees_with_the_cpu_backend() {
                     mg.progress_ratio
                 );
                 assert_eq!(mc.outcome, mg.outcome, "{what}");
-                assert!((mc.progress_ratio - mg.progress_ratio).abs() < 1e-3, "{what}");
+                assert!(
+                    (mc.progress_ratio - mg.progress_ratio).abs() < 1e-3,
+                    "{what}"
+                );
                 assert_eq!(lc[p + 1].lane_departure, lg[p + 1].lane_departure, "{what}");
                 departures[i] += lc[p + 1].lane_departure as usize;
             }
         }
     }
     eprintln!("lane departures (open loop, lane keeping): {departures:?}");
-    assert!(departures[0] > 0, "open loop: no lane departure, the test is vacuous");
+    assert!(
+        departures[0] > 0,
+        "open loop: no lane departure, the test is vacuous"
+    );
 }

@@ -97,7 +97,9 @@ fn faulty_r1_fires_at_once_leader_leaves_lane_and_is_overtaken_off_the_road() {
     // and drives on the leader's profile, overtakes it while it is off the
     // road (see tests/platoon_control.rs for the details)
     let (x1, x2) = (column(&r, "veh1.X"), column(&r, "veh2.X"));
-    let k = (0..x1.len()).find(|&k| x1[k] < x2[k]).expect("X1 - X2 never negative");
+    let k = (0..x1.len())
+        .find(|&k| x1[k] < x2[k])
+        .expect("X1 - X2 never negative");
     assert!(y[k].abs() > half_lane, "overtaken in the lane");
     assert_eq!(column(&r, "veh2.predecessor")[k], 0.0);
     assert!(r.monitor.collision.is_none(), "{:?}", r.monitor.collision);

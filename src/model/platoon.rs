@@ -61,7 +61,11 @@ pub fn follower_voltage<R: crate::real::Arith>(
 /// monitor (`mission::departs_lane`) fires earlier, as soon as any of it
 /// crosses the lane's edge.
 #[inline(always)]
-pub fn in_lane<R: crate::real::Arith + PartialOrd>(y: R, half_width: R, half_lane_width: R) -> bool {
+pub fn in_lane<R: crate::real::Arith + PartialOrd>(
+    y: R,
+    half_width: R,
+    half_lane_width: R,
+) -> bool {
     y.abs() - half_width < half_lane_width
 }
 
@@ -73,7 +77,12 @@ pub fn in_lane<R: crate::real::Arith + PartialOrd>(y: R, half_width: R, half_lan
 /// `w = Xdot_pred / rad`, tyre slip neglected). `k_over_rad` is the nominal
 /// `k / rad` [V s/m]. With no wheel freed it is `U_pred` itself (bit for bit).
 #[inline(always)]
-pub fn feed_forward<R: crate::real::Arith>(u_pred_cmd: R, missing: R, k_over_rad: R, xdot_pred: R) -> R {
+pub fn feed_forward<R: crate::real::Arith>(
+    u_pred_cmd: R,
+    missing: R,
+    k_over_rad: R,
+    xdot_pred: R,
+) -> R {
     missing.mul_add(k_over_rad * xdot_pred - u_pred_cmd, u_pred_cmd)
 }
 

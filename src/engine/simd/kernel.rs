@@ -482,11 +482,7 @@ impl<const W: usize, const S: bool> Batch<W, S> {
             let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
             // the predecessor's command itself where none of its wheels is freed
             let none_freed: Mask<W> = std::array::from_fn(|l| pm.0[l] == 0.0);
-            let ff = Lanes::select(
-                &none_freed,
-                pu,
-                feed_forward(pu, pm, self.k_over_rad, p_xd),
-            );
+            let ff = Lanes::select(&none_freed, pu, feed_forward(pu, pm, self.k_over_rad, p_xd));
             let follow = follower_voltage(&self.law, ff, gap, p_xd, xd);
             let u = Lanes::select(&has_pred, follow, lead);
             let removed = self.removed[v];
