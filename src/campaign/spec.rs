@@ -34,6 +34,8 @@ struct RawCampaign {
     fdi: Option<RawFdi>,
     #[serde(default)]
     mission: Option<RawMission>,
+    #[serde(default)]
+    control: Option<RawControl>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -54,6 +56,20 @@ struct RawMission {
     min_progress: Option<Spanned<f64>>,
     #[serde(default)]
     nominal_progress: Option<Spanned<f64>>,
+}
+
+/// `[control]`: the optional lane keeping (`model::platoon::LateralControl`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawControl {
+    #[serde(default)]
+    lateral: Option<Spanned<bool>>,
+    #[serde(default)]
+    k_y: Option<Spanned<f64>>,
+    #[serde(default)]
+    k_theta: Option<Spanned<f64>>,
+    #[serde(default)]
+    max_steer: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -220,6 +236,8 @@ pub struct CampaignSpec {
     /// 1-based (line, column) of `runs` in the file, for messages about the
     /// run count ((1, 1) when built in code).
     pub runs_location: (usize, usize),
+    /// Lane keeping (`[control] lateral = true`); `None`: open-loop steering.
+    pub lateral: Option<crate::model::platoon::LateralControl>,
 }
 
 /// Most runs one process (one shard, or an unsharded campaign) takes on
@@ -502,6 +520,10 @@ impl CampaignSpec {
         };
         let thresholds = fdi_thresholds(&ctx, raw.fdi.as_ref(), steps / per_sample)?;
         let criteria = mission_criteria(&ctx, raw.mission.as_ref())?;
+        let lateral = match &raw.control {
+            None => None,
+            Some(c) => control(&ctx, c)?,
+        };
         let spec = CampaignSpec {
             path: path.to_path_buf(),
             name: h.name.get_ref().clone(),
@@ -521,6 +543,7 @@ impl CampaignSpec {
             thresholds,
             criteria,
             runs_location: line_col(text, h.runs.span().start),
+            lateral,
         };
         crate::sim::step_check::check_step(&spec.run_template(Policy::None))
             .map_err(|e| ctx.err(h.dt_s.span(), format!("dt_s {}", e.explain(dt))))?;
@@ -568,6 +591,7 @@ impl CampaignSpec {
             lead: self.lead,
             faults: Vec::new(),
             noise: None,
+            lateral: self.lateral,
         }
     }
 }
@@ -654,6 +678,46 @@ fn mission_criteria(ctx: &Ctx, raw: Option<&RawMission>) -> Result<MissionCriter
         ));
     }
     Ok(c)
+}
+
+/// `[control]`: lane keeping when `lateral = true`, with the gains given
+/// (each checked where it is written) or the documented defaults.
+fn control(ctx: &Ctx, c: &RawControl) -> Result<Option<crate::model::platoon::LateralControl>> {
+    let on = c.lateral.as_ref().is_some_and(|l| *l.get_ref());
+    let gains = [
+        ("k_y", &c.k_y),
+        ("k_theta", &c.k_theta),
+        ("max_steer", &c.max_steer),
+    ];
+    if !on {
+        if let Some((name, Some(x))) = gains.iter().find(|(_, x)| x.is_some()) {
+            return Err(ctx.err(
+                x.span(),
+                format!("control.{name} has no effect unless control.lateral = true"),
+            ));
+        }
+        return Ok(None);
+    }
+    let mut lat = crate::model::platoon::LateralControl::default();
+    for (name, x) in gains {
+        let Some(x) = x else { continue };
+        let v = *x.get_ref();
+        match name {
+            "k_y" => lat.k_y = v,
+            "k_theta" => lat.k_theta = v,
+            _ => lat.max_steer = v,
+        }
+        // each gain checked alone, so that the message points at it
+        let mut one = crate::model::platoon::LateralControl::default();
+        match name {
+            "k_y" => one.k_y = v,
+            "k_theta" => one.k_theta = v,
+            _ => one.max_steer = v,
+        }
+        one.validate()
+            .map_err(|m| ctx.err(x.span(), format!("control.{m}")))?;
+    }
+    Ok(Some(lat))
 }
 
 fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params, duration: f64) -> Result<FaultModel> {

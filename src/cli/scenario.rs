@@ -23,6 +23,11 @@ pub struct ScenarioArgs {
     /// Skip the SVG plots.
     #[arg(long)]
     no_plots: bool,
+    /// Lane keeping: every platoon member steers its front wheels from its
+    /// lateral offset and heading (default gains, docs/campaigns.md
+    /// `[control]`); off by default (the paper's open-loop steering).
+    #[arg(long)]
+    lane_keeping: bool,
 }
 
 pub fn run(a: ScenarioArgs) -> Result<(), Error> {
@@ -36,17 +41,21 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         spec.output_period = spec.output_period.max(dt);
         spec.run.diag_period = spec.run.diag_period.max(dt);
     }
+    if a.lane_keeping {
+        spec.run.lateral = Some(platoon::model::platoon::LateralControl::default());
+    }
     spec.validate()?;
     if let Some(out) = &a.out {
         report::check_out_dir(out)?;
     }
     eprintln!(
-        "scenario {}: {} vehicles, {} s, dt {} s, {}",
+        "scenario {}: {} vehicles, {} s, dt {} s, {}{}",
         name.name(),
         spec.run.params.platoon.vehicles,
         spec.run.duration,
         spec.run.dt,
-        a.precision
+        a.precision,
+        if a.lane_keeping { ", lane keeping" } else { "" }
     );
     if let Some(dir) = &a.out {
         report::check_out_free(dir)?;
