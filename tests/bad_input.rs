@@ -552,7 +552,7 @@ const FLAG_CASES: &[FlagCase] = &[
         &["--dt", "limit of 10000000 steps"],
     ),
     flags(
-        &["scenario", "normal", "--duration", "11000"],
+        &["scenario", "normal", "--duration", "1001", "--dt", "0.0001"],
         &["--duration", "limit of 10000000 steps"],
     ),
     // bench: zero, negative and unbounded sizes
