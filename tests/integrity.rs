@@ -269,7 +269,7 @@ fn merge_refuses_an_out_folder_that_is_an_input_or_not_empty() {
         (shards[0].join("merged"), "is inside the input shard"),
         (root.to_path_buf(), "contains the input shard"),
         (foreign.clone(), "exists and is not an empty folder"),
-        (root.join("a-file"), "exists and is not an empty folder"),
+        (root.join("a-file"), "a file exists there, expected a folder"),
     ];
     #[cfg(unix)]
     cases.push((root.join("link-to-s1"), "is the input shard"));
@@ -557,13 +557,16 @@ fn ctrl_c_exits_130_keeps_chunks_and_resume_gives_the_same_bytes_and_its_own_rat
 }
 
 #[test]
-fn report_html_escapes_the_campaign_name_and_description() {
+fn report_html_escapes_the_campaign_description() {
+    // (a campaign name may hold only ASCII letters, digits, `_`, `-` and `.`:
+    // nothing HTML would read, and `<` is refused, tests/bad_input.rs; the
+    // report escapes it all the same)
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("evil.toml");
     std::fs::write(
         &file,
         r#"[campaign]
-name = "x<script>alert(1)</script>"
+name = "evil.name"
 description = "</p><h1>big</h1><script>alert('d')</script> & \"quoted\""
 runs = 2
 seed = 1
@@ -599,16 +602,14 @@ k = [0.2, 0.6]
         );
     }
     for escaped in [
-        "x&lt;script&gt;alert(1)&lt;/script&gt;",
         "&lt;/p&gt;&lt;h1&gt;big&lt;/h1&gt;&lt;script&gt;alert(&#39;d&#39;)&lt;/script&gt; &amp; &quot;quoted&quot;",
     ] {
         assert!(html.contains(escaped), "report.html lacks {escaped:?}");
     }
     assert_eq!(html.matches("<h1>").count(), 1, "one heading: the title");
-    // JSON is not HTML: the summary keeps the name as written
     assert_eq!(
         json(&out.join("summary.json"))["campaign"].as_str(),
-        Some("x<script>alert(1)</script>")
+        Some("evil.name")
     );
     assert_manifest_verifies(&out);
 }
