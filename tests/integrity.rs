@@ -269,7 +269,10 @@ fn merge_refuses_an_out_folder_that_is_an_input_or_not_empty() {
         (shards[0].join("merged"), "is inside the input shard"),
         (root.to_path_buf(), "contains the input shard"),
         (foreign.clone(), "exists and is not an empty folder"),
-        (root.join("a-file"), "a file exists there, expected a folder"),
+        (
+            root.join("a-file"),
+            "a file exists there, expected a folder",
+        ),
     ];
     #[cfg(unix)]
     cases.push((root.join("link-to-s1"), "is the input shard"));
