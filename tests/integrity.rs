@@ -604,11 +604,8 @@ k = [0.2, 0.6]
             "report.html contains {raw:?} unescaped"
         );
     }
-    for escaped in [
-        "&lt;/p&gt;&lt;h1&gt;big&lt;/h1&gt;&lt;script&gt;alert(&#39;d&#39;)&lt;/script&gt; &amp; &quot;quoted&quot;",
-    ] {
-        assert!(html.contains(escaped), "report.html lacks {escaped:?}");
-    }
+    let escaped = "&lt;/p&gt;&lt;h1&gt;big&lt;/h1&gt;&lt;script&gt;alert(&#39;d&#39;)&lt;/script&gt; &amp; &quot;quoted&quot;";
+    assert!(html.contains(escaped), "report.html lacks {escaped:?}");
     assert_eq!(html.matches("<h1>").count(), 1, "one heading: the title");
     assert_eq!(
         json(&out.join("summary.json"))["campaign"].as_str(),
