@@ -183,7 +183,7 @@ fn wheel_tyre(vc: VehicleConsts, inp: ptr<function, VehicleInputs>, s: ptr<funct
                      slip.x, slip.y);
 }
 
-// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
+// Right-hand side of the 14 vehicle equations (docs/model.md).
 fn vehicle_derivatives(vc: VehicleConsts, inp: ptr<function, VehicleInputs>,
                        s: ptr<function, array<f32, 14>>) -> array<f32, 14> {
     var ds: array<f32, 14>;

@@ -5,7 +5,7 @@
 //! A counter-based generator has no sequential state to share: the `k`-th
 //! block of a stream is `philox4x32_10(counter(k), key)`. That is what makes a
 //! run's draws depend only on (campaign seed, run index), whatever the thread
-//! count, batch size, shard or backend (INTERFACE.md, "Determinism").
+//! count, batch size, shard or backend (docs/model.md, "Determinism").
 //!
 //! # Counter layout of a [`RunRng`] stream
 //!

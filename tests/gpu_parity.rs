@@ -132,7 +132,7 @@ fn random_case(rng: &mut RunRng, nominal: WheelDrive<f32>) -> (VehicleInputs<f32
 }
 
 /// Per derivative, the sum of the magnitudes of the terms it adds up
-/// (MODEL.md sections 2 and 3), in f64.
+/// (docs/model.md), in f64.
 fn term_magnitudes(vc: &VehicleConsts<f32>, inp: &VehicleInputs<f32>, s: &[f32; NS]) -> [f64; NS] {
     let f = |x: f32| f64::from(x).abs();
     let mut t = [0f64; NS];

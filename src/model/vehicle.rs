@@ -178,7 +178,7 @@ pub fn wheel_tyre<R: Arith>(
     )
 }
 
-/// Right-hand side of the 14 vehicle equations (MODEL.md sections 2 and 3).
+/// Right-hand side of the 14 vehicle equations (docs/model.md).
 #[inline(always)]
 pub fn vehicle_derivatives<R: Arith>(
     vc: &VehicleConsts<R>,

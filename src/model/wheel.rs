@@ -30,7 +30,7 @@ impl<R: Arith> WheelDrive<R> {
     }
 }
 
-/// Slip speeds at wheel `(px, py)` with steering `alpha` (MODEL.md section 2):
+/// Slip speeds at wheel `(px, py)` with steering `alpha` (docs/model.md, "Tyre slip"):
 /// returns `(x_s, y_s)`, longitudinal and lateral slip speed [m/s].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
