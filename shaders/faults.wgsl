@@ -1,4 +1,4 @@
-// Faults (MODEL.md section 7), mirroring src/faults.rs: severity profiles,
+// Faults (docs/model.md, "Faults"), mirroring src/faults.rs: severity profiles,
 // effects on the plant's wheel parameters and on the sensors. Library file.
 //
 // Time is the integer step counter. The host turns each fault's f64 onset,

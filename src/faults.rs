@@ -1,4 +1,4 @@
-//! Faults (MODEL.md section 7): one component of one wheel of one vehicle,
+//! Faults (docs/model.md, "Faults"): one component of one wheel of one vehicle,
 //! from an onset time, with an abrupt, incipient or intermittent profile.
 //! The diagnoser never sees these: it always uses nominal parameters.
 

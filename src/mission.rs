@@ -1,4 +1,4 @@
-//! The mission `S_o` and its outcome (MODEL.md section 9): collision between
+//! The mission `S_o` and its outcome (docs/model.md, "Outcome"): collision between
 //! oriented footprints (removed vehicles included), lane departure of a
 //! platoon member, progress against the fault-free run, vehicles removed.
 

@@ -366,7 +366,7 @@ fn dc_motor_causality_and_state_equations() {
     );
     let ev = |k: usize| se.derivatives[k].eval(&|n| v.get(n).copied()).unwrap();
     let (i, w) = (v["p_L_m"] / v["L_m"], v["p_J_a"] / v["J_a"]);
-    // MODEL.md section 2: L di/dt = U - R i - k w ; J dw/dt = k i - R_a w - tau
+    // docs/model.md, "One wheel drive": L di/dt = U - R i - k w ; J dw/dt = k i - R_a w - tau
     assert!(
         (ev(0) - (v["U_m"] - v["R_m"] * i - v["k"] * w)).abs() < 1e-12,
         "{se}"
@@ -483,7 +483,7 @@ fn body_arrs_are_the_body_dynamics_and_kinematics() {
     names.extend(forces.iter().map(String::as_str));
     let sum =
         |v: &HashMap<String, f64>, x: char| (1..=4).map(|j| v[&format!("F_{x}{j}")]).sum::<f64>();
-    // MODEL.md section 3: m (dvx/dt - vy r) = sum F_x - F_res ; m (dvy/dt + vx r) = sum F_y
+    // docs/model.md, "The body": m (dvx/dt - vy r) = sum F_x - F_res ; m (dvy/dt + vx r) = sum F_y
     same_up_to_sign(&d.arrs[0], &names, |v| {
         v["m"] * (v["d(vx)/dt"] - v["vy"] * v["r"]) - sum(v, 'x') + v["R_res"] * v["vx"]
     });

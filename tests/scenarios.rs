@@ -1,4 +1,4 @@
-//! The seed paper's scenarios (MODEL.md section 10), as asserted facts.
+//! The seed paper's scenarios (docs/model.md, "The seed's scenarios"), as asserted facts.
 
 mod common;
 use common::*;

@@ -19,7 +19,7 @@ pub struct FaultSignatureMatrix {
     pub arrs: Vec<Arr>,
 }
 
-/// The `platoon fsm --json` document (docs: INTERFACE.md).
+/// The `platoon fsm --json` document (docs/interface.md).
 #[derive(Debug, Serialize)]
 pub struct FsmJson {
     pub model: String,

@@ -31,7 +31,7 @@ pub struct BenchArgs {
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     repeat: usize,
     /// GPU: invocations per workgroup, 1 to 1024; a comma-separated list
-    /// measures each (the mapping study of BENCHMARKS.md).
+    /// measures each size in turn.
     #[arg(long, default_value = "64", value_delimiter = ',', allow_hyphen_values = true,
           value_parser = clap::value_parser!(u32).range(1..=1024))]
     workgroup_size: Vec<u32>,

@@ -31,7 +31,11 @@ pub struct MergeArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
-    /// The campaign file (see docs/campaigns.md).
+    /// The campaign file: TOML with a [campaign] table (name, runs, seed,
+    /// duration_s, policies) and optional [vehicle], [vehicle.motor],
+    /// [platoon], [spread], [lead], [faults], [noise], [fdi], [mission] and
+    /// [control] tables; unknown keys are errors (every key:
+    /// docs/campaigns.md in the source repository).
     file: PathBuf,
     /// Output folder (default: a new folder under results/).
     #[arg(long)]
@@ -70,8 +74,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0, allow_hyphen_values = true,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_CHUNK))]
     chunk: usize,
-    /// Takes on more than 10,000,000 runs in this one process (see
-    /// docs/campaigns.md; shards are the better way).
+    /// Takes on more than 10,000,000 runs in this one process (splitting
+    /// the campaign with --shard K/N and merging is the better way).
     #[arg(long)]
     allow_huge: bool,
 }

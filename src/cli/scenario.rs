@@ -23,9 +23,10 @@ pub struct ScenarioArgs {
     /// Skip the SVG plots.
     #[arg(long)]
     no_plots: bool,
-    /// Lane keeping: every platoon member steers its front wheels from its
-    /// lateral offset and heading (default gains, docs/campaigns.md
-    /// `[control]`); off by default (the paper's open-loop steering).
+    /// Lane keeping: every platoon member steers its front wheels by
+    /// alpha = -(0.05 Y + 0.5 theta) [rad], limited to 0.1 rad either way,
+    /// from its lateral offset Y [m] and heading theta [rad]; off by default
+    /// (the paper's open-loop steering).
     #[arg(long)]
     lane_keeping: bool,
 }

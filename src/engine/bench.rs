@@ -6,7 +6,7 @@ use super::{Backend, BatchConfig, Lane, RunDraw};
 use crate::faults::Fault;
 use serde::Serialize;
 
-/// One measurement, in the INTERFACE.md `bench --json` form.
+/// One measurement, in the `bench --json` form of docs/interface.md.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchResult {
     pub backend: String,

@@ -1,5 +1,5 @@
-//! `S_c`: fault detection by analytical redundancy relations (MODEL.md
-//! section 6). Two residuals per wheel ([`residuals`]), thresholds, coherence
+//! `S_c`: fault detection by analytical redundancy relations (docs/model.md,
+//! "Residuals"). Two residuals per wheel ([`residuals`]), thresholds, coherence
 //! vectors and the wheel-level decision with debounce ([`coherence`]).
 
 pub mod coherence;

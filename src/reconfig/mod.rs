@@ -1,4 +1,4 @@
-//! `S_r`: reconfiguration policies (MODEL.md section 8, the paper's Fig. 8).
+//! `S_r`: reconfiguration policies (docs/model.md, "Policies"; the paper's Fig. 8).
 //!
 //! A policy sees, for one vehicle, the set `W` of wheels declared faulty so
 //! far and what was already done to the vehicle, and decides what to do now.

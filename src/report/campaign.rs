@@ -9,7 +9,7 @@ use crate::{Error, Result};
 use plotters::prelude::*;
 use serde_json::{json, Value};
 
-/// The INTERFACE.md `summary.json`.
+/// The campaign's `summary.json` (keys: docs/interface.md).
 pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) -> Value {
     let mut policies = serde_json::Map::new();
     for (p, s) in &r.policies {

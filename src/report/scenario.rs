@@ -6,7 +6,7 @@ use crate::{Error, Result};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// `timeseries.csv` as bytes (columns of INTERFACE.md, empty cells for undefined values).
+/// `timeseries.csv` as bytes (columns of docs/interface.md, empty cells for undefined values).
 pub fn timeseries_csv(r: &ScenarioResult) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
     let err = |e: csv::Error| Error::Other(format!("timeseries.csv: {e}"));

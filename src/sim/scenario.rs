@@ -1,4 +1,4 @@
-//! The seed paper's scenarios (MODEL.md section 10) and the single-platoon
+//! The seed paper's scenarios (docs/model.md, "The seed's scenarios") and the single-platoon
 //! runner that records full time series.
 
 use super::energy::EnergyAudit;
