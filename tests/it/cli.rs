@@ -1,14 +1,7 @@
 //! The binary's contract: outputs, exit codes, nothing written on bad input.
 
+use crate::common::*;
 use std::path::Path;
-use std::process::Command;
-
-fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
 
 fn assert_bad_usage(args: &[&str], needle: &str) {
     let dir = tempfile::tempdir().unwrap();

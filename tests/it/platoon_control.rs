@@ -2,8 +2,7 @@
 //! followers track only a predecessor in the lane, the feed-forward is the
 //! predecessor's effective drive, and the optional lane keeping.
 
-mod common;
-use common::*;
+use crate::common::*;
 use platoon::engine::cpu::run_lane;
 use platoon::engine::simd::{run_batch, SimdLevel};
 use platoon::engine::{Lane, LaneMetrics, RunDraw};
@@ -12,7 +11,6 @@ use platoon::model::platoon::LateralControl;
 use platoon::reconfig::{Policy, ReconfigurationPolicy};
 use platoon::sim::{run_scenario, PlatoonSim, ScenarioName, ScenarioResult, ScenarioSpec};
 use std::path::Path;
-use std::process::Command;
 
 fn scenario(name: ScenarioName, lateral: bool) -> ScenarioResult {
     let mut s = ScenarioSpec::seed(name);
@@ -275,19 +273,6 @@ fn lane_keeping_holds_the_reconfigured_leader_in_its_lane() {
     assert!(out[1].2.lane_departure.is_none() && out[1].2.collision.is_none());
 }
 
-fn load(path: &str) -> platoon::campaign::CampaignSpec {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
-    platoon::campaign::CampaignSpec::load(&p).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn bits(m: &LaneMetrics) -> String {
-    format!(
-        "{m:?} {:x} {:x}",
-        m.leader_distance.to_bits(),
-        m.min_gap.to_bits()
-    )
-}
-
 /// The SIMD kernel with lane keeping on is the scalar `PlatoonSim<f32>`, bit
 /// for bit, at every instruction-set level (lane departures and
 /// re-linking included: the coverage campaign's faults make vehicles leave).
@@ -341,13 +326,6 @@ seed = 1
 duration_s = 1.0
 policies = ["paper"]
 "#;
-
-fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// Every bad `[control]` table: exit code 2, the message names the file,
 /// the line of the offending key and the key, and nothing is written.

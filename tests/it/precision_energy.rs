@@ -1,6 +1,5 @@
 //! f32 against the f64 reference, and the bond graph's power balance.
 
-mod common;
 use platoon::sim::{run_scenario, ScenarioName, ScenarioSpec};
 
 #[test]

@@ -1,7 +1,6 @@
 //! Fault detection against the paper's Table 1, and the reconfiguration cases.
 
-mod common;
-use common::*;
+use crate::common::*;
 use platoon::faults::Component;
 use platoon::reconfig::Policy;
 use platoon::sim::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};

@@ -1,8 +1,55 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+use platoon::campaign::CampaignSpec;
+use platoon::engine::{Lane, LaneMetrics, RunDraw};
 use platoon::faults::{Component, Fault, Profile, SensorMode};
 use platoon::sim::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs the `platoon` binary with `args`; its exit status and output.
+pub fn platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// A campaign file of the repository (path relative to its root).
+pub fn load(path: &str) -> CampaignSpec {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    CampaignSpec::load(&p).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// The lanes of `draws` under `spec`'s policies, as a campaign runs them.
+pub fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
+    Lane::of_runs(draws, &spec.policies)
+}
+
+/// Every field of a lane's metrics, floats by their bits (NaN marks "never"),
+/// so that two metrics compare equal exactly when they are the same bits.
+pub fn bits(m: &LaneMetrics) -> String {
+    let f = |x: f64| format!("{:016x}", x.to_bits());
+    format!(
+        "d={} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} decl={:?}",
+        f(m.leader_distance),
+        m.collision,
+        m.lane_departure,
+        m.diverged,
+        m.vehicles_removed,
+        m.wheels_freed,
+        m.cases,
+        f(m.min_gap),
+        f(m.max_abs_y),
+        f(m.collision_t),
+        f(m.departure_t),
+        m.declared_t
+            .iter()
+            .map(|w| w.map(f).join(","))
+            .collect::<Vec<_>>()
+    )
+}
 
 pub fn run(name: ScenarioName) -> ScenarioResult {
     run_scenario::<f64>(&ScenarioSpec::seed(name)).expect("scenario runs")

@@ -3,19 +3,12 @@
 //! process per output folder, Ctrl-C (exit 130) and resume, escaped reports,
 //! and the adapters `devices` lists.
 
-mod common;
+use crate::common::{self, *};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
 
 fn text(o: &Output) -> String {
     format!(

@@ -1,7 +1,6 @@
 //! The seed paper's scenarios (docs/model.md, "The seed's scenarios"), as asserted facts.
 
-mod common;
-use common::*;
+use crate::common::*;
 use platoon::sim::ScenarioName;
 
 #[test]

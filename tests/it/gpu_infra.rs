@@ -8,7 +8,7 @@
 use platoon::engine::gpu::{self, BindingKind, Gpu};
 use platoon::engine::wgsl::WgslFile;
 
-mod common;
+use crate::common;
 
 fn gpu_or_skip(test: &str) -> Option<Gpu> {
     common::adapter_or_skip(test, || Gpu::new(false))

@@ -4,46 +4,13 @@
 //! profiles, sensor noise, every policy, the fault-free reference lanes),
 //! padded batches and a diverging run.
 
-use std::path::Path;
+use crate::common::*;
 
 use platoon::campaign::runner::batch_config;
 use platoon::campaign::sampling::draw_run;
-use platoon::campaign::CampaignSpec;
 use platoon::engine::cpu::{run_lane, CpuBackend, CpuKernel};
 use platoon::engine::simd::{run_batch, SimdLevel};
-use platoon::engine::{Backend, Lane, LaneMetrics, RunDraw};
-
-fn load(path: &str) -> CampaignSpec {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
-    CampaignSpec::load(&p).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
-    Lane::of_runs(draws, &spec.policies)
-}
-
-/// Every field, floats by their bits (NaN marks "never").
-fn bits(m: &LaneMetrics) -> String {
-    let f = |x: f64| format!("{:016x}", x.to_bits());
-    format!(
-        "d={} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} decl={:?}",
-        f(m.leader_distance),
-        m.collision,
-        m.lane_departure,
-        m.diverged,
-        m.vehicles_removed,
-        m.wheels_freed,
-        m.cases,
-        f(m.min_gap),
-        f(m.max_abs_y),
-        f(m.collision_t),
-        f(m.departure_t),
-        m.declared_t
-            .iter()
-            .map(|w| w.map(f).join(","))
-            .collect::<Vec<_>>()
-    )
-}
+use platoon::engine::{Backend, RunDraw};
 
 fn levels() -> Vec<SimdLevel> {
     [SimdLevel::Avx512, SimdLevel::Avx2, SimdLevel::Baseline]

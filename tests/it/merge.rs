@@ -1,14 +1,8 @@
 //! Sharded campaigns and their exact merge.
 
+use crate::common::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
 
 fn run(file: &str, out: &Path, extra: &[&str]) {
     let mut args = vec![

@@ -1,15 +1,8 @@
 //! Campaigns end to end on the CPU backend: determinism, statistics,
 //! agreement with the scenario runner, and bad campaign files.
 
+use crate::common::*;
 use std::path::Path;
-use std::process::Command;
-
-fn platoon(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
 
 fn run_ok(args: &[&str]) -> String {
     let o = platoon(args);

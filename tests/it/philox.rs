@@ -53,9 +53,6 @@ fn a_stream_is_the_philox_of_its_counters() {
 }
 
 #[cfg(feature = "gpu")]
-mod common;
-
-#[cfg(feature = "gpu")]
 mod gpu {
     use super::*;
     use platoon::engine::gpu::Gpu;

@@ -21,7 +21,7 @@ use platoon::engine::cpu::CpuBackend;
 use platoon::engine::gpu::Gpu;
 use platoon::engine::gpu_backend::{GpuBackend, GpuOptions, KernelSource};
 use platoon::engine::layout;
-use platoon::engine::{Backend, BatchConfig, Lane, LaneMetrics, RunDraw};
+use platoon::engine::{Backend, BatchConfig, RunDraw};
 use platoon::faults::{Component, Fault, Profile, SensorMode};
 use platoon::model::vehicle::{vehicle_derivatives, wheel_tyre, VehicleConsts, VehicleInputs, NS};
 use platoon::model::wheel::WheelDrive;
@@ -29,7 +29,7 @@ use platoon::reconfig::ReconfigurationPolicy;
 use platoon::rng::{streams, RunRng};
 use platoon::sim::platoon_sim::{noise_block, noise_normals};
 
-mod common;
+use crate::common::{self, *};
 
 fn backend_or_skip(test: &str) -> Option<GpuBackend> {
     let b = common::adapter_or_skip(test, || GpuBackend::new(false))?;
@@ -439,11 +439,6 @@ fn wgsl_fault_severity_matches_rust_f64() {
     assert!(worst_ramp < 1e-5, "ramp severity off by {worst_ramp}");
 }
 
-/// The lanes of draws: reference first, then each policy (the runner's order).
-fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> {
-    Lane::of_runs(draws, &spec.policies)
-}
-
 /// Runs `runs` runs of `spec` on both backends and compares the `runs.csv`
 /// rows: the outcome class must agree on at least 99 % of the (run, policy)
 /// rows, and the progress ratio within 1e-3 on at least 99 %.
@@ -625,25 +620,6 @@ fn short_horizons_agree_with_the_cpu_backend() {
     }
 }
 
-/// LaneMetrics as bits, so that NaN equals NaN.
-fn bits(m: &LaneMetrics) -> Vec<u64> {
-    let mut v = vec![
-        m.leader_distance.to_bits(),
-        u64::from(m.collision),
-        u64::from(m.lane_departure),
-        u64::from(m.diverged),
-        u64::from(m.vehicles_removed),
-        u64::from(m.wheels_freed),
-        u64::from(m.cases),
-        m.min_gap.to_bits(),
-        m.max_abs_y.to_bits(),
-        m.collision_t.to_bits(),
-        m.departure_t.to_bits(),
-    ];
-    v.extend(m.declared_t.iter().flatten().map(|t| t.to_bits()));
-    v
-}
-
 #[test]
 fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
     // nor does the workgroup size; and dispatches are timed where they can be
@@ -663,7 +639,7 @@ fn chunk_size_and_dispatch_length_do_not_change_the_metrics() {
     let draws: Vec<RunDraw> = (0..20).map(|r| draw_run(&spec, r)).collect();
     let lanes = lanes_of(&spec, &draws);
     drop(base);
-    let run = |options: GpuOptions| -> Vec<Vec<u64>> {
+    let run = |options: GpuOptions| -> Vec<String> {
         let b = GpuBackend::new(false)
             .expect("a second device")
             .with_options(options);

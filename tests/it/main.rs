@@ -1,0 +1,25 @@
+//! The integration tests, one binary (one link) with a module per concern;
+//! `common` holds the helpers they share (spawning the CLI, loading campaign
+//! files, lanes of runs, metrics by their bits).
+
+mod common;
+
+mod bad_input;
+mod bondgraph;
+mod campaign;
+mod campaign_robustness;
+mod cli;
+mod deploy;
+mod fdi_reconfig;
+mod gpu_infra;
+mod gpu_parity;
+mod integrity;
+mod merge;
+mod philox;
+mod platoon_control;
+mod precision_energy;
+mod scenarios;
+mod self_contained;
+mod simd_parity;
+mod step_range;
+mod wgsl_validate;
