@@ -1,9 +1,11 @@
 //! Monte Carlo fault campaigns: the campaign file ([`spec`]), the random
-//! draws of each run ([`sampling`]), the per-run rows ([`metrics`]), the
+//! draws of each run ([`sampling`]), the per-run rows ([`metrics`]; their
+//! CSV formats, written and read, in [`rows`]), the
 //! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
 
 pub mod merge;
 pub mod metrics;
+pub mod rows;
 pub mod runner;
 pub mod sampling;
 pub mod spec;

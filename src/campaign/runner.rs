@@ -3,13 +3,14 @@
 //! by the chunk size plus one progress ratio and delay per run for the exact
 //! quantiles.
 
-use super::metrics::{case_labels, run_metrics, RunMetrics};
+use super::metrics::{run_metrics, RunMetrics};
+use super::rows::{self, csv_bytes, fault_records, runs_record, FAULTS_COLUMNS, RUNS_COLUMNS};
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
 use super::summary::{Aggregator, PolicySummary};
 use crate::engine::{Backend, BatchConfig, Lane, RunDraw};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
-use crate::report::{csv_number, OutputDir};
+use crate::report::OutputDir;
 use crate::{Error, Result};
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -46,112 +47,6 @@ pub fn shard_range(runs: u64, shard: Option<(u64, u64)>) -> Range<u64> {
             lo..hi
         }
     }
-}
-
-pub const RUNS_COLUMNS: [&str; 16] = [
-    "run",
-    "policy",
-    "outcome",
-    "collision",
-    "lane_departure",
-    "progress_ratio",
-    "vehicles_removed",
-    "faults_injected",
-    "faults_detected",
-    "first_detection_delay_s",
-    "false_alarm",
-    "wheels_freed",
-    "cases",
-    "min_gap_m",
-    "max_abs_y_m",
-    "fault_delays_s",
-];
-
-pub const FAULTS_COLUMNS: [&str; 11] = [
-    "run",
-    "vehicle",
-    "wheel",
-    "component",
-    "profile",
-    "magnitude",
-    "onset_s",
-    "sensor_mode",
-    "ramp_s",
-    "period_s",
-    "duty",
-];
-
-pub fn runs_record(r: &RunMetrics) -> [String; 16] {
-    let b = |x: bool| if x { "1".to_string() } else { "0".to_string() };
-    [
-        r.run.to_string(),
-        r.policy.name().to_string(),
-        r.outcome.name().to_string(),
-        b(r.collision),
-        b(r.lane_departure),
-        csv_number(r.progress_ratio),
-        r.vehicles_removed.to_string(),
-        r.faults_injected.to_string(),
-        r.faults_detected.to_string(),
-        r.first_detection_delay_s
-            .map(csv_number)
-            .unwrap_or_default(),
-        b(r.false_alarm),
-        r.wheels_freed.to_string(),
-        case_labels(r.cases),
-        csv_number(r.min_gap_m),
-        csv_number(r.max_abs_y_m),
-        r.fault_delays
-            .iter()
-            .map(|d| d.map(csv_number).unwrap_or_default())
-            .collect::<Vec<_>>()
-            .join(";"),
-    ]
-}
-
-pub fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
-    use crate::faults::Profile;
-    d.faults.iter().map(move |f| {
-        let (ramp, period, duty) = match f.profile {
-            Profile::Abrupt => (f64::NAN, f64::NAN, f64::NAN),
-            Profile::Incipient { ramp_s } => (ramp_s, f64::NAN, f64::NAN),
-            Profile::Intermittent { period_s, duty } => (f64::NAN, period_s, duty),
-        };
-        [
-            d.run.to_string(),
-            (f.vehicle + 1).to_string(),
-            (f.wheel + 1).to_string(),
-            f.component.name().to_string(),
-            f.profile.name().to_string(),
-            csv_number(f.magnitude),
-            csv_number(f.onset_s),
-            if f.component.is_sensor() {
-                format!("{:?}", f.sensor_mode).to_lowercase()
-            } else {
-                String::new()
-            },
-            csv_number(ramp),
-            csv_number(period),
-            csv_number(duty),
-        ]
-    })
-}
-
-fn csv_err(e: csv::Error) -> Error {
-    Error::Other(format!("writing CSV: {e}"))
-}
-
-fn csv_bytes<const N: usize>(
-    header: [&str; N],
-    records: impl Iterator<Item = [String; N]>,
-) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(header).map_err(csv_err)?;
-    for r in records {
-        w.write_record(r).map_err(csv_err)?;
-    }
-    w.into_inner()
-        .map_err(|e| Error::Other(format!("CSV: {e}")))
 }
 
 /// The shared batch configuration of a campaign.
@@ -263,7 +158,7 @@ pub fn run_campaign(
         let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
         if opts.resume && rp.exists() && fp.exists() {
             // the runs file is written last: its presence marks a complete chunk
-            for (draw, rows) in super::merge::parse_runs(&rp, &fp, (start, end), &spec.policies)? {
+            for (draw, rows) in rows::parse_runs(&rp, &fp, (start, end), &spec.policies)? {
                 agg.add_run(&draw, &rows);
             }
             resumed += end - start;
@@ -297,8 +192,8 @@ pub fn run_campaign(
         start = end;
         progress(start - range.start, total, resumed);
     }
-    super::merge::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
-    super::merge::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    rows::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
+    rows::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
     std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
     std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
     Ok(CampaignResult {
