@@ -7,5 +7,6 @@ pub mod scenario;
 pub mod step_check;
 pub mod supervisor;
 
-pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec, SensorNoise};
+pub use platoon_sim::{PlatoonSim, RunSpec, SensorNoise};
 pub use scenario::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
+pub use supervisor::{Detection, Monitor, Reconfiguration};

@@ -32,7 +32,6 @@ use crate::model::{MotorParams, Params};
 use crate::real::Arith;
 use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
-use serde::Serialize;
 
 /// Everything that defines one platoon run.
 #[derive(Debug, Clone)]
@@ -104,41 +103,6 @@ impl RunSpec {
     pub fn total_steps(&self) -> u64 {
         (self.duration / self.dt).round() as u64
     }
-}
-
-/// First threshold crossing of one residual (vehicle and wheel 1-based in reports).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Detection {
-    pub vehicle: usize,
-    pub wheel: usize,
-    /// "r1" or "r2".
-    pub residual: &'static str,
-    pub t: f64,
-}
-
-/// A reconfiguration applied to a vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Reconfiguration {
-    pub vehicle: usize,
-    pub case: &'static str,
-    /// Wheels freed by this action (1-based), empty for a removal.
-    pub wheels_freed: Vec<usize>,
-    pub removed: bool,
-    pub t: f64,
-}
-
-/// Mission monitors.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Monitor {
-    /// First collision: `(t, vehicle a, vehicle b)`, 1-based.
-    pub collision: Option<(f64, usize, usize)>,
-    /// First lane departure of a platoon member: `(t, vehicle)`, 1-based.
-    pub lane_departure: Option<(f64, usize)>,
-    /// Smallest centre-to-centre X gap of a follower to its predecessor
-    /// (the member it follows, see `model::platoon`) [m].
-    pub min_gap: f64,
-    /// Largest `|Y|` of a platoon member [m].
-    pub max_abs_y: f64,
 }
 
 pub struct PlatoonSim<R: RngReal> {

@@ -2,7 +2,8 @@
 //! runner that records full time series.
 
 use super::energy::EnergyAudit;
-use super::platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec};
+use super::platoon_sim::{PlatoonSim, RunSpec};
+use super::supervisor::{Detection, Monitor, Reconfiguration};
 use crate::faults::Fault;
 use crate::fdi::Thresholds;
 use crate::mission::{MissionCriteria, MissionRecord, Outcome};

@@ -1,14 +1,50 @@
 //! The discrete part of one platoon run: per-wheel decisions, the
-//! reconfiguration policy and the mission monitors.
+//! reconfiguration policy and the mission monitors, and what they record
+//! ([`Detection`], [`Reconfiguration`], [`Monitor`]).
 //!
 //! Shared by the scalar simulator ([`super::PlatoonSim`]) and every lane of
 //! the SIMD kernel (`engine::simd`), which both feed it residuals and poses
 //! at each diagnosis sample: the decision logic exists once.
 
-use super::platoon_sim::{Detection, Monitor, Reconfiguration};
 use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
 use crate::mission::{departs_lane, Footprint};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
+use serde::Serialize;
+
+/// First threshold crossing of one residual (vehicle and wheel 1-based in reports).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Detection {
+    pub vehicle: usize,
+    pub wheel: usize,
+    /// "r1" or "r2".
+    pub residual: &'static str,
+    pub t: f64,
+}
+
+/// A reconfiguration applied to a vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Reconfiguration {
+    pub vehicle: usize,
+    pub case: &'static str,
+    /// Wheels freed by this action (1-based), empty for a removal.
+    pub wheels_freed: Vec<usize>,
+    pub removed: bool,
+    pub t: f64,
+}
+
+/// Mission monitors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Monitor {
+    /// First collision: `(t, vehicle a, vehicle b)`, 1-based.
+    pub collision: Option<(f64, usize, usize)>,
+    /// First lane departure of a platoon member: `(t, vehicle)`, 1-based.
+    pub lane_departure: Option<(f64, usize)>,
+    /// Smallest centre-to-centre X gap of a follower to its predecessor
+    /// (the member it follows, see `model::platoon`) [m].
+    pub min_gap: f64,
+    /// Largest `|Y|` of a platoon member [m].
+    pub max_abs_y: f64,
+}
 
 /// Geometry the monitors need.
 #[derive(Debug, Clone, Copy, PartialEq)]
