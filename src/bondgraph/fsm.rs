@@ -85,6 +85,13 @@ impl FaultSignatureMatrix {
             .collect()
     }
 
+    /// `(monitorable, isolable)` of a component, `None` for a component the
+    /// matrix does not have.
+    pub fn structure(&self, component: &str) -> Option<(bool, bool)> {
+        let i = self.components.iter().position(|c| c == component)?;
+        Some((self.monitorable()[i], self.isolable()[i]))
+    }
+
     pub fn to_json(&self) -> FsmJson {
         FsmJson {
             model: self.model.clone(),
@@ -230,9 +237,21 @@ mod tests {
         );
         assert_eq!(f.monitorable(), [true, true, true, false]);
         assert_eq!(f.isolable(), [true, true, true, false]);
+        assert_eq!(f.structure("b"), Some((true, true)));
+        assert_eq!(f.structure("d"), Some((false, false)));
+        assert_eq!(f.structure("e"), None);
         let comps: Vec<String> = ["a", "b"].iter().map(|s| s.to_string()).collect();
         let f = FaultSignatureMatrix::new("m", comps, vec![arr("r1", &["a", "b"])]);
         assert_eq!(f.isolable(), [false, false]);
+    }
+
+    #[test]
+    fn the_wheel_matrix_covers_every_fault_component() {
+        // what a campaign report sets beside each component's detection
+        let f = crate::bondgraph::wheel_fsm().unwrap();
+        for c in crate::faults::Component::ALL {
+            assert_eq!(f.structure(c.name()), Some((true, false)), "{}", c.name());
+        }
     }
 
     #[test]

@@ -117,6 +117,12 @@ pub fn apply_sensor_changes(
     Ok(())
 }
 
+/// The fault signature matrix of the shipped wheel model (the seed paper's
+/// Table 1), what a campaign report sets beside the measured detection.
+pub fn wheel_fsm() -> crate::Result<FaultSignatureMatrix> {
+    fault_signature_matrix(&load_model(None)?, false)
+}
+
 /// The fault signature matrix of `g`: its columns are the ARRs of the causal
 /// procedure, or with `all_relations` every minimal redundant relation.
 pub fn fault_signature_matrix(g: &BondGraph, all: bool) -> crate::Result<FaultSignatureMatrix> {

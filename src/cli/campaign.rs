@@ -238,9 +238,10 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         .collect::<Result<Vec<_>, _>>()?;
     let shards = merge::check_shards(shards)?;
     let n_shards = shards.len();
+    let fsm = platoon::bondgraph::wheel_fsm()?;
     let out = OutputDir::create(&a.out)?;
     let (spec, result) = merge::merge(shards, &out)?;
-    report::campaign::write_campaign_reports(&spec, &result, (1, 1), &out)?;
+    report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
     let dir = out.commit()?;
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies) into {}",
@@ -291,6 +292,8 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         })?;
     let cpu_kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
     let backend = select_backend(&a.backend, a.threads, cpu_kernel)?;
+    // the report's structural prediction, from the shipped wheel model
+    let fsm = platoon::bondgraph::wheel_fsm()?;
     let dir = a
         .out
         .clone()
@@ -377,7 +380,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     )?;
     progress.finish();
     let shard_id = shard.unwrap_or((1, 1));
-    report::campaign::write_campaign_reports(&spec, &result, shard_id, &out)?;
+    report::campaign::write_campaign_reports(&spec, &result, shard_id, &fsm, &out)?;
     let dir = out.commit()?;
     // the rate counts the runs this process computed, not those resumed
     let computed = total - result.resumed_runs;
@@ -410,7 +413,6 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         );
     }
     if let Some((p, s)) = result.policies.first() {
-        let structural = report::campaign::structural_prediction();
         println!(
             "  fault coverage ({}): structural prediction beside the measured detection",
             p.name()
@@ -429,11 +431,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             let Some(d) = s.coverage.get(c).filter(|d| d.injected > 0) else {
                 continue;
             };
-            let (m, i) = structural
-                .iter()
-                .find(|x| x.0 == *c)
-                .map(|x| (x.1, x.2))
-                .unwrap_or((false, false));
+            let (m, i) = fsm.structure(c).unwrap_or((false, false));
             println!(
                 "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}",
                 c,

@@ -2,6 +2,7 @@
 //! `summary.csv`, SVG plots and a self-contained `report.html`.
 
 use super::{csv_number, OutputDir};
+use crate::bondgraph::FaultSignatureMatrix;
 use crate::campaign::summary::{Detection, PolicySummary};
 use crate::campaign::{CampaignResult, CampaignSpec};
 use crate::reconfig::ReconfigurationPolicy;
@@ -382,7 +383,7 @@ pub fn html_escape(text: &str) -> String {
     out
 }
 
-fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> String {
+fn coverage_rows(s: &PolicySummary, fsm: &FaultSignatureMatrix) -> String {
     let mut out = String::new();
     // in the order of the paper's Table 1
     for c in crate::faults::Component::ALL.map(|c| c.name()) {
@@ -390,10 +391,10 @@ fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> Stri
             continue;
         };
         let d: &Detection = d;
-        let (m, i) = structural
-            .iter()
-            .find(|(n, _, _)| n == c)
-            .map(|(_, m, i)| (if *m { "yes" } else { "no" }, if *i { "yes" } else { "no" }))
+        let yes = |b: bool| if b { "yes" } else { "no" };
+        let (m, i) = fsm
+            .structure(c)
+            .map(|(m, i)| (yes(m), yes(i)))
             .unwrap_or(("?", "?"));
         let c = html_escape(c);
         out += &format!(
@@ -410,8 +411,14 @@ fn coverage_rows(s: &PolicySummary, structural: &[(String, bool, bool)]) -> Stri
     out
 }
 
-/// A self-contained HTML report (inline SVG, no external assets).
-pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)]) -> String {
+/// A self-contained HTML report (inline SVG, no external assets); `fsm` is
+/// the structural prediction set beside the measured detection.
+pub fn report_html(
+    spec: &CampaignSpec,
+    r: &CampaignResult,
+    fsm: &FaultSignatureMatrix,
+    svgs: &[(&str, &str)],
+) -> String {
     let mut policy_rows = String::new();
     for (p, s) in &r.policies {
         let paired = s
@@ -442,7 +449,6 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
             s.false_alarm_runs,
         );
     }
-    let structural = structural_prediction();
     let coverage = r
         .policies
         .iter()
@@ -450,7 +456,7 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
             format!(
                 "<h3>{}</h3><table><tr><th>component</th><th>monitorable</th><th>isolable</th><th>injected</th><th>detected</th><th>rate [95 % CI]</th><th>mean delay [s]</th><th>p95 delay [s]</th></tr>\n{}</table>",
                 html_escape(p.name()),
-                coverage_rows(s, &structural)
+                coverage_rows(s, fsm)
             )
         })
         .collect::<String>();
@@ -497,38 +503,14 @@ pub fn report_html(spec: &CampaignSpec, r: &CampaignResult, svgs: &[(&str, &str)
     )
 }
 
-/// (component, monitorable, isolable) of the wheel's fault signature matrix,
-/// from the bond graph analysis when available.
-pub fn structural_prediction() -> Vec<(String, bool, bool)> {
-    let req = crate::bondgraph::FsmRequest {
-        json: true,
-        ..Default::default()
-    };
-    let Ok(text) = crate::bondgraph::fsm_command(&req) else {
-        return Vec::new();
-    };
-    let Ok(v) = serde_json::from_str::<Value>(&text) else {
-        return Vec::new();
-    };
-    let comps = v["components"].as_array().cloned().unwrap_or_default();
-    comps
-        .iter()
-        .enumerate()
-        .map(|(k, c)| {
-            (
-                c.as_str().unwrap_or("").to_string(),
-                v["monitorable"][k].as_bool().unwrap_or(false),
-                v["isolable"][k].as_bool().unwrap_or(false),
-            )
-        })
-        .collect()
-}
-
-/// Writes `summary.json`, `summary.csv`, the plots and `report.html`.
+/// Writes `summary.json`, `summary.csv`, the plots and `report.html`
+/// (whose coverage tables set `fsm`'s structural prediction beside the
+/// measured detection; see [`crate::bondgraph::wheel_fsm`]).
 pub fn write_campaign_reports(
     spec: &CampaignSpec,
     r: &CampaignResult,
     shard: (u64, u64),
+    fsm: &FaultSignatureMatrix,
     out: &OutputDir,
 ) -> Result<Value> {
     let summary = summary_json(spec, r, shard);
@@ -546,6 +528,7 @@ pub fn write_campaign_reports(
     let html = report_html(
         spec,
         r,
+        fsm,
         &[
             ("Success per policy", &success),
             ("Progress ratio", &progress),
