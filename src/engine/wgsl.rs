@@ -6,7 +6,9 @@
 //! module-scope declarations may appear in any order, so the order of the
 //! library files does not matter; names must be unique across files.
 
+use crate::model::MAX_VEHICLES;
 use crate::{Error, Result};
+use std::collections::{BTreeMap, BTreeSet};
 
 /// One shader file: its name (for messages) and its text.
 #[derive(Debug, Clone, Copy)]
@@ -191,6 +193,187 @@ pub fn validate(files: &[WgslFile<'_>]) -> Result<Validated> {
     })
 }
 
+// ---- baking: the platoon size and workgroup size written into a kernel's source ----
+
+/// A value the host writes into a shader's `@host-constants` block.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HostConst {
+    F32(f32),
+    U32(u32),
+}
+
+impl HostConst {
+    fn wgsl(self, name: &str, ty: &str) -> Result<String> {
+        match (self, ty) {
+            (HostConst::U32(x), "u32") => Ok(format!("{x}u")),
+            (HostConst::F32(x), "f32") if x.is_finite() => Ok(format!("{x:e}f")),
+            (HostConst::F32(x), "f32") => Err(Error::Other(format!(
+                "shader constant {name} = {x}: not a finite number"
+            ))),
+            _ => Err(Error::Other(format!(
+                "shader constant {name}: declared {ty}, the host has {self:?}"
+            ))),
+        }
+    }
+}
+
+const BLOCK_BEGIN: &str = "// @host-constants-begin";
+const BLOCK_END: &str = "// @host-constants-end";
+
+/// The values of the `@host-constants` blocks of `shaders/` for platoons of
+/// `n` vehicles.
+pub fn host_constants(n: usize) -> Result<BTreeMap<&'static str, HostConst>> {
+    host_constants_with(n, DEFAULT_WORKGROUP_SIZE)
+}
+
+/// The host constants for platoons of `n` vehicles and `workgroup_size`
+/// invocations per workgroup.
+pub fn host_constants_with(
+    n: usize,
+    workgroup_size: u32,
+) -> Result<BTreeMap<&'static str, HostConst>> {
+    if n == 0 || n > MAX_VEHICLES {
+        return Err(Error::Other(format!(
+            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
+        )));
+    }
+    if workgroup_size == 0 || workgroup_size > 1024 {
+        return Err(Error::Other(format!(
+            "a workgroup of {workgroup_size} invocations: expected 1 to 1024"
+        )));
+    }
+    Ok(BTreeMap::from([
+        ("NV", HostConst::U32(n as u32)),
+        ("WORKGROUP_SIZE", HostConst::U32(workgroup_size)),
+    ]))
+}
+
+/// Invocations per workgroup unless [`GpuOptions::workgroup_size`] says otherwise.
+pub const DEFAULT_WORKGROUP_SIZE: u32 = 64;
+
+/// `text` with the `const` lines of its `@host-constants` blocks rewritten
+/// from `values`; every constant of a block must have a value.
+pub fn bake_constants(
+    file: &WgslFile<'_>,
+    values: &BTreeMap<&'static str, HostConst>,
+) -> Result<String> {
+    let mut out = String::with_capacity(file.text.len() + 256);
+    let mut in_block = false;
+    for (no, line) in file.text.lines().enumerate() {
+        let trimmed = line.trim();
+        if trimmed.starts_with(BLOCK_BEGIN) {
+            in_block = true;
+        } else if trimmed.starts_with(BLOCK_END) {
+            in_block = false;
+        } else if in_block && trimmed.starts_with("const ") {
+            let (name, ty) = parse_const(trimmed).ok_or_else(|| {
+                Error::Other(format!(
+                    "{}:{}: a host constant must read `const NAME: TYPE = VALUE;`",
+                    file.name,
+                    no + 1
+                ))
+            })?;
+            let value = values.get(name).ok_or_else(|| {
+                Error::Other(format!(
+                    "{}:{}: no host value for the shader constant {name}",
+                    file.name,
+                    no + 1
+                ))
+            })?;
+            out.push_str(&format!(
+                "const {name}: {ty} = {};\n",
+                value.wgsl(name, ty)?
+            ));
+            continue;
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    if in_block {
+        return Err(Error::Other(format!(
+            "{}: a host-constants block is not closed",
+            file.name
+        )));
+    }
+    Ok(out)
+}
+
+fn parse_const(line: &str) -> Option<(&str, &str)> {
+    let rest = line.strip_prefix("const ")?;
+    let (name, rest) = rest.split_once(':')?;
+    let (ty, _) = rest.split_once('=')?;
+    Some((name.trim(), ty.trim()))
+}
+
+/// The names of the constants of every `@host-constants` block in `files`.
+pub fn declared_host_constants(files: &[WgslFile<'_>]) -> BTreeSet<String> {
+    let mut names = BTreeSet::new();
+    for f in files {
+        let mut in_block = false;
+        for line in f.text.lines().map(str::trim) {
+            if line.starts_with(BLOCK_BEGIN) {
+                in_block = true;
+            } else if line.starts_with(BLOCK_END) {
+                in_block = false;
+            } else if in_block {
+                if let Some((name, _)) = parse_const(line) {
+                    names.insert(name.to_string());
+                }
+            }
+        }
+    }
+    names
+}
+
+/// A kernel's WGSL files with the campaign's constants baked in.
+#[derive(Debug, Clone)]
+pub struct KernelSource {
+    files: Vec<(&'static str, String)>,
+}
+
+impl KernelSource {
+    fn baked(n: usize, workgroup_size: u32, files: &[WgslFile<'static>]) -> Result<Self> {
+        let values = host_constants_with(n, workgroup_size)?;
+        Ok(KernelSource {
+            files: files
+                .iter()
+                .map(|f| Ok((f.name, bake_constants(f, &values)?)))
+                .collect::<Result<_>>()?,
+        })
+    }
+
+    /// The campaign kernel (`run_lanes`) for platoons of `n` vehicles.
+    pub fn campaign(n: usize) -> Result<Self> {
+        Self::campaign_with(n, DEFAULT_WORKGROUP_SIZE)
+    }
+
+    /// The campaign kernel with `workgroup_size` invocations per workgroup.
+    pub fn campaign_with(n: usize, workgroup_size: u32) -> Result<Self> {
+        let mut files = LIBRARY.to_vec();
+        files.push(KERNEL);
+        Self::baked(n, workgroup_size, &files)
+    }
+
+    /// The parity test kernel (`shaders/parity_kernel.wgsl`).
+    pub fn parity() -> Result<Self> {
+        let mut files = LIBRARY.to_vec();
+        files.push(PARITY_KERNEL);
+        Self::baked(4, DEFAULT_WORKGROUP_SIZE, &files)
+    }
+
+    pub fn files(&self) -> Vec<WgslFile<'_>> {
+        self.files
+            .iter()
+            .map(|(name, text)| WgslFile { name, text })
+            .collect()
+    }
+
+    /// All files concatenated (the key of a compiled kernel).
+    pub fn text(&self) -> String {
+        self.files.iter().map(|(_, t)| t.as_str()).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,5 +405,48 @@ mod tests {
         .to_string();
         assert!(err.starts_with("syntax.wgsl:2:"), "{err}");
         assert!(validate(&[lib]).is_ok());
+    }
+
+    #[test]
+    fn every_block_constant_has_a_host_value_and_back() {
+        let values = host_constants(4).unwrap();
+        let mut files = LIBRARY.to_vec();
+        files.push(KERNEL);
+        files.push(PARITY_KERNEL);
+        let declared = declared_host_constants(&files);
+        let given: BTreeSet<String> = values.keys().map(|s| s.to_string()).collect();
+        assert_eq!(declared, given);
+        assert!(host_constants(0).is_err());
+        assert!(host_constants(MAX_VEHICLES + 1).is_err());
+    }
+
+    #[test]
+    fn the_platoon_size_is_baked_in() {
+        for n in [1usize, 4, 9] {
+            let src = KernelSource::campaign(n).unwrap();
+            assert!(src.text().contains(&format!("const NV: u32 = {n}u;")));
+            let v = validate(&src.files()).unwrap();
+            let (_, c) = v
+                .module
+                .constants
+                .iter()
+                .find(|(_, c)| c.name.as_deref() == Some("NV"))
+                .unwrap();
+            assert!(matches!(
+                v.module.global_expressions[c.init],
+                naga::Expression::Literal(naga::Literal::U32(x)) if x as usize == n
+            ));
+        }
+    }
+
+    #[test]
+    fn a_missing_constant_is_an_error() {
+        let err = bake_constants(&KERNEL, &BTreeMap::new())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("NV") && err.starts_with("kernel.wgsl:"),
+            "{err}"
+        );
     }
 }
