@@ -6,11 +6,13 @@
 // `Fault` below and src/engine/layout.rs), so that a fault switches on and
 // off at exactly the steps at which the CPU's f64 `Fault::severity` does.
 
-// Faults per lane the buffers hold (layout::MAX_FAULTS; a campaign draws at
-// most 16 per platoon).
+// Faults per lane the buffers hold (`faults::MAX_FAULTS`, what a campaign
+// draws at most per platoon). These constants are defined in Rust
+// (src/faults.rs, src/engine/layout.rs); a test checks them here
+// (`engine::layout::tests::the_wgsl_fault_constants_are_the_rust_ones`).
 const MAX_FAULTS: u32 = 16u;
 
-// Component ids: the order of `Component::ALL` (the paper's Table 1).
+// Component ids: `Component::id`, the order of `Component::ALL` (the paper's Table 1).
 const COMPONENT_U_M: u32 = 0u;
 const COMPONENT_R_M: u32 = 1u;
 const COMPONENT_SENSOR_I: u32 = 2u;
@@ -31,7 +33,7 @@ const PROFILE_INTERMITTENT: u32 = 2u;
 // Never active (an intermittent fault of period 0, say).
 const PROFILE_NEVER: u32 = 3u;
 
-// One injected fault, as laid out by the host (layout::FAULT_WORDS words).
+// One injected fault, as laid out by the host (`layout::GpuFault`).
 // Fixed-point step counts are vec2-like pairs (whole steps, 2^-32 steps).
 struct Fault {
     vehicle: u32,

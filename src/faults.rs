@@ -4,6 +4,11 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The most faults one platoon run carries: what a campaign may draw
+/// (`faults.per_platoon`) and what the GPU backend's lane buffers hold
+/// (`MAX_FAULTS` in shaders/faults.wgsl, checked by a test).
+pub const MAX_FAULTS: usize = 16;
+
 /// The faulty component; names as in the fault signature matrix (Table 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Component {
@@ -62,6 +67,15 @@ impl Component {
             Component::Ja => "J_a",
             Component::Tau => "tau",
         }
+    }
+
+    /// The component's id in the kernels: its index in [`Component::ALL`]
+    /// (`COMPONENT_*` in shaders/faults.wgsl, checked by a test).
+    pub fn id(self) -> u32 {
+        Component::ALL
+            .iter()
+            .position(|&c| c == self)
+            .expect("every component is in ALL") as u32
     }
 
     pub fn from_name(s: &str) -> Option<Component> {
@@ -166,6 +180,21 @@ pub enum SensorMode {
     Gain,
     /// Holds the value measured when the fault became active.
     Stuck,
+}
+
+impl SensorMode {
+    /// All modes, in the order of their ids.
+    pub const ALL: [SensorMode; 3] = [SensorMode::Bias, SensorMode::Gain, SensorMode::Stuck];
+
+    /// The mode's id in the kernels (`SENSOR_*` in shaders/faults.wgsl,
+    /// checked by a test).
+    pub fn id(self) -> u32 {
+        match self {
+            SensorMode::Bias => 0,
+            SensorMode::Gain => 1,
+            SensorMode::Stuck => 2,
+        }
+    }
 }
 
 /// Time profile of a fault's severity `s(t)` in `[0, 1]`; the effect is `d s(t)`.

@@ -722,10 +722,11 @@ fn control(ctx: &Ctx, c: &RawControl) -> Result<Option<crate::model::platoon::La
 
 fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params, duration: f64) -> Result<FaultModel> {
     let (lo, hi) = pair(ctx, &f.per_platoon, "faults.per_platoon")?;
-    if lo < 0 || hi < lo || hi > 16 {
+    let cap = crate::faults::MAX_FAULTS as i64;
+    if lo < 0 || hi < lo || hi > cap {
         return Err(ctx.err(
             f.per_platoon.span(),
-            format!("faults.per_platoon [{lo}, {hi}]: expected 0 <= min <= max <= 16"),
+            format!("faults.per_platoon [{lo}, {hi}]: expected 0 <= min <= max <= {cap}"),
         ));
     }
     let n = params.platoon.vehicles as i64;
@@ -780,13 +781,13 @@ fn fault_model(ctx: &Ctx, f: &RawFaults, params: &Params, duration: f64) -> Resu
             ),
         ));
     }
-    let mut weights = [0.0; 9];
+    let mut weights = [0.0; Component::ALL.len()];
     for (name, w) in f.components.get_ref() {
         let c = Component::from_name(name).ok_or_else(|| {
             ctx.err(w.span(), format!("unknown component '{name}': expected one of U_m, R_m, D_f:i, L_m, k, D_f:w, R_a, J_a, tau"))
         })?;
         let v = non_negative(ctx, w, &format!("faults.components.{name}"))?;
-        weights[Component::ALL.iter().position(|&x| x == c).unwrap()] = v;
+        weights[c.id() as usize] = v;
     }
     if weights.iter().sum::<f64>() <= 0.0 {
         return Err(ctx.err(

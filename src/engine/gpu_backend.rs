@@ -35,6 +35,7 @@ use super::layout;
 pub use super::wgsl::{KernelSource, DEFAULT_WORKGROUP_SIZE};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
 use crate::{Error, Result};
+use bytemuck::Zeroable;
 
 /// Tuning of the GPU backend (the defaults suit any adapter).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -156,8 +157,11 @@ impl GpuBackend {
     fn warm_up(&self, kernel: &Kernel, n: usize) -> Result<()> {
         let gpu = &self.gpu;
         let words = |w: usize| 4 * w as u64;
-        let dispatch = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
-        let campaign = gpu.storage_buffer_zeroed("campaign", words(layout::CAMPAIGN_WORDS))?;
+        let dispatch = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
+        let campaign = gpu.storage_buffer_zeroed(
+            "campaign",
+            std::mem::size_of::<layout::GpuCampaign>() as u64,
+        )?;
         let input = gpu.storage_buffer_zeroed("lane inputs", words(layout::lane_input_words(n)))?;
         let state = gpu.storage_buffer_zeroed("lane states", words(layout::lane_state_words(n)))?;
         let output =
@@ -214,7 +218,7 @@ impl GpuBackend {
         let state_buf = gpu.storage_buffer("lane states", &states)?;
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
-        let dispatch_buf = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
+        let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
         // steps within the loop budget of an invocation
         let budget = self.options.loop_budget.unwrap_or(if gpu.info().hardware {
@@ -232,7 +236,12 @@ impl GpuBackend {
         while first || done < total_steps {
             first = false;
             let now = (*steps).min(cap).max(1).min(total_steps - done);
-            gpu.write_buffer(&dispatch_buf, 0, &[lanes.len() as u32, now, 0, 0])?;
+            let d = layout::GpuDispatch {
+                lanes: lanes.len() as u32,
+                steps: now,
+                ..Zeroable::zeroed()
+            };
+            gpu.write_buffer(&dispatch_buf, 0, &[d])?;
             let started = Instant::now();
             gpu.dispatch(
                 kernel,
@@ -259,8 +268,9 @@ impl GpuBackend {
         }
         let out: Vec<u32> = gpu.read_buffer(&output_buf, wo * lanes.len())?;
         for (w, lane) in out.chunks_exact(wo).zip(lanes) {
-            let diverged = w[layout::output::FLAGS] & layout::output::FLAG_DIVERGED != 0;
-            let reached = w[layout::output::STEPS];
+            let head = layout::lane_output_head(w);
+            let diverged = head.flags & layout::flags::DIVERGED != 0;
+            let reached = head.steps;
             if reached != total_steps && !diverged {
                 return Err(Error::Other(format!(
                     "{}: the lane of run {} stopped at step {reached} of {total_steps} without \
@@ -339,7 +349,7 @@ impl Backend for GpuBackend {
             let kernel = self.kernel_for(n)?;
             let campaign = self
                 .gpu
-                .storage_buffer("campaign", &layout::encode_campaign(cfg, total_steps))?;
+                .storage_buffer("campaign", &[layout::encode_campaign(cfg, total_steps)])?;
             let x0 = layout::initial_positions(cfg);
             let chunk = self.chunk_lanes(n);
             // a short first dispatch (one diagnosis sample) measures the pace
@@ -430,29 +440,6 @@ pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Params;
-    use crate::sim::RunSpec;
-
-    fn config(params: Params) -> BatchConfig {
-        BatchConfig {
-            template: RunSpec {
-                params,
-                plant: None,
-                dt: 1e-3,
-                diag_period: 0.01,
-                duration: 30.0,
-                thresholds: Default::default(),
-                policy: crate::reconfig::Policy::None,
-                lead: crate::model::platoon::LeadProfile::steps(&[(0.0, 60.0), (12.5, 30.0)])
-                    .unwrap(),
-                faults: Vec::new(),
-                noise: None,
-                lateral: None,
-            },
-            seed: 0x1234_5678_9abc_def0,
-            noise_std: (0.1, 0.05),
-        }
-    }
 
     #[test]
     fn the_loop_bound_leaves_room_for_dispatches() {
@@ -462,169 +449,5 @@ mod tests {
         assert!(b >= 138 && SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
         assert!(loop_iterations_per_step(4, 1, true) > b);
         assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
-    }
-
-    fn struct_words(module: &naga::Module, name: &str) -> usize {
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("no struct {name}"));
-        match &ty.inner {
-            naga::TypeInner::Struct { span, .. } => *span as usize / 4,
-            other => panic!("{name}: {other:?}"),
-        }
-    }
-
-    fn member_word(module: &naga::Module, st: &str, member: &str) -> usize {
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(st))
-            .unwrap();
-        match &ty.inner {
-            naga::TypeInner::Struct { members, .. } => {
-                members
-                    .iter()
-                    .find(|m| m.name.as_deref() == Some(member))
-                    .unwrap_or_else(|| panic!("{st}.{member}"))
-                    .offset as usize
-                    / 4
-            }
-            _ => unreachable!(),
-        }
-    }
-
-    #[test]
-    fn sizes_match_the_wgsl_structs() {
-        for n in [1usize, 4, 7, MAX_VEHICLES] {
-            let m = wgsl::validate(&KernelSource::campaign(n).unwrap().files())
-                .unwrap()
-                .module;
-            assert_eq!(struct_words(&m, "LaneInput"), layout::lane_input_words(n));
-            assert_eq!(struct_words(&m, "LaneState"), layout::lane_state_words(n));
-            assert_eq!(struct_words(&m, "LaneOutput"), layout::lane_output_words(n));
-            assert_eq!(struct_words(&m, "Fault"), layout::FAULT_WORDS);
-            assert_eq!(struct_words(&m, "WheelDrive"), layout::WHEEL_DRIVE_WORDS);
-            assert_eq!(
-                struct_words(&m, "VehicleState"),
-                layout::VEHICLE_STATE_WORDS
-            );
-            assert_eq!(struct_words(&m, "WheelState"), layout::WHEEL_STATE_WORDS);
-            assert_eq!(struct_words(&m, "Dispatch"), layout::DISPATCH_WORDS);
-            assert_eq!(struct_words(&m, "Campaign"), layout::CAMPAIGN_WORDS);
-            assert_eq!(
-                struct_words(&m, "VehicleConsts"),
-                layout::VEHICLE_CONSTS_WORDS
-            );
-            use layout::{campaign, fault, input, output, state};
-            for (st, member, word) in [
-                ("Campaign", "vc", campaign::VC),
-                ("Campaign", "nominal", campaign::NOMINAL),
-                ("Campaign", "law", campaign::LAW),
-                ("Campaign", "thresholds", campaign::THRESHOLDS),
-                ("Campaign", "dt", campaign::DT),
-                ("Campaign", "total_steps", campaign::TOTAL_STEPS),
-                ("Campaign", "steps_per_sample", campaign::STEPS_PER_SAMPLE),
-                ("Campaign", "seed_lo", campaign::SEED_LO),
-                ("Campaign", "seed_hi", campaign::SEED_HI),
-                ("Campaign", "noise_std_i", campaign::NOISE_STD_I),
-                ("Campaign", "noise_std_w", campaign::NOISE_STD_W),
-                ("Campaign", "alpha_e", campaign::ALPHA_E),
-                ("Campaign", "cos_alpha_e", campaign::COS_ALPHA_E),
-                ("Campaign", "sin_alpha_e", campaign::SIN_ALPHA_E),
-                ("Campaign", "half_length", campaign::HALF_LENGTH),
-                ("Campaign", "half_width", campaign::HALF_WIDTH),
-                ("Campaign", "half_lane_width", campaign::HALF_LANE_WIDTH),
-                ("Campaign", "footprint_r2", campaign::FOOTPRINT_R2),
-                ("Campaign", "lead_n", campaign::LEAD_N),
-                ("Campaign", "lead_k", campaign::LEAD_K),
-                ("Campaign", "lead_u", campaign::LEAD_U),
-                ("Campaign", "k_over_rad", campaign::K_OVER_RAD),
-                ("Campaign", "lateral", campaign::LATERAL),
-                ("Campaign", "k_y", campaign::K_Y),
-                ("Campaign", "k_theta", campaign::K_THETA),
-                ("Campaign", "max_steer", campaign::MAX_STEER),
-                ("Thresholds", "debounce", 2),
-                ("Interdistance", "u_max", 4),
-                ("VehicleConsts", "a", 2),
-                ("VehicleConsts", "v_eps", 11),
-                ("LaneInput", "run_lo", input::RUN_LO),
-                ("LaneInput", "run_hi", input::RUN_HI),
-                ("LaneInput", "policy", input::POLICY),
-                ("LaneInput", "noise", input::NOISE),
-                ("LaneInput", "n_faults", input::N_FAULTS),
-                ("LaneInput", "plant", layout::LANE_INPUT_HEADER_WORDS),
-                ("LaneState", "k", state::K),
-                ("LaneState", "diverged", state::DIVERGED),
-                ("LaneState", "collision_k", state::COLLISION_K),
-                ("LaneState", "departure_k", state::DEPARTURE_K),
-                ("LaneState", "cases", state::CASES),
-                ("LaneState", "min_gap", state::MIN_GAP),
-                ("LaneState", "max_abs_y", state::MAX_ABS_Y),
-                ("LaneState", "vehicles", layout::LANE_STATE_HEADER_WORDS),
-                ("WheelState", "declared", state::DECLARED),
-                ("LaneOutput", "leader", output::LEADER),
-                ("LaneOutput", "leader_x_hi", output::LEADER_X_HI),
-                ("LaneOutput", "leader_x_lo", output::LEADER_X_LO),
-                ("LaneOutput", "flags", output::FLAGS),
-                ("LaneOutput", "vehicles_removed", output::VEHICLES_REMOVED),
-                ("LaneOutput", "wheels_freed", output::WHEELS_FREED),
-                ("LaneOutput", "cases", output::CASES),
-                ("LaneOutput", "steps", output::STEPS),
-                ("LaneOutput", "collision_k", output::COLLISION_K),
-                ("LaneOutput", "departure_k", output::DEPARTURE_K),
-                ("LaneOutput", "min_gap", output::MIN_GAP),
-                ("LaneOutput", "max_abs_y", output::MAX_ABS_Y),
-                ("LaneOutput", "declared", layout::LANE_OUTPUT_HEADER_WORDS),
-                ("Fault", "vehicle", fault::VEHICLE),
-                ("Fault", "wheel", fault::WHEEL),
-                ("Fault", "component", fault::COMPONENT),
-                ("Fault", "sensor_mode", fault::SENSOR_MODE),
-                ("Fault", "profile", fault::PROFILE),
-                ("Fault", "k_on", fault::K_ON),
-                ("Fault", "full", fault::FULL),
-                ("Fault", "magnitude", fault::MAGNITUDE),
-                ("Fault", "ramp_off", fault::RAMP_OFF),
-                ("Fault", "ramp_s", fault::RAMP_S),
-                ("Fault", "e0_int", fault::E0),
-                ("Fault", "p_int", fault::PERIOD),
-                ("Fault", "d_int", fault::DUTY),
-                ("VehicleState", "split", 0),
-                ("SplitState", "hi", 0),
-                ("SplitState", "lo", 14),
-                ("VehicleState", "config", 28),
-            ] {
-                assert_eq!(member_word(&m, st, member), word, "{st}.{member} (n = {n})");
-            }
-            let wheels = layout::LANE_STATE_HEADER_WORDS + n * layout::VEHICLE_STATE_WORDS;
-            assert_eq!(member_word(&m, "LaneState", "wheels"), wheels);
-            assert_eq!(
-                member_word(&m, "LaneInput", "faults"),
-                layout::LANE_INPUT_HEADER_WORDS + 4 * n * layout::WHEEL_DRIVE_WORDS
-            );
-        }
-    }
-
-    #[test]
-    fn the_campaign_buffer_holds_the_rust_f32_values() {
-        let mut params = Params::default();
-        params.vehicle.mass = 351.123_456_789;
-        let cfg = config(params);
-        let w = layout::encode_campaign(&cfg, 30_000);
-        let f = |i: usize| f32::from_bits(w[i]);
-        use layout::campaign::*;
-        assert_eq!(f(VC), 351.123_456_789_f64 as f32);
-        assert_eq!(f(VC + 6), (0.8 * 351.123_456_789 * 9.81 / 4.0) as f32);
-        assert_eq!(f(DT), 1e-3f32);
-        assert_eq!(w[TOTAL_STEPS], 30_000);
-        assert_eq!(w[STEPS_PER_SAMPLE], 10);
-        assert_eq!((w[SEED_LO], w[SEED_HI]), (0x9abc_def0, 0x1234_5678));
-        assert_eq!(w[LEAD_N], 2);
-        assert_eq!(&w[LEAD_K..LEAD_K + 3], &[0, 12_500, layout::NEVER]);
-        assert_eq!((f(LEAD_U), f(LEAD_U + 1)), (60.0, 30.0));
-        assert_eq!(f(COS_ALPHA_E), 0.1f32.cos());
-        assert_eq!(f(THRESHOLDS + 1), layout::round_down_f32(0.5));
-        assert_eq!(w[THRESHOLDS + 2], 1);
     }
 }

@@ -1,22 +1,28 @@
-//! Buffer layouts shared by the host and `shaders/kernel.wgsl`: what one
-//! lane's input, state and output words hold, how the host fills them from a
-//! [`Lane`], and how it turns the output back into [`LaneMetrics`].
+//! Buffer layouts shared by the host and `shaders/kernel.wgsl`: the WGSL
+//! structs as `#[repr(C)]` [`bytemuck::Pod`] structs, how the host fills
+//! them from a [`Lane`], and how it turns the output back into
+//! [`LaneMetrics`].
 //!
-//! Every buffer is an array of 32-bit words (`u32`, or `f32` bits). The WGSL
-//! structs are made of 4-byte scalars only, so their layout is plain
-//! declaration order with no padding but the explicit `_pad` fields; the
-//! sizes below are checked against naga's layout of the compiled kernel
-//! (`gpu_backend::tests::sizes_match_the_wgsl_structs`).
+//! The WGSL structs are made of 4-byte scalars (and arrays and structs of
+//! them) only, so their layout is declaration order with no padding but the
+//! explicit `_pad` fields, which is what `#[repr(C)]` gives the mirrors
+//! below (and `Pod` proves there is no other padding). Every mirror names
+//! its WGSL struct and lists its members (name, byte offset, WGSL type);
+//! `tests::structs_match_the_compiled_kernel` checks those lists against
+//! naga's layout of the compiled kernel for several platoon sizes.
 //!
-//! | WGSL struct   | words                         | holds                                   |
-//! |---------------|-------------------------------|-----------------------------------------|
-//! | `Campaign`    | 61                            | constants shared by all lanes           |
-//! | `LaneInput`   | 8 + 20 n + 16 `MAX_FAULTS`     | run, policy, noise flag, plant, faults  |
-//! | `Fault`       | 16                            | one fault, times as step counts         |
-//! | `LaneState`   | 8 + 32 n + 64 n                | step, monitors, split states, ARR windows, decisions |
-//! | `LaneOutput`  | 12 + 4 n                      | the lane's metrics                      |
+//! | WGSL struct   | host side                                       | holds                                   |
+//! |---------------|-------------------------------------------------|-----------------------------------------|
+//! | `Campaign`    | [`GpuCampaign`]                                 | constants shared by all lanes           |
+//! | `LaneInput`   | [`GpuLaneInputHead`], `4 n` [`GpuWheelDrive`], [`MAX_FAULTS`] [`GpuFault`] | run, policy, noise flag, plant, faults |
+//! | `LaneState`   | [`GpuLaneStateHead`], `n` [`GpuVehicleState`], `4 n` [`GpuWheelState`] | step, monitors, split states, ARR windows, decisions |
+//! | `LaneOutput`  | [`GpuLaneOutputHead`], `4 n` declaration steps  | the lane's metrics                      |
+//! | `Dispatch`    | [`GpuDispatch`]                                 | lanes and steps of one dispatch         |
 //!
-//! (`n` vehicles.) Times never travel as floats: the host converts each f64
+//! (`n` vehicles; the platoon size is baked into the kernel, so the three
+//! lane structs end in arrays whose length the host knows only at run time:
+//! their fixed heads are structs here, their arrays follow them in the
+//! buffer's words.) Times never travel as floats: the host converts each f64
 //! instant into the first step `k` with `k dt >= t` (what the CPU's f64
 //! comparisons at `t = k dt` give), and the kernel reports steps, which the
 //! host multiplies by `dt` in f64 exactly as `PlatoonSim::time` does.
@@ -27,143 +33,411 @@ use crate::model::platoon::Interdistance;
 use crate::model::vehicle::VehicleConsts;
 use crate::model::wheel::WheelDrive;
 use crate::{Error, Result};
+use bytemuck::{Pod, Zeroable};
+use std::mem::size_of;
 
-/// Faults per lane the input buffer holds (`MAX_FAULTS` in faults.wgsl); a
-/// campaign draws at most 16 per platoon.
-pub const MAX_FAULTS: usize = 16;
-/// Words of one `Fault`.
-pub const FAULT_WORDS: usize = 16;
-/// Words of one `WheelDrive` (`r_m, l_m, k, r_a, j_a`).
-pub const WHEEL_DRIVE_WORDS: usize = 5;
-/// Words before `LaneInput::plant`.
-pub const LANE_INPUT_HEADER_WORDS: usize = 8;
-/// Words of one `VehicleState`: split `hi[14]`, `lo[14]`, `freed`, `removed`, 2 pad.
-pub const VEHICLE_STATE_WORDS: usize = 32;
-/// Words of one `WheelState`: `ArrWindow` (11), decision (2), `declared`, 2 pad.
-pub const WHEEL_STATE_WORDS: usize = 16;
-/// Words before `LaneState::vehicles`.
-pub const LANE_STATE_HEADER_WORDS: usize = 8;
-/// Words before `LaneOutput::declared`.
-pub const LANE_OUTPUT_HEADER_WORDS: usize = 12;
-/// Words of the `Campaign` buffer.
-pub const CAMPAIGN_WORDS: usize = 61;
-/// Words of `VehicleConsts`.
-pub const VEHICLE_CONSTS_WORDS: usize = 12;
+pub use crate::faults::MAX_FAULTS;
+
+/// The WGSL type of a host-side value: `f32`, `u32`, `array<T, N>` or a
+/// struct's WGSL name.
+pub trait WgslType {
+    fn wgsl_type() -> String;
+}
+
+impl WgslType for f32 {
+    fn wgsl_type() -> String {
+        "f32".into()
+    }
+}
+
+impl WgslType for u32 {
+    fn wgsl_type() -> String {
+        "u32".into()
+    }
+}
+
+impl<T: WgslType, const N: usize> WgslType for [T; N] {
+    fn wgsl_type() -> String {
+        format!("array<{}, {N}>", T::wgsl_type())
+    }
+}
+
+/// One member of a WGSL struct: its name, byte offset and WGSL type.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Member {
+    pub name: String,
+    pub offset: usize,
+    pub ty: String,
+}
+
+/// A host-side mirror of a WGSL struct.
+pub trait WgslStruct: Pod + WgslType {
+    /// The struct's name in the shaders.
+    const WGSL_NAME: &'static str;
+    /// Its members in declaration order.
+    fn members() -> Vec<Member>;
+}
+
+/// 32-bit words of `T`.
+pub const fn words_of<T>() -> usize {
+    size_of::<T>() / 4
+}
+
+/// A `#[repr(C)]` `Pod` struct mirroring a WGSL struct, with its member list.
+macro_rules! wgsl_struct {
+    ($(#[$m:meta])* $name:ident = $wgsl:literal {
+        $($(#[$fm:meta])* $f:ident : $t:ty),* $(,)?
+    }) => {
+        $(#[$m])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+        pub struct $name {
+            $($(#[$fm])* pub $f: $t),*
+        }
+        impl WgslType for $name {
+            fn wgsl_type() -> String {
+                $wgsl.into()
+            }
+        }
+        impl WgslStruct for $name {
+            const WGSL_NAME: &'static str = $wgsl;
+            fn members() -> Vec<Member> {
+                vec![$(Member {
+                    name: stringify!($f).into(),
+                    offset: std::mem::offset_of!($name, $f),
+                    ty: <$t as WgslType>::wgsl_type(),
+                }),*]
+            }
+        }
+    };
+}
+
+wgsl_struct! {
+    /// `VehicleConsts` (model.wgsl): the Rust model's `VehicleConsts<f32>`.
+    GpuVehicleConsts = "VehicleConsts" {
+        mass: f32,
+        yaw_inertia: f32,
+        a: f32,
+        b: f32,
+        c: f32,
+        rad: f32,
+        fmax: f32,
+        c_x: f32,
+        c_y: f32,
+        f_roll: f32,
+        c_aero: f32,
+        v_eps: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `WheelDrive` (model.wgsl): one wheel's drive parameters.
+    GpuWheelDrive = "WheelDrive" {
+        r_m: f32,
+        l_m: f32,
+        k: f32,
+        r_a: f32,
+        j_a: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `Interdistance` (model.wgsl): the interdistance law.
+    GpuInterdistance = "Interdistance" {
+        s_ref: f32,
+        k_s: f32,
+        b_s: f32,
+        u_min: f32,
+        u_max: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `Thresholds` (fdi.wgsl).
+    GpuThresholds = "Thresholds" {
+        r1: f32,
+        r2: f32,
+        debounce: u32,
+    }
+}
+
 /// Points of the leader's voltage profile the campaign buffer holds
 /// (`LeadProfile::MAX_POINTS`).
 pub const LEAD_POINTS: usize = 8;
-/// Words of the `Dispatch` uniform.
-pub const DISPATCH_WORDS: usize = 4;
+
+wgsl_struct! {
+    /// `Campaign` (kernel.wgsl): the constants shared by every lane.
+    GpuCampaign = "Campaign" {
+        vc: GpuVehicleConsts,
+        nominal: GpuWheelDrive,
+        law: GpuInterdistance,
+        thresholds: GpuThresholds,
+        dt: f32,
+        total_steps: u32,
+        steps_per_sample: u32,
+        seed_lo: u32,
+        seed_hi: u32,
+        noise_std_i: f32,
+        noise_std_w: f32,
+        alpha_e: f32,
+        cos_alpha_e: f32,
+        sin_alpha_e: f32,
+        half_length: f32,
+        half_width: f32,
+        half_lane_width: f32,
+        footprint_r2: f32,
+        lead_n: u32,
+        lead_k: [u32; LEAD_POINTS],
+        lead_u: [f32; LEAD_POINTS],
+        k_over_rad: f32,
+        lateral: u32,
+        k_y: f32,
+        k_theta: f32,
+        max_steer: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `Fault` (faults.wgsl): one fault, times as step counts and 32.32
+    /// fixed-point step fractions (whole steps, 2^-32 steps).
+    GpuFault = "Fault" {
+        vehicle: u32,
+        wheel: u32,
+        component: u32,
+        sensor_mode: u32,
+        profile: u32,
+        k_on: u32,
+        full: f32,
+        magnitude: f32,
+        ramp_off: f32,
+        ramp_s: f32,
+        e0_int: u32,
+        e0_frac: u32,
+        p_int: u32,
+        p_frac: u32,
+        d_int: u32,
+        d_frac: u32,
+    }
+}
+
+wgsl_struct! {
+    /// The fixed head of `LaneInput` (kernel.wgsl); `plant` (`4 n`
+    /// [`GpuWheelDrive`]) and `faults` ([`MAX_FAULTS`] [`GpuFault`]) follow.
+    GpuLaneInputHead = "LaneInput" {
+        run_lo: u32,
+        run_hi: u32,
+        policy: u32,
+        noise: u32,
+        n_faults: u32,
+        _pad0: u32,
+        _pad1: u32,
+        _pad2: u32,
+    }
+}
+
+wgsl_struct! {
+    /// `SplitState` (model.wgsl).
+    GpuSplitState = "SplitState" {
+        hi: [f32; 14],
+        lo: [f32; 14],
+    }
+}
+
+wgsl_struct! {
+    /// `VehicleConfig` (policy.wgsl).
+    GpuVehicleConfig = "VehicleConfig" {
+        freed: u32,
+        removed: u32,
+    }
+}
+
+wgsl_struct! {
+    /// `VehicleState` (kernel.wgsl).
+    GpuVehicleState = "VehicleState" {
+        split: GpuSplitState,
+        config: GpuVehicleConfig,
+        _pad0: u32,
+        _pad1: u32,
+    }
+}
+
+wgsl_struct! {
+    /// `Measurement` (fdi.wgsl).
+    GpuMeasurement = "Measurement" {
+        i: f32,
+        w: f32,
+        f_l: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `ArrWindow` (fdi.wgsl).
+    GpuArrWindow = "ArrWindow" {
+        int_u: f32,
+        int_i: f32,
+        int_w: f32,
+        int_fl: f32,
+        start: GpuMeasurement,
+        last: GpuMeasurement,
+        span: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `WheelDecision` (fdi.wgsl).
+    GpuWheelDecision = "WheelDecision" {
+        consecutive: u32,
+        faulty: u32,
+    }
+}
+
+wgsl_struct! {
+    /// `WheelState` (kernel.wgsl); `declared` is a step ([`NEVER`]: never).
+    GpuWheelState = "WheelState" {
+        window: GpuArrWindow,
+        decision: GpuWheelDecision,
+        declared: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
+}
+
+wgsl_struct! {
+    /// The fixed head of `LaneState` (kernel.wgsl); `vehicles` (`n`
+    /// [`GpuVehicleState`]) and `wheels` (`4 n` [`GpuWheelState`]) follow.
+    GpuLaneStateHead = "LaneState" {
+        k: u32,
+        diverged: u32,
+        collision_k: u32,
+        departure_k: u32,
+        cases: u32,
+        min_gap: f32,
+        max_abs_y: f32,
+        _pad0: u32,
+    }
+}
+
+wgsl_struct! {
+    /// The fixed head of `LaneOutput` (kernel.wgsl); `declared` (`4 n`
+    /// steps, [`NEVER`]: never) follows. `flags`: [`flags`].
+    GpuLaneOutputHead = "LaneOutput" {
+        leader: u32,
+        leader_x_hi: f32,
+        leader_x_lo: f32,
+        flags: u32,
+        vehicles_removed: u32,
+        wheels_freed: u32,
+        cases: u32,
+        steps: u32,
+        collision_k: u32,
+        departure_k: u32,
+        min_gap: f32,
+        max_abs_y: f32,
+    }
+}
+
+wgsl_struct! {
+    /// `Dispatch` (kernel.wgsl): the uniform of one dispatch.
+    GpuDispatch = "Dispatch" {
+        lanes: u32,
+        steps: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
+}
+
+/// Bits of [`GpuLaneOutputHead::flags`].
+pub mod flags {
+    pub const COLLISION: u32 = 1;
+    pub const DEPARTURE: u32 = 2;
+    pub const DIVERGED: u32 = 4;
+}
+
+/// [`GpuFault::profile`] values (`PROFILE_*` in faults.wgsl).
+pub mod profile {
+    pub const ABRUPT: u32 = 0;
+    pub const INCIPIENT: u32 = 1;
+    pub const INTERMITTENT: u32 = 2;
+    /// Never active (an intermittent fault of period 0).
+    pub const NEVER: u32 = 3;
+}
+
+/// Words of one [`GpuFault`].
+pub const FAULT_WORDS: usize = words_of::<GpuFault>();
+/// Words of [`GpuVehicleConsts`].
+pub const VEHICLE_CONSTS_WORDS: usize = words_of::<GpuVehicleConsts>();
 /// "Never" for a step (`NONE` in the kernel).
 pub const NEVER: u32 = u32::MAX;
 
-/// `Campaign` fields.
-pub mod campaign {
-    pub const VC: usize = 0;
-    pub const NOMINAL: usize = 12;
-    pub const LAW: usize = 17;
-    pub const THRESHOLDS: usize = 22;
-    pub const DT: usize = 25;
-    pub const TOTAL_STEPS: usize = 26;
-    pub const STEPS_PER_SAMPLE: usize = 27;
-    pub const SEED_LO: usize = 28;
-    pub const SEED_HI: usize = 29;
-    pub const NOISE_STD_I: usize = 30;
-    pub const NOISE_STD_W: usize = 31;
-    pub const ALPHA_E: usize = 32;
-    pub const COS_ALPHA_E: usize = 33;
-    pub const SIN_ALPHA_E: usize = 34;
-    pub const HALF_LENGTH: usize = 35;
-    pub const HALF_WIDTH: usize = 36;
-    pub const HALF_LANE_WIDTH: usize = 37;
-    pub const FOOTPRINT_R2: usize = 38;
-    pub const LEAD_N: usize = 39;
-    pub const LEAD_K: usize = 40;
-    pub const LEAD_U: usize = 48;
-    pub const K_OVER_RAD: usize = 56;
-    pub const LATERAL: usize = 57;
-    pub const K_Y: usize = 58;
-    pub const K_THETA: usize = 59;
-    pub const MAX_STEER: usize = 60;
+/// A member that is an array of `len` `T` at word `word`.
+fn array_member<T: WgslType>(name: &str, word: usize, len: usize) -> Member {
+    Member {
+        name: name.into(),
+        offset: 4 * word,
+        ty: format!("array<{}, {len}>", T::wgsl_type()),
+    }
 }
 
-/// `LaneInput` header fields.
-pub mod input {
-    pub const RUN_LO: usize = 0;
-    pub const RUN_HI: usize = 1;
-    pub const POLICY: usize = 2;
-    pub const NOISE: usize = 3;
-    pub const N_FAULTS: usize = 4;
-}
-
-/// `LaneState` header fields.
-pub mod state {
-    pub const K: usize = 0;
-    pub const DIVERGED: usize = 1;
-    pub const COLLISION_K: usize = 2;
-    pub const DEPARTURE_K: usize = 3;
-    pub const CASES: usize = 4;
-    pub const MIN_GAP: usize = 5;
-    pub const MAX_ABS_Y: usize = 6;
-    /// `hi[X]` within a `VehicleState` (`X` = 11).
-    pub const HI_X: usize = 11;
-    /// `WheelState::declared` within a `WheelState`.
-    pub const DECLARED: usize = 13;
-}
-
-/// `LaneOutput` fields.
-pub mod output {
-    pub const LEADER: usize = 0;
-    pub const LEADER_X_HI: usize = 1;
-    pub const LEADER_X_LO: usize = 2;
-    pub const FLAGS: usize = 3;
-    pub const VEHICLES_REMOVED: usize = 4;
-    pub const WHEELS_FREED: usize = 5;
-    pub const CASES: usize = 6;
-    pub const STEPS: usize = 7;
-    pub const COLLISION_K: usize = 8;
-    pub const DEPARTURE_K: usize = 9;
-    pub const MIN_GAP: usize = 10;
-    pub const MAX_ABS_Y: usize = 11;
-    pub const FLAG_COLLISION: u32 = 1;
-    pub const FLAG_DEPARTURE: u32 = 2;
-    pub const FLAG_DIVERGED: u32 = 4;
-}
-
-/// `Fault` fields.
-pub mod fault {
-    pub const VEHICLE: usize = 0;
-    pub const WHEEL: usize = 1;
-    pub const COMPONENT: usize = 2;
-    pub const SENSOR_MODE: usize = 3;
-    pub const PROFILE: usize = 4;
-    pub const K_ON: usize = 5;
-    pub const FULL: usize = 6;
-    pub const MAGNITUDE: usize = 7;
-    pub const RAMP_OFF: usize = 8;
-    pub const RAMP_S: usize = 9;
-    pub const E0: usize = 10;
-    pub const PERIOD: usize = 12;
-    pub const DUTY: usize = 14;
-    pub const PROFILE_ABRUPT: u32 = 0;
-    pub const PROFILE_INCIPIENT: u32 = 1;
-    pub const PROFILE_INTERMITTENT: u32 = 2;
-    pub const PROFILE_NEVER: u32 = 3;
+/// Words of `LaneInput::plant` for `n` vehicles.
+fn plant_words(n: usize) -> usize {
+    4 * n * words_of::<GpuWheelDrive>()
 }
 
 /// Words of one `LaneInput` for `n` vehicles.
 pub fn lane_input_words(n: usize) -> usize {
-    LANE_INPUT_HEADER_WORDS + 4 * n * WHEEL_DRIVE_WORDS + MAX_FAULTS * FAULT_WORDS
+    words_of::<GpuLaneInputHead>() + plant_words(n) + MAX_FAULTS * FAULT_WORDS
+}
+
+/// The members of `LaneInput` for `n` vehicles.
+pub fn lane_input_members(n: usize) -> Vec<Member> {
+    let head = words_of::<GpuLaneInputHead>();
+    let mut m = GpuLaneInputHead::members();
+    m.push(array_member::<GpuWheelDrive>("plant", head, 4 * n));
+    m.push(array_member::<GpuFault>(
+        "faults",
+        head + plant_words(n),
+        MAX_FAULTS,
+    ));
+    m
+}
+
+/// Words of `LaneState::vehicles` for `n` vehicles.
+fn vehicles_words(n: usize) -> usize {
+    n * words_of::<GpuVehicleState>()
 }
 
 /// Words of one `LaneState` for `n` vehicles.
 pub fn lane_state_words(n: usize) -> usize {
-    LANE_STATE_HEADER_WORDS + n * VEHICLE_STATE_WORDS + 4 * n * WHEEL_STATE_WORDS
+    words_of::<GpuLaneStateHead>() + vehicles_words(n) + 4 * n * words_of::<GpuWheelState>()
+}
+
+/// The members of `LaneState` for `n` vehicles.
+pub fn lane_state_members(n: usize) -> Vec<Member> {
+    let head = words_of::<GpuLaneStateHead>();
+    let mut m = GpuLaneStateHead::members();
+    m.push(array_member::<GpuVehicleState>("vehicles", head, n));
+    m.push(array_member::<GpuWheelState>(
+        "wheels",
+        head + vehicles_words(n),
+        4 * n,
+    ));
+    m
 }
 
 /// Words of one `LaneOutput` for `n` vehicles.
 pub fn lane_output_words(n: usize) -> usize {
-    LANE_OUTPUT_HEADER_WORDS + 4 * n
+    words_of::<GpuLaneOutputHead>() + 4 * n
+}
+
+/// The members of `LaneOutput` for `n` vehicles.
+pub fn lane_output_members(n: usize) -> Vec<Member> {
+    let mut m = GpuLaneOutputHead::members();
+    m.push(array_member::<u32>(
+        "declared",
+        words_of::<GpuLaneOutputHead>(),
+        4 * n,
+    ));
+    m
 }
 
 /// Bytes the three per-lane buffers take for one lane (the largest binding
@@ -172,6 +446,11 @@ pub fn max_lane_binding_bytes(n: usize) -> u64 {
     4 * lane_input_words(n)
         .max(lane_state_words(n))
         .max(lane_output_words(n)) as u64
+}
+
+/// `words` (a whole number of `T`) as `T`s.
+fn view_mut<T: Pod>(words: &mut [u32]) -> &mut [T] {
+    bytemuck::cast_slice_mut(words)
 }
 
 /// The first step `k >= 0` with `k dt >= t` (`(k as f64) * dt`, as the CPU
@@ -232,98 +511,102 @@ pub fn round_down_f32(x: f64) -> f32 {
     }
 }
 
+/// The [`GpuVehicleConsts`] of the Rust model's `f32` values.
+pub fn vehicle_consts(vc: &VehicleConsts<f32>) -> GpuVehicleConsts {
+    GpuVehicleConsts {
+        mass: vc.mass,
+        yaw_inertia: vc.yaw_inertia,
+        a: vc.px[0],
+        b: -vc.px[2],
+        c: vc.py[0],
+        rad: vc.rad,
+        fmax: vc.fmax,
+        c_x: vc.c_x,
+        c_y: vc.c_y,
+        f_roll: vc.f_roll,
+        c_aero: vc.c_aero,
+        v_eps: vc.v_eps,
+    }
+}
+
 /// The words of `VehicleConsts` (the Rust model's `f32` values).
 pub fn encode_vehicle_consts(vc: &VehicleConsts<f32>) -> [u32; VEHICLE_CONSTS_WORDS] {
-    [
-        vc.mass,
-        vc.yaw_inertia,
-        vc.px[0],
-        -vc.px[2],
-        vc.py[0],
-        vc.rad,
-        vc.fmax,
-        vc.c_x,
-        vc.c_y,
-        vc.f_roll,
-        vc.c_aero,
-        vc.v_eps,
-    ]
-    .map(f32::to_bits)
+    bytemuck::cast(vehicle_consts(vc))
+}
+
+fn wheel_drive(d: &WheelDrive<f32>) -> GpuWheelDrive {
+    GpuWheelDrive {
+        r_m: d.r_m,
+        l_m: d.l_m,
+        k: d.k,
+        r_a: d.r_a,
+        j_a: d.j_a,
+    }
 }
 
 /// The `Campaign` buffer of a batch: every constant as the `f32` the Rust
 /// model rounds (`R::c(x)`, i.e. `x as f32`, or the `f32` structs it builds),
 /// thresholds rounded down ([`round_down_f32`]), times as steps.
-pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> [u32; CAMPAIGN_WORDS] {
-    use campaign::*;
+pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
     let spec = &cfg.template;
     let p = &spec.params;
-    let mut w = [0u32; CAMPAIGN_WORDS];
     let vc = VehicleConsts::<f32>::from_params(&p.vehicle);
     let d = WheelDrive::<f32>::from_params(&p.vehicle.motor);
     let law = Interdistance::<f32>::from_params(&p.platoon);
     let alpha_e = p.platoon.alpha_e as f32;
     let r = 2.0 * (0.5 * p.vehicle.length).hypot(0.5 * p.vehicle.width);
-    for (k, x) in [d.r_m, d.l_m, d.k, d.r_a, d.j_a].into_iter().enumerate() {
-        w[NOMINAL + k] = f32::to_bits(x);
-    }
-    for (k, x) in [law.s_ref, law.k_s, law.b_s, law.u_min, law.u_max]
-        .into_iter()
-        .enumerate()
-    {
-        w[LAW + k] = f32::to_bits(x);
-    }
-    w[THRESHOLDS] = f32::to_bits(round_down_f32(spec.thresholds.r1));
-    w[THRESHOLDS + 1] = f32::to_bits(round_down_f32(spec.thresholds.r2));
-    w[DT] = f32::to_bits(spec.dt as f32);
-    w[NOISE_STD_I] = f32::to_bits(cfg.noise_std.0 as f32);
-    w[NOISE_STD_W] = f32::to_bits(cfg.noise_std.1 as f32);
-    w[ALPHA_E] = f32::to_bits(alpha_e);
-    w[COS_ALPHA_E] = f32::to_bits(alpha_e.cos());
-    w[SIN_ALPHA_E] = f32::to_bits(alpha_e.sin());
-    w[HALF_LENGTH] = f32::to_bits((0.5 * p.vehicle.length) as f32);
-    w[HALF_WIDTH] = f32::to_bits((0.5 * p.vehicle.width) as f32);
-    w[HALF_LANE_WIDTH] = f32::to_bits((0.5 * p.platoon.lane_width) as f32);
-    w[FOOTPRINT_R2] = f32::to_bits((r * r) as f32);
     let points: Vec<(f64, f64)> = spec.lead.points().collect();
+    let mut lead_k = [0u32; LEAD_POINTS];
+    let mut lead_u = [0f32; LEAD_POINTS];
     for k in 0..LEAD_POINTS {
         let (t, u) = points.get(k).copied().unwrap_or((f64::INFINITY, 0.0));
-        w[LEAD_U + k] = f32::to_bits(u as f32);
-        w[LEAD_K + k] = if k == 0 { 0 } else { first_step_at(t, spec.dt) };
+        lead_u[k] = u as f32;
+        lead_k[k] = if k == 0 { 0 } else { first_step_at(t, spec.dt) };
     }
-    w[VC..VC + VEHICLE_CONSTS_WORDS].copy_from_slice(&encode_vehicle_consts(&vc));
-    w[THRESHOLDS + 2] = spec.thresholds.debounce.max(1);
-    w[TOTAL_STEPS] = total_steps;
-    w[STEPS_PER_SAMPLE] = u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX);
-    w[SEED_LO] = cfg.seed as u32;
-    w[SEED_HI] = (cfg.seed >> 32) as u32;
-    w[LEAD_N] = points.len().min(LEAD_POINTS) as u32;
-    w[K_OVER_RAD] = f32::to_bits((p.vehicle.motor.k / p.vehicle.wheel_radius) as f32);
-    if let Some(lat) = &spec.lateral {
-        w[LATERAL] = 1;
-        w[K_Y] = f32::to_bits(lat.k_y as f32);
-        w[K_THETA] = f32::to_bits(lat.k_theta as f32);
-        w[MAX_STEER] = f32::to_bits(lat.max_steer as f32);
+    let lat = spec.lateral.as_ref();
+    GpuCampaign {
+        vc: vehicle_consts(&vc),
+        nominal: wheel_drive(&d),
+        law: GpuInterdistance {
+            s_ref: law.s_ref,
+            k_s: law.k_s,
+            b_s: law.b_s,
+            u_min: law.u_min,
+            u_max: law.u_max,
+        },
+        thresholds: GpuThresholds {
+            r1: round_down_f32(spec.thresholds.r1),
+            r2: round_down_f32(spec.thresholds.r2),
+            debounce: spec.thresholds.debounce.max(1),
+        },
+        dt: spec.dt as f32,
+        total_steps,
+        steps_per_sample: u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX),
+        seed_lo: cfg.seed as u32,
+        seed_hi: (cfg.seed >> 32) as u32,
+        noise_std_i: cfg.noise_std.0 as f32,
+        noise_std_w: cfg.noise_std.1 as f32,
+        alpha_e,
+        cos_alpha_e: alpha_e.cos(),
+        sin_alpha_e: alpha_e.sin(),
+        half_length: (0.5 * p.vehicle.length) as f32,
+        half_width: (0.5 * p.vehicle.width) as f32,
+        half_lane_width: (0.5 * p.platoon.lane_width) as f32,
+        footprint_r2: (r * r) as f32,
+        lead_n: points.len().min(LEAD_POINTS) as u32,
+        lead_k,
+        lead_u,
+        k_over_rad: (p.vehicle.motor.k / p.vehicle.wheel_radius) as f32,
+        lateral: u32::from(lat.is_some()),
+        k_y: lat.map_or(0.0, |l| l.k_y as f32),
+        k_theta: lat.map_or(0.0, |l| l.k_theta as f32),
+        max_steer: lat.map_or(0.0, |l| l.max_steer as f32),
     }
-    w
 }
 
-fn component_id(c: Component) -> u32 {
-    Component::ALL.iter().position(|&x| x == c).unwrap_or(0) as u32
-}
-
-fn sensor_mode_id(m: SensorMode) -> u32 {
-    match m {
-        SensorMode::Bias => 0,
-        SensorMode::Gain => 1,
-        SensorMode::Stuck => 2,
-    }
-}
-
-/// The 16 words of one `Fault` for a run of step `dt`.
-pub fn encode_fault(f: &Fault, dt: f64) -> Result<[u32; FAULT_WORDS]> {
-    use fault::*;
-    let mut w = [0u32; FAULT_WORDS];
+/// The [`GpuFault`] of one fault for a run of step `dt`.
+pub fn gpu_fault(f: &Fault, dt: f64) -> Result<GpuFault> {
+    let mut g = GpuFault::zeroed();
     let m = f.magnitude;
     let k_on = first_step_at(f.onset_s, dt);
     // the effect at severity 1, rounded once from f64 (WheelFaultEffect::apply
@@ -338,24 +621,24 @@ pub fn encode_fault(f: &Fault, dt: f64) -> Result<[u32; FAULT_WORDS]> {
             SensorMode::Stuck => 0.0,
         },
     };
-    w[VEHICLE] = u32::try_from(f.vehicle).unwrap_or(u32::MAX);
-    w[WHEEL] = u32::try_from(f.wheel).unwrap_or(u32::MAX);
-    w[COMPONENT] = component_id(f.component);
-    w[SENSOR_MODE] = sensor_mode_id(f.sensor_mode);
-    w[K_ON] = k_on;
-    w[FULL] = (full as f32).to_bits();
-    w[MAGNITUDE] = (m as f32).to_bits();
+    g.vehicle = u32::try_from(f.vehicle).unwrap_or(u32::MAX);
+    g.wheel = u32::try_from(f.wheel).unwrap_or(u32::MAX);
+    g.component = f.component.id();
+    g.sensor_mode = f.sensor_mode.id();
+    g.k_on = k_on;
+    g.full = full as f32;
+    g.magnitude = m as f32;
     // since = k dt - onset = (k - k_on) dt + (k_on dt - onset)
     let off = (f64::from(k_on) * dt - f.onset_s).max(0.0);
-    w[PROFILE] = match f.profile {
-        Profile::Abrupt => PROFILE_ABRUPT,
+    g.profile = match f.profile {
+        Profile::Abrupt => profile::ABRUPT,
         Profile::Incipient { ramp_s } => {
             if ramp_s <= 0.0 {
-                PROFILE_ABRUPT
+                profile::ABRUPT
             } else {
-                w[RAMP_OFF] = (off as f32).to_bits();
-                w[RAMP_S] = (ramp_s as f32).to_bits();
-                PROFILE_INCIPIENT
+                g.ramp_off = off as f32;
+                g.ramp_s = ramp_s as f32;
+                profile::INCIPIENT
             }
         }
         Profile::Intermittent { period_s, duty } => {
@@ -367,7 +650,7 @@ pub fn encode_fault(f: &Fault, dt: f64) -> Result<[u32; FAULT_WORDS]> {
             }
             if period_s == 0.0 {
                 // since / 0 is inf or NaN, whose fract is never below the duty
-                PROFILE_NEVER
+                profile::NEVER
             } else {
                 // fract(since / period) < duty  <=>  (n + e0) mod P < duty P, in steps
                 let period = period_s / dt;
@@ -375,14 +658,19 @@ pub fn encode_fault(f: &Fault, dt: f64) -> Result<[u32; FAULT_WORDS]> {
                 let p = fixed_steps(period);
                 let p = if p == [0, 0] { [0, 1] } else { p };
                 let d = fixed_steps(duty * period);
-                w[E0..E0 + 2].copy_from_slice(&e0);
-                w[PERIOD..PERIOD + 2].copy_from_slice(&p);
-                w[DUTY..DUTY + 2].copy_from_slice(&d);
-                PROFILE_INTERMITTENT
+                [g.e0_int, g.e0_frac] = e0;
+                [g.p_int, g.p_frac] = p;
+                [g.d_int, g.d_frac] = d;
+                profile::INTERMITTENT
             }
         }
     };
-    Ok(w)
+    Ok(g)
+}
+
+/// The 16 words of one `Fault` for a run of step `dt`.
+pub fn encode_fault(f: &Fault, dt: f64) -> Result<[u32; FAULT_WORDS]> {
+    gpu_fault(f, dt).map(bytemuck::cast)
 }
 
 /// Fills `out` (one `LaneInput`, [`lane_input_words`] long) for `lane`.
@@ -398,13 +686,16 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
             draw.plant.len()
         )));
     }
-    out[input::RUN_LO] = draw.run as u32;
-    out[input::RUN_HI] = (draw.run >> 32) as u32;
+    let (head, rest) = out.split_at_mut(words_of::<GpuLaneInputHead>());
+    let (plant, faults) = rest.split_at_mut(plant_words(n));
+    let head = &mut view_mut::<GpuLaneInputHead>(head)[0];
+    head.run_lo = draw.run as u32;
+    head.run_hi = (draw.run >> 32) as u32;
     let (noise_i, noise_w) = cfg.noise_std;
     match lane.policy {
         Some(p) => {
-            out[input::POLICY] = p.id();
-            out[input::NOISE] = u32::from(noise_i > 0.0 || noise_w > 0.0);
+            head.policy = p.id();
+            head.noise = u32::from(noise_i > 0.0 || noise_w > 0.0);
             if draw.faults.len() > MAX_FAULTS {
                 return Err(Error::Other(format!(
                     "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
@@ -412,24 +703,20 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
                     draw.faults.len()
                 )));
             }
-            out[input::N_FAULTS] = draw.faults.len() as u32;
-            let base = LANE_INPUT_HEADER_WORDS + 4 * n * WHEEL_DRIVE_WORDS;
-            for (k, f) in draw.faults.iter().enumerate() {
-                let at = base + k * FAULT_WORDS;
-                out[at..at + FAULT_WORDS].copy_from_slice(&encode_fault(f, cfg.template.dt)?);
+            head.n_faults = draw.faults.len() as u32;
+            for (f, slot) in draw.faults.iter().zip(view_mut::<GpuFault>(faults)) {
+                *slot = gpu_fault(f, cfg.template.dt)?;
             }
         }
         None => {
             // the fault-free, noise-free reference
-            out[input::POLICY] = crate::reconfig::Policy::None.id();
+            head.policy = crate::reconfig::Policy::None.id();
         }
     }
+    let plant = view_mut::<GpuWheelDrive>(plant);
     for (v, wheels) in draw.plant.iter().enumerate() {
         for (j, m) in wheels.iter().enumerate() {
-            let d = WheelDrive::<f32>::from_params(m);
-            let at = LANE_INPUT_HEADER_WORDS + (4 * v + j) * WHEEL_DRIVE_WORDS;
-            out[at..at + WHEEL_DRIVE_WORDS]
-                .copy_from_slice(&[d.r_m, d.l_m, d.k, d.r_a, d.j_a].map(f32::to_bits));
+            plant[4 * v + j] = wheel_drive(&WheelDrive::<f32>::from_params(m));
         }
     }
     Ok(())
@@ -454,17 +741,24 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
     let n = x0.len();
     debug_assert_eq!(out.len(), lane_state_words(n));
     out.fill(0);
-    out[state::COLLISION_K] = NEVER;
-    out[state::DEPARTURE_K] = NEVER;
-    out[state::MIN_GAP] = f32::INFINITY.to_bits();
-    out[state::MAX_ABS_Y] = 0f32.to_bits();
-    for (v, &x) in x0.iter().enumerate() {
-        out[LANE_STATE_HEADER_WORDS + v * VEHICLE_STATE_WORDS + state::HI_X] = (x as f32).to_bits();
+    let (head, rest) = out.split_at_mut(words_of::<GpuLaneStateHead>());
+    let (vehicles, wheels) = rest.split_at_mut(vehicles_words(n));
+    let head = &mut view_mut::<GpuLaneStateHead>(head)[0];
+    head.collision_k = NEVER;
+    head.departure_k = NEVER;
+    head.min_gap = f32::INFINITY;
+    head.max_abs_y = 0.0;
+    for (v, &x) in view_mut::<GpuVehicleState>(vehicles).iter_mut().zip(x0) {
+        v.split.hi[crate::model::vehicle::X] = x as f32;
     }
-    let wheels = LANE_STATE_HEADER_WORDS + n * VEHICLE_STATE_WORDS;
-    for w in 0..4 * n {
-        out[wheels + w * WHEEL_STATE_WORDS + state::DECLARED] = NEVER;
+    for w in view_mut::<GpuWheelState>(wheels) {
+        w.declared = NEVER;
     }
+}
+
+/// The fixed head of one `LaneOutput`'s words.
+pub fn lane_output_head(words: &[u32]) -> GpuLaneOutputHead {
+    bytemuck::cast_slice::<u32, GpuLaneOutputHead>(&words[..words_of::<GpuLaneOutputHead>()])[0]
 }
 
 fn step_time(k: u32, dt: f64) -> f64 {
@@ -478,32 +772,29 @@ fn step_time(k: u32, dt: f64) -> f64 {
 /// The metrics of one `LaneOutput`, with the CPU backend's f64 arithmetic
 /// (`x(l) - x_start(l)`, `t = k dt`).
 pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
-    use output::*;
     let n = x0.len();
-    let f = |i: usize| f32::from_bits(words[i]);
-    let leader = words[LEADER] as usize;
+    let o = lane_output_head(words);
+    let declared = &words[words_of::<GpuLaneOutputHead>()..];
+    let leader = o.leader as usize;
     let leader_distance = if leader < n {
-        (f64::from(f(LEADER_X_HI)) + f64::from(f(LEADER_X_LO))) - x0[leader]
+        (f64::from(o.leader_x_hi) + f64::from(o.leader_x_lo)) - x0[leader]
     } else {
         0.0
     };
-    let flags = words[FLAGS];
     LaneMetrics {
         leader_distance,
-        collision: flags & FLAG_COLLISION != 0,
-        lane_departure: flags & FLAG_DEPARTURE != 0,
-        diverged: flags & FLAG_DIVERGED != 0,
-        vehicles_removed: words[VEHICLES_REMOVED],
-        wheels_freed: words[WHEELS_FREED],
-        cases: words[CASES],
-        min_gap: f64::from(f(MIN_GAP)),
-        max_abs_y: f64::from(f(MAX_ABS_Y)),
-        collision_t: step_time(words[COLLISION_K], dt),
-        departure_t: step_time(words[DEPARTURE_K], dt),
+        collision: o.flags & flags::COLLISION != 0,
+        lane_departure: o.flags & flags::DEPARTURE != 0,
+        diverged: o.flags & flags::DIVERGED != 0,
+        vehicles_removed: o.vehicles_removed,
+        wheels_freed: o.wheels_freed,
+        cases: o.cases,
+        min_gap: f64::from(o.min_gap),
+        max_abs_y: f64::from(o.max_abs_y),
+        collision_t: step_time(o.collision_k, dt),
+        departure_t: step_time(o.departure_k, dt),
         declared_t: (0..n)
-            .map(|v| {
-                std::array::from_fn(|j| step_time(words[LANE_OUTPUT_HEADER_WORDS + 4 * v + j], dt))
-            })
+            .map(|v| std::array::from_fn(|j| step_time(declared[4 * v + j], dt)))
             .collect(),
     }
 }
@@ -549,5 +840,300 @@ mod tests {
         assert_eq!(fixed_steps(-1.0), [0, 0]);
         assert_eq!(fixed_steps(2.5), [2, 1 << 31]);
         assert_eq!(fixed_steps(1e12), [u32::MAX, u32::MAX]);
+    }
+
+    use crate::engine::wgsl::{self, KernelSource};
+    use crate::model::{Params, MAX_VEHICLES};
+    use crate::sim::RunSpec;
+
+    fn config(params: Params) -> BatchConfig {
+        BatchConfig {
+            template: RunSpec {
+                params,
+                plant: None,
+                dt: 1e-3,
+                diag_period: 0.01,
+                duration: 30.0,
+                thresholds: Default::default(),
+                policy: crate::reconfig::Policy::None,
+                lead: crate::model::platoon::LeadProfile::steps(&[(0.0, 60.0), (12.5, 30.0)])
+                    .unwrap(),
+                faults: Vec::new(),
+                noise: None,
+                lateral: None,
+            },
+            seed: 0x1234_5678_9abc_def0,
+            noise_std: (0.1, 0.05),
+        }
+    }
+
+    /// A naga type written as [`WgslType`] writes it.
+    fn naga_type(m: &naga::Module, ty: naga::Handle<naga::Type>) -> String {
+        let t = &m.types[ty];
+        match &t.inner {
+            naga::TypeInner::Scalar(naga::Scalar {
+                kind: naga::ScalarKind::Float,
+                width: 4,
+            }) => "f32".into(),
+            naga::TypeInner::Scalar(naga::Scalar {
+                kind: naga::ScalarKind::Uint,
+                width: 4,
+            }) => "u32".into(),
+            naga::TypeInner::Array {
+                base,
+                size: naga::ArraySize::Constant(len),
+                ..
+            } => format!("array<{}, {len}>", naga_type(m, *base)),
+            naga::TypeInner::Struct { .. } => t.name.clone().unwrap_or_default(),
+            other => format!("{other:?}"),
+        }
+    }
+
+    /// The members and byte size of the WGSL struct `name` in `m`.
+    fn naga_struct(m: &naga::Module, name: &str) -> (Vec<Member>, usize) {
+        let (_, ty) = m
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no struct {name}"));
+        match &ty.inner {
+            naga::TypeInner::Struct { members, span } => (
+                members
+                    .iter()
+                    .map(|mb| Member {
+                        name: mb.name.clone().unwrap_or_default(),
+                        offset: mb.offset as usize,
+                        ty: naga_type(m, mb.ty),
+                    })
+                    .collect(),
+                *span as usize,
+            ),
+            other => panic!("{name}: {other:?}"),
+        }
+    }
+
+    fn check<T: WgslStruct>(m: &naga::Module) {
+        let (members, span) = naga_struct(m, T::WGSL_NAME);
+        assert_eq!(T::members(), members, "{}", T::WGSL_NAME);
+        assert_eq!(size_of::<T>(), span, "{}", T::WGSL_NAME);
+    }
+
+    #[test]
+    fn structs_match_the_compiled_kernel() {
+        for n in [1usize, 4, 7, MAX_VEHICLES] {
+            let m = wgsl::validate(&KernelSource::campaign(n).unwrap().files())
+                .unwrap()
+                .module;
+            check::<GpuVehicleConsts>(&m);
+            check::<GpuWheelDrive>(&m);
+            check::<GpuInterdistance>(&m);
+            check::<GpuThresholds>(&m);
+            check::<GpuCampaign>(&m);
+            check::<GpuFault>(&m);
+            check::<GpuSplitState>(&m);
+            check::<GpuVehicleConfig>(&m);
+            check::<GpuVehicleState>(&m);
+            check::<GpuMeasurement>(&m);
+            check::<GpuArrWindow>(&m);
+            check::<GpuWheelDecision>(&m);
+            check::<GpuWheelState>(&m);
+            check::<GpuDispatch>(&m);
+            for (name, members, words) in [
+                ("LaneInput", lane_input_members(n), lane_input_words(n)),
+                ("LaneState", lane_state_members(n), lane_state_words(n)),
+                ("LaneOutput", lane_output_members(n), lane_output_words(n)),
+            ] {
+                let (want, span) = naga_struct(&m, name);
+                assert_eq!(members, want, "{name} (n = {n})");
+                assert_eq!(4 * words, span, "{name} (n = {n})");
+            }
+        }
+    }
+
+    #[test]
+    fn a_layout_mismatch_is_caught() {
+        // the check compares names, offsets and types: a member list that
+        // differs in any of them is told apart
+        let m = wgsl::validate(&KernelSource::campaign(4).unwrap().files())
+            .unwrap()
+            .module;
+        let (want, _) = naga_struct(&m, "Fault");
+        let mut swapped = GpuFault::members();
+        swapped.swap(6, 7);
+        assert_ne!(swapped, want);
+        let mut retyped = GpuFault::members();
+        retyped[6].ty = "u32".into();
+        assert_ne!(retyped, want);
+        let mut shifted = lane_input_members(4);
+        shifted.last_mut().unwrap().offset += 4;
+        assert_ne!(shifted, naga_struct(&m, "LaneInput").0);
+        assert_ne!(lane_state_members(3), naga_struct(&m, "LaneState").0);
+    }
+
+    /// The `u32` value of the WGSL constant `name` in `m`.
+    fn wgsl_u32(m: &naga::Module, name: &str) -> u32 {
+        let (_, c) = m
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no constant {name}"));
+        match m.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(x)) => x,
+            ref other => panic!("{name}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_wgsl_fault_constants_are_the_rust_ones() {
+        let m = wgsl::validate(&KernelSource::campaign(4).unwrap().files())
+            .unwrap()
+            .module;
+        assert_eq!(wgsl_u32(&m, "MAX_FAULTS") as usize, MAX_FAULTS);
+        assert_eq!(wgsl_u32(&m, "NONE"), NEVER);
+        let component = |c: Component| match c {
+            Component::Um => "COMPONENT_U_M",
+            Component::Rm => "COMPONENT_R_M",
+            Component::SensorI => "COMPONENT_SENSOR_I",
+            Component::Lm => "COMPONENT_L_M",
+            Component::K => "COMPONENT_K",
+            Component::SensorW => "COMPONENT_SENSOR_W",
+            Component::Ra => "COMPONENT_R_A",
+            Component::Ja => "COMPONENT_J_A",
+            Component::Tau => "COMPONENT_TAU",
+        };
+        for c in Component::ALL {
+            assert_eq!(wgsl_u32(&m, component(c)), c.id(), "{}", component(c));
+        }
+        // and the shaders name no component the Rust enum lacks
+        let declared = m
+            .constants
+            .iter()
+            .filter(|(_, c)| {
+                c.name
+                    .as_deref()
+                    .is_some_and(|n| n.starts_with("COMPONENT_"))
+            })
+            .count();
+        assert_eq!(declared, Component::ALL.len());
+        for (mode, name) in
+            SensorMode::ALL
+                .into_iter()
+                .zip(["SENSOR_BIAS", "SENSOR_GAIN", "SENSOR_STUCK"])
+        {
+            assert_eq!(wgsl_u32(&m, name), mode.id(), "{name}");
+        }
+        for (id, name) in [
+            (profile::ABRUPT, "PROFILE_ABRUPT"),
+            (profile::INCIPIENT, "PROFILE_INCIPIENT"),
+            (profile::INTERMITTENT, "PROFILE_INTERMITTENT"),
+            (profile::NEVER, "PROFILE_NEVER"),
+        ] {
+            assert_eq!(wgsl_u32(&m, name), id, "{name}");
+        }
+    }
+
+    #[test]
+    fn the_campaign_buffer_holds_the_rust_f32_values() {
+        let mut params = Params::default();
+        params.vehicle.mass = 351.123_456_789;
+        let cfg = config(params);
+        let c = encode_campaign(&cfg, 30_000);
+        assert_eq!(c.vc.mass, 351.123_456_789_f64 as f32);
+        assert_eq!(c.vc.fmax, (0.8 * 351.123_456_789 * 9.81 / 4.0) as f32);
+        assert_eq!(c.dt, 1e-3f32);
+        assert_eq!(c.total_steps, 30_000);
+        assert_eq!(c.steps_per_sample, 10);
+        assert_eq!((c.seed_lo, c.seed_hi), (0x9abc_def0, 0x1234_5678));
+        assert_eq!(c.lead_n, 2);
+        assert_eq!(&c.lead_k[..3], &[0, 12_500, NEVER]);
+        assert_eq!((c.lead_u[0], c.lead_u[1]), (60.0, 30.0));
+        assert_eq!(c.cos_alpha_e, 0.1f32.cos());
+        assert_eq!(c.thresholds.r2, round_down_f32(0.5));
+        assert_eq!(c.thresholds.debounce, 1);
+    }
+
+    #[test]
+    fn lane_buffers_hold_their_fields_where_the_structs_say() {
+        let mut cfg = config(Params::default());
+        let n = cfg.template.params.platoon.vehicles;
+        let mut plant = vec![[cfg.template.params.vehicle.motor; 4]; n];
+        plant[1][2].j_a *= 1.25;
+        let draw = crate::engine::RunDraw {
+            run: 0x0000_0007_0000_0003,
+            plant,
+            faults: vec![Fault {
+                vehicle: 1,
+                wheel: 2,
+                component: Component::Tau,
+                sensor_mode: SensorMode::Bias,
+                profile: Profile::Abrupt,
+                magnitude: 3.5,
+                onset_s: 2.0,
+            }],
+        };
+        cfg.noise_std = (0.0, 0.0);
+        let lane = Lane {
+            draw: &draw,
+            policy: Some(crate::reconfig::Policy::Paper),
+        };
+        let mut w = vec![0u32; lane_input_words(n)];
+        encode_lane_input(&cfg, &lane, &mut w).unwrap();
+        // word offsets and sizes from naga's reflection, not from the Rust structs
+        let m = wgsl::validate(&KernelSource::campaign(n).unwrap().files())
+            .unwrap()
+            .module;
+        let at = |st: &str, member: &str| {
+            naga_struct(&m, st)
+                .0
+                .iter()
+                .find(|x| x.name == member)
+                .unwrap_or_else(|| panic!("{st}.{member}"))
+                .offset
+                / 4
+        };
+        let words = |st: &str| naga_struct(&m, st).1 / 4;
+        assert_eq!(w[at("LaneInput", "run_lo")], 3);
+        assert_eq!(w[at("LaneInput", "run_hi")], 7);
+        assert_eq!(
+            w[at("LaneInput", "policy")],
+            crate::reconfig::Policy::Paper.id()
+        );
+        assert_eq!(w[at("LaneInput", "noise")], 0);
+        assert_eq!(w[at("LaneInput", "n_faults")], 1);
+        let f = at("LaneInput", "faults");
+        assert_eq!(w[f + at("Fault", "component")], Component::Tau.id());
+        assert_eq!(w[f + at("Fault", "wheel")], 2);
+        assert_eq!(f32::from_bits(w[f + at("Fault", "full")]), 3.5);
+        assert_eq!(w[f + at("Fault", "k_on")], 2000);
+        assert_eq!(
+            w[f + words("Fault") + at("Fault", "k_on")],
+            0,
+            "one fault only"
+        );
+        let j_a = |v: usize, j: usize| {
+            let k = at("LaneInput", "plant") + (4 * v + j) * words("WheelDrive");
+            f32::from_bits(w[k + at("WheelDrive", "j_a")])
+        };
+        let d = WheelDrive::<f32>::from_params(&draw.plant[1][2]);
+        assert_eq!(j_a(1, 2), d.j_a);
+        assert_ne!(j_a(1, 1), d.j_a);
+        let x0 = initial_positions(&cfg);
+        let mut s = vec![0u32; lane_state_words(n)];
+        initial_lane_state(&x0, &mut s);
+        assert_eq!(s[at("LaneState", "collision_k")], NEVER);
+        assert_eq!(s[at("LaneState", "departure_k")], NEVER);
+        assert_eq!(f32::from_bits(s[at("LaneState", "min_gap")]), f32::INFINITY);
+        let hi_x = |v: usize| {
+            let k = at("LaneState", "vehicles") + v * words("VehicleState");
+            f32::from_bits(s[k + at("VehicleState", "split") + at("SplitState", "hi") + 11])
+        };
+        assert_eq!(hi_x(1), x0[1] as f32);
+        assert!(x0[1] != 0.0);
+        let declared = |wheel: usize| {
+            s[at("LaneState", "wheels")
+                + wheel * words("WheelState")
+                + at("WheelState", "declared")]
+        };
+        assert!((0..4 * n).all(|k| declared(k) == NEVER));
     }
 }
