@@ -28,14 +28,48 @@ pub enum Error {
     /// reports a process ended by SIGINT).
     #[error("{0}")]
     Interrupted(String),
+    /// A GPU failure (exit code 1): which step failed, and what the driver
+    /// or the check said.
+    #[error("{message}")]
+    Gpu { kind: GpuFailure, message: String },
     /// Anything else (exit code 1).
     #[error("{0}")]
     Other(String),
 }
 
+/// What failed on the GPU path (see [`Error::Gpu`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GpuFailure {
+    /// No usable adapter.
+    Adapter,
+    /// Opening a device on an adapter.
+    Device,
+    /// Baking, parsing or validating WGSL, or compiling it into a module.
+    Shader,
+    /// Making a kernel (entry point, bindings, pipeline).
+    Kernel,
+    /// Creating or writing a buffer (size limits, range, alignment).
+    Buffer,
+    /// Dispatching a kernel or waiting for it, or a kernel cut short by
+    /// the driver.
+    Dispatch,
+    /// Reading a buffer back.
+    Readback,
+    /// A batch the GPU backend cannot hold (platoon size, fault count,
+    /// step count, fault profile).
+    Batch,
+}
+
 impl Error {
     pub fn usage(msg: impl Into<String>) -> Self {
         Error::Usage(msg.into())
+    }
+
+    pub fn gpu(kind: GpuFailure, message: impl Into<String>) -> Self {
+        Error::Gpu {
+            kind,
+            message: message.into(),
+        }
     }
 
     pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
@@ -57,3 +91,21 @@ impl Error {
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_failures_exit_with_1_and_keep_their_message() {
+        use GpuFailure::*;
+        for kind in [
+            Adapter, Device, Shader, Kernel, Buffer, Dispatch, Readback, Batch,
+        ] {
+            let e = Error::gpu(kind, "what failed");
+            assert_eq!(e.exit_code(), 1, "{kind:?}");
+            assert_eq!(e.to_string(), "what failed");
+            assert!(matches!(e, Error::Gpu { kind: k, .. } if k == kind));
+        }
+    }
+}

@@ -27,4 +27,4 @@ pub mod report;
 pub mod rng;
 pub mod sim;
 
-pub use error::{Error, Result};
+pub use error::{Error, GpuFailure, Result};

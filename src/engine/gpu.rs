@@ -11,7 +11,7 @@
 use std::sync::{Arc, Mutex};
 
 use super::wgsl::{self, WgslFile};
-use crate::{Error, Result};
+use crate::{Error, GpuFailure, Result};
 
 /// One compute adapter found on this machine.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -171,11 +171,14 @@ pub fn select_adapter(require_hardware: bool) -> Result<wgpu::Adapter> {
                 Some(w) => format!("; WGPU_ADAPTER_NAME={w}"),
                 None => String::new(),
             };
-            Err(Error::Other(format!(
-                "{what}: adapters seen: {seen}{name}; install a Vulkan driver \
+            Err(Error::gpu(
+                GpuFailure::Adapter,
+                format!(
+                    "{what}: adapters seen: {seen}{name}; install a Vulkan driver \
                  (e.g. mesa-vulkan-drivers for the lavapipe software adapter) \
                  or use the CPU backend"
-            )))
+                ),
+            ))
         }
     }
 }
@@ -294,8 +297,8 @@ struct Timestamps {
     period_ns: f64,
 }
 
-fn wgpu_err(context: &str, e: impl std::fmt::Display) -> Error {
-    Error::Other(format!("{context}: {e}"))
+fn wgpu_err(kind: GpuFailure, context: &str, e: impl std::fmt::Display) -> Error {
+    Error::gpu(kind, format!("{context}: {e}"))
 }
 
 /// Buffer sizes rounded up to `COPY_BUFFER_ALIGNMENT`, and never empty
@@ -324,7 +327,13 @@ impl Gpu {
             memory_hints: wgpu::MemoryHints::Performance,
             ..Default::default()
         }))
-        .map_err(|e| wgpu_err(&format!("cannot open a device on {}", info.name), e))?;
+        .map_err(|e| {
+            wgpu_err(
+                GpuFailure::Device,
+                &format!("cannot open a device on {}", info.name),
+                e,
+            )
+        })?;
         let uncaptured = Arc::new(Mutex::new(Vec::new()));
         let sink = Arc::clone(&uncaptured);
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
@@ -397,20 +406,20 @@ impl Gpu {
 
     /// Runs `f` inside validation and out-of-memory error scopes, then
     /// reports what they, or the uncaptured-error handler, caught.
-    fn scoped<T>(&self, context: &str, f: impl FnOnce() -> T) -> Result<T> {
+    fn scoped<T>(&self, kind: GpuFailure, context: &str, f: impl FnOnce() -> T) -> Result<T> {
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let value = f();
         let validation = pollster::block_on(validation.pop());
         let oom = pollster::block_on(oom.pop());
         if let Some(e) = validation.or(oom) {
-            return Err(wgpu_err(context, e));
+            return Err(wgpu_err(kind, context, e));
         }
-        self.take_uncaptured(context)?;
+        self.take_uncaptured(kind, context)?;
         Ok(value)
     }
 
-    fn take_uncaptured(&self, context: &str) -> Result<()> {
+    fn take_uncaptured(&self, kind: GpuFailure, context: &str) -> Result<()> {
         let errors: Vec<String> = match self.uncaptured.lock() {
             Ok(mut v) => std::mem::take(&mut *v),
             Err(_) => Vec::new(),
@@ -418,7 +427,7 @@ impl Gpu {
         if errors.is_empty() {
             Ok(())
         } else {
-            Err(wgpu_err(context, errors.join("; ")))
+            Err(wgpu_err(kind, context, errors.join("; ")))
         }
     }
 
@@ -426,7 +435,7 @@ impl Gpu {
     /// line and column) and compiles it.
     pub fn compile(&self, label: &str, files: &[WgslFile<'_>]) -> Result<ShaderProgram> {
         let validated = wgsl::validate(files)?;
-        let module = self.scoped(&format!("compiling {label}"), || {
+        let module = self.scoped(GpuFailure::Shader, &format!("compiling {label}"), || {
             self.device
                 .create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some(label),
@@ -450,21 +459,27 @@ impl Gpu {
             .iter()
             .find(|e| e.name == entry_point && e.stage == naga::ShaderStage::Compute)
             .ok_or_else(|| {
-                Error::Other(format!(
-                    "{}: no @compute entry point `{entry_point}` (has: {})",
-                    program.label,
-                    program.entry_points().join(", ")
-                ))
+                Error::gpu(
+                    GpuFailure::Kernel,
+                    format!(
+                        "{}: no @compute entry point `{entry_point}` (has: {})",
+                        program.label,
+                        program.entry_points().join(", ")
+                    ),
+                )
             })?;
         let mut bindings = Vec::new();
         for (_, var) in module.global_variables.iter() {
             let Some(rb) = &var.binding else { continue };
             let name = var.name.clone().unwrap_or_default();
             if rb.group != 0 {
-                return Err(Error::Other(format!(
-                    "{}: binding `{name}` is in @group({}); kernels use @group(0) only",
-                    program.label, rb.group
-                )));
+                return Err(Error::gpu(
+                    GpuFailure::Kernel,
+                    format!(
+                        "{}: binding `{name}` is in @group({}); kernels use @group(0) only",
+                        program.label, rb.group
+                    ),
+                ));
             }
             let kind = match var.space {
                 naga::AddressSpace::Uniform => BindingKind::Uniform,
@@ -476,10 +491,13 @@ impl Gpu {
                     }
                 }
                 _ => {
-                    return Err(Error::Other(format!(
-                        "{}: binding `{name}` is not a buffer; kernels bind buffers only",
-                        program.label
-                    )))
+                    return Err(Error::gpu(
+                        GpuFailure::Kernel,
+                        format!(
+                            "{}: binding `{name}` is not a buffer; kernels bind buffers only",
+                            program.label
+                        ),
+                    ))
                 }
             };
             bindings.push(KernelBinding {
@@ -511,32 +529,36 @@ impl Gpu {
             })
             .collect();
         let label = format!("{}::{entry_point}", program.label);
-        let (layout, pipeline) = self.scoped(&format!("creating kernel {label}"), || {
-            let layout = self
-                .device
-                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                    label: Some(&label),
-                    entries: &entries,
-                });
-            let pipeline_layout =
-                self.device
-                    .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                        label: Some(&label),
-                        bind_group_layouts: &[Some(&layout)],
-                        immediate_size: 0,
-                    });
-            let pipeline = self
-                .device
-                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(&label),
-                    layout: Some(&pipeline_layout),
-                    module: &program.module,
-                    entry_point: Some(entry_point),
-                    compilation_options: Default::default(),
-                    cache: None,
-                });
-            (layout, pipeline)
-        })?;
+        let (layout, pipeline) = self.scoped(
+            GpuFailure::Kernel,
+            &format!("creating kernel {label}"),
+            || {
+                let layout =
+                    self.device
+                        .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                            label: Some(&label),
+                            entries: &entries,
+                        });
+                let pipeline_layout =
+                    self.device
+                        .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                            label: Some(&label),
+                            bind_group_layouts: &[Some(&layout)],
+                            immediate_size: 0,
+                        });
+                let pipeline =
+                    self.device
+                        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                            label: Some(&label),
+                            layout: Some(&pipeline_layout),
+                            module: &program.module,
+                            entry_point: Some(entry_point),
+                            compilation_options: Default::default(),
+                            cache: None,
+                        });
+                (layout, pipeline)
+            },
+        )?;
         Ok(Kernel {
             label,
             entry_point: entry_point.to_string(),
@@ -549,11 +571,14 @@ impl Gpu {
 
     fn check_size(&self, what: &str, bytes: u64, limit: u64, limit_name: &str) -> Result<()> {
         if bytes > limit {
-            Err(Error::Other(format!(
+            Err(Error::gpu(
+                GpuFailure::Buffer,
+                format!(
                 "{what}: {bytes} bytes exceed the adapter's {limit_name} ({limit} bytes) on {}; \
                  use smaller chunks",
                 self.info.name
-            )))
+            ),
+            ))
         } else {
             Ok(())
         }
@@ -561,14 +586,18 @@ impl Gpu {
 
     fn buffer(&self, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
         self.check_size(label, bytes, self.limits.max_buffer_size, "max_buffer_size")?;
-        self.scoped(&format!("creating buffer {label}"), || {
-            self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: padded_size(bytes),
-                usage,
-                mapped_at_creation: false,
-            })
-        })
+        self.scoped(
+            GpuFailure::Buffer,
+            &format!("creating buffer {label}"),
+            || {
+                self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: padded_size(bytes),
+                    usage,
+                    mapped_at_creation: false,
+                })
+            },
+        )
     }
 
     /// A storage buffer (readable and writable by kernels, copyable both
@@ -632,19 +661,26 @@ impl Gpu {
         }
         let end = offset + bytes.len() as u64;
         if !offset.is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) || end > buffer.size() {
-            return Err(Error::Other(format!(
-                "writing bytes {offset}..{end} of a {}-byte buffer: out of range or misaligned",
-                buffer.size()
-            )));
+            return Err(Error::gpu(
+                GpuFailure::Buffer,
+                format!(
+                    "writing bytes {offset}..{end} of a {}-byte buffer: out of range or misaligned",
+                    buffer.size()
+                ),
+            ));
         }
         let label = "writing a buffer";
         if (bytes.len() as u64).is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) {
-            self.scoped(label, || self.queue.write_buffer(buffer, offset, bytes))
+            self.scoped(GpuFailure::Buffer, label, || {
+                self.queue.write_buffer(buffer, offset, bytes)
+            })
         } else {
             let mut padded = bytes.to_vec();
             padded.resize(padded_size(bytes.len() as u64) as usize, 0);
             padded.truncate((buffer.size() - offset) as usize);
-            self.scoped(label, || self.queue.write_buffer(buffer, offset, &padded))
+            self.scoped(GpuFailure::Buffer, label, || {
+                self.queue.write_buffer(buffer, offset, &padded)
+            })
         }
     }
 
@@ -662,10 +698,13 @@ impl Gpu {
         }
         let y = groups.div_ceil(max);
         if y > max {
-            return Err(Error::Other(format!(
-                "{}: {items} invocations exceed one dispatch; use smaller chunks",
-                kernel.label
-            )));
+            return Err(Error::gpu(
+                GpuFailure::Dispatch,
+                format!(
+                    "{}: {items} invocations exceed one dispatch; use smaller chunks",
+                    kernel.label
+                ),
+            ));
         }
         Ok([max as u32, y as u32, 1])
     }
@@ -681,20 +720,26 @@ impl Gpu {
     ) -> Result<()> {
         if buffers.len() != kernel.bindings.len() {
             let names: Vec<&str> = kernel.bindings.iter().map(|b| b.name.as_str()).collect();
-            return Err(Error::Other(format!(
-                "{}: {} buffers given for {} bindings ({})",
-                kernel.label,
-                buffers.len(),
-                kernel.bindings.len(),
-                names.join(", ")
-            )));
+            return Err(Error::gpu(
+                GpuFailure::Dispatch,
+                format!(
+                    "{}: {} buffers given for {} bindings ({})",
+                    kernel.label,
+                    buffers.len(),
+                    kernel.bindings.len(),
+                    names.join(", ")
+                ),
+            ));
         }
         let max = self.limits.max_compute_workgroups_per_dimension;
         if workgroups.iter().any(|&n| n > max) {
-            return Err(Error::Other(format!(
+            return Err(Error::gpu(
+                GpuFailure::Dispatch,
+                format!(
                 "{}: {workgroups:?} workgroups exceed max_compute_workgroups_per_dimension ({max})",
                 kernel.label
-            )));
+            ),
+            ));
         }
         for (b, buf) in kernel.bindings.iter().zip(buffers) {
             let (limit, name) = match b.kind {
@@ -714,54 +759,58 @@ impl Gpu {
                 name,
             )?;
         }
-        self.scoped(&format!("dispatching {}", kernel.label), || {
-            let entries: Vec<wgpu::BindGroupEntry> = kernel
-                .bindings
-                .iter()
-                .zip(buffers)
-                .map(|(b, buf)| wgpu::BindGroupEntry {
-                    binding: b.binding,
-                    resource: buf.as_entire_binding(),
-                })
-                .collect();
-            let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(&kernel.label),
-                layout: &kernel.layout,
-                entries: &entries,
-            });
-            let mut encoder = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        self.scoped(
+            GpuFailure::Dispatch,
+            &format!("dispatching {}", kernel.label),
+            || {
+                let entries: Vec<wgpu::BindGroupEntry> = kernel
+                    .bindings
+                    .iter()
+                    .zip(buffers)
+                    .map(|(b, buf)| wgpu::BindGroupEntry {
+                        binding: b.binding,
+                        resource: buf.as_entire_binding(),
+                    })
+                    .collect();
+                let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some(&kernel.label),
+                    layout: &kernel.layout,
+                    entries: &entries,
                 });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some(&kernel.label),
-                    timestamp_writes: self.timestamps.as_ref().map(|ts| {
-                        wgpu::ComputePassTimestampWrites {
-                            query_set: &ts.queries,
-                            beginning_of_pass_write_index: Some(0),
-                            end_of_pass_write_index: Some(1),
-                        }
-                    }),
-                });
-                pass.set_pipeline(&kernel.pipeline);
-                pass.set_bind_group(0, &bind_group, &[]);
-                pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
-            }
-            if let Some(ts) = &self.timestamps {
-                encoder.resolve_query_set(&ts.queries, 0..2, &ts.resolved, 0);
-            }
-            self.queue.submit([encoder.finish()]);
-        })
+                let mut encoder =
+                    self.device
+                        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                            label: Some(&kernel.label),
+                        });
+                {
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some(&kernel.label),
+                        timestamp_writes: self.timestamps.as_ref().map(|ts| {
+                            wgpu::ComputePassTimestampWrites {
+                                query_set: &ts.queries,
+                                beginning_of_pass_write_index: Some(0),
+                                end_of_pass_write_index: Some(1),
+                            }
+                        }),
+                    });
+                    pass.set_pipeline(&kernel.pipeline);
+                    pass.set_bind_group(0, &bind_group, &[]);
+                    pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+                }
+                if let Some(ts) = &self.timestamps {
+                    encoder.resolve_query_set(&ts.queries, 0..2, &ts.resolved, 0);
+                }
+                self.queue.submit([encoder.finish()]);
+            },
+        )
     }
 
     /// Blocks until the queue is idle.
     pub fn wait(&self) -> Result<()> {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| wgpu_err("waiting for the GPU", e))?;
-        self.take_uncaptured("waiting for the GPU")
+            .map_err(|e| wgpu_err(GpuFailure::Dispatch, "waiting for the GPU", e))?;
+        self.take_uncaptured(GpuFailure::Dispatch, "waiting for the GPU")
     }
 
     /// The first `count` elements of `buffer` (waits for pending work).
@@ -789,26 +838,33 @@ impl Gpu {
         }
         let copy = bytes.div_ceil(wgpu::COPY_BUFFER_ALIGNMENT) * wgpu::COPY_BUFFER_ALIGNMENT;
         if !offset.is_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT) || offset + copy > buffer.size() {
-            return Err(Error::Other(format!(
-                "reading bytes {offset}..{} of a {}-byte buffer: out of range or misaligned",
-                offset + bytes,
-                buffer.size()
-            )));
+            return Err(Error::gpu(
+                GpuFailure::Readback,
+                format!(
+                    "reading bytes {offset}..{} of a {}-byte buffer: out of range or misaligned",
+                    offset + bytes,
+                    buffer.size()
+                ),
+            ));
         }
         let staging = self.buffer(
             "staging",
             copy,
             wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         )?;
-        self.scoped("copying to the staging buffer", || {
-            let mut encoder = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("read back"),
-                });
-            encoder.copy_buffer_to_buffer(buffer, offset, &staging, 0, copy);
-            self.queue.submit([encoder.finish()]);
-        })?;
+        self.scoped(
+            GpuFailure::Readback,
+            "copying to the staging buffer",
+            || {
+                let mut encoder =
+                    self.device
+                        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                            label: Some("read back"),
+                        });
+                encoder.copy_buffer_to_buffer(buffer, offset, &staging, 0, copy);
+                self.queue.submit([encoder.finish()]);
+            },
+        )?;
         let slice = staging.slice(..copy);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -816,12 +872,12 @@ impl Gpu {
         });
         self.wait()?;
         rx.recv()
-            .map_err(|e| wgpu_err("mapping the staging buffer", e))?
-            .map_err(|e| wgpu_err("mapping the staging buffer", e))?;
+            .map_err(|e| wgpu_err(GpuFailure::Readback, "mapping the staging buffer", e))?
+            .map_err(|e| wgpu_err(GpuFailure::Readback, "mapping the staging buffer", e))?;
         let out = {
             let view = slice
                 .get_mapped_range()
-                .map_err(|e| wgpu_err("reading the staging buffer", e))?;
+                .map_err(|e| wgpu_err(GpuFailure::Readback, "reading the staging buffer", e))?;
             bytemuck::pod_collect_to_vec::<u8, T>(&view[..bytes as usize])
         };
         staging.unmap();

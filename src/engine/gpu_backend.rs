@@ -34,7 +34,7 @@ use super::gpu::{DeviceInfo, Gpu, Kernel};
 use super::layout;
 pub use super::wgsl::{KernelSource, DEFAULT_WORKGROUP_SIZE};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
-use crate::{Error, Result};
+use crate::{Error, GpuFailure, Result};
 use bytemuck::Zeroable;
 
 /// Tuning of the GPU backend (the defaults suit any adapter).
@@ -138,7 +138,7 @@ impl GpuBackend {
         let mut cache = self
             .kernel
             .lock()
-            .map_err(|_| Error::Other("the GPU kernel cache is poisoned".into()))?;
+            .map_err(|_| Error::gpu(GpuFailure::Kernel, "the GPU kernel cache is poisoned"))?;
         if let Some((k, kernel)) = cache.as_ref() {
             if *k == key {
                 return Ok(Arc::clone(kernel));
@@ -272,12 +272,15 @@ impl GpuBackend {
             let diverged = head.flags & layout::flags::DIVERGED != 0;
             let reached = head.steps;
             if reached != total_steps && !diverged {
-                return Err(Error::Other(format!(
+                return Err(Error::gpu(
+                    GpuFailure::Dispatch,
+                    format!(
                     "{}: the lane of run {} stopped at step {reached} of {total_steps} without \
                      diverging: the driver cut the kernel short",
                     gpu.info().name,
                     lane.draw.run
-                )));
+                ),
+                ));
             }
         }
         Ok(out
@@ -293,24 +296,29 @@ pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;
 fn check_batch(cfg: &BatchConfig) -> Result<(usize, u32)> {
     let n = cfg.template.params.platoon.vehicles;
     if n == 0 || n > MAX_VEHICLES {
-        return Err(Error::Other(format!(
-            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!("the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"),
+        ));
     }
     if cfg.template.params.platoon.initial_gaps.len() + 1 != n {
-        return Err(Error::Other(format!(
-            "{} initial gaps for a platoon of {n}",
-            cfg.template.params.platoon.initial_gaps.len()
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!(
+                "{} initial gaps for a platoon of {n}",
+                cfg.template.params.platoon.initial_gaps.len()
+            ),
+        ));
     }
     let total = cfg.template.total_steps();
     let total = u32::try_from(total)
         .ok()
         .filter(|&t| t < layout::NEVER)
         .ok_or_else(|| {
-            Error::Other(format!(
-                "{total} steps: the GPU backend counts steps in 32 bits"
-            ))
+            Error::gpu(
+                GpuFailure::Batch,
+                format!("{total} steps: the GPU backend counts steps in 32 bits"),
+            )
         })?;
     Ok((n, total))
 }

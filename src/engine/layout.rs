@@ -32,7 +32,7 @@ use crate::faults::{Component, Fault, Profile, SensorMode};
 use crate::model::platoon::Interdistance;
 use crate::model::vehicle::VehicleConsts;
 use crate::model::wheel::WheelDrive;
-use crate::{Error, Result};
+use crate::{Error, GpuFailure, Result};
 use bytemuck::{Pod, Zeroable};
 use std::mem::size_of;
 
@@ -643,10 +643,13 @@ pub fn gpu_fault(f: &Fault, dt: f64) -> Result<GpuFault> {
         }
         Profile::Intermittent { period_s, duty } => {
             if !period_s.is_finite() || period_s < 0.0 {
-                return Err(Error::Other(format!(
-                    "an intermittent fault with a period of {period_s} s: the GPU backend \
+                return Err(Error::gpu(
+                    GpuFailure::Batch,
+                    format!(
+                        "an intermittent fault with a period of {period_s} s: the GPU backend \
                      needs a period of zero or more"
-                )));
+                    ),
+                ));
             }
             if period_s == 0.0 {
                 // since / 0 is inf or NaN, whose fract is never below the duty
@@ -680,11 +683,14 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
     out.fill(0);
     let draw = lane.draw;
     if draw.plant.len() != n {
-        return Err(Error::Other(format!(
-            "run {}: {} vehicles of drive parameters for a platoon of {n}",
-            draw.run,
-            draw.plant.len()
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!(
+                "run {}: {} vehicles of drive parameters for a platoon of {n}",
+                draw.run,
+                draw.plant.len()
+            ),
+        ));
     }
     let (head, rest) = out.split_at_mut(words_of::<GpuLaneInputHead>());
     let (plant, faults) = rest.split_at_mut(plant_words(n));
@@ -697,11 +703,14 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
             head.policy = p.id();
             head.noise = u32::from(noise_i > 0.0 || noise_w > 0.0);
             if draw.faults.len() > MAX_FAULTS {
-                return Err(Error::Other(format!(
-                    "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
-                    draw.run,
-                    draw.faults.len()
-                )));
+                return Err(Error::gpu(
+                    GpuFailure::Batch,
+                    format!(
+                        "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
+                        draw.run,
+                        draw.faults.len()
+                    ),
+                ));
             }
             head.n_faults = draw.faults.len() as u32;
             for (f, slot) in draw.faults.iter().zip(view_mut::<GpuFault>(faults)) {

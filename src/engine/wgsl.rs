@@ -7,7 +7,7 @@
 //! library files does not matter; names must be unique across files.
 
 use crate::model::MAX_VEHICLES;
-use crate::{Error, Result};
+use crate::{Error, GpuFailure, Result};
 use std::collections::{BTreeMap, BTreeSet};
 
 /// One shader file: its name (for messages) and its text.
@@ -158,13 +158,16 @@ pub struct Validated {
 pub fn validate(files: &[WgslFile<'_>]) -> Result<Validated> {
     let source = Concatenated::new(files);
     let module = naga::front::wgsl::parse_str(&source.text).map_err(|e| {
-        Error::Other(format!(
-            "{}: WGSL parse error in {}: {}\n{}",
-            source.where_(e.location(&source.text)),
-            source.label(),
-            e.message(),
-            e.emit_to_string_with_path(&source.text, CONCATENATION)
-        ))
+        Error::gpu(
+            GpuFailure::Shader,
+            format!(
+                "{}: WGSL parse error in {}: {}\n{}",
+                source.where_(e.location(&source.text)),
+                source.label(),
+                e.message(),
+                e.emit_to_string_with_path(&source.text, CONCATENATION)
+            ),
+        )
     })?;
     let mut validator = naga::valid::Validator::new(
         naga::valid::ValidationFlags::all(),
@@ -178,13 +181,16 @@ pub fn validate(files: &[WgslFile<'_>]) -> Result<Validated> {
             .filter(|(span, _)| span.is_defined())
             .last()
             .map(|(span, _)| span.location(&source.text));
-        Error::Other(format!(
-            "{}: WGSL validation error in {}: {}\n{}",
-            source.where_(loc.or_else(|| e.location(&source.text))),
-            source.label(),
-            e,
-            e.emit_to_string_with_path(&source.text, CONCATENATION)
-        ))
+        Error::gpu(
+            GpuFailure::Shader,
+            format!(
+                "{}: WGSL validation error in {}: {}\n{}",
+                source.where_(loc.or_else(|| e.location(&source.text))),
+                source.label(),
+                e,
+                e.emit_to_string_with_path(&source.text, CONCATENATION)
+            ),
+        )
     })?;
     Ok(Validated {
         source,
@@ -207,12 +213,14 @@ impl HostConst {
         match (self, ty) {
             (HostConst::U32(x), "u32") => Ok(format!("{x}u")),
             (HostConst::F32(x), "f32") if x.is_finite() => Ok(format!("{x:e}f")),
-            (HostConst::F32(x), "f32") => Err(Error::Other(format!(
-                "shader constant {name} = {x}: not a finite number"
-            ))),
-            _ => Err(Error::Other(format!(
-                "shader constant {name}: declared {ty}, the host has {self:?}"
-            ))),
+            (HostConst::F32(x), "f32") => Err(Error::gpu(
+                GpuFailure::Shader,
+                format!("shader constant {name} = {x}: not a finite number"),
+            )),
+            _ => Err(Error::gpu(
+                GpuFailure::Shader,
+                format!("shader constant {name}: declared {ty}, the host has {self:?}"),
+            )),
         }
     }
 }
@@ -233,14 +241,16 @@ pub fn host_constants_with(
     workgroup_size: u32,
 ) -> Result<BTreeMap<&'static str, HostConst>> {
     if n == 0 || n > MAX_VEHICLES {
-        return Err(Error::Other(format!(
-            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!("the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"),
+        ));
     }
     if workgroup_size == 0 || workgroup_size > 1024 {
-        return Err(Error::Other(format!(
-            "a workgroup of {workgroup_size} invocations: expected 1 to 1024"
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Shader,
+            format!("a workgroup of {workgroup_size} invocations: expected 1 to 1024"),
+        ));
     }
     Ok(BTreeMap::from([
         ("NV", HostConst::U32(n as u32)),
@@ -267,18 +277,24 @@ pub fn bake_constants(
             in_block = false;
         } else if in_block && trimmed.starts_with("const ") {
             let (name, ty) = parse_const(trimmed).ok_or_else(|| {
-                Error::Other(format!(
-                    "{}:{}: a host constant must read `const NAME: TYPE = VALUE;`",
-                    file.name,
-                    no + 1
-                ))
+                Error::gpu(
+                    GpuFailure::Shader,
+                    format!(
+                        "{}:{}: a host constant must read `const NAME: TYPE = VALUE;`",
+                        file.name,
+                        no + 1
+                    ),
+                )
             })?;
             let value = values.get(name).ok_or_else(|| {
-                Error::Other(format!(
-                    "{}:{}: no host value for the shader constant {name}",
-                    file.name,
-                    no + 1
-                ))
+                Error::gpu(
+                    GpuFailure::Shader,
+                    format!(
+                        "{}:{}: no host value for the shader constant {name}",
+                        file.name,
+                        no + 1
+                    ),
+                )
             })?;
             out.push_str(&format!(
                 "const {name}: {ty} = {};\n",
@@ -290,10 +306,10 @@ pub fn bake_constants(
         out.push('\n');
     }
     if in_block {
-        return Err(Error::Other(format!(
-            "{}: a host-constants block is not closed",
-            file.name
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Shader,
+            format!("{}: a host-constants block is not closed", file.name),
+        ));
     }
     Ok(out)
 }
