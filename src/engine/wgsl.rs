@@ -1,4 +1,6 @@
-//! The WGSL sources (compiled into the binary) and their validation by naga.
+//! The WGSL sources (compiled into the binary), their baking into a kernel's
+//! source ([`KernelSource`]: the platoon size and workgroup size written into
+//! the `@host-constants` blocks) and their validation by naga.
 //!
 //! A kernel is one WGSL module made by concatenating files of `shaders/`:
 //! library files (functions, structs, constants; no bindings, no entry point)
