@@ -260,7 +260,7 @@ pub fn host_constants_with(
     ]))
 }
 
-/// Invocations per workgroup unless [`GpuOptions::workgroup_size`] says otherwise.
+/// Invocations per workgroup unless `gpu_backend::GpuOptions::workgroup_size` says otherwise.
 pub const DEFAULT_WORKGROUP_SIZE: u32 = 64;
 
 /// `text` with the `const` lines of its `@host-constants` blocks rewritten
