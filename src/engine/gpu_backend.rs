@@ -27,15 +27,15 @@
 //!   horizon (or diverged); a driver that cut a shader short is an error,
 //!   never a silently wrong metric.
 
-use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use super::gpu::{DeviceInfo, Gpu, Kernel};
 use super::layout;
-use super::wgsl::{self, WgslFile};
+pub use super::wgsl::{KernelSource, DEFAULT_WORKGROUP_SIZE};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
-use crate::{Error, Result};
+use crate::{Error, GpuFailure, Result};
+use bytemuck::Zeroable;
 
 /// Tuning of the GPU backend (the defaults suit any adapter).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,7 +138,7 @@ impl GpuBackend {
         let mut cache = self
             .kernel
             .lock()
-            .map_err(|_| Error::Other("the GPU kernel cache is poisoned".into()))?;
+            .map_err(|_| Error::gpu(GpuFailure::Kernel, "the GPU kernel cache is poisoned"))?;
         if let Some((k, kernel)) = cache.as_ref() {
             if *k == key {
                 return Ok(Arc::clone(kernel));
@@ -157,8 +157,11 @@ impl GpuBackend {
     fn warm_up(&self, kernel: &Kernel, n: usize) -> Result<()> {
         let gpu = &self.gpu;
         let words = |w: usize| 4 * w as u64;
-        let dispatch = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
-        let campaign = gpu.storage_buffer_zeroed("campaign", words(layout::CAMPAIGN_WORDS))?;
+        let dispatch = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
+        let campaign = gpu.storage_buffer_zeroed(
+            "campaign",
+            std::mem::size_of::<layout::GpuCampaign>() as u64,
+        )?;
         let input = gpu.storage_buffer_zeroed("lane inputs", words(layout::lane_input_words(n)))?;
         let state = gpu.storage_buffer_zeroed("lane states", words(layout::lane_state_words(n)))?;
         let output =
@@ -215,7 +218,7 @@ impl GpuBackend {
         let state_buf = gpu.storage_buffer("lane states", &states)?;
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
-        let dispatch_buf = gpu.uniform_buffer("dispatch", &[0u32; layout::DISPATCH_WORDS])?;
+        let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
         // steps within the loop budget of an invocation
         let budget = self.options.loop_budget.unwrap_or(if gpu.info().hardware {
@@ -233,7 +236,12 @@ impl GpuBackend {
         while first || done < total_steps {
             first = false;
             let now = (*steps).min(cap).max(1).min(total_steps - done);
-            gpu.write_buffer(&dispatch_buf, 0, &[lanes.len() as u32, now, 0, 0])?;
+            let d = layout::GpuDispatch {
+                lanes: lanes.len() as u32,
+                steps: now,
+                ..Zeroable::zeroed()
+            };
+            gpu.write_buffer(&dispatch_buf, 0, &[d])?;
             let started = Instant::now();
             gpu.dispatch(
                 kernel,
@@ -260,15 +268,19 @@ impl GpuBackend {
         }
         let out: Vec<u32> = gpu.read_buffer(&output_buf, wo * lanes.len())?;
         for (w, lane) in out.chunks_exact(wo).zip(lanes) {
-            let diverged = w[layout::output::FLAGS] & layout::output::FLAG_DIVERGED != 0;
-            let reached = w[layout::output::STEPS];
+            let head = layout::lane_output_head(w);
+            let diverged = head.flags & layout::flags::DIVERGED != 0;
+            let reached = head.steps;
             if reached != total_steps && !diverged {
-                return Err(Error::Other(format!(
+                return Err(Error::gpu(
+                    GpuFailure::Dispatch,
+                    format!(
                     "{}: the lane of run {} stopped at step {reached} of {total_steps} without \
                      diverging: the driver cut the kernel short",
                     gpu.info().name,
                     lane.draw.run
-                )));
+                ),
+                ));
             }
         }
         Ok(out
@@ -284,24 +296,29 @@ pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;
 fn check_batch(cfg: &BatchConfig) -> Result<(usize, u32)> {
     let n = cfg.template.params.platoon.vehicles;
     if n == 0 || n > MAX_VEHICLES {
-        return Err(Error::Other(format!(
-            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!("the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"),
+        ));
     }
     if cfg.template.params.platoon.initial_gaps.len() + 1 != n {
-        return Err(Error::Other(format!(
-            "{} initial gaps for a platoon of {n}",
-            cfg.template.params.platoon.initial_gaps.len()
-        )));
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!(
+                "{} initial gaps for a platoon of {n}",
+                cfg.template.params.platoon.initial_gaps.len()
+            ),
+        ));
     }
     let total = cfg.template.total_steps();
     let total = u32::try_from(total)
         .ok()
         .filter(|&t| t < layout::NEVER)
         .ok_or_else(|| {
-            Error::Other(format!(
-                "{total} steps: the GPU backend counts steps in 32 bits"
-            ))
+            Error::gpu(
+                GpuFailure::Batch,
+                format!("{total} steps: the GPU backend counts steps in 32 bits"),
+            )
         })?;
     Ok((n, total))
 }
@@ -340,7 +357,7 @@ impl Backend for GpuBackend {
             let kernel = self.kernel_for(n)?;
             let campaign = self
                 .gpu
-                .storage_buffer("campaign", &layout::encode_campaign(cfg, total_steps))?;
+                .storage_buffer("campaign", &[layout::encode_campaign(cfg, total_steps)])?;
             let x0 = layout::initial_positions(cfg);
             let chunk = self.chunk_lanes(n);
             // a short first dispatch (one diagnosis sample) measures the pace
@@ -428,256 +445,9 @@ pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
     the_step_loop + apply_faults + command_voltages + integrate + sample_sensors + diagnosis
 }
 
-// ---- the kernel's source, with the platoon size baked in ----
-
-/// A value the host writes into a shader's `@host-constants` block.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum HostConst {
-    F32(f32),
-    U32(u32),
-}
-
-impl HostConst {
-    fn wgsl(self, name: &str, ty: &str) -> Result<String> {
-        match (self, ty) {
-            (HostConst::U32(x), "u32") => Ok(format!("{x}u")),
-            (HostConst::F32(x), "f32") if x.is_finite() => Ok(format!("{x:e}f")),
-            (HostConst::F32(x), "f32") => Err(Error::Other(format!(
-                "shader constant {name} = {x}: not a finite number"
-            ))),
-            _ => Err(Error::Other(format!(
-                "shader constant {name}: declared {ty}, the host has {self:?}"
-            ))),
-        }
-    }
-}
-
-const BLOCK_BEGIN: &str = "// @host-constants-begin";
-const BLOCK_END: &str = "// @host-constants-end";
-
-/// The values of the `@host-constants` blocks of `shaders/` for platoons of
-/// `n` vehicles.
-pub fn host_constants(n: usize) -> Result<BTreeMap<&'static str, HostConst>> {
-    host_constants_with(n, DEFAULT_WORKGROUP_SIZE)
-}
-
-/// The host constants for platoons of `n` vehicles and `workgroup_size`
-/// invocations per workgroup.
-pub fn host_constants_with(
-    n: usize,
-    workgroup_size: u32,
-) -> Result<BTreeMap<&'static str, HostConst>> {
-    if n == 0 || n > MAX_VEHICLES {
-        return Err(Error::Other(format!(
-            "the GPU backend runs platoons of 1 to {MAX_VEHICLES} vehicles, not {n}"
-        )));
-    }
-    if workgroup_size == 0 || workgroup_size > 1024 {
-        return Err(Error::Other(format!(
-            "a workgroup of {workgroup_size} invocations: expected 1 to 1024"
-        )));
-    }
-    Ok(BTreeMap::from([
-        ("NV", HostConst::U32(n as u32)),
-        ("WORKGROUP_SIZE", HostConst::U32(workgroup_size)),
-    ]))
-}
-
-/// Invocations per workgroup unless [`GpuOptions::workgroup_size`] says otherwise.
-pub const DEFAULT_WORKGROUP_SIZE: u32 = 64;
-
-/// `text` with the `const` lines of its `@host-constants` blocks rewritten
-/// from `values`; every constant of a block must have a value.
-pub fn bake_constants(
-    file: &WgslFile<'_>,
-    values: &BTreeMap<&'static str, HostConst>,
-) -> Result<String> {
-    let mut out = String::with_capacity(file.text.len() + 256);
-    let mut in_block = false;
-    for (no, line) in file.text.lines().enumerate() {
-        let trimmed = line.trim();
-        if trimmed.starts_with(BLOCK_BEGIN) {
-            in_block = true;
-        } else if trimmed.starts_with(BLOCK_END) {
-            in_block = false;
-        } else if in_block && trimmed.starts_with("const ") {
-            let (name, ty) = parse_const(trimmed).ok_or_else(|| {
-                Error::Other(format!(
-                    "{}:{}: a host constant must read `const NAME: TYPE = VALUE;`",
-                    file.name,
-                    no + 1
-                ))
-            })?;
-            let value = values.get(name).ok_or_else(|| {
-                Error::Other(format!(
-                    "{}:{}: no host value for the shader constant {name}",
-                    file.name,
-                    no + 1
-                ))
-            })?;
-            out.push_str(&format!(
-                "const {name}: {ty} = {};\n",
-                value.wgsl(name, ty)?
-            ));
-            continue;
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    if in_block {
-        return Err(Error::Other(format!(
-            "{}: a host-constants block is not closed",
-            file.name
-        )));
-    }
-    Ok(out)
-}
-
-fn parse_const(line: &str) -> Option<(&str, &str)> {
-    let rest = line.strip_prefix("const ")?;
-    let (name, rest) = rest.split_once(':')?;
-    let (ty, _) = rest.split_once('=')?;
-    Some((name.trim(), ty.trim()))
-}
-
-/// The names of the constants of every `@host-constants` block in `files`.
-pub fn declared_host_constants(files: &[WgslFile<'_>]) -> BTreeSet<String> {
-    let mut names = BTreeSet::new();
-    for f in files {
-        let mut in_block = false;
-        for line in f.text.lines().map(str::trim) {
-            if line.starts_with(BLOCK_BEGIN) {
-                in_block = true;
-            } else if line.starts_with(BLOCK_END) {
-                in_block = false;
-            } else if in_block {
-                if let Some((name, _)) = parse_const(line) {
-                    names.insert(name.to_string());
-                }
-            }
-        }
-    }
-    names
-}
-
-/// A kernel's WGSL files with the campaign's constants baked in.
-#[derive(Debug, Clone)]
-pub struct KernelSource {
-    files: Vec<(&'static str, String)>,
-}
-
-impl KernelSource {
-    fn baked(n: usize, workgroup_size: u32, files: &[WgslFile<'static>]) -> Result<Self> {
-        let values = host_constants_with(n, workgroup_size)?;
-        Ok(KernelSource {
-            files: files
-                .iter()
-                .map(|f| Ok((f.name, bake_constants(f, &values)?)))
-                .collect::<Result<_>>()?,
-        })
-    }
-
-    /// The campaign kernel (`run_lanes`) for platoons of `n` vehicles.
-    pub fn campaign(n: usize) -> Result<Self> {
-        Self::campaign_with(n, DEFAULT_WORKGROUP_SIZE)
-    }
-
-    /// The campaign kernel with `workgroup_size` invocations per workgroup.
-    pub fn campaign_with(n: usize, workgroup_size: u32) -> Result<Self> {
-        let mut files = wgsl::LIBRARY.to_vec();
-        files.push(wgsl::KERNEL);
-        Self::baked(n, workgroup_size, &files)
-    }
-
-    /// The parity test kernel (`shaders/parity_kernel.wgsl`).
-    pub fn parity() -> Result<Self> {
-        let mut files = wgsl::LIBRARY.to_vec();
-        files.push(wgsl::PARITY_KERNEL);
-        Self::baked(4, DEFAULT_WORKGROUP_SIZE, &files)
-    }
-
-    pub fn files(&self) -> Vec<WgslFile<'_>> {
-        self.files
-            .iter()
-            .map(|(name, text)| WgslFile { name, text })
-            .collect()
-    }
-
-    /// All files concatenated (the key of a compiled kernel).
-    pub fn text(&self) -> String {
-        self.files.iter().map(|(_, t)| t.as_str()).collect()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Params;
-    use crate::sim::RunSpec;
-
-    fn config(params: Params) -> BatchConfig {
-        BatchConfig {
-            template: RunSpec {
-                params,
-                plant: None,
-                dt: 1e-3,
-                diag_period: 0.01,
-                duration: 30.0,
-                thresholds: Default::default(),
-                policy: crate::reconfig::Policy::None,
-                lead: crate::model::platoon::LeadProfile::steps(&[(0.0, 60.0), (12.5, 30.0)])
-                    .unwrap(),
-                faults: Vec::new(),
-                noise: None,
-                lateral: None,
-            },
-            seed: 0x1234_5678_9abc_def0,
-            noise_std: (0.1, 0.05),
-        }
-    }
-
-    #[test]
-    fn every_block_constant_has_a_host_value_and_back() {
-        let values = host_constants(4).unwrap();
-        let mut files = wgsl::LIBRARY.to_vec();
-        files.push(wgsl::KERNEL);
-        files.push(wgsl::PARITY_KERNEL);
-        let declared = declared_host_constants(&files);
-        let given: BTreeSet<String> = values.keys().map(|s| s.to_string()).collect();
-        assert_eq!(declared, given);
-        assert!(host_constants(0).is_err());
-        assert!(host_constants(MAX_VEHICLES + 1).is_err());
-    }
-
-    #[test]
-    fn the_platoon_size_is_baked_in() {
-        for n in [1usize, 4, 9] {
-            let src = KernelSource::campaign(n).unwrap();
-            assert!(src.text().contains(&format!("const NV: u32 = {n}u;")));
-            let v = wgsl::validate(&src.files()).unwrap();
-            let (_, c) = v
-                .module
-                .constants
-                .iter()
-                .find(|(_, c)| c.name.as_deref() == Some("NV"))
-                .unwrap();
-            assert!(matches!(
-                v.module.global_expressions[c.init],
-                naga::Expression::Literal(naga::Literal::U32(x)) if x as usize == n
-            ));
-        }
-    }
-
-    #[test]
-    fn a_missing_constant_is_an_error() {
-        let err = bake_constants(&wgsl::KERNEL, &BTreeMap::new())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("NV") && err.starts_with("kernel.wgsl:"),
-            "{err}"
-        );
-    }
 
     #[test]
     fn the_loop_bound_leaves_room_for_dispatches() {
@@ -687,169 +457,5 @@ mod tests {
         assert!(b >= 138 && SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
         assert!(loop_iterations_per_step(4, 1, true) > b);
         assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
-    }
-
-    fn struct_words(module: &naga::Module, name: &str) -> usize {
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("no struct {name}"));
-        match &ty.inner {
-            naga::TypeInner::Struct { span, .. } => *span as usize / 4,
-            other => panic!("{name}: {other:?}"),
-        }
-    }
-
-    fn member_word(module: &naga::Module, st: &str, member: &str) -> usize {
-        let (_, ty) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(st))
-            .unwrap();
-        match &ty.inner {
-            naga::TypeInner::Struct { members, .. } => {
-                members
-                    .iter()
-                    .find(|m| m.name.as_deref() == Some(member))
-                    .unwrap_or_else(|| panic!("{st}.{member}"))
-                    .offset as usize
-                    / 4
-            }
-            _ => unreachable!(),
-        }
-    }
-
-    #[test]
-    fn sizes_match_the_wgsl_structs() {
-        for n in [1usize, 4, 7, MAX_VEHICLES] {
-            let m = wgsl::validate(&KernelSource::campaign(n).unwrap().files())
-                .unwrap()
-                .module;
-            assert_eq!(struct_words(&m, "LaneInput"), layout::lane_input_words(n));
-            assert_eq!(struct_words(&m, "LaneState"), layout::lane_state_words(n));
-            assert_eq!(struct_words(&m, "LaneOutput"), layout::lane_output_words(n));
-            assert_eq!(struct_words(&m, "Fault"), layout::FAULT_WORDS);
-            assert_eq!(struct_words(&m, "WheelDrive"), layout::WHEEL_DRIVE_WORDS);
-            assert_eq!(
-                struct_words(&m, "VehicleState"),
-                layout::VEHICLE_STATE_WORDS
-            );
-            assert_eq!(struct_words(&m, "WheelState"), layout::WHEEL_STATE_WORDS);
-            assert_eq!(struct_words(&m, "Dispatch"), layout::DISPATCH_WORDS);
-            assert_eq!(struct_words(&m, "Campaign"), layout::CAMPAIGN_WORDS);
-            assert_eq!(
-                struct_words(&m, "VehicleConsts"),
-                layout::VEHICLE_CONSTS_WORDS
-            );
-            use layout::{campaign, fault, input, output, state};
-            for (st, member, word) in [
-                ("Campaign", "vc", campaign::VC),
-                ("Campaign", "nominal", campaign::NOMINAL),
-                ("Campaign", "law", campaign::LAW),
-                ("Campaign", "thresholds", campaign::THRESHOLDS),
-                ("Campaign", "dt", campaign::DT),
-                ("Campaign", "total_steps", campaign::TOTAL_STEPS),
-                ("Campaign", "steps_per_sample", campaign::STEPS_PER_SAMPLE),
-                ("Campaign", "seed_lo", campaign::SEED_LO),
-                ("Campaign", "seed_hi", campaign::SEED_HI),
-                ("Campaign", "noise_std_i", campaign::NOISE_STD_I),
-                ("Campaign", "noise_std_w", campaign::NOISE_STD_W),
-                ("Campaign", "alpha_e", campaign::ALPHA_E),
-                ("Campaign", "cos_alpha_e", campaign::COS_ALPHA_E),
-                ("Campaign", "sin_alpha_e", campaign::SIN_ALPHA_E),
-                ("Campaign", "half_length", campaign::HALF_LENGTH),
-                ("Campaign", "half_width", campaign::HALF_WIDTH),
-                ("Campaign", "half_lane_width", campaign::HALF_LANE_WIDTH),
-                ("Campaign", "footprint_r2", campaign::FOOTPRINT_R2),
-                ("Campaign", "lead_n", campaign::LEAD_N),
-                ("Campaign", "lead_k", campaign::LEAD_K),
-                ("Campaign", "lead_u", campaign::LEAD_U),
-                ("Campaign", "k_over_rad", campaign::K_OVER_RAD),
-                ("Campaign", "lateral", campaign::LATERAL),
-                ("Campaign", "k_y", campaign::K_Y),
-                ("Campaign", "k_theta", campaign::K_THETA),
-                ("Campaign", "max_steer", campaign::MAX_STEER),
-                ("Thresholds", "debounce", 2),
-                ("Interdistance", "u_max", 4),
-                ("VehicleConsts", "a", 2),
-                ("VehicleConsts", "v_eps", 11),
-                ("LaneInput", "run_lo", input::RUN_LO),
-                ("LaneInput", "run_hi", input::RUN_HI),
-                ("LaneInput", "policy", input::POLICY),
-                ("LaneInput", "noise", input::NOISE),
-                ("LaneInput", "n_faults", input::N_FAULTS),
-                ("LaneInput", "plant", layout::LANE_INPUT_HEADER_WORDS),
-                ("LaneState", "k", state::K),
-                ("LaneState", "diverged", state::DIVERGED),
-                ("LaneState", "collision_k", state::COLLISION_K),
-                ("LaneState", "departure_k", state::DEPARTURE_K),
-                ("LaneState", "cases", state::CASES),
-                ("LaneState", "min_gap", state::MIN_GAP),
-                ("LaneState", "max_abs_y", state::MAX_ABS_Y),
-                ("LaneState", "vehicles", layout::LANE_STATE_HEADER_WORDS),
-                ("WheelState", "declared", state::DECLARED),
-                ("LaneOutput", "leader", output::LEADER),
-                ("LaneOutput", "leader_x_hi", output::LEADER_X_HI),
-                ("LaneOutput", "leader_x_lo", output::LEADER_X_LO),
-                ("LaneOutput", "flags", output::FLAGS),
-                ("LaneOutput", "vehicles_removed", output::VEHICLES_REMOVED),
-                ("LaneOutput", "wheels_freed", output::WHEELS_FREED),
-                ("LaneOutput", "cases", output::CASES),
-                ("LaneOutput", "steps", output::STEPS),
-                ("LaneOutput", "collision_k", output::COLLISION_K),
-                ("LaneOutput", "departure_k", output::DEPARTURE_K),
-                ("LaneOutput", "min_gap", output::MIN_GAP),
-                ("LaneOutput", "max_abs_y", output::MAX_ABS_Y),
-                ("LaneOutput", "declared", layout::LANE_OUTPUT_HEADER_WORDS),
-                ("Fault", "vehicle", fault::VEHICLE),
-                ("Fault", "wheel", fault::WHEEL),
-                ("Fault", "component", fault::COMPONENT),
-                ("Fault", "sensor_mode", fault::SENSOR_MODE),
-                ("Fault", "profile", fault::PROFILE),
-                ("Fault", "k_on", fault::K_ON),
-                ("Fault", "full", fault::FULL),
-                ("Fault", "magnitude", fault::MAGNITUDE),
-                ("Fault", "ramp_off", fault::RAMP_OFF),
-                ("Fault", "ramp_s", fault::RAMP_S),
-                ("Fault", "e0_int", fault::E0),
-                ("Fault", "p_int", fault::PERIOD),
-                ("Fault", "d_int", fault::DUTY),
-                ("VehicleState", "split", 0),
-                ("SplitState", "hi", 0),
-                ("SplitState", "lo", 14),
-                ("VehicleState", "config", 28),
-            ] {
-                assert_eq!(member_word(&m, st, member), word, "{st}.{member} (n = {n})");
-            }
-            let wheels = layout::LANE_STATE_HEADER_WORDS + n * layout::VEHICLE_STATE_WORDS;
-            assert_eq!(member_word(&m, "LaneState", "wheels"), wheels);
-            assert_eq!(
-                member_word(&m, "LaneInput", "faults"),
-                layout::LANE_INPUT_HEADER_WORDS + 4 * n * layout::WHEEL_DRIVE_WORDS
-            );
-        }
-    }
-
-    #[test]
-    fn the_campaign_buffer_holds_the_rust_f32_values() {
-        let mut params = Params::default();
-        params.vehicle.mass = 351.123_456_789;
-        let cfg = config(params);
-        let w = layout::encode_campaign(&cfg, 30_000);
-        let f = |i: usize| f32::from_bits(w[i]);
-        use layout::campaign::*;
-        assert_eq!(f(VC), 351.123_456_789_f64 as f32);
-        assert_eq!(f(VC + 6), (0.8 * 351.123_456_789 * 9.81 / 4.0) as f32);
-        assert_eq!(f(DT), 1e-3f32);
-        assert_eq!(w[TOTAL_STEPS], 30_000);
-        assert_eq!(w[STEPS_PER_SAMPLE], 10);
-        assert_eq!((w[SEED_LO], w[SEED_HI]), (0x9abc_def0, 0x1234_5678));
-        assert_eq!(w[LEAD_N], 2);
-        assert_eq!(&w[LEAD_K..LEAD_K + 3], &[0, 12_500, layout::NEVER]);
-        assert_eq!((f(LEAD_U), f(LEAD_U + 1)), (60.0, 30.0));
-        assert_eq!(f(COS_ALPHA_E), 0.1f32.cos());
-        assert_eq!(f(THRESHOLDS + 1), layout::round_down_f32(0.5));
-        assert_eq!(w[THRESHOLDS + 2], 1);
     }
 }
