@@ -2,6 +2,7 @@
 //! draws of each run ([`sampling`]), the per-run rows ([`metrics`]), the
 //! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
 
+pub mod estimate;
 pub mod merge;
 pub mod metrics;
 pub mod runner;

@@ -353,14 +353,20 @@ impl CampaignSpec {
             column: 1,
             message: format!("cannot read: {e}"),
         })?;
-        let text = String::from_utf8(bytes.clone()).map_err(|e| Error::Input {
+        Self::from_bytes(path, &bytes)
+    }
+
+    /// Validates a campaign file's bytes (read from a file or from stdin);
+    /// `path` only names the source in messages (e.g. `<stdin>`).
+    pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<CampaignSpec> {
+        let text = std::str::from_utf8(bytes).map_err(|e| Error::Input {
             path: path.to_path_buf(),
             line: 1,
             column: 1,
             message: format!("not UTF-8: {e}"),
         })?;
-        let mut spec = Self::parse(path, &text)?;
-        spec.sha256 = sha256_hex(&bytes);
+        let mut spec = Self::parse(path, text)?;
+        spec.sha256 = sha256_hex(bytes);
         Ok(spec)
     }
 

@@ -1,14 +1,25 @@
 //! `platoon bench`.
 
 use platoon::engine::bench::{cpu_peak_flops, run_bench, BenchResult};
-use platoon::engine::cpu::{CpuBackend, CpuKernel};
+use platoon::engine::cpu::CpuBackend;
 use platoon::Error;
+
+/// `bench --backend`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchBackend {
+    /// Every backend present (a missing GPU is noted and skipped).
+    All,
+    /// The CPU only.
+    Cpu,
+    /// The GPU only (an error without one).
+    Gpu,
+}
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
-    /// Backends to measure: all (those present), cpu or gpu.
-    #[arg(long, default_value = "all", value_parser = ["all", "cpu", "gpu"])]
-    backend: String,
+    /// Backends to measure.
+    #[arg(long, value_enum, default_value_t = BenchBackend::All)]
+    backend: BenchBackend,
     /// Platoons (lanes) per measurement (1024: 32 SIMD batches, enough for
     /// every CPU thread and for a GPU's occupancy to show).
     /// At most 1,048,576 (all lanes are in memory at once).
@@ -22,10 +33,9 @@ pub struct BenchArgs {
     /// CPU threads, 1 to 1024 (default: all).
     #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
-    /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
-    /// baseline (SSE2) or scalar (one platoon at a time, the reference).
-    #[arg(long, default_value = "auto")]
-    cpu_kernel: String,
+    /// CPU kernel.
+    #[arg(long, value_enum, default_value_t = super::CpuKernelChoice::Auto)]
+    cpu_kernel: super::CpuKernelChoice,
     /// Repetitions, 1 to 1000; the median is reported.
     #[arg(long, default_value_t = 3, allow_hyphen_values = true,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
@@ -53,13 +63,13 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     platoon::sim::scenario::horizon_steps(a.duration, platoon::sim::scenario::DEFAULT_DT)
         .map_err(|m| Error::usage(format!("--duration {}: {m}", a.duration)))?;
     let mut results = Vec::new();
-    if a.backend != "gpu" {
-        let kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
+    if a.backend != BenchBackend::Gpu {
+        let kernel = a.cpu_kernel.kernel()?;
         let cpu = CpuBackend::with_kernel(a.threads, kernel)?;
         let threads = cpu.threads();
-        eprintln!("bench: measuring the CPU's f32 multiply-add peak ({threads} threads)...");
+        info!("bench: measuring the CPU's f32 multiply-add peak ({threads} threads)...");
         let peak = cpu_peak_flops(threads);
-        eprintln!(
+        info!(
             "bench: cpu, {} platoons x {} s, {} repetitions...",
             a.platoons, a.duration, a.repeat
         );
@@ -68,15 +78,17 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
             .collect::<Result<Vec<_>, _>>()?;
         // the peak once more after the kernel, the better of the two: on a
         // shared host a single measurement can fall far below the machine's
-        eprintln!("bench: measuring the peak again...");
+        info!("bench: measuring the peak again...");
         let mut r = median(runs);
         r.set_peak(peak.max(cpu_peak_flops(threads)));
         results.push(r);
     }
-    if a.backend != "cpu" {
+    if a.backend != BenchBackend::Cpu {
         match gpu(&a) {
             Ok(r) => results.extend(r),
-            Err(e) if a.backend == "all" => eprintln!("bench: no GPU backend measured: {e}"),
+            Err(e) if a.backend == BenchBackend::All => {
+                info!("bench: no GPU backend measured: {e}")
+            }
             Err(e) => return Err(e),
         }
     }
@@ -128,7 +140,7 @@ fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
             workgroup_size: wg,
             ..GpuOptions::default()
         });
-        eprintln!(
+        info!(
             "bench: gpu, workgroup {wg}, {} platoons x {} s...",
             a.platoons, a.duration
         );

@@ -1,13 +1,14 @@
 //! `platoon campaign run FILE`.
 
+use super::{BackendChoice, CpuKernelChoice};
 use platoon::campaign::{run_campaign, CampaignSpec, RunOptions};
 use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
 use platoon::reconfig::ReconfigurationPolicy;
 use platoon::report::{self, OutputDir};
 use platoon::Error;
-use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::io::{IsTerminal, Read, Write};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -15,6 +16,8 @@ use std::sync::Arc;
 pub enum CampaignCommand {
     /// Runs a Monte Carlo fault campaign described by a TOML file.
     Run(RunArgs),
+    /// Checks a campaign file as `run` does and estimates its time; writes nothing.
+    Validate(ValidateArgs),
     /// Merges shard outputs into the result a single run would have given.
     Merge(MergeArgs),
 }
@@ -29,17 +32,13 @@ pub struct MergeArgs {
     out: PathBuf,
 }
 
+/// The campaign and the flags that change which runs are taken on: shared
+/// by `run` and `validate`, so that both check the same way.
 #[derive(clap::Args, Debug)]
-pub struct RunArgs {
-    /// The campaign file (see docs/campaigns.md).
+pub struct CampaignInput {
+    /// The campaign file (see docs/campaigns.md); `-` reads it from stdin
+    /// (a file named `-` is `./-`).
     file: PathBuf,
-    /// Output folder (default: a new folder under results/).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// auto: a hardware GPU if there is one, else the CPU (never a software adapter);
-    /// gpu: the best adapter, Vulkan first, software ones too (with a warning); cpu.
-    #[arg(long, default_value = "auto", value_parser = ["auto", "gpu", "cpu"])]
-    backend: String,
     /// Overrides the file's run count.
     #[arg(long, allow_hyphen_values = true, value_parser = super::positive_u64)]
     runs: Option<u64>,
@@ -56,24 +55,138 @@ pub struct RunArgs {
     /// N for --shard-from-env when the environment does not give it (Kubernetes Indexed Jobs).
     #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = super::positive_u64)]
     shard_count: Option<u64>,
-    /// Continues an interrupted run into the same --out folder from its complete chunks.
-    #[arg(long, requires = "out")]
-    resume: bool,
-    /// CPU threads, 1 to 1024 (default: all).
-    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
-    threads: Option<usize>,
-    /// CPU kernel: auto (the widest SIMD level this CPU has), avx512, avx2,
-    /// baseline or scalar; all give bit-identical results.
-    #[arg(long, default_value = "auto")]
-    cpu_kernel: String,
-    /// Runs per chunk, 1 to 1,000,000 (default or 0: the backend's choice).
-    #[arg(long, default_value_t = 0, allow_hyphen_values = true,
-          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_CHUNK))]
-    chunk: usize,
     /// Takes on more than 10,000,000 runs in this one process (see
     /// docs/campaigns.md; shards are the better way).
     #[arg(long)]
     allow_huge: bool,
+}
+
+/// The backend flags, shared by `run` and `validate`.
+#[derive(clap::Args, Debug)]
+pub struct EngineArgs {
+    /// The compute backend.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// CPU threads, 1 to 1024 (default: all).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
+    threads: Option<usize>,
+    /// CPU kernel; all give bit-identical results.
+    #[arg(long, value_enum, default_value_t = CpuKernelChoice::Auto)]
+    cpu_kernel: CpuKernelChoice,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    input: CampaignInput,
+    /// Output folder (default: a new folder under results/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    engine: EngineArgs,
+    /// Continues an interrupted run into the same --out folder from its complete chunks.
+    #[arg(long, requires = "out")]
+    resume: bool,
+    /// Runs per chunk, 1 to 1,000,000 (default or 0: the backend's choice).
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_CHUNK))]
+    chunk: usize,
+    /// Writes summary.json's content to stdout instead of the table (progress
+    /// and the results folder on stderr).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ValidateArgs {
+    #[command(flatten)]
+    input: CampaignInput,
+    #[command(flatten)]
+    engine: EngineArgs,
+    /// Seconds the calibration's measured batch should at least take
+    /// (more: a steadier estimate), from 0.01 to 60.
+    #[arg(long, default_value_t = 0.3, allow_hyphen_values = true,
+          value_parser = calibration_seconds)]
+    calibrate_s: f64,
+}
+
+fn calibration_seconds(s: &str) -> Result<f64, String> {
+    let x = super::positive_f64(s)?;
+    if !(0.01..=60.0).contains(&x) {
+        return Err(format!(
+            "expected a number of seconds from 0.01 to 60, got {x}"
+        ));
+    }
+    Ok(x)
+}
+
+/// A campaign read and checked, with the runs this process takes on.
+struct Prepared {
+    spec: CampaignSpec,
+    /// What names the source in messages: the path, or `<stdin>`.
+    source: PathBuf,
+    /// The bytes read (stored as the output's campaign.toml).
+    bytes: Vec<u8>,
+    shard: Option<(u64, u64)>,
+    range: std::ops::Range<u64>,
+}
+
+/// Reads the campaign (a file, or stdin for `-`) once and validates it.
+fn load(file: &Path) -> Result<(CampaignSpec, PathBuf, Vec<u8>), Error> {
+    let (source, read) = if file.as_os_str() == "-" {
+        let mut b = Vec::new();
+        let r = std::io::stdin().lock().read_to_end(&mut b).map(|_| b);
+        (PathBuf::from("<stdin>"), r)
+    } else {
+        (file.to_path_buf(), std::fs::read(file))
+    };
+    let bytes = read.map_err(|e| Error::Input {
+        path: source.clone(),
+        line: 1,
+        column: 1,
+        message: format!("cannot read: {e}"),
+    })?;
+    let spec = CampaignSpec::from_bytes(&source, &bytes)?;
+    Ok((spec, source, bytes))
+}
+
+/// The overrides, the shard and the work limit, applied as `run` applies them.
+fn prepare(
+    input: &CampaignInput,
+    (mut spec, source, bytes): (CampaignSpec, PathBuf, Vec<u8>),
+) -> Result<Prepared, Error> {
+    if let Some(r) = input.runs {
+        spec.runs = r;
+    }
+    if let Some(s) = input.seed {
+        spec.seed = s;
+    }
+    let shard = if input.shard_from_env {
+        Some(shard_from_env(
+            |k| std::env::var(k).ok(),
+            input.shard_count,
+        )?)
+    } else {
+        input.shard.as_deref().map(parse_shard).transpose()?
+    };
+    let range = platoon::campaign::shard_range(spec.runs, shard);
+    spec.check_work(range.end - range.start, input.allow_huge)
+        .map_err(|m| match input.runs {
+            Some(r) => Error::usage(format!("--runs {r}: {m}")),
+            None => Error::Input {
+                path: source.clone(),
+                line: spec.runs_location.0,
+                column: spec.runs_location.1,
+                message: format!("runs = {}: {m}", spec.runs),
+            },
+        })?;
+    Ok(Prepared {
+        spec,
+        source,
+        bytes,
+        shard,
+        range,
+    })
 }
 
 /// Most runs per chunk (`--chunk`): a chunk's draws and rows are in memory.
@@ -173,13 +286,13 @@ fn parse_shard(s: &str) -> Result<(u64, u64), Error> {
 
 /// Chooses the backend for `--backend`.
 pub fn select_backend(
-    kind: &str,
+    kind: BackendChoice,
     threads: Option<usize>,
     cpu_kernel: CpuKernel,
 ) -> Result<Box<dyn Backend>, Error> {
     match kind {
-        "cpu" => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
-        "gpu" => {
+        BackendChoice::Cpu => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
+        BackendChoice::Gpu => {
             let b = gpu_backend(false)?;
             if let Some(w) = software_warning(b.as_ref()) {
                 eprintln!("{w}");
@@ -187,11 +300,30 @@ pub fn select_backend(
             Ok(b)
         }
         // hardware only: auto never takes a software adapter over the CPU
-        _ => match gpu_backend(true) {
+        BackendChoice::Auto => match gpu_backend(true) {
             Ok(b) => Ok(b),
-            Err(_) => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
+            Err(e) => {
+                detail!("--backend auto: no hardware GPU ({e}); using the CPU");
+                Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?))
+            }
         },
     }
+}
+
+/// The backend of `engine`, with its choice and set-up time under `-v`.
+fn open_backend(engine: &EngineArgs) -> Result<Box<dyn Backend>, Error> {
+    let cpu_kernel = engine.cpu_kernel.kernel()?;
+    let t = std::time::Instant::now();
+    let backend = select_backend(engine.backend, engine.threads, cpu_kernel)?;
+    detail!(
+        "backend: {} ({}{}), preferred batch {} lanes, opened in {:.3} s",
+        backend.kind(),
+        backend.adapter(),
+        if backend.software() { ", software" } else { "" },
+        backend.preferred_batch(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(backend)
 }
 
 /// The warning `--backend gpu` prints when its choice is a software adapter
@@ -222,6 +354,7 @@ fn gpu_backend(_require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
 pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
     match cmd {
         CampaignCommand::Run(a) => run_cmd(a),
+        CampaignCommand::Validate(a) => validate_cmd(a),
         CampaignCommand::Merge(a) => merge_cmd(a),
     }
 }
@@ -263,39 +396,33 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
 }
 
 fn run_cmd(a: RunArgs) -> Result<(), Error> {
-    let mut spec = CampaignSpec::load(&a.file)?;
+    let started = std::time::Instant::now();
+    let loaded = load(&a.input.file)?;
     if let Some(out) = &a.out {
         report::check_out_dir(out)?;
     }
-    if let Some(r) = a.runs {
-        spec.runs = r;
-    }
-    if let Some(s) = a.seed {
-        spec.seed = s;
-    }
-    let shard = if a.shard_from_env {
-        Some(shard_from_env(|k| std::env::var(k).ok(), a.shard_count)?)
-    } else {
-        a.shard.as_deref().map(parse_shard).transpose()?
-    };
-    let range = platoon::campaign::shard_range(spec.runs, shard);
-    spec.check_work(range.end - range.start, a.allow_huge)
-        .map_err(|m| match a.runs {
-            Some(r) => Error::usage(format!("--runs {r}: {m}")),
-            None => Error::Input {
-                path: a.file.clone(),
-                line: spec.runs_location.0,
-                column: spec.runs_location.1,
-                message: format!("runs = {}: {m}", spec.runs),
-            },
-        })?;
-    let cpu_kernel = CpuKernel::parse(&a.cpu_kernel).map_err(Error::usage)?;
-    let backend = select_backend(&a.backend, a.threads, cpu_kernel)?;
+    let Prepared {
+        spec,
+        source,
+        bytes,
+        shard,
+        range,
+    } = prepare(&a.input, loaded)?;
+    detail!(
+        "campaign {} from {}: SHA-256 {}, {} lanes x {} steps, checked in {:.3} s",
+        spec.name,
+        source.display(),
+        spec.sha256,
+        platoon::campaign::estimate::lanes(&spec, &range),
+        platoon::campaign::estimate::steps_per_lane(&spec),
+        started.elapsed().as_secs_f64()
+    );
+    let backend = open_backend(&a.engine)?;
     let dir = a
         .out
         .clone()
         .unwrap_or_else(|| report::default_out_dir(&spec.name));
-    eprintln!(
+    info!(
         "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
         spec.name,
         range.start,
@@ -315,9 +442,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             if c.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
-            eprintln!(
-                "\ninterrupt: stopping after the current chunk; no result file will be written"
-            );
+            info!("\ninterrupt: stopping after the current chunk; no result file will be written");
         });
     }
     if a.resume && dir.exists() {
@@ -340,11 +465,16 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
                 dir.display()
             )));
         }
-        println!(
+        let done = format!(
             "campaign {}: {} is already complete; nothing to resume",
             spec.name,
             dir.display()
         );
+        if a.json {
+            info!("{done}");
+            return print_summary_json(&dir);
+        }
+        println!("{done}");
         return Ok(());
     }
     if dir.exists() && !a.resume {
@@ -357,16 +487,17 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     if a.resume {
         platoon::campaign::runner::check_resumable(&spec, &out)?;
     }
-    let text = std::fs::read(&a.file)
-        .map_err(|e| Error::io(format!("reading {}", a.file.display()), e))?;
-    out.write("campaign.toml", &text)?;
+    // the bytes that were checked, not the file read again: the stored copy
+    // is the campaign that ran (and the only copy of one read from stdin)
+    out.write("campaign.toml", &bytes)?;
+    detail!("staging in {}", out.staging().display());
     let opts = RunOptions {
         shard,
         chunk_runs: a.chunk,
         resume: a.resume,
     };
     let total = range.end - range.start;
-    let mut progress = Progress::new(total);
+    let mut progress = Progress::new(total, out.staging().join("chunks"));
     let result = run_campaign(
         &spec,
         backend.as_ref(),
@@ -376,9 +507,20 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         &mut |d, t, r| progress.update(d, t, r),
     )?;
     progress.finish();
+    let t_reports = std::time::Instant::now();
     let shard_id = shard.unwrap_or((1, 1));
     report::campaign::write_campaign_reports(&spec, &result, shard_id, &out)?;
     let dir = out.commit()?;
+    detail!(
+        "timing: {:.3} s running, {:.3} s for the reports, {:.3} s in all",
+        result.seconds,
+        t_reports.elapsed().as_secs_f64(),
+        started.elapsed().as_secs_f64()
+    );
+    if a.json {
+        info!("campaign {}: results in {}", spec.name, dir.display());
+        return print_summary_json(&dir);
+    }
     // the rate counts the runs this process computed, not those resumed
     let computed = total - result.resumed_runs;
     println!(
@@ -456,17 +598,121 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// A bar on a terminal, plain lines every few seconds otherwise.
+/// `--json`: the committed folder's summary.json, byte for byte, on stdout.
+fn print_summary_json(dir: &Path) -> Result<(), Error> {
+    let p = dir.join("summary.json");
+    let mut text =
+        std::fs::read(&p).map_err(|e| Error::io(format!("reading {}", p.display()), e))?;
+    if text.last() != Some(&b'\n') {
+        text.push(b'\n');
+    }
+    let mut so = std::io::stdout().lock();
+    so.write_all(&text)
+        .and_then(|_| so.flush())
+        .map_err(|e| Error::io("writing to stdout", e))
+}
+
+/// `campaign validate`: everything `run` checks, then the work and a
+/// calibrated time estimate; nothing is written.
+fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
+    use platoon::campaign::estimate;
+    let Prepared {
+        spec,
+        source,
+        shard,
+        range,
+        ..
+    } = prepare(&a.input, load(&a.input.file)?)?;
+    let runs_here = range.end - range.start;
+    let lanes = estimate::lanes(&spec, &range);
+    let steps = estimate::steps_per_lane(&spec);
+    let work = lanes as f64 * steps as f64;
+    println!(
+        "campaign {} ({}): valid, SHA-256 {}",
+        spec.name,
+        source.display(),
+        spec.sha256
+    );
+    match shard {
+        Some((k, n)) => println!(
+            "  runs     {runs_here} (shard {k}/{n}: runs {}..{} of {}), seed {}",
+            range.start, range.end, spec.runs, spec.seed
+        ),
+        None => println!("  runs     {runs_here}, seed {}", spec.seed),
+    }
+    let names: Vec<&str> = spec.policies.iter().map(|p| p.name()).collect();
+    println!("  policies {} ({})", names.len(), names.join(", "));
+    println!(
+        "  lanes    {lanes} ({runs_here} runs x ({} policies + the fault-free reference))",
+        names.len()
+    );
+    println!(
+        "  steps    {steps} per lane ({} s at dt {} s), {work:.3e} platoon-steps in all",
+        spec.duration, spec.dt
+    );
+    if runs_here == 0 {
+        println!("  estimate 0 s: no runs to take on");
+        return Ok(());
+    }
+    let backend = open_backend(&a.engine)?;
+    info!(
+        "validate: calibrating on {} ({})...",
+        backend.kind(),
+        backend.adapter()
+    );
+    let c = estimate::calibrate(&spec, backend.as_ref(), &range, a.calibrate_s)?;
+    detail!(
+        "calibration: {} lanes x {} steps in {:.3} s ({:.3} s with warm-up)",
+        c.lanes,
+        c.steps,
+        c.seconds,
+        c.total_seconds
+    );
+    let secs = work / c.platoon_steps_per_s;
+    println!(
+        "  estimate {} on {} ({}): {work:.3e} platoon-steps at {:.3e} platoon-steps/s, \
+         measured on this machine by running the first {} lanes of this campaign for {} steps \
+         ({:.2} s); writing the CSVs and reports is not included",
+        human_seconds(secs),
+        backend.kind(),
+        backend.adapter(),
+        c.platoon_steps_per_s,
+        c.lanes,
+        c.steps,
+        c.seconds
+    );
+    Ok(())
+}
+
+/// `12.3 s`, `4.5 min`, `2.1 h` or `3.4 days`.
+fn human_seconds(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else if s < 48.0 * 3600.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else {
+        format!("{:.3e} days", s / 86400.0)
+    }
+}
+
+/// A bar on a terminal, plain lines every few seconds otherwise; nothing
+/// under `-q`; a line per chunk under `-v`.
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
     last: std::time::Instant,
     start: std::time::Instant,
     resumed: u64,
+    /// For `-v`: the chunk folder, the runs done and the time at the last chunk.
+    chunks: PathBuf,
+    done: u64,
+    chunk_start: std::time::Instant,
 }
 
 impl Progress {
-    fn new(total: u64) -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
+    fn new(total: u64, chunks: PathBuf) -> Self {
+        let bar = (!super::quiet() && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(total);
             b.set_style(
                 indicatif::ProgressStyle::with_template(
@@ -481,12 +727,35 @@ impl Progress {
             last: std::time::Instant::now(),
             start: std::time::Instant::now(),
             resumed: 0,
+            chunks,
+            done: 0,
+            chunk_start: std::time::Instant::now(),
         }
     }
 
     /// `resumed` of the `done` runs were read back, not computed: they count
     /// in the position but not in the rate.
     fn update(&mut self, done: u64, total: u64, resumed: u64) {
+        if super::verbose() && done > self.done {
+            let line = format!(
+                "chunk: {} runs ({}/{total}) {} {} in {:.3} s",
+                done - self.done,
+                done,
+                if resumed > self.resumed {
+                    "read back from"
+                } else {
+                    "written to"
+                },
+                self.chunks.display(),
+                self.chunk_start.elapsed().as_secs_f64()
+            );
+            match &self.bar {
+                Some(b) => b.println(line),
+                None => eprintln!("{line}"),
+            }
+        }
+        self.done = done;
+        self.chunk_start = std::time::Instant::now();
         if let Some(b) = &self.bar {
             b.set_position(done);
             if self.resumed != resumed {
@@ -495,6 +764,10 @@ impl Progress {
                 self.resumed = resumed;
                 b.reset_eta();
             }
+            return;
+        }
+        self.resumed = resumed;
+        if super::quiet() {
             return;
         }
         if self.last.elapsed().as_secs_f64() >= 5.0 || (done == total && done > 0) {

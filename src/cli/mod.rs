@@ -1,11 +1,105 @@
 //! Command-line interface: flags in, a typed request to the library out.
 
+/// An informational line on stderr, left out under `-q/--quiet`.
+macro_rules! info {
+    ($($t:tt)*) => {
+        if !$crate::cli::quiet() {
+            eprintln!($($t)*);
+        }
+    };
+}
+
+/// A detail line on stderr, printed only under `-v/--verbose`.
+macro_rules! detail {
+    ($($t:tt)*) => {
+        if $crate::cli::verbose() {
+            eprintln!($($t)*);
+        }
+    };
+}
+
 mod bench;
 mod campaign;
 mod scenario;
+mod shell;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use platoon::engine::cpu::CpuKernel;
 use platoon::Error;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// How much goes to stderr: 0 quiet, 1 normal, 2 verbose.
+static VERBOSITY: AtomicU8 = AtomicU8::new(1);
+
+/// `-q/--quiet`: no progress, no informational lines (errors and warnings still).
+pub fn quiet() -> bool {
+    VERBOSITY.load(Ordering::Relaxed) == 0
+}
+
+/// `-v/--verbose`: more detail on stderr (adapter, chunks, timings).
+pub fn verbose() -> bool {
+    VERBOSITY.load(Ordering::Relaxed) >= 2
+}
+
+/// `--backend` of `campaign run` and `campaign validate`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendChoice {
+    /// A hardware GPU if there is one, else the CPU (never a software adapter).
+    Auto,
+    /// The best adapter, Vulkan first, software ones too (with a warning).
+    Gpu,
+    /// The CPU (SIMD kernel, rayon over batches).
+    Cpu,
+}
+
+/// `--cpu-kernel`: the CPU kernel; all give bit-identical results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CpuKernelChoice {
+    /// The widest SIMD level this CPU has.
+    Auto,
+    /// AVX-512.
+    #[value(name = "avx512")]
+    Avx512,
+    /// AVX2 with FMA.
+    #[value(name = "avx2")]
+    Avx2,
+    /// SSE2 (every x86-64 CPU).
+    Baseline,
+    /// One platoon at a time (the reference).
+    Scalar,
+}
+
+impl CpuKernelChoice {
+    /// The engine's kernel; an error naming the flag when this CPU lacks the
+    /// instruction set.
+    pub fn kernel(self) -> Result<CpuKernel, Error> {
+        let name = self
+            .to_possible_value()
+            .map(|v| v.get_name().to_string())
+            .unwrap_or_default();
+        CpuKernel::parse(&name).map_err(|m| Error::usage(format!("--cpu-kernel {name}: {m}")))
+    }
+}
+
+/// `--precision` of `scenario`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionChoice {
+    /// Single precision (what the GPU kernel uses).
+    #[value(name = "f32")]
+    F32,
+    /// Double precision (the reference).
+    #[value(name = "f64")]
+    F64,
+}
+
+impl PrecisionChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            PrecisionChoice::F32 => "f32",
+            PrecisionChoice::F64 => "f64",
+        }
+    }
+}
 
 #[derive(Parser, Debug)]
 #[command(
@@ -13,7 +107,19 @@ use platoon::Error;
     version,
     about = "Monte Carlo fault campaigns over multilevel bond-graph models of vehicle platoons"
 )]
-struct Cli {
+pub struct Cli {
+    /// No progress and no informational lines on stderr (errors and warnings still).
+    #[arg(
+        short,
+        long,
+        global = true,
+        conflicts_with = "verbose",
+        display_order = 900
+    )]
+    quiet: bool,
+    /// More detail on stderr: adapter, chunks, timings.
+    #[arg(short, long, global = true, display_order = 901)]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -31,6 +137,10 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Lists the compute adapters found (GPU, software Vulkan, CPU fallback).
     Devices(DevicesArgs),
+    /// Writes a shell completion script to stdout.
+    Completions(shell::CompletionsArgs),
+    /// Writes the man page (roff) to stdout.
+    Man(shell::ManArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -126,7 +236,17 @@ pub fn main() -> i32 {
 }
 
 fn run(cli: Cli) -> Result<(), Error> {
+    let level = if cli.quiet {
+        0
+    } else if cli.verbose {
+        2
+    } else {
+        1
+    };
+    VERBOSITY.store(level, Ordering::Relaxed);
     match cli.command {
+        Command::Completions(a) => shell::completions(a),
+        Command::Man(a) => shell::man(a),
         Command::Scenario(a) => scenario::run(a),
         Command::Campaign(c) => campaign::run(c),
         Command::Bench(a) => bench::run(a),

@@ -17,9 +17,9 @@ pub struct ScenarioArgs {
     /// Integration step [s] (default 0.001).
     #[arg(long, allow_hyphen_values = true)]
     dt: Option<f64>,
-    /// Working precision: f64 (reference) or f32 (what the GPU kernel uses).
-    #[arg(long, default_value = "f64", value_parser = ["f32", "f64"])]
-    precision: String,
+    /// Working precision.
+    #[arg(long, value_enum, default_value_t = super::PrecisionChoice::F64)]
+    precision: super::PrecisionChoice,
     /// Skip the SVG plots.
     #[arg(long)]
     no_plots: bool,
@@ -48,27 +48,34 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
     if let Some(out) = &a.out {
         report::check_out_dir(out)?;
     }
-    eprintln!(
+    info!(
         "scenario {}: {} vehicles, {} s, dt {} s, {}{}",
         name.name(),
         spec.run.params.platoon.vehicles,
         spec.run.duration,
         spec.run.dt,
-        a.precision,
+        a.precision.name(),
         if a.lane_keeping { ", lane keeping" } else { "" }
     );
     if let Some(dir) = &a.out {
         report::check_out_free(dir)?;
     }
-    let result = if a.precision == "f32" {
-        run_scenario::<f32>(&spec)?
-    } else {
-        run_scenario::<f64>(&spec)?
+    let t = std::time::Instant::now();
+    let result = match a.precision {
+        super::PrecisionChoice::F32 => run_scenario::<f32>(&spec)?,
+        super::PrecisionChoice::F64 => run_scenario::<f64>(&spec)?,
     };
+    detail!("timing: {:.3} s simulating", t.elapsed().as_secs_f64());
+    let t = std::time::Instant::now();
     let dir = a
         .out
         .unwrap_or_else(|| report::default_out_dir(name.name()));
     let dir = report::scenario::write_scenario(&result, &dir, !a.no_plots)?;
+    detail!(
+        "timing: {:.3} s writing {}",
+        t.elapsed().as_secs_f64(),
+        dir.display()
+    );
     print_summary(&result, &dir);
     Ok(())
 }
