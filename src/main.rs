@@ -4,5 +4,13 @@
 mod cli;
 
 fn main() {
+    // a reader that closed the pipe (`platoon man | head`) ends the process
+    // as it ends other Unix tools, instead of a panic in `println!` (the Rust
+    // runtime ignores SIGPIPE)
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default, before any thread starts
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     std::process::exit(cli::main());
 }

@@ -434,6 +434,41 @@ fn validate_reports_the_work_and_writes_nothing() {
     );
     assert!(s.contains("lanes    15 (5 runs"), "{s}");
     assert_eq!(tree(d.path()), before, "validate wrote something");
+    // the calibration's length is a range: outside it, refused naming the flag
+    for bad in ["0", "-1", "0.001", "60.5", "1e9", "abc", "nan", "inf", ""] {
+        let o = platoon_in(
+            d.path(),
+            &["campaign", "validate", "small.toml", "--calibrate-s", bad],
+            None,
+        );
+        let e = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--calibrate-s {bad:?}: {e}");
+        assert!(e.contains("'--calibrate-s <CALIBRATE_S>'"), "{bad:?}: {e}");
+        assert!(o.stdout.is_empty(), "{bad:?}");
+    }
+    for ok in ["0.01", "60"] {
+        // accepted (checked before the calibration: --runs over the limit stops it)
+        let o = platoon_in(
+            d.path(),
+            &[
+                "campaign",
+                "validate",
+                "small.toml",
+                "--calibrate-s",
+                ok,
+                "--runs",
+                "20000000",
+            ],
+            None,
+        );
+        let e = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{ok}: {e}");
+        assert!(
+            e.contains("--runs 20000000: ") && e.contains("--allow-huge"),
+            "{ok}: {e}"
+        );
+    }
+    assert_eq!(tree(d.path()), before, "validate wrote something");
     // from stdin, with the same report
     let o = platoon_in(
         d.path(),
@@ -455,7 +490,13 @@ fn validate_reports_the_work_and_writes_nothing() {
 
 /// A bad campaign: edits of [`SMALL`], the piece of the edited text that the
 /// error points at (`|` marks the column), a phrase of the message.
-const BAD: &[(&[(&str, &str)], &str, &str)] = &[
+type BadCase = (
+    &'static [(&'static str, &'static str)],
+    &'static str,
+    &'static str,
+);
+
+const BAD: &[BadCase] = &[
     (&[("runs = 6", "runs = 0")], "runs = |0", "runs"),
     (&[("runs = 6", "runs = -6")], "runs = |-6", "runs"),
     (
@@ -832,4 +873,36 @@ fn value_lists_refuse_other_values_and_keep_their_names() {
             text(&o.stderr)
         );
     }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_the_process_by_sigpipe_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let d = workdir();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .current_dir(d.path())
+        .args([
+            "campaign",
+            "run",
+            "small.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            "o",
+            "--json",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // the reader goes away before the campaign has run: the summary's write fails
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let e = text(&o.stderr);
+    assert_eq!(o.status.signal(), Some(13), "{:?}: {e}", o.status);
+    assert!(!e.contains("panicked"), "{e}");
+    // the results were committed before the summary was printed
+    assert!(d.path().join("o/manifest.json").is_file());
 }
