@@ -36,7 +36,8 @@ pub fn lanes(spec: &CampaignSpec, range: &Range<u64>) -> u128 {
 }
 
 /// Runs the draws of the campaign's first runs from `range.start` (one
-/// backend batch of lanes, or fewer when `range` has fewer) over a horizon of 500 steps, then 4 times more,
+/// backend batch of lanes, or fewer when `range` has fewer), after a
+/// warm-up of 50 steps, over a horizon of 500 steps, then 4 times more,
 /// until one measurement takes at least `min_seconds` or covers the whole
 /// horizon; returns the last measurement. Nothing is written.
 pub fn calibrate(
@@ -57,6 +58,9 @@ pub fn calibrate(
     let lanes = Lane::of_runs(&draws, &spec.policies);
     let total_steps = steps_per_lane(spec).max(1);
     let mut cfg = batch_config(spec);
+    // warm-up, not measured: thread pool start, shader compilation, buffers
+    cfg.template.duration = total_steps.min(50) as f64 * spec.dt;
+    backend.run_lanes(&cfg, &lanes)?;
     let mut steps = total_steps.min(500);
     loop {
         cfg.template.duration = steps as f64 * spec.dt;
