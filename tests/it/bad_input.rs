@@ -4,14 +4,14 @@
 //! over the ranges through the library, and cases at the limits themselves
 //! that are still accepted, so that nothing here passes by refusing all.
 
+use crate::common::*;
 use platoon::campaign::spec::{CampaignSpec, MAX_RUNS_PER_PROCESS};
 use platoon::faults::{Component, MAX_RELATIVE_MAGNITUDE, MAX_SENSOR_BIAS, MAX_TAU};
 use platoon::sim::scenario::{horizon_steps, MAX_STEPS, MAX_TIMESERIES_BYTES};
 use platoon::sim::{ScenarioName, ScenarioSpec};
 use platoon::Error;
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 /// A small valid campaign; every file case below edits it.
 const GOOD: &str = r#"[campaign]
@@ -50,47 +50,14 @@ min_progress = 0.75
 nominal_progress = 0.99
 "#;
 
-/// Every file under `dir` with its bytes (the whole tree, recursively).
-fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                out.insert(p.strip_prefix(dir).unwrap().to_path_buf(), b"/".to_vec());
-                stack.push(p);
-            } else {
-                out.insert(
-                    p.strip_prefix(dir).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    out
-}
-
-/// Runs the binary in `cwd` with a clean sharding environment plus `env`.
-fn platoon_in(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
-    c.current_dir(cwd).args(args);
-    for k in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-        "SLURM_ARRAY_TASK_MAX",
-        "JOB_COMPLETION_INDEX",
-    ] {
-        c.env_remove(k);
-    }
-    c.envs(env.iter().copied());
-    c.output().expect("the binary runs")
-}
-
 /// Runs `args` in a temporary folder holding `files`; asserts exit code 2,
 /// every needle in stderr, and the folder's tree byte for byte unchanged
 /// (no `results/`, no staging folder, no touched input).
+/// The binary in `cwd` with `env` added.
+fn platoon_env(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
+    platoon_in(cwd, args, env, None)
+}
+
 fn assert_refused(
     what: &str,
     files: &[(&str, &str)],
@@ -103,7 +70,7 @@ fn assert_refused(
         std::fs::write(dir.path().join(name), text).unwrap();
     }
     let before = tree(dir.path());
-    let o = platoon_in(dir.path(), args, env);
+    let o = platoon_env(dir.path(), args, env);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(
         o.status.code(),
@@ -991,7 +958,7 @@ fn flags_at_their_limits_are_accepted() {
     // a whole small campaign at the edges: one run, one thread, the largest chunk, seed 0
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join(RUN), GOOD).unwrap();
-    let o = platoon_in(
+    let o = platoon_env(
         dir.path(),
         &[
             "campaign",
@@ -1016,7 +983,7 @@ fn flags_at_their_limits_are_accepted() {
     assert_eq!(o.status.code(), Some(0), "{stderr}");
     assert!(dir.path().join("out/summary.json").is_file());
     // the default output folder is one level under results/, named by the campaign
-    let o = platoon_in(
+    let o = platoon_env(
         dir.path(),
         &[
             "campaign",

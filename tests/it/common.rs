@@ -5,15 +5,73 @@ use platoon::campaign::CampaignSpec;
 use platoon::engine::{Lane, LaneMetrics, RunDraw};
 use platoon::faults::{Component, Fault, Profile, SensorMode};
 use platoon::sim::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
-use std::path::Path;
-use std::process::{Command, Output};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+/// The environment variables that select a shard: removed for every run of
+/// the binary, so that a test run inside a Slurm or Kubernetes job is not
+/// taken for a shard.
+const SHARD_ENV: [&str; 5] = [
+    "SLURM_ARRAY_TASK_ID",
+    "SLURM_ARRAY_TASK_COUNT",
+    "SLURM_ARRAY_TASK_MIN",
+    "SLURM_ARRAY_TASK_MAX",
+    "JOB_COMPLETION_INDEX",
+];
 
 /// Runs the `platoon` binary with `args`; its exit status and output.
 pub fn platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
+    let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
+    for k in SHARD_ENV {
+        c.env_remove(k);
+    }
+    c.args(args).output().expect("the binary runs")
+}
+
+/// Runs the binary in `cwd` with `env` added (the sharding environment
+/// removed) and `stdin` on its standard input (none when `None`).
+pub fn platoon_in(cwd: &Path, args: &[&str], env: &[(&str, &str)], stdin: Option<&[u8]>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
+    c.current_dir(cwd).args(args);
+    for k in SHARD_ENV {
+        c.env_remove(k);
+    }
+    c.envs(env.iter().copied())
+        .stdin(if stdin.is_some() {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut child = c.spawn().expect("the binary runs");
+    if let Some(bytes) = stdin {
+        // the child may refuse before reading everything: a broken pipe is fine
+        let _ = child.stdin.take().unwrap().write_all(bytes);
+    }
+    child.wait_with_output().expect("the binary runs")
+}
+
+/// Every file and folder under `dir`, by path relative to it, with its
+/// bytes (folders as `/`): two trees are equal when nothing was written.
+pub fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(dir).unwrap().to_path_buf();
+            if p.is_dir() {
+                out.insert(rel, b"/".to_vec());
+                stack.push(p);
+            } else {
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
 }
 
 /// A campaign file of the repository (path relative to its root).

@@ -20,6 +20,7 @@ mod platoon_control;
 mod precision_energy;
 mod scenarios;
 mod self_contained;
+mod shell_conventions;
 mod simd_parity;
 mod step_range;
 mod wgsl_validate;
