@@ -193,7 +193,11 @@ pub fn run_bench(
         })
         .collect();
     let steps = cfg.template.total_steps();
-    let flops = super::flops::flops_per_vehicle_step(&cfg.lane_spec(&lanes[0]), steps.min(20_000));
+    let flops = super::flops::flops_per_vehicle_step(
+        &cfg.template,
+        cfg.lane_inputs(&lanes[0]),
+        steps.min(20_000),
+    );
     let t0 = std::time::Instant::now();
     let metrics = backend.run_lanes(&cfg, &lanes)?;
     let seconds = t0.elapsed().as_secs_f64();

@@ -72,9 +72,8 @@ unsafe fn run_lane_fma(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
 
 #[inline(always)]
 fn run_lane_generic(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
-    let spec = cfg.lane_spec(lane);
-    let mut sim = PlatoonSim::<f32>::new(&spec);
-    for _ in 0..spec.total_steps() {
+    let mut sim = PlatoonSim::<f32>::with_lane(&cfg.template, cfg.lane_inputs(lane));
+    for _ in 0..cfg.template.total_steps() {
         sim.step();
         if sim.diverged() {
             break;

@@ -373,8 +373,12 @@ impl crate::rng::RngReal for Counted {
 
 /// Floating-point operations per vehicle-step of the kernel on `spec`,
 /// measured over `steps` steps (diagnosis, policy and monitors amortised).
-pub fn flops_per_vehicle_step(spec: &crate::sim::RunSpec, steps: u64) -> f64 {
-    let mut sim = crate::sim::PlatoonSim::<Counted>::new(spec);
+pub fn flops_per_vehicle_step(
+    template: &crate::sim::RunSpec,
+    lane: crate::sim::LaneInputs,
+    steps: u64,
+) -> f64 {
+    let mut sim = crate::sim::PlatoonSim::<Counted>::with_lane(template, lane);
     reset();
     for _ in 0..steps {
         sim.step();
@@ -413,7 +417,7 @@ mod tests {
     #[test]
     fn the_kernel_costs_hundreds_of_flops_per_vehicle_step() {
         let spec = crate::sim::ScenarioSpec::seed(crate::sim::ScenarioName::Normal).run;
-        let f = flops_per_vehicle_step(&spec, 200);
+        let f = flops_per_vehicle_step(&spec, spec.lane_inputs(), 200);
         // four RK4 stages of four wheels and a body, plus sensors and ARRs
         assert!(f > 500.0 && f < 5000.0, "{f}");
     }

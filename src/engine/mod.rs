@@ -23,7 +23,8 @@ pub mod wgsl;
 use crate::faults::Fault;
 use crate::model::MotorParams;
 use crate::reconfig::Policy;
-use crate::sim::RunSpec;
+pub use crate::sim::LaneInputs;
+use crate::sim::{RunSpec, SensorNoise};
 
 /// What is shared by every lane of a campaign.
 #[derive(Debug, Clone)]
@@ -138,28 +139,32 @@ impl LaneMetrics {
 }
 
 impl BatchConfig {
-    /// The `RunSpec` of a lane (what the CPU backend simulates).
-    pub fn lane_spec(&self, lane: &Lane) -> RunSpec {
-        let mut spec = self.template.clone();
-        spec.plant = Some(lane.draw.plant.clone());
-        match lane.policy {
-            Some(p) => {
-                spec.policy = p;
-                spec.faults = lane.draw.faults.clone();
-                spec.noise = Some(crate::sim::SensorNoise {
+    /// What the step loop (CPU) and the lane buffer (GPU) take of a lane:
+    /// its run's drive parameters, and under a policy its faults and sensor
+    /// noise; the reference lane has neither, under policy `none`.
+    pub fn lane_inputs<'a>(&self, lane: &Lane<'a>) -> LaneInputs<'a> {
+        let draw = lane.draw;
+        let (faults, policy, noise): (&'a [Fault], _, _) = match lane.policy {
+            Some(p) => (
+                &draw.faults,
+                p,
+                Some(SensorNoise {
                     current_std: self.noise_std.0,
                     speed_std: self.noise_std.1,
                     seed: self.seed,
-                    run: lane.draw.run,
-                });
-            }
-            None => {
-                spec.policy = Policy::None;
-                spec.faults.clear();
-                spec.noise = None;
-            }
+                    run: draw.run,
+                }),
+            ),
+            None => (&[], Policy::None, None),
+        };
+        LaneInputs {
+            plant: Some(&draw.plant),
+            faults,
+            policy,
+            noise,
+            thresholds: self.template.thresholds,
         }
-        spec
+        .without_silent_noise()
     }
 }
 

@@ -7,5 +7,7 @@ pub mod scenario;
 pub mod step_check;
 pub mod supervisor;
 
-pub use platoon_sim::{Detection, Monitor, PlatoonSim, Reconfiguration, RunSpec, SensorNoise};
+pub use platoon_sim::{
+    Detection, LaneInputs, Monitor, PlatoonSim, Platoons, Reconfiguration, RunSpec, SensorNoise,
+};
 pub use scenario::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};

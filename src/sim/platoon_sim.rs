@@ -1,4 +1,14 @@
-//! One platoon through time: the whole `S_o = f(S_m, S_c, S_r)` loop.
+//! Platoons through time: the whole `S_o = f(S_m, S_c, S_r)` loop, written
+//! once.
+//!
+//! [`Platoons<L>`] steps `L::WIDTH` runs of one template together, one per
+//! lane of the number type `L` ([`LaneReal`]). The scalar simulator
+//! [`PlatoonSim<R>`] is the one-lane case (`f64`, `f32`, the counting
+//! float), with the accessors the scenarios record and the energy audit;
+//! the SIMD kernel (`engine::simd::kernel::Batch`) is the same loop over
+//! `Lanes<W>`. What differs between lanes (plant, faults, policy,
+//! reconfigurations, noise: [`LaneInputs`]) is data, masks and per-lane
+//! factors; the discrete part runs per lane in the [`Supervisor`].
 //!
 //! Each step (integer counter `k`, `t = k dt`):
 //! 1. fault effects at `t`;
@@ -9,15 +19,30 @@
 //! 5. every diagnosis period: residuals, coherence vectors, decisions, the
 //!    policy's actions (effective from the next step), and the mission monitors.
 //!
-//! Nothing in [`PlatoonSim::step`] allocates once the run has started except
-//! the push of a (rare) event record. The batch kernel mirrors this loop.
+//! The vehicles are independent within a step (every command is set before
+//! any vehicle moves), so a vehicle's sensors are sampled right after its
+//! own RK4 step. Nothing in [`Platoons::step`] allocates once the run has
+//! started except the push of a (rare) event record.
+//!
+//! Where the loop skips work, it is work that would change nothing (and so
+//! the bits are those of the plain loop; `tests/simd_parity.rs`): a lane's
+//! fault effects are re-evaluated only from [`Fault::next_change`] on, a
+//! vehicle's fault- and configuration-dependent inputs only when those
+//! changed (`inputs_stale`), the `tau` faults are asked once per step
+//! ([`VehicleInputs::tau_wheels`]), and a lane's supervisor is called only
+//! where a residual is out of its thresholds or a debounce count runs
+//! ([`Supervisor::counting`]). Loops over the 14 states and the 4 wheels
+//! are written out (`each_state!`, `each_wheel!`: as loops, LLVM vectorises
+//! them across states or wheels with gathers), and no lane structure is
+//! copied by value in the step (LLVM turns such copies into `memcpy` calls).
 
-use super::energy::{vehicle_energy, vehicle_power, EnergyAudit};
+use super::energy::{vehicle_energy, vehicle_power, EnergyAudit, PowerFlows};
 use super::integrator::rk4_step_split;
 use super::supervisor::{Geometry, Supervisor};
 use crate::faults::{Fault, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
+use crate::lane::{at_most, LaneReal, Mask};
 use crate::mission::MissionRecord;
 use crate::model::platoon::{
     feed_forward, follower_voltage, in_lane, lane_keeping_steer, Interdistance, LateralControl,
@@ -29,7 +54,7 @@ use crate::model::vehicle::{
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
-use crate::real::Arith;
+use crate::real::{Arith, Real};
 use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
 use serde::Serialize;
@@ -141,63 +166,264 @@ pub struct Monitor {
     pub max_abs_y: f64,
 }
 
-pub struct PlatoonSim<R: RngReal> {
-    n: usize,
-    dt: R,
-    dt64: f64,
-    steps_per_sample: u64,
-    step: u64,
-    consts: VehicleConsts<R>,
-    law: Interdistance<R>,
-    /// Nominal `k / rad` (the feed-forward's back-EMF per unit of speed).
-    k_over_rad: R,
-    /// `R::c(width / 2)`, `R::c(lane_width / 2)`: the lane predicate's constants.
-    half_width: R,
-    half_lane_width: R,
-    lateral: Option<LateralGains<R>>,
-    nominal: WheelDrive<R>,
-    plant: Vec<[WheelDrive<R>; 4]>,
-    lead: LeadProfile,
-    faults: Vec<Fault>,
-    alpha_e: R,
-    /// `(sin, cos)` of `alpha_e`, once: the inputs select them, as the SIMD
-    /// kernel does (evaluating them per wheel and step cost 312 FLOP per
-    /// vehicle-step, which the kernel never spent).
-    sin_cos_alpha_e: (R, R),
-    /// The integrated state, exact as `hi + lo`.
-    split: Vec<SplitState<R>>,
-    /// `hi + lo` rounded: what the derivatives, controllers and sensors see.
-    state: Vec<[R; NS]>,
-    x0: Vec<f64>,
-    u_cmd: Vec<R>,
-    wheel_u_cmd: Vec<[R; 4]>,
-    inputs: Vec<VehicleInputs<R>>,
-    effects: Vec<[WheelFaultEffect; 4]>,
-    /// Whether a vehicle's fault effects or configuration changed since its
-    /// inputs were last derived from them.
-    inputs_stale: Vec<bool>,
-    held: Vec<[(R, R); 4]>,
-    windows: Vec<[ArrWindow<R>; 4]>,
-    residuals: Vec<[[R; 2]; 4]>,
-    sup: Supervisor,
-    noise: Option<SensorNoise>,
-    diverged: bool,
-    audit: Option<EnergyAudit>,
+/// What differs between the runs a [`Platoons`] steps together: one run's
+/// draws under one policy. Built once per lane, by [`RunSpec::lane_inputs`]
+/// for a scenario and by `engine::BatchConfig::lane_inputs` for a campaign's
+/// lane (which the CPU batch steps and the GPU layout encodes); borrowed, not
+/// cloned.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneInputs<'a> {
+    /// Actual drive parameters per vehicle and wheel (`None`: the nominal ones).
+    pub plant: Option<&'a [[MotorParams; 4]]>,
+    pub faults: &'a [Fault],
+    pub policy: Policy,
+    /// Sensor noise; `None` where there is none (both deviations zero).
+    pub noise: Option<SensorNoise>,
+    pub thresholds: Thresholds,
 }
 
-impl<R: RngReal> PlatoonSim<R> {
-    pub fn new(spec: &RunSpec) -> Self {
-        let p = &spec.params;
-        let n = p.platoon.vehicles;
-        let consts = VehicleConsts::from_params(&p.vehicle);
-        let nominal = WheelDrive::from_params(&p.vehicle.motor);
-        let plant = match &spec.plant {
-            Some(v) => v
-                .iter()
-                .map(|w| w.map(|m| WheelDrive::from_params(&m)))
-                .collect(),
-            None => vec![[nominal; 4]; n],
+impl RunSpec {
+    /// This run's [`LaneInputs`].
+    pub fn lane_inputs(&self) -> LaneInputs<'_> {
+        LaneInputs {
+            plant: self.plant.as_deref(),
+            faults: &self.faults,
+            policy: self.policy,
+            noise: self.noise,
+            thresholds: self.thresholds,
+        }
+        .without_silent_noise()
+    }
+}
+
+impl LaneInputs<'_> {
+    /// `noise` only where it makes some (a zero deviation draws nothing).
+    pub fn without_silent_noise(mut self) -> Self {
+        self.noise = self
+            .noise
+            .filter(|z| z.current_std > 0.0 || z.speed_std > 0.0);
+        self
+    }
+}
+
+/// What the active faults do to one wheel, per lane (identity when healthy).
+#[derive(Clone, Copy)]
+struct WheelFactors<L: LaneReal> {
+    r_m: L,
+    l_m: L,
+    k: L,
+    r_a: L,
+    j_a: L,
+    u: L,
+    tau: L,
+    /// `1 + gain` and bias of the current and speed sensors.
+    i_gain1: L,
+    i_bias: L,
+    i_stuck: Mask<L>,
+    w_gain1: L,
+    w_bias: L,
+    w_stuck: Mask<L>,
+}
+
+impl<L: LaneReal> WheelFactors<L> {
+    fn identity() -> Self {
+        let (one, zero) = (L::c(1.0), L::c(0.0));
+        WheelFactors {
+            r_m: one,
+            l_m: one,
+            k: one,
+            r_a: one,
+            j_a: one,
+            u: one,
+            tau: zero,
+            i_gain1: one,
+            i_bias: zero,
+            i_stuck: L::per_lane(|_| false),
+            w_gain1: one,
+            w_bias: zero,
+            w_stuck: L::per_lane(|_| false),
+        }
+    }
+
+    /// Lane `l` takes the effect `e` (each factor rounded once, `R::c`).
+    fn set_lane(&mut self, l: usize, e: &WheelFaultEffect) {
+        let c = <L::Elem as Arith>::c;
+        self.r_m.set_lane(l, c(e.r_m_factor));
+        self.l_m.set_lane(l, c(e.l_m_factor));
+        self.k.set_lane(l, c(e.k_factor));
+        self.r_a.set_lane(l, c(e.r_a_factor));
+        self.j_a.set_lane(l, c(e.j_a_factor));
+        self.u.set_lane(l, c(e.u_factor));
+        self.tau.set_lane(l, c(e.tau_extra));
+        self.i_gain1.set_lane(l, c(1.0 + e.sensor_i.gain));
+        self.i_bias.set_lane(l, c(e.sensor_i.bias));
+        self.i_stuck[l] = e.sensor_i.stuck;
+        self.w_gain1.set_lane(l, c(1.0 + e.sensor_w.gain));
+        self.w_bias.set_lane(l, c(e.sensor_w.bias));
+        self.w_stuck[l] = e.sensor_w.stuck;
+    }
+}
+
+/// The sensor noise of each lane ([`SensorNoise`]); lanes without noise
+/// are off (and draw from key 0, unused).
+struct NoiseLanes<L: LaneReal> {
+    on: Mask<L>,
+    /// Philox key (`seed_key`) and the run's counter words (`stream_counter`).
+    key: [L::Arr<u32>; 2],
+    run: [L::Arr<u32>; 2],
+    current_std: L,
+    speed_std: L,
+}
+
+impl<L: LaneReal> NoiseLanes<L> {
+    fn new(noise: impl Fn(usize) -> Option<SensorNoise>) -> Self {
+        let mut z = NoiseLanes {
+            on: L::per_lane(|_| false),
+            key: [L::per_lane(|_| 0); 2],
+            run: [L::per_lane(|_| 0); 2],
+            current_std: L::c(0.0),
+            speed_std: L::c(0.0),
         };
+        for l in 0..L::WIDTH {
+            if let Some(n) = noise(l) {
+                let key = seed_key(n.seed);
+                let ctr = stream_counter(n.run, streams::SENSOR_NOISE, 0);
+                z.on[l] = true;
+                (z.key[0][l], z.key[1][l]) = (key[0], key[1]);
+                (z.run[0][l], z.run[1][l]) = (ctr[2], ctr[3]);
+                z.current_std.set_lane(l, L::Elem::c(n.current_std));
+                z.speed_std.set_lane(l, L::Elem::c(n.speed_std));
+            }
+        }
+        z
+    }
+}
+
+/// What is observed around each vehicle's RK4 step: nothing (`()`, the
+/// batch kernel), or the energy audit of a scenario ([`PlatoonSim`]).
+pub trait StepObserver<L> {
+    #[inline(always)]
+    fn before(&mut self, _c: &VehicleConsts<L>, _inp: &VehicleInputs<L>, _s: &[L; NS]) {}
+    #[inline(always)]
+    fn after(&mut self, _c: &VehicleConsts<L>, _inp: &VehicleInputs<L>, _s: &[L; NS]) {}
+}
+
+impl<L> StepObserver<L> for () {}
+
+/// `L::WIDTH` platoon runs of one template, stepped together, one per lane.
+pub struct Platoons<L: LaneReal> {
+    n: usize,
+    dt: L,
+    dt64: f64,
+    steps_per_sample: u64,
+    total_steps: u64,
+    step: u64,
+    consts: VehicleConsts<L>,
+    law: Interdistance<L>,
+    /// Nominal `k / rad` (the feed-forward's back-EMF per unit of speed).
+    k_over_rad: L,
+    /// `width / 2`, `lane_width / 2`: the lane predicate's constants.
+    half_width: L::Elem,
+    half_lane_width: L::Elem,
+    lateral: Option<LateralGains<L>>,
+    /// The diagnoser's wheel drive.
+    nominal: WheelDrive<L::Elem>,
+    lead: LeadProfile,
+    /// `alpha_e` and its `(sin, cos)`, once: the inputs select them.
+    alpha_e: L::Elem,
+    sin_cos_alpha_e: (L::Elem, L::Elem),
+    /// The integrated state, exact as `hi + lo`.
+    split: Vec<SplitState<L>>,
+    /// `hi + lo` rounded: what the derivatives, controllers and sensors see.
+    state: Vec<[L; NS]>,
+    x0: Vec<f64>,
+    plant: Vec<[WheelDrive<L>; 4]>,
+    freed: Vec<[Mask<L>; 4]>,
+    removed: Vec<Mask<L>>,
+    /// Freed wheels over 4, per vehicle and lane (the feed-forward's `missing`).
+    missing: Vec<L>,
+    factors: Vec<[WheelFactors<L>; 4]>,
+    u_cmd: Vec<L>,
+    wheel_u_cmd: Vec<[L; 4]>,
+    inputs: Vec<VehicleInputs<L>>,
+    /// Whether a vehicle's faults or configuration changed since its inputs
+    /// were last derived from them.
+    inputs_stale: Vec<bool>,
+    held: Vec<[(L, L); 4]>,
+    windows: Vec<[ArrWindow<L>; 4]>,
+    /// `(r1, r2)` per wheel at the last diagnosis sample.
+    residuals: Vec<[(L, L); 4]>,
+    sup: Vec<Supervisor>,
+    faults: Vec<Vec<Fault>>,
+    /// Distinct `(vehicle, wheel)` with a fault, per lane.
+    fault_wheels: Vec<Vec<(usize, usize)>>,
+    /// Per lane, the time from which its fault effects must be evaluated
+    /// again ([`Fault::next_change`]); until then they are unchanged.
+    faults_next: L::Arr<f64>,
+    /// Each lane's thresholds of `|r1|` and `|r2|`, rounded down to the
+    /// lane precision ([`at_most`]): a residual within them is within the
+    /// lane's `f64` thresholds.
+    th_r1: L,
+    th_r2: L,
+    /// [`Supervisor::counting`] per vehicle and lane, as of its last call
+    /// (only `diagnose_vehicle(v, ..)` changes what it depends on).
+    counting: Vec<Mask<L>>,
+    noise: NoiseLanes<L>,
+    any_noise: bool,
+    /// Lanes whose state went non-finite (at a diagnosis sample); their
+    /// supervisors and monitors stop there.
+    diverged: Mask<L>,
+}
+
+/// Bytes of the per-vehicle arrays a vehicle-step reads and writes, per
+/// lane (all of it L1/L2-resident).
+pub fn bytes_per_vehicle_step<L: LaneReal>() -> usize {
+    use std::mem::size_of;
+    let per_vehicle = size_of::<SplitState<L>>()
+        + size_of::<[L; NS]>()
+        + size_of::<[WheelDrive<L>; 4]>()
+        + size_of::<[Mask<L>; 4]>()
+        + size_of::<Mask<L>>()
+        + size_of::<[WheelFactors<L>; 4]>()
+        + size_of::<L>()
+        + size_of::<[L; 4]>()
+        + size_of::<VehicleInputs<L>>()
+        + size_of::<[(L, L); 4]>()
+        + size_of::<[ArrWindow<L>; 4]>();
+    per_vehicle / L::WIDTH
+}
+
+impl<L: LaneReal> Platoons<L> {
+    /// `lanes` (1 to `L::WIDTH`) of `template` (its parameters, step,
+    /// horizon, leader profile and lane keeping); lanes past the last
+    /// repeat it.
+    pub fn new(template: &RunSpec, lanes: &[LaneInputs]) -> Self {
+        assert!(
+            !lanes.is_empty() && lanes.len() <= L::WIDTH,
+            "1 to {} lanes",
+            L::WIDTH
+        );
+        let lane = |l: usize| lanes[l.min(lanes.len() - 1)].without_silent_noise();
+        let p = &template.params;
+        let n = p.platoon.vehicles;
+        let nominal = WheelDrive::<L>::from_params(&p.vehicle.motor);
+        let mut plant = vec![[nominal; 4]; n];
+        for l in 0..L::WIDTH {
+            if let Some(pl) = lane(l).plant {
+                for (v, wheels) in pl.iter().enumerate().take(n) {
+                    for (j, m) in wheels.iter().enumerate() {
+                        let d = WheelDrive::<L::Elem>::from_params(m);
+                        let pv = &mut plant[v][j];
+                        pv.r_m.set_lane(l, d.r_m);
+                        pv.l_m.set_lane(l, d.l_m);
+                        pv.k.set_lane(l, d.k);
+                        pv.r_a.set_lane(l, d.r_a);
+                        pv.j_a.set_lane(l, d.j_a);
+                    }
+                }
+            }
+        }
+        let (zero, one) = (L::c(0.0), L::c(1.0));
         let mut split = Vec::with_capacity(n);
         let mut x0 = vec![0.0; n];
         let mut x = 0.0;
@@ -206,90 +432,99 @@ impl<R: RngReal> PlatoonSim<R> {
                 x -= p.platoon.initial_gaps[v - 1];
             }
             *x0v = x;
-            let mut s = SplitState::new(&[R::zero(); NS]);
-            s.hi[X] = R::c(x);
+            let mut s = SplitState::new(&[zero; NS]);
+            s.hi[X] = L::c(x);
             s.fold();
             split.push(s);
         }
         let state = split.iter().map(|s| s.value()).collect();
         let zero_inputs = VehicleInputs {
             drive: [nominal; 4],
-            u: [R::zero(); 4],
-            tau_f: [R::zero(); 4],
-            alpha: [R::zero(); 4],
-            cos_alpha: [R::one(); 4],
-            sin_alpha: [R::zero(); 4],
-            inv_l_m: [R::one() / nominal.l_m; 4],
-            inv_j_a: [R::one() / nominal.j_a; 4],
+            u: [zero; 4],
+            tau_f: [zero; 4],
+            alpha: [zero; 4],
+            cos_alpha: [one; 4],
+            sin_alpha: [zero; 4],
+            inv_l_m: [one / nominal.l_m; 4],
+            inv_j_a: [one / nominal.j_a; 4],
         };
-        let m0 = Measurement::default();
-        PlatoonSim {
+        let geometry = Geometry {
+            length: p.vehicle.length,
+            width: p.vehicle.width,
+            lane_width: p.platoon.lane_width,
+        };
+        let faults: Vec<Vec<Fault>> = (0..L::WIDTH)
+            .map(|l| {
+                lane(l)
+                    .faults
+                    .iter()
+                    .filter(|f| f.vehicle < n && f.wheel < 4)
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let fault_wheels = faults
+            .iter()
+            .map(|fs| {
+                let mut w: Vec<(usize, usize)> = fs.iter().map(|f| (f.vehicle, f.wheel)).collect();
+                w.sort_unstable();
+                w.dedup();
+                w
+            })
+            .collect();
+        let threshold = |r: fn(&Thresholds) -> f64| {
+            let mut th = zero;
+            for l in 0..L::WIDTH {
+                th.set_lane(l, at_most(r(&lane(l).thresholds)));
+            }
+            th
+        };
+        let alpha_e = L::Elem::c(p.platoon.alpha_e);
+        Platoons {
             n,
-            dt: R::c(spec.dt),
-            dt64: spec.dt,
-            steps_per_sample: spec.steps_per_sample(),
+            dt: L::c(template.dt),
+            dt64: template.dt,
+            steps_per_sample: template.steps_per_sample(),
+            total_steps: template.total_steps(),
             step: 0,
-            consts,
+            consts: VehicleConsts::from_params(&p.vehicle),
             law: Interdistance::from_params(&p.platoon),
-            k_over_rad: R::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
-            half_width: R::c(0.5 * p.vehicle.width),
-            half_lane_width: R::c(0.5 * p.platoon.lane_width),
-            lateral: spec.lateral.as_ref().map(LateralGains::from_control),
-            nominal,
-            plant,
-            lead: spec.lead,
-            faults: spec.faults.clone(),
-            alpha_e: R::c(p.platoon.alpha_e),
-            sin_cos_alpha_e: Arith::sin_cos(R::c(p.platoon.alpha_e)),
+            k_over_rad: L::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
+            half_width: L::Elem::c(0.5 * p.vehicle.width),
+            half_lane_width: L::Elem::c(0.5 * p.platoon.lane_width),
+            lateral: template.lateral.as_ref().map(LateralGains::from_control),
+            nominal: WheelDrive::from_params(&p.vehicle.motor),
+            lead: template.lead,
+            alpha_e,
+            sin_cos_alpha_e: Arith::sin_cos(alpha_e),
             split,
             state,
             x0,
-            u_cmd: vec![R::zero(); n],
-            wheel_u_cmd: vec![[R::zero(); 4]; n],
+            plant,
+            freed: vec![[L::per_lane(|_| false); 4]; n],
+            removed: vec![L::per_lane(|_| false); n],
+            missing: vec![zero; n],
+            factors: vec![[WheelFactors::identity(); 4]; n],
+            u_cmd: vec![zero; n],
+            wheel_u_cmd: vec![[zero; 4]; n],
             inputs: vec![zero_inputs; n],
-            effects: vec![[WheelFaultEffect::default(); 4]; n],
             inputs_stale: vec![true; n],
-            held: vec![[(R::zero(), R::zero()); 4]; n],
-            windows: vec![[ArrWindow::open(m0); 4]; n],
-            residuals: vec![[[R::zero(); 2]; 4]; n],
-            noise: spec
-                .noise
-                .filter(|z| z.current_std > 0.0 || z.speed_std > 0.0),
-            sup: Supervisor::new(
-                n,
-                spec.thresholds,
-                spec.policy,
-                Geometry {
-                    length: p.vehicle.length,
-                    width: p.vehicle.width,
-                    lane_width: p.platoon.lane_width,
-                },
-            ),
-            diverged: false,
-            audit: None,
+            held: vec![[(zero, zero); 4]; n],
+            windows: vec![[ArrWindow::open(Measurement::default()); 4]; n],
+            residuals: vec![[(zero, zero); 4]; n],
+            sup: (0..L::WIDTH)
+                .map(|l| Supervisor::new(n, lane(l).thresholds, lane(l).policy, geometry))
+                .collect(),
+            any_noise: (0..L::WIDTH).any(|l| lane(l).noise.is_some()),
+            noise: NoiseLanes::new(|l| lane(l).noise),
+            faults,
+            fault_wheels,
+            faults_next: L::per_lane(|_| 0.0),
+            counting: vec![L::per_lane(|_| false); n],
+            th_r1: threshold(|t| t.r1),
+            th_r2: threshold(|t| t.r2),
+            diverged: L::per_lane(|_| false),
         }
-    }
-
-    /// Turns on the power-balance bookkeeping (scenario runs only).
-    pub fn enable_energy_audit(&mut self) {
-        let mut a = EnergyAudit::default();
-        for v in 0..self.n {
-            let (k, m) = vehicle_energy(&self.consts, &self.inputs[v], &self.state[v]);
-            a.kinetic_start += k;
-            a.magnetic_start += m;
-        }
-        self.audit = Some(a);
-    }
-
-    /// The power balance so far (stored energies at the current state).
-    pub fn energy_audit(&self) -> Option<EnergyAudit> {
-        let mut a = self.audit?;
-        for v in 0..self.n {
-            let (k, m) = vehicle_energy(&self.consts, &self.inputs[v], &self.state[v]);
-            a.kinetic_end += k;
-            a.magnetic_end += m;
-        }
-        Some(a)
     }
 
     pub fn vehicles(&self) -> usize {
@@ -298,332 +533,556 @@ impl<R: RngReal> PlatoonSim<R> {
     pub fn step_count(&self) -> u64 {
         self.step
     }
+    /// Steps to the template's horizon.
+    pub fn total_steps(&self) -> u64 {
+        self.total_steps
+    }
     /// `t = k dt` from the integer step counter.
     pub fn time(&self) -> f64 {
         self.step as f64 * self.dt64
     }
-    pub fn is_diagnosis_sample(&self) -> bool {
-        self.step.is_multiple_of(self.steps_per_sample)
+    /// Lane `l`'s decisions, reconfigurations and monitors so far.
+    pub fn supervisor(&self, l: usize) -> &Supervisor {
+        &self.sup[l]
     }
-    pub fn diverged(&self) -> bool {
-        self.diverged
+    /// Whether lane `l` diverged (its state went non-finite).
+    pub fn diverged(&self, l: usize) -> bool {
+        self.diverged[l]
     }
-    pub fn state(&self, v: usize) -> &[R; NS] {
-        &self.state[v]
+    /// State `k` of vehicle `v` in lane `l`, exact (`hi + lo` in `f64`).
+    pub fn exact(&self, v: usize, k: usize, l: usize) -> f64 {
+        self.split[v].hi[k].lane_f64(l) + self.split[v].lo[k].lane_f64(l)
     }
-    pub fn x(&self, v: usize) -> f64 {
-        self.split[v].exact(X)
-    }
-    pub fn y(&self, v: usize) -> f64 {
-        self.split[v].exact(Y)
-    }
+    /// Initial X of vehicle `v`.
     pub fn x_start(&self, v: usize) -> f64 {
         self.x0[v]
     }
-    pub fn xdot(&self, v: usize) -> f64 {
-        x_speed(&self.state[v]).f64()
-    }
-    pub fn in_platoon(&self, v: usize) -> bool {
-        !self.sup.config(v).removed
-    }
-    /// Whether vehicle `v` is in the lane ([`in_lane`] on its sampled state).
-    pub fn in_lane(&self, v: usize) -> bool {
-        in_lane(self.state[v][Y], self.half_width, self.half_lane_width)
-    }
-    /// The member vehicle `v` follows at the next step: the nearest platoon
-    /// member before it that is in the lane; `None` when it drives on the
-    /// leader's profile (or is removed).
-    pub fn predecessor(&self, v: usize) -> Option<usize> {
-        if self.sup.config(v).removed {
-            return None;
-        }
-        (0..v)
-            .rev()
-            .find(|&p| !self.sup.config(p).removed && self.in_lane(p))
-    }
-    pub fn config(&self, v: usize) -> VehicleConfig {
-        self.sup.config(v)
-    }
-    /// Applied voltage of wheel `j` during the last step.
-    pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
-        self.inputs[v].u[j].f64()
-    }
-    /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
-    pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {
-        (self.residuals[v][j][0].f64(), self.residuals[v][j][1].f64())
-    }
-    /// The current platoon leader (first member), if any.
-    pub fn leader(&self) -> Option<usize> {
-        self.sup.leader()
+    /// Distance travelled by lane `l`'s current leader (0 without one).
+    pub fn leader_distance(&self, l: usize) -> f64 {
+        self.sup[l]
+            .leader()
+            .map(|ld| self.exact(ld, X, l) - self.x0[ld])
+            .unwrap_or(0.0)
     }
 
-    /// Decisions, reconfigurations and monitors so far.
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.sup
-    }
-    /// Platoon members in order, leader first.
-    pub fn members(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.n).filter(|&v| !self.sup.config(v).removed)
-    }
-
+    /// One step of every lane, `observer` around each vehicle's RK4 step;
+    /// true when a lane diverged at this step.
     #[inline(always)]
-    fn gap(&self, a: usize, b: usize) -> R {
-        gap(&self.split[a], &self.split[b])
-    }
-
-    /// The mission record so far (progress against a reference leader distance).
-    pub fn mission_record(&self, reference_distance: f64) -> MissionRecord {
-        let progress = match self.leader() {
-            Some(l) => (self.x(l) - self.x0[l]) / reference_distance,
-            None => 0.0,
-        };
-        MissionRecord {
-            collision: self.sup.monitor.collision.is_some(),
-            lane_departure: self.sup.monitor.lane_departure.is_some(),
-            progress_ratio: progress,
-            vehicles_removed: (0..self.n).filter(|&v| self.sup.config(v).removed).count() as u32,
-            wheels_freed: (0..self.n).map(|v| self.sup.config(v).freed.len()).sum(),
-            diverged: self.diverged,
-        }
-    }
-
-    /// Advances one integration step. Inlined, like the parts of the step
-    /// below, so that a caller compiled for FMA hardware (the CPU backend's
-    /// scalar kernel) gets fused multiply-adds as instructions.
-    #[inline(always)]
-    pub fn step(&mut self) {
-        if self.diverged {
-            return;
-        }
+    pub fn step(&mut self, observer: &mut impl StepObserver<L>) -> bool {
         let t = self.time();
         self.apply_faults(t);
         self.command_voltages(t);
         let dt = self.dt;
         for v in 0..self.n {
-            self.inputs[v] = self.vehicle_inputs(v);
-            let inp = self.inputs[v];
-            let before = self
-                .audit
-                .map(|_| vehicle_power(&self.consts, &inp, &self.state[v]));
-            let consts = self.consts;
+            self.update_inputs(v);
+            let (consts, inp) = (&self.consts, &self.inputs[v]);
+            observer.before(consts, inp, &self.state[v]);
             let tau_on = inp.tau_wheels();
             rk4_step_split(
                 &mut self.split[v],
                 dt,
                 #[inline(always)]
-                |s| vehicle_derivatives_with(&consts, &inp, tau_on, s),
+                |s| vehicle_derivatives_with(consts, inp, tau_on, s),
             );
             self.state[v] = self.split[v].value();
-            if let (Some(a), Some(b)) = (self.audit.as_mut(), before) {
-                let after = vehicle_power(&consts, &inp, &self.state[v]);
-                a.add_step(&b, &after, self.dt64);
-            }
+            observer.after(consts, inp, &self.state[v]);
+            // the sensors of the step's end, while the out-of-order core
+            // still overlaps them with the next vehicle's stages
+            self.sample_sensors(v, self.step + 1);
         }
         self.step += 1;
-        self.sample_sensors();
-        if self.is_diagnosis_sample() {
+        let mut newly_diverged = false;
+        if self.step.is_multiple_of(self.steps_per_sample) {
             let t_now = self.time();
-            if self.state.iter().flatten().any(|x| !x.is_finite()) {
-                self.diverged = true;
-                return;
+            newly_diverged = self.check_divergence();
+            if newly_diverged && (0..L::WIDTH).all(|l| self.diverged[l]) {
+                return true;
             }
             self.diagnose(t_now);
             self.watch_mission(t_now);
         }
+        newly_diverged
     }
 
+    #[inline(never)]
     fn apply_faults(&mut self, t: f64) {
-        for v in 0..self.n {
-            let mut e = [WheelFaultEffect::default(); 4];
-            for f in self.faults.iter().filter(|f| f.vehicle == v && f.wheel < 4) {
-                e[f.wheel].apply(f, f.severity(t));
+        for l in 0..L::WIDTH {
+            // the lane's factors are those of an earlier step until then
+            if t < self.faults_next[l] {
+                continue;
             }
-            if e != self.effects[v] {
-                self.effects[v] = e;
+            self.faults_next[l] = self.faults[l]
+                .iter()
+                .map(|f| f.next_change(t))
+                .fold(f64::INFINITY, f64::min);
+            for &(v, j) in &self.fault_wheels[l] {
+                let mut e = WheelFaultEffect::default();
+                for f in self.faults[l]
+                    .iter()
+                    .filter(|f| f.vehicle == v && f.wheel == j)
+                {
+                    e.apply(f, f.severity(t));
+                }
+                self.factors[v][j].set_lane(l, &e);
                 self.inputs_stale[v] = true;
             }
         }
     }
 
+    /// Each vehicle's commanded voltage: the leader's profile, or the
+    /// interdistance law from its predecessor (the last member so far that
+    /// is in the lane); zero on a removed vehicle.
     #[inline(always)]
     fn command_voltages(&mut self, t: f64) {
-        // the predecessor (the last member so far that is in the lane) and
-        // its X speed, each vehicle's computed once (as the SIMD kernel does)
-        let mut pred: Option<(usize, R)> = None;
+        let zero = L::c(0.0);
+        let lead = L::c(self.lead.voltage(t));
+        let mut has_pred: Mask<L> = L::per_lane(|_| false);
+        let (mut pu, mut p_hi, mut p_lo, mut p_xd, mut pm) = (zero, zero, zero, zero, zero);
         for v in 0..self.n {
-            let cfg = self.sup.config(v);
-            if cfg.removed {
-                self.u_cmd[v] = R::zero();
-                continue;
-            }
             let xd = x_speed(&self.state[v]);
-            self.u_cmd[v] = match pred {
-                None => R::c(self.lead.voltage(t)),
-                Some((p, p_xd)) => {
-                    let freed = self.sup.config(p).freed.len();
-                    let ff = if freed == 0 {
-                        self.u_cmd[p]
-                    } else {
-                        feed_forward(
-                            self.u_cmd[p],
-                            R::c(0.25 * freed as f64),
-                            self.k_over_rad,
-                            p_xd,
-                        )
-                    };
-                    follower_voltage(&self.law, ff, self.gap(p, v), p_xd, xd)
-                }
-            };
-            if self.in_lane(v) {
-                pred = Some((v, xd));
+            let sp = &self.split[v];
+            // `gap`, exact in the split representation
+            let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
+            // the predecessor's command itself where none of its wheels is freed
+            let none_freed: Mask<L> = L::per_lane(|l| pm.lane(l) == L::Elem::c(0.0));
+            let ff = L::select(&none_freed, pu, feed_forward(pu, pm, self.k_over_rad, p_xd));
+            let follow = follower_voltage(&self.law, ff, gap, p_xd, xd);
+            let u = L::select(&has_pred, follow, lead);
+            let removed = self.removed[v];
+            let u = L::select(&removed, zero, u);
+            self.u_cmd[v] = u;
+            // the next vehicles' predecessor: a member in the lane
+            let y = &self.state[v][Y];
+            let (hw, hlw) = (self.half_width, self.half_lane_width);
+            let member: Mask<L> = L::per_lane(|l| !removed[l] && in_lane(y.lane(l), hw, hlw));
+            pu = L::select(&member, u, pu);
+            p_hi = L::select(&member, sp.hi[X], p_hi);
+            p_lo = L::select(&member, sp.lo[X], p_lo);
+            p_xd = L::select(&member, xd, p_xd);
+            pm = L::select(&member, self.missing[v], pm);
+            for l in 0..L::WIDTH {
+                has_pred[l] |= member[l];
             }
         }
     }
 
+    /// Sets `self.inputs[v]` for this step, in place: a copy of the inputs
+    /// (48 lane vectors) costs LLVM a `memcpy`.
     #[inline(always)]
-    fn vehicle_inputs(&mut self, v: usize) -> VehicleInputs<R> {
-        let cfg = self.sup.config(v);
-        let mut inp = self.inputs[v];
+    fn update_inputs(&mut self, v: usize) {
+        let (zero, one) = (L::c(0.0), L::c(1.0));
+        let inp = &mut self.inputs[v];
+        let removed = &self.removed[v];
+        let (se, ce) = self.sin_cos_alpha_e;
         // what depends on the faults and the configuration only, when they
-        // changed (as in the SIMD kernel, whose work the FLOP count counts)
+        // changed: the plant with the fault factors (`k = 0` on a freed
+        // wheel), the drag, and the front wheels of a removed vehicle
+        // steered to `alpha_e`
         if self.inputs_stale[v] {
             self.inputs_stale[v] = false;
-            for j in 0..4 {
-                let e = &self.effects[v][j];
-                let base = self.plant[v][j];
+            crate::each_wheel!(j => {
+                let f = &self.factors[v][j];
+                let base = &self.plant[v][j];
                 inp.drive[j] = WheelDrive {
-                    r_m: base.r_m * R::c(e.r_m_factor),
-                    l_m: base.l_m * R::c(e.l_m_factor),
-                    k: if cfg.freed.contains(j) {
-                        R::zero()
-                    } else {
-                        base.k * R::c(e.k_factor)
-                    },
-                    r_a: base.r_a * R::c(e.r_a_factor),
-                    j_a: base.j_a * R::c(e.j_a_factor),
+                    r_m: base.r_m * f.r_m,
+                    l_m: base.l_m * f.l_m,
+                    k: L::select(&self.freed[v][j], zero, base.k * f.k),
+                    r_a: base.r_a * f.r_a,
+                    j_a: base.j_a * f.j_a,
                 };
-                inp.tau_f[j] = R::c(e.tau_extra);
-                // steered: the front wheels of a removed vehicle
-                let (alpha, (sin_a, cos_a)) = if cfg.removed && j < 2 {
-                    (self.alpha_e, self.sin_cos_alpha_e)
+                inp.tau_f[j] = f.tau;
+                if j < 2 {
+                    inp.alpha[j] = L::select(removed, L::splat(self.alpha_e), zero);
+                    inp.cos_alpha[j] = L::select(removed, L::splat(ce), one);
+                    inp.sin_alpha[j] = L::select(removed, L::splat(se), zero);
                 } else {
-                    (R::zero(), (R::zero(), R::one()))
-                };
-                inp.alpha[j] = alpha;
-                inp.cos_alpha[j] = cos_a;
-                inp.sin_alpha[j] = sin_a;
-            }
+                    inp.alpha[j] = zero;
+                    inp.cos_alpha[j] = one;
+                    inp.sin_alpha[j] = zero;
+                }
+            });
             inp.update_reciprocals();
         }
         // lane keeping: the front wheels' steering from the sampled Y and
-        // theta, every step (a removed vehicle keeps alpha_e)
-        if let (Some(g), false) = (&self.lateral, cfg.removed) {
+        // theta, every step; a removed vehicle's lanes keep alpha_e
+        if let Some(g) = &self.lateral {
             let s = &self.state[v];
             let alpha = lane_keeping_steer(g, s[Y], s[THETA]);
             let (sin_a, cos_a) = Arith::sin_cos(alpha);
             for j in 0..2 {
-                inp.alpha[j] = alpha;
-                inp.cos_alpha[j] = cos_a;
-                inp.sin_alpha[j] = sin_a;
+                inp.alpha[j] = L::select(removed, L::splat(self.alpha_e), alpha);
+                inp.cos_alpha[j] = L::select(removed, L::splat(ce), cos_a);
+                inp.sin_alpha[j] = L::select(removed, L::splat(se), sin_a);
             }
         }
-        for j in 0..4 {
-            // a freed wheel's drive is disconnected: nothing is commanded to it
-            let cmd = if cfg.freed.contains(j) {
-                R::zero()
-            } else {
-                self.u_cmd[v]
-            };
+        // a freed wheel's drive is disconnected: nothing is commanded to it
+        crate::each_wheel!(j => {
+            let cmd = L::select(&self.freed[v][j], zero, self.u_cmd[v]);
             self.wheel_u_cmd[v][j] = cmd;
-            inp.u[j] = cmd * R::c(self.effects[v][j].u_factor);
-        }
-        inp
+            inp.u[j] = cmd * self.factors[v][j].u;
+        });
     }
 
-    /// Sensor samples after a step, fed to the ARR windows.
+    /// Vehicle `v`'s sensor samples (with sensor faults and noise) at the
+    /// end of step `step` (counted from 1), into its ARR windows.
     #[inline(always)]
-    fn sample_sensors(&mut self) {
-        let c = self.consts;
-        for v in 0..self.n {
-            let s = self.state[v];
-            for j in 0..4 {
-                let e = self.effects[v][j];
-                let (held_i, held_w) = self.held[v][j];
-                let mut i = e.sensor_i.measure(s[I0 + j], held_i);
-                let mut w = e.sensor_w.measure(s[W0 + j], held_w);
-                if let Some(z) = self.noise {
-                    let (ni, nw) =
-                        noise_normals::<R>(z.seed, z.run, noise_block(self.step, self.n, v, j));
-                    if !e.sensor_i.stuck {
-                        i += R::c(z.current_std) * ni;
-                    }
-                    if !e.sensor_w.stuck {
-                        w += R::c(z.speed_std) * nw;
-                    }
+    fn sample_sensors(&mut self, v: usize, step: u64) {
+        let c = &self.consts;
+        let s = &self.state[v];
+        crate::each_wheel!(j => {
+            let f = &self.factors[v][j];
+            let (held_i, held_w) = self.held[v][j];
+            let i = L::select(&f.i_stuck, held_i, s[I0 + j] * f.i_gain1 + f.i_bias);
+            let w = L::select(&f.w_stuck, held_w, s[W0 + j] * f.w_gain1 + f.w_bias);
+            // by value, not through `&mut`: that kept `i` and `w` in memory
+            let (i, w) = if self.any_noise {
+                self.add_noise(step, v, j, i, w)
+            } else {
+                (i, w)
+            };
+            self.held[v][j] = (i, w);
+            let inp = &self.inputs[v];
+            let f_l = estimated_tyre_force(
+                c.fmax,
+                c.c_x_over_fmax,
+                c.px[j],
+                c.py[j],
+                inp.cos_alpha[j],
+                inp.sin_alpha[j],
+                c.rad,
+                s[VX],
+                s[VY],
+                s[YAW],
+                w,
+            );
+            self.windows[v][j].accumulate(
+                self.dt,
+                self.wheel_u_cmd[v][j],
+                Measurement { i, w, f_l },
+            );
+        });
+    }
+
+    /// `(i, w)` with sensor noise where a lane has it and the sensor is not
+    /// stuck, each lane from its own Philox stream, every lane at once
+    /// ([`LaneReal::normals`]).
+    #[inline(always)]
+    fn add_noise(&self, step: u64, v: usize, j: usize, i: L, w: L) -> (L, L) {
+        let z = &self.noise;
+        let block = noise_block(step, self.n, v, j);
+        let ctr = [
+            L::per_lane(|_| block),
+            L::per_lane(|_| streams::SENSOR_NOISE),
+            z.run[0],
+            z.run[1],
+        ];
+        let (ni, nw) = L::normals(&ctr, &z.key);
+        let f = &self.factors[v][j];
+        let noisy_i: Mask<L> = L::per_lane(|l| z.on[l] && !f.i_stuck[l]);
+        let noisy_w: Mask<L> = L::per_lane(|l| z.on[l] && !f.w_stuck[l]);
+        (
+            L::select(&noisy_i, i + z.current_std * ni, i),
+            L::select(&noisy_w, w + z.speed_std * nw, w),
+        )
+    }
+
+    /// Marks the lanes with a non-finite state as diverged; true when a
+    /// lane newly did.
+    #[inline(always)]
+    fn check_divergence(&mut self) -> bool {
+        let mut bad: Mask<L> = L::per_lane(|_| false);
+        for s in &self.state {
+            for x in s {
+                for l in 0..L::WIDTH {
+                    bad[l] |= !num_traits::Float::is_finite(x.lane(l));
                 }
-                self.held[v][j] = (i, w);
-                let inp = &self.inputs[v];
-                let f_l = estimated_tyre_force(
-                    c.fmax,
-                    c.c_x_over_fmax,
-                    c.px[j],
-                    c.py[j],
-                    inp.cos_alpha[j],
-                    inp.sin_alpha[j],
-                    c.rad,
-                    s[VX],
-                    s[VY],
-                    s[YAW],
-                    w,
-                );
-                self.windows[v][j].accumulate(
-                    self.dt,
-                    self.wheel_u_cmd[v][j],
-                    Measurement { i, w, f_l },
-                );
             }
+        }
+        let mut newly = false;
+        for l in 0..L::WIDTH {
+            newly |= bad[l] & !self.diverged[l];
+            self.diverged[l] |= bad[l];
+        }
+        newly
+    }
+
+    /// The residuals of every wheel (a freed wheel's with `k = 0`), along
+    /// the lanes, then the decisions per lane ([`Self::decide`]).
+    #[inline(always)]
+    fn diagnose(&mut self, t: f64) {
+        let zero = L::c(0.0);
+        let nom = self.nominal;
+        for v in 0..self.n {
+            // lanes whose diagnosed wheels' residuals are all within the
+            // thresholds (a freed wheel's, a removed vehicle's are not diagnosed)
+            let mut within: Mask<L> = L::per_lane(|_| true);
+            crate::each_wheel!(j => {
+                let model = WheelDrive {
+                    r_m: L::splat(nom.r_m),
+                    l_m: L::splat(nom.l_m),
+                    k: L::select(&self.freed[v][j], zero, L::splat(nom.k)),
+                    r_a: L::splat(nom.r_a),
+                    j_a: L::splat(nom.j_a),
+                };
+                let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
+                self.residuals[v][j] = (r1, r2);
+                self.windows[v][j].reopen();
+                for l in 0..L::WIDTH {
+                    let (r1, r2) = (r1.lane(l), r2.lane(l));
+                    // false for NaN, as it must be
+                    let ok = (num_traits::Float::abs(r1) <= self.th_r1.lane(l))
+                        & (num_traits::Float::abs(r2) <= self.th_r2.lane(l));
+                    within[l] &= self.freed[v][j][l] | ok;
+                }
+            });
+            for l in 0..L::WIDTH {
+                within[l] |= self.removed[v][l];
+            }
+            self.decide(v, &within, t);
         }
     }
 
-    fn diagnose(&mut self, t: f64) {
-        for v in 0..self.n {
-            let cfg = self.sup.config(v);
-            let mut res = [(0.0, 0.0); 4];
-            for (j, rj) in res.iter_mut().enumerate() {
-                let mut model = self.nominal;
-                if cfg.freed.contains(j) {
-                    model.k = R::zero();
-                }
-                let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
-                self.residuals[v][j] = [r1, r2];
-                self.windows[v][j].reopen();
-                *rj = (r1.f64(), r2.f64());
+    /// Feeds vehicle `v`'s residuals to each lane's supervisor and applies
+    /// what its policy decides. A lane whose residuals are all within the
+    /// thresholds and whose wheels have no debounce count running is
+    /// skipped: [`Supervisor::diagnose_vehicle`] would change nothing there.
+    #[inline(never)]
+    fn decide(&mut self, v: usize, within: &Mask<L>, t: f64) {
+        for l in 0..L::WIDTH {
+            if self.diverged[l] || (within[l] && !self.counting[v][l]) {
+                continue;
             }
-            if self.sup.diagnose_vehicle(v, &res, t) {
+            let r = &self.residuals[v];
+            let res: [(f64, f64); 4] =
+                std::array::from_fn(|j| (r[j].0.lane_f64(l), r[j].1.lane_f64(l)));
+            let changed = self.sup[l].diagnose_vehicle(v, &res, t);
+            self.counting[v][l] = self.sup[l].counting(v);
+            if changed {
+                let cfg = self.sup[l].config(v);
+                for j in 0..4 {
+                    self.freed[v][j][l] = cfg.freed.contains(j);
+                }
+                self.removed[v][l] = cfg.removed;
+                self.missing[v].set_lane(l, L::Elem::c(0.25 * cfg.freed.len() as f64));
                 self.inputs_stale[v] = true;
             }
         }
     }
 
+    #[inline(never)]
     fn watch_mission(&mut self, t: f64) {
-        let (split, state) = (&self.split, &self.state);
-        let (hw, hlw) = (self.half_width, self.half_lane_width);
-        self.sup.watch_mission(
-            t,
-            |v| (split[v].exact(X), split[v].exact(Y), state[v][THETA].f64()),
-            |v| in_lane(state[v][Y], hw, hlw),
-            |a, b| gap(&split[a], &split[b]).f64(),
-        );
+        for l in 0..L::WIDTH {
+            if self.diverged[l] {
+                continue;
+            }
+            let (split, state) = (&self.split, &self.state);
+            let (hw, hlw) = (self.half_width, self.half_lane_width);
+            let exact =
+                |v: usize, k: usize| split[v].hi[k].lane_f64(l) + split[v].lo[k].lane_f64(l);
+            self.sup[l].watch_mission(
+                t,
+                |v| (exact(v, X), exact(v, Y), state[v][THETA].lane_f64(l)),
+                |v| in_lane(state[v][Y].lane(l), hw, hlw),
+                // `gap` on lane `l` alone (on `Lanes` it would compute every
+                // lane for each one)
+                |a, b| {
+                    let (pa, pb) = (&split[a], &split[b]);
+                    ((pa.hi[X].lane(l) - pb.hi[X].lane(l)) + (pa.lo[X].lane(l) - pb.lo[X].lane(l)))
+                        .f64()
+                },
+            );
+        }
+    }
+}
+
+/// The energy audit as a [`StepObserver`]: the power flows before and
+/// after each vehicle's step, integrated by the trapezoidal rule.
+struct Audit {
+    sum: EnergyAudit,
+    before: PowerFlows,
+    dt: f64,
+}
+
+impl<R: Real> StepObserver<R> for Option<Audit> {
+    #[inline(always)]
+    fn before(&mut self, c: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) {
+        if let Some(a) = self {
+            a.before = vehicle_power(c, inp, s);
+        }
+    }
+    #[inline(always)]
+    fn after(&mut self, c: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) {
+        if let Some(a) = self {
+            let after = vehicle_power(c, inp, s);
+            a.sum.add_step(&a.before, &after, a.dt);
+        }
+    }
+}
+
+/// One platoon through time: [`Platoons`] of one lane (`f64`, `f32` or the
+/// counting float), with what a scenario records of it and the optional
+/// energy audit.
+pub struct PlatoonSim<R: RngReal> {
+    p: Platoons<R>,
+    steps_per_sample: u64,
+    audit: Option<Audit>,
+}
+
+impl<R: RngReal> PlatoonSim<R> {
+    pub fn new(spec: &RunSpec) -> Self {
+        Self::with_lane(spec, spec.lane_inputs())
+    }
+
+    /// The run of `template` with `lane`'s draws and policy.
+    pub fn with_lane(template: &RunSpec, lane: LaneInputs) -> Self {
+        PlatoonSim {
+            p: Platoons::new(template, &[lane]),
+            steps_per_sample: template.steps_per_sample(),
+            audit: None,
+        }
+    }
+
+    /// Turns on the power-balance bookkeeping (scenario runs only).
+    pub fn enable_energy_audit(&mut self) {
+        let mut a = EnergyAudit::default();
+        for v in 0..self.p.n {
+            let (k, m) = vehicle_energy(&self.p.consts, &self.p.inputs[v], &self.p.state[v]);
+            a.kinetic_start += k;
+            a.magnetic_start += m;
+        }
+        self.audit = Some(Audit {
+            sum: a,
+            before: PowerFlows::default(),
+            dt: self.p.dt64,
+        });
+    }
+
+    /// The power balance so far (stored energies at the current state).
+    pub fn energy_audit(&self) -> Option<EnergyAudit> {
+        let mut a = self.audit.as_ref()?.sum;
+        for v in 0..self.p.n {
+            let (k, m) = vehicle_energy(&self.p.consts, &self.p.inputs[v], &self.p.state[v]);
+            a.kinetic_end += k;
+            a.magnetic_end += m;
+        }
+        Some(a)
+    }
+
+    pub fn vehicles(&self) -> usize {
+        self.p.n
+    }
+    pub fn step_count(&self) -> u64 {
+        self.p.step
+    }
+    /// `t = k dt` from the integer step counter.
+    pub fn time(&self) -> f64 {
+        self.p.time()
+    }
+    pub fn is_diagnosis_sample(&self) -> bool {
+        self.p.step.is_multiple_of(self.steps_per_sample)
+    }
+    pub fn diverged(&self) -> bool {
+        self.p.diverged[0]
+    }
+    pub fn state(&self, v: usize) -> &[R; NS] {
+        &self.p.state[v]
+    }
+    pub fn x(&self, v: usize) -> f64 {
+        self.p.split[v].exact(X)
+    }
+    pub fn y(&self, v: usize) -> f64 {
+        self.p.split[v].exact(Y)
+    }
+    pub fn x_start(&self, v: usize) -> f64 {
+        self.p.x0[v]
+    }
+    pub fn xdot(&self, v: usize) -> f64 {
+        x_speed(&self.p.state[v]).f64()
+    }
+    pub fn in_platoon(&self, v: usize) -> bool {
+        !self.config(v).removed
+    }
+    /// Whether vehicle `v` is in the lane ([`in_lane`] on its sampled state).
+    pub fn in_lane(&self, v: usize) -> bool {
+        in_lane(
+            self.p.state[v][Y],
+            self.p.half_width,
+            self.p.half_lane_width,
+        )
+    }
+    /// The member vehicle `v` follows at the next step: the nearest platoon
+    /// member before it that is in the lane; `None` when it drives on the
+    /// leader's profile (or is removed).
+    pub fn predecessor(&self, v: usize) -> Option<usize> {
+        if self.config(v).removed {
+            return None;
+        }
+        (0..v)
+            .rev()
+            .find(|&p| !self.config(p).removed && self.in_lane(p))
+    }
+    pub fn config(&self, v: usize) -> VehicleConfig {
+        self.supervisor().config(v)
+    }
+    /// Applied voltage of wheel `j` during the last step.
+    pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
+        self.p.inputs[v].u[j].f64()
+    }
+    /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
+    pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {
+        let (r1, r2) = self.p.residuals[v][j];
+        (r1.f64(), r2.f64())
+    }
+    /// The current platoon leader (first member), if any.
+    pub fn leader(&self) -> Option<usize> {
+        self.supervisor().leader()
+    }
+
+    /// Decisions, reconfigurations and monitors so far.
+    pub fn supervisor(&self) -> &Supervisor {
+        self.p.supervisor(0)
+    }
+    /// Platoon members in order, leader first.
+    pub fn members(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.p.n).filter(|&v| !self.config(v).removed)
+    }
+
+    /// The mission record so far (progress against a reference leader distance).
+    pub fn mission_record(&self, reference_distance: f64) -> MissionRecord {
+        let progress = match self.leader() {
+            Some(l) => (self.x(l) - self.p.x0[l]) / reference_distance,
+            None => 0.0,
+        };
+        let sup = self.supervisor();
+        MissionRecord {
+            collision: sup.monitor.collision.is_some(),
+            lane_departure: sup.monitor.lane_departure.is_some(),
+            progress_ratio: progress,
+            vehicles_removed: (0..self.p.n).filter(|&v| sup.config(v).removed).count() as u32,
+            wheels_freed: (0..self.p.n).map(|v| sup.config(v).freed.len()).sum(),
+            diverged: self.diverged(),
+        }
+    }
+
+    /// Advances one integration step (nothing once diverged). Inlined, like
+    /// the parts of the step, so that a caller compiled for FMA hardware
+    /// (the CPU backend's scalar kernel) gets fused multiply-adds as
+    /// instructions.
+    #[inline(always)]
+    pub fn step(&mut self) {
+        if !self.diverged() {
+            self.p.step(&mut self.audit);
+        }
     }
 
     /// When wheel `j` of vehicle `v` was declared faulty, if it was.
     pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
-        self.sup.declared_at(v, j)
+        self.supervisor().declared_at(v, j)
     }
 
     /// Body velocities `(vx, vy, r)` and heading of vehicle `v`.
     pub fn body(&self, v: usize) -> (f64, f64, f64, f64) {
-        let s = &self.state[v];
+        let s = &self.p.state[v];
         (s[VX].f64(), s[VY].f64(), s[YAW].f64(), s[THETA].f64())
     }
 }

@@ -1,4 +1,5 @@
-//! `Lanes<W>`: `W` platoons' values of one model variable, one per SIMD lane.
+//! `Lanes<W>`: `W` platoons' values of one model variable, one per SIMD lane;
+//! and `SoftLanes<W>`, the same for the baseline x86-64 build.
 //!
 //! Every operation is a loop over the lanes of scalar IEEE `f32` operations
 //! (and of [`crate::mathf`] for `tanh`, `sin`, `cos`), so that, inlined into a
@@ -7,69 +8,239 @@
 //! model computes. Nothing here reassociates, and only `mul_add` fuses (as
 //! `f32::mul_add` does in the scalar model).
 //!
-//! `S` says how: `false`, with `f32::mul_add` per lane (the FMA instruction
-//! in a function compiled for AVX2 or AVX-512); `true`, with the `f64`
-//! emulation of [`super::soft_fma`], for the baseline x86-64 build, where
-//! `f32::mul_add` is a library call per lane. The bits are the same.
+//! The two types differ only in how they fuse: [`Lanes`] with `f32::mul_add`
+//! per lane (the FMA instruction in a function compiled for AVX2 or
+//! AVX-512); [`SoftLanes`] with the `f64` emulation of [`super::soft_fma`],
+//! for the baseline x86-64 build, where `f32::mul_add` is a library call
+//! per lane (and `floor` another). The bits are the same. Both are a
+//! [`LaneReal`], so the step loop never names the difference.
 
 #![allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
 
 use super::soft_fma::{self, Checked};
+use crate::lane::{LaneReal, Mask};
 use crate::real::Arith;
+use crate::rng::{box_muller, philox4x32_10_lanes, u32_to_open_uniform_f32, u32_to_uniform_f32};
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
+/// `W` lanes of `f32`, fused multiply-adds by `f32::mul_add`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
-pub struct Lanes<const W: usize, const S: bool = false>(pub [f32; W]);
+pub struct Lanes<const W: usize>(pub [f32; W]);
 
-/// One boolean per lane.
-pub type Mask<const W: usize> = [bool; W];
+/// `W` lanes of `f32`, fused multiply-adds (and `floor`) emulated for the
+/// baseline build ([`super::soft_fma`]): the bits of [`Lanes`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct SoftLanes<const W: usize>(pub [f32; W]);
 
-impl<const W: usize, const S: bool> Default for Lanes<W, S> {
+/// What both lane types do alike: everything but `mul_add`, `tanh`,
+/// `sin_cos`, `floor` and the noise's normals.
+macro_rules! lane_type_common {
+    ($T:ident) => {
+        impl<const W: usize> Default for $T<W> {
+            #[inline(always)]
+            fn default() -> Self {
+                $T([0.0; W])
+            }
+        }
+
+        impl<const W: usize> $T<W> {
+            #[inline(always)]
+            pub fn splat(x: f32) -> Self {
+                $T([x; W])
+            }
+
+            #[inline(always)]
+            pub fn map(self, f: impl Fn(f32) -> f32) -> Self {
+                let mut o = [0.0; W];
+                for (o, &a) in o.iter_mut().zip(&self.0) {
+                    *o = f(a);
+                }
+                $T(o)
+            }
+
+            #[inline(always)]
+            pub fn zip(self, b: Self, f: impl Fn(f32, f32) -> f32) -> Self {
+                let mut o = [0.0; W];
+                for i in 0..W {
+                    o[i] = f(self.0[i], b.0[i]);
+                }
+                $T(o)
+            }
+
+            /// `if m { a } else { b }` per lane.
+            #[inline(always)]
+            pub fn select(m: &[bool; W], a: Self, b: Self) -> Self {
+                let mut o = [0.0; W];
+                for i in 0..W {
+                    o[i] = if m[i] { a.0[i] } else { b.0[i] };
+                }
+                $T(o)
+            }
+
+            #[inline(always)]
+            fn sin_cos_per_lane(self) -> (Self, Self) {
+                let (mut s, mut c) = ([0.0; W], [0.0; W]);
+                for i in 0..W {
+                    (s[i], c[i]) = crate::mathf::sin_cos(self.0[i]);
+                }
+                ($T(s), $T(c))
+            }
+        }
+
+        lane_op!($T, Add, add, AddAssign, add_assign, +);
+        lane_op!($T, Sub, sub, SubAssign, sub_assign, -);
+        lane_op!($T, Mul, mul, MulAssign, mul_assign, *);
+
+        impl<const W: usize> Div for $T<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn div(self, b: Self) -> Self {
+                self.zip(b, |a, b| a / b)
+            }
+        }
+
+        impl<const W: usize> Neg for $T<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn neg(self) -> Self {
+                self.map(|a| -a)
+            }
+        }
+    };
+}
+
+macro_rules! lane_op {
+    ($T:ident, $tr:ident, $m:ident, $tra:ident, $ma:ident, $op:tt) => {
+        impl<const W: usize> $tr for $T<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn $m(self, b: Self) -> Self {
+                let mut o = [0.0; W];
+                for i in 0..W {
+                    o[i] = self.0[i] $op b.0[i];
+                }
+                $T(o)
+            }
+        }
+        impl<const W: usize> $tra for $T<W> {
+            #[inline(always)]
+            fn $ma(&mut self, b: Self) {
+                for i in 0..W {
+                    self.0[i] = self.0[i] $op b.0[i];
+                }
+            }
+        }
+    };
+}
+
+lane_type_common!(Lanes);
+lane_type_common!(SoftLanes);
+
+/// The [`Arith`] methods both lane types share (inside an `impl Arith`).
+macro_rules! arith_common {
+    ($T:ident) => {
+        #[inline(always)]
+        fn any_nonzero(self) -> bool {
+            let mut any = false;
+            for x in self.0 {
+                any |= x != 0.0;
+            }
+            any
+        }
+        #[inline(always)]
+        fn where_nonzero(self, v: Self) -> Self {
+            let mut o = [0.0; W];
+            for i in 0..W {
+                o[i] = if self.0[i] != 0.0 { v.0[i] } else { 0.0 };
+            }
+            $T(o)
+        }
+        #[inline(always)]
+        fn c(x: f64) -> Self {
+            $T::splat(x as f32)
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            self.map(f32::abs)
+        }
+        #[inline(always)]
+        fn clamp_to(self, lo: Self, hi: Self) -> Self {
+            let mut o = [0.0; W];
+            for i in 0..W {
+                o[i] = self.0[i].max(lo.0[i]).min(hi.0[i]);
+            }
+            $T(o)
+        }
+    };
+}
+
+/// The [`LaneReal`] methods both lane types share (inside an `impl LaneReal`).
+macro_rules! lane_real_common {
+    ($T:ident) => {
+        const WIDTH: usize = W;
+        type Elem = f32;
+        type Arr<T: Copy> = [T; W];
+        #[inline(always)]
+        fn per_lane<T: Copy>(f: impl FnMut(usize) -> T) -> [T; W] {
+            std::array::from_fn(f)
+        }
+        #[inline(always)]
+        fn splat(x: f32) -> Self {
+            $T::splat(x)
+        }
+        #[inline(always)]
+        fn select(m: &Mask<Self>, a: Self, b: Self) -> Self {
+            $T::select(m, a, b)
+        }
+        #[inline(always)]
+        fn lane(&self, l: usize) -> f32 {
+            self.0[l]
+        }
+        #[inline(always)]
+        fn set_lane(&mut self, l: usize, x: f32) {
+            self.0[l] = x;
+        }
+    };
+}
+
+impl<const W: usize> Arith for Lanes<W> {
+    arith_common!(Lanes);
     #[inline(always)]
-    fn default() -> Self {
-        Lanes([0.0; W])
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        let mut o = [0.0; W];
+        for i in 0..W {
+            o[i] = self.0[i].mul_add(a.0[i], b.0[i]);
+        }
+        Lanes(o)
+    }
+    #[inline(always)]
+    fn tanh(self) -> Self {
+        self.map(crate::mathf::tanh)
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        self.sin_cos_per_lane()
+    }
+    #[inline(always)]
+    fn floor(self) -> Self {
+        self.map(f32::floor)
     }
 }
 
-impl<const W: usize, const S: bool> Lanes<W, S> {
+impl<const W: usize> LaneReal for Lanes<W> {
+    lane_real_common!(Lanes);
     #[inline(always)]
-    pub fn splat(x: f32) -> Self {
-        Lanes([x; W])
-    }
-
-    #[inline(always)]
-    pub fn map(self, f: impl Fn(f32) -> f32) -> Self {
-        let mut o = [0.0; W];
-        for (o, &a) in o.iter_mut().zip(&self.0) {
-            *o = f(a);
-        }
-        Lanes(o)
-    }
-
-    #[inline(always)]
-    pub fn zip(self, b: Self, f: impl Fn(f32, f32) -> f32) -> Self {
-        let mut o = [0.0; W];
-        for i in 0..W {
-            o[i] = f(self.0[i], b.0[i]);
-        }
-        Lanes(o)
-    }
-
-    /// `if m { a } else { b }` per lane.
-    #[inline(always)]
-    pub fn select(m: &Mask<W>, a: Self, b: Self) -> Self {
-        let mut o = [0.0; W];
-        for i in 0..W {
-            o[i] = if m[i] { a.0[i] } else { b.0[i] };
-        }
-        Lanes(o)
+    fn normals(ctr: &[[u32; W]; 4], key: &[[u32; W]; 2]) -> (Self, Self) {
+        let (ni, nw) = normals(&philox4x32_10_lanes(*ctr, *key));
+        (Lanes(ni), Lanes(nw))
     }
 }
 
-/// The per-lane `f32` forms: the `S = false` code, and the fallback of
-/// `S = true` (out of line: rare, and large once inlined).
-impl<const W: usize, const S: bool> Lanes<W, S> {
+/// The per-lane `f32` forms, the fallback of the emulated ones (out of
+/// line: rare, and large once inlined).
+impl<const W: usize> SoftLanes<W> {
     #[cold]
     #[inline(never)]
     fn mul_add_per_lane(self, a: Self, b: Self) -> Self {
@@ -77,7 +248,7 @@ impl<const W: usize, const S: bool> Lanes<W, S> {
         for i in 0..W {
             o[i] = self.0[i].mul_add(a.0[i], b.0[i]);
         }
-        Lanes(o)
+        SoftLanes(o)
     }
 
     #[cold]
@@ -91,190 +262,151 @@ impl<const W: usize, const S: bool> Lanes<W, S> {
     fn sin_cos_fallback(self) -> (Self, Self) {
         self.sin_cos_per_lane()
     }
-
-    #[inline(always)]
-    fn sin_cos_per_lane(self) -> (Self, Self) {
-        let (mut s, mut c) = ([0.0; W], [0.0; W]);
-        for i in 0..W {
-            (s[i], c[i]) = crate::mathf::sin_cos(self.0[i]);
-        }
-        (Lanes(s), Lanes(c))
-    }
 }
 
-macro_rules! lane_op {
-    ($tr:ident, $m:ident, $tra:ident, $ma:ident, $op:tt) => {
-        impl<const W: usize, const S: bool> $tr for Lanes<W, S> {
-            type Output = Self;
-            #[inline(always)]
-            fn $m(self, b: Self) -> Self {
-                let mut o = [0.0; W];
-                for i in 0..W {
-                    o[i] = self.0[i] $op b.0[i];
-                }
-                Lanes(o)
-            }
-        }
-        impl<const W: usize, const S: bool> $tra for Lanes<W, S> {
-            #[inline(always)]
-            fn $ma(&mut self, b: Self) {
-                for i in 0..W {
-                    self.0[i] = self.0[i] $op b.0[i];
-                }
-            }
-        }
-    };
-}
-lane_op!(Add, add, AddAssign, add_assign, +);
-lane_op!(Sub, sub, SubAssign, sub_assign, -);
-lane_op!(Mul, mul, MulAssign, mul_assign, *);
-
-impl<const W: usize, const S: bool> Div for Lanes<W, S> {
-    type Output = Self;
-    #[inline(always)]
-    fn div(self, b: Self) -> Self {
-        self.zip(b, |a, b| a / b)
-    }
-}
-
-impl<const W: usize, const S: bool> Neg for Lanes<W, S> {
-    type Output = Self;
-    #[inline(always)]
-    fn neg(self) -> Self {
-        self.map(|a| -a)
-    }
-}
-
-impl<const W: usize, const S: bool> Arith for Lanes<W, S> {
+impl<const W: usize> Arith for SoftLanes<W> {
+    arith_common!(SoftLanes);
     #[inline(always)]
     fn mul_add(self, a: Self, b: Self) -> Self {
         let mut o = [0.0; W];
-        if S {
-            let mut fallback = false;
-            for i in 0..W {
-                let (v, f) = soft_fma::fma(self.0[i], a.0[i], b.0[i]);
-                o[i] = v;
-                fallback |= f;
-            }
-            if fallback {
-                return self.mul_add_per_lane(a, b);
-            }
-        } else {
-            for i in 0..W {
-                o[i] = self.0[i].mul_add(a.0[i], b.0[i]);
-            }
-        }
-        Lanes(o)
-    }
-    #[inline(always)]
-    fn any_nonzero(self) -> bool {
-        let mut any = false;
-        for x in self.0 {
-            any |= x != 0.0;
-        }
-        any
-    }
-    #[inline(always)]
-    fn where_nonzero(self, v: Self) -> Self {
-        let mut o = [0.0; W];
+        let mut fallback = false;
         for i in 0..W {
-            o[i] = if self.0[i] != 0.0 { v.0[i] } else { 0.0 };
+            let (v, f) = soft_fma::fma(self.0[i], a.0[i], b.0[i]);
+            o[i] = v;
+            fallback |= f;
         }
-        Lanes(o)
-    }
-    #[inline(always)]
-    fn c(x: f64) -> Self {
-        Lanes::splat(x as f32)
+        if fallback {
+            return self.mul_add_per_lane(a, b);
+        }
+        SoftLanes(o)
     }
     #[inline(always)]
     fn tanh(self) -> Self {
-        if S {
-            let mut o = [0.0; W];
-            let mut fallback = false;
-            for i in 0..W {
-                let t = crate::mathf::tanh(Checked::new(self.0[i]));
-                o[i] = t.v;
-                fallback |= t.fallback;
-            }
-            if fallback {
-                return self.tanh_per_lane();
-            }
-            Lanes(o)
-        } else {
-            self.map(crate::mathf::tanh)
+        let mut o = [0.0; W];
+        let mut fallback = false;
+        for i in 0..W {
+            let t = crate::mathf::tanh(Checked::new(self.0[i]));
+            o[i] = t.v;
+            fallback |= t.fallback;
         }
+        if fallback {
+            return self.tanh_per_lane();
+        }
+        SoftLanes(o)
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        if S {
-            let (mut s, mut c) = ([0.0; W], [0.0; W]);
-            let mut fallback = false;
-            for i in 0..W {
-                let (si, ci) = crate::mathf::sin_cos(Checked::new(self.0[i]));
-                (s[i], c[i]) = (si.v, ci.v);
-                fallback |= si.fallback | ci.fallback;
-            }
-            if fallback {
-                return self.sin_cos_fallback();
-            }
-            (Lanes(s), Lanes(c))
-        } else {
-            self.sin_cos_per_lane()
+        let (mut s, mut c) = ([0.0; W], [0.0; W]);
+        let mut fallback = false;
+        for i in 0..W {
+            let (si, ci) = crate::mathf::sin_cos(Checked::new(self.0[i]));
+            (s[i], c[i]) = (si.v, ci.v);
+            fallback |= si.fallback | ci.fallback;
         }
+        if fallback {
+            return self.sin_cos_fallback();
+        }
+        (SoftLanes(s), SoftLanes(c))
     }
     #[inline(always)]
     fn floor(self) -> Self {
-        if S {
-            self.map(soft_fma::floor)
-        } else {
-            self.map(f32::floor)
-        }
+        self.map(soft_fma::floor)
     }
+}
+
+impl<const W: usize> LaneReal for SoftLanes<W> {
+    lane_real_common!(SoftLanes);
     #[inline(always)]
-    fn abs(self) -> Self {
-        self.map(f32::abs)
+    fn normals(ctr: &[[u32; W]; 4], key: &[[u32; W]; 2]) -> (Self, Self) {
+        let (ni, nw) = normals_checked(&philox4x32_10_lanes(*ctr, *key));
+        (SoftLanes(ni), SoftLanes(nw))
     }
-    #[inline(always)]
-    fn clamp_to(self, lo: Self, hi: Self) -> Self {
-        let mut o = [0.0; W];
-        for i in 0..W {
-            o[i] = self.0[i].max(lo.0[i]).min(hi.0[i]);
-        }
-        Lanes(o)
+}
+
+/// The two standard normals per lane of one noise block (current, speed):
+/// `noise_normals` along the lanes, in `f32` (the same bits).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
+fn normals<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    let (mut ni, mut nw) = ([0.0; W], [0.0; W]);
+    for l in 0..W {
+        ni[l] = box_muller(
+            u32_to_open_uniform_f32(words[0][l]),
+            u32_to_uniform_f32(words[1][l]),
+        );
+        nw[l] = box_muller(
+            u32_to_open_uniform_f32(words[2][l]),
+            u32_to_uniform_f32(words[3][l]),
+        );
     }
+    (ni, nw)
+}
+
+/// [`normals`] with the emulated multiply-adds of the baseline build
+/// ([`SoftLanes`], [`super::soft_fma`]), and its `f32` form for the rare block that
+/// needs the fallback.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn normals_checked<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    let (mut ni, mut nw) = ([0.0; W], [0.0; W]);
+    let mut fallback = false;
+    for l in 0..W {
+        let x = box_muller(
+            Checked::new(u32_to_open_uniform_f32(words[0][l])),
+            Checked::new(u32_to_uniform_f32(words[1][l])),
+        );
+        let y = box_muller(
+            Checked::new(u32_to_open_uniform_f32(words[2][l])),
+            Checked::new(u32_to_uniform_f32(words[3][l])),
+        );
+        (ni[l], nw[l]) = (x.v, y.v);
+        fallback |= x.fallback | y.fallback;
+    }
+    if fallback {
+        return normals_fallback(words);
+    }
+    (ni, nw)
+}
+
+#[cold]
+#[inline(never)]
+fn normals_fallback<const W: usize>(words: &[[u32; W]; 4]) -> ([f32; W], [f32; W]) {
+    normals(words)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// Both forms of every operation, `S = false` and the emulated `S = true`.
-    fn every_lane_is_the_scalar_function_with<const S: bool>() {
-        let xs: [f32; 16] = std::array::from_fn(|i| (i as f32 - 7.5) * 0.37);
-        let l = Lanes::<16, S>(xs);
-        let (s, c) = l.sin_cos();
-        let fma = l.mul_add(l, Lanes::splat(0.1));
-        for i in 0..16 {
-            assert_eq!(l.tanh().0[i].to_bits(), crate::mathf::tanh(xs[i]).to_bits());
-            let (se, ce) = crate::mathf::sin_cos(xs[i]);
-            assert_eq!(
-                (s.0[i].to_bits(), c.0[i].to_bits()),
-                (se.to_bits(), ce.to_bits())
-            );
-            assert_eq!(fma.0[i].to_bits(), xs[i].mul_add(xs[i], 0.1).to_bits());
-            assert_eq!((l / l.abs()).0[i], xs[i] / xs[i].abs());
-        }
-        let m: Mask<16> = std::array::from_fn(|i| i % 3 == 0);
-        let sel = Lanes::select(&m, l, -l);
-        for i in 0..16 {
-            assert_eq!(sel.0[i], if i % 3 == 0 { xs[i] } else { -xs[i] });
-        }
+    /// Both lane types, [`Lanes`] and the emulated [`SoftLanes`].
+    macro_rules! every_lane_is_the_scalar_function_with {
+        ($T:ident) => {{
+            let xs: [f32; 16] = std::array::from_fn(|i| (i as f32 - 7.5) * 0.37);
+            let l = $T::<16>(xs);
+            let (s, c) = l.sin_cos();
+            let fma = l.mul_add(l, $T::splat(0.1));
+            for i in 0..16 {
+                assert_eq!(l.tanh().0[i].to_bits(), crate::mathf::tanh(xs[i]).to_bits());
+                let (se, ce) = crate::mathf::sin_cos(xs[i]);
+                assert_eq!(
+                    (s.0[i].to_bits(), c.0[i].to_bits()),
+                    (se.to_bits(), ce.to_bits())
+                );
+                assert_eq!(fma.0[i].to_bits(), xs[i].mul_add(xs[i], 0.1).to_bits());
+                assert_eq!((l / l.abs()).0[i], xs[i] / xs[i].abs());
+            }
+            let m: [bool; 16] = std::array::from_fn(|i| i % 3 == 0);
+            let sel = $T::select(&m, l, -l);
+            for i in 0..16 {
+                assert_eq!(sel.0[i], if i % 3 == 0 { xs[i] } else { -xs[i] });
+            }
+        }};
     }
 
     #[test]
     fn every_lane_is_the_scalar_function() {
-        every_lane_is_the_scalar_function_with::<false>();
-        every_lane_is_the_scalar_function_with::<true>();
+        every_lane_is_the_scalar_function_with!(Lanes);
+        every_lane_is_the_scalar_function_with!(SoftLanes);
     }
 
     /// The emulated forms' fallbacks: a lane that needs `f32::mul_add`
@@ -285,9 +417,9 @@ mod tests {
         let mut xs: [f32; 16] = std::array::from_fn(|i| (i as f32 - 7.5) * 0.41);
         xs[5] = 3e-39; // tanh: a subnormal reduced argument (without flushing)
         xs[9] = f32::NAN;
-        let l = Lanes::<16, true>(xs);
+        let l = SoftLanes::<16>(xs);
         let (t, (s, c)) = (l.tanh(), l.sin_cos());
-        let fma = l.mul_add(Lanes::splat(1e-3), Lanes::splat(-1e-41));
+        let fma = l.mul_add(SoftLanes::splat(1e-3), SoftLanes::splat(-1e-41));
         for i in 0..16 {
             let want = [
                 crate::mathf::tanh(xs[i]),
@@ -302,5 +434,38 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The baseline build's noise (emulated multiply-adds) draws the bits
+    /// of the `f32` one, on 200,000 lanes of Philox words. The comparison
+    /// is of the emulated values: blocks that take the fallback (none
+    /// here) compute `normals` itself.
+    #[test]
+    fn checked_normals_are_the_f32_normals() {
+        let mut rng = crate::rng::RunRng::new(7, 0, 0);
+        let mut fallbacks = 0;
+        for _ in 0..12_500 {
+            let words: [[u32; 16]; 4] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.next_u32()));
+            let (a, b) = normals_checked(&words);
+            let (c, d) = normals(&words);
+            for l in 0..16 {
+                assert_eq!(a[l].to_bits(), c[l].to_bits(), "current, lane {l}");
+                assert_eq!(b[l].to_bits(), d[l].to_bits(), "speed, lane {l}");
+            }
+            let flagged = (0..16).any(|l| {
+                let bm = |k: usize| {
+                    box_muller(
+                        Checked::new(u32_to_open_uniform_f32(words[k][l])),
+                        Checked::new(u32_to_uniform_f32(words[k + 1][l])),
+                    )
+                    .fallback
+                };
+                bm(0) || bm(2)
+            });
+            fallbacks += flagged as usize;
+        }
+        eprintln!("normals: {fallbacks} of 12500 blocks took the fallback");
+        assert!(fallbacks < 12_500, "every block took the fallback");
     }
 }

@@ -1,7 +1,8 @@
 //! The CPU kernel, SIMD across platoons: [`kernel::Batch`] steps
-//! [`SimdLevel::lanes`] runs together in struct-of-arrays form
-//! ([`lanes::Lanes`]): two AVX-512 registers of `f32` per model variable,
-//! or two AVX2 registers (measured best in `BENCHMARKS.md`).
+//! [`SimdLevel::lanes`] runs together in struct-of-arrays form: the one step
+//! loop (`sim::platoon_sim::Platoons`) over [`lanes::Lanes`], two AVX-512
+//! registers of `f32` per model variable, or two AVX2 registers (measured
+//! best in `BENCHMARKS.md`).
 //!
 //! One shipped binary (plain x86-64, no `target-cpu=native`) compiles the
 //! kernel three times: for AVX-512, for AVX2 and for the baseline (SSE2), and
@@ -11,13 +12,16 @@
 //! `mul_add` (the FMA instruction on AVX2/AVX-512; on the x86-64 baseline,
 //! which has no FMA instruction, the `f64` emulation of [`soft_fma`] across
 //! the lanes, with `f32::mul_add` for the rare inputs it could round
-//! differently: the same bits; tested).
+//! differently: the same bits; tested). That emulation is a lane type of its
+//! own, [`lanes::SoftLanes`], so the loop never names it.
 
 pub mod kernel;
 pub mod lanes;
 pub mod soft_fma;
 
 use super::{BatchConfig, Lane, LaneMetrics};
+use crate::lane::LaneReal;
+use lanes::{Lanes, SoftLanes};
 
 /// Platoons per batch: one AVX-512 register of `f32`, two of AVX2.
 pub const LANES: usize = 32;
@@ -76,8 +80,8 @@ impl SimdLevel {
     /// arrays at this level [bytes] (see [`kernel::bytes_per_vehicle_step`]).
     pub fn bytes_per_vehicle_step(self) -> usize {
         match self {
-            SimdLevel::Avx512 => kernel::bytes_per_vehicle_step::<32>(),
-            SimdLevel::Avx2 | SimdLevel::Baseline => kernel::bytes_per_vehicle_step::<16>(),
+            SimdLevel::Avx512 => kernel::bytes_per_vehicle_step::<Lanes<32>>(),
+            SimdLevel::Avx2 | SimdLevel::Baseline => kernel::bytes_per_vehicle_step::<Lanes<16>>(),
         }
     }
 
@@ -176,35 +180,33 @@ pub fn run_batch(cfg: &BatchConfig, lanes: &[Lane], level: SimdLevel) -> Vec<Lan
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         SimdLevel::Avx2 => unsafe { run_avx2(cfg, lanes) },
-        _ => run_generic::<16, BASELINE_EMULATES_FMA>(cfg, lanes),
+        _ if BASELINE_EMULATES_FMA => run_generic::<SoftLanes<16>>(cfg, lanes),
+        _ => run_generic::<Lanes<16>>(cfg, lanes),
     }
 }
 
-/// Whether the baseline build computes `mul_add` with the `f64` emulation
-/// of [`soft_fma`] (x86-64 without FMA in the build: SSE2, where
-/// `f32::mul_add` is a library call per lane) rather than `f32::mul_add`
-/// (other architectures, whose baseline has an FMA instruction).
+/// Whether the baseline build runs on [`SoftLanes`], whose `mul_add` is the
+/// `f64` emulation of [`soft_fma`] (x86-64 without FMA in the build: SSE2,
+/// where `f32::mul_add` is a library call per lane), rather than on
+/// [`Lanes`] (other architectures, whose baseline has an FMA instruction).
 pub const BASELINE_EMULATES_FMA: bool =
     cfg!(all(target_arch = "x86_64", not(target_feature = "fma")));
 
 #[inline(always)]
-fn run_generic<const W: usize, const S: bool>(
-    cfg: &BatchConfig,
-    lanes: &[Lane],
-) -> Vec<LaneMetrics> {
-    kernel::Batch::<W, S>::new(cfg, lanes).run()
+fn run_generic<L: LaneReal>(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
+    kernel::Batch::<L>::new(cfg, lanes).run()
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx512(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic::<32, false>(cfg, lanes)
+    run_generic::<Lanes<32>>(cfg, lanes)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_avx2(cfg: &BatchConfig, lanes: &[Lane]) -> Vec<LaneMetrics> {
-    run_generic::<16, false>(cfg, lanes)
+    run_generic::<Lanes<16>>(cfg, lanes)
 }
 
 #[cfg(test)]

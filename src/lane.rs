@@ -1,0 +1,106 @@
+//! [`LaneReal`]: the number type the step loop (`sim::platoon_sim::Platoons`)
+//! is generic over. A value holds one model variable of
+//! [`LaneReal::WIDTH`] platoons, one per lane: the scalar floats (`f64`,
+//! `f32`, the counting float) are the one-lane case, the SIMD kernel's
+//! `engine::simd::Lanes` (and the baseline build's `SoftLanes`) hold 16 or
+//! 32. What differs between lanes is data: masks ([`Mask`]) and `select`.
+
+use crate::real::{Arith, Real};
+use crate::rng::{box_muller, philox4x32_10, RngReal};
+use std::ops::{Index, IndexMut};
+
+/// One `bool` per lane of `L`.
+pub type Mask<L> = <L as LaneReal>::Arr<bool>;
+
+/// What the step loop needs beyond [`Arith`]: the lanes, one at a time.
+pub trait LaneReal: Arith {
+    /// Platoons per value.
+    const WIDTH: usize;
+    /// One lane's value.
+    type Elem: RngReal;
+    /// One `T` per lane (`[T; WIDTH]`).
+    type Arr<T: Copy>: Copy + Index<usize, Output = T> + IndexMut<usize>;
+    /// `[f(0), .., f(WIDTH - 1)]`.
+    fn per_lane<T: Copy>(f: impl FnMut(usize) -> T) -> Self::Arr<T>;
+    /// `x` in every lane.
+    fn splat(x: Self::Elem) -> Self;
+    /// `if m { a } else { b }` per lane.
+    fn select(m: &Mask<Self>, a: Self, b: Self) -> Self;
+    fn lane(&self, l: usize) -> Self::Elem;
+    fn set_lane(&mut self, l: usize, x: Self::Elem);
+    /// Lane `l` in `f64` (what the supervisor and the monitors read).
+    #[inline(always)]
+    fn lane_f64(&self, l: usize) -> f64 {
+        self.lane(l).f64()
+    }
+    /// The two standard normals per lane of a sensor-noise block from the
+    /// Philox counter and key words of each lane: current, speed
+    /// (`sim::platoon_sim::noise_normals` along the lanes, the same bits).
+    fn normals(ctr: &[Self::Arr<u32>; 4], key: &[Self::Arr<u32>; 2]) -> (Self, Self);
+}
+
+/// The largest `T` not above `x` (NaN for NaN): a `T` value within it is
+/// within `x` in `f64`. (`T::c` rounds to nearest; only a narrower `T` can
+/// land above, and then one step down is the answer.)
+pub fn at_most<T: Real>(x: f64) -> T {
+    let y = T::c(x);
+    if y.f64() > x {
+        T::c(f64::from((x as f32).next_down()))
+    } else {
+        y
+    }
+}
+
+/// The scalar floats: one lane.
+impl<T: RngReal> LaneReal for T {
+    const WIDTH: usize = 1;
+    type Elem = T;
+    type Arr<U: Copy> = [U; 1];
+    #[inline(always)]
+    fn per_lane<U: Copy>(mut f: impl FnMut(usize) -> U) -> [U; 1] {
+        [f(0)]
+    }
+    #[inline(always)]
+    fn splat(x: T) -> T {
+        x
+    }
+    #[inline(always)]
+    fn select(m: &[bool; 1], a: T, b: T) -> T {
+        if m[0] {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn lane(&self, _l: usize) -> T {
+        *self
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, _l: usize, x: T) {
+        *self = x;
+    }
+    #[inline(always)]
+    fn normals(ctr: &[[u32; 1]; 4], key: &[[u32; 1]; 2]) -> (T, T) {
+        let w = philox4x32_10(ctr.map(|c| c[0]), key.map(|k| k[0]));
+        (
+            box_muller(T::open_uniform_from_u32(w[0]), T::uniform_from_u32(w[1])),
+            box_muller(T::open_uniform_from_u32(w[2]), T::uniform_from_u32(w[3])),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn at_most_rounds_down_in_narrow_types_only() {
+        for x in [0.1, 0.3, 1.0 / 3.0, 2.5, 1e-3, 7.77e5] {
+            let y: f32 = at_most(x);
+            assert!(y as f64 <= x && (y.next_up() as f64) > x, "{x}");
+            assert_eq!(at_most::<f64>(x), x);
+        }
+        assert!(at_most::<f32>(f64::NAN).is_nan());
+    }
+}
