@@ -24,7 +24,7 @@ fn main() {
     let _ = vehicle_derivatives(&vc, &inp, &s);
     let der = counted();
     let spec = platoon::sim::ScenarioSpec::seed(platoon::sim::ScenarioName::Normal).run;
-    let total = platoon::engine::flops::flops_per_vehicle_step(&spec, 1000);
+    let total = platoon::engine::flops::flops_per_vehicle_step(&spec, spec.lane_inputs(), 1000);
     println!(
         "vehicle_derivatives: {der} FLOP; x4 RK4 stages = {}; whole step per vehicle: {total:.0}",
         4 * der

@@ -400,31 +400,25 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
     }
     out[input::RUN_LO] = draw.run as u32;
     out[input::RUN_HI] = (draw.run >> 32) as u32;
-    let (noise_i, noise_w) = cfg.noise_std;
-    match lane.policy {
-        Some(p) => {
-            out[input::POLICY] = p.id();
-            out[input::NOISE] = u32::from(noise_i > 0.0 || noise_w > 0.0);
-            if draw.faults.len() > MAX_FAULTS {
-                return Err(Error::Other(format!(
-                    "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
-                    draw.run,
-                    draw.faults.len()
-                )));
-            }
-            out[input::N_FAULTS] = draw.faults.len() as u32;
-            let base = LANE_INPUT_HEADER_WORDS + 4 * n * WHEEL_DRIVE_WORDS;
-            for (k, f) in draw.faults.iter().enumerate() {
-                let at = base + k * FAULT_WORDS;
-                out[at..at + FAULT_WORDS].copy_from_slice(&encode_fault(f, cfg.template.dt)?);
-            }
-        }
-        None => {
-            // the fault-free, noise-free reference
-            out[input::POLICY] = crate::reconfig::Policy::None.id();
-        }
+    // what the CPU batch steps too (the reference lane: no faults, no
+    // noise, policy `none`)
+    let inputs = cfg.lane_inputs(lane);
+    out[input::POLICY] = inputs.policy.id();
+    out[input::NOISE] = u32::from(inputs.noise.is_some());
+    if inputs.faults.len() > MAX_FAULTS {
+        return Err(Error::Other(format!(
+            "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
+            draw.run,
+            inputs.faults.len()
+        )));
     }
-    for (v, wheels) in draw.plant.iter().enumerate() {
+    out[input::N_FAULTS] = inputs.faults.len() as u32;
+    let base = LANE_INPUT_HEADER_WORDS + 4 * n * WHEEL_DRIVE_WORDS;
+    for (k, f) in inputs.faults.iter().enumerate() {
+        let at = base + k * FAULT_WORDS;
+        out[at..at + FAULT_WORDS].copy_from_slice(&encode_fault(f, cfg.template.dt)?);
+    }
+    for (v, wheels) in inputs.plant.unwrap_or_default().iter().enumerate() {
         for (j, m) in wheels.iter().enumerate() {
             let d = WheelDrive::<f32>::from_params(m);
             let at = LANE_INPUT_HEADER_WORDS + (4 * v + j) * WHEEL_DRIVE_WORDS;
