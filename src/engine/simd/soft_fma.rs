@@ -27,7 +27,7 @@
 //!   fallback makes that independent of which operand order LLVM emits.)
 //!
 //! [`fma`] returns the result and whether the lane needs that fallback; the
-//! callers ([`super::lanes::Lanes`] with `S = true`) compute all lanes,
+//! callers ([`super::lanes::SoftLanes`]) compute all lanes,
 //! and recompute the whole vector with `f32::mul_add` in the rare case that
 //! any lane needs it. [`Checked`] carries the flag through [`crate::mathf`]'s
 //! functions, so `tanh` and `sin_cos` vectorise the same way.
