@@ -103,4 +103,28 @@ mod tests {
         }
         assert!(at_most::<f32>(f64::NAN).is_nan());
     }
+
+    /// The one-lane `normals` are `noise_normals` of the run's stream, in
+    /// both precisions (the counter layout and the key words included).
+    #[test]
+    fn scalar_normals_are_the_noise_normals() {
+        use crate::rng::{seed_key, stream_counter, streams};
+        use crate::sim::platoon_sim::noise_normals;
+        fn check<T: RngReal>(seed: u64, run: u64, block: u32) {
+            let c = stream_counter(run, streams::SENSOR_NOISE, block);
+            let k = seed_key(seed);
+            let (a, b) = T::normals(&c.map(|w| [w]), &k.map(|w| [w]));
+            let (x, y) = noise_normals::<T>(seed, run, block);
+            assert_eq!(
+                (a.f64().to_bits(), b.f64().to_bits()),
+                (x.f64().to_bits(), y.f64().to_bits())
+            );
+        }
+        for (seed, run) in [(0, 0), (5, 17), (u64::MAX, 1 << 40)] {
+            for block in [0, 1, 12_345, u32::MAX] {
+                check::<f32>(seed, run, block);
+                check::<f64>(seed, run, block);
+            }
+        }
+    }
 }

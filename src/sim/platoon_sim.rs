@@ -114,12 +114,6 @@ pub fn noise_normals<R: RngReal>(seed: u64, run: u64, block: u32) -> (R, R) {
     )
 }
 
-/// X gap between vehicles `a` (ahead) and `b`, exact in the split representation.
-#[inline(always)]
-pub fn gap<R: crate::real::Arith>(a: &SplitState<R>, b: &SplitState<R>) -> R {
-    (a.hi[X] - b.hi[X]) + (a.lo[X] - b.lo[X])
-}
-
 impl RunSpec {
     /// Steps per diagnosis sample.
     pub fn steps_per_sample(&self) -> u64 {
@@ -641,7 +635,7 @@ impl<L: LaneReal> Platoons<L> {
         for v in 0..self.n {
             let xd = x_speed(&self.state[v]);
             let sp = &self.split[v];
-            // `gap`, exact in the split representation
+            // the X gap to the predecessor, exact in the split representation
             let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
             // the predecessor's command itself where none of its wheels is freed
             let none_freed: Mask<L> = L::per_lane(|l| pm.lane(l) == L::Elem::c(0.0));
@@ -883,8 +877,8 @@ impl<L: LaneReal> Platoons<L> {
                 t,
                 |v| (exact(v, X), exact(v, Y), state[v][THETA].lane_f64(l)),
                 |v| in_lane(state[v][Y].lane(l), hw, hlw),
-                // `gap` on lane `l` alone (on `Lanes` it would compute every
-                // lane for each one)
+                // the X gap as in `command_voltages`, on lane `l` alone (on
+                // `Lanes` it would compute every lane for each one)
                 |a, b| {
                     let (pa, pb) = (&split[a], &split[b]);
                     ((pa.hi[X].lane(l) - pb.hi[X].lane(l)) + (pa.lo[X].lane(l) - pb.lo[X].lane(l)))
@@ -924,7 +918,6 @@ impl<R: Real> StepObserver<R> for Option<Audit> {
 /// energy audit.
 pub struct PlatoonSim<R: RngReal> {
     p: Platoons<R>,
-    steps_per_sample: u64,
     audit: Option<Audit>,
 }
 
@@ -937,7 +930,6 @@ impl<R: RngReal> PlatoonSim<R> {
     pub fn with_lane(template: &RunSpec, lane: LaneInputs) -> Self {
         PlatoonSim {
             p: Platoons::new(template, &[lane]),
-            steps_per_sample: template.steps_per_sample(),
             audit: None,
         }
     }
@@ -979,7 +971,7 @@ impl<R: RngReal> PlatoonSim<R> {
         self.p.time()
     }
     pub fn is_diagnosis_sample(&self) -> bool {
-        self.p.step.is_multiple_of(self.steps_per_sample)
+        self.p.step.is_multiple_of(self.p.steps_per_sample)
     }
     pub fn diverged(&self) -> bool {
         self.p.diverged[0]

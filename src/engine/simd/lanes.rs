@@ -436,6 +436,32 @@ mod tests {
         }
     }
 
+    /// Both lane types' `normals` are the one-lane `f32` ones, lane by
+    /// lane, each lane under its own key and run.
+    #[test]
+    fn lane_normals_are_the_scalar_normals() {
+        let mut rng = crate::rng::RunRng::new(11, 0, 0);
+        for _ in 0..200 {
+            let ctr: [[u32; 16]; 4] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.next_u32()));
+            let key: [[u32; 16]; 2] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.next_u32()));
+            let (a, b) = Lanes::<16>::normals(&ctr, &key);
+            let (c, d) = SoftLanes::<16>::normals(&ctr, &key);
+            for l in 0..16 {
+                let (x, y) = <f32 as LaneReal>::normals(&ctr.map(|w| [w[l]]), &key.map(|k| [k[l]]));
+                assert_eq!(
+                    (a.0[l].to_bits(), b.0[l].to_bits()),
+                    (x.to_bits(), y.to_bits())
+                );
+                assert_eq!(
+                    (c.0[l].to_bits(), d.0[l].to_bits()),
+                    (x.to_bits(), y.to_bits())
+                );
+            }
+        }
+    }
+
     /// The baseline build's noise (emulated multiply-adds) draws the bits
     /// of the `f32` one, on 200,000 lanes of Philox words. The comparison
     /// is of the emulated values: blocks that take the fallback (none
