@@ -697,33 +697,27 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
     let head = &mut view_mut::<GpuLaneInputHead>(head)[0];
     head.run_lo = draw.run as u32;
     head.run_hi = (draw.run >> 32) as u32;
-    let (noise_i, noise_w) = cfg.noise_std;
-    match lane.policy {
-        Some(p) => {
-            head.policy = p.id();
-            head.noise = u32::from(noise_i > 0.0 || noise_w > 0.0);
-            if draw.faults.len() > MAX_FAULTS {
-                return Err(Error::gpu(
-                    GpuFailure::Batch,
-                    format!(
-                        "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
-                        draw.run,
-                        draw.faults.len()
-                    ),
-                ));
-            }
-            head.n_faults = draw.faults.len() as u32;
-            for (f, slot) in draw.faults.iter().zip(view_mut::<GpuFault>(faults)) {
-                *slot = gpu_fault(f, cfg.template.dt)?;
-            }
-        }
-        None => {
-            // the fault-free, noise-free reference
-            head.policy = crate::reconfig::Policy::None.id();
-        }
+    // what the CPU batch steps too (the reference lane: no faults, no
+    // noise, policy `none`)
+    let inputs = cfg.lane_inputs(lane);
+    head.policy = inputs.policy.id();
+    head.noise = u32::from(inputs.noise.is_some());
+    if inputs.faults.len() > MAX_FAULTS {
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!(
+                "run {}: {} faults, the GPU backend holds at most {MAX_FAULTS} per platoon",
+                draw.run,
+                inputs.faults.len()
+            ),
+        ));
+    }
+    head.n_faults = inputs.faults.len() as u32;
+    for (f, slot) in inputs.faults.iter().zip(view_mut::<GpuFault>(faults)) {
+        *slot = gpu_fault(f, cfg.template.dt)?;
     }
     let plant = view_mut::<GpuWheelDrive>(plant);
-    for (v, wheels) in draw.plant.iter().enumerate() {
+    for (v, wheels) in inputs.plant.unwrap_or_default().iter().enumerate() {
         for (j, m) in wheels.iter().enumerate() {
             plant[4 * v + j] = wheel_drive(&WheelDrive::<f32>::from_params(m));
         }

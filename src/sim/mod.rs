@@ -7,6 +7,6 @@ pub mod scenario;
 pub mod step_check;
 pub mod supervisor;
 
-pub use platoon_sim::{PlatoonSim, RunSpec, SensorNoise};
+pub use platoon_sim::{LaneInputs, PlatoonSim, Platoons, RunSpec, SensorNoise};
 pub use scenario::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
 pub use supervisor::{Detection, Monitor, Reconfiguration};
