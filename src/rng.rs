@@ -645,7 +645,7 @@ mod tests {
 
     /// The WGSL `mulhilo` builds the high word from 16-bit limbs; this is the
     /// same arithmetic in Rust, checked against the 64-bit product (the GPU
-    /// test in `tests/philox.rs` checks the shader itself).
+    /// test in `tests/it/philox.rs` checks the shader itself).
     fn mulhilo_limbs(a: u32, b: u32) -> (u32, u32) {
         let (a0, a1) = (a & 0xffff, a >> 16);
         let (b0, b1) = (b & 0xffff, b >> 16);

@@ -96,9 +96,12 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
     )
 }
 
-/// rayon over batches of lanes; `threads = None` uses rayon's global pool.
+/// Stack of each worker thread of the CPU backend [bytes].
+pub const KERNEL_STACK_BYTES: usize = 64 << 20;
+
+/// rayon over batches of lanes, on a pool of its own.
 pub struct CpuBackend {
-    pool: Option<rayon::ThreadPool>,
+    pool: rayon::ThreadPool,
     kernel: CpuKernel,
 }
 
@@ -109,15 +112,15 @@ impl CpuBackend {
     }
 
     pub fn with_kernel(threads: Option<usize>, kernel: CpuKernel) -> crate::Result<Self> {
-        let pool = match threads {
-            None => None,
-            Some(t) => Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t.max(1))
-                    .build()
-                    .map_err(|e| crate::Error::Other(format!("thread pool: {e}")))?,
-            ),
-        };
+        // an own pool in every case, for its stack: an unoptimised build
+        // keeps every temporary of the written-out step in its frame, more
+        // than rayon's default 2 MiB (0 threads: rayon's default count,
+        // `RAYON_NUM_THREADS` or one per CPU)
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.map_or(0, |t| t.max(1)))
+            .stack_size(KERNEL_STACK_BYTES)
+            .build()
+            .map_err(|e| crate::Error::Other(format!("thread pool: {e}")))?;
         Ok(CpuBackend { pool, kernel })
     }
 
@@ -126,10 +129,7 @@ impl CpuBackend {
     }
 
     pub fn threads(&self) -> usize {
-        self.pool
-            .as_ref()
-            .map(|p| p.current_num_threads())
-            .unwrap_or_else(rayon::current_num_threads)
+        self.pool.current_num_threads()
     }
 }
 
@@ -153,10 +153,7 @@ impl Backend for CpuBackend {
                 .flat_map_iter(|group| simd::run_batch(cfg, group, level))
                 .collect(),
         };
-        Ok(match &self.pool {
-            Some(p) => p.install(work),
-            None => work(),
-        })
+        Ok(self.pool.install(work))
     }
     fn bytes_per_vehicle_step(&self, _vehicles: usize) -> Option<f64> {
         match self.kernel {

@@ -25,7 +25,7 @@
 //! started except the push of a (rare) event record.
 //!
 //! Where the loop skips work, it is work that would change nothing (and so
-//! the bits are those of the plain loop; `tests/simd_parity.rs`): a lane's
+//! the bits are those of the plain loop; `tests/it/simd_parity.rs`): a lane's
 //! fault effects are re-evaluated only from [`Fault::next_change`] on, a
 //! vehicle's fault- and configuration-dependent inputs only when those
 //! changed (`inputs_stale`), the `tau` faults are asked once per step

@@ -348,7 +348,7 @@ fn wgsl_noise_normals_match_rust() {
         let (ni, nw) = noise_normals::<f32>(seed, run, block);
         for (k, want) in [ni, nw].into_iter().enumerate() {
             let got = f32::from_bits(out[2 * c + k]);
-            // the bound of tests/philox.rs: WGSL bounds cos on [-pi, pi] to
+            // the bound of tests/it/philox.rs: WGSL bounds cos on [-pi, pi] to
             // 2^-11 absolute, times |sqrt(-2 ln u1)| <= 5.8
             let err = (got - want).abs();
             worst = worst.max(err);

@@ -555,7 +555,7 @@ fn ctrl_c_exits_130_keeps_chunks_and_resume_gives_the_same_bytes_and_its_own_rat
 #[test]
 fn report_html_escapes_the_campaign_description() {
     // (a campaign name may hold only ASCII letters, digits, `_`, `-` and `.`:
-    // nothing HTML would read, and `<` is refused, tests/bad_input.rs; the
+    // nothing HTML would read, and `<` is refused, tests/it/bad_input.rs; the
     // report escapes it all the same)
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("evil.toml");

@@ -445,7 +445,7 @@ fn control_tables_and_the_scenario_flag_turn_lane_keeping_on() {
 /// whose faults make open-loop vehicles leave the lane and lane keeping
 /// steer every step. Outcome class and progress ratio (within 1e-3) agree
 /// on every row; the GPU's `fma` and `m_sin_cos` need not round as the
-/// CPU's do, so the comparison is that of `tests/gpu_parity.rs`.
+/// CPU's do, so the comparison is that of `tests/it/gpu_parity.rs`.
 #[cfg(feature = "gpu")]
 #[test]
 fn lane_keeping_gpu_agrees_with_the_cpu_backend() {

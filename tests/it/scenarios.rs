@@ -94,7 +94,7 @@ fn faulty_r1_fires_at_once_leader_leaves_lane_and_is_overtaken_off_the_road() {
     );
     // the paper's negative gap: vehicle 2, which lost the departed leader
     // and drives on the leader's profile, overtakes it while it is off the
-    // road (see tests/platoon_control.rs for the details)
+    // road (see tests/it/platoon_control.rs for the details)
     let (x1, x2) = (column(&r, "veh1.X"), column(&r, "veh2.X"));
     let k = (0..x1.len())
         .find(|&k| x1[k] < x2[k])

@@ -4,7 +4,7 @@
 //! The step is `sim::platoon_sim::Platoons<L>::step`, the loop the scalar
 //! `PlatoonSim` runs too, over [`super::lanes::Lanes`] (or the baseline
 //! build's [`super::lanes::SoftLanes`]), so every lane reproduces the
-//! scalar run bit for bit (tested in `tests/simd_parity.rs`). This module
+//! scalar run bit for bit (tested in `tests/it/simd_parity.rs`). This module
 //! adds what a batch needs around it: the lanes' inputs from a campaign's
 //! draws ([`BatchConfig::lane_inputs`]), the floating-point mode, and each
 //! lane's [`LaneMetrics`], taken when it diverges or at the horizon.
