@@ -352,3 +352,32 @@ pub(crate) fn concatenate(
         .map_err(|e| Error::Other(format!("{name}: {e}")))?;
     f.sync_all().map_err(|e| Error::io(name, e))
 }
+
+/// The `runs.csv` record of (`run`, `policy`) in `path`, as written (the
+/// fields' text), or `None` when the file has no such row. Streams the file.
+pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
+    let mut rdr =
+        csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let h: Vec<String> = rdr
+        .headers()
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if h != RUNS_COLUMNS {
+        return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
+    }
+    let (run_s, pol) = (run.to_string(), policy.name());
+    for r in rdr.records() {
+        let r = r.map_err(|e| Error::Input {
+            path: path.to_path_buf(),
+            line: e.position().map(|p| p.line() as usize).unwrap_or(0),
+            column: 1,
+            message: e.to_string(),
+        })?;
+        if &r[0] == run_s.as_str() && &r[1] == pol {
+            return Ok(Some(r.iter().map(String::from).collect()));
+        }
+    }
+    Ok(None)
+}

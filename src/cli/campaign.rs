@@ -1,7 +1,7 @@
 //! `platoon campaign run FILE`.
 
 use super::{BackendChoice, CpuKernelChoice};
-use platoon::campaign::{run_campaign, CampaignSpec, RunOptions};
+use platoon::campaign::{merge, run_campaign, CampaignSpec, RunOptions};
 use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
 use platoon::reconfig::ReconfigurationPolicy;
@@ -20,6 +20,27 @@ pub enum CampaignCommand {
     Validate(ValidateArgs),
     /// Merges shard outputs into the result a single run would have given.
     Merge(MergeArgs),
+    /// Re-creates one run of a finished or merged campaign output and
+    /// records it in full (timeseries.csv, summary.json, plots), as `scenario` does.
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    /// A finished or merged campaign output folder (its manifest is verified).
+    dir: PathBuf,
+    /// The run index (0-based, as in runs.csv).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
+    run: u64,
+    /// The policy (default: the campaign's first).
+    #[arg(long)]
+    policy: Option<String>,
+    /// Output folder (default: a new folder under results/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Skip the SVG plots.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -360,11 +381,85 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
         CampaignCommand::Run(a) => run_cmd(a),
         CampaignCommand::Validate(a) => validate_cmd(a),
         CampaignCommand::Merge(a) => merge_cmd(a),
+        CampaignCommand::Replay(a) => replay_cmd(a),
     }
 }
 
+fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
+    use platoon::campaign::replay;
+    if let Some(out) = &a.out {
+        report::check_out_dir(out)?;
+    }
+    let plan = replay::plan(&a.dir, a.run, a.policy.as_deref())?;
+    if let Some(out) = &a.out {
+        merge::check_out(std::slice::from_ref(&a.dir), out)?;
+    }
+    info!(
+        "campaign {}: replaying run {} under {} ({} s, dt {} s, f32)",
+        plan.spec.name,
+        plan.run,
+        plan.policy.name(),
+        plan.spec.duration,
+        plan.spec.dt
+    );
+    let r = replay::replay(&plan)?;
+    let dir = a.out.clone().unwrap_or_else(|| {
+        report::default_out_dir(&format!(
+            "{}-run{}-{}",
+            plan.spec.name,
+            plan.run,
+            plan.policy.name()
+        ))
+    });
+    let row: serde_json::Map<String, serde_json::Value> = platoon::campaign::rows::RUNS_COLUMNS
+        .iter()
+        .zip(&r.record)
+        .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
+        .collect();
+    let mut extra = serde_json::Map::new();
+    extra.insert("scenario".into(), "replay".into());
+    extra.insert(
+        "replay".into(),
+        serde_json::json!({
+            "campaign": plan.spec.name,
+            "campaign_sha256": plan.spec.sha256,
+            "source": plan.dir.display().to_string(),
+            "seed": plan.spec.seed,
+            "run": plan.run,
+            "policy": plan.policy.name(),
+            "runs_csv_row": row,
+            "matches_stored_row": r.mismatches.is_empty(),
+        }),
+    );
+    let dir = report::scenario::write_scenario_with(&r.result, &dir, !a.no_plots, extra)?;
+    println!(
+        "campaign {} run {} policy {}: outcome {}, progress ratio {}",
+        plan.spec.name,
+        plan.run,
+        plan.policy.name(),
+        r.row.outcome.name(),
+        r.record[5]
+    );
+    println!("  {}", platoon::campaign::rows::RUNS_COLUMNS.join(","));
+    println!("  {}", r.record.join(","));
+    if !r.mismatches.is_empty() {
+        let what: Vec<String> = r
+            .mismatches
+            .iter()
+            .map(|(c, s, p)| format!("{c}: stored '{s}', replayed '{p}'"))
+            .collect();
+        return Err(Error::Other(format!(
+            "the replayed row differs from the stored row of runs.csv ({}); the recording is in {}",
+            what.join("; "),
+            dir.display()
+        )));
+    }
+    println!("  equals the stored row of runs.csv");
+    println!("  results in {}", dir.display());
+    Ok(())
+}
+
 fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
-    use platoon::campaign::merge;
     // validate everything (manifests first) before the output folder exists
     report::check_out_dir(&a.out)?;
     merge::check_out(&a.dirs, &a.out)?;

@@ -96,10 +96,25 @@ pub fn summary_json(r: &ScenarioResult) -> serde_json::Value {
 
 /// Writes every scenario output into `dir` (staged, then moved into place).
 pub fn write_scenario(r: &ScenarioResult, dir: &Path, with_plots: bool) -> Result<PathBuf> {
+    write_scenario_with(r, dir, with_plots, serde_json::Map::new())
+}
+
+/// [`write_scenario`] with `extra` keys set in `summary.json` (replacing
+/// any of the same name): a campaign replay's `scenario` and `replay`.
+pub fn write_scenario_with(
+    r: &ScenarioResult,
+    dir: &Path,
+    with_plots: bool,
+    extra: serde_json::Map<String, serde_json::Value>,
+) -> Result<PathBuf> {
     let out = OutputDir::create(dir)?;
     out.write("timeseries.csv", &timeseries_csv(r)?)?;
+    let mut summary = summary_json(r);
+    if let Some(obj) = summary.as_object_mut() {
+        obj.extend(extra);
+    }
     let summary =
-        serde_json::to_vec_pretty(&summary_json(r)).map_err(|e| Error::Other(e.to_string()))?;
+        serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
     out.write("summary.json", &summary)?;
     if with_plots {
         plots::scenario_plots(r, &out)?;

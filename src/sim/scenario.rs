@@ -396,9 +396,25 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     let is_own_twin =
         spec.run.faults.is_empty() && spec.run.noise.is_none() && spec.run.policy == Policy::None;
     let twin = (!is_own_twin).then(|| leader_distance::<R>(&spec.fault_free().run));
+    Ok(record::<R>(spec, twin, true).0)
+}
+
+/// Runs `spec.run` in precision `R` without checking it, recording every
+/// output sample, and returns the result with the final simulation (whose
+/// supervisor a campaign replay reads). `reference_distance`: the
+/// fault-free leader distance for the progress ratio (`None`: the run's own).
+/// The energy audit only reads the state: the steps are the same without it.
+pub fn record<R: RngReal>(
+    spec: &ScenarioSpec,
+    reference_distance: Option<f64>,
+    energy_audit: bool,
+) -> (ScenarioResult, PlatoonSim<R>) {
+    let twin = reference_distance;
     let run = &spec.run;
     let mut sim = PlatoonSim::<R>::new(run);
-    sim.enable_energy_audit();
+    if energy_audit {
+        sim.enable_energy_audit();
+    }
     let n = sim.vehicles();
     let out_every = ((spec.output_period / run.dt).round() as u64).max(1);
     let total = run.total_steps();
@@ -442,7 +458,7 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
         None => 0.0,
     });
     let mission = sim.mission_record(reference_distance);
-    Ok(ScenarioResult {
+    let result = ScenarioResult {
         name: spec.name,
         precision: R::NAME,
         spec: spec.clone(),
@@ -457,5 +473,6 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
         reference_distance,
         energy: sim.energy_audit(),
         max_residual,
-    })
+    };
+    (result, sim)
 }

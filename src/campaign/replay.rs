@@ -1,0 +1,210 @@
+//! `campaign replay`: one run of a finished or merged campaign output,
+//! re-created from the output's stored `campaign.toml`, seed and run count
+//! (as `summary.json` and `manifest.json` give them) and recorded in full.
+//!
+//! The run is the campaign's lane, not an approximation of it: the same
+//! draws ([`draw_run`]), the same lane inputs (the batch configuration of
+//! [`batch_config`]), `PlatoonSim<f32>` under the kernel's flush-to-zero
+//! mode (bit for bit what the SIMD kernel computes), and the fault-free
+//! reference from the CPU backend's own scalar lane. Its `runs.csv` row is
+//! built by the code that built the stored one ([`run_metrics`],
+//! [`runs_record`]) and compared with it field by field.
+
+use super::merge::{shard_info, ShardInfo};
+use super::metrics::{run_metrics, RunMetrics};
+use super::rows::{runs_record, stored_row, RUNS_COLUMNS};
+use super::runner::batch_config;
+use super::sampling::draw_run;
+use super::spec::CampaignSpec;
+use crate::engine::{cpu, simd::FlushDenormals, Lane};
+use crate::reconfig::{Policy, ReconfigurationPolicy};
+use crate::sim::scenario::{record, MAX_TIMESERIES_BYTES};
+use crate::sim::{ScenarioName, ScenarioResult, ScenarioSpec};
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+
+/// A checked replay request: the campaign as it ran, the run and the policy.
+#[derive(Debug, Clone)]
+pub struct ReplayPlan {
+    pub dir: PathBuf,
+    pub info: ShardInfo,
+    pub spec: CampaignSpec,
+    pub run: u64,
+    pub policy: Policy,
+}
+
+/// A replayed run.
+#[derive(Debug, Clone)]
+pub struct Replayed {
+    /// The recorded run (its outcome and mission record those of the row).
+    pub result: ScenarioResult,
+    /// The replayed run's row, and its `runs.csv` fields.
+    pub row: RunMetrics,
+    pub record: [String; 16],
+    /// The stored row's fields.
+    pub stored: Vec<String>,
+    /// `(column, stored, replayed)` for every field that differs.
+    pub mismatches: Vec<(&'static str, String, String)>,
+}
+
+/// The command that replays `run` under `policy` from the output `dir`.
+pub fn replay_command(dir: &Path, run: u64, policy: Policy) -> String {
+    let d = dir.display().to_string();
+    let quoted = if d
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "/._-+".contains(c))
+    {
+        d
+    } else {
+        format!("'{}'", d.replace('\'', r"'\''"))
+    };
+    format!(
+        "platoon campaign replay {quoted} --run {run} --policy {}",
+        policy.name()
+    )
+}
+
+/// Checks `dir` (a complete campaign output: its manifest verified), the
+/// run (one of the folder's runs) and the policy (one the campaign ran;
+/// default: its first) before anything is simulated or written.
+pub fn plan(dir: &Path, run: u64, policy: Option<&str>) -> Result<ReplayPlan> {
+    if !dir.is_dir() {
+        return Err(Error::usage(format!(
+            "{}: not a folder (expected a campaign output folder)",
+            dir.display()
+        )));
+    }
+    let info = shard_info(dir)?;
+    let toml_path = dir.join("campaign.toml");
+    let text = std::fs::read_to_string(&toml_path)
+        .map_err(|e| Error::usage(format!("{}: {e}", toml_path.display())))?;
+    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
+    if spec.sha256 != info.sha256 {
+        return Err(Error::usage(format!(
+            "{}: does not match the output's campaign_sha256 {}",
+            toml_path.display(),
+            info.sha256
+        )));
+    }
+    // the run count and seed the campaign ran with (flags may have overridden the file's)
+    spec.runs = info.campaign_runs;
+    spec.seed = info.seed;
+    let names = || {
+        spec.policies
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let policy = match policy {
+        None => spec.policies[0],
+        Some(name) => match Policy::from_name(name) {
+            Some(p) if spec.policies.contains(&p) => p,
+            Some(_) => {
+                return Err(Error::usage(format!(
+                    "--policy {name}: campaign {} did not run it (its policies: {})",
+                    spec.name,
+                    names()
+                )))
+            }
+            None => {
+                return Err(Error::usage(format!(
+                    "--policy {name}: unknown policy; expected one the campaign ran: {}",
+                    names()
+                )))
+            }
+        },
+    };
+    let (lo, hi) = info.range;
+    if !(lo..hi).contains(&run) {
+        return Err(Error::usage(format!(
+            "--run {run}: {} holds runs {lo} to {} of the campaign's {} (a shard holds its slice; replay from the shard or the merged output)",
+            dir.display(),
+            hi.saturating_sub(1),
+            info.campaign_runs
+        )));
+    }
+    let plan = ReplayPlan {
+        dir: dir.to_path_buf(),
+        info,
+        spec,
+        run,
+        policy,
+    };
+    let bytes = plan.scenario_spec().timeseries_bytes();
+    if bytes > MAX_TIMESERIES_BYTES as f64 {
+        return Err(Error::usage(format!(
+            "--run {run}: the campaign's horizon ({} s at a diagnosis period of {} s) would take {bytes:.3e} bytes of time series, above the limit of {MAX_TIMESERIES_BYTES}",
+            plan.spec.duration, plan.spec.diag_period
+        )));
+    }
+    Ok(plan)
+}
+
+impl ReplayPlan {
+    /// The recorded run: the lane's `RunSpec`, the campaign's mission
+    /// criteria, one output row per diagnosis sample.
+    fn scenario_spec(&self) -> ScenarioSpec {
+        let draw = draw_run(&self.spec, self.run);
+        let cfg = batch_config(&self.spec);
+        let run = cfg.lane_spec(&Lane {
+            draw: &draw,
+            policy: Some(self.policy),
+        });
+        ScenarioSpec {
+            // the recording's shape is a scenario's; its name is not used
+            name: ScenarioName::Normal,
+            run,
+            criteria: self.spec.criteria,
+            output_period: self.spec.diag_period,
+        }
+    }
+}
+
+/// Simulates the planned run (and its fault-free reference) and compares
+/// its row with the stored one.
+pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
+    let spec = &plan.spec;
+    let draw = draw_run(spec, plan.run);
+    let cfg = batch_config(spec);
+    let reference = cpu::run_lane(
+        &cfg,
+        &Lane {
+            draw: &draw,
+            policy: None,
+        },
+    );
+    let scenario = plan.scenario_spec();
+    let (mut result, lane) = {
+        let _ftz = FlushDenormals::new();
+        let (result, sim) = record::<f32>(&scenario, Some(reference.leader_distance), false);
+        (result, cpu::lane_metrics(&sim))
+    };
+    let row = run_metrics(&draw, plan.policy, &lane, &reference, &spec.criteria);
+    // a diverged reference makes the run diverged, as in the campaign
+    result.mission.diverged = lane.diverged || reference.diverged;
+    result.outcome = row.outcome;
+    let record = runs_record(&row);
+    let runs_csv = plan.dir.join("runs.csv");
+    let stored = stored_row(&runs_csv, plan.run, plan.policy)?.ok_or_else(|| {
+        Error::usage(format!(
+            "{}: no row for run {} and policy {}",
+            runs_csv.display(),
+            plan.run,
+            plan.policy.name()
+        ))
+    })?;
+    let mismatches = RUNS_COLUMNS
+        .iter()
+        .zip(record.iter().zip(&stored))
+        .filter(|(_, (a, b))| a != b)
+        .map(|(c, (a, b))| (*c, b.clone(), a.clone()))
+        .collect();
+    Ok(Replayed {
+        result,
+        row,
+        record,
+        stored,
+        mismatches,
+    })
+}
