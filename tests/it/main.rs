@@ -18,6 +18,7 @@ mod merge;
 mod philox;
 mod platoon_control;
 mod precision_energy;
+mod replay;
 mod scenarios;
 mod self_contained;
 mod shell_conventions;
