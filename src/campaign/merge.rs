@@ -305,7 +305,7 @@ pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, C
     }
     spec.runs = first.campaign_runs;
     spec.seed = first.seed;
-    let mut agg = Aggregator::new(&spec.policies);
+    let mut agg = Aggregator::new(&spec);
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;

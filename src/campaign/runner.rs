@@ -139,7 +139,7 @@ pub fn run_campaign(
         out.write_durable("progress.json", state.to_string().as_bytes())?;
     }
     std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
-    let mut agg = Aggregator::new(&spec.policies);
+    let mut agg = Aggregator::new(spec);
     let per_run = spec.policies.len() + 1;
     let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;

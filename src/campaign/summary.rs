@@ -23,6 +23,82 @@ struct PolicyAcc {
     cases: [u64; 5],
     /// Against the paper's policy: (n, this only, paper only).
     vs_paper: (u64, u64, u64),
+    /// Per component: the faults binned by magnitude and by onset.
+    by_fault: Vec<[Vec<BinAcc>; 2]>,
+    /// The first [`FAILED_LISTED`] runs that did not succeed, and how many did not.
+    failed: Vec<FailedRun>,
+    failed_runs: u64,
+}
+
+/// Counts of one bin: faults, of them detected, of them in a successful run.
+#[derive(Debug, Clone, Copy, Default)]
+struct BinAcc {
+    faults: u64,
+    detected: u64,
+    success: u64,
+}
+
+/// Bins per fault parameter in the outcome-against-fault-parameter figures.
+pub const FAULT_BINS: usize = 8;
+
+/// Failed runs listed per policy (with their replay commands) in the report.
+pub const FAILED_LISTED: usize = 50;
+
+/// A run that did not succeed (outcome `failed` or `diverged`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FailedRun {
+    pub run: u64,
+    pub outcome: &'static str,
+    pub collision: bool,
+    pub lane_departure: bool,
+    pub progress_ratio: f64,
+}
+
+/// One bin of a fault parameter: `[lo, hi)` (the last bin includes `hi`).
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultBin {
+    pub lo: f64,
+    pub hi: f64,
+    /// Faults of this component whose parameter lies in the bin (runs that
+    /// diverged left out, as everywhere in the statistics).
+    pub faults: u64,
+    /// Of them, detected.
+    pub detected: u64,
+    /// Of them, injected in a run whose mission succeeded.
+    pub success_runs: u64,
+    pub detection: Proportion,
+    pub success: Proportion,
+}
+
+/// A component's faults binned by magnitude and by onset time.
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultBins {
+    pub magnitude: Vec<FaultBin>,
+    pub onset_s: Vec<FaultBin>,
+}
+
+/// The bin edges of a parameter drawn uniformly from `[lo, hi]`: [`FAULT_BINS`]
+/// equal bins (one when the range is a point).
+pub fn bin_edges((lo, hi): (f64, f64)) -> Vec<f64> {
+    if !(hi > lo) {
+        return vec![lo, hi];
+    }
+    (0..=FAULT_BINS)
+        .map(|k| {
+            if k == FAULT_BINS {
+                hi
+            } else {
+                lo + (hi - lo) * k as f64 / FAULT_BINS as f64
+            }
+        })
+        .collect()
+}
+
+/// The bin of `x` among `edges`: the last bin whose lower edge is at most
+/// `x` (values below the first edge in the first bin).
+pub fn bin_of(edges: &[f64], x: f64) -> usize {
+    let bins = edges.len() - 1;
+    (1..bins).take_while(|&k| x >= edges[k]).count()
 }
 
 #[derive(Debug, Clone, Default)]
@@ -37,6 +113,8 @@ struct ComponentAcc {
 pub struct Aggregator {
     policies: Vec<Policy>,
     acc: Vec<PolicyAcc>,
+    /// Per component: the magnitude's and the onset's bin edges.
+    edges: Vec<[Vec<f64>; 2]>,
 }
 
 /// Detection figures.
@@ -75,6 +153,13 @@ pub struct PolicySummary {
     /// Progress ratios of the valid runs, for the plots (not serialised).
     #[serde(skip)]
     pub progress_sample: Sample,
+    /// Per injected component: success and detection against the fault's
+    /// magnitude and onset, binned.
+    pub by_fault: BTreeMap<&'static str, FaultBins>,
+    /// Runs whose mission did not succeed (failed or diverged).
+    pub failed_runs: u64,
+    /// The first [`FAILED_LISTED`] of them, in run order.
+    pub failed_listed: Vec<FailedRun>,
 }
 
 fn detection(injected: u64, detected: u64, delays: &Sample) -> Detection {
@@ -106,10 +191,29 @@ fn success(o: Outcome) -> bool {
 }
 
 impl Aggregator {
-    pub fn new(policies: &[Policy]) -> Self {
+    /// An aggregator for `spec`'s policies, binning faults over the ranges
+    /// of its fault model (the same bins for every shard and every merge).
+    pub fn new(spec: &super::CampaignSpec) -> Self {
+        let edges: Vec<[Vec<f64>; 2]> = (0..Component::ALL.len())
+            .map(|c| match &spec.faults {
+                Some(m) => [bin_edges(m.magnitude[c]), bin_edges(m.onset_s)],
+                None => [vec![0.0, 0.0], vec![0.0, 0.0]],
+            })
+            .collect();
+        let bins = |e: &[Vec<f64>; 2]| {
+            [
+                vec![BinAcc::default(); e[0].len() - 1],
+                vec![BinAcc::default(); e[1].len() - 1],
+            ]
+        };
+        let acc = PolicyAcc {
+            by_fault: edges.iter().map(bins).collect(),
+            ..PolicyAcc::default()
+        };
         Aggregator {
-            policies: policies.to_vec(),
-            acc: vec![PolicyAcc::default(); policies.len()],
+            policies: spec.policies.clone(),
+            acc: vec![acc; spec.policies.len()],
+            edges,
         }
     }
 
@@ -124,6 +228,18 @@ impl Aggregator {
             let a = &mut self.acc[k];
             a.runs += 1;
             a.outcomes[outcome_index(row.outcome)] += 1;
+            if !success(row.outcome) {
+                a.failed_runs += 1;
+                if a.failed.len() < FAILED_LISTED {
+                    a.failed.push(FailedRun {
+                        run: row.run,
+                        outcome: row.outcome.name(),
+                        collision: row.collision,
+                        lane_departure: row.lane_departure,
+                        progress_ratio: row.progress_ratio,
+                    });
+                }
+            }
             if row.outcome == Outcome::Diverged {
                 continue;
             }
@@ -132,10 +248,17 @@ impl Aggregator {
             a.detected += row.faults_detected as u64;
             a.false_alarm_runs += row.false_alarm as u64;
             for (f, d) in draw.faults.iter().zip(&row.fault_delays) {
-                let c = &mut a.coverage[Component::ALL
+                let ci = Component::ALL
                     .iter()
                     .position(|&x| x == f.component)
-                    .unwrap()];
+                    .unwrap();
+                for (axis, x) in [f.magnitude, f.onset_s].into_iter().enumerate() {
+                    let b = &mut a.by_fault[ci][axis][bin_of(&self.edges[ci][axis], x)];
+                    b.faults += 1;
+                    b.detected += d.is_some() as u64;
+                    b.success += success(row.outcome) as u64;
+                }
+                let c = &mut a.coverage[ci];
                 c.injected += 1;
                 if let Some(d) = d {
                     c.detected += 1;
@@ -166,6 +289,7 @@ impl Aggregator {
     /// The statistics, by policy name, in the campaign's policy order.
     pub fn finish(self) -> Vec<(Policy, PolicySummary)> {
         let has_paper = self.policies.contains(&Policy::Paper);
+        let edges = self.edges;
         self.policies
             .iter()
             .zip(self.acc)
@@ -182,6 +306,34 @@ impl Aggregator {
                         let d = detection(acc.injected, acc.detected, &acc.delays);
                         delays_by_component.push((*c, acc.delays));
                         (c.name(), d)
+                    })
+                    .collect();
+                let binned = |e: &[f64], acc: &[BinAcc]| -> Vec<FaultBin> {
+                    acc.iter()
+                        .enumerate()
+                        .map(|(k, b)| FaultBin {
+                            lo: e[k],
+                            hi: e[k + 1],
+                            faults: b.faults,
+                            detected: b.detected,
+                            success_runs: b.success,
+                            detection: wilson(b.detected, b.faults, Z95),
+                            success: wilson(b.success, b.faults, Z95),
+                        })
+                        .collect()
+                };
+                let by_fault = Component::ALL
+                    .iter()
+                    .enumerate()
+                    .filter(|(c, _)| a.by_fault[*c][0].iter().any(|b| b.faults > 0))
+                    .map(|(c, comp)| {
+                        (
+                            comp.name(),
+                            FaultBins {
+                                magnitude: binned(&edges[c][0], &a.by_fault[c][0]),
+                                onset_s: binned(&edges[c][1], &a.by_fault[c][1]),
+                            },
+                        )
                     })
                     .collect();
                 let case_names = ["I", "II", "III", "free", "remove"];
@@ -203,6 +355,9 @@ impl Aggregator {
                         .then(|| paired(a.vs_paper.0, a.vs_paper.1, a.vs_paper.2)),
                     delays_by_component,
                     progress_sample: a.progress,
+                    by_fault,
+                    failed_runs: a.failed_runs,
+                    failed_listed: a.failed,
                 };
                 (p, summary)
             })

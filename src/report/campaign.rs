@@ -284,16 +284,34 @@ pub fn success_svg(r: &CampaignResult) -> Result<String> {
     )
 }
 
-/// Histograms of the progress ratio, one line per policy.
+/// Histograms of the progress ratio, one line per policy, over the range
+/// the data spans (every policy's smallest to largest valid run).
 pub fn progress_svg(r: &CampaignResult) -> Result<String> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, s) in &r.policies {
+        for (v, _) in s.progress_sample.weighted() {
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if hi - lo < 1e-9 {
+        (lo, hi) = (lo - 0.005, hi + 0.005);
+    }
+    let bins = 40;
     let charts: Vec<super::plots::Series> = r
         .policies
         .iter()
         .map(|(p, s)| {
-            let bins = 40;
-            let (lo, hi) = (0.0, 1.1);
             let mut h = vec![0u64; bins];
             for (v, count) in s.progress_sample.weighted() {
+                if !v.is_finite() {
+                    continue;
+                }
                 let b = (((v - lo) / (hi - lo)) * bins as f64)
                     .floor()
                     .clamp(0.0, bins as f64 - 1.0) as usize;
@@ -318,7 +336,7 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
         .collect();
     super::plots::render(
         &[super::plots::Chart {
-            title: "Progress ratio distribution (final leader distance / fault-free)".into(),
+            title: "Progress ratio (final leader distance / fault-free)".into(),
             x_label: "progress ratio".into(),
             y_label: "fraction of runs".into(),
             series: charts,
@@ -328,34 +346,353 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
     )
 }
 
-/// Detection delay per component: median and 5-95 % range (first policy).
-pub fn delays_svg(r: &CampaignResult) -> Result<String> {
-    let Some((policy, s)) = r.policies.first() else {
-        return Ok(String::new());
-    };
-    let mut names = Vec::new();
-    let mut items = Vec::new();
-    let mut y_max = 0.05f64;
-    for (k, (c, d)) in s.delays_by_component.iter().enumerate() {
-        names.push(c.name());
-        if !d.is_empty() {
-            let [lo, mid, hi, max] = d.quantiles([0.05, 0.5, 0.95, 1.0]);
-            y_max = y_max.max(max * 1.1);
-            items.push((k, lo, mid, hi));
+/// Detection delay per component and policy on a log axis: median and
+/// 5-95 % range; a cross where a policy detected none of the component's
+/// injected faults. Delays shorter than `floor` [s] are drawn at `floor`.
+pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
+    use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
+    // the components injected under any policy
+    let comps: Vec<usize> = (0..crate::faults::Component::ALL.len())
+        .filter(|&c| {
+            r.policies.iter().any(|(_, s)| {
+                s.coverage
+                    .get(crate::faults::Component::ALL[c].name())
+                    .is_some_and(|d| d.injected > 0)
+            })
+        })
+        .collect();
+    let names: Vec<&str> = comps
+        .iter()
+        .map(|&c| crate::faults::Component::ALL[c].name())
+        .collect();
+    let np = r.policies.len().max(1);
+    let mut y_max = floor * 10.0;
+    for (_, s) in &r.policies {
+        for &c in &comps {
+            let d = &s.delays_by_component[c].1;
+            if !d.is_empty() {
+                y_max = y_max.max(d.quantile(1.0) * 2.0);
+            }
         }
     }
-    interval_chart(
-        &format!(
-            "Detection delay per component ({}; median, 5-95 %)",
-            policy.name()
-        ),
-        "delay [s]",
-        &names,
-        y_max,
-        &items,
-        RGBColor(214, 39, 40),
-        900,
-    )
+    let (width, height) = (960u32, 420u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (area, legend) = root.split_horizontally(width - LEGEND_WIDTH);
+        let n = names.len().max(1);
+        let mut c = ChartBuilder::on(&area)
+            .caption(
+                "Detection delay per component (median, 5-95 %), every policy",
+                ("sans-serif", 18),
+            )
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (floor..y_max).log_scale())
+            .map_err(plot_err)?;
+        c.configure_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let k = x.round();
+                if (x - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < names.len() {
+                    names[k as usize].to_string()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("delay [s] (log)")
+            .disable_x_mesh()
+            .draw()
+            .map_err(plot_err)?;
+        let clamp = |v: f64| v.max(floor);
+        for (p, (_, s)) in r.policies.iter().enumerate() {
+            let col = color(p);
+            let dx = (p as f64 - (np as f64 - 1.0) / 2.0) * 0.7 / np as f64;
+            for (k, &ci) in comps.iter().enumerate() {
+                let x = k as f64 + dx;
+                let d = &s.delays_by_component[ci].1;
+                let injected = s
+                    .coverage
+                    .get(crate::faults::Component::ALL[ci].name())
+                    .map_or(0, |d| d.injected);
+                if d.is_empty() {
+                    if injected > 0 {
+                        c.draw_series(std::iter::once(Cross::new(
+                            (x, floor * 1.3),
+                            6,
+                            col.stroke_width(2),
+                        )))
+                        .map_err(plot_err)?;
+                    }
+                    continue;
+                }
+                let [lo, mid, hi] = d.quantiles([0.05, 0.5, 0.95]);
+                c.draw_series(std::iter::once(PathElement::new(
+                    vec![(x, clamp(lo)), (x, clamp(hi))],
+                    col.stroke_width(3),
+                )))
+                .map_err(plot_err)?;
+                c.draw_series(std::iter::once(Circle::new(
+                    (x, clamp(mid)),
+                    4,
+                    col.filled(),
+                )))
+                .map_err(plot_err)?;
+            }
+        }
+        let mut items: Vec<LegendItem> = r
+            .policies
+            .iter()
+            .enumerate()
+            .map(|(k, (p, _))| LegendItem {
+                name: p.name().to_string(),
+                color: color(k),
+                line: Some(false),
+            })
+            .collect();
+        items.push(LegendItem {
+            name: "none detected".into(),
+            color: RGBColor(60, 60, 60),
+            line: None,
+        });
+        legend_strip(&legend, &items)?;
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}
+
+/// The forest plot: each policy's success minus the paper policy's on the
+/// same draws, with its 95 % interval (`None` without `paper` or another policy).
+pub fn paired_svg(r: &CampaignResult) -> Result<Option<String>> {
+    let items: Vec<(&str, crate::campaign::stats::Paired)> = r
+        .policies
+        .iter()
+        .filter_map(|(p, s)| s.paired_vs_paper.map(|pp| (p.name(), pp)))
+        .filter(|(_, pp)| pp.difference.is_finite())
+        .collect();
+    if items.is_empty() {
+        return Ok(None);
+    }
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    for (_, pp) in &items {
+        for v in [pp.ci_low, pp.ci_high, pp.difference] {
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    let pad = ((hi - lo) * 0.08).max(0.02);
+    let (lo, hi) = ((lo - pad).max(-1.0), (hi + pad).min(1.0));
+    let n = items.len();
+    let names: Vec<&str> = items.iter().map(|(n, _)| *n).collect();
+    let mut svg = String::new();
+    {
+        let root =
+            SVGBackend::with_string(&mut svg, (900, 110 + 50 * n as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut c = ChartBuilder::on(&root)
+            .caption(
+                "Success difference against paper (paired, 95 % CI)",
+                ("sans-serif", 18),
+            )
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(140)
+            .build_cartesian_2d(lo..hi, -0.5f64..(n as f64 - 0.5))
+            .map_err(plot_err)?;
+        c.configure_mesh()
+            .y_labels(n)
+            .y_label_formatter(&|y| {
+                let k = y.round();
+                if (y - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < names.len() {
+                    names[names.len() - 1 - k as usize].to_string()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc("success rate minus paper's")
+            .disable_y_mesh()
+            .draw()
+            .map_err(plot_err)?;
+        c.draw_series(DashedLineSeries::new(
+            vec![(0.0, -0.5), (0.0, n as f64 - 0.5)],
+            5,
+            4,
+            BLACK.mix(0.6).stroke_width(1),
+        ))
+        .map_err(plot_err)?;
+        for (k, (_, pp)) in items.iter().enumerate() {
+            let y = (n - 1 - k) as f64;
+            let col = super::plots::color(k + 1);
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(pp.ci_low, y), (pp.ci_high, y)],
+                col.stroke_width(3),
+            )))
+            .map_err(plot_err)?;
+            c.draw_series(std::iter::once(Circle::new(
+                (pp.difference, y),
+                6,
+                col.filled(),
+            )))
+            .map_err(plot_err)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(Some(svg))
+}
+
+/// Success and detection against each injected component's fault magnitude
+/// and onset time, binned, with 95 % Wilson intervals: a row of two panels
+/// per component; success per policy (solid), detection dashed (one line
+/// when every policy's bins are the same). `None` without faults.
+pub fn fault_params_svg(r: &CampaignResult) -> Result<Option<String>> {
+    use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
+    use crate::campaign::summary::FaultBin;
+    let Some((_, first)) = r.policies.first() else {
+        return Ok(None);
+    };
+    let comps: Vec<&'static str> = first.by_fault.keys().copied().collect();
+    if comps.is_empty() {
+        return Ok(None);
+    }
+    let same_detection = r.policies.iter().all(|(_, s)| {
+        comps.iter().all(|c| {
+            let key = |b: &Option<&crate::campaign::summary::FaultBins>| {
+                b.map(|b| {
+                    b.magnitude
+                        .iter()
+                        .chain(&b.onset_s)
+                        .map(|x| (x.faults, x.detected))
+                        .collect::<Vec<_>>()
+                })
+            };
+            key(&s.by_fault.get(c)) == key(&first.by_fault.get(c))
+        })
+    });
+    let (width, row_h) = (960u32, 270u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (width, row_h * comps.len() as u32))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (plots, legend) = root.split_horizontally(width - LEGEND_WIDTH);
+        let panels = plots.split_evenly((comps.len(), 2));
+        for (i, comp) in comps.iter().enumerate() {
+            for axis in 0..2 {
+                let area = &panels[2 * i + axis];
+                let bins_of = |s: &PolicySummary| -> Vec<FaultBin> {
+                    s.by_fault
+                        .get(comp)
+                        .map(|b| {
+                            if axis == 0 {
+                                b.magnitude.clone()
+                            } else {
+                                b.onset_s.clone()
+                            }
+                        })
+                        .unwrap_or_default()
+                };
+                let b0 = bins_of(first);
+                let (x0, x1) = match (b0.first(), b0.last()) {
+                    (Some(a), Some(b)) if b.hi > a.lo => (a.lo, b.hi),
+                    (Some(a), _) => (a.lo - 0.5, a.lo + 0.5),
+                    _ => (0.0, 1.0),
+                };
+                let what = if axis == 0 { "magnitude" } else { "onset [s]" };
+                let mut c = ChartBuilder::on(area)
+                    .caption(format!("{comp}: against {what}"), ("sans-serif", 15))
+                    .margin(8)
+                    .x_label_area_size(30)
+                    .y_label_area_size(45)
+                    .build_cartesian_2d(x0..x1, 0f64..1.05)
+                    .map_err(plot_err)?;
+                c.configure_mesh()
+                    .x_labels(6)
+                    .y_labels(6)
+                    .light_line_style(WHITE.mix(0.0))
+                    .draw()
+                    .map_err(plot_err)?;
+                let mut draw = |bins: &[FaultBin],
+                                rate: &dyn Fn(&FaultBin) -> crate::campaign::stats::Proportion,
+                                col: RGBColor,
+                                dashed: bool,
+                                dx: f64|
+                 -> Result<()> {
+                    let pts: Vec<(f64, f64, f64, f64)> = bins
+                        .iter()
+                        .filter(|b| b.faults > 0)
+                        .map(|b| {
+                            let p = rate(b);
+                            let x = if b.hi > b.lo {
+                                0.5 * (b.lo + b.hi) + dx * (b.hi - b.lo)
+                            } else {
+                                b.lo
+                            };
+                            (x, p.ci_low, p.rate, p.ci_high)
+                        })
+                        .collect();
+                    let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.2)).collect();
+                    if dashed {
+                        c.draw_series(DashedLineSeries::new(line, 5, 4, col.stroke_width(2)))
+                            .map_err(plot_err)?;
+                    } else {
+                        c.draw_series(LineSeries::new(line, col.stroke_width(2)))
+                            .map_err(plot_err)?;
+                    }
+                    for (x, lo, mid, hi) in pts {
+                        c.draw_series(std::iter::once(PathElement::new(
+                            vec![(x, lo), (x, hi)],
+                            col.mix(0.7).stroke_width(1),
+                        )))
+                        .map_err(plot_err)?;
+                        c.draw_series(std::iter::once(Circle::new((x, mid), 3, col.filled())))
+                            .map_err(plot_err)?;
+                    }
+                    Ok(())
+                };
+                let np = r.policies.len();
+                for (k, (_, s)) in r.policies.iter().enumerate() {
+                    let dx = (k as f64 - (np as f64 - 1.0) / 2.0) * 0.1 / np as f64;
+                    draw(&bins_of(s), &|b| b.success, color(k), false, dx)?;
+                    if !same_detection {
+                        draw(&bins_of(s), &|b| b.detection, color(k), true, dx)?;
+                    }
+                }
+                if same_detection {
+                    draw(&b0, &|b| b.detection, RGBColor(40, 40, 40), true, 0.0)?;
+                }
+            }
+        }
+        let mut items: Vec<LegendItem> = r
+            .policies
+            .iter()
+            .enumerate()
+            .map(|(k, (p, _))| LegendItem {
+                name: format!("success, {}", p.name()),
+                color: color(k),
+                line: Some(false),
+            })
+            .collect();
+        if same_detection {
+            items.push(LegendItem {
+                name: "detection (all)".into(),
+                color: RGBColor(40, 40, 40),
+                line: Some(true),
+            });
+        } else {
+            items.extend(r.policies.iter().enumerate().map(|(k, (p, _))| LegendItem {
+                name: format!("detection, {}", p.name()),
+                color: color(k),
+                line: Some(true),
+            }));
+        }
+        legend_strip(&legend, &items)?;
+        root.present().map_err(plot_err)?;
+    }
+    Ok(Some(svg))
 }
 
 fn fmt(x: f64) -> String {
@@ -383,30 +720,147 @@ pub fn html_escape(text: &str) -> String {
     out
 }
 
-fn coverage_rows(s: &PolicySummary, fsm: &FaultSignatureMatrix) -> String {
-    let mut out = String::new();
-    // in the order of the paper's Table 1
-    for c in crate::faults::Component::ALL.map(|c| c.name()) {
-        let Some(d) = s.coverage.get(c) else {
-            continue;
-        };
-        let d: &Detection = d;
+/// The coverage table: one row per injected component, the structural
+/// prediction beside the measured figures. A figure that is the same under
+/// every policy (detection depends on the policy only after a first
+/// reconfiguration) has one column; one that differs has a column per policy.
+pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String {
+    let comps: Vec<&str> = crate::faults::Component::ALL
+        .iter()
+        .map(|c| c.name())
+        .filter(|c| {
+            r.policies
+                .iter()
+                .any(|(_, s)| s.coverage.get(c).is_some_and(|d| d.injected > 0))
+        })
+        .collect();
+    if comps.is_empty() {
+        return "<p>No fault was injected.</p>\n".into();
+    }
+    type Cell = fn(&Detection) -> String;
+    let metrics: [(&str, Cell); 5] = [
+        ("injected", |d| d.injected.to_string()),
+        ("detected", |d| d.detected.to_string()),
+        ("rate [95 % CI]", |d| {
+            format!("{} [{}, {}]", fmt(d.rate), fmt(d.ci_low), fmt(d.ci_high))
+        }),
+        ("mean delay [s]", |d| fmt(d.mean_delay_s)),
+        ("p95 delay [s]", |d| fmt(d.p95_delay_s)),
+    ];
+    let cell = |s: &PolicySummary, c: &str, f: Cell| s.coverage.get(c).map(f).unwrap_or_default();
+    // per metric: one column (every policy the same) or one per policy
+    let columns: Vec<(String, Vec<Option<usize>>)> = metrics
+        .iter()
+        .map(|(name, f)| {
+            let same = comps.iter().all(|c| {
+                r.policies
+                    .iter()
+                    .all(|(_, s)| cell(s, c, *f) == cell(&r.policies[0].1, c, *f))
+            });
+            if same {
+                (name.to_string(), vec![None])
+            } else {
+                (name.to_string(), (0..r.policies.len()).map(Some).collect())
+            }
+        })
+        .collect();
+    let mut head = String::from("<tr><th>component</th><th>monitorable</th><th>isolable</th>");
+    for ((name, _), (_, cols)) in metrics.iter().zip(&columns) {
+        for c in cols {
+            match c {
+                None => head += &format!("<th>{}</th>", html_escape(name)),
+                Some(k) => {
+                    head += &format!(
+                        "<th>{}<br>{}</th>",
+                        html_escape(name),
+                        html_escape(r.policies[*k].0.name())
+                    )
+                }
+            }
+        }
+    }
+    head += "</tr>\n";
+    let mut rows = String::new();
+    for c in &comps {
         let yes = |b: bool| if b { "yes" } else { "no" };
         let (m, i) = fsm
             .structure(c)
             .map(|(m, i)| (yes(m), yes(i)))
             .unwrap_or(("?", "?"));
-        let c = html_escape(c);
+        rows += &format!("<tr><td>{}</td><td>{m}</td><td>{i}</td>", html_escape(c));
+        for ((_, f), (_, cols)) in metrics.iter().zip(&columns) {
+            for k in cols {
+                let s = &r.policies[k.unwrap_or(0)].1;
+                rows += &format!("<td class=\"num\">{}</td>", html_escape(&cell(s, c, *f)));
+            }
+        }
+        rows += "</tr>\n";
+    }
+    let note = if columns.iter().all(|(_, c)| c.len() == 1) {
+        format!(
+            "<p>The same under every policy ({}): one table.</p>\n",
+            html_escape(
+                &r.policies
+                    .iter()
+                    .map(|(p, _)| p.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        )
+    } else {
+        "<p>A column per policy where the policies' figures differ (detection depends on the policy only after a first reconfiguration); one column where they are the same.</p>\n".into()
+    };
+    format!("{note}<div class=\"wide\"><table>{head}{rows}</table></div>\n")
+}
+
+/// The runs that did not succeed, with the command that replays each (the
+/// first [`crate::campaign::summary::FAILED_LISTED`] per policy).
+pub fn failed_runs_html(r: &CampaignResult, dir: &std::path::Path) -> String {
+    let total: u64 = r.policies.iter().map(|(_, s)| s.failed_runs).sum();
+    if total == 0 {
+        return "<p>Every run succeeded under every policy.</p>\n".into();
+    }
+    let mut out = String::new();
+    for (p, s) in &r.policies {
+        if s.failed_runs == 0 {
+            out += &format!("<p>{}: no failed run.</p>\n", html_escape(p.name()));
+            continue;
+        }
+        let listed = s.failed_listed.len() as u64;
         out += &format!(
-            "<tr><td>{c}</td><td>{m}</td><td>{i}</td><td>{}</td><td>{}</td><td>{} [{}, {}]</td><td>{}</td><td>{}</td></tr>\n",
-            d.injected,
-            d.detected,
-            fmt(d.rate),
-            fmt(d.ci_low),
-            fmt(d.ci_high),
-            fmt(d.mean_delay_s),
-            fmt(d.p95_delay_s)
+            "<h3>{} ({} of {} runs did not succeed{})</h3>\n<div class=\"wide\"><table><tr><th>run</th><th>outcome</th><th>why</th><th>progress</th><th>replay</th></tr>\n",
+            html_escape(p.name()),
+            s.failed_runs,
+            s.runs,
+            if listed < s.failed_runs {
+                format!("; the first {listed} listed")
+            } else {
+                String::new()
+            }
         );
+        for f in &s.failed_listed {
+            let why = match (f.outcome, f.collision, f.lane_departure) {
+                ("diverged", _, _) => "diverged",
+                (_, true, true) => "collision, lane departure",
+                (_, true, false) => "collision",
+                (_, false, true) => "lane departure",
+                _ => "too little progress",
+            };
+            out += &format!(
+                "<tr><td class=\"num\">{}</td><td>{}</td><td>{why}</td><td class=\"num\">{}</td><td><code>{}</code></td></tr>\n",
+                f.run,
+                f.outcome,
+                fmt(f.progress_ratio),
+                html_escape(&crate::campaign::replay::replay_command(dir, f.run, *p))
+            );
+        }
+        out += "</table></div>\n";
+        if listed < s.failed_runs {
+            out += &format!(
+                "<p>… and {} more (runs.csv has every row).</p>\n",
+                s.failed_runs - listed
+            );
+        }
     }
     out
 }
@@ -418,6 +872,7 @@ pub fn report_html(
     r: &CampaignResult,
     fsm: &FaultSignatureMatrix,
     svgs: &[(&str, &str)],
+    dir: &std::path::Path,
 ) -> String {
     let mut policy_rows = String::new();
     for (p, s) in &r.policies {
@@ -434,7 +889,7 @@ pub fn report_html(
             })
             .unwrap_or_else(|| "–".into());
         policy_rows += &format!(
-            "<tr><td>{}</td><td>{}</td><td>{} [{}, {}]</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{paired}</td></tr>\n",
+            "<tr><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{paired}</td></tr>\n",
             html_escape(p.name()),
             s.runs,
             fmt(s.success.rate),
@@ -449,17 +904,8 @@ pub fn report_html(
             s.false_alarm_runs,
         );
     }
-    let coverage = r
-        .policies
-        .iter()
-        .map(|(p, s)| {
-            format!(
-                "<h3>{}</h3><table><tr><th>component</th><th>monitorable</th><th>isolable</th><th>injected</th><th>detected</th><th>rate [95 % CI]</th><th>mean delay [s]</th><th>p95 delay [s]</th></tr>\n{}</table>",
-                html_escape(p.name()),
-                coverage_rows(s, fsm)
-            )
-        })
-        .collect::<String>();
+    let coverage = coverage_table(r, fsm);
+    let failed = failed_runs_html(r, dir);
     let figures: String = svgs
         .iter()
         .map(|(title, svg)| {
@@ -472,19 +918,22 @@ pub fn report_html(
     format!(
         r#"<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>platoon campaign: {name}</title>
-<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}</style>
+<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 8px;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}td.num,td code{{white-space:nowrap}}div.wide{{overflow-x:auto}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}svg{{max-width:100%;height:auto}}p code{{overflow-wrap:anywhere}}</style>
 </head><body>
 <h1>Campaign {name}</h1>
 <p>{description}</p>
 <p>runs {lo}..{hi} of {total}, seed {seed}, horizon {horizon} s, dt {dt} s; backend {kind} ({adapter}); {secs:.1} s; campaign sha256 <code>{sha}</code></p>
 <h2>Policies</h2>
-<table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>
-{policy_rows}</table>
+<div class="wide"><table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>
+{policy_rows}</table></div>
 <h2>Fault coverage per component</h2>
 <p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>
 {coverage}
 <h2>Figures</h2>
 {figures}
+<h2>Failed runs</h2>
+<p>Each command re-creates the run and records it in full (timeseries.csv, summary.json, plots).</p>
+{failed}
 </body></html>
 "#,
         // every text from a file or a driver is escaped; numbers are not text
@@ -521,20 +970,32 @@ pub fn write_campaign_reports(
     out.write("summary.csv", &summary_csv(r)?)?;
     let success = success_svg(r)?;
     let progress = progress_svg(r)?;
-    let delays = delays_svg(r)?;
+    let delays = delays_svg(r, spec.dt)?;
     out.write("success.svg", success.as_bytes())?;
     out.write("progress.svg", progress.as_bytes())?;
     out.write("delays.svg", delays.as_bytes())?;
-    let html = report_html(
-        spec,
-        r,
-        fsm,
-        &[
-            ("Success per policy", &success),
-            ("Progress ratio", &progress),
-            ("Detection delay", &delays),
-        ],
-    );
+    let mut figures: Vec<(&str, &str)> = vec![
+        ("Success per policy", &success),
+        ("Progress ratio", &progress),
+        (
+            "Detection delay (log axis; a delay below one step is drawn at one step)",
+            &delays,
+        ),
+    ];
+    let paired = paired_svg(r)?;
+    if let Some(svg) = &paired {
+        out.write("paired.svg", svg.as_bytes())?;
+        figures.push(("Paired difference against paper", svg));
+    }
+    let faults = fault_params_svg(r)?;
+    if let Some(svg) = &faults {
+        out.write("faults.svg", svg.as_bytes())?;
+        figures.push((
+            "Success and detection against fault magnitude and onset (95 % Wilson intervals)",
+            svg,
+        ));
+    }
+    let html = report_html(spec, r, fsm, &figures, out.final_dir());
     out.write("report.html", html.as_bytes())?;
     write_manifest(spec, r, shard, out)?;
     Ok(summary)

@@ -69,7 +69,65 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// Draws `charts` stacked vertically into an SVG string.
+/// Width of the legend strip beside a plot [px]: legends sit there, never
+/// over the data.
+pub const LEGEND_WIDTH: u32 = 170;
+
+/// One legend entry: its text, colour, and whether its line is dashed
+/// (`None`: a marker, drawn as a cross).
+pub struct LegendItem {
+    pub name: String,
+    pub color: RGBColor,
+    pub line: Option<bool>,
+}
+
+/// Draws `items` top down into `area` (a strip beside the plots).
+pub fn legend_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    items: &[LegendItem],
+) -> Result<()> {
+    let e = |x: String| Error::Other(format!("plot: {x}"));
+    for (k, it) in items.iter().enumerate() {
+        let y = 40 + 20 * k as i32;
+        match it.line {
+            Some(dashed) => {
+                if dashed {
+                    for x0 in [6, 14] {
+                        area.draw(&PathElement::new(
+                            vec![(x0, y), (x0 + 5, y)],
+                            it.color.stroke_width(2),
+                        ))
+                        .map_err(|x| e(x.to_string()))?;
+                    }
+                } else {
+                    area.draw(&PathElement::new(
+                        vec![(6, y), (24, y)],
+                        it.color.stroke_width(2),
+                    ))
+                    .map_err(|x| e(x.to_string()))?;
+                }
+            }
+            None => area
+                .draw(&Cross::new((15, y), 5, it.color.stroke_width(2)))
+                .map_err(|x| e(x.to_string()))?,
+        }
+        area.draw(&Text::new(
+            it.name.clone(),
+            (30, y - 7),
+            ("sans-serif", 13).into_font(),
+        ))
+        .map_err(|x| e(x.to_string()))?;
+    }
+    Ok(())
+}
+
+/// The colour of series `k`.
+pub fn color(k: usize) -> RGBColor {
+    PALETTE[k % PALETTE.len()]
+}
+
+/// Draws `charts` stacked vertically into an SVG string; a chart of more
+/// than one series has its legend in a strip to the right of its plot.
 pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String> {
     let mut svg = String::new();
     {
@@ -78,7 +136,13 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
         let e = |e: String| Error::Other(format!("plot: {e}"));
         root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
         let panels = root.split_evenly((charts.len(), 1));
-        for (chart, area) in charts.iter().zip(panels.iter()) {
+        for (chart, panel) in charts.iter().zip(panels.iter()) {
+            let (area, legend) = if chart.series.len() > 1 {
+                let (a, l) = panel.split_horizontally(width.saturating_sub(LEGEND_WIDTH));
+                (a, Some(l))
+            } else {
+                (panel.clone(), None)
+            };
             let series: Vec<(&Series, Vec<(f64, f64)>)> = chart
                 .series
                 .iter()
@@ -86,7 +150,7 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
                 .collect();
             let (x0, x1) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)));
             let (y0, y1) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
-            let mut c = ChartBuilder::on(area)
+            let mut c = ChartBuilder::on(&area)
                 .caption(&chart.title, ("sans-serif", 18))
                 .margin(12)
                 .x_label_area_size(40)
@@ -112,19 +176,20 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
                 } else {
                     c.draw_series(LineSeries::new(pts, style))
                 }
-                .map_err(|x| e(x.to_string()))?
-                .label(s.name.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
+                .map_err(|x| e(x.to_string()))?;
             }
-            if chart.series.len() > 1 {
-                c.configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK.mix(0.3))
-                    .draw()
-                    .map_err(|x| e(x.to_string()))?;
+            if let Some(l) = legend {
+                let items: Vec<LegendItem> = chart
+                    .series
+                    .iter()
+                    .enumerate()
+                    .map(|(k, s)| LegendItem {
+                        name: s.name.clone(),
+                        color: color(k),
+                        line: Some(s.dashed),
+                    })
+                    .collect();
+                legend_strip(&l, &items)?;
             }
         }
         root.present().map_err(|x| e(x.to_string()))?;

@@ -113,8 +113,7 @@ pub fn write_scenario_with(
     if let Some(obj) = summary.as_object_mut() {
         obj.extend(extra);
     }
-    let summary =
-        serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
+    let summary = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
     out.write("summary.json", &summary)?;
     if with_plots {
         plots::scenario_plots(r, &out)?;

@@ -49,7 +49,11 @@ fn rows(dir: &Path) -> Vec<BTreeMap<String, String>> {
 /// The outcome class of a row: success (nominal, degraded), failure by
 /// collision, by lane departure or by progress alone, or diverged.
 fn class(row: &BTreeMap<String, String>) -> &'static str {
-    match (row["outcome"].as_str(), &*row["collision"], &*row["lane_departure"]) {
+    match (
+        row["outcome"].as_str(),
+        &*row["collision"],
+        &*row["lane_departure"],
+    ) {
         ("nominal", _, _) => "nominal",
         ("degraded", _, _) => "degraded",
         ("diverged", _, _) => "diverged",
@@ -93,7 +97,13 @@ fn replay_equals(dir: &Path, row: &BTreeMap<String, String>, out: &Path) {
         .iter()
         .map(|(k, v)| (k.clone(), v.as_str().unwrap().to_string()))
         .collect();
-    assert_eq!(&got, row, "replay of run {} from {}", row["run"], dir.display());
+    assert_eq!(
+        &got,
+        row,
+        "replay of run {} from {}",
+        row["run"],
+        dir.display()
+    );
     assert_eq!(s["scenario"], "replay");
     assert_eq!(s["outcome"], row["outcome"].as_str());
     assert!(out.join("timeseries.csv").exists());
@@ -257,22 +267,73 @@ fn bad_replay_requests_exit_2_name_the_culprit_and_write_nothing() {
     let p = |x: &Path| x.to_str().unwrap().to_string();
     let fresh = p(&d.join("fresh"));
     let cases: Vec<(Vec<String>, String)> = vec![
-        (vec![p(&d.join("missing")), "--run".into(), "0".into()], p(&d.join("missing"))),
+        (
+            vec![p(&d.join("missing")), "--run".into(), "0".into()],
+            p(&d.join("missing")),
+        ),
         (vec![p(&file), "--run".into(), "0".into()], p(&file)),
-        (vec!["tests/data".into(), "--run".into(), "0".into()], "manifest.json".into()),
-        (vec![p(&tampered), "--run".into(), "0".into()], "runs.csv does not match".into()),
+        (
+            vec!["tests/data".into(), "--run".into(), "0".into()],
+            "manifest.json".into(),
+        ),
+        (
+            vec![p(&tampered), "--run".into(), "0".into()],
+            "runs.csv does not match".into(),
+        ),
         // runs out of range: the campaign's 4 runs, the shard's slice [2, 4)
         (vec![p(&c), "--run".into(), "4".into()], "--run 4".into()),
-        (vec![p(&c), "--run".into(), "18446744073709551615".into()], "--run".into()),
+        (
+            vec![p(&c), "--run".into(), "18446744073709551615".into()],
+            "--run".into(),
+        ),
         (vec![p(&s2), "--run".into(), "1".into()], "--run 1".into()),
         (vec![p(&c), "--run".into(), "-1".into()], "--run".into()),
         (vec![p(&c), "--run".into(), "x".into()], "--run".into()),
         (vec![p(&c)], "--run".into()),
-        (vec![p(&c), "--run".into(), "0".into(), "--policy".into(), "bogus".into()], "--policy bogus".into()),
-        (vec![p(&c), "--run".into(), "0".into(), "--policy".into(), "paper".into()], "--policy paper".into()),
-        (vec![p(&c), "--run".into(), "0".into(), "--out".into(), p(&busy)], "--out".into()),
-        (vec![p(&c), "--run".into(), "0".into(), "--out".into(), p(&c.join("inside"))], "--out".into()),
-        (vec![p(&c), "--run".into(), "0".into(), "--out".into(), p(&file.join("below"))], "--out".into()),
+        (
+            vec![
+                p(&c),
+                "--run".into(),
+                "0".into(),
+                "--policy".into(),
+                "bogus".into(),
+            ],
+            "--policy bogus".into(),
+        ),
+        (
+            vec![
+                p(&c),
+                "--run".into(),
+                "0".into(),
+                "--policy".into(),
+                "paper".into(),
+            ],
+            "--policy paper".into(),
+        ),
+        (
+            vec![p(&c), "--run".into(), "0".into(), "--out".into(), p(&busy)],
+            "--out".into(),
+        ),
+        (
+            vec![
+                p(&c),
+                "--run".into(),
+                "0".into(),
+                "--out".into(),
+                p(&c.join("inside")),
+            ],
+            "--out".into(),
+        ),
+        (
+            vec![
+                p(&c),
+                "--run".into(),
+                "0".into(),
+                "--out".into(),
+                p(&file.join("below")),
+            ],
+            "--out".into(),
+        ),
     ];
     let before = tree(d);
     for (args, culprit) in cases {
@@ -284,7 +345,10 @@ fn bad_replay_requests_exit_2_name_the_culprit_and_write_nothing() {
         let o = platoon(&a);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(&culprit), "{args:?}: expected {culprit:?} in: {err}");
+        assert!(
+            err.contains(&culprit),
+            "{args:?}: expected {culprit:?} in: {err}"
+        );
         assert_eq!(tree(d), before, "{args:?} wrote something");
     }
 }
