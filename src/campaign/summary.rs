@@ -80,7 +80,7 @@ pub struct FaultBins {
 /// The bin edges of a parameter drawn uniformly from `[lo, hi]`: [`FAULT_BINS`]
 /// equal bins (one when the range is a point).
 pub fn bin_edges((lo, hi): (f64, f64)) -> Vec<f64> {
-    if !(hi > lo) {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return vec![lo, hi];
     }
     (0..=FAULT_BINS)

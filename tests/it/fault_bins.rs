@@ -40,7 +40,8 @@ fn binned_success_and_detection_equal_the_counts_of_the_rows() {
         ));
     }
     // counts[(policy, component, axis, bin)] = (faults, detected, in a successful run)
-    let mut counts: BTreeMap<(String, String, usize, usize), (u64, u64, u64)> = BTreeMap::new();
+    type Key = (String, String, usize, usize);
+    let mut counts: BTreeMap<Key, (u64, u64, u64)> = BTreeMap::new();
     let mut r = csv::Reader::from_path(out.join("runs.csv")).unwrap();
     let mut rows = 0;
     for rec in r.records() {
