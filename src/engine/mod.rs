@@ -166,6 +166,21 @@ impl BatchConfig {
         }
         .without_silent_noise()
     }
+
+    /// A lane as a whole `RunSpec` of its own (the template with the
+    /// lane's inputs), for recording that one run as a scenario
+    /// (`campaign replay`): `PlatoonSim::new` of it steps exactly the lane.
+    pub fn lane_run_spec(&self, lane: &Lane) -> RunSpec {
+        let inputs = self.lane_inputs(lane);
+        RunSpec {
+            plant: inputs.plant.map(<[_]>::to_vec),
+            faults: inputs.faults.to_vec(),
+            policy: inputs.policy,
+            noise: inputs.noise,
+            thresholds: inputs.thresholds,
+            ..self.template.clone()
+        }
+    }
 }
 
 /// A batch backend.
