@@ -5,10 +5,23 @@
 // residuals and thresholds (fdi.wgsl) and the policy (policy.wgsl) all run
 // here; the kernel writes per-lane metrics only, never trajectories.
 //
-// A dispatch advances every lane of a chunk by up to `dispatch.steps` steps:
-// the lane state is loaded from `lane_states` into private memory, stepped,
-// and stored back, so any number of dispatches gives the same result as one.
-// Buffer layouts: src/engine/layout.rs.
+// A dispatch advances every lane of a chunk by up to `dispatch.steps` steps,
+// the lane state staying in `lane_states`, so any number of dispatches gives
+// the same result as one. Buffer layouts: src/engine/layout.rs.
+//
+// Two mappings share the per-vehicle functions below:
+// - `run_lanes`, one invocation per lane: the lane's scalars in private
+//   memory, its vehicles and wheels in `lane_states` (a dynamic index into
+//   a storage buffer), each vehicle's step in function variables;
+// - `run_vehicles`, one invocation per vehicle, the platoons of a workgroup
+//   side by side (VEHICLE_LANES of them): a vehicle's whole state in function
+//   variables for the dispatch, what the others need of it in workgroup
+//   memory, one barrier per step.
+// Register-resident by construction: no function or private array is
+// indexed by a non-constant (loops over the 4 wheels and the 14 states are
+// marked `// @unroll` and written out when the kernel is baked,
+// wgsl::unroll_loops; the test `engine::wgsl::tests::the_kernels_are_register_resident`
+// checks the compiled SPIR-V).
 //
 // Loops: software adapters (llvmpipe/lavapipe) end every loop of an
 // invocation once 65535 loop iterations have run in it, all loops together;
@@ -18,9 +31,11 @@
 
 // @host-constants-begin kernel
 // Vehicles per platoon: the one value baked into the source (it sizes the
-// private arrays); everything else comes from the campaign buffer.
+// buffers' arrays and the workgroup); everything else comes from the
+// campaign buffer.
 const NV: u32 = 4u;
-// Invocations per workgroup (one lane each): GpuOptions::workgroup_size.
+// Invocations per workgroup (run_lanes: one lane each; run_vehicles: whole
+// platoons, VEHICLE_LANES of them): GpuOptions::workgroup_size.
 const WORKGROUP_SIZE: u32 = 64u;
 // @host-constants-end
 
@@ -149,124 +164,133 @@ struct Dispatch {
 @group(0) @binding(3) var<storage, read_write> lane_states: array<LaneState>;
 @group(0) @binding(4) var<storage, read_write> lane_outputs: array<LaneOutput>;
 
-// ---- the lane in private memory (PlatoonSim's fields) ----
+// ---- per-vehicle functions (both mappings) ----
 
-var<private> cp: Campaign;
-// This invocation's lane: its input is read where needed, its state lives
-// in `sim` during the dispatch.
-var<private> lane: u32;
-var<private> sim: LaneState;
-// hi + lo rounded: what the derivatives, controllers and sensors see.
-var<private> state: array<array<f32, 14>, NV>;
-var<private> effects: array<WheelFaultEffect, NW>;
-var<private> u_cmd: array<f32, NV>;
-var<private> wheel_u_cmd: array<f32, NW>;
-var<private> inputs: array<VehicleInputs, NV>;
-
-fn is_freed(v: u32, j: u32) -> bool {
-    return ((sim.vehicles[v].config.freed >> j) & 1u) != 0u;
-}
-
-fn is_removed(v: u32) -> bool {
-    return sim.vehicles[v].config.removed != 0u;
-}
-
-// U_lead(t) at t = k dt (LeadProfile::voltage), unrolled (no loop).
 fn lead_voltage(k: u32) -> f32 {
-    var u = cp.lead_u[0];
-    if (cp.lead_n > 1u && k >= cp.lead_k[1]) { u = cp.lead_u[1]; }
-    if (cp.lead_n > 2u && k >= cp.lead_k[2]) { u = cp.lead_u[2]; }
-    if (cp.lead_n > 3u && k >= cp.lead_k[3]) { u = cp.lead_u[3]; }
-    if (cp.lead_n > 4u && k >= cp.lead_k[4]) { u = cp.lead_u[4]; }
-    if (cp.lead_n > 5u && k >= cp.lead_k[5]) { u = cp.lead_u[5]; }
-    if (cp.lead_n > 6u && k >= cp.lead_k[6]) { u = cp.lead_u[6]; }
-    if (cp.lead_n > 7u && k >= cp.lead_k[7]) { u = cp.lead_u[7]; }
+    var u = campaign.lead_u[0];
+    if (campaign.lead_n > 1u && k >= campaign.lead_k[1]) { u = campaign.lead_u[1]; }
+    if (campaign.lead_n > 2u && k >= campaign.lead_k[2]) { u = campaign.lead_u[2]; }
+    if (campaign.lead_n > 3u && k >= campaign.lead_k[3]) { u = campaign.lead_u[3]; }
+    if (campaign.lead_n > 4u && k >= campaign.lead_k[4]) { u = campaign.lead_u[4]; }
+    if (campaign.lead_n > 5u && k >= campaign.lead_k[5]) { u = campaign.lead_u[5]; }
+    if (campaign.lead_n > 6u && k >= campaign.lead_k[6]) { u = campaign.lead_u[6]; }
+    if (campaign.lead_n > 7u && k >= campaign.lead_k[7]) { u = campaign.lead_u[7]; }
     return u;
-}
-
-// X gap between vehicles a (ahead) and b, exact in the split representation.
-fn gap(a: u32, b: u32) -> f32 {
-    let sa = sim.vehicles[a].split;
-    let sb = sim.vehicles[b].split;
-    return (sa.hi[X] - sb.hi[X]) + (sa.lo[X] - sb.lo[X]);
-}
-
-fn apply_faults(k: u32) {
-    for (var w = 0u; w < NW; w = w + 1u) {
-        effects[w] = wheel_fault_effect_default();
-    }
-    let n_faults = min(lane_inputs[lane].n_faults, MAX_FAULTS);
-    for (var n = 0u; n < n_faults; n = n + 1u) {
-        let f = lane_inputs[lane].faults[n];
-        if (f.vehicle < NV && f.wheel < 4u) {
-            let w = f.vehicle * 4u + f.wheel;
-            var e = effects[w];
-            wheel_fault_effect_apply(&e, f, fault_severity(f, k, cp.dt));
-            effects[w] = e;
-        }
-    }
 }
 
 // Whether a vehicle at lateral offset y is in the lane for the followers'
 // range sensors: some of its footprint is on the lane (model::platoon::in_lane).
 fn in_lane(y: f32) -> bool {
-    return abs(y) - cp.half_width < cp.half_lane_width;
+    return abs(y) - campaign.half_width < campaign.half_lane_width;
 }
 
-// A follower's predecessor is the last member before it that is in the lane;
-// with none it drives on the leader's profile.
-fn command_voltages(k: u32) {
-    var pred = NONE;
-    for (var v = 0u; v < NV; v = v + 1u) {
-        if (is_removed(v)) {
-            u_cmd[v] = 0.0;
-            continue;
-        }
-        if (pred == NONE) {
-            u_cmd[v] = lead_voltage(k);
-        } else {
-            let p_xd = x_speed(state[pred]);
-            let freed = countOneBits(sim.vehicles[pred].config.freed);
-            var ff = u_cmd[pred];
-            if (freed != 0u) {
-                ff = feed_forward(u_cmd[pred], 0.25 * f32(freed), cp.k_over_rad, p_xd);
+// A vehicle leaves the lane when |Y| + width/2 > lane_width/2.
+fn departs_lane(y: f32) -> bool {
+    return abs(y) + campaign.half_width > campaign.half_lane_width;
+}
+
+// What a follower's command needs of its predecessor (the last member before
+// it that is in the lane), before the step: v (NONE: no predecessor, the
+// follower drives on the leader's profile), its command, X speed, freed
+// wheel count and split X.
+struct Pred {
+    v: u32,
+    u: f32,
+    xd: f32,
+    freed: u32,
+    x_hi: f32,
+    x_lo: f32,
+}
+
+fn no_pred() -> Pred {
+    return Pred(NONE, 0.0, 0.0, 0u, 0.0, 0.0);
+}
+
+// A vehicle's commanded voltage at step k (command_voltages), from its split
+// state s and value x before the step.
+fn vehicle_command(k: u32, removed: bool, p: Pred, s: ptr<function, SplitState>,
+                   x: ptr<function, array<f32, 14>>) -> f32 {
+    if (removed) {
+        return 0.0;
+    }
+    if (p.v == NONE) {
+        return lead_voltage(k);
+    }
+    var ff = p.u;
+    if (p.freed != 0u) {
+        ff = feed_forward(p.u, 0.25 * f32(p.freed), campaign.k_over_rad, p.xd);
+    }
+    // X gap, exact in the split representation
+    let gap = (p.x_hi - (*s).hi[X]) + (p.x_lo - (*s).lo[X]);
+    return follower_voltage(campaign.law, ff, gap, p.xd, x_speed(*x));
+}
+
+// The predecessor the next follower sees once vehicle v (command u) is counted.
+fn next_pred(p: Pred, v: u32, removed: bool, freed: u32, u: f32, s: ptr<function, SplitState>,
+             x: ptr<function, array<f32, 14>>) -> Pred {
+    if (removed || !in_lane((*x)[Y])) {
+        return p;
+    }
+    return Pred(v, u, x_speed(*x), countOneBits(freed), (*s).hi[X], (*s).lo[X]);
+}
+
+// The fault effects on vehicle v's four wheels at step k (apply_faults),
+// faults applied in their order.
+fn vehicle_effects(lane: u32, v: u32, k: u32) -> array<WheelFaultEffect, 4> {
+    var e: array<WheelFaultEffect, 4>;
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        e[j] = wheel_fault_effect_default();
+    }
+    let n_faults = min(lane_inputs[lane].n_faults, MAX_FAULTS);
+    for (var n = 0u; n < n_faults; n = n + 1u) {
+        let f = lane_inputs[lane].faults[n];
+        if (f.vehicle == v && f.wheel < 4u) {
+            let sev = fault_severity(f, k, campaign.dt);
+            for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+                if (f.wheel == j) {
+                    var ej = e[j];
+                    wheel_fault_effect_apply(&ej, f, sev);
+                    e[j] = ej;
+                }
             }
-            u_cmd[v] = follower_voltage(cp.law, ff, gap(pred, v), p_xd, x_speed(state[v]));
-        }
-        if (in_lane(state[v][Y])) {
-            pred = v;
         }
     }
+    return e;
 }
 
-fn vehicle_inputs(v: u32) -> VehicleInputs {
-    let removed = is_removed(v);
+// The plant inputs of vehicle v over a step (x: its state before it), and
+// the voltage commanded to each wheel (cmds).
+fn vehicle_inputs(lane: u32, v: u32, config: VehicleConfig, u_cmd: f32,
+                  x: ptr<function, array<f32, 14>>,
+                  effects: ptr<function, array<WheelFaultEffect, 4>>,
+                  cmds: ptr<function, vec4<f32>>) -> VehicleInputs {
+    let removed = config.removed != 0u;
     var inp: VehicleInputs;
     // lane keeping of a member's front wheels: (alpha, cos, sin)
-    let keep = cp.lateral != 0u && !removed;
+    let keep = campaign.lateral != 0u && !removed;
     var lk = vec3<f32>(0.0, 1.0, 0.0);
     if (keep) {
-        let a = lane_keeping_steer(cp.k_y, cp.k_theta, cp.max_steer, state[v][Y], state[v][THETA]);
+        let a = lane_keeping_steer(campaign.k_y, campaign.k_theta, campaign.max_steer, (*x)[Y],
+                                   (*x)[THETA]);
         let sc = m_sin_cos(a);
         lk = vec3<f32>(a, sc.y, sc.x);
     }
-    for (var j = 0u; j < 4u; j = j + 1u) {
-        let w = v * 4u + j;
-        let e = effects[w];
-        let base = lane_inputs[lane].plant[w];
-        let freed = is_freed(v, j);
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        let e = (*effects)[j];
+        let base = lane_inputs[lane].plant[v * 4u + j];
+        let freed = ((config.freed >> j) & 1u) != 0u;
         inp.drive[j] = WheelDrive(base.r_m * e.r_m_factor, base.l_m * e.l_m_factor,
                                   select(base.k * e.k_factor, 0.0, freed),
                                   base.r_a * e.r_a_factor, base.j_a * e.j_a_factor);
         // a freed wheel's drive is disconnected: nothing is commanded to it
-        let cmd = select(u_cmd[v], 0.0, freed);
-        wheel_u_cmd[w] = cmd;
+        let cmd = select(u_cmd, 0.0, freed);
+        (*cmds)[j] = cmd;
         inp.u[j] = cmd * e.u_factor;
         inp.tau_f[j] = e.tau_extra;
         let steer = removed && j < 2u;
-        inp.alpha[j] = select(0.0, cp.alpha_e, steer);
-        inp.cos_alpha[j] = select(1.0, cp.cos_alpha_e, steer);
-        inp.sin_alpha[j] = select(0.0, cp.sin_alpha_e, steer);
+        inp.alpha[j] = select(0.0, campaign.alpha_e, steer);
+        inp.cos_alpha[j] = select(1.0, campaign.cos_alpha_e, steer);
+        inp.sin_alpha[j] = select(0.0, campaign.sin_alpha_e, steer);
         if (keep && j < 2u) {
             inp.alpha[j] = lk.x;
             inp.cos_alpha[j] = lk.y;
@@ -276,216 +300,334 @@ fn vehicle_inputs(v: u32) -> VehicleInputs {
     return inp;
 }
 
-// Sensor samples after a step (k: the step count after it), fed to the ARR windows.
-fn sample_sensors(k: u32) {
-    let seed = vec2<u32>(cp.seed_lo, cp.seed_hi);
+// Vehicle v's sensor samples after a step (k: the step count after it; x:
+// its state after it), fed to its wheels' ARR windows.
+fn sample_vehicle(lane: u32, v: u32, k: u32, x: ptr<function, array<f32, 14>>,
+                  inp: ptr<function, VehicleInputs>,
+                  effects: ptr<function, array<WheelFaultEffect, 4>>, cmds: vec4<f32>,
+                  wheels: ptr<function, array<WheelState, 4>>) {
+    let seed = vec2<u32>(campaign.seed_lo, campaign.seed_hi);
     let run = vec2<u32>(lane_inputs[lane].run_lo, lane_inputs[lane].run_hi);
     let noise = lane_inputs[lane].noise != 0u;
-    for (var v = 0u; v < NV; v = v + 1u) {
-        var s = state[v];
-        for (var j = 0u; j < 4u; j = j + 1u) {
-            let w = v * 4u + j;
-            let e = effects[w];
-            var win = sim.wheels[w].window;
-            let held = win.last;
-            var i = sensor_measure(e.i_bias, e.i_gain_factor, e.i_stuck, s[I0 + j], held.i);
-            var wm = sensor_measure(e.w_bias, e.w_gain_factor, e.w_stuck, s[W0 + j], held.w);
-            if (noise) {
-                let z = noise_normals(seed, run, noise_block(k, NV, v, j));
-                if (!e.i_stuck) {
-                    i = i + cp.noise_std_i * z.x;
-                }
-                if (!e.w_stuck) {
-                    wm = wm + cp.noise_std_w * z.y;
-                }
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        let e = (*effects)[j];
+        var win = (*wheels)[j].window;
+        let held = win.last;
+        var i = sensor_measure(e.i_bias, e.i_gain_factor, e.i_stuck, (*x)[I0 + j], held.i);
+        var wm = sensor_measure(e.w_bias, e.w_gain_factor, e.w_stuck, (*x)[W0 + j], held.w);
+        if (noise) {
+            let z = noise_normals(seed, run, noise_block(k, NV, v, j));
+            if (!e.i_stuck) {
+                i = i + campaign.noise_std_i * z.x;
             }
-            let f_l = estimated_tyre_force(cp.vc.fmax, cp.vc.c_x, wheel_px(cp.vc, j), wheel_py(cp.vc, j),
-                                           inputs[v].cos_alpha[j], inputs[v].sin_alpha[j], cp.vc.rad,
-                                           s[VX], s[VY], s[YAW], wm);
-            arr_window_accumulate(&win, cp.dt, wheel_u_cmd[w], Measurement(i, wm, f_l));
-            sim.wheels[w].window = win;
+            if (!e.w_stuck) {
+                wm = wm + campaign.noise_std_w * z.y;
+            }
         }
+        let f_l = estimated_tyre_force(campaign.vc.fmax, campaign.vc.c_x, wheel_px(campaign.vc, j),
+                                       wheel_py(campaign.vc, j), (*inp).cos_alpha[j],
+                                       (*inp).sin_alpha[j], campaign.vc.rad, (*x)[VX], (*x)[VY],
+                                       (*x)[YAW], wm);
+        arr_window_accumulate(&win, campaign.dt, cmds[j], Measurement(i, wm, f_l));
+        (*wheels)[j].window = win;
     }
 }
 
-fn reconfigure(v: u32) {
+// Vehicle v's integration step from step k under command u and its sensor
+// samples: x holds its state's value before the step and after it.
+fn vehicle_step(lane: u32, v: u32, k: u32, u: f32, st: ptr<function, VehicleState>,
+                x: ptr<function, array<f32, 14>>, wheels: ptr<function, array<WheelState, 4>>) {
+    var effects = vehicle_effects(lane, v, k);
+    var cmds = vec4<f32>(0.0);
+    var inp = vehicle_inputs(lane, v, (*st).config, u, x, &effects, &cmds);
+    var s = (*st).split;
+    rk4_step_split(&s, campaign.dt, campaign.vc, &inp);
+    (*st).split = s;
+    *x = split_value(&s);
+    sample_vehicle(lane, v, k + 1u, x, &inp, &effects, cmds, wheels);
+}
+
+// Whether any of a vehicle's state values is NaN or infinite.
+fn any_not_finite(x: ptr<function, array<f32, 14>>) -> bool {
+    var bad = false;
+    for (var n = 0u; n < NS; n = n + 1u) { // @unroll
+        bad = bad || !is_finite((*x)[n]);
+    }
+    return bad;
+}
+
+// One diagnosis sample of a vehicle at step k: its wheels' residuals,
+// decisions and, on a new declaration, the policy (reconfigure). Returns the
+// case bits of what was done.
+fn diagnose_vehicle(lane: u32, k: u32, config: ptr<function, VehicleConfig>,
+                    wheels: ptr<function, array<WheelState, 4>>) -> u32 {
+    let removed = (*config).removed != 0u;
+    var newly = false;
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        let freed = (((*config).freed >> j) & 1u) != 0u;
+        var model = campaign.nominal;
+        if (freed) {
+            model.k = 0.0;
+        }
+        let win = (*wheels)[j].window;
+        let r = arr_window_residuals(win, model, campaign.vc.rad);
+        (*wheels)[j].window = arr_window_open(win.last);
+        // freed wheels and removed vehicles are masked
+        if (!(removed || freed)) {
+            let cv = coherence_evaluate(r.x, r.y, campaign.thresholds);
+            var decision = (*wheels)[j].decision;
+            if (wheel_decision_update(&decision, cv, campaign.thresholds.debounce)) {
+                newly = true;
+                (*wheels)[j].declared = k;
+            }
+            (*wheels)[j].decision = decision;
+        }
+    }
+    if (!newly) {
+        return 0u;
+    }
     var faulty = 0u;
-    for (var j = 0u; j < 4u; j = j + 1u) {
-        if (sim.wheels[v * 4u + j].decision.faulty != 0u) {
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        if ((*wheels)[j].decision.faulty != 0u) {
             faulty = faulty | (1u << j);
         }
     }
-    let a = policy_decide(lane_inputs[lane].policy, faulty, sim.vehicles[v].config);
+    let a = policy_decide(lane_inputs[lane].policy, faulty, *config);
     if (a.kind == ACTION_FREE) {
-        sim.vehicles[v].config.freed = sim.vehicles[v].config.freed | a.wheels;
-        sim.cases = sim.cases | a.case_bit;
+        (*config).freed = (*config).freed | a.wheels;
+        return a.case_bit;
     } else if (a.kind == ACTION_REMOVE) {
-        sim.vehicles[v].config.removed = 1u;
-        sim.cases = sim.cases | a.case_bit;
+        (*config).removed = 1u;
+        return a.case_bit;
     }
-}
-
-fn diagnose(k: u32) {
-    for (var v = 0u; v < NV; v = v + 1u) {
-        let removed = is_removed(v);
-        var newly = false;
-        for (var j = 0u; j < 4u; j = j + 1u) {
-            let w = v * 4u + j;
-            let freed = is_freed(v, j);
-            var model = cp.nominal;
-            if (freed) {
-                model.k = 0.0;
-            }
-            let win = sim.wheels[w].window;
-            let r = arr_window_residuals(win, model, cp.vc.rad);
-            sim.wheels[w].window = arr_window_open(win.last);
-            // freed wheels and removed vehicles are masked
-            if (removed || freed) {
-                continue;
-            }
-            let cv = coherence_evaluate(r.x, r.y, cp.thresholds);
-            var decision = sim.wheels[w].decision;
-            if (wheel_decision_update(&decision, cv, cp.thresholds.debounce)) {
-                newly = true;
-                sim.wheels[w].declared = k;
-            }
-            sim.wheels[w].decision = decision;
-        }
-        if (newly) {
-            reconfigure(v);
-        }
-    }
+    return 0u;
 }
 
 // Extent of footprint (sin, cos) = sc along an axis (Footprint::overlaps).
 fn footprint_extent(sc: vec2<f32>, axis: vec2<f32>) -> f32 {
-    return cp.half_length * abs(sc.y * axis.x + sc.x * axis.y)
-        + cp.half_width * abs(-sc.x * axis.x + sc.y * axis.y);
+    return campaign.half_length * abs(sc.y * axis.x + sc.x * axis.y)
+        + campaign.half_width * abs(-sc.x * axis.x + sc.y * axis.y);
 }
 
-// Separating-axis test of the oriented footprints of vehicles a and b
-// (mission::Footprint::overlaps), removed vehicles included.
-fn footprints_overlap(a: u32, b: u32) -> bool {
-    let sa = sim.vehicles[a].split;
-    let sb = sim.vehicles[b].split;
-    let dx = (sb.hi[X] - sa.hi[X]) + (sb.lo[X] - sa.lo[X]);
-    let dy = (sb.hi[Y] - sa.hi[Y]) + (sb.lo[Y] - sa.lo[Y]);
-    if (dx * dx + dy * dy > cp.footprint_r2) {
+// Where a vehicle is, as the mission monitors see it after a step: split X
+// and Y, the heading's value, removed (0 or 1).
+struct Pose {
+    x_hi: f32,
+    x_lo: f32,
+    y_hi: f32,
+    y_lo: f32,
+    theta: f32,
+    removed: u32,
+}
+
+fn pose_of(s: ptr<function, SplitState>, removed: u32) -> Pose {
+    return Pose((*s).hi[X], (*s).lo[X], (*s).hi[Y], (*s).lo[Y], (*s).hi[THETA] + (*s).lo[THETA],
+                removed);
+}
+
+// Separating-axis test of the oriented footprints of vehicles at poses a and
+// b (mission::Footprint::overlaps), removed vehicles included.
+fn footprints_overlap(a: Pose, b: Pose) -> bool {
+    let dx = (b.x_hi - a.x_hi) + (b.x_lo - a.x_lo);
+    let dy = (b.y_hi - a.y_hi) + (b.y_lo - a.y_lo);
+    if (dx * dx + dy * dy > campaign.footprint_r2) {
         return false;
     }
-    let ta = m_sin_cos(state[a][THETA]);
-    let tb = m_sin_cos(state[b][THETA]);
+    let ta = m_sin_cos(a.theta);
+    let tb = m_sin_cos(b.theta);
     let axes = array<vec2<f32>, 4>(vec2<f32>(ta.y, ta.x), vec2<f32>(-ta.x, ta.y),
                                    vec2<f32>(tb.y, tb.x), vec2<f32>(-tb.x, tb.y));
-    for (var n = 0u; n < 4u; n = n + 1u) {
-        let axis = axes[n];
-        let dist = abs(dx * axis.x + dy * axis.y);
-        if (dist > footprint_extent(ta, axis) + footprint_extent(tb, axis)) {
+    for (var n = 0u; n < 4u; n = n + 1u) { // @unroll
+        let dist = abs(dx * axes[n].x + dy * axes[n].y);
+        if (dist > footprint_extent(ta, axes[n]) + footprint_extent(tb, axes[n])) {
             return false;
         }
     }
     return true;
 }
 
-// A vehicle leaves the lane when |Y| + width/2 > lane_width/2.
-fn departs_lane(y: f32) -> bool {
-    return abs(y) + cp.half_width > cp.half_lane_width;
+// The lane's scalars (LaneState's head): step, divergence, monitors, cases.
+struct LaneHead {
+    k: u32,
+    diverged: u32,
+    collision_k: u32,
+    departure_k: u32,
+    cases: u32,
+    min_gap: f32,
+    max_abs_y: f32,
+}
+
+fn load_head(i: u32) -> LaneHead {
+    return LaneHead(lane_states[i].k, lane_states[i].diverged, lane_states[i].collision_k,
+                    lane_states[i].departure_k, lane_states[i].cases, lane_states[i].min_gap,
+                    lane_states[i].max_abs_y);
+}
+
+fn store_head(i: u32, h: LaneHead) {
+    lane_states[i].k = h.k;
+    lane_states[i].diverged = h.diverged;
+    lane_states[i].collision_k = h.collision_k;
+    lane_states[i].departure_k = h.departure_k;
+    lane_states[i].cases = h.cases;
+    lane_states[i].min_gap = h.min_gap;
+    lane_states[i].max_abs_y = h.max_abs_y;
+}
+
+// The monitors of one member (not removed) at pose p (watch_mission's
+// member loop), with prev the last in-lane member before it.
+fn watch_member(h: ptr<function, LaneHead>, k: u32, prev: ptr<function, Pose>,
+                has_prev: ptr<function, bool>, p: Pose) {
+    let y = p.y_hi + p.y_lo;
+    let ay = abs(y);
+    (*h).max_abs_y = select((*h).max_abs_y, ay, ay > (*h).max_abs_y);
+    if ((*h).departure_k == NONE && departs_lane(y)) {
+        (*h).departure_k = k;
+    }
+    // the gap a follower keeps: to its predecessor
+    if (*has_prev) {
+        let g = ((*prev).x_hi - p.x_hi) + ((*prev).x_lo - p.x_lo);
+        (*h).min_gap = select((*h).min_gap, g, g < (*h).min_gap);
+    }
+    if (in_lane(y)) {
+        *prev = p;
+        *has_prev = true;
+    }
+}
+
+// The lane's metrics (engine::LaneMetrics before the host's f64 conversions)
+// but the per-wheel declarations, which each vehicle writes.
+struct OutputHead {
+    leader: u32,
+    leader_x_hi: f32,
+    leader_x_lo: f32,
+    vehicles_removed: u32,
+    wheels_freed: u32,
+}
+
+fn output_head_new() -> OutputHead {
+    return OutputHead(NONE, 0.0, 0.0, 0u, 0u);
+}
+
+// Counts vehicle v (in order) into the output head.
+fn output_count(o: ptr<function, OutputHead>, v: u32, config: VehicleConfig, x_hi: f32,
+                x_lo: f32) {
+    if (config.removed != 0u) {
+        (*o).vehicles_removed = (*o).vehicles_removed + 1u;
+    } else if ((*o).leader == NONE) {
+        (*o).leader = v;
+        (*o).leader_x_hi = x_hi;
+        (*o).leader_x_lo = x_lo;
+    }
+    (*o).wheels_freed = (*o).wheels_freed + countOneBits(config.freed);
+}
+
+fn write_output_head(i: u32, h: LaneHead, o: OutputHead) {
+    lane_outputs[i].leader = o.leader;
+    lane_outputs[i].leader_x_hi = o.leader_x_hi;
+    lane_outputs[i].leader_x_lo = o.leader_x_lo;
+    lane_outputs[i].flags = select(0u, 1u, h.collision_k != NONE)
+        | select(0u, 2u, h.departure_k != NONE) | select(0u, 4u, h.diverged != 0u);
+    lane_outputs[i].vehicles_removed = o.vehicles_removed;
+    lane_outputs[i].wheels_freed = o.wheels_freed;
+    lane_outputs[i].cases = h.cases;
+    lane_outputs[i].steps = h.k;
+    lane_outputs[i].collision_k = h.collision_k;
+    lane_outputs[i].departure_k = h.departure_k;
+    lane_outputs[i].min_gap = h.min_gap;
+    lane_outputs[i].max_abs_y = h.max_abs_y;
+}
+
+fn load_wheels(i: u32, v: u32) -> array<WheelState, 4> {
+    var w: array<WheelState, 4>;
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        w[j] = lane_states[i].wheels[v * 4u + j];
+    }
+    return w;
+}
+
+fn store_wheels(i: u32, v: u32, w: ptr<function, array<WheelState, 4>>) {
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        lane_states[i].wheels[v * 4u + j] = (*w)[j];
+    }
+}
+
+// ---- run_lanes: one invocation per lane ----
+
+// This invocation's lane and its scalars; its vehicles and wheels stay in
+// lane_states[lane].
+var<private> lane: u32;
+var<private> head: LaneHead;
+
+fn lane_pose(v: u32) -> Pose {
+    var s = lane_states[lane].vehicles[v].split;
+    return pose_of(&s, lane_states[lane].vehicles[v].config.removed);
 }
 
 fn watch_mission(k: u32) {
-    if (sim.collision_k == NONE) {
-        for (var a = 0u; a < NV && sim.collision_k == NONE; a = a + 1u) {
+    if (head.collision_k == NONE) {
+        for (var a = 0u; a < NV && head.collision_k == NONE; a = a + 1u) {
+            let pa = lane_pose(a);
             for (var b = a + 1u; b < NV; b = b + 1u) {
-                if (footprints_overlap(a, b)) {
-                    sim.collision_k = k;
+                if (footprints_overlap(pa, lane_pose(b))) {
+                    head.collision_k = k;
                     break;
                 }
             }
         }
     }
-    var prev = NONE;
+    var h = head;
+    var prev: Pose;
+    var has_prev = false;
     for (var v = 0u; v < NV; v = v + 1u) {
-        if (is_removed(v)) {
-            continue;
-        }
-        let y = sim.vehicles[v].split.hi[Y] + sim.vehicles[v].split.lo[Y];
-        let ay = abs(y);
-        sim.max_abs_y = select(sim.max_abs_y, ay, ay > sim.max_abs_y);
-        if (sim.departure_k == NONE && departs_lane(y)) {
-            sim.departure_k = k;
-        }
-        // the gap a follower keeps: to its predecessor
-        if (prev != NONE) {
-            let g = gap(prev, v);
-            sim.min_gap = select(sim.min_gap, g, g < sim.min_gap);
-        }
-        if (in_lane(state[v][Y])) {
-            prev = v;
+        let p = lane_pose(v);
+        if (p.removed == 0u) {
+            watch_member(&h, k, &prev, &has_prev, p);
         }
     }
+    head = h;
 }
 
-// One integration step (PlatoonSim::step).
-fn step() {
-    if (sim.diverged != 0u) {
+// One integration step (PlatoonSim::step). Within a step the vehicles are
+// independent once their commands are set, and a follower's command needs
+// only its predecessor's state before the step: one pass over the vehicles,
+// each commanded, moved and sampled in turn.
+fn lane_step() {
+    if (head.diverged != 0u) {
         return;
     }
-    let k = sim.k;
-    apply_faults(k);
-    command_voltages(k);
+    let k = head.k;
+    var p = no_pred();
     for (var v = 0u; v < NV; v = v + 1u) {
-        inputs[v] = vehicle_inputs(v);
-        var inp = inputs[v];
-        var s = sim.vehicles[v].split;
-        rk4_step_split(&s, cp.dt, cp.vc, &inp);
-        sim.vehicles[v].split = s;
-        state[v] = split_value(&s);
+        var st = lane_states[lane].vehicles[v];
+        var s = st.split;
+        var x = split_value(&s);
+        let removed = st.config.removed != 0u;
+        let u = vehicle_command(k, removed, p, &s, &x);
+        p = next_pred(p, v, removed, st.config.freed, u, &s, &x);
+        var wheels = load_wheels(lane, v);
+        vehicle_step(lane, v, k, u, &st, &x, &wheels);
+        lane_states[lane].vehicles[v].split = st.split;
+        store_wheels(lane, v, &wheels);
     }
-    sim.k = k + 1u;
-    sample_sensors(sim.k);
-    if (sim.k % max(cp.steps_per_sample, 1u) == 0u) {
+    head.k = k + 1u;
+    if (head.k % max(campaign.steps_per_sample, 1u) == 0u) {
         for (var v = 0u; v < NV; v = v + 1u) {
-            for (var n = 0u; n < NS; n = n + 1u) {
-                if (!is_finite(state[v][n])) {
-                    sim.diverged = 1u;
-                    return;
-                }
+            var s = lane_states[lane].vehicles[v].split;
+            var x = split_value(&s);
+            if (any_not_finite(&x)) {
+                head.diverged = 1u;
+                return;
             }
         }
-        diagnose(sim.k);
-        watch_mission(sim.k);
-    }
-}
-
-fn write_output(i: u32) {
-    var out: LaneOutput;
-    out.leader = NONE;
-    out.leader_x_hi = 0.0;
-    out.leader_x_lo = 0.0;
-    out.vehicles_removed = 0u;
-    out.wheels_freed = 0u;
-    for (var v = 0u; v < NV; v = v + 1u) {
-        if (is_removed(v)) {
-            out.vehicles_removed = out.vehicles_removed + 1u;
-        } else if (out.leader == NONE) {
-            out.leader = v;
-            out.leader_x_hi = sim.vehicles[v].split.hi[X];
-            out.leader_x_lo = sim.vehicles[v].split.lo[X];
+        for (var v = 0u; v < NV; v = v + 1u) {
+            var config = lane_states[lane].vehicles[v].config;
+            var wheels = load_wheels(lane, v);
+            head.cases = head.cases | diagnose_vehicle(lane, head.k, &config, &wheels);
+            lane_states[lane].vehicles[v].config = config;
+            store_wheels(lane, v, &wheels);
         }
-        out.wheels_freed = out.wheels_freed + countOneBits(sim.vehicles[v].config.freed);
+        watch_mission(head.k);
     }
-    out.flags = select(0u, 1u, sim.collision_k != NONE) | select(0u, 2u, sim.departure_k != NONE)
-        | select(0u, 4u, sim.diverged != 0u);
-    out.cases = sim.cases;
-    out.steps = sim.k;
-    out.collision_k = sim.collision_k;
-    out.departure_k = sim.departure_k;
-    out.min_gap = sim.min_gap;
-    out.max_abs_y = sim.max_abs_y;
-    for (var w = 0u; w < NW; w = w + 1u) {
-        out.declared[w] = sim.wheels[w].declared;
-    }
-    lane_outputs[i] = out;
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -495,17 +637,20 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
     if (i >= dispatch.lanes) {
         return;
     }
-    cp = campaign;
     lane = i;
-    sim = lane_states[i];
+    head = load_head(i);
+    let end = min(head.k + min(dispatch.steps, campaign.total_steps), campaign.total_steps);
+    while (head.k < end && head.diverged == 0u) {
+        lane_step();
+    }
+    store_head(i, head);
+    var o = output_head_new();
     for (var v = 0u; v < NV; v = v + 1u) {
-        var s = sim.vehicles[v].split;
-        state[v] = split_value(&s);
+        output_count(&o, v, lane_states[i].vehicles[v].config,
+                     lane_states[i].vehicles[v].split.hi[X], lane_states[i].vehicles[v].split.lo[X]);
+        for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+            lane_outputs[i].declared[v * 4u + j] = lane_states[i].wheels[v * 4u + j].declared;
+        }
     }
-    let end = min(sim.k + min(dispatch.steps, cp.total_steps), cp.total_steps);
-    while (sim.k < end && sim.diverged == 0u) {
-        step();
-    }
-    lane_states[i] = sim;
-    write_output(i);
+    write_output_head(i, head, o);
 }

@@ -174,11 +174,13 @@ fn resistance(vc: VehicleConsts, vx: f32) -> f32 {
     return fma(vc.f_roll, m_tanh(vx / vc.v_eps), vc.c_aero * vx * abs(vx));
 }
 
-// Tyre forces of wheel j: (F_l, F_c, x_s, y_s).
-fn wheel_tyre(vc: VehicleConsts, inp: ptr<function, VehicleInputs>, s: ptr<function, array<f32, 14>>,
-              j: u32) -> vec4<f32> {
-    let slip = wheel_slip(wheel_px(vc, j), wheel_py(vc, j), (*inp).cos_alpha[j], (*inp).sin_alpha[j],
-                          vc.rad, (*s)[VX], (*s)[VY], (*s)[YAW], (*s)[W0 + j]);
+// Tyre forces of the wheel at (px, py), steered by (cos_a, sin_a), turning
+// at w, on a body moving at (vx, vy, r_yaw): (F_l, F_c, x_s, y_s). Scalars,
+// not the wheel's index: every index into an array stays in the caller's
+// written-out loop.
+fn wheel_tyre(vc: VehicleConsts, px: f32, py: f32, cos_a: f32, sin_a: f32, vx: f32, vy: f32,
+              r_yaw: f32, w: f32) -> vec4<f32> {
+    let slip = wheel_slip(px, py, cos_a, sin_a, vc.rad, vx, vy, r_yaw, w);
     return vec4<f32>(tyre_force(vc.fmax, vc.c_x, slip.x), tyre_force(vc.fmax, vc.c_y, slip.y),
                      slip.x, slip.y);
 }
@@ -190,8 +192,9 @@ fn vehicle_derivatives(vc: VehicleConsts, inp: ptr<function, VehicleInputs>,
     var fx = 0.0;
     var fy = 0.0;
     var mz = 0.0;
-    for (var j = 0u; j < 4u; j = j + 1u) {
-        let tyre = wheel_tyre(vc, inp, s, j);
+    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+        let tyre = wheel_tyre(vc, wheel_px(vc, j), wheel_py(vc, j), (*inp).cos_alpha[j],
+                              (*inp).sin_alpha[j], (*s)[VX], (*s)[VY], (*s)[YAW], (*s)[W0 + j]);
         let f_l = tyre.x;
         let f_c = tyre.y;
         let w = (*s)[W0 + j];
@@ -240,7 +243,7 @@ struct SplitState {
 // hi + lo, rounded.
 fn split_value(s: ptr<function, SplitState>) -> array<f32, 14> {
     var out = (*s).hi;
-    for (var n = 0u; n < NS; n = n + 1u) {
+    for (var n = 0u; n < NS; n = n + 1u) { // @unroll
         out[n] = out[n] + (*s).lo[n];
     }
     return out;
@@ -248,7 +251,7 @@ fn split_value(s: ptr<function, SplitState>) -> array<f32, 14> {
 
 // Moves whole quanta from lo to hi (floor and powers of two: exact).
 fn split_fold(s: ptr<function, SplitState>) {
-    for (var n = 0u; n < NS; n = n + 1u) {
+    for (var n = 0u; n < NS; n = n + 1u) { // @unroll
         let whole = floor((*s).lo[n] * SPLIT_INV_QUANTUM) * SPLIT_QUANTUM;
         (*s).hi[n] = (*s).hi[n] + whole;
         (*s).lo[n] = (*s).lo[n] - whole;
@@ -259,21 +262,38 @@ fn split_fold(s: ptr<function, SplitState>) {
 // f = vehicle_derivatives under the inputs held over the step: stages at
 // hi + (lo + h k), the increment added to lo only, then whole quanta folded.
 // The four stages share one call site (the compiler inlines every call).
+// Register-resident: the stage index selects what a stage's derivatives
+// update and never indexes an array; of the four stage derivatives only k1
+// and k2 + k3 are kept (lo + dt/6 (fma(2, k2 + k3, k1) + k4), as in Rust),
+// and the loops over the 14 states are written out at bake time.
 fn rk4_step_split(s: ptr<function, SplitState>, dt: f32, vc: VehicleConsts,
                   inp: ptr<function, VehicleInputs>) {
     let half = dt * 0.5;
-    var ks: array<array<f32, 14>, 4>;
+    let sixth = dt / 6.0;
+    var k1: array<f32, 14>;
+    var k23: array<f32, 14>;
     var x = split_value(s);
     for (var stage = 0u; stage < 4u; stage = stage + 1u) {
-        ks[stage] = vehicle_derivatives(vc, inp, &x);
-        let h = select(half, dt, stage == 2u);
-        for (var n = 0u; n < NS; n = n + 1u) {
-            x[n] = (*s).hi[n] + fma(h, ks[stage][n], (*s).lo[n]);
+        let d = vehicle_derivatives(vc, inp, &x);
+        if (stage == 3u) {
+            for (var n = 0u; n < NS; n = n + 1u) { // @unroll
+                (*s).lo[n] = fma(sixth, fma(2.0, k23[n], k1[n]) + d[n], (*s).lo[n]);
+            }
+        } else {
+            if (stage == 0u) {
+                k1 = d;
+            } else if (stage == 1u) {
+                k23 = d;
+            } else {
+                for (var n = 0u; n < NS; n = n + 1u) { // @unroll
+                    k23[n] = k23[n] + d[n];
+                }
+            }
+            let h = select(half, dt, stage == 2u);
+            for (var n = 0u; n < NS; n = n + 1u) { // @unroll
+                x[n] = (*s).hi[n] + fma(h, d[n], (*s).lo[n]);
+            }
         }
-    }
-    let sixth = dt / 6.0;
-    for (var n = 0u; n < NS; n = n + 1u) {
-        (*s).lo[n] = fma(sixth, fma(2.0, ks[1][n] + ks[2][n], ks[0][n]) + ks[3][n], (*s).lo[n]);
     }
     split_fold(s);
 }

@@ -424,25 +424,20 @@ pub const SOFTWARE_LOOP_BUDGET: u64 = 65_535;
 
 /// An upper bound on the loop iterations of one step of `run_lanes` for `n`
 /// vehicles and at most `faults` faults per lane, counting every loop of
-/// kernel.wgsl and of the library functions it calls as if none were
-/// unrolled, and every step as a diagnosis sample.
+/// kernel.wgsl and of the library functions it calls that is not written
+/// out at bake time (`// @unroll`), and every step as a diagnosis sample.
 pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
     let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
-    // rk4_step_split: split_value 14, 4 stages (the stage, 4 wheels, 14
-    // states), the increment 14, split_fold 14
-    let rk4 = 14 + 4 * (1 + 4 + 14) + 14 + 14;
     let the_step_loop = 1;
-    // effects 4n; per fault 1 and intermittent_on's two loops of at most 8
-    let apply_faults = 4 * n + f * (1 + 16);
-    let command_voltages = n;
-    // per vehicle: the loop, vehicle_inputs 4, RK4, split_value 14
-    let integrate = n * (1 + 4 + rk4 + 14);
-    // per vehicle 1, per wheel 1 and philox4x32_10's 9 rounds
-    let sample_sensors = n + 4 * n * (1 + if noise { 9 } else { 0 });
-    // the divergence check, diagnose (and reconfigure's 4 wheels), the
-    // collision pairs with their 4 axes, the members
-    let diagnosis = n * (1 + 14) + n * (1 + 4 + 4) + n + n * n.saturating_sub(1) / 2 * 5 + n;
-    the_step_loop + apply_faults + command_voltages + integrate + sample_sensors + diagnosis
+    // per vehicle: the vehicle loop, its scan of the lane's faults, the 4
+    // RK4 stages, and philox4x32_10's 9 rounds for each wheel's noise
+    let per_vehicle = 1 + f + 4 + if noise { 4 * 9 } else { 0 };
+    // intermittent_on's two loops of at most 8, once per fault
+    let severities = 16 * f;
+    // the divergence check, diagnose, the collision pairs (the outer loop
+    // and the pairs), the members
+    let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n;
+    the_step_loop + n * per_vehicle + severities + diagnosis
 }
 
 #[cfg(test)]
@@ -451,10 +446,10 @@ mod tests {
 
     #[test]
     fn the_loop_bound_leaves_room_for_dispatches() {
-        // lavapipe ran 475 steps of 4 vehicles in one invocation before its
-        // loop budget ran out (138 iterations a step): the bound is above that
+        // that the bound holds on lavapipe is checked there
+        // (gpu_parity::the_loop_bound_holds_on_a_software_adapter)
         let b = loop_iterations_per_step(4, 1, false);
-        assert!(b >= 138 && SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
+        assert!(SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
         assert!(loop_iterations_per_step(4, 1, true) > b);
         assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
     }

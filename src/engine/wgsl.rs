@@ -343,6 +343,172 @@ pub fn declared_host_constants(files: &[WgslFile<'_>]) -> BTreeSet<String> {
     names
 }
 
+// ---- written-out loops: `for` loops marked `// @unroll`, expanded at bake time ----
+
+/// The marker, in a `//` comment on a `for` line, of a loop to write out.
+const UNROLL: &str = "@unroll";
+
+/// The `const NAME: u32 = <digits>u;` declarations of `texts` (module-scope
+/// constants such as `NS`, and the baked `NV`): what an unrolled loop's bound
+/// may name.
+pub fn u32_constants<'a>(texts: impl Iterator<Item = &'a str>) -> BTreeMap<String, u32> {
+    let mut out = BTreeMap::new();
+    for line in texts.flat_map(str::lines) {
+        let code = line.split("//").next().unwrap_or("").trim();
+        let Some((name, ty)) = parse_const(code) else {
+            continue;
+        };
+        if ty != "u32" || line.starts_with(char::is_whitespace) {
+            continue;
+        }
+        let value = code
+            .split_once('=')
+            .map(|(_, v)| v.trim().trim_end_matches(';').trim());
+        if let Some(x) = value
+            .and_then(|v| v.strip_suffix('u'))
+            .and_then(|v| v.parse::<u32>().ok())
+        {
+            out.insert(name.to_string(), x);
+        }
+    }
+    out
+}
+
+fn is_ident_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_'
+}
+
+/// `code` with the identifier `name` (not a member after `.`) replaced by `with`.
+fn substitute(code: &str, name: &str, with: &str) -> String {
+    let mut out = String::with_capacity(code.len() + 16);
+    let chars: Vec<char> = code.chars().collect();
+    let pat: Vec<char> = name.chars().collect();
+    let mut i = 0;
+    while i < chars.len() {
+        let starts = chars[i..].starts_with(&pat)
+            && (i == 0 || !(is_ident_char(chars[i - 1]) || chars[i - 1] == '.'))
+            && chars.get(i + pat.len()).is_none_or(|&c| !is_ident_char(c));
+        if starts {
+            out.push_str(with);
+            i += pat.len();
+        } else {
+            out.push(chars[i]);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Whether `code` has the keyword `word`.
+fn has_word(code: &str, word: &str) -> bool {
+    substitute(code, word, "\u{1}").contains('\u{1}')
+}
+
+/// The loop variable and trip count of a marked `for` line:
+/// `for (var NAME = 0u; NAME < BOUND; NAME = NAME + 1u) { // @unroll`, BOUND
+/// a literal (`4u`) or a constant of `bounds`.
+fn unroll_header(code: &str, bounds: &BTreeMap<String, u32>) -> Option<(String, u32)> {
+    let rest = code
+        .trim()
+        .strip_prefix("for")?
+        .trim_start()
+        .strip_prefix('(')?;
+    let rest = rest.trim_start().strip_prefix("var ")?;
+    let (name, rest) = rest.split_once('=')?;
+    let name = name.trim();
+    let (init, rest) = rest.split_once(';')?;
+    let (cond, rest) = rest.split_once(';')?;
+    let (incr, rest) = rest.split_once(')')?;
+    if init.trim() != "0u" || rest.trim() != "{" {
+        return None;
+    }
+    let bound = cond
+        .trim()
+        .strip_prefix(name)?
+        .trim_start()
+        .strip_prefix('<')?
+        .trim();
+    let n = match bound.strip_suffix('u').and_then(|b| b.parse::<u32>().ok()) {
+        Some(n) => n,
+        None => *bounds.get(bound)?,
+    };
+    let step = format!("{name} = {name} + 1u");
+    (incr.trim() == step).then(|| (name.to_string(), n))
+}
+
+/// `file`'s text with every `for` loop marked `// @unroll` written out: its
+/// body once per value of the loop variable, each copy in its own block
+/// with the variable replaced by the literal (`j` -> `2u`), so every index
+/// it computes is a constant. A marked loop must count up from `0u` by
+/// `1u` to a literal or a `u32` constant of `bounds`, end at a `}` line
+/// indented as its `for`, and have no `break` or `continue` of its own.
+/// Marked loops nest. Shader errors then name lines of the written-out text.
+pub fn unroll_loops(file: &WgslFile<'_>, bounds: &BTreeMap<String, u32>) -> Result<String> {
+    let lines: Vec<&str> = file.text.lines().collect();
+    let mut out = String::with_capacity(file.text.len() * 2);
+    unroll_lines(file.name, &lines, 0, bounds, &mut out)?;
+    Ok(out)
+}
+
+fn unroll_lines(
+    name: &str,
+    lines: &[&str],
+    first_line: usize,
+    bounds: &BTreeMap<String, u32>,
+    out: &mut String,
+) -> Result<()> {
+    let fail = |no: usize, what: &str| {
+        Err(Error::gpu(
+            GpuFailure::Shader,
+            format!("{name}:{}: {what}", first_line + no + 1),
+        ))
+    };
+    let mut i = 0;
+    while i < lines.len() {
+        let line = lines[i];
+        let (code, comment) = line.split_once("//").unwrap_or((line, ""));
+        if !comment.trim_start().starts_with(UNROLL) {
+            out.push_str(line);
+            out.push('\n');
+            i += 1;
+            continue;
+        }
+        let Some((var, n)) = unroll_header(code, bounds) else {
+            return fail(
+                i,
+                "`// @unroll` marks `for (var NAME = 0u; NAME < BOUND; NAME = NAME + 1u) {`, \
+                 BOUND a literal or a u32 constant",
+            );
+        };
+        let indent = &line[..line.len() - line.trim_start().len()];
+        let close = format!("{indent}}}");
+        let Some(end) = (i + 1..lines.len()).find(|&e| lines[e].trim_end() == close) else {
+            return fail(
+                i,
+                "an unrolled loop must end at a `}` line indented as its `for`",
+            );
+        };
+        let body = &lines[i + 1..end];
+        if let Some(b) = body.iter().position(|l| {
+            let c = l.split("//").next().unwrap_or("");
+            has_word(c, "break") || has_word(c, "continue")
+        }) {
+            return fail(i + 1 + b, "an unrolled loop cannot `break` or `continue`");
+        }
+        for value in 0..n {
+            out.push_str(&format!("{indent}{{ // {var} = {value}u\n"));
+            let lit = format!("{value}u");
+            let copy: Vec<String> = body.iter().map(|l| substitute(l, &var, &lit)).collect();
+            let copy: Vec<&str> = copy.iter().map(String::as_str).collect();
+            unroll_lines(name, &copy, first_line + i + 1, bounds, out)?;
+            out.push_str(&close);
+            out.push('\n');
+        }
+        i = end + 1;
+    }
+    Ok(())
+}
+
 /// A kernel's WGSL files with the campaign's constants baked in.
 #[derive(Debug, Clone)]
 pub struct KernelSource {
@@ -352,10 +518,18 @@ pub struct KernelSource {
 impl KernelSource {
     fn baked(n: usize, workgroup_size: u32, files: &[WgslFile<'static>]) -> Result<Self> {
         let values = host_constants_with(n, workgroup_size)?;
+        let baked: Vec<(&'static str, String)> = files
+            .iter()
+            .map(|f| Ok((f.name, bake_constants(f, &values)?)))
+            .collect::<Result<_>>()?;
+        let bounds = u32_constants(baked.iter().map(|(_, t)| t.as_str()));
         Ok(KernelSource {
-            files: files
-                .iter()
-                .map(|f| Ok((f.name, bake_constants(f, &values)?)))
+            files: baked
+                .into_iter()
+                .map(|(name, text)| {
+                    let file = WgslFile { name, text: &text };
+                    Ok((name, unroll_loops(&file, &bounds)?))
+                })
                 .collect::<Result<_>>()?,
         })
     }
@@ -390,6 +564,248 @@ impl KernelSource {
     pub fn text(&self) -> String {
         self.files.iter().map(|(_, t)| t.as_str()).collect()
     }
+}
+
+// ---- what the compiled kernel keeps in function and private memory (SPIR-V) ----
+
+/// What one entry point's SPIR-V (naga's, with the bounds checks wgpu asks
+/// for) keeps in function and private memory: the register-residency check
+/// and the live-value counts of BENCHMARKS.md.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SpirvStorage {
+    /// Every access chain into Function or Private storage with an index
+    /// that is not a constant, in a function reachable from the entry point:
+    /// "function: storage class" (empty: register-resident by construction).
+    pub dynamic_indices: Vec<String>,
+    /// Functions reachable from the entry point, itself included.
+    pub functions: usize,
+    /// 32-bit words of the entry function's own function variables: what an
+    /// invocation carries across its step loop.
+    pub entry_words: u64,
+    /// 32-bit words of the private variables the entry point uses.
+    pub private_words: u64,
+    /// 32-bit words of function variables along the deepest call chain from
+    /// the entry point (each function's own variables plus its deepest
+    /// callee's): the most that is live in function variables at once.
+    pub peak_function_words: u64,
+    /// 32-bit words of the workgroup variables the entry point uses, per workgroup.
+    pub workgroup_words: u64,
+}
+
+/// Compiles `source` to SPIR-V for `entry_point` and reports its function,
+/// private and workgroup storage ([`SpirvStorage`]).
+pub fn spirv_storage(source: &KernelSource, entry_point: &str) -> Result<SpirvStorage> {
+    let v = validate(&source.files())?;
+    let options = naga::back::spv::Options {
+        bounds_check_policies: naga::proc::BoundsCheckPolicies {
+            index: naga::proc::BoundsCheckPolicy::Restrict,
+            buffer: naga::proc::BoundsCheckPolicy::Restrict,
+            image_load: naga::proc::BoundsCheckPolicy::Restrict,
+            binding_array: naga::proc::BoundsCheckPolicy::Restrict,
+        },
+        ..Default::default()
+    };
+    let pipeline = naga::back::spv::PipelineOptions {
+        shader_stage: naga::ShaderStage::Compute,
+        entry_point: entry_point.to_string(),
+    };
+    let words =
+        naga::back::spv::write_vec(&v.module, &v.info, &options, Some(&pipeline)).map_err(|e| {
+            Error::gpu(
+                GpuFailure::Shader,
+                format!("{entry_point}: SPIR-V output failed: {e}"),
+            )
+        })?;
+    spirv_analyse(&words, entry_point)
+}
+
+mod op {
+    pub const NAME: u32 = 5;
+    pub const ENTRY_POINT: u32 = 15;
+    pub const TYPE_BOOL: u32 = 20;
+    pub const TYPE_INT: u32 = 21;
+    pub const TYPE_FLOAT: u32 = 22;
+    pub const TYPE_VECTOR: u32 = 23;
+    pub const TYPE_ARRAY: u32 = 28;
+    pub const TYPE_STRUCT: u32 = 30;
+    pub const TYPE_POINTER: u32 = 32;
+    pub const CONSTANTS: [u32; 9] = [41, 42, 43, 44, 46, 48, 49, 50, 51];
+    pub const CONSTANT: u32 = 43;
+    pub const FUNCTION: u32 = 54;
+    pub const FUNCTION_END: u32 = 56;
+    pub const FUNCTION_CALL: u32 = 57;
+    pub const VARIABLE: u32 = 59;
+    pub const ACCESS_CHAIN: u32 = 65;
+    pub const IN_BOUNDS_ACCESS_CHAIN: u32 = 66;
+    pub const PTR_ACCESS_CHAIN: u32 = 67;
+    pub const IN_BOUNDS_PTR_ACCESS_CHAIN: u32 = 70;
+    pub const PRIVATE: u32 = 6;
+    pub const FUNCTION_STORAGE: u32 = 7;
+    pub const WORKGROUP: u32 = 4;
+}
+
+fn spirv_string(words: &[u32]) -> String {
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+#[derive(Default)]
+struct SpirvFunction {
+    calls: BTreeSet<u32>,
+    /// (storage class, index operands) of each access chain.
+    chains: Vec<(u32, Vec<u32>)>,
+    local_words: u64,
+}
+
+fn spirv_analyse(words: &[u32], entry_point: &str) -> Result<SpirvStorage> {
+    let bad = |what: &str| Error::gpu(GpuFailure::Shader, format!("SPIR-V: {what}"));
+    if words.len() < 5 || words[0] != 0x0723_0203 {
+        return Err(bad("not a SPIR-V module"));
+    }
+    let mut names: BTreeMap<u32, String> = BTreeMap::new();
+    let mut entry = None;
+    let mut pointers: BTreeMap<u32, (u32, u32)> = BTreeMap::new(); // type -> (class, pointee)
+    let mut sizes: BTreeMap<u32, u64> = BTreeMap::new(); // type -> words
+    let mut constants: BTreeMap<u32, Option<u32>> = BTreeMap::new(); // id -> scalar value
+    let mut globals: Vec<(u32, u32, u32)> = Vec::new(); // (id, class, pointer type)
+    let mut functions: BTreeMap<u32, SpirvFunction> = BTreeMap::new();
+    let mut current: Option<u32> = None;
+    let mut uses: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new(); // function -> ids used
+    let mut at = 5;
+    while at < words.len() {
+        let count = (words[at] >> 16) as usize;
+        let opcode = words[at] & 0xffff;
+        if count == 0 || at + count > words.len() {
+            return Err(bad("a truncated instruction"));
+        }
+        let w = &words[at + 1..at + count];
+        match opcode {
+            op::NAME => {
+                names.insert(w[0], spirv_string(&w[1..]));
+            }
+            op::ENTRY_POINT if spirv_string(&w[2..]) == entry_point => entry = Some(w[1]),
+            op::TYPE_BOOL | op::TYPE_INT | op::TYPE_FLOAT => {
+                sizes.insert(w[0], 1);
+            }
+            op::TYPE_VECTOR => {
+                let s = sizes.get(&w[1]).copied().unwrap_or(1) * u64::from(w[2]);
+                sizes.insert(w[0], s);
+            }
+            op::TYPE_ARRAY => {
+                let n = constants.get(&w[2]).copied().flatten().unwrap_or(0);
+                let s = sizes.get(&w[1]).copied().unwrap_or(0) * u64::from(n);
+                sizes.insert(w[0], s);
+            }
+            op::TYPE_STRUCT => {
+                let s = w[1..]
+                    .iter()
+                    .map(|m| sizes.get(m).copied().unwrap_or(0))
+                    .sum();
+                sizes.insert(w[0], s);
+            }
+            op::TYPE_POINTER => {
+                pointers.insert(w[0], (w[1], w[2]));
+            }
+            _ if op::CONSTANTS.contains(&opcode) => {
+                let value = (opcode == op::CONSTANT && w.len() == 3).then(|| w[2]);
+                constants.insert(w[1], value);
+            }
+            op::FUNCTION => {
+                current = Some(w[1]);
+                functions.entry(w[1]).or_default();
+            }
+            op::FUNCTION_END => current = None,
+            _ => {}
+        }
+        if let (Some(f), true) = (current, opcode != op::FUNCTION) {
+            let func = functions.entry(f).or_default();
+            match opcode {
+                op::FUNCTION_CALL => {
+                    func.calls.insert(w[2]);
+                }
+                op::VARIABLE => {
+                    let pointee = pointers.get(&w[0]).map(|p| p.1).unwrap_or(0);
+                    func.local_words += sizes.get(&pointee).copied().unwrap_or(0);
+                }
+                op::ACCESS_CHAIN
+                | op::IN_BOUNDS_ACCESS_CHAIN
+                | op::PTR_ACCESS_CHAIN
+                | op::IN_BOUNDS_PTR_ACCESS_CHAIN => {
+                    let class = pointers.get(&w[0]).map(|p| p.0).unwrap_or(u32::MAX);
+                    func.chains.push((class, w[3..].to_vec()));
+                }
+                _ => {}
+            }
+            // every id an instruction of f names (for the globals it uses)
+            uses.entry(f).or_default().extend(w.iter().copied());
+        } else if current.is_none() && opcode == op::VARIABLE {
+            globals.push((w[1], w[2], w[0]));
+        }
+        at += count;
+    }
+    let entry = entry.ok_or_else(|| bad(&format!("no entry point `{entry_point}`")))?;
+    // the call graph from the entry point
+    let mut reach = BTreeSet::new();
+    let mut todo = vec![entry];
+    while let Some(f) = todo.pop() {
+        if reach.insert(f) {
+            if let Some(func) = functions.get(&f) {
+                todo.extend(func.calls.iter().copied());
+            }
+        }
+    }
+    let name_of = |id: u32| names.get(&id).cloned().unwrap_or_else(|| format!("%{id}"));
+    let mut report = SpirvStorage {
+        functions: reach.len(),
+        ..Default::default()
+    };
+    for &f in &reach {
+        for (class, indices) in &functions[&f].chains {
+            if (*class == op::FUNCTION_STORAGE || *class == op::PRIVATE)
+                && indices.iter().any(|i| !constants.contains_key(i))
+            {
+                let storage = if *class == op::PRIVATE {
+                    "Private"
+                } else {
+                    "Function"
+                };
+                report
+                    .dynamic_indices
+                    .push(format!("{}: {storage}", name_of(f)));
+            }
+        }
+    }
+    report.entry_words = functions[&entry].local_words;
+    fn peak(f: u32, functions: &BTreeMap<u32, SpirvFunction>) -> u64 {
+        let func = &functions[&f];
+        func.local_words
+            + func
+                .calls
+                .iter()
+                .map(|&c| peak(c, functions))
+                .max()
+                .unwrap_or(0)
+    }
+    report.peak_function_words = peak(entry, &functions);
+    let used: BTreeSet<u32> = reach
+        .iter()
+        .flat_map(|f| uses.get(f).into_iter().flatten().copied())
+        .collect();
+    for (id, class, ty) in globals {
+        if !used.contains(&id) {
+            continue;
+        }
+        let pointee = pointers.get(&ty).map(|p| p.1).unwrap_or(0);
+        let size = sizes.get(&pointee).copied().unwrap_or(0);
+        match class {
+            op::PRIVATE => report.private_words += size,
+            op::WORKGROUP => report.workgroup_words += size,
+            _ => {}
+        }
+    }
+    report.dynamic_indices.dedup();
+    Ok(report)
 }
 
 #[cfg(test)]
@@ -455,6 +871,118 @@ mod tests {
                 naga::Expression::Literal(naga::Literal::U32(x)) if x as usize == n
             ));
         }
+    }
+
+    #[test]
+    fn the_kernels_are_register_resident() {
+        // every platoon size and a few workgroup sizes, as the backend bakes them
+        for n in [1usize, 2, 4, 9, MAX_VEHICLES] {
+            for wg in [1u32, 64, 256] {
+                let src = KernelSource::campaign_with(n, wg).unwrap();
+                for entry in ["run_lanes"] {
+                    let r = spirv_storage(&src, entry).unwrap();
+                    assert!(r.functions > 10, "{entry}: {r:?}");
+                    assert!(
+                        r.dynamic_indices.is_empty(),
+                        "{n} vehicles, workgroup {wg}, {entry}: a non-constant index into \
+                         function or private storage in {:?}",
+                        r.dynamic_indices
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_register_check_sees_a_dynamic_index() {
+        // the check itself: a loop-indexed function array and a private one
+        // are found, constant indices and storage buffers are not
+        let text = "var<private> p: array<f32, 4>;\n\
+            @group(0) @binding(0) var<storage, read_write> buf: array<f32>;\n\
+            fn f(n: u32) -> f32 {\n    var a: array<f32, 4>;\n    a[n] = 1.0;\n    return a[2];\n}\n\
+            fn g(n: u32) -> f32 {\n    var a: array<f32, 4>;\n    a[1u + 2u] = 1.0;\n    buf[n] = a[3];\n    return p[1];\n}\n\
+            @compute @workgroup_size(1)\nfn e(@builtin(global_invocation_id) id: vec3<u32>) {\n    buf[0] = f(id.x) + g(id.x);\n}\n\
+            @compute @workgroup_size(1)\nfn h(@builtin(global_invocation_id) id: vec3<u32>) {\n    p[id.x] = 1.0;\n    buf[0] = g(id.x);\n}\n";
+        let src = KernelSource {
+            files: vec![("check.wgsl", text.to_string())],
+        };
+        let e = spirv_storage(&src, "e").unwrap();
+        assert_eq!(e.dynamic_indices, vec!["f: Function".to_string()], "{e:?}");
+        assert_eq!(e.private_words, 4);
+        assert_eq!(e.peak_function_words, 4);
+        let h = spirv_storage(&src, "h").unwrap();
+        assert_eq!(h.dynamic_indices, vec!["h: Private".to_string()], "{h:?}");
+        // unrolled at bake time: constant indices
+        let looped = WgslFile {
+            name: "u.wgsl",
+            text: "fn f() -> f32 {\n    var a: array<f32, 4>;\n    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll\n        a[j] = f32(j);\n    }\n    return a[3];\n}\n",
+        };
+        let text = unroll_loops(&looped, &BTreeMap::new()).unwrap();
+        assert!(!text.contains("for ("), "{text}");
+        assert!(text.contains("a[3u] = f32(3u);"), "{text}");
+        assert!(validate(&[WgslFile {
+            name: "u.wgsl",
+            text: &text
+        }])
+        .is_ok());
+    }
+
+    #[test]
+    fn unrolling_refuses_what_it_cannot_write_out() {
+        let cases = [
+            (
+                "for (var j = 0u; j < 4u; j = j + 1u) { // @unroll\n    if (x) { break; }\n}\n",
+                "break",
+            ),
+            (
+                "for (var j = 0u; j < 4u; j = j + 1u) { // @unroll\n    continue;\n}\n",
+                "continue",
+            ),
+            (
+                "for (var j = 1u; j < 4u; j = j + 1u) { // @unroll\n}\n",
+                "@unroll",
+            ),
+            (
+                "for (var j = 0u; j < M; j = j + 1u) { // @unroll\n}\n",
+                "@unroll",
+            ),
+            (
+                "for (var j = 0u; j < 4u; j = j + 2u) { // @unroll\n}\n",
+                "@unroll",
+            ),
+            (
+                "    for (var j = 0u; j < 4u; j = j + 1u) { // @unroll\n}\n",
+                "indented",
+            ),
+        ];
+        for (text, says) in cases {
+            let err = unroll_loops(
+                &WgslFile {
+                    name: "u.wgsl",
+                    text,
+                },
+                &BTreeMap::new(),
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                err.contains("u.wgsl:") && err.contains(says),
+                "{text}: {err}"
+            );
+        }
+        // a bound named by a constant, nested loops
+        let text = "for (var a = 0u; a < N; a = a + 1u) { // @unroll\n    for (var b = 0u; b < 2u; b = b + 1u) { // @unroll\n        x[a][b] = a.b;\n    }\n}\n";
+        let bounds = BTreeMap::from([("N".to_string(), 3u32)]);
+        let out = unroll_loops(
+            &WgslFile {
+                name: "u.wgsl",
+                text,
+            },
+            &bounds,
+        )
+        .unwrap();
+        assert_eq!(out.matches("x[").count(), 6, "{out}");
+        assert!(out.contains("x[2u][1u] = 2u.b;"), "{out}");
     }
 
     #[test]

@@ -589,6 +589,53 @@ fn a_kernel_cut_short_is_an_error() {
 }
 
 #[test]
+fn the_loop_bound_holds_on_a_software_adapter() {
+    // one dispatch past the loop budget: where the lanes stop measures the
+    // loop iterations a step really takes, which the bound must cover
+    let Some(b) = backend_or_skip("the_loop_bound_holds_on_a_software_adapter") else {
+        return;
+    };
+    if b.info().hardware {
+        eprintln!("skipped: {} has no loop budget", b.adapter());
+        return;
+    }
+    let b = b.with_options(GpuOptions {
+        steps_per_dispatch: Some(20_000),
+        loop_budget: Some(u64::MAX),
+        ..Default::default()
+    });
+    let mut spec = coverage();
+    spec.duration = 20.0;
+    spec.noise.current_std_a = 0.05;
+    spec.noise.speed_std_rad_s = 0.002;
+    let cfg = batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..2).map(|r| draw_run(&spec, r)).collect();
+    let faults = draws.iter().map(|d| d.faults.len()).max().unwrap();
+    let err = b
+        .run_lanes(&cfg, &lanes_of(&spec, &draws))
+        .unwrap_err()
+        .to_string();
+    let reached: u64 = err
+        .split("stopped at step ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("{err}"));
+    let measured = layout_budget() as f64 / reached as f64;
+    let bound = platoon::engine::gpu_backend::loop_iterations_per_step(
+        spec.params.platoon.vehicles,
+        faults,
+        true,
+    );
+    eprintln!("stopped at step {reached}: {measured:.1} loop iterations a step, bound {bound}");
+    assert!(bound as f64 >= measured, "{bound} < {measured}: {err}");
+}
+
+fn layout_budget() -> u64 {
+    platoon::engine::gpu_backend::SOFTWARE_LOOP_BUDGET
+}
+
+#[test]
 fn short_horizons_agree_with_the_cpu_backend() {
     let Some(gpu) = backend_or_skip("short_horizons_agree_with_the_cpu_backend") else {
         return;
