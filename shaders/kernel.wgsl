@@ -154,7 +154,9 @@ struct LaneOutput {
 struct Dispatch {
     lanes: u32,
     steps: u32,
-    _pad0: u32,
+    // The step every lane not diverged starts this dispatch at (the steps
+    // of the dispatches before it).
+    k0: u32,
     _pad1: u32,
 }
 
@@ -207,9 +209,8 @@ fn no_pred() -> Pred {
 }
 
 // A vehicle's commanded voltage at step k (command_voltages), from its split
-// state s and value x before the step.
-fn vehicle_command(k: u32, removed: bool, p: Pred, s: ptr<function, SplitState>,
-                   x: ptr<function, array<f32, 14>>) -> f32 {
+// X (x_hi, x_lo) and X speed xd before the step.
+fn vehicle_command(k: u32, removed: bool, p: Pred, x_hi: f32, x_lo: f32, xd: f32) -> f32 {
     if (removed) {
         return 0.0;
     }
@@ -221,17 +222,18 @@ fn vehicle_command(k: u32, removed: bool, p: Pred, s: ptr<function, SplitState>,
         ff = feed_forward(p.u, 0.25 * f32(p.freed), campaign.k_over_rad, p.xd);
     }
     // X gap, exact in the split representation
-    let gap = (p.x_hi - (*s).hi[X]) + (p.x_lo - (*s).lo[X]);
-    return follower_voltage(campaign.law, ff, gap, p.xd, x_speed(*x));
+    let gap = (p.x_hi - x_hi) + (p.x_lo - x_lo);
+    return follower_voltage(campaign.law, ff, gap, p.xd, xd);
 }
 
-// The predecessor the next follower sees once vehicle v (command u) is counted.
-fn next_pred(p: Pred, v: u32, removed: bool, freed: u32, u: f32, s: ptr<function, SplitState>,
-             x: ptr<function, array<f32, 14>>) -> Pred {
-    if (removed || !in_lane((*x)[Y])) {
+// The predecessor the next follower sees once vehicle v (command u; in the
+// lane or not, freed wheels, split X, X speed before the step) is counted.
+fn next_pred(p: Pred, v: u32, removed: bool, in_the_lane: bool, freed: u32, u: f32, x_hi: f32,
+             x_lo: f32, xd: f32) -> Pred {
+    if (removed || !in_the_lane) {
         return p;
     }
-    return Pred(v, u, x_speed(*x), countOneBits(freed), (*s).hi[X], (*s).lo[X]);
+    return Pred(v, u, xd, freed, x_hi, x_lo);
 }
 
 // The fault effects on vehicle v's four wheels at step k (apply_faults),
@@ -602,8 +604,10 @@ fn lane_step() {
         var s = st.split;
         var x = split_value(&s);
         let removed = st.config.removed != 0u;
-        let u = vehicle_command(k, removed, p, &s, &x);
-        p = next_pred(p, v, removed, st.config.freed, u, &s, &x);
+        let xd = x_speed(x);
+        let u = vehicle_command(k, removed, p, s.hi[X], s.lo[X], xd);
+        p = next_pred(p, v, removed, in_lane(x[Y]), countOneBits(st.config.freed), u, s.hi[X],
+                      s.lo[X], xd);
         var wheels = load_wheels(lane, v);
         vehicle_step(lane, v, k, u, &st, &x, &wheels);
         lane_states[lane].vehicles[v].split = st.split;
@@ -653,4 +657,154 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
         }
     }
     write_output_head(i, head, o);
+}
+
+// ---- run_vehicles: one invocation per vehicle ----
+
+// Platoons per workgroup: the workgroup is VEHICLE_LANES whole platoons.
+const VEHICLE_LANES: u32 = max(1u, WORKGROUP_SIZE / NV);
+const WG_VEHICLES: u32 = VEHICLE_LANES * NV;
+
+// What the followers' commands need of a vehicle before a step: split X, X
+// speed, flags (bit 0 removed, bit 1 in the lane, from bit 2 the freed
+// wheel count).
+struct PreStep {
+    x_hi: f32,
+    x_lo: f32,
+    xd: f32,
+    flags: u32,
+}
+
+// Double-buffered by step parity: one barrier per step orders every write
+// of a step after every read of the step before.
+var<workgroup> wg_pre: array<array<PreStep, WG_VEHICLES>, 2>;
+// At a diagnosis sample: a state value is not finite; at the end of a
+// dispatch: case bits | freed wheels << 8.
+var<workgroup> wg_word: array<u32, WG_VEHICLES>;
+// At a diagnosis sample (after it) and at the end of a dispatch: the poses.
+var<workgroup> wg_pose: array<Pose, WG_VEHICLES>;
+
+// watch_mission over the lane's poses in wg_pose[base..base + NV].
+fn watch_mission_wg(h: ptr<function, LaneHead>, base: u32, k: u32) {
+    if ((*h).collision_k == NONE) {
+        for (var a = 0u; a < NV && (*h).collision_k == NONE; a = a + 1u) {
+            let pa = wg_pose[base + a];
+            for (var b = a + 1u; b < NV; b = b + 1u) {
+                if (footprints_overlap(pa, wg_pose[base + b])) {
+                    (*h).collision_k = k;
+                    break;
+                }
+            }
+        }
+    }
+    var prev: Pose;
+    var has_prev = false;
+    for (var v = 0u; v < NV; v = v + 1u) {
+        let p = wg_pose[base + v];
+        if (p.removed == 0u) {
+            watch_member(h, k, &prev, &has_prev, p);
+        }
+    }
+}
+
+// Every invocation runs every step of the dispatch and reaches every
+// barrier (a lane past the chunk's end or diverged only skips the work):
+// the barriers stay in uniform control flow.
+@compute @workgroup_size(WG_VEHICLES)
+fn run_vehicles(@builtin(local_invocation_index) li: u32,
+                @builtin(workgroup_id) wid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    let slot = li / NV;
+    let v = li % NV;
+    let base = slot * NV;
+    let i = (wid.x + wid.y * nwg.x) * VEHICLE_LANES + slot;
+    let valid = i < dispatch.lanes;
+    var h: LaneHead;
+    var st: VehicleState;
+    var wheels: array<WheelState, 4>;
+    if (valid) {
+        h = load_head(i);
+        st = lane_states[i].vehicles[v];
+        wheels = load_wheels(i, v);
+    } else {
+        h.diverged = 1u;
+    }
+    var cases = 0u;
+    let sps = max(campaign.steps_per_sample, 1u);
+    for (var t = 0u; t < dispatch.steps; t = t + 1u) {
+        let live = h.diverged == 0u && h.k < campaign.total_steps;
+        let k = h.k;
+        let parity = t & 1u;
+        var s = st.split;
+        var x = split_value(&s);
+        let removed = st.config.removed != 0u;
+        let xd = x_speed(x);
+        wg_pre[parity][li] = PreStep(s.hi[X], s.lo[X], xd,
+                                     select(0u, 1u, removed) | select(0u, 2u, in_lane(x[Y]))
+                                     | (countOneBits(st.config.freed) << 2u));
+        workgroupBarrier();
+        if (live) {
+            // the commands of the vehicles ahead, in order (each follower
+            // works its predecessors' out again: O(NV) scalar work)
+            var p = no_pred();
+            for (var a = 0u; a < v; a = a + 1u) {
+                let q = wg_pre[parity][base + a];
+                let ra = (q.flags & 1u) != 0u;
+                let ua = vehicle_command(k, ra, p, q.x_hi, q.x_lo, q.xd);
+                p = next_pred(p, a, ra, (q.flags & 2u) != 0u, q.flags >> 2u, ua, q.x_hi, q.x_lo,
+                              q.xd);
+            }
+            let u = vehicle_command(k, removed, p, s.hi[X], s.lo[X], xd);
+            vehicle_step(i, v, k, u, &st, &x, &wheels);
+            h.k = k + 1u;
+        }
+        // a diagnosis sample: the same step for every live lane
+        if ((dispatch.k0 + t + 1u) % sps == 0u) {
+            wg_word[li] = select(0u, 1u, live && any_not_finite(&x));
+            workgroupBarrier();
+            var bad = false;
+            for (var a = 0u; a < NV; a = a + 1u) {
+                bad = bad || wg_word[base + a] != 0u;
+            }
+            let diagnosed = live && !bad;
+            if (live && bad) {
+                h.diverged = 1u;
+            }
+            if (diagnosed) {
+                var config = st.config;
+                cases = cases | diagnose_vehicle(i, h.k, &config, &wheels);
+                st.config = config;
+            }
+            var after = st.split;
+            wg_pose[li] = pose_of(&after, st.config.removed);
+            workgroupBarrier();
+            if (diagnosed && v == 0u) {
+                watch_mission_wg(&h, base, h.k);
+            }
+        }
+    }
+    // the lane's results: every vehicle its own, the first one the lane's
+    workgroupBarrier();
+    var last = st.split;
+    wg_pose[li] = pose_of(&last, st.config.removed);
+    wg_word[li] = cases | (st.config.freed << 8u);
+    if (valid) {
+        lane_states[i].vehicles[v] = st;
+        store_wheels(i, v, &wheels);
+        for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
+            lane_outputs[i].declared[v * 4u + j] = wheels[j].declared;
+        }
+    }
+    workgroupBarrier();
+    if (valid && v == 0u) {
+        var o = output_head_new();
+        for (var a = 0u; a < NV; a = a + 1u) {
+            let q = wg_pose[base + a];
+            let word = wg_word[base + a];
+            h.cases = h.cases | (word & 255u);
+            output_count(&o, a, VehicleConfig(word >> 8u, q.removed), q.x_hi, q.x_lo);
+        }
+        store_head(i, h);
+        write_output_head(i, h, o);
+    }
 }

@@ -45,6 +45,11 @@ pub struct BenchArgs {
     #[arg(long, default_value = "64", value_delimiter = ',', allow_hyphen_values = true,
           value_parser = clap::value_parser!(u32).range(1..=1024))]
     workgroup_size: Vec<u32>,
+    /// GPU: one invocation per platoon (lane) or per vehicle; a
+    /// comma-separated list measures each mapping in turn (at each
+    /// workgroup size).
+    #[arg(long, value_enum, default_value = "lane", value_delimiter = ',')]
+    gpu_mapping: Vec<super::GpuMappingChoice>,
     /// One JSON object per backend instead of the table.
     #[arg(long)]
     json: bool,
@@ -116,11 +121,14 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
             if let Some(b) = r.bytes_per_vehicle_step {
                 println!("     {b:.0} bytes moved per vehicle-step");
             }
-            if let (Some(k), Some(wg)) = (r.kernel_seconds, r.workgroup_size) {
-                println!(
-                    "     workgroup {wg}: {k:.3} s in the kernel (timestamp queries), {:.3e} vehicle-steps/s of kernel time",
-                    r.vehicle_steps_per_s * r.seconds / k
-                );
+            if let (Some(wg), Some(m)) = (r.workgroup_size, &r.gpu_mapping) {
+                match r.kernel_seconds {
+                    Some(k) => println!(
+                        "     {m} mapping, workgroup {wg}: {k:.3} s in the kernel (timestamp queries), {:.3e} vehicle-steps/s of kernel time",
+                        r.vehicle_steps_per_s * r.seconds / k
+                    ),
+                    None => println!("     {m} mapping, workgroup {wg}: no timestamp queries"),
+                }
             }
         }
     }
@@ -135,24 +143,29 @@ fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
     }
     let mut g = GpuBackend::new(false)?;
     let mut out = Vec::new();
-    for &wg in &a.workgroup_size {
-        g = g.with_options(GpuOptions {
-            workgroup_size: wg,
-            ..GpuOptions::default()
-        });
-        info!(
-            "bench: gpu, workgroup {wg}, {} platoons x {} s...",
-            a.platoons, a.duration
-        );
-        let runs = (0..a.repeat)
-            .map(|_| {
-                let mut r = run_bench(&g, 0, a.platoons, a.duration, f64::NAN)?;
-                r.kernel_seconds = g.last_run().kernel_s;
-                r.workgroup_size = Some(wg);
-                Ok(r)
-            })
-            .collect::<Result<Vec<_>, Error>>()?;
-        out.push(median(runs));
+    for &mapping in &a.gpu_mapping {
+        for &wg in &a.workgroup_size {
+            g = g.with_options(GpuOptions {
+                workgroup_size: wg,
+                mapping: mapping.mapping(),
+                ..GpuOptions::default()
+            });
+            let name = mapping.mapping().name();
+            info!(
+                "bench: gpu, {name} mapping, workgroup {wg}, {} platoons x {} s...",
+                a.platoons, a.duration
+            );
+            let runs = (0..a.repeat)
+                .map(|_| {
+                    let mut r = run_bench(&g, 0, a.platoons, a.duration, f64::NAN)?;
+                    r.kernel_seconds = g.last_run().kernel_s;
+                    r.workgroup_size = Some(wg);
+                    r.gpu_mapping = Some(name.to_string());
+                    Ok(r)
+                })
+                .collect::<Result<Vec<_>, Error>>()?;
+            out.push(median(runs));
+        }
     }
     Ok(out)
 }

@@ -1,6 +1,6 @@
 //! `platoon campaign run FILE`.
 
-use super::{BackendChoice, CpuKernelChoice};
+use super::{BackendChoice, CpuKernelChoice, GpuMappingChoice};
 use platoon::campaign::{run_campaign, CampaignSpec, RunOptions};
 use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
@@ -77,6 +77,9 @@ pub struct EngineArgs {
     /// CPU kernel; all give bit-identical results.
     #[arg(long, value_enum, default_value_t = CpuKernelChoice::Auto)]
     cpu_kernel: CpuKernelChoice,
+    /// GPU: one invocation per platoon or per vehicle; both give the same results.
+    #[arg(long, value_enum, default_value_t = GpuMappingChoice::Lane)]
+    gpu_mapping: GpuMappingChoice,
 }
 
 #[derive(clap::Args, Debug)]
@@ -293,18 +296,19 @@ pub fn select_backend(
     kind: BackendChoice,
     threads: Option<usize>,
     cpu_kernel: CpuKernel,
+    mapping: GpuMappingChoice,
 ) -> Result<Box<dyn Backend>, Error> {
     match kind {
         BackendChoice::Cpu => Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?)),
         BackendChoice::Gpu => {
-            let b = gpu_backend(false)?;
+            let b = gpu_backend(false, mapping)?;
             if let Some(w) = software_warning(b.as_ref()) {
                 eprintln!("{w}");
             }
             Ok(b)
         }
         // hardware only: auto never takes a software adapter over the CPU
-        BackendChoice::Auto => match gpu_backend(true) {
+        BackendChoice::Auto => match gpu_backend(true, mapping) {
             Ok(b) => Ok(b),
             Err(e) => {
                 detail!("--backend auto: no hardware GPU ({e}); using the CPU");
@@ -318,7 +322,12 @@ pub fn select_backend(
 fn open_backend(engine: &EngineArgs) -> Result<Box<dyn Backend>, Error> {
     let cpu_kernel = engine.cpu_kernel.kernel()?;
     let t = std::time::Instant::now();
-    let backend = select_backend(engine.backend, engine.threads, cpu_kernel)?;
+    let backend = select_backend(
+        engine.backend,
+        engine.threads,
+        cpu_kernel,
+        engine.gpu_mapping,
+    )?;
     detail!(
         "backend: {} ({}{}), preferred batch {} lanes, opened in {:.3} s",
         backend.kind(),
@@ -342,14 +351,24 @@ fn software_warning(b: &dyn Backend) -> Option<String> {
 }
 
 #[cfg(feature = "gpu")]
-fn gpu_backend(require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
-    Ok(Box::new(platoon::engine::gpu_backend::GpuBackend::new(
-        require_hardware,
-    )?))
+fn gpu_backend(
+    require_hardware: bool,
+    mapping: GpuMappingChoice,
+) -> Result<Box<dyn Backend>, Error> {
+    use platoon::engine::gpu_backend::{GpuBackend, GpuOptions};
+    Ok(Box::new(GpuBackend::new(require_hardware)?.with_options(
+        GpuOptions {
+            mapping: mapping.mapping(),
+            ..GpuOptions::default()
+        },
+    )))
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu_backend(_require_hardware: bool) -> Result<Box<dyn Backend>, Error> {
+fn gpu_backend(
+    _require_hardware: bool,
+    _mapping: GpuMappingChoice,
+) -> Result<Box<dyn Backend>, Error> {
     Err(Error::Other(
         "this build has no GPU backend (built without the `gpu` feature)".into(),
     ))

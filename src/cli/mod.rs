@@ -52,6 +52,26 @@ pub enum BackendChoice {
     Cpu,
 }
 
+/// `--gpu-mapping`: what one invocation of the GPU kernel simulates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum GpuMappingChoice {
+    /// One platoon (lane) per invocation.
+    Lane,
+    /// One vehicle per invocation, the platoon in a workgroup (a barrier per step).
+    Vehicle,
+}
+
+#[cfg(feature = "gpu")]
+impl GpuMappingChoice {
+    pub fn mapping(self) -> platoon::engine::gpu_backend::GpuMapping {
+        use platoon::engine::gpu_backend::GpuMapping;
+        match self {
+            GpuMappingChoice::Lane => GpuMapping::Lane,
+            GpuMappingChoice::Vehicle => GpuMapping::Vehicle,
+        }
+    }
+}
+
 /// `--cpu-kernel`: the CPU kernel; all give bit-identical results.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum CpuKernelChoice {

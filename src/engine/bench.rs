@@ -29,9 +29,13 @@ pub struct BenchResult {
     /// adapter has them (`seconds` is end to end).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kernel_seconds: Option<f64>,
-    /// GPU: invocations (lanes) per workgroup.
+    /// GPU: invocations per workgroup asked for (the vehicle mapping
+    /// rounds it down to whole platoons).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub workgroup_size: Option<u32>,
+    /// GPU: what one invocation simulates (`lane`, `vehicle`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu_mapping: Option<String>,
 }
 
 /// The bench workload: `platoons` lanes of `duration` s.
@@ -225,5 +229,6 @@ pub fn run_bench(
         bytes_per_vehicle_step: backend.bytes_per_vehicle_step(n as usize),
         kernel_seconds: None,
         workgroup_size: None,
+        gpu_mapping: None,
     })
 }

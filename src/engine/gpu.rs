@@ -196,6 +196,8 @@ pub struct ComputeLimits {
     pub max_compute_workgroups_per_dimension: u32,
     pub max_compute_invocations_per_workgroup: u32,
     pub max_compute_workgroup_size_x: u32,
+    /// Bytes of workgroup memory a workgroup may use.
+    pub max_compute_workgroup_storage_size: u32,
 }
 
 impl ComputeLimits {
@@ -208,6 +210,7 @@ impl ComputeLimits {
             max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
             max_compute_invocations_per_workgroup: l.max_compute_invocations_per_workgroup,
             max_compute_workgroup_size_x: l.max_compute_workgroup_size_x,
+            max_compute_workgroup_storage_size: l.max_compute_workgroup_storage_size,
         }
     }
 

@@ -51,8 +51,52 @@ pub struct GpuOptions {
     /// Loop iterations one invocation may run (`None`: [`SOFTWARE_LOOP_BUDGET`]
     /// on software adapters, unlimited on hardware).
     pub loop_budget: Option<u64>,
-    /// Invocations (lanes) per workgroup.
+    /// Invocations per workgroup (the vehicle mapping rounds it down to
+    /// whole platoons, at least one).
     pub workgroup_size: u32,
+    /// What one invocation simulates.
+    pub mapping: GpuMapping,
+}
+
+/// What one invocation of the campaign kernel simulates (`--gpu-mapping`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpuMapping {
+    /// One lane (a whole platoon): `run_lanes`; its vehicles and wheels
+    /// stay in the state buffer during the dispatch.
+    #[default]
+    Lane,
+    /// One vehicle, the platoon in a workgroup: `run_vehicles`; the
+    /// vehicle's state in the invocation for the whole dispatch, the
+    /// predecessor's through workgroup memory, a barrier per step.
+    Vehicle,
+}
+
+impl GpuMapping {
+    pub const ALL: [GpuMapping; 2] = [GpuMapping::Lane, GpuMapping::Vehicle];
+
+    /// The kernel's entry point.
+    pub fn entry_point(self) -> &'static str {
+        match self {
+            GpuMapping::Lane => "run_lanes",
+            GpuMapping::Vehicle => "run_vehicles",
+        }
+    }
+
+    /// The flag's value (`lane`, `vehicle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            GpuMapping::Lane => "lane",
+            GpuMapping::Vehicle => "vehicle",
+        }
+    }
+
+    /// Invocations per lane of `n` vehicles.
+    pub fn invocations_per_lane(self, n: usize) -> usize {
+        match self {
+            GpuMapping::Lane => 1,
+            GpuMapping::Vehicle => n,
+        }
+    }
 }
 
 impl Default for GpuOptions {
@@ -63,6 +107,7 @@ impl Default for GpuOptions {
             target_dispatch_s: 0.15,
             loop_budget: None,
             workgroup_size: DEFAULT_WORKGROUP_SIZE,
+            mapping: GpuMapping::Lane,
         }
     }
 }
@@ -134,7 +179,8 @@ impl GpuBackend {
 
     fn kernel_for(&self, n: usize) -> Result<Arc<Kernel>> {
         let source = KernelSource::campaign_with(n, self.options.workgroup_size)?;
-        let key = source.text();
+        let entry = self.options.mapping.entry_point();
+        let key = format!("{entry}\n{}", source.text());
         let mut cache = self
             .kernel
             .lock()
@@ -145,7 +191,7 @@ impl GpuBackend {
             }
         }
         let program = self.gpu.compile("platoon campaign", &source.files())?;
-        let kernel = Arc::new(self.gpu.kernel(&program, "run_lanes")?);
+        let kernel = Arc::new(self.gpu.kernel(&program, entry)?);
         self.warm_up(&kernel, n)?;
         *cache = Some((key, Arc::clone(&kernel)));
         Ok(kernel)
@@ -172,6 +218,32 @@ impl GpuBackend {
             [1, 1, 1],
         )?;
         gpu.wait()
+    }
+
+    /// The vehicle mapping's workgroup (whole platoons of `n`) within the
+    /// adapter's limits.
+    fn check_vehicle_workgroup(&self, n: usize) -> Result<()> {
+        let invocations = vehicle_workgroup_invocations(self.options.workgroup_size, n);
+        let bytes = WORKGROUP_BYTES_PER_VEHICLE * u64::from(invocations);
+        let l = self.gpu.limits();
+        if invocations > l.max_compute_invocations_per_workgroup
+            || bytes > u64::from(l.max_compute_workgroup_storage_size)
+        {
+            return Err(Error::gpu(
+                GpuFailure::Batch,
+                format!(
+                    "the vehicle mapping's workgroup of {invocations} invocations ({} platoons of \
+                     {n}, from a workgroup size of {}) needs {bytes} bytes of workgroup memory; \
+                     {} allows {} invocations and {} bytes: use a smaller --workgroup-size",
+                    invocations as usize / n,
+                    self.options.workgroup_size,
+                    self.gpu.info().name,
+                    l.max_compute_invocations_per_workgroup,
+                    l.max_compute_workgroup_storage_size
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Lanes per chunk for a platoon of `n` vehicles.
@@ -219,7 +291,8 @@ impl GpuBackend {
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
         let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
-        let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
+        let per_lane = self.options.mapping.invocations_per_lane(n) as u64;
+        let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64 * per_lane)?;
         // steps within the loop budget of an invocation
         let budget = self.options.loop_budget.unwrap_or(if gpu.info().hardware {
             u64::MAX
@@ -228,7 +301,10 @@ impl GpuBackend {
         });
         let faults = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
         let noise = cfg.noise_std.0 > 0.0 || cfg.noise_std.1 > 0.0;
-        let per_step = loop_iterations_per_step(x0.len(), faults, noise);
+        let per_step = match self.options.mapping {
+            GpuMapping::Lane => loop_iterations_per_step(n, faults, noise),
+            GpuMapping::Vehicle => vehicle_loop_iterations_per_step(n, faults, noise),
+        };
         let cap = (budget / per_step).clamp(1, u64::from(u32::MAX)) as u32;
         // at least one dispatch, which writes the outputs (a horizon of 0 steps too)
         let mut done = 0u32;
@@ -239,6 +315,7 @@ impl GpuBackend {
             let d = layout::GpuDispatch {
                 lanes: lanes.len() as u32,
                 steps: now,
+                k0: done,
                 ..Zeroable::zeroed()
             };
             gpu.write_buffer(&dispatch_buf, 0, &[d])?;
@@ -289,6 +366,19 @@ impl GpuBackend {
             .collect())
     }
 }
+
+/// Invocations of a `run_vehicles` workgroup for a workgroup size of
+/// `workgroup_size` and platoons of `n`: whole platoons, at least one
+/// (kernel.wgsl's `WG_VEHICLES`).
+pub fn vehicle_workgroup_invocations(workgroup_size: u32, n: usize) -> u32 {
+    let n = n.max(1) as u32;
+    (workgroup_size / n).max(1) * n
+}
+
+/// Bytes of workgroup memory `run_vehicles` uses per invocation (the step's
+/// predecessor data twice, a flag word, a pose; checked against the
+/// compiled kernel by `engine::wgsl`'s tests).
+pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 4 + 1 + 6);
 
 /// The platoon sizes the kernel is built for.
 pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;
@@ -352,6 +442,9 @@ impl Backend for GpuBackend {
             steps: u64::from(total_steps),
             ..Default::default()
         };
+        if self.options.mapping == GpuMapping::Vehicle {
+            self.check_vehicle_workgroup(n)?;
+        }
         let mut out = Vec::with_capacity(lanes.len());
         if !lanes.is_empty() {
             let kernel = self.kernel_for(n)?;
@@ -438,6 +531,17 @@ pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
     // and the pairs), the members
     let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n;
     the_step_loop + n * per_vehicle + severities + diagnosis
+}
+
+/// The same bound for one invocation of `run_vehicles` (the first vehicle
+/// of a platoon, which also watches the mission): the step loop, the
+/// commands of the vehicles ahead, its own vehicle's loops as in
+/// [`loop_iterations_per_step`], the divergence flags, the mission.
+pub fn vehicle_loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
+    let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
+    let own = 1 + f + 4 + if noise { 4 * 9 } else { 0 } + 16 * f;
+    let mission = n + n * n.saturating_sub(1) / 2 + n;
+    1 + n + own + n + mission
 }
 
 #[cfg(test)]

@@ -341,7 +341,7 @@ wgsl_struct! {
     GpuDispatch = "Dispatch" {
         lanes: u32,
         steps: u32,
-        _pad0: u32,
+        k0: u32,
         _pad1: u32,
     }
 }

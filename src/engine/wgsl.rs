@@ -879,9 +879,25 @@ mod tests {
         for n in [1usize, 2, 4, 9, MAX_VEHICLES] {
             for wg in [1u32, 64, 256] {
                 let src = KernelSource::campaign_with(n, wg).unwrap();
-                for entry in ["run_lanes"] {
+                for entry in ["run_lanes", "run_vehicles"] {
                     let r = spirv_storage(&src, entry).unwrap();
                     assert!(r.functions > 10, "{entry}: {r:?}");
+                    if wg == 64 {
+                        // the live-value figures of BENCHMARKS.md (--nocapture)
+                        eprintln!("{n} vehicles, workgroup {wg}, {entry}: {r:?}");
+                    }
+                    if entry == "run_vehicles" {
+                        let invocations =
+                            crate::engine::gpu_backend::vehicle_workgroup_invocations(wg, n);
+                        assert_eq!(
+                            4 * r.workgroup_words,
+                            crate::engine::gpu_backend::WORKGROUP_BYTES_PER_VEHICLE
+                                * u64::from(invocations),
+                            "{n} vehicles, workgroup {wg}"
+                        );
+                    } else {
+                        assert_eq!(r.workgroup_words, 0);
+                    }
                     assert!(
                         r.dynamic_indices.is_empty(),
                         "{n} vehicles, workgroup {wg}, {entry}: a non-constant index into \

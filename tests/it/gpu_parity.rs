@@ -37,7 +37,7 @@ fn backend_or_skip(test: &str) -> Option<GpuBackend> {
     Some(b)
 }
 
-fn coverage() -> CampaignSpec {
+pub(crate) fn coverage() -> CampaignSpec {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/coverage.toml");
     CampaignSpec::load(&path).expect("campaigns/coverage.toml")
 }
@@ -442,7 +442,7 @@ fn wgsl_fault_severity_matches_rust_f64() {
 /// Runs `runs` runs of `spec` on both backends and compares the `runs.csv`
 /// rows: the outcome class must agree on at least 99 % of the (run, policy)
 /// rows, and the progress ratio within 1e-3 on at least 99 %.
-fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec, runs: u64) {
+pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec, runs: u64) {
     let cfg = batch_config(spec);
     let draws: Vec<RunDraw> = (0..runs).map(|r| draw_run(spec, r)).collect();
     let lanes = lanes_of(spec, &draws);

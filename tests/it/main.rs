@@ -12,6 +12,7 @@ mod cli;
 mod deploy;
 mod fdi_reconfig;
 mod gpu_infra;
+mod gpu_mapping;
 mod gpu_parity;
 mod integrity;
 mod merge;
