@@ -136,6 +136,8 @@ pub struct GpuBackend {
     options: GpuOptions,
     kernel: Mutex<Option<(String, Arc<Kernel>)>>,
     stats: Mutex<RunStats>,
+    /// The most faults of a lane in the last run (what each step scans).
+    faults_per_lane: Mutex<usize>,
 }
 
 impl GpuBackend {
@@ -152,6 +154,7 @@ impl GpuBackend {
             options: GpuOptions::default(),
             kernel: Mutex::new(None),
             stats: Mutex::new(RunStats::default()),
+            faults_per_lane: Mutex::new(0),
         }
     }
 
@@ -367,6 +370,26 @@ impl GpuBackend {
     }
 }
 
+/// Bytes of the buffers one vehicle-step reads and writes beside the
+/// per-dispatch state load and store, at most `faults` faults per lane:
+/// both mappings read the vehicle's 4 drive parameter sets and scan the
+/// lane's faults every step; the lane mapping also reads its vehicle state
+/// and 4 wheel states from `lane_states` and writes them back (the vehicle
+/// mapping keeps them in the invocation). Caches may serve part of it.
+pub fn step_bytes_per_vehicle(mapping: GpuMapping, faults: usize) -> u64 {
+    use std::mem::size_of;
+    let f = faults.min(layout::MAX_FAULTS) as u64;
+    let inputs = 4 * size_of::<layout::GpuWheelDrive>() as u64
+        + f * size_of::<layout::GpuFault>() as u64
+        + 4;
+    let state =
+        size_of::<layout::GpuVehicleState>() as u64 + 4 * size_of::<layout::GpuWheelState>() as u64;
+    match mapping {
+        GpuMapping::Lane => inputs + 2 * state,
+        GpuMapping::Vehicle => inputs,
+    }
+}
+
 /// Invocations of a `run_vehicles` workgroup for a workgroup size of
 /// `workgroup_size` and platoons of `n`: whole platoons, at least one
 /// (kernel.wgsl's `WG_VEHICLES`).
@@ -476,6 +499,9 @@ impl Backend for GpuBackend {
         if let Ok(mut s) = self.stats.lock() {
             *s = stats;
         }
+        if let Ok(mut f) = self.faults_per_lane.lock() {
+            *f = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
+        }
         Ok(out)
     }
 
@@ -491,7 +517,11 @@ impl Backend for GpuBackend {
             + layout::lane_output_words(vehicles);
         let lane_dispatches = st.dispatches as f64 * st.lanes as f64 / st.chunks.max(1) as f64;
         let vehicle_steps = st.lanes as f64 * st.steps as f64 * vehicles as f64;
-        Some(4.0 * words as f64 * lane_dispatches / vehicle_steps)
+        let faults = self.faults_per_lane.lock().map(|f| *f).unwrap_or(0);
+        Some(
+            4.0 * words as f64 * lane_dispatches / vehicle_steps
+                + step_bytes_per_vehicle(self.options.mapping, faults) as f64,
+        )
     }
 
     fn preferred_batch(&self) -> usize {

@@ -10,6 +10,7 @@ mod campaign;
 mod campaign_robustness;
 mod cli;
 mod deploy;
+mod device_check;
 mod fdi_reconfig;
 mod gpu_infra;
 mod gpu_mapping;
