@@ -1,4 +1,6 @@
-//! The GPU backend: `shaders/kernel.wgsl` over wgpu, one invocation per lane.
+//! The GPU backend: `shaders/kernel.wgsl` over wgpu, one invocation per lane
+//! (`run_lanes`) or per vehicle with the platoon in a workgroup
+//! (`run_vehicles`), as [`GpuOptions::mapping`] says; both give the same bits.
 //!
 //! The kernel mirrors `sim::PlatoonSim<f32>` function by function (model,
 //! fault injection, residuals, thresholds, policies and mission monitors all
@@ -7,7 +9,7 @@
 //!
 //! - **Source.** The platoon size is baked into the WGSL source (the host
 //!   rewrites the `const` lines between the `@host-constants` markers,
-//!   [`KernelSource`]), so private arrays have their real size; every other
+//!   [`KernelSource`]), so arrays and workgroups have their real size; every other
 //!   constant travels in the campaign buffer, bit for bit as the Rust model
 //!   rounds it. One compiled kernel per platoon size is cached (and drivers
 //!   with a shader cache, such as Mesa's, keep it across processes).
@@ -15,8 +17,9 @@
 //!   storage-binding limit (and [`GpuOptions::chunk_lanes`]), so any
 //!   campaign runs in bounded memory.
 //! - **Dispatches.** Each dispatch advances every lane of a chunk by a number
-//!   of steps, the lane state staying in a storage buffer in between (loaded
-//!   to private memory at the start of a dispatch and stored at its end);
+//!   of steps, the lane state staying in a storage buffer in between (the
+//!   lane mapping steps its vehicles there; the vehicle mapping holds each
+//!   vehicle in its invocation for the dispatch);
 //!   nothing is read back until the chunk is done. The step count per
 //!   dispatch is measured: a short first dispatch, then enough steps for
 //!   about [`GpuOptions::target_dispatch_s`] each. On software adapters it is

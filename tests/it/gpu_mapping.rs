@@ -18,6 +18,7 @@ use platoon::campaign::CampaignSpec;
 use platoon::engine::cpu::CpuBackend;
 use platoon::engine::gpu_backend::{GpuBackend, GpuMapping, GpuOptions};
 use platoon::engine::{Backend, RunDraw};
+use platoon::model::platoon::LateralControl;
 
 use crate::common::{self, *};
 use crate::gpu_parity::{compare_with_the_cpu_backend, coverage};
@@ -150,6 +151,38 @@ fn both_mappings_give_the_same_bits() {
             );
         }
     }
+}
+
+#[test]
+fn both_mappings_give_the_same_bits_with_and_without_lane_keeping() {
+    // the policies campaign: removed vehicles steer out of the lane, open
+    // loop vehicles leave it, lane keeping steers every step; the followers'
+    // in-lane predecessors and the departure monitor change with it
+    let Some(base) = backend_or_skip(
+        "both_mappings_give_the_same_bits_with_and_without_lane_keeping",
+        GpuOptions::default(),
+    ) else {
+        return;
+    };
+    let vehicle = GpuBackend::new(false)
+        .expect("a device")
+        .with_options(vehicle());
+    let mut departures = 0;
+    for lateral in [false, true] {
+        let mut spec = load("campaigns/policies.toml");
+        spec.duration = 12.0;
+        spec.lateral = lateral.then(LateralControl::default);
+        let cfg = batch_config(&spec);
+        let draws: Vec<RunDraw> = (0..6).map(|r| draw_run(&spec, r)).collect();
+        let lanes = lanes_of(&spec, &draws);
+        let a = base.run_lanes(&cfg, &lanes).expect("lane mapping");
+        let b = vehicle.run_lanes(&cfg, &lanes).expect("vehicle mapping");
+        departures += a.iter().filter(|m| m.lane_departure).count();
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(bits(x), bits(y), "lateral {lateral}, lane {i}");
+        }
+    }
+    assert!(departures > 0, "no lane departure to compare");
 }
 
 #[test]
