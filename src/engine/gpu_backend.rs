@@ -1,4 +1,6 @@
-//! The GPU backend: `shaders/kernel.wgsl` over wgpu, one invocation per lane.
+//! The GPU backend: `shaders/kernel.wgsl` over wgpu, one invocation per lane
+//! (`run_lanes`) or per vehicle with the platoon in a workgroup
+//! (`run_vehicles`), as [`GpuOptions::mapping`] says; both give the same bits.
 //!
 //! The kernel mirrors `sim::PlatoonSim<f32>` function by function (model,
 //! fault injection, residuals, thresholds, policies and mission monitors all
@@ -7,7 +9,7 @@
 //!
 //! - **Source.** The platoon size is baked into the WGSL source (the host
 //!   rewrites the `const` lines between the `@host-constants` markers,
-//!   [`KernelSource`]), so private arrays have their real size; every other
+//!   [`KernelSource`]), so arrays and workgroups have their real size; every other
 //!   constant travels in the campaign buffer, bit for bit as the Rust model
 //!   rounds it. One compiled kernel per platoon size is cached (and drivers
 //!   with a shader cache, such as Mesa's, keep it across processes).
@@ -15,8 +17,9 @@
 //!   storage-binding limit (and [`GpuOptions::chunk_lanes`]), so any
 //!   campaign runs in bounded memory.
 //! - **Dispatches.** Each dispatch advances every lane of a chunk by a number
-//!   of steps, the lane state staying in a storage buffer in between (loaded
-//!   to private memory at the start of a dispatch and stored at its end);
+//!   of steps, the lane state staying in a storage buffer in between (the
+//!   lane mapping steps its vehicles there; the vehicle mapping holds each
+//!   vehicle in its invocation for the dispatch);
 //!   nothing is read back until the chunk is done. The step count per
 //!   dispatch is measured: a short first dispatch, then enough steps for
 //!   about [`GpuOptions::target_dispatch_s`] each. On software adapters it is
@@ -51,8 +54,52 @@ pub struct GpuOptions {
     /// Loop iterations one invocation may run (`None`: [`SOFTWARE_LOOP_BUDGET`]
     /// on software adapters, unlimited on hardware).
     pub loop_budget: Option<u64>,
-    /// Invocations (lanes) per workgroup.
+    /// Invocations per workgroup (the vehicle mapping rounds it down to
+    /// whole platoons, at least one).
     pub workgroup_size: u32,
+    /// What one invocation simulates.
+    pub mapping: GpuMapping,
+}
+
+/// What one invocation of the campaign kernel simulates (`--gpu-mapping`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpuMapping {
+    /// One lane (a whole platoon): `run_lanes`; its vehicles and wheels
+    /// stay in the state buffer during the dispatch.
+    #[default]
+    Lane,
+    /// One vehicle, the platoon in a workgroup: `run_vehicles`; the
+    /// vehicle's state in the invocation for the whole dispatch, the
+    /// predecessor's through workgroup memory, a barrier per step.
+    Vehicle,
+}
+
+impl GpuMapping {
+    pub const ALL: [GpuMapping; 2] = [GpuMapping::Lane, GpuMapping::Vehicle];
+
+    /// The kernel's entry point.
+    pub fn entry_point(self) -> &'static str {
+        match self {
+            GpuMapping::Lane => "run_lanes",
+            GpuMapping::Vehicle => "run_vehicles",
+        }
+    }
+
+    /// The flag's value (`lane`, `vehicle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            GpuMapping::Lane => "lane",
+            GpuMapping::Vehicle => "vehicle",
+        }
+    }
+
+    /// Invocations per lane of `n` vehicles.
+    pub fn invocations_per_lane(self, n: usize) -> usize {
+        match self {
+            GpuMapping::Lane => 1,
+            GpuMapping::Vehicle => n,
+        }
+    }
 }
 
 impl Default for GpuOptions {
@@ -63,6 +110,7 @@ impl Default for GpuOptions {
             target_dispatch_s: 0.15,
             loop_budget: None,
             workgroup_size: DEFAULT_WORKGROUP_SIZE,
+            mapping: GpuMapping::Lane,
         }
     }
 }
@@ -91,6 +139,8 @@ pub struct GpuBackend {
     options: GpuOptions,
     kernel: Mutex<Option<(String, Arc<Kernel>)>>,
     stats: Mutex<RunStats>,
+    /// The most faults of a lane in the last run (what each step scans).
+    faults_per_lane: Mutex<usize>,
 }
 
 impl GpuBackend {
@@ -107,6 +157,7 @@ impl GpuBackend {
             options: GpuOptions::default(),
             kernel: Mutex::new(None),
             stats: Mutex::new(RunStats::default()),
+            faults_per_lane: Mutex::new(0),
         }
     }
 
@@ -134,7 +185,8 @@ impl GpuBackend {
 
     fn kernel_for(&self, n: usize) -> Result<Arc<Kernel>> {
         let source = KernelSource::campaign_with(n, self.options.workgroup_size)?;
-        let key = source.text();
+        let entry = self.options.mapping.entry_point();
+        let key = format!("{entry}\n{}", source.text());
         let mut cache = self
             .kernel
             .lock()
@@ -145,7 +197,7 @@ impl GpuBackend {
             }
         }
         let program = self.gpu.compile("platoon campaign", &source.files())?;
-        let kernel = Arc::new(self.gpu.kernel(&program, "run_lanes")?);
+        let kernel = Arc::new(self.gpu.kernel(&program, entry)?);
         self.warm_up(&kernel, n)?;
         *cache = Some((key, Arc::clone(&kernel)));
         Ok(kernel)
@@ -172,6 +224,32 @@ impl GpuBackend {
             [1, 1, 1],
         )?;
         gpu.wait()
+    }
+
+    /// The vehicle mapping's workgroup (whole platoons of `n`) within the
+    /// adapter's limits.
+    fn check_vehicle_workgroup(&self, n: usize) -> Result<()> {
+        let invocations = vehicle_workgroup_invocations(self.options.workgroup_size, n);
+        let bytes = WORKGROUP_BYTES_PER_VEHICLE * u64::from(invocations);
+        let l = self.gpu.limits();
+        if invocations > l.max_compute_invocations_per_workgroup
+            || bytes > u64::from(l.max_compute_workgroup_storage_size)
+        {
+            return Err(Error::gpu(
+                GpuFailure::Batch,
+                format!(
+                    "the vehicle mapping's workgroup of {invocations} invocations ({} platoons of \
+                     {n}, from a workgroup size of {}) needs {bytes} bytes of workgroup memory; \
+                     {} allows {} invocations and {} bytes: use a smaller --workgroup-size",
+                    invocations as usize / n,
+                    self.options.workgroup_size,
+                    self.gpu.info().name,
+                    l.max_compute_invocations_per_workgroup,
+                    l.max_compute_workgroup_storage_size
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Lanes per chunk for a platoon of `n` vehicles.
@@ -219,7 +297,8 @@ impl GpuBackend {
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
         let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
-        let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64)?;
+        let per_lane = self.options.mapping.invocations_per_lane(n) as u64;
+        let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64 * per_lane)?;
         // steps within the loop budget of an invocation
         let budget = self.options.loop_budget.unwrap_or(if gpu.info().hardware {
             u64::MAX
@@ -228,7 +307,10 @@ impl GpuBackend {
         });
         let faults = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
         let noise = cfg.noise_std.0 > 0.0 || cfg.noise_std.1 > 0.0;
-        let per_step = loop_iterations_per_step(x0.len(), faults, noise);
+        let per_step = match self.options.mapping {
+            GpuMapping::Lane => loop_iterations_per_step(n, faults, noise),
+            GpuMapping::Vehicle => vehicle_loop_iterations_per_step(n, faults, noise),
+        };
         let cap = (budget / per_step).clamp(1, u64::from(u32::MAX)) as u32;
         // at least one dispatch, which writes the outputs (a horizon of 0 steps too)
         let mut done = 0u32;
@@ -239,6 +321,7 @@ impl GpuBackend {
             let d = layout::GpuDispatch {
                 lanes: lanes.len() as u32,
                 steps: now,
+                k0: done,
                 ..Zeroable::zeroed()
             };
             gpu.write_buffer(&dispatch_buf, 0, &[d])?;
@@ -289,6 +372,39 @@ impl GpuBackend {
             .collect())
     }
 }
+
+/// Bytes of the buffers one vehicle-step reads and writes beside the
+/// per-dispatch state load and store, at most `faults` faults per lane:
+/// both mappings read the vehicle's 4 drive parameter sets and scan the
+/// lane's faults every step; the lane mapping also reads its vehicle state
+/// and 4 wheel states from `lane_states` and writes them back (the vehicle
+/// mapping keeps them in the invocation). Caches may serve part of it.
+pub fn step_bytes_per_vehicle(mapping: GpuMapping, faults: usize) -> u64 {
+    use std::mem::size_of;
+    let f = faults.min(layout::MAX_FAULTS) as u64;
+    let inputs = 4 * size_of::<layout::GpuWheelDrive>() as u64
+        + f * size_of::<layout::GpuFault>() as u64
+        + 4;
+    let state =
+        size_of::<layout::GpuVehicleState>() as u64 + 4 * size_of::<layout::GpuWheelState>() as u64;
+    match mapping {
+        GpuMapping::Lane => inputs + 2 * state,
+        GpuMapping::Vehicle => inputs,
+    }
+}
+
+/// Invocations of a `run_vehicles` workgroup for a workgroup size of
+/// `workgroup_size` and platoons of `n`: whole platoons, at least one
+/// (kernel.wgsl's `WG_VEHICLES`).
+pub fn vehicle_workgroup_invocations(workgroup_size: u32, n: usize) -> u32 {
+    let n = n.max(1) as u32;
+    (workgroup_size / n).max(1) * n
+}
+
+/// Bytes of workgroup memory `run_vehicles` uses per invocation (the step's
+/// predecessor data twice, a flag word, a pose; checked against the
+/// compiled kernel by `engine::wgsl`'s tests).
+pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 4 + 1 + 6);
 
 /// The platoon sizes the kernel is built for.
 pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;
@@ -352,6 +468,9 @@ impl Backend for GpuBackend {
             steps: u64::from(total_steps),
             ..Default::default()
         };
+        if self.options.mapping == GpuMapping::Vehicle {
+            self.check_vehicle_workgroup(n)?;
+        }
         let mut out = Vec::with_capacity(lanes.len());
         if !lanes.is_empty() {
             let kernel = self.kernel_for(n)?;
@@ -383,6 +502,9 @@ impl Backend for GpuBackend {
         if let Ok(mut s) = self.stats.lock() {
             *s = stats;
         }
+        if let Ok(mut f) = self.faults_per_lane.lock() {
+            *f = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
+        }
         Ok(out)
     }
 
@@ -398,7 +520,11 @@ impl Backend for GpuBackend {
             + layout::lane_output_words(vehicles);
         let lane_dispatches = st.dispatches as f64 * st.lanes as f64 / st.chunks.max(1) as f64;
         let vehicle_steps = st.lanes as f64 * st.steps as f64 * vehicles as f64;
-        Some(4.0 * words as f64 * lane_dispatches / vehicle_steps)
+        let faults = self.faults_per_lane.lock().map(|f| *f).unwrap_or(0);
+        Some(
+            4.0 * words as f64 * lane_dispatches / vehicle_steps
+                + step_bytes_per_vehicle(self.options.mapping, faults) as f64,
+        )
     }
 
     fn preferred_batch(&self) -> usize {
@@ -424,25 +550,31 @@ pub const SOFTWARE_LOOP_BUDGET: u64 = 65_535;
 
 /// An upper bound on the loop iterations of one step of `run_lanes` for `n`
 /// vehicles and at most `faults` faults per lane, counting every loop of
-/// kernel.wgsl and of the library functions it calls as if none were
-/// unrolled, and every step as a diagnosis sample.
+/// kernel.wgsl and of the library functions it calls that is not written
+/// out at bake time (`// @unroll`), and every step as a diagnosis sample.
 pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
     let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
-    // rk4_step_split: split_value 14, 4 stages (the stage, 4 wheels, 14
-    // states), the increment 14, split_fold 14
-    let rk4 = 14 + 4 * (1 + 4 + 14) + 14 + 14;
     let the_step_loop = 1;
-    // effects 4n; per fault 1 and intermittent_on's two loops of at most 8
-    let apply_faults = 4 * n + f * (1 + 16);
-    let command_voltages = n;
-    // per vehicle: the loop, vehicle_inputs 4, RK4, split_value 14
-    let integrate = n * (1 + 4 + rk4 + 14);
-    // per vehicle 1, per wheel 1 and philox4x32_10's 9 rounds
-    let sample_sensors = n + 4 * n * (1 + if noise { 9 } else { 0 });
-    // the divergence check, diagnose (and reconfigure's 4 wheels), the
-    // collision pairs with their 4 axes, the members
-    let diagnosis = n * (1 + 14) + n * (1 + 4 + 4) + n + n * n.saturating_sub(1) / 2 * 5 + n;
-    the_step_loop + apply_faults + command_voltages + integrate + sample_sensors + diagnosis
+    // per vehicle: the vehicle loop, its scan of the lane's faults, the 4
+    // RK4 stages, and philox4x32_10's 9 rounds for each wheel's noise
+    let per_vehicle = 1 + f + 4 + if noise { 4 * 9 } else { 0 };
+    // intermittent_on's two loops of at most 8, once per fault
+    let severities = 16 * f;
+    // the divergence check, diagnose, the collision pairs (the outer loop
+    // and the pairs), the members
+    let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n;
+    the_step_loop + n * per_vehicle + severities + diagnosis
+}
+
+/// The same bound for one invocation of `run_vehicles` (the first vehicle
+/// of a platoon, which also watches the mission): the step loop, the
+/// commands of the vehicles ahead, its own vehicle's loops as in
+/// [`loop_iterations_per_step`], the divergence flags, the mission.
+pub fn vehicle_loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
+    let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
+    let own = 1 + f + 4 + if noise { 4 * 9 } else { 0 } + 16 * f;
+    let mission = n + n * n.saturating_sub(1) / 2 + n;
+    1 + n + own + n + mission
 }
 
 #[cfg(test)]
@@ -451,10 +583,10 @@ mod tests {
 
     #[test]
     fn the_loop_bound_leaves_room_for_dispatches() {
-        // lavapipe ran 475 steps of 4 vehicles in one invocation before its
-        // loop budget ran out (138 iterations a step): the bound is above that
+        // that the bound holds on lavapipe is checked there
+        // (gpu_parity::the_loop_bound_holds_on_a_software_adapter)
         let b = loop_iterations_per_step(4, 1, false);
-        assert!(b >= 138 && SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
+        assert!(SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
         assert!(loop_iterations_per_step(4, 1, true) > b);
         assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
     }
