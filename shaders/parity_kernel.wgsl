@@ -1,4 +1,4 @@
-// Test entry points for tests/gpu_parity.rs: each evaluates one function of
+// Test entry points for tests/it/gpu_parity.rs: each evaluates one function of
 // the library files (model.wgsl, faults.wgsl, fdi.wgsl) on cases written by
 // the test, which compares the words with the Rust functions they mirror.
 // Compiled after the library files.

@@ -1,4 +1,4 @@
-// Test kernel for shaders/rng.wgsl (compiled after it; used by tests/philox.rs,
+// Test kernel for shaders/rng.wgsl (compiled after it; used by tests/it/philox.rs,
 // which mirrors each output word in Rust and demands bit-for-bit equality).
 
 struct RngTestParams {

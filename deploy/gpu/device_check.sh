@@ -135,7 +135,7 @@ if [ -n "${IT_BIN:-}" ]; then
     step "parity tests ($IT_BIN)" 120 env CI=true "$IT_BIN" gpu_parity:: gpu_mapping::
 elif [ -z "${1:-${PLATOON_BIN:-}}" ]; then
     step "parity tests (cargo test --release)" 120 \
-        env CI=true cargo test --release --test it gpu_parity:: gpu_mapping::
+        env CI=true cargo test --release --test it -- gpu_parity:: gpu_mapping::
 fi
 
 # ---- the mapping study and the scale run ----
