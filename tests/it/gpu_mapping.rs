@@ -15,7 +15,6 @@ use std::path::Path;
 use platoon::campaign::runner::batch_config;
 use platoon::campaign::sampling::draw_run;
 use platoon::campaign::CampaignSpec;
-use platoon::engine::cpu::CpuBackend;
 use platoon::engine::gpu_backend::{GpuBackend, GpuMapping, GpuOptions};
 use platoon::engine::{Backend, RunDraw};
 use platoon::model::platoon::LateralControl;
@@ -44,31 +43,7 @@ fn the_vehicle_mapping_agrees_with_the_cpu_on_short_horizons() {
     ) else {
         return;
     };
-    let mut spec = coverage();
-    if let Some(f) = spec.faults.as_mut() {
-        f.onset_s = (0.0, 0.004);
-    }
-    let draws: Vec<RunDraw> = (0..4).map(|r| draw_run(&spec, r)).collect();
-    let cpu = CpuBackend::new(Some(1)).unwrap();
-    // no step, part of a diagnosis window, one sample, a few
-    for duration in [0.0, 0.004, 0.01, 0.05] {
-        spec.duration = duration;
-        let cfg = batch_config(&spec);
-        let lanes = lanes_of(&spec, &draws);
-        let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
-        let c = cpu.run_lanes(&cfg, &lanes).unwrap();
-        for (i, (a, b)) in c.iter().zip(&g).enumerate() {
-            let what = format!("{duration} s, lane {i}:\nCPU {a:?}\nGPU {b:?}");
-            assert!(
-                (a.leader_distance - b.leader_distance).abs() < 1e-9,
-                "{what}"
-            );
-            let (mut a, mut b) = (a.clone(), b.clone());
-            a.leader_distance = 0.0;
-            b.leader_distance = 0.0;
-            assert_eq!(bits(&a), bits(&b), "{what}");
-        }
-    }
+    crate::gpu_parity::short_horizons_agree(&gpu);
 }
 
 #[test]

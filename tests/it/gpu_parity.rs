@@ -640,6 +640,13 @@ fn short_horizons_agree_with_the_cpu_backend() {
     let Some(gpu) = backend_or_skip("short_horizons_agree_with_the_cpu_backend") else {
         return;
     };
+    short_horizons_agree(&gpu);
+}
+
+/// Horizons of no step, part of a diagnosis window, one sample and a few:
+/// `gpu` gives the CPU backend's metrics, bit for bit (the leader distance
+/// within 1e-9 m).
+pub(crate) fn short_horizons_agree(gpu: &GpuBackend) {
     let mut spec = coverage();
     if let Some(f) = spec.faults.as_mut() {
         f.onset_s = (0.0, 0.004);
