@@ -3,6 +3,7 @@
 //! CSV formats, written and read, in [`rows`]), the
 //! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
 
+pub mod calibrate;
 pub mod estimate;
 pub mod merge;
 pub mod metrics;

@@ -55,6 +55,7 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
         template: spec.run_template(Policy::None),
         seed: spec.seed,
         noise_std: (spec.noise.current_std_a, spec.noise.speed_std_rad_s),
+        track_false_alarm_scale: false,
     }
 }
 

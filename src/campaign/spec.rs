@@ -236,6 +236,9 @@ pub struct CampaignSpec {
     /// 1-based (line, column) of `runs` in the file, for messages about the
     /// run count ((1, 1) when built in code).
     pub runs_location: (usize, usize),
+    /// 1-based (line, column) of `[fdi] debounce` in the file ((1, 1) where
+    /// the file does not set it or the spec is built in code).
+    pub debounce_location: (usize, usize),
     /// Lane keeping (`[control] lateral = true`); `None`: open-loop steering.
     pub lateral: Option<crate::model::platoon::LateralControl>,
 }
@@ -549,6 +552,11 @@ impl CampaignSpec {
             thresholds,
             criteria,
             runs_location: line_col(text, h.runs.span().start),
+            debounce_location: raw
+                .fdi
+                .as_ref()
+                .and_then(|f| f.debounce.as_ref())
+                .map_or((1, 1), |d| line_col(text, d.span().start)),
             lateral,
         };
         crate::sim::step_check::check_step(&spec.run_template(Policy::None))

@@ -23,6 +23,59 @@ pub enum CampaignCommand {
     /// Re-creates one run of a finished or merged campaign output and
     /// records it in full (timeseries.csv, summary.json, plots), as `scenario` does.
     Replay(ReplayArgs),
+    /// Finds the smallest thresholds (r1, r2) whose false-alarm rate's upper
+    /// confidence bound meets a target, from fault-free runs under the
+    /// file's noise and spread, then runs the file's campaign with them (in
+    /// memory, on the CPU backend) and prints its detection figures. Prints
+    /// an [fdi] TOML snippet (figures as # comments) or, with --json, a
+    /// JSON object; writes no file.
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    /// The campaign file (as for `campaign run`; `-` reads stdin). Its
+    /// [fdi] r1 and r2 give the thresholds' ratio, its debounce (at most
+    /// 64 here) is kept.
+    file: PathBuf,
+    /// The false-alarm rate (runs with a false alarm) to meet, in (0, 1).
+    #[arg(long, allow_hyphen_values = true, value_parser = open_unit)]
+    false_alarm_rate: f64,
+    /// Confidence of the one-sided upper Wilson bound that must meet the
+    /// rate, in (0.5, 1); the stated interval is two-sided at this level.
+    #[arg(long, default_value_t = 0.95, allow_hyphen_values = true, value_parser = confidence)]
+    confidence: f64,
+    /// Runs (fault-free for the calibration, then of the campaign);
+    /// default: the file's.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::positive_u64)]
+    runs: Option<u64>,
+    /// Overrides the file's seed (both passes).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
+    seed: Option<u64>,
+    /// CPU threads, 1 to 1024 (default: all). Calibration runs on the CPU backend.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
+    threads: Option<usize>,
+    /// Prints a JSON object instead of the TOML snippet.
+    #[arg(long)]
+    json: bool,
+}
+
+fn open_unit(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x > 0.0 && x < 1.0 => Ok(x),
+        Ok(x) => Err(format!("expected a rate strictly between 0 and 1, got {x}")),
+        Err(_) => Err("expected a rate strictly between 0 and 1".into()),
+    }
+}
+
+fn confidence(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x > 0.5 && x < 1.0 => Ok(x),
+        Ok(x) => Err(format!(
+            "expected a confidence level strictly between 0.5 and 1, got {x}"
+        )),
+        Err(_) => Err("expected a confidence level strictly between 0.5 and 1".into()),
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -401,7 +454,150 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
         CampaignCommand::Validate(a) => validate_cmd(a),
         CampaignCommand::Merge(a) => merge_cmd(a),
         CampaignCommand::Replay(a) => replay_cmd(a),
+        CampaignCommand::Calibrate(a) => calibrate_cmd(a),
     }
+}
+
+/// `campaign calibrate`: thresholds for a false-alarm rate, then their
+/// detection figures on the file's faults; stdout only.
+fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
+    use platoon::campaign::calibrate::{calibrate, run_in_memory};
+    use platoon::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
+    let (mut spec, source, _) = load(&a.file)?;
+    if let Some(r) = a.runs {
+        spec.runs = r;
+    }
+    if let Some(s) = a.seed {
+        spec.seed = s;
+    }
+    let runs_error = |spec: &CampaignSpec, m: String| match a.runs {
+        Some(r) => Error::usage(format!("--runs {r}: {m}")),
+        None => Error::Input {
+            path: source.clone(),
+            line: spec.runs_location.0,
+            column: spec.runs_location.1,
+            message: format!("runs = {}: {m}", spec.runs),
+        },
+    };
+    spec.check_work(spec.runs, false)
+        .map_err(|m| runs_error(&spec, m))?;
+    let d = spec.thresholds.debounce;
+    if d > MAX_TRACKED_DEBOUNCE {
+        return Err(Error::Input {
+            path: source.clone(),
+            line: spec.debounce_location.0,
+            column: spec.debounce_location.1,
+            message: format!(
+                "fdi.debounce = {d}: campaign calibrate takes a debounce of at most {MAX_TRACKED_DEBOUNCE} samples"
+            ),
+        });
+    }
+    let backend = CpuBackend::new(a.threads)?;
+    detail!(
+        "calibrating {} from {}: {} fault-free runs on {}",
+        spec.name,
+        source.display(),
+        spec.runs,
+        backend.adapter()
+    );
+    let cal = match calibrate(&spec, &backend, a.false_alarm_rate, a.confidence)? {
+        Ok(c) => c,
+        Err(needed) => {
+            return Err(runs_error(
+                &spec,
+                format!(
+                    "too few runs: even no false alarm in {} runs has a {} % upper bound above {}; at least {needed} runs are needed",
+                    spec.runs,
+                    a.confidence * 100.0,
+                    a.false_alarm_rate
+                ),
+            ))
+        }
+    };
+    if !cal.scale.is_finite() {
+        return Err(Error::Other(format!(
+            "no finite thresholds meet the rate: too many of the {} fault-free runs have non-finite residuals",
+            cal.runs
+        )));
+    }
+    let mut tuned = spec.clone();
+    tuned.thresholds.r1 = cal.r1;
+    tuned.thresholds.r2 = cal.r2;
+    let policies = run_in_memory(&tuned, &backend)?;
+    let text = if a.json {
+        let detection: serde_json::Map<String, serde_json::Value> = policies
+            .iter()
+            .map(|(p, s)| {
+                (
+                    p.name().to_string(),
+                    serde_json::json!({
+                        "runs": s.runs,
+                        "detection": s.detection,
+                        "false_alarm": s.false_alarm,
+                        "success": s.success,
+                    }),
+                )
+            })
+            .collect();
+        let mut v = serde_json::to_value(&cal).map_err(|e| Error::Other(e.to_string()))?;
+        v["detection"] = serde_json::json!({
+            "runs": tuned.runs,
+            "seed": tuned.seed,
+            "policies": detection,
+        });
+        format!("{}\n", serde_json::to_string_pretty(&v).map_err(|e| Error::Other(e.to_string()))?)
+    } else {
+        let pct = a.confidence * 100.0;
+        let mut t = format!(
+            "# campaign calibrate {}: {} fault-free runs (seed {}, the file's noise and spread, policy none)\n\
+             # scale {:?} of the file's thresholds (r1 {:?}, r2 {:?})\n\
+             # false alarms {}/{} = {:?}, {pct} % Wilson interval [{:?}, {:?}], one-sided {pct} % upper bound {:?} <= {:?}\n\
+             [fdi]\nr1 = {:?}\nr2 = {:?}\ndebounce = {}\n",
+            source.display(),
+            cal.runs,
+            cal.seed,
+            cal.scale,
+            spec.thresholds.r1,
+            spec.thresholds.r2,
+            cal.false_alarms,
+            cal.runs,
+            cal.rate,
+            cal.ci_low,
+            cal.ci_high,
+            cal.upper_bound,
+            cal.target,
+            cal.r1,
+            cal.r2,
+            cal.debounce,
+        );
+        t += &format!(
+            "# with these thresholds, the file's campaign ({} runs, seed {}):\n",
+            tuned.runs, tuned.seed
+        );
+        for (p, s) in &policies {
+            let d = &s.detection;
+            t += &format!(
+                "# {}: detected {}/{} faults = {:.4} [{:.4}, {:.4}], delay mean {:.4} s, p50 {:.4} s, p95 {:.4} s; false-alarm runs {}/{}; success {:.4}\n",
+                p.name(),
+                d.detected,
+                d.injected,
+                d.rate,
+                d.ci_low,
+                d.ci_high,
+                d.mean_delay_s,
+                d.p50_delay_s,
+                d.p95_delay_s,
+                s.false_alarm.k,
+                s.false_alarm.n,
+                s.success.rate,
+            );
+        }
+        t
+    };
+    let mut so = std::io::stdout().lock();
+    so.write_all(text.as_bytes())
+        .and_then(|_| so.flush())
+        .map_err(|e| Error::io("writing to stdout", e))
 }
 
 fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {

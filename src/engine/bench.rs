@@ -55,6 +55,7 @@ pub fn workload(platoons: u64, duration: f64) -> (BatchConfig, Vec<RunDraw>) {
         template: spec,
         seed: 0,
         noise_std: (0.0, 0.0),
+        track_false_alarm_scale: false,
     };
     (cfg, draws)
 }

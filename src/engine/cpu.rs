@@ -73,6 +73,10 @@ unsafe fn run_lane_fma(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
 #[inline(always)]
 fn run_lane_generic(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
     let mut sim = PlatoonSim::<f32>::with_lane(&cfg.template, cfg.lane_inputs(lane));
+    if cfg.track_false_alarm_scale {
+        sim.track_false_alarm_scale()
+            .expect("a debounce the false-alarm scale tracks");
+    }
     for _ in 0..cfg.template.total_steps() {
         sim.step();
         if sim.diverged() {
@@ -88,12 +92,15 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
         .leader()
         .map(|l| sim.x(l) - sim.x_start(l))
         .unwrap_or(0.0);
-    LaneMetrics::from_supervisor(
-        sim.supervisor(),
-        sim.vehicles(),
-        leader_distance,
-        sim.diverged(),
-    )
+    LaneMetrics {
+        false_alarm_scale: sim.false_alarm_scale(),
+        ..LaneMetrics::from_supervisor(
+            sim.supervisor(),
+            sim.vehicles(),
+            leader_distance,
+            sim.diverged(),
+        )
+    }
 }
 
 /// Stack of each worker thread of the CPU backend [bytes].
@@ -146,6 +153,13 @@ impl Backend for CpuBackend {
     }
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>> {
         use rayon::prelude::*;
+        let max = crate::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
+        if cfg.track_false_alarm_scale && cfg.template.thresholds.debounce > max {
+            return Err(crate::Error::usage(format!(
+                "debounce {} is more than the {max} samples the false-alarm scale tracks",
+                cfg.template.thresholds.debounce
+            )));
+        }
         let work = || match self.kernel {
             CpuKernel::Scalar => lanes.par_iter().map(|l| run_lane(cfg, l)).collect(),
             CpuKernel::Simd(level) => lanes

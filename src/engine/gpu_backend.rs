@@ -461,6 +461,11 @@ impl Backend for GpuBackend {
     }
 
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> Result<Vec<LaneMetrics>> {
+        if cfg.track_false_alarm_scale {
+            return Err(crate::Error::usage(
+                "the false-alarm scale (campaign calibrate) is computed on the CPU backend only",
+            ));
+        }
         let started = Instant::now();
         let (n, total_steps) = check_batch(cfg)?;
         let mut stats = RunStats {

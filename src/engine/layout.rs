@@ -799,6 +799,7 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
         declared_t: (0..n)
             .map(|v| std::array::from_fn(|j| step_time(declared[4 * v + j], dt)))
             .collect(),
+        false_alarm_scale: f64::NAN,
     }
 }
 
@@ -867,6 +868,7 @@ mod tests {
             },
             seed: 0x1234_5678_9abc_def0,
             noise_std: (0.1, 0.05),
+            track_false_alarm_scale: false,
         }
     }
 

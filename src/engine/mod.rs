@@ -34,6 +34,9 @@ pub struct BatchConfig {
     pub seed: u64,
     /// Sensor noise standard deviations (current [A], speed [rad/s]).
     pub noise_std: (f64, f64),
+    /// Track each lane's [`LaneMetrics::false_alarm_scale`] (CPU backend
+    /// only; `campaign calibrate`). Off, the kernels do nothing more.
+    pub track_false_alarm_scale: bool,
 }
 
 /// The random draws of one run, shared by all its lanes (common random numbers).
@@ -93,6 +96,10 @@ pub struct LaneMetrics {
     pub departure_t: f64,
     /// When each wheel was declared faulty, `[vehicle][wheel]` (NaN: never).
     pub declared_t: Vec<[f64; 4]>,
+    /// The threshold scale above which this run raises no false alarm
+    /// (`sim::platoon_sim::Platoons::track_false_alarm_scale`; NaN where
+    /// not tracked).
+    pub false_alarm_scale: f64,
 }
 
 impl LaneMetrics {
@@ -123,6 +130,7 @@ impl LaneMetrics {
             declared_t: (0..n)
                 .map(|v| std::array::from_fn(|j| sup.declared_at(v, j).unwrap_or(f64::NAN)))
                 .collect(),
+            false_alarm_scale: f64::NAN,
         }
     }
 

@@ -331,6 +331,47 @@ pub struct Platoons<L: LaneReal> {
     /// Lanes whose state went non-finite (at a diagnosis sample); their
     /// supervisors and monitors stop there.
     diverged: Mask<L>,
+    /// The false-alarm scale of each lane, when asked for
+    /// ([`Platoons::track_false_alarm_scale`]).
+    false_alarm: Option<FalseAlarmScale>,
+}
+
+/// Most debounce samples [`Platoons::track_false_alarm_scale`] takes.
+pub const MAX_TRACKED_DEBOUNCE: u32 = 64;
+
+/// The threshold scale at which a lane's run would first raise a false
+/// alarm: per lane, the largest over its diagnosed wheels and over every
+/// window of `debounce` consecutive diagnosis samples of the window's
+/// smallest `q = max(|r1| / t1, |r2| / t2)` (a NaN residual: `q = inf`).
+/// With both thresholds scaled by `s`, a wheel is declared faulty exactly
+/// where some window has all its `q > s`, so the run raises an alarm at
+/// scale `s` iff its scale is `> s` (as long as the residuals do not depend
+/// on the thresholds: policy `none`).
+#[derive(Debug, Clone)]
+struct FalseAlarmScale {
+    debounce: usize,
+    /// `(t1, t2)` per lane.
+    thresholds: Vec<(f64, f64)>,
+    /// The last `debounce` values of `q` per lane, vehicle and wheel.
+    ring: Vec<f64>,
+    /// Diagnosis samples fed, per lane.
+    samples: Vec<u64>,
+    scale: Vec<f64>,
+}
+
+/// `q = max(|r1| / t1, |r2| / t2)` of one sample; `inf` where a residual
+/// is NaN (incoherent at every threshold), `|r| / 0 = inf` for `r != 0`.
+pub fn threshold_ratio(r1: f64, r2: f64, t1: f64, t2: f64) -> f64 {
+    let ratio = |r: f64, t: f64| {
+        if r.is_nan() {
+            f64::INFINITY
+        } else if r == 0.0 {
+            0.0
+        } else {
+            r.abs() / t
+        }
+    };
+    ratio(r1, t1).max(ratio(r2, t2))
 }
 
 /// Bytes of the per-vehicle arrays a vehicle-step reads and writes, per
@@ -482,6 +523,75 @@ impl<L: LaneReal> Platoons<L> {
             th_r1: threshold(|t| t.r1),
             th_r2: threshold(|t| t.r2),
             diverged: L::per_lane(|_| false),
+            false_alarm: None,
+        }
+    }
+
+    /// Tracks each lane's false-alarm scale from now on ([`FalseAlarmScale`];
+    /// call it before the first step). Off by default: the step then does
+    /// nothing more. `debounce` above [`MAX_TRACKED_DEBOUNCE`] is refused.
+    pub fn track_false_alarm_scale(&mut self) -> Result<(), String> {
+        let ths: Vec<Thresholds> = (0..L::WIDTH).map(|l| self.sup[l].thresholds()).collect();
+        let d = ths.iter().map(|t| t.debounce.max(1)).max().unwrap_or(1);
+        if d > MAX_TRACKED_DEBOUNCE {
+            return Err(format!(
+                "debounce {d} is more than the {MAX_TRACKED_DEBOUNCE} samples the false-alarm scale tracks"
+            ));
+        }
+        if ths.iter().any(|t| t.debounce.max(1) != d) {
+            return Err("the lanes' debounce counts differ".into());
+        }
+        let d = d as usize;
+        self.false_alarm = Some(FalseAlarmScale {
+            debounce: d,
+            thresholds: ths.iter().map(|t| (t.r1, t.r2)).collect(),
+            ring: vec![0.0; L::WIDTH * self.n * 4 * d],
+            samples: vec![0; L::WIDTH],
+            scale: vec![0.0; L::WIDTH],
+        });
+        Ok(())
+    }
+
+    /// Lane `l`'s false-alarm scale so far (NaN where it is not tracked).
+    pub fn false_alarm_scale(&self, l: usize) -> f64 {
+        self.false_alarm.as_ref().map_or(f64::NAN, |f| f.scale[l])
+    }
+
+    /// Feeds the residuals of this diagnosis sample, as each lane's
+    /// supervisor saw them (in `f64`), to the false-alarm scale.
+    #[inline(never)]
+    fn track_false_alarm(&mut self) {
+        let Some(fa) = self.false_alarm.as_mut() else {
+            return;
+        };
+        let d = fa.debounce;
+        for l in 0..L::WIDTH {
+            if self.diverged[l] {
+                continue;
+            }
+            let (t1, t2) = fa.thresholds[l];
+            let slot = (fa.samples[l] % d as u64) as usize;
+            let full = fa.samples[l] + 1 >= d as u64;
+            for v in 0..self.n {
+                if self.removed[v][l] {
+                    continue;
+                }
+                for j in 0..4 {
+                    if self.freed[v][j][l] {
+                        continue;
+                    }
+                    let (r1, r2) = self.residuals[v][j];
+                    let q = threshold_ratio(r1.lane_f64(l), r2.lane_f64(l), t1, t2);
+                    let base = ((l * self.n + v) * 4 + j) * d;
+                    let ring = &mut fa.ring[base..base + d];
+                    ring[slot] = q;
+                    if full {
+                        let m = ring.iter().copied().fold(f64::INFINITY, f64::min);
+                        fa.scale[l] = fa.scale[l].max(m);
+                    }
+                }
+            }
+            fa.samples[l] += 1;
         }
     }
 
@@ -798,6 +908,9 @@ impl<L: LaneReal> Platoons<L> {
             }
             self.decide(v, &within, t);
         }
+        if self.false_alarm.is_some() {
+            self.track_false_alarm();
+        }
     }
 
     /// Feeds vehicle `v`'s residuals to each lane's supervisor and applies
@@ -983,6 +1096,14 @@ impl<R: RngReal> PlatoonSim<R> {
     /// Applied voltage of wheel `j` during the last step.
     pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
         self.p.inputs[v].u[j].f64()
+    }
+    /// Tracks the run's false-alarm scale ([`Platoons::track_false_alarm_scale`]).
+    pub fn track_false_alarm_scale(&mut self) -> Result<(), String> {
+        self.p.track_false_alarm_scale()
+    }
+    /// The run's false-alarm scale so far (NaN where it is not tracked).
+    pub fn false_alarm_scale(&self) -> f64 {
+        self.p.false_alarm_scale(0)
     }
     /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
     pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {

@@ -106,6 +106,11 @@ impl Supervisor {
         }
     }
 
+    /// The thresholds this supervisor decides with.
+    pub fn thresholds(&self) -> Thresholds {
+        self.thresholds
+    }
+
     pub fn config(&self, v: usize) -> VehicleConfig {
         self.config[v]
     }

@@ -30,10 +30,19 @@ pub fn bytes_per_vehicle_step<L: LaneReal>() -> usize {
 
 impl<L: LaneReal> Batch<L> {
     /// A batch of `lanes` (1 to `L::WIDTH`) of `cfg`.
+    ///
+    /// # Panics
+    /// With `cfg.track_false_alarm_scale` and a debounce that
+    /// `Platoons::track_false_alarm_scale` refuses (`CpuBackend` checks it).
     pub fn new(cfg: &BatchConfig, lanes: &[Lane]) -> Self {
         let inputs: Vec<_> = lanes.iter().map(|l| cfg.lane_inputs(l)).collect();
+        let mut p = Platoons::new(&cfg.template, &inputs);
+        if cfg.track_false_alarm_scale {
+            p.track_false_alarm_scale()
+                .expect("a debounce the false-alarm scale tracks");
+        }
         Batch {
-            p: Platoons::new(&cfg.template, &inputs),
+            p,
             active: lanes.len(),
             finished: vec![None; L::WIDTH],
         }
@@ -72,11 +81,14 @@ impl<L: LaneReal> Batch<L> {
     }
 
     fn metrics(&self, l: usize, diverged: bool) -> LaneMetrics {
-        LaneMetrics::from_supervisor(
-            self.p.supervisor(l),
-            self.p.vehicles(),
-            self.p.leader_distance(l),
-            diverged,
-        )
+        LaneMetrics {
+            false_alarm_scale: self.p.false_alarm_scale(l),
+            ..LaneMetrics::from_supervisor(
+                self.p.supervisor(l),
+                self.p.vehicles(),
+                self.p.leader_distance(l),
+                diverged,
+            )
+        }
     }
 }
