@@ -29,7 +29,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         -3.969683028665376e1,
         2.209460984245205e2,
         -2.759285104469687e2,
-        1.383577518672690e2,
+        1.38357751867269e2,
         -3.066479806614716e1,
         2.506628277459239,
     ];
@@ -58,7 +58,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
     };
-    let x = if p < 0.02425 {
+    if p < 0.02425 {
         tail((-2.0 * p.ln()).sqrt())
     } else if p > 1.0 - 0.02425 {
         -tail((-2.0 * (1.0 - p).ln()).sqrt())
@@ -67,8 +67,7 @@ pub fn normal_quantile(p: f64) -> f64 {
         let r = q * q;
         (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
             / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    };
-    x
+    }
 }
 
 /// One-sided upper Wilson bound of `k` in `n` at `confidence` (`z` of the
@@ -79,7 +78,7 @@ pub fn upper_bound(k: u64, n: u64, confidence: f64) -> f64 {
 
 /// False alarms at scale `s`: runs with `s_run > s`.
 pub fn false_alarms_at(scales: &[f64], s: f64) -> u64 {
-    scales.iter().filter(|&&x| !(x <= s)).count() as u64
+    scales.iter().filter(|&&x| x > s || x.is_nan()).count() as u64
 }
 
 /// The smallest scale `s` (one of the `s_run` values, or 0) whose
@@ -264,7 +263,10 @@ mod tests {
             (0.6, 0.2533471031357997),
         ] {
             let got = normal_quantile(p);
-            assert!((got - z).abs() <= 1.2e-9 * z.abs() + 1e-12, "Phi^-1({p}) = {got}, expected {z}");
+            assert!(
+                (got - z).abs() <= 1.2e-9 * z.abs() + 1e-12,
+                "Phi^-1({p}) = {got}, expected {z}"
+            );
         }
     }
 
@@ -317,7 +319,7 @@ mod tests {
                 assert_eq!(k, false_alarms_at(&scales, s));
             } else {
                 assert!(upper_bound(0, n as u64, c) > target);
-                assert!(n as u64 <= runs_needed(target, c) - 1);
+                assert!((n as u64) < runs_needed(target, c));
             }
         }
         assert!(found > 100, "the cases should mostly be feasible: {found}");

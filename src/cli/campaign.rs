@@ -545,7 +545,10 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
             "seed": tuned.seed,
             "policies": detection,
         });
-        format!("{}\n", serde_json::to_string_pretty(&v).map_err(|e| Error::Other(e.to_string()))?)
+        format!(
+            "{}\n",
+            serde_json::to_string_pretty(&v).map_err(|e| Error::Other(e.to_string()))?
+        )
     } else {
         let pct = a.confidence * 100.0;
         let mut t = format!(

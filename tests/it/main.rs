@@ -6,6 +6,7 @@ mod common;
 
 mod bad_input;
 mod bondgraph;
+mod calibrate;
 mod campaign;
 mod campaign_robustness;
 mod cli;
