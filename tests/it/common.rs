@@ -90,7 +90,7 @@ pub fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> 
 pub fn bits(m: &LaneMetrics) -> String {
     let f = |x: f64| format!("{:016x}", x.to_bits());
     format!(
-        "d={} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} decl={:?}",
+        "d={} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} fas={} decl={:?}",
         f(m.leader_distance),
         m.collision,
         m.lane_departure,
@@ -102,6 +102,7 @@ pub fn bits(m: &LaneMetrics) -> String {
         f(m.max_abs_y),
         f(m.collision_t),
         f(m.departure_t),
+        f(m.false_alarm_scale),
         m.declared_t
             .iter()
             .map(|w| w.map(f).join(","))
