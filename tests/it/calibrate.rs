@@ -147,7 +147,10 @@ fn tracking_changes_no_other_metric() {
     for (a, b) in off.iter().zip(&on) {
         assert!(a.false_alarm_scale.is_nan(), "not tracked: NaN");
         assert!(!b.false_alarm_scale.is_nan(), "tracked");
-        assert_eq!(bits(a), bits(b));
+        // every other field, by its bits
+        let mut b = b.clone();
+        b.false_alarm_scale = a.false_alarm_scale;
+        assert_eq!(bits(a), bits(&b));
     }
 }
 
