@@ -1,5 +1,6 @@
 //! Diverged runs and interruption.
 
+use crate::common::kill_after_chunks;
 use std::process::Command;
 
 #[test]
@@ -126,8 +127,8 @@ fn a_campaign_killed_mid_way_resumes_to_the_uninterrupted_result() {
         .unwrap();
     assert_eq!(o.status.code(), Some(0));
     let out = dir.path().join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
+    let done = kill_after_chunks(
+        &[
             "campaign",
             "run",
             "tests/data/small.toml",
@@ -137,38 +138,10 @@ fn a_campaign_killed_mid_way_resumes_to_the_uninterrupted_result() {
             "1",
             "--out",
             out.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let chunks = dir.path().join(".killed.partial").join("chunks");
-    let count = || {
-        std::fs::read_dir(&chunks)
-            .map(|d| {
-                d.filter(|e| {
-                    e.as_ref()
-                        .unwrap()
-                        .file_name()
-                        .to_string_lossy()
-                        .ends_with(".runs.csv")
-                })
-                .count()
-            })
-            .unwrap_or(0)
-    };
-    let start = std::time::Instant::now();
-    while count() < 3 {
-        assert!(start.elapsed().as_secs() < 120, "no chunk written");
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "finished before it could be killed"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    let done = count();
+        ],
+        &out,
+        3,
+    );
     assert!((3..10).contains(&done), "{done} chunks");
     assert!(!out.exists(), "a killed run left its result folder");
     let o = Command::new(env!("CARGO_BIN_EXE_platoon"))

@@ -163,3 +163,46 @@ pub fn adapter_or_skip<T, E: std::fmt::Display>(
         }
     }
 }
+
+/// Starts the binary with `args` (a campaign run into `out`, chunked),
+/// waits until `chunks` complete chunk files stand in its staging folder
+/// (`.OUT.partial/chunks`), then kills it with SIGKILL: an interrupted
+/// campaign for `--resume`. Returns the chunk files left.
+pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let name = out.file_name().unwrap().to_string_lossy();
+    let dir = out
+        .with_file_name(format!(".{name}.partial"))
+        .join("chunks");
+    let count = || {
+        std::fs::read_dir(&dir)
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .ends_with(".runs.csv")
+                })
+                .count()
+            })
+            .unwrap_or(0)
+    };
+    let start = std::time::Instant::now();
+    while count() < chunks {
+        assert!(start.elapsed().as_secs() < 120, "no chunk written");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before it could be killed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    count()
+}

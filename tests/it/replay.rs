@@ -2,10 +2,9 @@
 //! `runs.csv` row field for field (every outcome class; whole, sharded,
 //! merged and resumed outputs), and bad requests exit 2 and write nothing.
 
-use crate::common::{platoon, tree};
+use crate::common::{kill_after_chunks, platoon, tree};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn ok(o: &std::process::Output) {
     assert_eq!(
@@ -192,39 +191,7 @@ fn replay_from_a_resumed_campaign_equals_its_rows() {
         "--out",
         out.to_str().unwrap(),
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let chunks = dir.path().join(".killed.partial").join("chunks");
-    let count = || {
-        std::fs::read_dir(&chunks)
-            .map(|d| {
-                d.filter(|e| {
-                    e.as_ref()
-                        .unwrap()
-                        .file_name()
-                        .to_string_lossy()
-                        .ends_with(".runs.csv")
-                })
-                .count()
-            })
-            .unwrap_or(0)
-    };
-    let start = std::time::Instant::now();
-    while count() < 2 {
-        assert!(start.elapsed().as_secs() < 120, "no chunk written");
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "finished before it could be killed"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let done = count() as u64;
+    let done = kill_after_chunks(&args, &out, 2) as u64;
     let mut resume: Vec<&str> = args.to_vec();
     resume.push("--resume");
     let o = platoon(&resume);
