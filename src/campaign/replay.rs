@@ -142,6 +142,20 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>) -> Result<ReplayPlan> {
 }
 
 impl ReplayPlan {
+    /// Whether the stored rows may come from the GPU kernel: it agrees
+    /// with the CPU kernel (the outcome class on at least 99 % of the rows,
+    /// the progress ratio within 1e-3) but not bit for bit, so its row and
+    /// the replayed one may differ in their last digits. A merge of shards
+    /// from several backends lists each adapter.
+    pub fn rows_from_gpu(&self) -> bool {
+        self.info.backend == "gpu"
+            || self
+                .info
+                .adapter
+                .split(" | ")
+                .any(|a| !a.is_empty() && !a.starts_with("cpu"))
+    }
+
     /// The recorded run: the lane's `RunSpec`, the campaign's mission
     /// criteria, one output row per diagnosis sample.
     fn scenario_spec(&self) -> ScenarioSpec {

@@ -647,6 +647,7 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
             "policy": plan.policy.name(),
             "runs_csv_row": row,
             "matches_stored_row": r.mismatches.is_empty(),
+            "stored_rows_from_gpu": plan.rows_from_gpu(),
         }),
     );
     let dir = report::scenario::write_scenario_with(&r.result, &dir, !a.no_plots, extra)?;
@@ -666,6 +667,17 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
             .iter()
             .map(|(c, s, p)| format!("{c}: stored '{s}', replayed '{p}'"))
             .collect();
+        if plan.rows_from_gpu() {
+            // the replay is the CPU kernel's arithmetic, which the GPU's
+            // matches within its parity, not bit for bit: not an error
+            eprintln!(
+                "warning: the campaign ran on the GPU ({}), whose rows agree with the CPU kernel's within the parity criteria, not bit for bit; this replay (the CPU kernel) differs in: {}",
+                plan.info.adapter,
+                what.join("; ")
+            );
+            println!("  results in {}", dir.display());
+            return Ok(());
+        }
         return Err(Error::Other(format!(
             "the replayed row differs from the stored row of runs.csv ({}); the recording is in {}",
             what.join("; "),

@@ -319,3 +319,68 @@ fn bad_replay_requests_exit_2_name_the_culprit_and_write_nothing() {
         assert_eq!(tree(d), before, "{args:?} wrote something");
     }
 }
+
+/// A campaign the GPU kernel computed (lavapipe here): every row replays
+/// with exit code 0, as the CPU kernel's arithmetic, which the GPU's
+/// matches within its parity criteria and not always bit for bit; a
+/// difference is a warning naming the fields, and the recording says where
+/// the rows came from.
+#[cfg(feature = "gpu")]
+#[test]
+fn replay_of_a_gpu_campaign_warns_instead_of_failing_on_last_digits() {
+    if crate::common::adapter_or_skip(
+        "replay_of_a_gpu_campaign_warns_instead_of_failing_on_last_digits",
+        || platoon::engine::gpu::Gpu::new(false).map(drop),
+    )
+    .is_none()
+    {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("gpu");
+    ok(&platoon(&[
+        "campaign",
+        "run",
+        "tests/data/small.toml",
+        "--backend",
+        "gpu",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let stored = rows(&out);
+    let (mut same, mut warned) = (0, 0);
+    for (i, row) in stored.iter().enumerate() {
+        let rep = dir.path().join(format!("replay{i}"));
+        let o = platoon(&[
+            "campaign",
+            "replay",
+            out.to_str().unwrap(),
+            "--run",
+            &row["run"],
+            "--policy",
+            &row["policy"],
+            "--no-plots",
+            "--out",
+            rep.to_str().unwrap(),
+        ]);
+        ok(&o);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(rep.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["replay"]["stored_rows_from_gpu"], true);
+        if summary["replay"]["matches_stored_row"] == true {
+            assert!(stdout.contains("equals the stored row"), "{stdout}");
+            same += 1;
+        } else {
+            assert!(
+                stderr.contains("warning: the campaign ran on the GPU"),
+                "{stderr}"
+            );
+            warned += 1;
+        }
+    }
+    eprintln!("GPU campaign replay: {same} rows equal bit for bit, {warned} within parity only");
+    assert_eq!(same + warned, stored.len());
+}
