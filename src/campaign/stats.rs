@@ -1,5 +1,6 @@
-//! Statistics of a campaign: Wilson score intervals, exact quantiles, and the
-//! paired comparison of two policies on the same draws (McNemar).
+//! Statistics of a campaign: Wilson score intervals, the normal quantile,
+//! exact quantiles, and the paired comparison of two policies on the same
+//! draws (McNemar).
 
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -40,6 +41,55 @@ pub fn wilson(k: u64, n: u64, z: f64) -> Proportion {
         rate: p,
         ci_low: (centre - half).max(0.0),
         ci_high: (centre + half).min(1.0),
+    }
+}
+
+/// The standard normal quantile `Phi^-1(p)`, `0 < p < 1` (Acklam's rational
+/// approximation, relative error below 1.2e-9).
+pub fn normal_quantile(p: f64) -> f64 {
+    assert!(p > 0.0 && p < 1.0, "normal_quantile({p})");
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.38357751867269e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
     }
 }
 
@@ -324,6 +374,25 @@ pub fn paired(n: u64, a_only: u64, b_only: u64) -> Paired {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn normal_quantiles() {
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.95, 1.6448536269514722),
+            (0.975, 1.959963984540054),
+            (0.99, 2.3263478740408408),
+            (0.999, 3.090232306167813),
+            (0.01, -2.3263478740408408),
+            (0.6, 0.2533471031357997),
+        ] {
+            let got = normal_quantile(p);
+            assert!(
+                (got - z).abs() <= 1.2e-9 * z.abs() + 1e-12,
+                "Phi^-1({p}) = {got}, expected {z}"
+            );
+        }
+    }
 
     #[test]
     fn wilson_hand_computed() {

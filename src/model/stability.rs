@@ -110,16 +110,7 @@ enum Config {
 
 fn inputs(p: &Params, cfg: Config, u: f64) -> VehicleInputs<f64> {
     let nominal = WheelDrive::<f64>::from_params(&p.vehicle.motor);
-    let mut inp = VehicleInputs {
-        drive: [nominal; 4],
-        u: [u; 4],
-        tau_f: [0.0; 4],
-        alpha: [0.0; 4],
-        cos_alpha: [1.0; 4],
-        sin_alpha: [0.0; 4],
-        inv_l_m: [0.0; 4],
-        inv_j_a: [0.0; 4],
-    };
+    let mut inp = VehicleInputs::straight(nominal, u);
     match cfg {
         Config::Driven => {}
         Config::FrontFreed => {

@@ -126,6 +126,24 @@ pub struct VehicleInputs<R> {
 }
 
 impl<R: Arith> VehicleInputs<R> {
+    /// Every wheel with the parameters `drive` and the voltage `u`, no
+    /// extra load torque, the wheels straight; the reciprocals set.
+    pub fn straight(drive: WheelDrive<R>, u: R) -> Self {
+        let (zero, one) = (R::c(0.0), R::c(1.0));
+        let mut inp = VehicleInputs {
+            drive: [drive; 4],
+            u: [u; 4],
+            tau_f: [zero; 4],
+            alpha: [zero; 4],
+            cos_alpha: [one; 4],
+            sin_alpha: [zero; 4],
+            inv_l_m: [zero; 4],
+            inv_j_a: [zero; 4],
+        };
+        inp.update_reciprocals();
+        inp
+    }
+
     /// Which wheels have an extra load torque (`tau_f` non-zero in some
     /// lane): [`vehicle_derivatives_with`] evaluates its `tanh` only there.
     /// Constant over a step, so a step asks once, not in every RK4 stage.

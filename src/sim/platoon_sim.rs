@@ -422,7 +422,7 @@ impl<L: LaneReal> Platoons<L> {
                 }
             }
         }
-        let (zero, one) = (L::c(0.0), L::c(1.0));
+        let zero = L::c(0.0);
         let mut split = Vec::with_capacity(n);
         let mut x0 = vec![0.0; n];
         let mut x = 0.0;
@@ -437,16 +437,7 @@ impl<L: LaneReal> Platoons<L> {
             split.push(s);
         }
         let state = split.iter().map(|s| s.value()).collect();
-        let zero_inputs = VehicleInputs {
-            drive: [nominal; 4],
-            u: [zero; 4],
-            tau_f: [zero; 4],
-            alpha: [zero; 4],
-            cos_alpha: [one; 4],
-            sin_alpha: [zero; 4],
-            inv_l_m: [one / nominal.l_m; 4],
-            inv_j_a: [one / nominal.j_a; 4],
-        };
+        let zero_inputs = VehicleInputs::straight(nominal, zero);
         let geometry = Geometry {
             length: p.vehicle.length,
             width: p.vehicle.width,
