@@ -39,7 +39,7 @@
 use super::energy::{vehicle_energy, vehicle_power, EnergyAudit, PowerFlows};
 use super::integrator::rk4_step_split;
 use super::supervisor::{Geometry, Supervisor};
-use crate::faults::{Fault, WheelFaultEffect};
+use crate::faults::{Component, Fault, SensorMode, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
 use crate::lane::{at_most, LaneReal, Mask};
@@ -584,6 +584,33 @@ impl<L: LaneReal> Platoons<L> {
             }
             fa.samples[l] += 1;
         }
+    }
+
+    /// Runtime control: lane `l`'s leader drives on `u` [V] from the next
+    /// step on (its lead profile is replaced by the constant `u`).
+    pub fn set_lead_voltage(&mut self, u: f64) {
+        self.lead = LeadProfile::constant(u);
+    }
+
+    /// Runtime control: lane `l` takes `fault` (its `onset_s` is when it
+    /// acts), effective from the next step at or after the onset.
+    pub fn add_fault(&mut self, l: usize, fault: Fault) {
+        self.faults[l].push(fault);
+        let w = &mut self.fault_wheels[l];
+        if !w.contains(&(fault.vehicle, fault.wheel)) {
+            w.push((fault.vehicle, fault.wheel));
+            w.sort_unstable();
+        }
+        // re-evaluated at the next step
+        self.faults_next[l] = f64::NEG_INFINITY;
+    }
+
+    /// Runtime control: lane `l` drops every fault of wheel `wheel` of
+    /// vehicle `vehicle`; the wheel is healthy again from the next step.
+    pub fn clear_faults(&mut self, l: usize, vehicle: usize, wheel: usize) {
+        self.faults[l].retain(|f| !(f.vehicle == vehicle && f.wheel == wheel));
+        // the wheel stays in `fault_wheels`: its factors go back to identity
+        self.faults_next[l] = f64::NEG_INFINITY;
     }
 
     pub fn vehicles(&self) -> usize {
@@ -1143,6 +1170,84 @@ impl<R: RngReal> PlatoonSim<R> {
         }
     }
 
+    /// Runtime control (the FMU, the live mode): the leader's voltage
+    /// command is `u` [V] from the next step on, in place of its lead
+    /// profile. A finite `u` within the drives' limit
+    /// ([`crate::model::params::MAX_VOLTAGE`]) or an error saying what is wrong.
+    pub fn set_lead_voltage(&mut self, u: f64) -> Result<(), String> {
+        let max = crate::model::params::MAX_VOLTAGE;
+        if !(u.is_finite() && u.abs() <= max) {
+            return Err(format!(
+                "a leader voltage must be a finite number of volts within +-{max} V, got {u}"
+            ));
+        }
+        self.p.set_lead_voltage(u);
+        Ok(())
+    }
+
+    /// Runtime control: the `stop` scenario's stop, now: the leader's
+    /// voltage command goes to 0 V from the next step on.
+    pub fn request_stop(&mut self) {
+        self.p.set_lead_voltage(0.0);
+    }
+
+    /// Runtime control: an abrupt fault of `component` (`mode` for a
+    /// sensor) with magnitude `d` on wheel `wheel` of vehicle `vehicle`
+    /// (both 0-based), acting from the next step on (its onset is the
+    /// current time). An error, and nothing changed, for a vehicle or wheel
+    /// that does not exist or a magnitude outside the component's range.
+    pub fn inject_fault(
+        &mut self,
+        vehicle: usize,
+        wheel: usize,
+        component: Component,
+        mode: SensorMode,
+        d: f64,
+    ) -> Result<(), String> {
+        self.check_wheel(vehicle, wheel)?;
+        let range = component.magnitude_range(mode);
+        if !range.contains(d) {
+            return Err(format!(
+                "a {} fault's magnitude must be in {range} ({}), got {d}",
+                component.name(),
+                range.why
+            ));
+        }
+        let fault = Fault {
+            vehicle,
+            wheel,
+            component,
+            sensor_mode: mode,
+            profile: crate::faults::Profile::Abrupt,
+            magnitude: d,
+            onset_s: self.time(),
+        };
+        self.p.add_fault(0, fault);
+        Ok(())
+    }
+
+    /// Runtime control: every fault of wheel `wheel` of vehicle `vehicle`
+    /// (0-based) ends; the wheel is healthy from the next step on (what the
+    /// diagnoser declared and the policy did stays).
+    pub fn clear_fault(&mut self, vehicle: usize, wheel: usize) -> Result<(), String> {
+        self.check_wheel(vehicle, wheel)?;
+        self.p.clear_faults(0, vehicle, wheel);
+        Ok(())
+    }
+
+    fn check_wheel(&self, vehicle: usize, wheel: usize) -> Result<(), String> {
+        if vehicle >= self.p.n {
+            return Err(format!(
+                "vehicle {vehicle} (0-based) does not exist: the platoon has {} vehicles",
+                self.p.n
+            ));
+        }
+        if wheel >= 4 {
+            return Err(format!("wheel {wheel} (0-based) does not exist: 0 to 3"));
+        }
+        Ok(())
+    }
+
     /// When wheel `j` of vehicle `v` was declared faulty, if it was.
     pub fn declared_at(&self, v: usize, j: usize) -> Option<f64> {
         self.supervisor().declared_at(v, j)
@@ -1152,5 +1257,147 @@ impl<R: RngReal> PlatoonSim<R> {
     pub fn body(&self, v: usize) -> (f64, f64, f64, f64) {
         let s = &self.p.state[v];
         (s[VX].f64(), s[VY].f64(), s[YAW].f64(), s[THETA].f64())
+    }
+}
+
+#[cfg(test)]
+mod control_tests {
+    use super::*;
+    use crate::sim::scenario::{ScenarioName, ScenarioSpec};
+
+    fn spec(name: ScenarioName, duration: f64) -> RunSpec {
+        let mut r = ScenarioSpec::seed(name).run;
+        r.duration = duration;
+        r
+    }
+
+    /// Every bit of the final state of every vehicle.
+    fn bits(sim: &PlatoonSim<f64>) -> Vec<u64> {
+        (0..sim.vehicles())
+            .flat_map(|v| sim.state(v).iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            .chain((0..sim.vehicles()).map(|v| sim.x(v).to_bits()))
+            .collect()
+    }
+
+    /// Runs `spec` for `steps`, calling `control` before each step `k`.
+    fn run(
+        spec: &RunSpec,
+        steps: u64,
+        mut control: impl FnMut(u64, &mut PlatoonSim<f64>),
+    ) -> PlatoonSim<f64> {
+        let mut sim = PlatoonSim::<f64>::new(spec);
+        for k in 0..steps {
+            control(k, &mut sim);
+            sim.step();
+        }
+        sim
+    }
+
+    #[test]
+    fn request_stop_is_the_stop_profile() {
+        // the stop scenario's leader profile, stopping at 2 s, against the
+        // normal one told to stop before the step at 2 s
+        for stop_step in [1u64, 2000, 2001] {
+            let mut offline = spec(ScenarioName::Stop, 4.0);
+            let u = offline.params.platoon.u_lead;
+            let t_stop = stop_step as f64 * offline.dt;
+            offline.lead = LeadProfile::steps(&[(0.0, u), (t_stop, 0.0)]).unwrap();
+            let a = run(&offline, 4000, |_, _| {});
+            let b = run(&spec(ScenarioName::Stop, 4.0), 4000, |k, s| {
+                if k == 0 {
+                    // the live start: cruising, not stopping at 55 s
+                    s.set_lead_voltage(u).unwrap();
+                }
+                if k == stop_step {
+                    s.request_stop();
+                }
+            });
+            assert_eq!(bits(&a), bits(&b), "stop at step {stop_step}");
+            assert_eq!(b.applied_voltage(0, 0), 0.0);
+        }
+    }
+
+    #[test]
+    fn injected_fault_is_the_scheduled_fault() {
+        // the faulty and reconfigured scenarios' fault at 1 s, scheduled or
+        // injected before the step at 1 s: the same bits, the same decisions
+        for name in [ScenarioName::Faulty, ScenarioName::Reconfigured] {
+            let mut offline = spec(name, 3.0);
+            offline.faults[0].onset_s = 1.0;
+            let a = run(&offline, 3000, |_, _| {});
+            let mut live = spec(name, 3.0);
+            let f = live.faults.pop().unwrap();
+            assert!(live.faults.is_empty());
+            let b = run(&live, 3000, |k, s| {
+                if k == 1000 {
+                    s.inject_fault(f.vehicle, f.wheel, f.component, f.sensor_mode, f.magnitude)
+                        .unwrap();
+                }
+            });
+            assert_eq!(bits(&a), bits(&b), "{name:?}");
+            assert!(
+                !a.supervisor().declarations.is_empty(),
+                "{name:?}: the fault is seen"
+            );
+            assert_eq!(a.supervisor().declarations, b.supervisor().declarations);
+            assert_eq!(
+                a.supervisor().reconfigurations,
+                b.supervisor().reconfigurations
+            );
+        }
+    }
+
+    #[test]
+    fn cleared_fault_ends() {
+        let live = spec(ScenarioName::Faulty, 2.0);
+        let d = Fault::paper().magnitude;
+        let mut seen = Vec::new();
+        run(&live, 2000, |k, s| {
+            if k == 500 {
+                s.inject_fault(0, 0, Component::Um, SensorMode::Bias, d)
+                    .unwrap();
+            }
+            if k == 1000 {
+                s.clear_fault(0, 0).unwrap();
+            }
+            if k == 501 || k == 1001 {
+                seen.push((s.applied_voltage(0, 0), s.applied_voltage(0, 1)));
+            }
+        });
+        let (faulty, healthy) = seen[0];
+        assert!((faulty / healthy - 25.0 / 60.0).abs() < 1e-12, "{seen:?}");
+        assert_eq!(seen[1].0, seen[1].1, "healthy again after the clear");
+    }
+
+    #[test]
+    fn bad_controls_are_refused_and_change_nothing() {
+        let s = spec(ScenarioName::Normal, 1.0);
+        let untouched = run(&s, 300, |_, _| {});
+        let refused = run(&s, 300, |k, sim| {
+            if k != 100 {
+                return;
+            }
+            for u in [f64::NAN, f64::INFINITY, -1001.0, 1e4] {
+                assert!(sim.set_lead_voltage(u).is_err(), "{u}");
+            }
+            for (v, j) in [(4, 0), (0, 4), (usize::MAX, 0), (0, usize::MAX)] {
+                let e = sim.inject_fault(v, j, Component::Um, SensorMode::Bias, 0.5);
+                assert!(e.is_err(), "({v}, {j})");
+                assert!(sim.clear_fault(v, j).is_err(), "({v}, {j})");
+            }
+            for c in Component::ALL {
+                for mode in SensorMode::ALL {
+                    let r = c.magnitude_range(mode);
+                    for d in [f64::NAN, f64::INFINITY, r.hi * 1.5 + 1.0, r.lo - 1.0] {
+                        assert!(
+                            sim.inject_fault(0, 0, c, mode, d).is_err(),
+                            "{} {mode:?} {d}",
+                            c.name()
+                        );
+                    }
+                }
+            }
+        });
+        assert_eq!(bits(&untouched), bits(&refused));
     }
 }
