@@ -18,6 +18,7 @@ pub mod engine;
 pub mod error;
 pub mod faults;
 pub mod fdi;
+pub mod fmu;
 pub mod lane;
 pub mod mathf;
 pub mod mission;

@@ -20,6 +20,7 @@ macro_rules! detail {
 
 mod bench;
 mod campaign;
+mod fmu;
 mod scenario;
 mod shell;
 
@@ -153,6 +154,9 @@ enum Command {
     Campaign(campaign::CampaignCommand),
     /// Prints the fault signature matrix derived from a bond graph model.
     Fsm(FsmArgs),
+    /// FMI co-simulation: exports the platoon as an FMU.
+    #[command(subcommand)]
+    Fmu(fmu::FmuCommand),
     /// Throughput of the batch engine on each available backend.
     Bench(bench::BenchArgs),
     /// Lists the compute adapters found (GPU, software Vulkan, CPU fallback).
@@ -270,6 +274,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Scenario(a) => scenario::run(a),
         Command::Campaign(c) => campaign::run(c),
         Command::Bench(a) => bench::run(a),
+        Command::Fmu(c) => fmu::run(c),
         Command::Fsm(a) => {
             let req = platoon::bondgraph::FsmRequest {
                 model: a.model,

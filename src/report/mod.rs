@@ -5,6 +5,7 @@
 //! half-written result file under its final name.
 
 pub mod campaign;
+pub mod fmu;
 pub mod plots;
 pub mod scenario;
 

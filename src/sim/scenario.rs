@@ -286,7 +286,8 @@ fn human_bytes(b: f64) -> String {
     }
 }
 
-fn columns(n: usize) -> Vec<String> {
+/// The columns of `timeseries.csv` for `n` vehicles (the FMU's outputs too).
+pub fn columns(n: usize) -> Vec<String> {
     let mut c = vec!["t".to_string()];
     for v in 1..=n {
         for q in [
@@ -317,7 +318,8 @@ fn columns(n: usize) -> Vec<String> {
     c
 }
 
-fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
+/// One row of `timeseries.csv` ([`columns`]) from the current state.
+pub fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     use crate::model::vehicle::{I0, W0};
     out.clear();
     out.push(sim.time());

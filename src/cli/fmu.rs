@@ -1,0 +1,118 @@
+//! `platoon fmu export`.
+
+use platoon::fmu::{fmu_files, policy_from_id, FmuConfig, MAX_VEHICLES};
+use platoon::reconfig::{Policy, ReconfigurationPolicy};
+use platoon::{report, Error};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Subcommand, Debug)]
+pub enum FmuCommand {
+    /// Writes an FMI 2.0 co-simulation FMU of the platoon (Linux x86-64).
+    Export(ExportArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ExportArgs {
+    /// The FMU file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Vehicles in the platoon (2 to 64; default 4).
+    #[arg(long, value_parser = vehicles)]
+    vehicles: Option<usize>,
+    /// The start value of the `policy` parameter: paper, none,
+    /// free-faulty-only or remove-vehicle (default paper).
+    #[arg(long)]
+    policy: Option<String>,
+}
+
+fn vehicles(s: &str) -> Result<usize, String> {
+    let n = super::positive_u64(s)?;
+    if !(2..=MAX_VEHICLES as u64).contains(&n) {
+        return Err(format!("expected 2 to {MAX_VEHICLES} vehicles, got {n}"));
+    }
+    Ok(n as usize)
+}
+
+/// Environment variable naming the compiled cdylib.
+pub const LIB_ENV: &str = "PLATOON_FMU_LIB";
+const LIB_NAME: &str = "libplatoon_fmu.so";
+
+/// The compiled FMU library: `$PLATOON_FMU_LIB`, else beside this executable.
+fn find_lib() -> Result<PathBuf, Error> {
+    if let Some(p) = std::env::var_os(LIB_ENV) {
+        let p = PathBuf::from(p);
+        if !p.is_file() {
+            return Err(Error::usage(format!(
+                "${LIB_ENV} {}: no such file (the FMU library, built by `cargo build --release -p platoon-fmu`)",
+                p.display()
+            )));
+        }
+        return Ok(p);
+    }
+    let exe = std::env::current_exe().map_err(|e| Error::io("finding this executable", e))?;
+    let dir = exe.parent().unwrap_or(Path::new("."));
+    // target/<profile>/platoon, or target/<profile>/deps/ for a test binary
+    for d in [dir, dir.parent().unwrap_or(dir)] {
+        let p = d.join(LIB_NAME);
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    Err(Error::usage(format!(
+        "the FMU library {LIB_NAME} is not beside {} and ${LIB_ENV} is not set: build it with \
+         `cargo build --release -p platoon-fmu` (or `cargo build -p platoon-fmu` for a debug platoon), \
+         or set ${LIB_ENV}",
+        exe.display()
+    )))
+}
+
+pub fn run(c: FmuCommand) -> Result<(), Error> {
+    match c {
+        FmuCommand::Export(a) => export(a),
+    }
+}
+
+fn export(a: ExportArgs) -> Result<(), Error> {
+    let policy = match &a.policy {
+        None => Policy::Paper,
+        Some(p) => Policy::from_name(p).ok_or_else(|| {
+            Error::usage(format!(
+                "--policy '{p}': expected one of paper, none, free-faulty-only, remove-vehicle"
+            ))
+        })?,
+    };
+    let cfg = FmuConfig {
+        vehicles: a.vehicles.unwrap_or(FmuConfig::default().vehicles),
+        policy: policy.id(),
+    };
+    cfg.validate().map_err(Error::usage)?;
+    debug_assert!(policy_from_id(cfg.policy).is_some());
+    if a.out.is_dir() {
+        return Err(Error::usage(format!(
+            "--out {}: a folder exists there, expected an FMU file name",
+            a.out.display()
+        )));
+    }
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !parent.is_dir() {
+            return Err(Error::usage(format!(
+                "--out {}: the folder {} does not exist",
+                a.out.display(),
+                parent.display()
+            )));
+        }
+    }
+    let lib_path = find_lib()?;
+    let lib = std::fs::read(&lib_path)
+        .map_err(|e| Error::io(format!("reading {}", lib_path.display()), e))?;
+    let zip = report::fmu::zip_stored(&fmu_files(&cfg, lib))?;
+    report::fmu::write_file_durable(&a.out, &zip)?;
+    info!(
+        "FMU of {} vehicles (policy {}) from {}",
+        cfg.vehicles,
+        policy.name(),
+        lib_path.display()
+    );
+    println!("{}", a.out.display());
+    Ok(())
+}
