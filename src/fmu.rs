@@ -747,6 +747,51 @@ pub fn start_text(s: Start) -> String {
     }
 }
 
+/// The variables as docs/fmu.md tabulates them: one row per pattern
+/// (`veh{v}`, `wheel{j}`, `gap{v}`, `initial_gap{v}`), from the default export.
+pub fn variables_markdown() -> String {
+    let mut out = String::from(
+        "| name | causality | type | unit | start | description |\n|---|---|---|---|---|---|\n",
+    );
+    let mut seen = std::collections::BTreeSet::new();
+    for v in variables(&FmuConfig::default()) {
+        let pattern = generalise(&v.name);
+        if !seen.insert(pattern.clone()) {
+            continue;
+        }
+        let causality = match v.causality {
+            Causality::Parameter => "parameter",
+            Causality::Input => "input",
+            Causality::Output => "output",
+        };
+        out += &format!(
+            "| `{pattern}` | {causality} | {:?} | {} | {} | {} |\n",
+            v.ty,
+            v.unit.unwrap_or(""),
+            v.start.map(start_text).unwrap_or_default(),
+            v.description.replace('|', "\\|")
+        );
+    }
+    out
+}
+
+/// `veh3.wheel2.r1` -> `veh{v}.wheel{j}.r1`, `gap2` -> `gap{v}`.
+fn generalise(name: &str) -> String {
+    name.split('.')
+        .map(|part| {
+            for (prefix, var) in [("veh", "{v}"), ("wheel", "{j}"), ("gap", "{v}"), ("initial_gap", "{v}")] {
+                if let Some(rest) = part.strip_prefix(prefix) {
+                    if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
+                        return format!("{prefix}{var}");
+                    }
+                }
+            }
+            part.to_string()
+        })
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -806,6 +851,17 @@ mod tests {
         for p in Policy::ALL {
             assert_eq!(policy_from_id(p.id()), Some(p));
         }
+    }
+
+    /// docs/fmu.md's table is the one generated from the variable table.
+    #[test]
+    fn docs_table_is_the_variable_table() {
+        let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/fmu.md")).unwrap();
+        let table = variables_markdown();
+        assert!(
+            doc.contains(&table),
+            "docs/fmu.md's variable table is stale; the table is:\n{table}"
+        );
     }
 
     #[test]

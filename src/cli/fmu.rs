@@ -17,7 +17,7 @@ pub struct ExportArgs {
     #[arg(long)]
     out: PathBuf,
     /// Vehicles in the platoon (2 to 64; default 4).
-    #[arg(long, value_parser = vehicles)]
+    #[arg(long, value_parser = vehicles, allow_hyphen_values = true)]
     vehicles: Option<usize>,
     /// The start value of the `policy` parameter: paper, none,
     /// free-faulty-only or remove-vehicle (default paper).

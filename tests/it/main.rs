@@ -14,6 +14,7 @@ mod deploy;
 mod device_check;
 mod fault_bins;
 mod fdi_reconfig;
+mod fmu;
 mod gpu_infra;
 mod gpu_mapping;
 mod gpu_parity;
