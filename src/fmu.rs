@@ -779,7 +779,12 @@ pub fn variables_markdown() -> String {
 fn generalise(name: &str) -> String {
     name.split('.')
         .map(|part| {
-            for (prefix, var) in [("veh", "{v}"), ("wheel", "{j}"), ("gap", "{v}"), ("initial_gap", "{v}")] {
+            for (prefix, var) in [
+                ("veh", "{v}"),
+                ("wheel", "{j}"),
+                ("gap", "{v}"),
+                ("initial_gap", "{v}"),
+            ] {
                 if let Some(rest) = part.strip_prefix(prefix) {
                     if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
                         return format!("{prefix}{var}");
@@ -856,7 +861,8 @@ mod tests {
     /// docs/fmu.md's table is the one generated from the variable table.
     #[test]
     fn docs_table_is_the_variable_table() {
-        let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/fmu.md")).unwrap();
+        let doc =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/fmu.md")).unwrap();
         let table = variables_markdown();
         assert!(
             doc.contains(&table),

@@ -21,6 +21,7 @@ macro_rules! detail {
 mod bench;
 mod campaign;
 mod fmu;
+mod live;
 mod scenario;
 mod shell;
 

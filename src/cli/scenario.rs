@@ -29,6 +29,20 @@ pub struct ScenarioArgs {
     /// (the paper's open-loop steering).
     #[arg(long)]
     lane_keeping: bool,
+    /// Live mode: paced to the wall clock, the state streamed as JSON lines
+    /// (--stream), commands read as JSON lines on stdin (docs/interface.md);
+    /// f64 only; files are written only with --out.
+    #[arg(long)]
+    realtime: bool,
+    /// With --realtime: simulated seconds per wall-clock second (default 1).
+    #[arg(long, requires = "realtime", value_parser = super::positive_f64, allow_hyphen_values = true)]
+    speed: Option<f64>,
+    /// With --realtime: where the state lines go, - (stdout, the default) or udp://HOST:PORT.
+    #[arg(long, requires = "realtime")]
+    stream: Option<String>,
+    /// With --realtime: state lines per simulated second (default 10).
+    #[arg(long, requires = "realtime", value_parser = super::positive_f64, allow_hyphen_values = true)]
+    rate: Option<f64>,
 }
 
 pub fn run(a: ScenarioArgs) -> Result<(), Error> {
@@ -60,6 +74,31 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
     );
     if let Some(dir) = &a.out {
         report::check_out_free(dir)?;
+    }
+    if a.realtime {
+        if a.precision != super::PrecisionChoice::F64 {
+            return Err(Error::usage(
+                "--realtime runs in f64: leave out --precision f32",
+            ));
+        }
+        let o = super::live::LiveOptions {
+            speed: a.speed.unwrap_or(1.0),
+            stream: a.stream.unwrap_or_else(|| "-".into()),
+            rate: a.rate.unwrap_or(10.0),
+        };
+        if o.rate * spec.run.dt > 1.0 {
+            return Err(Error::usage(format!(
+                "--rate {} Hz: at most one state line per step (1 / --dt = {} Hz)",
+                o.rate,
+                1.0 / spec.run.dt
+            )));
+        }
+        let result = super::live::run(spec, &o)?;
+        if let Some(dir) = &a.out {
+            let dir = report::scenario::write_scenario(&result, dir, !a.no_plots)?;
+            info!("results in {}", dir.display());
+        }
+        return Ok(());
     }
     let t = std::time::Instant::now();
     let result = match a.precision {

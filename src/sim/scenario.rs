@@ -411,6 +411,18 @@ pub fn record<R: RngReal>(
     reference_distance: Option<f64>,
     energy_audit: bool,
 ) -> (ScenarioResult, PlatoonSim<R>) {
+    record_controlled(spec, reference_distance, energy_audit, |_| true)
+}
+
+/// [`record`] with `control` called before every step (the runtime
+/// control of the live mode: `PlatoonSim::set_lead_voltage`,
+/// `inject_fault`, ...); the run ends early where it returns false.
+pub fn record_controlled<R: RngReal>(
+    spec: &ScenarioSpec,
+    reference_distance: Option<f64>,
+    energy_audit: bool,
+    mut control: impl FnMut(&mut PlatoonSim<R>) -> bool,
+) -> (ScenarioResult, PlatoonSim<R>) {
     let twin = reference_distance;
     let run = &spec.run;
     let mut sim = PlatoonSim::<R>::new(run);
@@ -434,6 +446,9 @@ pub fn record<R: RngReal>(
     for _ in 0..total {
         for (v, m) in masks.iter_mut().enumerate() {
             *m = sim.config(v);
+        }
+        if !control(&mut sim) {
+            break;
         }
         sim.step();
         if sim.diverged() {

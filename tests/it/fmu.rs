@@ -37,12 +37,15 @@ fn ok(out: &std::process::Output, what: &str) {
     );
 }
 
+/// Extra flags, environment, and what the message says.
+type Case<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a str);
+
 #[test]
 fn export_refuses_bad_input_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::create_dir(dir.path().join("a-folder")).unwrap();
     let before = tree(dir.path());
-    let cases: &[(&[&str], &[(&str, &str)], &str)] = &[
+    let cases: &[Case] = &[
         (&["--vehicles", "0"], &[], "--vehicles"),
         (&["--vehicles", "1"], &[], "--vehicles"),
         (&["--vehicles", "65"], &[], "--vehicles"),

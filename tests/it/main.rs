@@ -19,6 +19,7 @@ mod gpu_infra;
 mod gpu_mapping;
 mod gpu_parity;
 mod integrity;
+mod live;
 mod merge;
 mod philox;
 mod platoon_control;
