@@ -239,7 +239,9 @@ pub fn run(mut spec: ScenarioSpec, o: &LiveOptions) -> Result<ScenarioResult, Er
         pending = keep;
         true
     };
-    let (result, _) = record_controlled::<f64>(&spec, None, true, control);
+    let (result, sim) = record_controlled::<f64>(&spec, None, true, control);
+    // the state at the horizon
+    sink.send(&state_line(&sim));
     eprintln!(
         "realtime: {ticks} state lines at {} Hz, speed x{}: lateness mean {:.3} ms, worst {:.3} ms, {overruns} overruns",
         o.rate,

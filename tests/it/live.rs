@@ -51,17 +51,18 @@ fn stop_through_the_command_channel_is_the_offline_stop() {
         a == b,
         "the live stop's time series differs from the offline one"
     );
-    // the stream: one JSON line per 0.5 s, from t = 0 to the end
+    // the stream: one JSON line per 0.5 s, from t = 0 to the horizon
     let out = String::from_utf8_lossy(&live.stdout);
     let lines: Vec<serde_json::Value> = out
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
         .collect();
-    assert_eq!(lines.len(), 180, "{}", lines.len());
+    assert_eq!(lines.len(), 181, "{}", lines.len());
+    assert_eq!(lines[180]["t"], 90.0);
     assert_eq!(lines[0]["t"], 0.0);
     assert_eq!(lines[0]["vehicles"].as_array().unwrap().len(), 4);
     assert!(
-        lines[179]["vehicles"][0]["vx"].as_f64().unwrap().abs() < 0.5,
+        lines[180]["vehicles"][0]["vx"].as_f64().unwrap().abs() < 0.5,
         "stopped"
     );
     // without the stop command the leader cruises on
