@@ -88,10 +88,7 @@ pub fn false_alarm_scales(
         let draws: Vec<RunDraw> = (start..end).map(|r| fault_free_draw(spec, r)).collect();
         let lanes: Vec<Lane> = draws
             .iter()
-            .map(|d| Lane {
-                draw: d,
-                policy: Some(Policy::None),
-            })
+            .map(|d| Lane::new(d, Some(Policy::None)))
             .collect();
         out.extend(
             backend

@@ -14,6 +14,7 @@ pub mod sampling;
 pub mod spec;
 pub mod stats;
 pub mod summary;
+pub mod sweep;
 
 pub use runner::{run_campaign, shard_range, CampaignResult, RunOptions};
 pub use spec::CampaignSpec;

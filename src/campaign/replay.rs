@@ -161,10 +161,7 @@ impl ReplayPlan {
     fn scenario_spec(&self) -> ScenarioSpec {
         let draw = draw_run(&self.spec, self.run);
         let cfg = batch_config(&self.spec);
-        let run = cfg.lane_run_spec(&Lane {
-            draw: &draw,
-            policy: Some(self.policy),
-        });
+        let run = cfg.lane_run_spec(&Lane::new(&draw, Some(self.policy)));
         ScenarioSpec {
             // the recording's shape is a scenario's; its name is not used
             name: ScenarioName::Normal,
@@ -183,10 +180,7 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     let cfg = batch_config(spec);
     let reference = cpu::run_lane(
         &cfg,
-        &Lane {
-            draw: &draw,
-            policy: None,
-        },
+        &Lane::new(&draw, None),
     );
     let scenario = plan.scenario_spec();
     let (mut result, lane) = {

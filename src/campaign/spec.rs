@@ -36,6 +36,8 @@ struct RawCampaign {
     mission: Option<RawMission>,
     #[serde(default)]
     control: Option<RawControl>,
+    #[serde(default)]
+    sweep: Option<super::sweep::RawSweep>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -241,6 +243,9 @@ pub struct CampaignSpec {
     pub debounce_location: (usize, usize),
     /// Lane keeping (`[control] lateral = true`); `None`: open-loop steering.
     pub lateral: Option<crate::model::platoon::LateralControl>,
+    /// `[sweep]`: the points; `None` for a plain campaign (the fields
+    /// above are then the file's without its `[sweep]`).
+    pub sweep: Option<super::sweep::Sweep>,
 }
 
 /// Most runs one process (one shard, or an unsharded campaign) takes on
@@ -558,10 +563,44 @@ impl CampaignSpec {
                 .and_then(|f| f.debounce.as_ref())
                 .map_or((1, 1), |d| line_col(text, d.span().start)),
             lateral,
+            sweep: None,
         };
         crate::sim::step_check::check_step(&spec.run_template(Policy::None))
             .map_err(|e| ctx.err(h.dt_s.span(), format!("dt_s {}", e.explain(dt))))?;
+        let mut spec = spec;
+        if let Some(sw) = &raw.sweep {
+            spec.sweep = Some(super::sweep::expand(path, text, sw)?);
+        }
         Ok(spec)
+    }
+
+    /// The campaign of each point, in point order (one, `self`, for a plain
+    /// campaign), with the identity of this file: name, description, file,
+    /// SHA-256, run count and seed (flags may have set them).
+    pub fn point_specs(&self) -> Vec<CampaignSpec> {
+        match &self.sweep {
+            None => vec![self.clone()],
+            Some(sw) => sw
+                .points
+                .iter()
+                .map(|p| CampaignSpec {
+                    path: self.path.clone(),
+                    name: self.name.clone(),
+                    description: self.description.clone(),
+                    sha256: self.sha256.clone(),
+                    runs: self.runs,
+                    seed: self.seed,
+                    runs_location: self.runs_location,
+                    sweep: None,
+                    ..p.spec.clone()
+                })
+                .collect(),
+        }
+    }
+
+    /// Points of the campaign: 1 without a `[sweep]`.
+    pub fn point_count(&self) -> usize {
+        self.sweep.as_ref().map_or(1, |s| s.points.len())
     }
 
     /// Refuses work that one process should not take on: more than
@@ -571,7 +610,7 @@ impl CampaignSpec {
         if allow_huge || runs_here <= MAX_RUNS_PER_PROCESS {
             return Ok(());
         }
-        let lanes = self.policies.len() as f64 + 1.0;
+        let lanes = (self.policies.len() as f64 + 1.0) * self.point_count() as f64;
         let steps = (self.duration / self.dt).round();
         let work = runs_here as f64 * lanes * steps;
         let hours = work / ASSUMED_PLATOON_STEPS_PER_S / 3600.0;

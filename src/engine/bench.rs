@@ -192,10 +192,7 @@ pub fn run_bench(
     let (cfg, draws) = workload(platoons, duration);
     let lanes: Vec<Lane> = draws
         .iter()
-        .map(|d| Lane {
-            draw: d,
-            policy: Some(cfg.template.policy),
-        })
+        .map(|d| Lane::new(d, Some(cfg.template.policy)))
         .collect();
     let steps = cfg.template.total_steps();
     let flops = super::flops::flops_per_vehicle_step(

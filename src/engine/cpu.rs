@@ -169,6 +169,9 @@ impl Backend for CpuBackend {
         };
         Ok(self.pool.install(work))
     }
+    fn per_lane_settings(&self) -> bool {
+        true
+    }
     fn bytes_per_vehicle_step(&self, _vehicles: usize) -> Option<f64> {
         match self.kernel {
             CpuKernel::Simd(l) => Some(l.bytes_per_vehicle_step() as f64),

@@ -1077,10 +1077,7 @@ mod tests {
             }],
         };
         cfg.noise_std = (0.0, 0.0);
-        let lane = Lane {
-            draw: &draw,
-            policy: Some(crate::reconfig::Policy::Paper),
-        };
+        let lane = Lane::new(&draw, Some(crate::reconfig::Policy::Paper));
         let mut w = vec![0u32; lane_input_words(n)];
         encode_lane_input(&cfg, &lane, &mut w).unwrap();
         // word offsets and sizes from naga's reflection, not from the Rust structs

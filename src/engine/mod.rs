@@ -48,31 +48,64 @@ pub struct RunDraw {
     pub faults: Vec<Fault>,
 }
 
+/// What a lane may set for itself instead of taking it from the
+/// [`BatchConfig`]: the settings that the step loop already takes per lane
+/// ([`LaneInputs`]), so that the lanes of sweep points differing only in
+/// them share one launch of a backend that [`Backend::per_lane_settings`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneSettings {
+    pub thresholds: crate::fdi::Thresholds,
+    /// Sensor noise standard deviations (current [A], speed [rad/s]).
+    pub noise_std: (f64, f64),
+}
+
 /// One simulation to run.
 #[derive(Debug, Clone, Copy)]
 pub struct Lane<'a> {
     pub draw: &'a RunDraw,
     /// `None`: the fault-free, noise-free reference (policy `none`).
     pub policy: Option<Policy>,
+    /// `None`: the batch configuration's thresholds and noise.
+    pub settings: Option<LaneSettings>,
 }
 
 impl<'a> Lane<'a> {
     /// The lanes of a campaign's runs, run by run: the fault-free reference,
     /// then one lane per policy (the layout `campaign::runner` reads back).
     pub fn of_runs(draws: &'a [RunDraw], policies: &[Policy]) -> Vec<Lane<'a>> {
+        Self::of_runs_with(draws, policies, None)
+    }
+
+    /// [`Lane::of_runs`] with `settings` on every lane.
+    pub fn of_runs_with(
+        draws: &'a [RunDraw],
+        policies: &[Policy],
+        settings: Option<LaneSettings>,
+    ) -> Vec<Lane<'a>> {
         draws
             .iter()
             .flat_map(|d| {
-                std::iter::once(Lane {
-                    draw: d,
-                    policy: None,
-                })
-                .chain(policies.iter().map(move |&p| Lane {
-                    draw: d,
-                    policy: Some(p),
-                }))
+                std::iter::once(Lane::new(d, None).with(settings)).chain(
+                    policies
+                        .iter()
+                        .map(move |&p| Lane::new(d, Some(p)).with(settings)),
+                )
             })
             .collect()
+    }
+
+    /// A lane of `draw` under `policy` with the batch's settings.
+    pub fn new(draw: &'a RunDraw, policy: Option<Policy>) -> Lane<'a> {
+        Lane {
+            draw,
+            policy,
+            settings: None,
+        }
+    }
+
+    /// This lane with `settings`.
+    pub fn with(self, settings: Option<LaneSettings>) -> Lane<'a> {
+        Lane { settings, ..self }
     }
 }
 
@@ -152,13 +185,17 @@ impl BatchConfig {
     /// noise; the reference lane has neither, under policy `none`.
     pub fn lane_inputs<'a>(&self, lane: &Lane<'a>) -> LaneInputs<'a> {
         let draw = lane.draw;
+        let (thresholds, noise_std) = match lane.settings {
+            Some(s) => (s.thresholds, s.noise_std),
+            None => (self.template.thresholds, self.noise_std),
+        };
         let (faults, policy, noise): (&'a [Fault], _, _) = match lane.policy {
             Some(p) => (
                 &draw.faults,
                 p,
                 Some(SensorNoise {
-                    current_std: self.noise_std.0,
-                    speed_std: self.noise_std.1,
+                    current_std: noise_std.0,
+                    speed_std: noise_std.1,
                     seed: self.seed,
                     run: draw.run,
                 }),
@@ -170,7 +207,7 @@ impl BatchConfig {
             faults,
             policy,
             noise,
-            thresholds: self.template.thresholds,
+            thresholds,
         }
         .without_silent_noise()
     }
@@ -204,6 +241,12 @@ pub trait Backend: Sync {
     }
     /// Runs every lane; results in lane order.
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
+    /// Whether `run_lanes` honours each lane's [`Lane::settings`]
+    /// (thresholds and noise per lane). A backend that does not (the GPU
+    /// kernel takes them as uniforms) gets lanes without settings only.
+    fn per_lane_settings(&self) -> bool {
+        false
+    }
     /// A good number of lanes per call (bounded memory, good occupancy).
     fn preferred_batch(&self) -> usize;
     /// Bytes moved per vehicle-step by the last `run_lanes` (CPU: the

@@ -44,10 +44,7 @@ fn sim_of(spec: &CampaignSpec, draw: &RunDraw, th: (f64, f64)) -> PlatoonSim<f32
     let mut cfg = batch_config(spec);
     cfg.template.thresholds.r1 = th.0;
     cfg.template.thresholds.r2 = th.1;
-    let lane = Lane {
-        draw,
-        policy: Some(Policy::None),
-    };
+    let lane = Lane::new(draw, Some(Policy::None));
     PlatoonSim::new(&cfg.lane_run_spec(&lane))
 }
 
