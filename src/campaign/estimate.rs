@@ -30,9 +30,21 @@ pub fn steps_per_lane(spec: &CampaignSpec) -> u64 {
     (spec.duration / spec.dt).round() as u64
 }
 
-/// Lanes of runs `range`: runs x (policies + the fault-free reference).
+/// Lanes of runs `range`: runs x (policies + the fault-free reference) x
+/// sweep points.
 pub fn lanes(spec: &CampaignSpec, range: &Range<u64>) -> u128 {
-    (range.end - range.start) as u128 * (spec.policies.len() as u128 + 1)
+    (range.end - range.start) as u128
+        * (spec.policies.len() as u128 + 1)
+        * spec.point_count() as u128
+}
+
+/// Platoon-steps of runs `range`: each point's lanes times its steps.
+pub fn platoon_steps(spec: &CampaignSpec, range: &Range<u64>) -> f64 {
+    let per_point = (range.end - range.start) as f64 * (spec.policies.len() as f64 + 1.0);
+    spec.point_specs()
+        .iter()
+        .map(|p| per_point * steps_per_lane(p) as f64)
+        .sum()
 }
 
 /// Runs the draws of the campaign's first runs from `range.start` (one

@@ -8,7 +8,7 @@
 //! the values. The rows carry every figure the summary needs (shortest
 //! round-trip decimal floats), so nothing is approximated.
 
-use super::rows::{concatenate, parse_runs, FAULTS_COLUMNS, RUNS_COLUMNS};
+use super::rows::{concatenate, faults_columns, parse_point_runs, runs_columns};
 use super::runner::{shard_range, CampaignResult};
 use super::spec::CampaignSpec;
 use super::summary::Aggregator;
@@ -305,30 +305,39 @@ pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, C
     }
     spec.runs = first.campaign_runs;
     spec.seed = first.seed;
-    let mut agg = Aggregator::new(&spec);
+    let specs = spec.point_specs();
+    let sweep = spec.sweep.is_some();
+    let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;
-        for (draw, rows) in parse_runs(
+        for (p, draw, rows) in parse_point_runs(
             &s.dir.join("runs.csv"),
             &s.dir.join("faults.csv"),
             s.range,
             &spec.policies,
+            sweep.then_some(specs.len()),
         )? {
-            agg.add_run(&draw, &rows);
+            aggs[p].add_run(&draw, &rows);
         }
+    }
+    let mut points: Vec<_> = aggs.into_iter().map(Aggregator::finish).collect();
+    let policies = points[0].clone();
+    if !sweep {
+        points.clear();
     }
     let runs: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("runs.csv")).collect();
     let faults: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("faults.csv")).collect();
-    concatenate(out, "runs.csv", &RUNS_COLUMNS, &runs)?;
-    concatenate(out, "faults.csv", &FAULTS_COLUMNS, &faults)?;
+    concatenate(out, "runs.csv", &runs_columns(sweep), &runs)?;
+    concatenate(out, "faults.csv", &faults_columns(sweep), &faults)?;
     let kinds: std::collections::BTreeSet<&str> =
         shards.iter().map(|s| s.backend.as_str()).collect();
     let adapters: std::collections::BTreeSet<&str> =
         shards.iter().map(|s| s.adapter.as_str()).collect();
     let result = CampaignResult {
         runs: 0..spec.runs,
-        policies: agg.finish(),
+        policies,
+        points,
         backend_kind: if kinds.len() == 1 && kinds.contains("gpu") {
             "gpu"
         } else {

@@ -12,7 +12,7 @@
 
 use super::merge::{shard_info, ShardInfo};
 use super::metrics::{run_metrics, RunMetrics};
-use super::rows::{runs_record, stored_row, RUNS_COLUMNS};
+use super::rows::{runs_record, stored_point_row, RUNS_COLUMNS};
 use super::runner::batch_config;
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
@@ -28,9 +28,12 @@ use std::path::{Path, PathBuf};
 pub struct ReplayPlan {
     pub dir: PathBuf,
     pub info: ShardInfo,
+    /// The campaign as it ran (of a sweep: the point's campaign).
     pub spec: CampaignSpec,
     pub run: u64,
     pub policy: Policy,
+    /// The sweep point (`None`: a plain campaign).
+    pub point: Option<usize>,
 }
 
 /// A replayed run.
@@ -47,8 +50,9 @@ pub struct Replayed {
     pub mismatches: Vec<(&'static str, String, String)>,
 }
 
-/// The command that replays `run` under `policy` from the output `dir`.
-pub fn replay_command(dir: &Path, run: u64, policy: Policy) -> String {
+/// The command that replays `run` under `policy` from the output `dir`
+/// (of a sweep's `point`).
+pub fn replay_command(dir: &Path, run: u64, policy: Policy, point: Option<usize>) -> String {
     let d = dir.display().to_string();
     let quoted = if d
         .chars()
@@ -59,15 +63,17 @@ pub fn replay_command(dir: &Path, run: u64, policy: Policy) -> String {
         format!("'{}'", d.replace('\'', r"'\''"))
     };
     format!(
-        "platoon campaign replay {quoted} --run {run} --policy {}",
-        policy.name()
+        "platoon campaign replay {quoted} --run {run} --policy {}{}",
+        policy.name(),
+        point.map(|p| format!(" --point {p}")).unwrap_or_default()
     )
 }
 
 /// Checks `dir` (a complete campaign output: its manifest verified), the
 /// run (one of the folder's runs) and the policy (one the campaign ran;
-/// default: its first) before anything is simulated or written.
-pub fn plan(dir: &Path, run: u64, policy: Option<&str>) -> Result<ReplayPlan> {
+/// default: its first) and the point (required of a sweep, refused
+/// otherwise) before anything is simulated or written.
+pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> Result<ReplayPlan> {
     if !dir.is_dir() {
         return Err(Error::usage(format!(
             "{}: not a folder (expected a campaign output folder)",
@@ -89,6 +95,33 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>) -> Result<ReplayPlan> {
     // the run count and seed the campaign ran with (flags may have overridden the file's)
     spec.runs = info.campaign_runs;
     spec.seed = info.seed;
+    let point = match (point, spec.point_count()) {
+        (None, 1) if spec.sweep.is_none() => None,
+        (None, n) => {
+            return Err(Error::usage(format!(
+                "--point: campaign {} is a sweep of {n} points; name one with --point K (0 to {}; points.csv lists them)",
+                spec.name,
+                n - 1
+            )))
+        }
+        (Some(k), _) if spec.sweep.is_none() => {
+            return Err(Error::usage(format!(
+                "--point {k}: campaign {} has no [sweep]; leave --point out",
+                spec.name
+            )))
+        }
+        (Some(k), n) if k >= n as u64 => {
+            return Err(Error::usage(format!(
+                "--point {k}: campaign {} has {n} points (0 to {})",
+                spec.name,
+                n - 1
+            )))
+        }
+        (Some(k), _) => Some(k as usize),
+    };
+    if let Some(k) = point {
+        spec = spec.point_specs().swap_remove(k);
+    }
     let names = || {
         spec.policies
             .iter()
@@ -130,6 +163,7 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>) -> Result<ReplayPlan> {
         spec,
         run,
         policy,
+        point,
     };
     let bytes = plan.scenario_spec().timeseries_bytes();
     if bytes > MAX_TIMESERIES_BYTES as f64 {
@@ -178,10 +212,7 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     let spec = &plan.spec;
     let draw = draw_run(spec, plan.run);
     let cfg = batch_config(spec);
-    let reference = cpu::run_lane(
-        &cfg,
-        &Lane::new(&draw, None),
-    );
+    let reference = cpu::run_lane(&cfg, &Lane::new(&draw, None));
     let scenario = plan.scenario_spec();
     let (mut result, lane) = {
         let _ftz = FlushDenormals::new();
@@ -194,14 +225,18 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     result.outcome = row.outcome;
     let record = runs_record(&row);
     let runs_csv = plan.dir.join("runs.csv");
-    let stored = stored_row(&runs_csv, plan.run, plan.policy)?.ok_or_else(|| {
-        Error::usage(format!(
-            "{}: no row for run {} and policy {}",
-            runs_csv.display(),
-            plan.run,
-            plan.policy.name()
-        ))
-    })?;
+    let stored =
+        stored_point_row(&runs_csv, plan.point, plan.run, plan.policy)?.ok_or_else(|| {
+            Error::usage(format!(
+                "{}: no row for run {} and policy {}{}",
+                runs_csv.display(),
+                plan.run,
+                plan.policy.name(),
+                plan.point
+                    .map(|p| format!(" at point {p}"))
+                    .unwrap_or_default()
+            ))
+        })?;
     let mismatches = RUNS_COLUMNS
         .iter()
         .zip(record.iter().zip(&stored))

@@ -113,20 +113,6 @@ fn csv_err(e: csv::Error) -> Error {
     Error::Other(format!("writing CSV: {e}"))
 }
 
-/// A CSV file's bytes: `header`, then `records`.
-pub(crate) fn csv_bytes<const N: usize>(
-    header: [&str; N],
-    records: impl Iterator<Item = [String; N]>,
-) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(header).map_err(csv_err)?;
-    for r in records {
-        w.write_record(r).map_err(csv_err)?;
-    }
-    w.into_inner()
-        .map_err(|e| Error::Other(format!("CSV: {e}")))
-}
-
 fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
@@ -256,18 +242,89 @@ fn parse_fault(path: &Path, line: usize, r: &csv::StringRecord) -> Result<(u64, 
     ))
 }
 
+/// The columns of `runs.csv` (`points`: the campaign has a `[sweep]`, and
+/// the file a leading `point` column).
+pub fn runs_columns(sweep: bool) -> Vec<&'static str> {
+    with_point(sweep, &RUNS_COLUMNS)
+}
+
+/// The columns of `faults.csv` (as [`runs_columns`]).
+pub fn faults_columns(sweep: bool) -> Vec<&'static str> {
+    with_point(sweep, &FAULTS_COLUMNS)
+}
+
+fn with_point(sweep: bool, cols: &[&'static str]) -> Vec<&'static str> {
+    sweep
+        .then_some("point")
+        .into_iter()
+        .chain(cols.iter().copied())
+        .collect()
+}
+
+/// `record` with the point first (`point`: `None` for a plain campaign).
+pub fn point_record<const N: usize>(point: Option<usize>, record: [String; N]) -> Vec<String> {
+    point
+        .map(|p| p.to_string())
+        .into_iter()
+        .chain(record)
+        .collect()
+}
+
+/// A CSV file's bytes from records of any length.
+pub(crate) fn csv_records(
+    header: &[&str],
+    records: impl Iterator<Item = Vec<String>>,
+) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header).map_err(csv_err)?;
+    for r in records {
+        w.write_record(r).map_err(csv_err)?;
+    }
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("CSV: {e}")))
+}
+
 /// Parses the rows of runs `range` from a `runs.csv` / `faults.csv` pair
-/// (a shard's files or a chunk's), checking order and completeness.
-pub(crate) fn parse_runs(
+/// (a shard's files or a chunk's), checking order and completeness, for a
+/// campaign of `points` sweep points (`None`: a plain
+/// campaign, without the `point` column): the rows in (run, point) order,
+/// each with its point (0 for a plain campaign).
+pub(crate) fn parse_point_runs(
     rp: &Path,
     fp: &Path,
     range: (u64, u64),
     policies: &[Policy],
-) -> Result<Vec<(RunDraw, Vec<RunMetrics>)>> {
-    let rows = read_csv(rp, &RUNS_COLUMNS)?;
-    let faults = read_csv(fp, &FAULTS_COLUMNS)?;
+    points: Option<usize>,
+) -> Result<Vec<(usize, RunDraw, Vec<RunMetrics>)>> {
+    let sweep = points.is_some();
+    let np = points.unwrap_or(1);
+    // the point column checked and taken off
+    let strip =
+        |path: &Path, rows: Vec<csv::StringRecord>| -> Result<Vec<(usize, csv::StringRecord)>> {
+            if !sweep {
+                return Ok(rows.into_iter().map(|r| (0, r)).collect());
+            }
+            rows.into_iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let p = r[0]
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|&p| p < np)
+                        .ok_or_else(|| Error::Input {
+                            path: path.to_path_buf(),
+                            line: i + 2,
+                            column: 1,
+                            message: format!("bad point (expected 0 to {})", np - 1),
+                        })?;
+                    Ok((p, r.iter().skip(1).collect()))
+                })
+                .collect()
+        };
+    let rows = strip(rp, read_csv(rp, &runs_columns(sweep))?)?;
+    let faults = strip(fp, read_csv(fp, &faults_columns(sweep))?)?;
     let per_run = policies.len();
-    let expected = (range.1 - range.0) as usize * per_run;
+    let expected = (range.1 - range.0) as usize * per_run * np;
     if rows.len() != expected {
         return Err(bad(format!(
             "{}: {} rows, expected {expected}: incomplete",
@@ -275,20 +332,26 @@ pub(crate) fn parse_runs(
             rows.len()
         )));
     }
-    let mut out = Vec::with_capacity((range.1 - range.0) as usize);
+    let mut out = Vec::with_capacity((range.1 - range.0) as usize * np);
     let mut fk = 0;
     for (chunk_idx, chunk) in rows.chunks(per_run).enumerate() {
-        let run = range.0 + chunk_idx as u64;
+        let run = range.0 + (chunk_idx / np) as u64;
+        let point = chunk_idx % np;
         let metrics: Vec<RunMetrics> = chunk
             .iter()
             .enumerate()
-            .map(|(i, r)| parse_row(rp, 2 + chunk_idx * per_run + i, r))
+            .map(|(i, (_, r))| parse_row(rp, 2 + chunk_idx * per_run + i, r))
             .collect::<Result<_>>()?;
-        for (m, p) in metrics.iter().zip(policies) {
-            if m.run != run || m.policy != *p {
+        for ((m, p), (pt, _)) in metrics.iter().zip(policies).zip(chunk) {
+            if m.run != run || m.policy != *p || *pt != point {
                 return Err(bad(format!(
-                    "{}: rows out of order at run {run}",
-                    rp.display()
+                    "{}: rows out of order at run {run}{}",
+                    rp.display(),
+                    if sweep {
+                        format!(", point {point}")
+                    } else {
+                        String::new()
+                    }
                 )));
             }
         }
@@ -298,18 +361,19 @@ pub(crate) fn parse_runs(
             faults: Vec::new(),
         };
         while fk < faults.len() {
-            let (r, f) = parse_fault(fp, fk + 2, &faults[fk])?;
-            if r != run {
+            let (pt, rec) = &faults[fk];
+            let (r, f) = parse_fault(fp, fk + 2, rec)?;
+            if r != run || *pt != point {
                 break;
             }
             draw.faults.push(f);
             fk += 1;
         }
-        out.push((draw, metrics));
+        out.push((point, draw, metrics));
     }
     if fk != faults.len() {
         return Err(bad(format!(
-            "{}: faults of runs outside its range",
+            "{}: faults of runs outside its range, or out of order",
             fp.display()
         )));
     }
@@ -356,6 +420,17 @@ pub(crate) fn concatenate(
 /// The `runs.csv` record of (`run`, `policy`) in `path`, as written (the
 /// fields' text), or `None` when the file has no such row. Streams the file.
 pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
+    stored_point_row(path, None, run, policy)
+}
+
+/// [`stored_row`] of a sweep's point `point` (`None`: a plain campaign); the
+/// fields returned are those of [`RUNS_COLUMNS`], without the point.
+pub fn stored_point_row(
+    path: &Path,
+    point: Option<usize>,
+    run: u64,
+    policy: Policy,
+) -> Result<Option<Vec<String>>> {
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
     let h: Vec<String> = rdr
@@ -364,10 +439,11 @@ pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<St
         .iter()
         .map(String::from)
         .collect();
-    if h != RUNS_COLUMNS {
+    if h != runs_columns(point.is_some()) {
         return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
     }
     let (run_s, pol) = (run.to_string(), policy.name());
+    let (point_s, skip) = (point.map(|p| p.to_string()), point.is_some() as usize);
     for r in rdr.records() {
         let r = r.map_err(|e| Error::Input {
             path: path.to_path_buf(),
@@ -375,8 +451,11 @@ pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<St
             column: 1,
             message: e.to_string(),
         })?;
-        if &r[0] == run_s.as_str() && &r[1] == pol {
-            return Ok(Some(r.iter().map(String::from).collect()));
+        if point_s.as_deref().is_none_or(|p| &r[0] == p)
+            && &r[skip] == run_s.as_str()
+            && &r[skip + 1] == pol
+        {
+            return Ok(Some(r.iter().skip(skip).map(String::from).collect()));
         }
     }
     Ok(None)

@@ -4,11 +4,11 @@
 //! quantiles.
 
 use super::metrics::{run_metrics, RunMetrics};
-use super::rows::{self, csv_bytes, fault_records, runs_record, FAULTS_COLUMNS, RUNS_COLUMNS};
+use super::rows::{self, fault_records, point_record, runs_record};
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
 use super::summary::{Aggregator, PolicySummary};
-use crate::engine::{Backend, BatchConfig, Lane, RunDraw};
+use crate::engine::{Backend, BatchConfig, Lane, LaneSettings, RunDraw};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::report::OutputDir;
 use crate::{Error, Result};
@@ -29,7 +29,11 @@ pub struct RunOptions {
 /// What a finished campaign produced.
 pub struct CampaignResult {
     pub runs: Range<u64>,
+    /// The statistics per policy (of a sweep: of its point 0).
     pub policies: Vec<(Policy, PolicySummary)>,
+    /// A sweep's statistics per point (each as `policies`); empty for a
+    /// plain campaign.
+    pub points: Vec<Vec<(Policy, PolicySummary)>>,
     pub backend_kind: &'static str,
     pub adapter: String,
     pub seconds: f64,
@@ -57,6 +61,30 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
         noise_std: (spec.noise.current_std_a, spec.noise.speed_std_rad_s),
         track_false_alarm_scale: false,
     }
+}
+
+/// The sweep points that share one backend launch: groups of point
+/// indices (in point order) whose batch configurations differ at most in
+/// what `backend` takes per lane ([`Backend::per_lane_settings`]: the
+/// thresholds and the sensor noise on the CPU). A plain campaign: `[[0]]`.
+pub fn launch_groups(cfgs: &[BatchConfig], per_lane_settings: bool) -> Vec<Vec<usize>> {
+    let key = |c: &BatchConfig| {
+        let mut c = c.clone();
+        if per_lane_settings {
+            c.template.thresholds = Default::default();
+            c.noise_std = (0.0, 0.0);
+        }
+        format!("{c:?}")
+    };
+    let keys: Vec<String> = cfgs.iter().map(key).collect();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (p, k) in keys.iter().enumerate() {
+        match groups.iter_mut().find(|g| &keys[g[0]] == k) {
+            Some(g) => g.push(p),
+            None => groups.push(vec![p]),
+        }
+    }
+    groups
 }
 
 /// For `--resume`: checks that `out`'s staging folder is empty or a partial
@@ -106,13 +134,18 @@ pub fn run_campaign(
     let started = std::time::Instant::now();
     let range = shard_range(spec.runs, opts.shard);
     let total = range.end - range.start;
-    let cfg = batch_config(spec);
+    let specs = spec.point_specs();
+    let sweep = spec.sweep.is_some();
+    let np = specs.len();
+    let cfgs: Vec<BatchConfig> = specs.iter().map(batch_config).collect();
+    let per_lane = backend.per_lane_settings();
+    let groups = launch_groups(&cfgs, per_lane);
     let chunk = if opts.chunk_runs > 0 {
         opts.chunk_runs
     } else {
-        (backend.preferred_batch() / (spec.policies.len() + 1)).max(1)
+        (backend.preferred_batch() / ((spec.policies.len() + 1) * np)).max(1)
     } as u64;
-    let state = serde_json::json!({
+    let mut state = serde_json::json!({
         "campaign_sha256": spec.sha256,
         "seed": spec.seed,
         "runs": spec.runs,
@@ -120,6 +153,9 @@ pub fn run_campaign(
         "chunk_runs": chunk,
         "policies": spec.policies.iter().map(|p| p.name()).collect::<Vec<_>>(),
     });
+    if sweep {
+        state["points"] = np.into();
+    }
     let state_path = out.path("progress.json");
     if opts.resume && state_path.exists() {
         let old: serde_json::Value = std::fs::read(&state_path)
@@ -140,8 +176,10 @@ pub fn run_campaign(
         out.write_durable("progress.json", state.to_string().as_bytes())?;
     }
     std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
-    let mut agg = Aggregator::new(spec);
+    let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
     let per_run = spec.policies.len() + 1;
+    let runs_cols = rows::runs_columns(sweep);
+    let faults_cols = rows::faults_columns(sweep);
     let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;
     let mut resumed = 0;
@@ -159,33 +197,65 @@ pub fn run_campaign(
         let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
         if opts.resume && rp.exists() && fp.exists() {
             // the runs file is written last: its presence marks a complete chunk
-            for (draw, rows) in rows::parse_runs(&rp, &fp, (start, end), &spec.policies)? {
-                agg.add_run(&draw, &rows);
+            for (p, draw, rows) in
+                rows::parse_point_runs(&rp, &fp, (start, end), &spec.policies, sweep.then_some(np))?
+            {
+                aggs[p].add_run(&draw, &rows);
             }
             resumed += end - start;
         } else {
-            let draws: Vec<RunDraw> = (start..end).map(|r| draw_run(spec, r)).collect();
-            let lanes = Lane::of_runs(&draws, &spec.policies);
-            let metrics = backend.run_lanes(&cfg, &lanes)?;
-            let mut all_rows = Vec::with_capacity(draws.len() * spec.policies.len());
-            for (k, d) in draws.iter().enumerate() {
-                let lane = &metrics[k * per_run..(k + 1) * per_run];
-                let rows: Vec<RunMetrics> = spec
-                    .policies
+            let n = (end - start) as usize;
+            // draws[p][k]: run start + k of point p
+            let draws: Vec<Vec<RunDraw>> = specs
+                .iter()
+                .map(|s| (start..end).map(|r| draw_run(s, r)).collect())
+                .collect();
+            // metrics[p]: the lanes of point p, run by run
+            let mut metrics: Vec<Vec<crate::engine::LaneMetrics>> = vec![Vec::new(); np];
+            for g in &groups {
+                let shared = g.len() > 1;
+                let lanes: Vec<Lane> = g
                     .iter()
-                    .enumerate()
-                    .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
+                    .flat_map(|&p| {
+                        let settings = shared.then_some(LaneSettings {
+                            thresholds: cfgs[p].template.thresholds,
+                            noise_std: cfgs[p].noise_std,
+                        });
+                        Lane::of_runs_with(&draws[p], &spec.policies, settings)
+                    })
                     .collect();
-                agg.add_run(d, &rows);
-                all_rows.extend(rows);
+                let mut m = backend.run_lanes(&cfgs[g[0]], &lanes)?.into_iter();
+                for &p in g {
+                    metrics[p] = m.by_ref().take(n * per_run).collect();
+                }
+            }
+            let mut run_records = Vec::with_capacity(n * np * spec.policies.len());
+            let mut fault_recs = Vec::new();
+            for k in 0..n {
+                for p in 0..np {
+                    let d = &draws[p][k];
+                    let lane = &metrics[p][k * per_run..(k + 1) * per_run];
+                    let rows: Vec<RunMetrics> = spec
+                        .policies
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &pol)| {
+                            run_metrics(d, pol, &lane[i + 1], &lane[0], &specs[p].criteria)
+                        })
+                        .collect();
+                    aggs[p].add_run(d, &rows);
+                    let pt = sweep.then_some(p);
+                    run_records.extend(rows.iter().map(|r| point_record(pt, runs_record(r))));
+                    fault_recs.extend(fault_records(d).map(|r| point_record(pt, r)));
+                }
             }
             out.write_durable(
                 &faults_name,
-                &csv_bytes(FAULTS_COLUMNS, draws.iter().flat_map(fault_records))?,
+                &rows::csv_records(&faults_cols, fault_recs.into_iter())?,
             )?;
             out.write_durable(
                 &runs_name,
-                &csv_bytes(RUNS_COLUMNS, all_rows.iter().map(runs_record))?,
+                &rows::csv_records(&runs_cols, run_records.into_iter())?,
             )?;
         }
         run_parts.push(rp);
@@ -193,16 +263,55 @@ pub fn run_campaign(
         start = end;
         progress(start - range.start, total, resumed);
     }
-    rows::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
-    rows::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    rows::concatenate(out, "runs.csv", &runs_cols, &run_parts)?;
+    rows::concatenate(out, "faults.csv", &faults_cols, &fault_parts)?;
     std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
     std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
+    let mut points: Vec<Vec<(Policy, PolicySummary)>> =
+        aggs.into_iter().map(Aggregator::finish).collect();
+    let policies = points[0].clone();
+    if !sweep {
+        points.clear();
+    }
     Ok(CampaignResult {
         runs: range,
-        policies: agg.finish(),
+        policies,
+        points,
         backend_kind: backend.kind(),
         adapter: backend.adapter(),
         seconds: started.elapsed().as_secs_f64(),
         resumed_runs: resumed,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfgs(sweep: &str) -> Vec<BatchConfig> {
+        let text = format!(
+            "[campaign]\nname = \"g\"\nruns = 1\nseed = 1\nduration_s = 1.0\npolicies = [\"paper\"]\n[sweep]\n{sweep}"
+        );
+        let spec = CampaignSpec::parse(std::path::Path::new("g.toml"), &text).unwrap();
+        spec.point_specs().iter().map(batch_config).collect()
+    }
+
+    #[test]
+    fn thresholds_and_noise_share_a_launch_where_lanes_take_them() {
+        let c = cfgs("\"fdi.r1\" = [0.5, 1.0]\n\"noise.current_std_a\" = [0.0, 0.01]\n");
+        assert_eq!(launch_groups(&c, true), [vec![0, 1, 2, 3]]);
+        assert_eq!(launch_groups(&c, false), [[0], [1], [2], [3]]);
+        // mission criteria and fault ranges change no lane input: one launch
+        let c = cfgs("\"mission.min_progress\" = [0.5, 0.6]\n");
+        assert_eq!(launch_groups(&c, false), [vec![0, 1]]);
+    }
+
+    #[test]
+    fn model_and_horizon_points_launch_apart() {
+        let c = cfgs("\"vehicle.mass\" = [300.0, 300.0, 400.0]\n\"fdi.r1\" = [0.5, 1.0]\n");
+        // the equal masses share, each mass apart
+        assert_eq!(launch_groups(&c, true), [vec![0, 1, 2, 3], vec![4, 5]]);
+        let c = cfgs("\"campaign.duration_s\" = [1.0, 0.5]\n");
+        assert_eq!(launch_groups(&c, true), [[0], [1]]);
+    }
 }

@@ -74,6 +74,8 @@ pub struct SweepPoint {
 pub struct Sweep {
     pub mode: SweepMode,
     pub keys: Vec<SweepKey>,
+    /// How many values each key's list has.
+    pub lengths: Vec<usize>,
     pub points: Vec<SweepPoint>,
 }
 
@@ -128,6 +130,19 @@ impl Sweep {
         r
     }
 
+    /// The value of key `k` at point `p` as one number (a pair: its midpoint).
+    pub fn x(&self, p: usize, k: usize) -> f64 {
+        let num = |v: &toml::Value| match v {
+            toml::Value::Integer(i) => *i as f64,
+            toml::Value::Float(x) => *x,
+            _ => f64::NAN,
+        };
+        match &self.points[p].values[k] {
+            toml::Value::Array(a) if a.len() == 2 => 0.5 * (num(&a[0]) + num(&a[1])),
+            v => num(v),
+        }
+    }
+
     /// `key = value, ...` of point `p`.
     pub fn describe(&self, p: usize) -> String {
         self.keys
@@ -152,11 +167,7 @@ impl Sweep {
 pub fn key_kind(name: &str) -> std::result::Result<KeyKind, String> {
     use KeyKind::*;
     let parts: Vec<&str> = name.split('.').collect();
-    let fixed = |what: &str| {
-        Err(format!(
-            "'{name}' cannot be swept: {what}"
-        ))
-    };
+    let fixed = |what: &str| Err(format!("'{name}' cannot be swept: {what}"));
     match parts.as_slice() {
         ["campaign", "duration_s" | "dt_s" | "diag_period_s"] => Ok(Float),
         ["campaign", "runs" | "seed" | "name" | "policies" | "description"] => fixed(
@@ -228,13 +239,15 @@ fn normalise(v: &toml::Value, kind: KeyKind) -> std::result::Result<toml::Value,
         toml::Value::Integer(i) => Ok(toml::Value::Integer(*i)),
         other => Err(format!("expected an integer, got {other}")),
     };
-    let pair = |v: &toml::Value,
-                f: &dyn Fn(&toml::Value) -> std::result::Result<toml::Value, String>| match v {
-        toml::Value::Array(a) if a.len() == 2 => {
-            Ok(toml::Value::Array(vec![f(&a[0])?, f(&a[1])?]))
-        }
-        other => Err(format!("expected a pair [lo, hi], got {other}")),
-    };
+    let pair =
+        |v: &toml::Value, f: &dyn Fn(&toml::Value) -> std::result::Result<toml::Value, String>| {
+            match v {
+                toml::Value::Array(a) if a.len() == 2 => {
+                    Ok(toml::Value::Array(vec![f(&a[0])?, f(&a[1])?]))
+                }
+                other => Err(format!("expected a pair [lo, hi], got {other}")),
+            }
+        };
     match kind {
         KeyKind::Float => float(v),
         KeyKind::Int => int(v),
@@ -323,7 +336,10 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
             ));
         };
         if list.is_empty() {
-            return Err(err(at, format!("sweep.\"{name}\": the list of values is empty")));
+            return Err(err(
+                at,
+                format!("sweep.\"{name}\": the list of values is empty"),
+            ));
         }
         let values = list
             .iter()
@@ -426,7 +442,13 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
             Err(e) => return Err(e),
         }
     }
-    Ok(Sweep { mode, keys, points })
+    let lengths = lists.iter().map(Vec::len).collect();
+    Ok(Sweep {
+        mode,
+        keys,
+        lengths,
+        points,
+    })
 }
 
 #[cfg(test)]
@@ -467,8 +489,10 @@ policies = ["paper", "none"]
 
     #[test]
     fn keys_keep_the_written_order() {
-        let s = parse("\"fdi.r2\" = [0.5, 1]\n\"fdi.debounce\" = [1, 2]\n\"campaign.duration_s\" = [2, 3]\n")
-            .unwrap();
+        let s = parse(
+            "\"fdi.r2\" = [0.5, 1]\n\"fdi.debounce\" = [1, 2]\n\"campaign.duration_s\" = [2, 3]\n",
+        )
+        .unwrap();
         let names: Vec<&str> = s
             .sweep
             .as_ref()
@@ -483,8 +507,10 @@ policies = ["paper", "none"]
 
     #[test]
     fn zip_pairs_the_lists() {
-        let s = parse("mode = \"zip\"\n\"fdi.r1\" = [0.5, 1]\n\"noise.current_std_a\" = [0.01, 0.02]\n")
-            .unwrap();
+        let s = parse(
+            "mode = \"zip\"\n\"fdi.r1\" = [0.5, 1]\n\"noise.current_std_a\" = [0.01, 0.02]\n",
+        )
+        .unwrap();
         let sw = s.sweep.as_ref().unwrap();
         assert_eq!(sw.points.len(), 2);
         assert_eq!(sw.points[1].spec.thresholds.r1, 1.0);
@@ -528,7 +554,10 @@ policies = ["paper", "none"]
             panic!("{e:?}")
         };
         assert_eq!((line, column), (11, 12), "{message}");
-        assert!(message.starts_with("sweep point 1 (fdi.r2 = 1, fdi.r1 = -1)"), "{message}");
+        assert!(
+            message.starts_with("sweep point 1 (fdi.r2 = 1, fdi.r1 = -1)"),
+            "{message}"
+        );
         assert!(message.contains("fdi.r1 must be a positive"), "{message}");
     }
 
@@ -538,7 +567,10 @@ policies = ["paper", "none"]
         s.runs = 9;
         s.seed = 3;
         for p in s.point_specs() {
-            assert_eq!((p.runs, p.seed, &p.name, &p.sha256), (9, 3, &s.name, &s.sha256));
+            assert_eq!(
+                (p.runs, p.seed, &p.name, &p.sha256),
+                (9, 3, &s.name, &s.sha256)
+            );
             assert!(p.sweep.is_none());
         }
     }

@@ -88,6 +88,10 @@ pub struct ReplayArgs {
     /// The policy (default: the campaign's first).
     #[arg(long)]
     policy: Option<String>,
+    /// The sweep point (0-based, as in points.csv): required of a campaign
+    /// with a [sweep], refused otherwise.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
+    point: Option<u64>,
     /// Output folder (default: a new folder under results/).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -464,6 +468,12 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
     use platoon::campaign::calibrate::{calibrate, run_in_memory};
     use platoon::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
     let (mut spec, source, _) = load(&a.file)?;
+    if spec.sweep.is_some() {
+        return Err(Error::usage(format!(
+            "{}: calibrate takes a campaign without [sweep] (sweep over fdi.r1 and fdi.r2 in a campaign run instead, or calibrate each point's file)",
+            source.display()
+        )));
+    }
     if let Some(r) = a.runs {
         spec.runs = r;
     }
@@ -608,7 +618,7 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
     if let Some(out) = &a.out {
         report::check_out_dir(out)?;
     }
-    let plan = replay::plan(&a.dir, a.run, a.policy.as_deref())?;
+    let plan = replay::plan(&a.dir, a.run, a.policy.as_deref(), a.point)?;
     if let Some(out) = &a.out {
         merge::check_out(std::slice::from_ref(&a.dir), out)?;
     }
@@ -623,8 +633,9 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
     let r = replay::replay(&plan)?;
     let dir = a.out.clone().unwrap_or_else(|| {
         report::default_out_dir(&format!(
-            "{}-run{}-{}",
+            "{}-{}run{}-{}",
             plan.spec.name,
+            plan.point.map(|p| format!("point{p}-")).unwrap_or_default(),
             plan.run,
             plan.policy.name()
         ))
@@ -650,10 +661,16 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
             "stored_rows_from_gpu": plan.rows_from_gpu(),
         }),
     );
+    if let Some(p) = plan.point {
+        extra["replay"]["point"] = p.into();
+    }
     let dir = report::scenario::write_scenario_with(&r.result, &dir, !a.no_plots, extra)?;
     println!(
-        "campaign {} run {} policy {}: outcome {}, progress ratio {}",
+        "campaign {}{} run {} policy {}: outcome {}, progress ratio {}",
         plan.spec.name,
+        plan.point
+            .map(|p| format!(" point {p}"))
+            .unwrap_or_default(),
         plan.run,
         plan.policy.name(),
         r.row.outcome.name(),
@@ -856,10 +873,14 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     // the rate counts the runs this process computed, not those resumed
     let computed = total - result.resumed_runs;
     println!(
-        "campaign {}: {} runs x {} policies in {:.1} s ({:.1} runs/s) on {} ({})",
+        "campaign {}: {} runs x {} policies{} in {:.1} s ({:.1} runs/s) on {} ({})",
         spec.name,
         total,
         spec.policies.len(),
+        spec.sweep
+            .as_ref()
+            .map(|s| format!(" x {} points", s.points.len()))
+            .unwrap_or_default(),
         result.seconds,
         computed as f64 / result.seconds.max(1e-9),
         result.backend_kind,
@@ -882,6 +903,26 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             s.progress_ratio.mean,
             s.detection.rate
         );
+    }
+    if let Some(sw) = &spec.sweep {
+        println!(
+            "  (the table above: point 0; every point below, as in points.csv and summary.csv)"
+        );
+        for (k, pol) in result.points.iter().enumerate() {
+            println!("  point {k}: {}", sw.describe(k));
+            for (p, s) in pol {
+                println!(
+                    "    {:<16} success {:.3} [{:.3}, {:.3}], detection {:.3}, false alarms {:.3}, progress {:.4}",
+                    p.name(),
+                    s.success.rate,
+                    s.success.ci_low,
+                    s.success.ci_high,
+                    s.detection.rate,
+                    s.false_alarm.rate,
+                    s.progress_ratio.mean
+                );
+            }
+        }
     }
     if let Some((p, s)) = result.policies.first() {
         println!(
@@ -953,7 +994,7 @@ fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
     let runs_here = range.end - range.start;
     let lanes = estimate::lanes(&spec, &range);
     let steps = estimate::steps_per_lane(&spec);
-    let work = lanes as f64 * steps as f64;
+    let work = estimate::platoon_steps(&spec, &range);
     println!(
         "campaign {} ({}): valid, SHA-256 {}",
         spec.name,
@@ -969,14 +1010,37 @@ fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
     }
     let names: Vec<&str> = spec.policies.iter().map(|p| p.name()).collect();
     println!("  policies {} ({})", names.len(), names.join(", "));
-    println!(
-        "  lanes    {lanes} ({runs_here} runs x ({} policies + the fault-free reference))",
-        names.len()
-    );
-    println!(
-        "  steps    {steps} per lane ({} s at dt {} s), {work:.3e} platoon-steps in all",
-        spec.duration, spec.dt
-    );
+    match &spec.sweep {
+        Some(sw) => {
+            println!(
+                "  points   {} ({} over {})",
+                sw.points.len(),
+                sw.mode.name(),
+                sw.keys
+                    .iter()
+                    .map(|k| k.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            println!(
+                "  lanes    {lanes} ({runs_here} runs x ({} policies + the fault-free reference) x {} points)",
+                names.len(),
+                sw.points.len()
+            );
+        }
+        None => println!(
+            "  lanes    {lanes} ({runs_here} runs x ({} policies + the fault-free reference))",
+            names.len()
+        ),
+    }
+    if spec.sweep.is_some() {
+        println!("  steps    {work:.3e} platoon-steps in all, over the points' horizons");
+    } else {
+        println!(
+            "  steps    {steps} per lane ({} s at dt {} s), {work:.3e} platoon-steps in all",
+            spec.duration, spec.dt
+        );
+    }
     if runs_here == 0 {
         println!("  estimate 0 s: no runs to take on");
         return Ok(());

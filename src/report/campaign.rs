@@ -12,15 +12,19 @@ use serde_json::{json, Value};
 
 /// The campaign's `summary.json` (keys: docs/interface.md).
 pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) -> Value {
-    let mut policies = serde_json::Map::new();
-    for (p, s) in &r.policies {
-        policies.insert(
-            p.name().to_string(),
-            serde_json::to_value(s).expect("serialisable"),
-        );
-    }
+    let policies_json = |policies: &[(crate::reconfig::Policy, PolicySummary)]| {
+        let mut m = serde_json::Map::new();
+        for (p, s) in policies {
+            m.insert(
+                p.name().to_string(),
+                serde_json::to_value(s).expect("serialisable"),
+            );
+        }
+        Value::Object(m)
+    };
+    let policies = policies_json(&r.policies);
     let n = r.runs.end - r.runs.start;
-    json!({
+    let mut v = json!({
         "schema_version": 1,
         "campaign": spec.name,
         "seed": spec.seed,
@@ -39,7 +43,51 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
         "lateral_control": spec.lateral,
         "seconds": r.seconds,
         "policies": policies,
-    })
+    });
+    if let Some(sw) = &spec.sweep {
+        // a sweep: the per-point blocks; the top-level `policies` and
+        // settings are those of the file without its [sweep] only where no
+        // point changes them, so they are replaced by the points
+        let o = v.as_object_mut().expect("an object");
+        o.remove("policies");
+        o.insert(
+            "sweep".into(),
+            json!({
+                "mode": sw.mode.name(),
+                "keys": sw.keys.iter().map(|k| k.name.as_str()).collect::<Vec<_>>(),
+            }),
+        );
+        o.insert(
+            "points".into(),
+            Value::Array(
+                r.points
+                    .iter()
+                    .enumerate()
+                    .map(|(p, pol)| {
+                        json!({
+                            "point": p,
+                            "values": sw.values_json(p),
+                            "policies": policies_json(pol),
+                        })
+                    })
+                    .collect(),
+            ),
+        );
+    }
+    v
+}
+
+/// `points.csv` of a sweep: `point`, then a column per swept key (a
+/// `[lo, hi]` key as `key.lo` and `key.hi`).
+pub fn points_csv(sweep: &crate::campaign::sweep::Sweep) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| Error::Other(format!("points.csv: {e}"));
+    w.write_record(sweep.columns()).map_err(err)?;
+    for p in 0..sweep.points.len() {
+        w.write_record(sweep.record(p)).map_err(err)?;
+    }
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("points.csv: {e}")))
 }
 
 fn push(
@@ -61,11 +109,35 @@ fn push(
     ]);
 }
 
-/// `summary.csv`: `policy, metric, estimate, ci_low, ci_high, n`.
+/// `summary.csv`: `policy, metric, estimate, ci_low, ci_high, n` (a
+/// sweep's: `point` first, the rows of every point in point order).
 pub fn summary_csv(r: &CampaignResult) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| Error::Other(format!("summary.csv: {e}"));
+    let header = ["policy", "metric", "estimate", "ci_low", "ci_high", "n"];
+    if r.points.is_empty() {
+        w.write_record(header).map_err(err)?;
+        for row in summary_rows(&r.policies) {
+            w.write_record(row).map_err(err)?;
+        }
+    } else {
+        w.write_record(std::iter::once("point").chain(header))
+            .map_err(err)?;
+        for (p, policies) in r.points.iter().enumerate() {
+            for row in summary_rows(policies) {
+                w.write_record(std::iter::once(p.to_string()).chain(row))
+                    .map_err(err)?;
+            }
+        }
+    }
+    w.into_inner()
+        .map_err(|e| Error::Other(format!("summary.csv: {e}")))
+}
+
+fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[String; 6]> {
     let nan = f64::NAN;
     let mut rows = Vec::new();
-    for (p, s) in &r.policies {
+    for (p, s) in policies {
         let name = p.name();
         let valid = s.success.n;
         push(
@@ -198,15 +270,7 @@ pub fn summary_csv(r: &CampaignResult) -> Result<Vec<u8>> {
             );
         }
     }
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let err = |e: csv::Error| Error::Other(format!("summary.csv: {e}"));
-    w.write_record(["policy", "metric", "estimate", "ci_low", "ci_high", "n"])
-        .map_err(err)?;
-    for r in rows {
-        w.write_record(r).map_err(err)?;
-    }
-    w.into_inner()
-        .map_err(|e| Error::Other(format!("summary.csv: {e}")))
+    rows
 }
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
@@ -816,12 +880,51 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
 /// The runs that did not succeed, with the command that replays each (the
 /// first [`crate::campaign::summary::FAILED_LISTED`] per policy).
 pub fn failed_runs_html(r: &CampaignResult, dir: &std::path::Path) -> String {
-    let total: u64 = r.policies.iter().map(|(_, s)| s.failed_runs).sum();
+    if r.points.is_empty() {
+        return failed_of(&r.policies, None, dir);
+    }
+    // a sweep: the failed runs of each point, the first SWEEP_FAILED_POINTS
+    // points with any
+    const SWEEP_FAILED_POINTS: usize = 20;
+    let mut out = String::new();
+    let mut shown = 0;
+    let failing = r
+        .points
+        .iter()
+        .filter(|pol| pol.iter().any(|(_, s)| s.failed_runs > 0))
+        .count();
+    for (k, pol) in r.points.iter().enumerate() {
+        if pol.iter().all(|(_, s)| s.failed_runs == 0) {
+            continue;
+        }
+        if shown == SWEEP_FAILED_POINTS {
+            out += &format!(
+                "<p>… and failed runs at {} more points (runs.csv has every row).</p>\n",
+                failing - shown
+            );
+            break;
+        }
+        shown += 1;
+        out += &format!("<h3>Point {k}</h3>\n");
+        out += &failed_of(pol, Some(k), dir);
+    }
+    if shown == 0 {
+        return "<p>Every run succeeded under every policy at every point.</p>\n".into();
+    }
+    out
+}
+
+fn failed_of(
+    policies: &[(crate::reconfig::Policy, PolicySummary)],
+    point: Option<usize>,
+    dir: &std::path::Path,
+) -> String {
+    let total: u64 = policies.iter().map(|(_, s)| s.failed_runs).sum();
     if total == 0 {
         return "<p>Every run succeeded under every policy.</p>\n".into();
     }
     let mut out = String::new();
-    for (p, s) in &r.policies {
+    for (p, s) in policies {
         if s.failed_runs == 0 {
             out += &format!("<p>{}: no failed run.</p>\n", html_escape(p.name()));
             continue;
@@ -851,7 +954,7 @@ pub fn failed_runs_html(r: &CampaignResult, dir: &std::path::Path) -> String {
                 f.run,
                 f.outcome,
                 fmt(f.progress_ratio),
-                html_escape(&crate::campaign::replay::replay_command(dir, f.run, *p))
+                html_escape(&crate::campaign::replay::replay_command(dir, f.run, *p, point))
             );
         }
         out += "</table></div>\n";
@@ -872,8 +975,22 @@ pub fn report_html(
     r: &CampaignResult,
     fsm: &FaultSignatureMatrix,
     svgs: &[(&str, &str)],
+    sweep_svg: Option<&str>,
     dir: &std::path::Path,
 ) -> String {
+    let sweep = match &spec.sweep {
+        Some(sw) => format!(
+            "<h2>Sweep</h2>\n{}{}",
+            super::sweep::points_html(sw, r),
+            sweep_svg
+                .map(|svg| format!(
+                    "<figure><figcaption>{}</figcaption>{svg}</figure>\n",
+                    super::sweep::caption(sw)
+                ))
+                .unwrap_or_default()
+        ),
+        None => String::new(),
+    };
     let mut policy_rows = String::new();
     for (p, s) in &r.policies {
         let paired = s
@@ -923,7 +1040,7 @@ pub fn report_html(
 <h1>Campaign {name}</h1>
 <p>{description}</p>
 <p>runs {lo}..{hi} of {total}, seed {seed}, horizon {horizon} s, dt {dt} s; backend {kind} ({adapter}); {secs:.1} s; campaign sha256 <code>{sha}</code></p>
-<h2>Policies</h2>
+{sweep}<h2>Policies</h2>
 <div class="wide"><table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>
 {policy_rows}</table></div>
 <h2>Fault coverage per component</h2>
@@ -968,6 +1085,9 @@ pub fn write_campaign_reports(
         &serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?,
     )?;
     out.write("summary.csv", &summary_csv(r)?)?;
+    if let Some(sw) = &spec.sweep {
+        out.write("points.csv", &points_csv(sw)?)?;
+    }
     let success = success_svg(r)?;
     let progress = progress_svg(r)?;
     let delays = delays_svg(r, spec.dt)?;
@@ -995,7 +1115,11 @@ pub fn write_campaign_reports(
             svg,
         ));
     }
-    let html = report_html(spec, r, fsm, &figures, out.final_dir());
+    let sweep = super::sweep::sweep_svg(spec.sweep.as_ref(), r)?;
+    if let Some(svg) = &sweep {
+        out.write("sweep.svg", svg.as_bytes())?;
+    }
+    let html = report_html(spec, r, fsm, &figures, sweep.as_deref(), out.final_dir());
     out.write("report.html", html.as_bytes())?;
     write_manifest(spec, r, shard, out)?;
     Ok(summary)

@@ -7,6 +7,7 @@
 pub mod campaign;
 pub mod plots;
 pub mod scenario;
+pub mod sweep;
 
 use crate::{Error, Result};
 use std::fs;

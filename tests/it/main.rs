@@ -29,4 +29,5 @@ mod self_contained;
 mod shell_conventions;
 mod simd_parity;
 mod step_range;
+mod sweep;
 mod wgsl_validate;
