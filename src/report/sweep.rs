@@ -169,7 +169,7 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
             } else {
                 2.0 * pad
             };
-            for k in 0..np {
+            for (k, _) in policies.iter().enumerate() {
                 let col = color(k);
                 let dx = (k as f64 - (np as f64 - 1.0) / 2.0) * step * 0.3 / np.max(1) as f64;
                 let pts: Vec<(f64, (f64, f64, f64))> = order
@@ -285,10 +285,14 @@ fn heat_map(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                         "–".into()
                     };
                     let ink = if t > 0.55 { WHITE } else { BLACK };
+                    let centred = plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    );
                     c.draw_series(std::iter::once(Text::new(
                         text,
-                        (x - 0.22, y + 0.12),
-                        ("sans-serif", 13).into_font().color(&ink),
+                        (x, y),
+                        ("sans-serif", 13).into_font().color(&ink).pos(centred),
                     )))
                     .map_err(plot_err)?;
                 }

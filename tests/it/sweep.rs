@@ -541,13 +541,11 @@ fn bad_sweeps_exit_2_located_and_write_nothing() {
         let text = with_sweep(body);
         // the value list's first character; the header's for a sweep of no key
         let at = if *at == "[sweep]" {
-            after(&text, "\n")
-                .split_once(':')
-                .map(|_| {
-                    let line = text[..text.find("[sweep]").unwrap()].matches('\n').count() + 1;
-                    format!("{line}:1")
-                })
-                .unwrap()
+            let line = text[..text.find("\n[sweep]").unwrap()]
+                .matches('\n')
+                .count()
+                + 2;
+            format!("{line}:1")
         } else {
             after(&text, &format!("\n{at}"))
         };
@@ -576,4 +574,27 @@ fn bad_sweeps_exit_2_located_and_write_nothing() {
             assert_eq!(tree(dir.path()), before, "{body}: wrote something");
         }
     }
+    // calibrate takes a plain campaign only
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        with_sweep("\"fdi.r1\" = [1.0]\n"),
+    )
+    .unwrap();
+    let before = tree(dir.path());
+    let o = platoon_in(
+        dir.path(),
+        &[
+            "campaign",
+            "calibrate",
+            "bad.toml",
+            "--false-alarm-rate",
+            "0.01",
+        ],
+        &[],
+        None,
+    );
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("[sweep]"), "{e}");
+    assert_eq!(tree(dir.path()), before);
 }
