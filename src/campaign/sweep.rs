@@ -574,4 +574,80 @@ policies = ["paper", "none"]
             assert!(p.sweep.is_none());
         }
     }
+
+    const FAULTS: &str = r#"
+[faults]
+per_platoon = [1, 2]
+onset_s = [1.0, 1.5]
+
+[faults.components]
+U_m = 1.0
+k = 1.0
+
+[faults.magnitude]
+U_m = [0.3, 0.8]
+k = [0.2, 0.6]
+"#;
+
+    fn draws(sweep: &str) -> Vec<Vec<crate::engine::RunDraw>> {
+        let s = CampaignSpec::parse(
+            Path::new("s.toml"),
+            &format!("{BASE}{FAULTS}\n[sweep]\n{sweep}"),
+        )
+        .unwrap();
+        s.point_specs()
+            .iter()
+            .map(|p| {
+                (0..64)
+                    .map(|r| super::super::sampling::draw_run(p, r))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Where the fault lands and what it is, without the swept parameter.
+    fn shape(d: &crate::engine::RunDraw) -> Vec<(usize, usize, Component, String)> {
+        d.faults
+            .iter()
+            .map(|f| (f.vehicle, f.wheel, f.component, format!("{:?}", f.profile)))
+            .collect()
+    }
+
+    #[test]
+    fn threshold_points_draw_the_same_runs() {
+        let d = draws("\"fdi.r1\" = [0.5, 2.0]\n\"mission.min_progress\" = [0.5, 0.7]\n");
+        for p in 1..d.len() {
+            assert_eq!(d[p], d[0], "point {p}");
+        }
+    }
+
+    #[test]
+    fn magnitude_and_onset_points_map_the_same_uniforms() {
+        let d = draws("\"faults.magnitude.U_m\" = [[0.3, 0.8], [0.1, 0.2]]\n");
+        let mut u_m = 0;
+        for (a, b) in d[0].iter().zip(&d[1]) {
+            assert_eq!(shape(a), shape(b));
+            assert_eq!(a.plant, b.plant);
+            for (f, g) in a.faults.iter().zip(&b.faults) {
+                assert_eq!(f.onset_s, g.onset_s);
+                if f.component == Component::Um {
+                    u_m += 1;
+                    let (ua, ub) = ((f.magnitude - 0.3) / 0.5, (g.magnitude - 0.1) / 0.1);
+                    assert!((ua - ub).abs() < 1e-9, "{ua} vs {ub}");
+                } else {
+                    assert_eq!(f.magnitude, g.magnitude);
+                }
+            }
+        }
+        assert!(u_m > 10, "{u_m} U_m faults");
+        let d = draws("\"faults.onset_s\" = [[1.0, 1.5], [0.5, 0.6]]\n");
+        for (a, b) in d[0].iter().zip(&d[1]) {
+            assert_eq!(shape(a), shape(b));
+            for (f, g) in a.faults.iter().zip(&b.faults) {
+                assert_eq!(f.magnitude, g.magnitude);
+                let (ua, ub) = ((f.onset_s - 1.0) / 0.5, (g.onset_s - 0.5) / 0.1);
+                assert!((ua - ub).abs() < 1e-9, "{ua} vs {ub}");
+            }
+        }
+    }
 }
