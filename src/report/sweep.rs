@@ -333,7 +333,7 @@ pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
                 }
             }
             body += &format!(
-                "<td>{}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>\n",
+                "<td style=\"text-align:left\">{}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>\n",
                 html_escape(policy.name()),
                 fmt(s.success.rate),
                 fmt(s.success.ci_low),
