@@ -466,6 +466,12 @@ impl Backend for GpuBackend {
                 "the false-alarm scale (campaign calibrate) is computed on the CPU backend only",
             ));
         }
+        // thresholds and noise are uniforms here (`per_lane_settings` is false)
+        if lanes.iter().any(|l| l.settings.is_some()) {
+            return Err(crate::Error::Other(
+                "the GPU kernel takes thresholds and noise per batch, not per lane".into(),
+            ));
+        }
         let started = Instant::now();
         let (n, total_steps) = check_batch(cfg)?;
         let mut stats = RunStats {

@@ -598,3 +598,66 @@ fn bad_sweeps_exit_2_located_and_write_nothing() {
     assert!(e.contains("[sweep]"), "{e}");
     assert_eq!(tree(dir.path()), before);
 }
+
+#[test]
+fn a_threshold_sweep_on_the_gpu_runs_its_points_as_separate_launches() {
+    // the GPU kernel takes thresholds as uniforms: each point is a launch
+    // of its own, and the rows agree with the CPU's within parity (here the
+    // outcome and the detections, field for field)
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("g.toml");
+    let text = with_sweep("mode = \"zip\"\n\"fdi.r1\" = [1.0, 1e6]\n\"fdi.r2\" = [0.5, 1e6]\n")
+        .replace("runs = 6", "runs = 2")
+        .replace("duration_s = 5.0", "duration_s = 2.0")
+        .replace("onset_s = [1.0, 3.0]", "onset_s = [0.5, 1.0]");
+    std::fs::write(&file, text).unwrap();
+    let (g, c) = (dir.path().join("gpu"), dir.path().join("cpu"));
+    let f = file.to_str().unwrap();
+    let o = platoon(&[
+        "campaign",
+        "run",
+        f,
+        "--backend",
+        "gpu",
+        "-q",
+        "--out",
+        g.to_str().unwrap(),
+    ]);
+    if crate::common::adapter_or_skip("sweep on the GPU", || {
+        if o.status.success() {
+            Ok(())
+        } else {
+            Err(String::from_utf8_lossy(&o.stderr).into_owned())
+        }
+    })
+    .is_none()
+    {
+        return;
+    }
+    run(&file, &c, &[]);
+    let cols = |d: &Path| -> Vec<Vec<String>> {
+        let (h, rows) = csv_of(&d.join("runs.csv"));
+        let at = |name: &str| h.iter().position(|c| c == name).unwrap();
+        let keep = [
+            at("point"),
+            at("run"),
+            at("policy"),
+            at("outcome"),
+            at("faults_detected"),
+        ];
+        rows.iter()
+            .map(|r| keep.iter().map(|&k| r[k].clone()).collect())
+            .collect()
+    };
+    assert_eq!(cols(&g), cols(&c));
+    let detected: u64 = cols(&g)
+        .iter()
+        .filter(|r| r[0] == "1")
+        .map(|r| r[4].parse::<u64>().unwrap())
+        .sum();
+    assert_eq!(
+        detected, 0,
+        "the unreachable thresholds of point 1 detected a fault"
+    );
+    assert_eq!(read(&g.join("points.csv")), read(&c.join("points.csv")));
+}
