@@ -8,6 +8,7 @@ pub mod campaign;
 pub mod fmu;
 pub mod plots;
 pub mod scenario;
+pub mod sweep;
 
 use crate::{Error, Result};
 use std::fs;
