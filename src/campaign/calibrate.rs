@@ -165,6 +165,111 @@ pub fn scaled_thresholds(spec: &CampaignSpec, s: f64) -> (f64, f64) {
     ((s * th.r1).next_up(), (s * th.r2).next_up())
 }
 
+/// What `campaign calibrate` found for a campaign file: the thresholds,
+/// the campaign with them, and its figures by policy.
+pub struct CalibrationRun {
+    pub calibration: Calibration,
+    /// The file's campaign with the calibrated thresholds.
+    pub tuned: CampaignSpec,
+    pub policies: Vec<(Policy, PolicySummary)>,
+}
+
+impl CalibrationRun {
+    /// The `--json` object of `campaign calibrate`: the calibration's
+    /// fields, and `detection` (runs, seed, and by policy the detection,
+    /// false-alarm and success figures with these thresholds).
+    pub fn to_json(&self) -> Result<serde_json::Value> {
+        use crate::reconfig::ReconfigurationPolicy;
+        let detection: serde_json::Map<String, serde_json::Value> = self
+            .policies
+            .iter()
+            .map(|(p, s)| {
+                (
+                    p.name().to_string(),
+                    serde_json::json!({
+                        "runs": s.runs,
+                        "detection": s.detection,
+                        "false_alarm": s.false_alarm,
+                        "success": s.success,
+                    }),
+                )
+            })
+            .collect();
+        let mut v = serde_json::to_value(&self.calibration)
+            .map_err(|e| crate::Error::Other(e.to_string()))?;
+        v["detection"] = serde_json::json!({
+            "runs": self.tuned.runs,
+            "seed": self.tuned.seed,
+            "policies": detection,
+        });
+        Ok(v)
+    }
+}
+
+/// `campaign calibrate` on a campaign read from `source` (its overrides
+/// applied): the work limit and the debounce checked (errors name `runs`
+/// as `runs_flag` when it overrode the file's, else the file's line and
+/// column), the thresholds calibrated on `backend`, then the campaign run
+/// in memory with them.
+pub fn calibrate_file(
+    spec: &CampaignSpec,
+    source: &std::path::Path,
+    runs_flag: Option<&str>,
+    backend: &dyn Backend,
+    target: f64,
+    confidence: f64,
+) -> Result<CalibrationRun> {
+    use crate::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
+    use crate::Error;
+    let runs_error = |m: String| match runs_flag {
+        Some(flag) => Error::usage(format!("{flag} {}: {m}", spec.runs)),
+        None => Error::Input {
+            path: source.to_path_buf(),
+            line: spec.runs_location.0,
+            column: spec.runs_location.1,
+            message: format!("runs = {}: {m}", spec.runs),
+        },
+    };
+    spec.check_work(spec.runs, false).map_err(runs_error)?;
+    let d = spec.thresholds.debounce;
+    if d > MAX_TRACKED_DEBOUNCE {
+        return Err(Error::Input {
+            path: source.to_path_buf(),
+            line: spec.debounce_location.0,
+            column: spec.debounce_location.1,
+            message: format!(
+                "fdi.debounce = {d}: campaign calibrate takes a debounce of at most {MAX_TRACKED_DEBOUNCE} samples"
+            ),
+        });
+    }
+    let cal = match calibrate(spec, backend, target, confidence)? {
+        Ok(c) => c,
+        Err(needed) => {
+            return Err(runs_error(format!(
+                "too few runs: even no false alarm in {} runs has a {} % upper bound above {}; at least {needed} runs are needed",
+                spec.runs,
+                confidence * 100.0,
+                target
+            )))
+        }
+    };
+    if !cal.scale.is_finite() {
+        return Err(Error::Other(format!(
+            "no finite thresholds meet the rate: too many of the {} fault-free runs have non-finite residuals",
+            cal.runs
+        )));
+    }
+    let mut tuned = spec.clone();
+    tuned.thresholds.r1 = cal.r1;
+    tuned.thresholds.r2 = cal.r2;
+    let policies = run_in_memory(&tuned, backend)?;
+    Ok(CalibrationRun {
+        calibration: cal,
+        tuned,
+        policies,
+    })
+}
+
 /// Calibrates on the fault-free runs `0..spec.runs` of `spec` (its seed).
 /// `Ok(Err(needed))`: too few runs, `needed` would do.
 pub fn calibrate(

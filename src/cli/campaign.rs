@@ -461,36 +461,13 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
 /// `campaign calibrate`: thresholds for a false-alarm rate, then their
 /// detection figures on the file's faults; stdout only.
 fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
-    use platoon::campaign::calibrate::{calibrate, run_in_memory};
-    use platoon::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
+    use platoon::campaign::calibrate::calibrate_file;
     let (mut spec, source, _) = load(&a.file)?;
     if let Some(r) = a.runs {
         spec.runs = r;
     }
     if let Some(s) = a.seed {
         spec.seed = s;
-    }
-    let runs_error = |spec: &CampaignSpec, m: String| match a.runs {
-        Some(r) => Error::usage(format!("--runs {r}: {m}")),
-        None => Error::Input {
-            path: source.clone(),
-            line: spec.runs_location.0,
-            column: spec.runs_location.1,
-            message: format!("runs = {}: {m}", spec.runs),
-        },
-    };
-    spec.check_work(spec.runs, false)
-        .map_err(|m| runs_error(&spec, m))?;
-    let d = spec.thresholds.debounce;
-    if d > MAX_TRACKED_DEBOUNCE {
-        return Err(Error::Input {
-            path: source.clone(),
-            line: spec.debounce_location.0,
-            column: spec.debounce_location.1,
-            message: format!(
-                "fdi.debounce = {d}: campaign calibrate takes a debounce of at most {MAX_TRACKED_DEBOUNCE} samples"
-            ),
-        });
     }
     let backend = CpuBackend::new(a.threads)?;
     detail!(
@@ -500,54 +477,20 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
         spec.runs,
         backend.adapter()
     );
-    let cal = match calibrate(&spec, &backend, a.false_alarm_rate, a.confidence)? {
-        Ok(c) => c,
-        Err(needed) => {
-            return Err(runs_error(
-                &spec,
-                format!(
-                    "too few runs: even no false alarm in {} runs has a {} % upper bound above {}; at least {needed} runs are needed",
-                    spec.runs,
-                    a.confidence * 100.0,
-                    a.false_alarm_rate
-                ),
-            ))
-        }
-    };
-    if !cal.scale.is_finite() {
-        return Err(Error::Other(format!(
-            "no finite thresholds meet the rate: too many of the {} fault-free runs have non-finite residuals",
-            cal.runs
-        )));
-    }
-    let mut tuned = spec.clone();
-    tuned.thresholds.r1 = cal.r1;
-    tuned.thresholds.r2 = cal.r2;
-    let policies = run_in_memory(&tuned, &backend)?;
+    let run = calibrate_file(
+        &spec,
+        &source,
+        a.runs.map(|_| "--runs"),
+        &backend,
+        a.false_alarm_rate,
+        a.confidence,
+    )?;
+    let (cal, tuned, policies) = (&run.calibration, &run.tuned, &run.policies);
     let text = if a.json {
-        let detection: serde_json::Map<String, serde_json::Value> = policies
-            .iter()
-            .map(|(p, s)| {
-                (
-                    p.name().to_string(),
-                    serde_json::json!({
-                        "runs": s.runs,
-                        "detection": s.detection,
-                        "false_alarm": s.false_alarm,
-                        "success": s.success,
-                    }),
-                )
-            })
-            .collect();
-        let mut v = serde_json::to_value(&cal).map_err(|e| Error::Other(e.to_string()))?;
-        v["detection"] = serde_json::json!({
-            "runs": tuned.runs,
-            "seed": tuned.seed,
-            "policies": detection,
-        });
         format!(
             "{}\n",
-            serde_json::to_string_pretty(&v).map_err(|e| Error::Other(e.to_string()))?
+            serde_json::to_string_pretty(&run.to_json()?)
+                .map_err(|e| Error::Other(e.to_string()))?
         )
     } else {
         let pct = a.confidence * 100.0;
@@ -577,7 +520,7 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
             "# with these thresholds, the file's campaign ({} runs, seed {}):\n",
             tuned.runs, tuned.seed
         );
-        for (p, s) in &policies {
+        for (p, s) in policies {
             let d = &s.detection;
             t += &format!(
                 "# {}: detected {}/{} faults = {:.4} [{:.4}, {:.4}], delay mean {:.4} s, p50 {:.4} s, p95 {:.4} s; false-alarm runs {}/{}; success {:.4}\n",

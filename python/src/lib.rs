@@ -1,0 +1,435 @@
+//! `platoon._platoon`: the small Rust layer of the `platoon` Python package.
+//!
+//! Every function here calls the same library functions as the CLI
+//! (src/cli), in the same order, and hands plain data (paths, CSV bytes,
+//! JSON text) to the Python layer (python/platoon/__init__.py), which builds
+//! the DataFrames. The engine runs on a Rust thread with the GIL released;
+//! the calling thread waits in 50 ms slices, checking for signals, so that
+//! Ctrl-C stops a campaign at its next chunk boundary.
+
+use platoon::campaign::{merge, run_campaign as engine_run, CampaignSpec, RunOptions};
+use platoon::engine::cpu::CpuBackend;
+use platoon::engine::Backend;
+use platoon::report::{self, OutputDir};
+use platoon::Error;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::Duration;
+
+create_exception!(
+    _platoon,
+    InputError,
+    PyValueError,
+    "Bad input: what the CLI exits with code 2 on (a bad campaign file, \
+     with its file:line:col, or a bad argument value)."
+);
+create_exception!(
+    _platoon,
+    PlatoonError,
+    PyRuntimeError,
+    "Any other failure of the engine (I/O, GPU, a replay that differs)."
+);
+
+/// The Python exception of a library error: the CLI's exit code 2 is
+/// `InputError`, an interruption `KeyboardInterrupt`, the rest `PlatoonError`.
+fn py_err(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::Usage(_) | Error::Input { .. } => InputError::new_err(msg),
+        Error::Interrupted(_) => PyKeyboardInterrupt::new_err(msg),
+        _ => PlatoonError::new_err(msg),
+    }
+}
+
+/// How often the waiting thread wakes to check for signals.
+const SLICE: Duration = Duration::from_millis(50);
+
+/// Runs `job` on a Rust thread while this thread waits with the GIL
+/// released, waking every [`SLICE`] to deliver progress events to `on_event`
+/// and to check for signals. On KeyboardInterrupt (or an exception from
+/// `on_event`) `cancel` is set, the job is waited for (it stops at its next
+/// chunk boundary) and the exception is raised.
+fn run_engine<T, E>(
+    py: Python<'_>,
+    cancel: Arc<AtomicBool>,
+    job: impl FnOnce(mpsc::Sender<E>) -> platoon::Result<T> + Send + 'static,
+    mut on_event: impl FnMut(Python<'_>, E) -> PyResult<()>,
+) -> PyResult<T>
+where
+    T: Send + 'static,
+    E: Send + 'static,
+{
+    let (tx, rx) = mpsc::channel::<E>();
+    let handle = std::thread::Builder::new()
+        .name("platoon-engine".into())
+        .spawn(move || job(tx))
+        .map_err(|e| PlatoonError::new_err(format!("starting the engine thread: {e}")))?;
+    let mut pending: Option<PyErr> = None;
+    let mut rx = Some(rx);
+    loop {
+        // the receiver goes into the detached closure and back (it is not Sync)
+        let r = rx.take().expect("the receiver is put back after each wait");
+        let (r, got) = py.detach(move || {
+            let got = r.recv_timeout(SLICE);
+            (r, got)
+        });
+        rx = Some(r);
+        match got {
+            Ok(ev) => {
+                if pending.is_none() {
+                    if let Err(e) = on_event(py, ev) {
+                        cancel.store(true, Ordering::SeqCst);
+                        pending = Some(e);
+                    }
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if pending.is_none() {
+            if let Err(e) = py.check_signals() {
+                cancel.store(true, Ordering::SeqCst);
+                pending = Some(e);
+            }
+        }
+    }
+    let r = py
+        .detach(|| handle.join())
+        .map_err(|_| PlatoonError::new_err("the engine thread panicked"))?;
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    r.map_err(py_err)
+}
+
+/// The backend for `backend` ("auto", "cpu" or "gpu"), as the CLI's
+/// `--backend` chooses it: auto takes a hardware GPU, else the CPU.
+fn open_backend(kind: &str, threads: Option<usize>) -> platoon::Result<Box<dyn Backend>> {
+    match kind {
+        "cpu" => Ok(Box::new(CpuBackend::new(threads)?)),
+        "gpu" => gpu_backend(false),
+        "auto" => match gpu_backend(true) {
+            Ok(b) => Ok(b),
+            Err(_) => Ok(Box::new(CpuBackend::new(threads)?)),
+        },
+        other => Err(Error::usage(format!(
+            "backend={other:?}: expected \"auto\", \"cpu\" or \"gpu\""
+        ))),
+    }
+}
+
+#[cfg(feature = "gpu")]
+fn gpu_backend(require_hardware: bool) -> platoon::Result<Box<dyn Backend>> {
+    Ok(Box::new(
+        platoon::engine::gpu_backend::GpuBackend::new(require_hardware)?,
+    ))
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_backend(_require_hardware: bool) -> platoon::Result<Box<dyn Backend>> {
+    Err(Error::Other(
+        "this build has no GPU backend (built without the `gpu` feature)".into(),
+    ))
+}
+
+/// Reads a campaign file as `campaign run FILE` does.
+fn read_source(path: &Path) -> platoon::Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::Input {
+        path: path.to_path_buf(),
+        line: 1,
+        column: 1,
+        message: format!("cannot read: {e}"),
+    })
+}
+
+/// TOML text of a campaign given as JSON (the Python dict, serialised by
+/// `json.dumps`).
+#[pyfunction]
+fn toml_of_json(json: &str) -> PyResult<String> {
+    let v: toml::Table = serde_json::from_str(json)
+        .map_err(|e| InputError::new_err(format!("<dict>: not a campaign table: {e}")))?;
+    toml::to_string(&v)
+        .map_err(|e| InputError::new_err(format!("<dict>: cannot be written as TOML: {e}")))
+}
+
+/// Runs a campaign into `out` (which must not exist, unless `resume`) and
+/// returns the committed folder. `source` names the campaign in messages;
+/// `text`, when given, is the campaign (else `source` is read).
+/// `progress(done, total, resumed)` is called after each chunk.
+#[pyfunction]
+#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress))]
+#[allow(clippy::too_many_arguments)]
+fn run_campaign(
+    py: Python<'_>,
+    source: PathBuf,
+    text: Option<Vec<u8>>,
+    out: PathBuf,
+    runs: Option<u64>,
+    seed: Option<u64>,
+    backend: String,
+    threads: Option<usize>,
+    chunk: usize,
+    resume: bool,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<PathBuf> {
+    let bytes = match text {
+        Some(b) => b,
+        None => read_source(&source).map_err(py_err)?,
+    };
+    let mut spec = CampaignSpec::from_bytes(&source, &bytes).map_err(py_err)?;
+    report::check_out_dir(&out).map_err(py_err)?;
+    if let Some(r) = runs {
+        spec.runs = r;
+    }
+    if let Some(s) = seed {
+        spec.seed = s;
+    }
+    spec.check_work(spec.runs, false)
+        .map_err(|m| match runs {
+            Some(r) => Error::usage(format!("runs={r}: {m}")),
+            None => Error::Input {
+                path: source.clone(),
+                line: spec.runs_location.0,
+                column: spec.runs_location.1,
+                message: format!("runs = {}: {m}", spec.runs),
+            },
+        })
+        .map_err(py_err)?;
+    if threads == Some(0) || threads.is_some_and(|t| t > 1024) {
+        return Err(InputError::new_err(format!(
+            "threads={}: expected a thread count from 1 to 1024",
+            threads.unwrap_or(0)
+        )));
+    }
+    if resume && out.exists() {
+        // a finished result: check it is this campaign's, then it is done
+        let info = merge::shard_info(&out).map_err(|e| {
+            InputError::new_err(format!(
+                "resume: {} exists and is not a finished result of this campaign ({e}); nothing was written",
+                out.display()
+            ))
+        })?;
+        if info.sha256 != spec.sha256
+            || info.seed != spec.seed
+            || (info.k, info.n) != (1, 1)
+            || info.campaign_runs != spec.runs
+        {
+            return Err(InputError::new_err(format!(
+                "resume: {} holds a finished result of another campaign, seed, run count or shard",
+                out.display()
+            )));
+        }
+        return Ok(out);
+    }
+    if out.exists() {
+        return Err(InputError::new_err(format!(
+            "out={}: the folder exists already",
+            out.display()
+        )));
+    }
+    let cancel = Arc::new(AtomicBool::new(false));
+    let stop = cancel.clone();
+    let job = move |tx: mpsc::Sender<(u64, u64, u64)>| -> platoon::Result<PathBuf> {
+        let backend = open_backend(&backend, threads)?;
+        let fsm = platoon::bondgraph::wheel_fsm()?;
+        let out = OutputDir::resumable(&out, resume)?;
+        if resume {
+            platoon::campaign::runner::check_resumable(&spec, &out)?;
+        }
+        out.write("campaign.toml", &bytes)?;
+        let opts = RunOptions {
+            shard: None,
+            chunk_runs: chunk,
+            resume,
+        };
+        let result = engine_run(
+            &spec,
+            backend.as_ref(),
+            &opts,
+            &out,
+            &stop,
+            &mut |d, t, r| {
+                let _ = tx.send((d, t, r));
+            },
+        )?;
+        report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
+        out.commit()
+    };
+    run_engine(py, cancel, job, |py, (d, t, r)| match &progress {
+        Some(f) => f.call1(py, (d, t, r)).map(|_| ()),
+        None => Ok(()),
+    })
+}
+
+/// One of the seed paper's scenarios, as `platoon scenario NAME` runs it:
+/// `(timeseries.csv bytes, summary.json text)`, nothing written.
+#[pyfunction]
+#[pyo3(signature = (name, duration, dt, precision, lane_keeping))]
+fn scenario(
+    py: Python<'_>,
+    name: &str,
+    duration: Option<f64>,
+    dt: Option<f64>,
+    precision: &str,
+    lane_keeping: bool,
+) -> PyResult<(Py<PyBytes>, String)> {
+    use platoon::sim::{run_scenario, ScenarioName, ScenarioSpec};
+    let name = ScenarioName::parse(name).map_err(py_err)?;
+    let mut spec = ScenarioSpec::seed(name);
+    if let Some(d) = duration {
+        spec.run.duration = d;
+    }
+    if let Some(dt) = dt {
+        spec.run.dt = dt;
+        spec.output_period = spec.output_period.max(dt);
+        spec.run.diag_period = spec.run.diag_period.max(dt);
+    }
+    if lane_keeping {
+        spec.run.lateral = Some(platoon::model::platoon::LateralControl::default());
+    }
+    spec.validate().map_err(py_err)?;
+    let f32_precision = match precision {
+        "f32" => true,
+        "f64" => false,
+        other => {
+            return Err(InputError::new_err(format!(
+                "precision={other:?}: expected \"f32\" or \"f64\""
+            )))
+        }
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    let job = move |_tx: mpsc::Sender<()>| {
+        let r = if f32_precision {
+            run_scenario::<f32>(&spec)?
+        } else {
+            run_scenario::<f64>(&spec)?
+        };
+        let csv = report::scenario::timeseries_csv(&r)?;
+        let summary = report::scenario::summary_json(&r);
+        Ok((csv, summary.to_string()))
+    };
+    let (csv, summary) = run_engine(py, cancel, job, |_, ()| Ok(()))?;
+    Ok((PyBytes::new(py, &csv).unbind(), summary))
+}
+
+/// The fault signature matrix as `platoon fsm --json` prints it.
+#[pyfunction]
+#[pyo3(signature = (model, all_relations, add_sensor, remove_sensor))]
+fn fsm(
+    model: Option<String>,
+    all_relations: bool,
+    add_sensor: Vec<String>,
+    remove_sensor: Vec<String>,
+) -> PyResult<String> {
+    let req = platoon::bondgraph::FsmRequest {
+        model,
+        json: true,
+        all_relations,
+        add_sensor,
+        remove_sensor,
+    };
+    platoon::bondgraph::fsm_command(&req).map_err(py_err)
+}
+
+/// `campaign replay DIR --run N [--policy P]` without writing:
+/// `(timeseries.csv bytes, summary.json text, replay JSON text)`.
+#[pyfunction]
+#[pyo3(signature = (dir, run, policy))]
+fn replay(
+    py: Python<'_>,
+    dir: PathBuf,
+    run: u64,
+    policy: Option<String>,
+) -> PyResult<(Py<PyBytes>, String, String)> {
+    use platoon::campaign::replay;
+    use platoon::reconfig::ReconfigurationPolicy;
+    let plan = replay::plan(&dir, run, policy.as_deref()).map_err(py_err)?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let job = move |_tx: mpsc::Sender<()>| {
+        let r = replay::replay(&plan)?;
+        let row: serde_json::Map<String, serde_json::Value> =
+            platoon::campaign::rows::RUNS_COLUMNS
+                .iter()
+                .zip(&r.record)
+                .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
+                .collect();
+        let mismatches: Vec<serde_json::Value> = r
+            .mismatches
+            .iter()
+            .map(|(c, s, p)| serde_json::json!({"column": c, "stored": s, "replayed": p}))
+            .collect();
+        let info = serde_json::json!({
+            "campaign": plan.spec.name,
+            "campaign_sha256": plan.spec.sha256,
+            "source": plan.dir.display().to_string(),
+            "seed": plan.spec.seed,
+            "run": plan.run,
+            "policy": plan.policy.name(),
+            "runs_csv_row": row,
+            "matches_stored_row": r.mismatches.is_empty(),
+            "stored_rows_from_gpu": plan.rows_from_gpu(),
+            "mismatches": mismatches,
+            "adapter": plan.info.adapter,
+        });
+        let csv = report::scenario::timeseries_csv(&r.result)?;
+        let summary = report::scenario::summary_json(&r.result);
+        Ok((csv, summary.to_string(), info.to_string()))
+    };
+    let (csv, summary, info) = run_engine(py, cancel, job, |_, ()| Ok(()))?;
+    Ok((PyBytes::new(py, &csv).unbind(), summary, info))
+}
+
+/// `campaign calibrate FILE --json`: the JSON object's text.
+#[pyfunction]
+#[pyo3(signature = (path, false_alarm_rate, confidence, runs, seed, threads))]
+fn calibrate(
+    py: Python<'_>,
+    path: PathBuf,
+    false_alarm_rate: f64,
+    confidence: f64,
+    runs: Option<u64>,
+    seed: Option<u64>,
+    threads: Option<usize>,
+) -> PyResult<String> {
+    let bytes = read_source(&path).map_err(py_err)?;
+    let mut spec = CampaignSpec::from_bytes(&path, &bytes).map_err(py_err)?;
+    if let Some(r) = runs {
+        spec.runs = r;
+    }
+    if let Some(s) = seed {
+        spec.seed = s;
+    }
+    let cancel = Arc::new(AtomicBool::new(false));
+    let job = move |_tx: mpsc::Sender<()>| {
+        let backend = CpuBackend::new(threads)?;
+        let run = platoon::campaign::calibrate::calibrate_file(
+            &spec,
+            &path,
+            runs.map(|_| "runs"),
+            &backend,
+            false_alarm_rate,
+            confidence,
+        )?;
+        serde_json::to_string_pretty(&run.to_json()?).map_err(|e| Error::Other(e.to_string()))
+    };
+    run_engine(py, cancel, job, |_, ()| Ok(()))
+}
+
+#[pymodule]
+fn _platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("InputError", m.py().get_type::<InputError>())?;
+    m.add("PlatoonError", m.py().get_type::<PlatoonError>())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
+    m.add_function(wrap_pyfunction!(run_campaign, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(fsm, m)?)?;
+    m.add_function(wrap_pyfunction!(replay, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,333 @@
+"""Tests of the `platoon` Python package (run by tests/it/python_package.rs,
+or directly: PLATOON_BIN=target/debug/platoon python -m pytest python/tests -q).
+
+PLATOON_BIN: the CLI binary, for the byte-identity checks against the CLI.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+import platoon
+
+ROOT = Path(__file__).resolve().parents[2]
+QUICK = ROOT / "campaigns" / "quick.toml"
+BIN = os.environ.get("PLATOON_BIN")
+
+# a small, fast campaign: quick.toml's faults, 8 runs of 2 policies, 10 s horizon
+import tomllib  # noqa: E402  (Python 3.11+; the package itself needs 3.9+)
+
+with open(QUICK, "rb") as _f:
+    SMALL = tomllib.load(_f)
+SMALL["campaign"].update(
+    name="small", runs=8, seed=7, duration_s=10.0, policies=["paper", "none"]
+)
+SMALL["faults"]["onset_s"] = [2.0, 6.0]
+
+
+def cli(*args, check=True):
+    if not BIN:
+        pytest.skip("PLATOON_BIN is not set")
+    r = subprocess.run([BIN, "-q", *map(str, args)], capture_output=True, text=True)
+    if check and r.returncode != 0:
+        raise AssertionError(f"{args}: exit {r.returncode}: {r.stderr}")
+    return r
+
+
+def test_run_campaign_from_a_path_gives_typed_frames(tmp_path):
+    res = platoon.run_campaign(QUICK, runs=6, backend="cpu", out=tmp_path / "q", progress=False)
+    assert res.out == tmp_path / "q"
+    runs, faults, summary = res.runs, res.faults, res.summary
+    pols = ["paper", "none", "free-faulty-only", "remove-vehicle"]
+    assert len(runs) == 6 * len(pols)
+    assert list(runs["run"]) == [r for r in range(6) for _ in pols]
+    assert list(runs["policy"].astype(str)) == pols * 6
+    assert str(runs["run"].dtype) == "int64"
+    for c in ("collision", "lane_departure", "false_alarm"):
+        assert runs[c].dtype == bool, c
+    for c in ("progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m"):
+        assert runs[c].dtype == "float64", c
+    for c in ("vehicles_removed", "faults_injected", "faults_detected", "wheels_freed"):
+        assert str(runs[c].dtype) == "int64", c
+    assert str(runs["outcome"].dtype) == "category"
+    # one fault per platoon in quick.toml
+    assert len(faults) == 6 and (runs["faults_injected"] == 1).all()
+    assert faults["magnitude"].dtype == "float64"
+    assert set(summary.columns) == {"policy", "metric", "estimate", "ci_low", "ci_high", "n"}
+    sj = res.summary_json
+    assert set(sj["policies"]) == set(pols)
+    # the summary's success counts are those of the runs frame
+    for p in pols:
+        ok = runs[(runs["policy"] == p) & runs["outcome"].isin(["nominal", "degraded"])]
+        row = summary[(summary["policy"] == p) & (summary["metric"] == "success")].iloc[0]
+        assert row["n"] == 6
+        assert row["estimate"] == pytest.approx(len(ok) / 6)
+
+
+def test_a_dict_campaign_is_stored_as_toml_and_equals_the_file(tmp_path):
+    res = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "d", progress=False)
+    stored = (res.out / "campaign.toml").read_text()
+    assert 'name = "small"' in stored
+    f = tmp_path / "small.toml"
+    f.write_text(stored)
+    again = platoon.run_campaign(f, backend="cpu", out=tmp_path / "f", progress=False)
+    assert (again.out / "runs.csv").read_bytes() == (res.out / "runs.csv").read_bytes()
+    assert len(res.runs) == 8 * 2
+
+
+def test_runs_csv_is_byte_identical_to_the_cli(tmp_path):
+    f = tmp_path / "small.toml"
+    f.write_text(
+        platoon._platoon.toml_of_json(__import__("json").dumps(SMALL))
+    )
+    cli("campaign", "run", f, "--backend", "cpu", "--out", tmp_path / "cli")
+    res = platoon.run_campaign(f, backend="cpu", out=tmp_path / "py", progress=False)
+    for name in ("runs.csv", "faults.csv", "summary.csv", "campaign.toml"):
+        assert (res.out / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+
+
+def test_out_none_is_a_temporary_folder_kept_by_the_result():
+    res = platoon.run_campaign(SMALL, runs=2, backend="cpu", progress=False)
+    out = res.out
+    assert (out / "runs.csv").exists()
+    del res
+    import gc
+
+    gc.collect()
+    assert not out.exists()
+
+
+def test_progress_callable_sees_every_chunk(tmp_path):
+    seen = []
+    platoon.run_campaign(
+        SMALL, backend="cpu", out=tmp_path / "p", chunk=2, progress=lambda d, t, r: seen.append((d, t, r))
+    )
+    assert seen == [(0, 8, 0), (2, 8, 0), (4, 8, 0), (6, 8, 0), (8, 8, 0)]
+
+
+def test_polars(tmp_path):
+    pl = pytest.importorskip("polars")
+    res = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "pl", progress=False)
+    t = res.to_polars()
+    assert t["runs"].height == 4 and t["runs"]["collision"].dtype == pl.Boolean
+
+
+def test_a_bad_file_is_an_input_error_with_line_and_column(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('[campaign]\nname = "x"\nruns = 4\nseed = 1\nduration_s = 5.0\nbogus = 3\n')
+    with pytest.raises(platoon.InputError) as e:
+        platoon.run_campaign(f, out=tmp_path / "o", progress=False)
+    assert isinstance(e.value, ValueError)
+    msg = str(e.value)
+    # the CLI's message, file:line:col first
+    assert msg.startswith(f"{f}:6:1"), msg
+    assert not (tmp_path / "o").exists()
+    r = cli("campaign", "run", f, "--out", tmp_path / "o2", check=False)
+    assert r.returncode == 2 and msg in r.stderr
+    # a dict names <dict>
+    bad = {"campaign": dict(SMALL["campaign"], runs=-1)}
+    with pytest.raises(platoon.InputError, match=r"^<dict>:\d+:\d+"):
+        platoon.run_campaign(bad, progress=False)
+    with pytest.raises(platoon.InputError, match="cannot read"):
+        platoon.run_campaign(tmp_path / "missing.toml", progress=False)
+
+
+@pytest.mark.parametrize(
+    "kwargs, what",
+    [
+        ({"runs": 0}, "runs=0"),
+        ({"runs": -3}, "runs=-3"),
+        ({"runs": 1.5}, "runs=1.5"),
+        ({"seed": -1}, "seed=-1"),
+        ({"threads": 0}, "threads=0"),
+        ({"threads": 2000}, "threads=2000"),
+        ({"backend": "tpu"}, "backend='tpu'"),
+        ({"chunk": -1}, "chunk=-1"),
+        ({"chunk": 2_000_000}, "chunk=2000000"),
+        ({"resume": True}, "resume=True needs out"),
+    ],
+)
+def test_bad_arguments_are_input_errors_naming_them(kwargs, what):
+    with pytest.raises(platoon.InputError) as e:
+        platoon.run_campaign(SMALL, progress=False, **kwargs)
+    assert what in str(e.value)
+
+
+def test_an_existing_out_folder_is_refused_and_left_alone(tmp_path):
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "keep").write_text("x")
+    with pytest.raises(platoon.InputError, match="exists already"):
+        platoon.run_campaign(SMALL, out=tmp_path / "o", progress=False)
+    assert [p.name for p in (tmp_path / "o").iterdir()] == ["keep"]
+
+
+def test_scenario_frame_and_summary():
+    df, s = platoon.scenario("faulty", duration=3.0)
+    assert len(df) > 100 and "t" in df.columns
+    assert all(str(t) == "float64" for t in df.dtypes)
+    assert df["t"].iloc[-1] == pytest.approx(3.0, abs=0.02)
+    assert s["scenario"] == "faulty" and "outcome" in s
+    df32, _ = platoon.scenario("normal", duration=1.0, precision="f32", dt=0.0005)
+    assert len(df32) > 10
+
+
+@pytest.mark.parametrize(
+    "call, exc, what",
+    [
+        (lambda: platoon.scenario("faulty", bogus=1), TypeError, "bogus"),
+        (lambda: platoon.scenario("sideways"), platoon.InputError, "sideways"),
+        (lambda: platoon.scenario("normal", precision="f16"), platoon.InputError, "precision"),
+        (lambda: platoon.scenario("normal", dt=-1.0), platoon.InputError, "dt"),
+        (lambda: platoon.scenario("normal", duration="long"), platoon.InputError, "duration"),
+        (lambda: platoon.fsm("no_such_model"), platoon.InputError, "no_such_model"),
+        (lambda: platoon.fsm(add_sensor=[3]), platoon.InputError, "add_sensor"),
+    ],
+)
+def test_bad_options(call, exc, what):
+    with pytest.raises(exc) as e:
+        call()
+    assert what in str(e.value)
+
+
+def test_fsm_matches_the_cli():
+    df = platoon.fsm()
+    assert df.index.name == "relation" and df.columns.name == "component"
+    assert set(df.values.ravel()) <= {0, 1}
+    if BIN:
+        import json
+
+        j = json.loads(cli("fsm", "--json").stdout)
+        assert list(df.index) == j["residuals"] and list(df.columns) == j["components"]
+        assert df.values.T.tolist() == j["matrix"]
+    more = platoon.fsm(all_relations=True)
+    assert len(more) >= len(df)
+
+
+def test_replay_equals_the_stored_row(tmp_path):
+    res = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "r", progress=False)
+    df, s = platoon.replay(res.out, 3, "none")
+    assert s["replay"]["matches_stored_row"] and s["replay"]["run"] == 3
+    row = res.runs[(res.runs["run"] == 3) & (res.runs["policy"] == "none")].iloc[0]
+    assert s["outcome"] == row["outcome"]
+    assert len(df) > 10
+    with pytest.raises(platoon.InputError):
+        platoon.replay(res.out, 99)
+
+
+def test_calibrate_equals_the_cli(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text(platoon._platoon.toml_of_json(__import__("json").dumps(SMALL)))
+    j = platoon.calibrate(f, false_alarm_rate=0.3, confidence=0.9, runs=12)
+    assert j["runs"] == 12 and j["r1"] > 0 and "detection" in j
+    if BIN:
+        import json
+
+        r = cli("campaign", "calibrate", f, "--false-alarm-rate", "0.3", "--confidence", "0.9",
+                "--runs", "12", "--json")
+        assert json.loads(r.stdout) == j
+    with pytest.raises(platoon.InputError, match="false_alarm_rate"):
+        platoon.calibrate(f, false_alarm_rate=1.5)
+    with pytest.raises(platoon.InputError, match="too few runs"):
+        platoon.calibrate(f, false_alarm_rate=0.001, runs=5)
+
+
+def test_the_gil_is_released_while_the_engine_runs(tmp_path):
+    count = [0]
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+            time.sleep(0.001)
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        started = time.monotonic()
+        seen = []
+
+        def progress(d, tot, r):
+            seen.append(count[0])
+
+        platoon.run_campaign(
+            SMALL, runs=16, chunk=4, backend="cpu", threads=1, out=tmp_path / "g", progress=progress
+        )
+        elapsed = time.monotonic() - started
+    finally:
+        stop.set()
+        t.join()
+    # the other thread ran all along (about one increment per ms), not only
+    # in the moments the waiting thread held the GIL to call progress()
+    assert elapsed > 0.5, elapsed
+    assert count[0] >= 0.25 * elapsed * 1000, (count[0], elapsed, seen)
+
+
+INTERRUPTED = textwrap.dedent(
+    """
+    import sys, platoon
+    seen = []
+    def progress(d, t, r):
+        print(f"chunk {d}", flush=True)
+    try:
+        platoon.run_campaign(sys.argv[1], runs=int(sys.argv[3]), backend="cpu", threads=1,
+                             out=sys.argv[2], chunk=2, progress=progress)
+    except KeyboardInterrupt as e:
+        print("KeyboardInterrupt", e, flush=True)
+        sys.exit(42)
+    print("finished", flush=True)
+    """
+)
+
+
+def test_ctrl_c_raises_keyboard_interrupt_and_resume_completes(tmp_path):
+    f = tmp_path / "k.toml"
+    f.write_text(platoon._platoon.toml_of_json(__import__("json").dumps(SMALL)))
+    runs = 40
+    out = tmp_path / "k"
+    p = subprocess.Popen(
+        [sys.executable, "-c", INTERRUPTED, str(f), str(out), str(runs)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    lines = []
+    # wait for the first computed chunk, then Ctrl-C
+    for line in p.stdout:
+        lines.append(line.strip())
+        if line.startswith("chunk ") and line.strip() != "chunk 0":
+            break
+    p.send_signal(signal.SIGINT)
+    rest, _ = p.communicate(timeout=120)
+    lines += rest.split("\n")
+    assert p.returncode == 42, lines
+    assert any(l.startswith("KeyboardInterrupt") for l in lines), lines
+    assert not out.exists()
+    staging = tmp_path / ".k.partial"
+    chunks = sorted((staging / "chunks").glob("*.runs.csv"))
+    assert 1 <= len(chunks) < runs // 2, chunks
+    res = platoon.run_campaign(f, runs=runs, backend="cpu", out=out, chunk=2, resume=True, progress=False)
+    ref = platoon.run_campaign(f, runs=runs, backend="cpu", out=tmp_path / "ref", progress=False)
+    assert (res.out / "runs.csv").read_bytes() == (ref.out / "runs.csv").read_bytes()
+    assert (res.out / "faults.csv").read_bytes() == (ref.out / "faults.csv").read_bytes()
+    # a finished folder of the same campaign is returned as it is
+    again = platoon.run_campaign(f, runs=runs, backend="cpu", out=out, resume=True, progress=False)
+    assert (again.out / "runs.csv").read_bytes() == (ref.out / "runs.csv").read_bytes()
+
+
+def test_compare_policies_example_runs(tmp_path):
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "cmp.png"
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "python" / "compare_policies.py"),
+         "--campaign", str(ROOT / "campaigns" / "quick.toml"), "--runs", "4", "--png", str(png)],
+        capture_output=True, text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "paper" in r.stdout
