@@ -125,9 +125,9 @@ fn open_backend(kind: &str, threads: Option<usize>) -> platoon::Result<Box<dyn B
 
 #[cfg(feature = "gpu")]
 fn gpu_backend(require_hardware: bool) -> platoon::Result<Box<dyn Backend>> {
-    Ok(Box::new(
-        platoon::engine::gpu_backend::GpuBackend::new(require_hardware)?,
-    ))
+    Ok(Box::new(platoon::engine::gpu_backend::GpuBackend::new(
+        require_hardware,
+    )?))
 }
 
 #[cfg(not(feature = "gpu"))]
@@ -352,12 +352,11 @@ fn replay(
     let cancel = Arc::new(AtomicBool::new(false));
     let job = move |_tx: mpsc::Sender<()>| {
         let r = replay::replay(&plan)?;
-        let row: serde_json::Map<String, serde_json::Value> =
-            platoon::campaign::rows::RUNS_COLUMNS
-                .iter()
-                .zip(&r.record)
-                .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
-                .collect();
+        let row: serde_json::Map<String, serde_json::Value> = platoon::campaign::rows::RUNS_COLUMNS
+            .iter()
+            .zip(&r.record)
+            .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
+            .collect();
         let mismatches: Vec<serde_json::Value> = r
             .mismatches
             .iter()

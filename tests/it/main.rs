@@ -22,6 +22,7 @@ mod merge;
 mod philox;
 mod platoon_control;
 mod precision_energy;
+mod python_package;
 mod replay;
 mod report_browser;
 mod scenarios;
