@@ -21,7 +21,14 @@ fn pytest_suite_of_the_python_package_passes() {
     };
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = Command::new(&python)
-        .args(["-m", "pytest", "python/tests/test_api.py", "-q", "-p", "no:cacheprovider"])
+        .args([
+            "-m",
+            "pytest",
+            "python/tests/test_api.py",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+        ])
         .current_dir(root)
         .env("PLATOON_BIN", env!("CARGO_BIN_EXE_platoon"))
         .env("PYTHONDONTWRITEBYTECODE", "1")
@@ -32,7 +39,11 @@ fn pytest_suite_of_the_python_package_passes() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(out.status.success(), "pytest failed ({}):\n{text}", out.status);
+    assert!(
+        out.status.success(),
+        "pytest failed ({}):\n{text}",
+        out.status
+    );
     // every test ran: none skipped (PLATOON_BIN is set, polars and
     // matplotlib are installed by .ci/run)
     assert!(!text.contains("skipped"), "pytest skipped tests:\n{text}");
