@@ -2,13 +2,13 @@
 //!
 //! Shards are checked (one campaign file, seed, run count and shard count; no
 //! duplicate, no missing shard; contiguous run ranges), their `runs.csv` and
-//! `faults.csv` are concatenated in shard order, and every statistic is
+//! `faults.csv` (or their Parquet files) are concatenated in shard order, and every statistic is
 //! recomputed from the rows in run order, exactly as the unsharded run
 //! computes it: integer counts, sums in the same order, quantiles from all
 //! the values. The rows carry every figure the summary needs (shortest
 //! round-trip decimal floats), so nothing is approximated.
 
-use super::rows::{concatenate, parse_runs, FAULTS_COLUMNS, RUNS_COLUMNS};
+use super::rows::{concatenate, parse_runs, Format, FAULTS_COLUMNS, RUNS_COLUMNS};
 use super::runner::{shard_range, CampaignResult};
 use super::spec::CampaignSpec;
 use super::summary::Aggregator;
@@ -29,6 +29,8 @@ pub struct ShardInfo {
     pub backend: String,
     pub adapter: String,
     pub seconds: f64,
+    /// The row files it holds (from its manifest).
+    pub format: Format,
 }
 
 fn bad(msg: String) -> Error {
@@ -36,8 +38,22 @@ fn bad(msg: String) -> Error {
 }
 
 /// The files of a campaign output that a merge reads: each must be listed
-/// in its manifest.
-pub const MERGED_INPUTS: [&str; 4] = ["campaign.toml", "runs.csv", "faults.csv", "summary.json"];
+/// in its manifest, and one of the [`ROW_FILES`] pairs too.
+pub const MERGED_INPUTS: [&str; 2] = ["campaign.toml", "summary.json"];
+
+/// The row files' pairs: the CSVs and the Parquet files; a campaign output
+/// holds one pair or both (`--format`).
+pub const ROW_FILES: [[&str; 2]; 2] = [
+    ["runs.csv", "faults.csv"],
+    ["runs.parquet", "faults.parquet"],
+];
+
+/// The format of a verified manifest's row files.
+pub fn manifest_format(manifest: &serde_json::Value) -> Option<Format> {
+    let files = manifest["files"].as_object()?;
+    let has = |pair: [&str; 2]| pair.iter().all(|n| files.contains_key(*n));
+    Format::of(has(ROW_FILES[0]), has(ROW_FILES[1]))
+}
 
 /// Verifies a campaign output folder against its `manifest.json`: every
 /// file listed there exists with its size and SHA-256, and the files a merge
@@ -72,6 +88,12 @@ pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
                 dir.display()
             )));
         }
+    }
+    if manifest_format(&v).is_none() {
+        return Err(bad(format!(
+            "{}: {MANIFEST} lists neither runs.csv and faults.csv nor runs.parquet and faults.parquet",
+            dir.display()
+        )));
     }
     for (name, want) in files {
         let plain = Path::new(name)
@@ -169,6 +191,7 @@ pub fn shard_info(dir: &Path) -> Result<ShardInfo> {
         backend: v["backend"]["kind"].as_str().unwrap_or("").to_string(),
         adapter: v["backend"]["adapter"].as_str().unwrap_or("").to_string(),
         seconds: v["seconds"].as_f64().unwrap_or(0.0),
+        format: manifest_format(&manifest).unwrap_or_default(),
     })
 }
 
@@ -288,9 +311,24 @@ pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
     crate::report::check_out_free(out)
 }
 
+/// The format a merge writes by default: that of its shards (the union of
+/// their formats when they differ).
+pub fn default_format(shards: &[ShardInfo]) -> Format {
+    let mut it = shards.iter().map(|s| s.format);
+    let first = it.next().unwrap_or_default();
+    it.fold(first, Format::union)
+}
+
 /// Merges shards (from [`shard_info`], so verified against their manifests)
-/// into `out`; returns the campaign and the merged result.
-pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, CampaignResult)> {
+/// into `out`, writing the row files of `format`; returns the campaign and
+/// the merged result. Each shard's rows are read from its CSVs when it has
+/// them, else from its Parquet files.
+pub fn merge(
+    shards: Vec<ShardInfo>,
+    out: &OutputDir,
+    format: Format,
+) -> Result<(CampaignSpec, CampaignResult)> {
+    super::rows::require_format(format)?;
     let shards = check_shards(shards)?;
     let first = &shards[0];
     let toml_path = first.dir.join("campaign.toml");
@@ -309,19 +347,29 @@ pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, C
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;
-        for (draw, rows) in parse_runs(
-            &s.dir.join("runs.csv"),
-            &s.dir.join("faults.csv"),
-            s.range,
-            &spec.policies,
-        )? {
+        let (rn, fname) = s.format.sources();
+        for (draw, rows) in
+            parse_runs(&s.dir.join(rn), &s.dir.join(fname), s.range, &spec.policies)?
+        {
             agg.add_run(&draw, &rows);
         }
     }
-    let runs: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("runs.csv")).collect();
-    let faults: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("faults.csv")).collect();
-    concatenate(out, "runs.csv", &RUNS_COLUMNS, &runs)?;
-    concatenate(out, "faults.csv", &FAULTS_COLUMNS, &faults)?;
+    let runs: Vec<PathBuf> = shards
+        .iter()
+        .map(|s| s.dir.join(s.format.sources().0))
+        .collect();
+    let faults: Vec<PathBuf> = shards
+        .iter()
+        .map(|s| s.dir.join(s.format.sources().1))
+        .collect();
+    if format.csv() {
+        concatenate(out, "runs.csv", &RUNS_COLUMNS, &runs)?;
+        concatenate(out, "faults.csv", &FAULTS_COLUMNS, &faults)?;
+    }
+    if format.parquet() {
+        let ident = super::rows::identity(&spec, (1, 1), (0, spec.runs));
+        super::rows::write_parquet_pair(out, &ident, &runs, &faults)?;
+    }
     let kinds: std::collections::BTreeSet<&str> =
         shards.iter().map(|s| s.backend.as_str()).collect();
     let adapters: std::collections::BTreeSet<&str> =

@@ -1,12 +1,14 @@
 //! Monte Carlo fault campaigns: the campaign file ([`spec`]), the random
 //! draws of each run ([`sampling`]), the per-run rows ([`metrics`]; their
-//! CSV formats, written and read, in [`rows`]), the
+//! CSV formats, written and read, in [`rows`], and their Parquet form), the
 //! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
 
 pub mod calibrate;
 pub mod estimate;
 pub mod merge;
 pub mod metrics;
+#[cfg(feature = "parquet")]
+pub mod parquet;
 pub mod replay;
 pub mod rows;
 pub mod runner;

@@ -199,7 +199,8 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     result.mission.diverged = lane.diverged || reference.diverged;
     result.outcome = row.outcome;
     let record = runs_record(&row);
-    let runs_csv = plan.dir.join("runs.csv");
+    // runs.csv, or runs.parquet in an output written with --format parquet
+    let runs_csv = plan.dir.join(plan.info.format.sources().0);
     let stored = stored_row(&runs_csv, plan.run, plan.policy)?.ok_or_else(|| {
         Error::usage(format!(
             "{}: no row for run {} and policy {}",

@@ -17,40 +17,181 @@ fn bad(msg: String) -> Error {
     Error::Usage(msg)
 }
 
-/// The columns of `runs.csv`: one row per (run, policy).
-pub const RUNS_COLUMNS: [&str; 16] = [
-    "run",
-    "policy",
-    "outcome",
-    "collision",
-    "lane_departure",
-    "progress_ratio",
-    "vehicles_removed",
-    "faults_injected",
-    "faults_detected",
-    "first_detection_delay_s",
-    "false_alarm",
-    "wheels_freed",
-    "cases",
-    "min_gap_m",
-    "max_abs_y_m",
-    "fault_delays_s",
-];
+/// A column's type in `runs.parquet` / `faults.parquet`: what its CSV
+/// cell's text is parsed into (and formatted back from, to the same text).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColType {
+    /// UINT_64 (INT64): a decimal integer.
+    U64,
+    /// UINT_32 (INT32): a decimal integer.
+    U32,
+    /// BOOLEAN: `1` or `0`.
+    Bool,
+    /// DOUBLE, the value the (shortest round-trip) text denotes; an empty
+    /// cell is null.
+    F64,
+    /// UTF8 (STRING logical type), dictionary-encoded; an empty cell is null.
+    Str,
+    /// LIST of DOUBLE from `;`-joined entries, an empty entry a null
+    /// element; the column named gives the list's length (an empty cell is
+    /// one null element when it says 1, no element when it says 0).
+    F64List { len: &'static str },
+}
 
-/// The columns of `faults.csv`: one row per injected fault.
-pub const FAULTS_COLUMNS: [&str; 11] = [
-    "run",
-    "vehicle",
-    "wheel",
-    "component",
-    "profile",
-    "magnitude",
-    "onset_s",
-    "sensor_mode",
-    "ramp_s",
-    "period_s",
-    "duty",
-];
+/// One column of `runs.csv` / `faults.csv` (and of their Parquet files):
+/// its name, its Parquet type and its unit (docs/interface.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Column {
+    pub name: &'static str,
+    pub ty: ColType,
+    pub unit: &'static str,
+}
+
+const fn col(name: &'static str, ty: ColType, unit: &'static str) -> Column {
+    Column { name, ty, unit }
+}
+
+const fn names<const N: usize>(cols: [Column; N]) -> [&'static str; N] {
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = cols[i].name;
+        i += 1;
+    }
+    out
+}
+
+/// The columns of `runs.csv` and `runs.parquet`: one row per (run, policy).
+/// A new column is one line here (and its cell in [`runs_record`]).
+pub const RUNS_SCHEMA: [Column; 16] = {
+    use ColType::*;
+    [
+        col("run", U64, "index"),
+        col("policy", Str, "name"),
+        col("outcome", Str, "class"),
+        col("collision", Bool, "1/0"),
+        col("lane_departure", Bool, "1/0"),
+        col("progress_ratio", F64, "-"),
+        col("vehicles_removed", U32, "count"),
+        col("faults_injected", U32, "count"),
+        col("faults_detected", U32, "count"),
+        col("first_detection_delay_s", F64, "s"),
+        col("false_alarm", Bool, "1/0"),
+        col("wheels_freed", U32, "count"),
+        col("cases", Str, "labels"),
+        col("min_gap_m", F64, "m"),
+        col("max_abs_y_m", F64, "m"),
+        col(
+            "fault_delays_s",
+            F64List {
+                len: "faults_injected",
+            },
+            "s",
+        ),
+    ]
+};
+
+/// The columns of `faults.csv` and `faults.parquet`: one row per injected
+/// fault. A new column is one line here (and its cell in [`fault_records`]).
+pub const FAULTS_SCHEMA: [Column; 11] = {
+    use ColType::*;
+    [
+        col("run", U64, "index"),
+        col("vehicle", U32, "number"),
+        col("wheel", U32, "number"),
+        col("component", Str, "name"),
+        col("profile", Str, "name"),
+        col("magnitude", F64, "see docs/interface.md"),
+        col("onset_s", F64, "s"),
+        col("sensor_mode", Str, "name"),
+        col("ramp_s", F64, "s"),
+        col("period_s", F64, "s"),
+        col("duty", F64, "-"),
+    ]
+};
+
+/// The column names of `runs.csv`, from [`RUNS_SCHEMA`].
+pub const RUNS_COLUMNS: [&str; 16] = names(RUNS_SCHEMA);
+
+/// The column names of `faults.csv`, from [`FAULTS_SCHEMA`].
+pub const FAULTS_COLUMNS: [&str; 11] = names(FAULTS_SCHEMA);
+
+/// Which row files a campaign output holds: `runs.csv` and `faults.csv`,
+/// `runs.parquet` and `faults.parquet`, or both pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Format {
+    #[default]
+    Csv,
+    Parquet,
+    Both,
+}
+
+impl Format {
+    pub const ALL: [Format; 3] = [Format::Csv, Format::Parquet, Format::Both];
+
+    /// `csv`, `parquet` or `both`, as `--format` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Parquet => "parquet",
+            Format::Both => "both",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Format> {
+        Format::ALL.into_iter().find(|f| f.name() == s)
+    }
+
+    /// Writes (or holds) `runs.csv` and `faults.csv`.
+    pub fn csv(self) -> bool {
+        matches!(self, Format::Csv | Format::Both)
+    }
+
+    /// Writes (or holds) `runs.parquet` and `faults.parquet`.
+    pub fn parquet(self) -> bool {
+        matches!(self, Format::Parquet | Format::Both)
+    }
+
+    /// The format of a folder that holds the CSV pair (`csv`) and/or the
+    /// Parquet pair (`parquet`); `None` when it holds neither.
+    pub fn of(csv: bool, parquet: bool) -> Option<Format> {
+        match (csv, parquet) {
+            (true, true) => Some(Format::Both),
+            (true, false) => Some(Format::Csv),
+            (false, true) => Some(Format::Parquet),
+            (false, false) => None,
+        }
+    }
+
+    /// The union of two formats.
+    pub fn union(self, o: Format) -> Format {
+        Format::of(self.csv() || o.csv(), self.parquet() || o.parquet()).unwrap_or_default()
+    }
+
+    /// The file names of this format's runs table and faults table that a
+    /// reader takes: the CSVs when present.
+    pub fn sources(self) -> (&'static str, &'static str) {
+        if self.csv() {
+            ("runs.csv", "faults.csv")
+        } else {
+            ("runs.parquet", "faults.parquet")
+        }
+    }
+}
+
+/// Whether this build writes and reads Parquet (the `parquet` feature).
+pub const PARQUET_BUILT: bool = cfg!(feature = "parquet");
+
+/// `--format parquet|both` in a build without the `parquet` feature.
+pub fn require_format(f: Format) -> Result<()> {
+    if f.parquet() && !PARQUET_BUILT {
+        return Err(bad(format!(
+            "--format {}: this platoon was built without the `parquet` feature",
+            f.name()
+        )));
+    }
+    Ok(())
+}
 
 /// A `runs.csv` record of one row.
 pub fn runs_record(r: &RunMetrics) -> [String; 16] {
@@ -125,6 +266,22 @@ pub(crate) fn csv_bytes<const N: usize>(
     }
     w.into_inner()
         .map_err(|e| Error::Other(format!("CSV: {e}")))
+}
+
+/// The records of a table file of `cols`: a CSV, or a Parquet file (by its
+/// `.parquet` extension) read back as the CSV's text.
+pub(crate) fn read_table(path: &Path, cols: &[Column]) -> Result<Vec<csv::StringRecord>> {
+    if path.extension().is_some_and(|e| e == "parquet") {
+        #[cfg(feature = "parquet")]
+        return super::parquet::read_records(path, cols);
+        #[cfg(not(feature = "parquet"))]
+        return Err(bad(format!(
+            "{}: this platoon was built without the `parquet` feature",
+            path.display()
+        )));
+    }
+    let header: Vec<&str> = cols.iter().map(|c| c.name).collect();
+    read_csv(path, &header)
 }
 
 fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
@@ -264,8 +421,8 @@ pub(crate) fn parse_runs(
     range: (u64, u64),
     policies: &[Policy],
 ) -> Result<Vec<(RunDraw, Vec<RunMetrics>)>> {
-    let rows = read_csv(rp, &RUNS_COLUMNS)?;
-    let faults = read_csv(fp, &FAULTS_COLUMNS)?;
+    let rows = read_table(rp, &RUNS_SCHEMA)?;
+    let faults = read_table(fp, &FAULTS_SCHEMA)?;
     let per_run = policies.len();
     let expected = (range.1 - range.0) as usize * per_run;
     if rows.len() != expected {
@@ -345,7 +502,21 @@ pub(crate) fn concatenate(
     w.write_all(&h.into_inner().map_err(|e| Error::Other(e.to_string()))?)
         .map_err(|e| Error::io(name, e))?;
     for part in parts {
-        append_body(&mut w, part)?;
+        if part.extension().is_some_and(|e| e == "parquet") {
+            // a Parquet shard's rows, written as the CSV writes them
+            let cols: &[Column] = if header == RUNS_COLUMNS {
+                &RUNS_SCHEMA
+            } else {
+                &FAULTS_SCHEMA
+            };
+            let mut cw = csv::Writer::from_writer(&mut w);
+            for r in read_table(part, cols)? {
+                cw.write_record(&r).map_err(csv_err)?;
+            }
+            cw.flush().map_err(|e| Error::io(name, e))?;
+        } else {
+            append_body(&mut w, part)?;
+        }
     }
     let f = w
         .into_inner()
@@ -356,6 +527,13 @@ pub(crate) fn concatenate(
 /// The `runs.csv` record of (`run`, `policy`) in `path`, as written (the
 /// fields' text), or `None` when the file has no such row. Streams the file.
 pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
+    let (run_s, pol) = (run.to_string(), policy.name());
+    if path.extension().is_some_and(|e| e == "parquet") {
+        return Ok(read_table(path, &RUNS_SCHEMA)?
+            .into_iter()
+            .find(|r| &r[0] == run_s.as_str() && &r[1] == pol)
+            .map(|r| r.iter().map(String::from).collect()));
+    }
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
     let h: Vec<String> = rdr
@@ -367,7 +545,6 @@ pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<St
     if h != RUNS_COLUMNS {
         return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
     }
-    let (run_s, pol) = (run.to_string(), policy.name());
     for r in rdr.records() {
         let r = r.map_err(|e| Error::Input {
             path: path.to_path_buf(),
@@ -380,4 +557,60 @@ pub fn stored_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<St
         }
     }
     Ok(None)
+}
+
+/// The campaign's identity as Parquet file metadata (`platoon.KEY`):
+/// campaign name, campaign file SHA-256, seed, the campaign's run count,
+/// the shard `k/n` and the run range `[start, end)` of the rows.
+pub(crate) fn identity(
+    spec: &super::CampaignSpec,
+    shard: (u64, u64),
+    range: (u64, u64),
+) -> Vec<(&'static str, String)> {
+    vec![
+        ("campaign", spec.name.clone()),
+        ("campaign_sha256", spec.sha256.clone()),
+        ("seed", spec.seed.to_string()),
+        ("campaign_runs", spec.runs.to_string()),
+        ("shard", format!("{}/{}", shard.0, shard.1)),
+        ("run_range", format!("[{}, {}]", range.0, range.1)),
+    ]
+}
+
+/// Writes `runs.parquet` and `faults.parquet` into `out` from the parts of
+/// each table (CSV or Parquet files), streaming, one row group per part (or
+/// per 65,536 rows), `identity` in each file's metadata.
+pub(crate) fn write_parquet_pair(
+    out: &OutputDir,
+    identity: &[(&str, String)],
+    run_parts: &[PathBuf],
+    fault_parts: &[PathBuf],
+) -> Result<()> {
+    #[cfg(feature = "parquet")]
+    {
+        let with_table = |t: &'static str| {
+            let mut v = identity.to_vec();
+            v.push(("table", t.to_string()));
+            v
+        };
+        super::parquet::write(
+            out,
+            "runs.parquet",
+            &RUNS_SCHEMA,
+            &with_table("runs"),
+            run_parts,
+        )?;
+        super::parquet::write(
+            out,
+            "faults.parquet",
+            &FAULTS_SCHEMA,
+            &with_table("faults"),
+            fault_parts,
+        )
+    }
+    #[cfg(not(feature = "parquet"))]
+    {
+        let _ = (out, identity, run_parts, fault_parts);
+        require_format(Format::Parquet)
+    }
 }

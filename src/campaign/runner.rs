@@ -24,6 +24,8 @@ pub struct RunOptions {
     pub chunk_runs: usize,
     /// Continue an interrupted run from its complete chunks.
     pub resume: bool,
+    /// Which row files to write (CSV, Parquet or both).
+    pub format: rows::Format,
 }
 
 /// What a finished campaign produced.
@@ -86,12 +88,34 @@ pub fn check_resumable(spec: &CampaignSpec, out: &OutputDir) -> Result<()> {
     }
 }
 
+/// For `--resume`, before the staging folder `staging` is opened (and its
+/// lock written): an interrupted run whose `progress.json` names another
+/// `--format` than `format` is refused, nothing written.
+pub fn check_resume_format(staging: &std::path::Path, format: rows::Format) -> Result<()> {
+    let Ok(bytes) = std::fs::read(staging.join("progress.json")) else {
+        return Ok(());
+    };
+    let Ok(old) = serde_json::from_slice::<serde_json::Value>(&bytes) else {
+        return Ok(());
+    };
+    let was = old["format"].as_str().unwrap_or("csv");
+    if old.is_object() && was != format.name() {
+        return Err(Error::Usage(format!(
+            "--format {}: the interrupted run in {} was started with --format {was}; resume it with that format; nothing was written",
+            format.name(),
+            staging.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs the campaign's runs (or its shard) on `backend` into `out`.
 ///
 /// Each chunk of runs is written durably to `chunks/` in the staging folder
 /// (temporary name, fsync, rename); with `opts.resume`, complete chunks left
 /// by an interrupted run are read back instead of recomputed. At the end the
-/// chunks are concatenated into `runs.csv` and `faults.csv`.
+/// chunks are concatenated into `runs.csv` and `faults.csv` and/or
+/// converted into `runs.parquet` and `faults.parquet` (`opts.format`).
 /// `progress(done, total, resumed)` is called after each chunk (`resumed`:
 /// how many of the `done` runs were read back rather than computed by this
 /// process); `cancel` stops between chunks with [`Error::Interrupted`].
@@ -112,7 +136,8 @@ pub fn run_campaign(
     } else {
         (backend.preferred_batch() / (spec.policies.len() + 1)).max(1)
     } as u64;
-    let state = serde_json::json!({
+    rows::require_format(opts.format)?;
+    let mut state = serde_json::json!({
         "campaign_sha256": spec.sha256,
         "seed": spec.seed,
         "runs": spec.runs,
@@ -120,15 +145,20 @@ pub fn run_campaign(
         "chunk_runs": chunk,
         "policies": spec.policies.iter().map(|p| p.name()).collect::<Vec<_>>(),
     });
+    // only when not the default, so that a CSV run's state is as before
+    if opts.format != rows::Format::Csv {
+        state["format"] = opts.format.name().into();
+    }
     let state_path = out.path("progress.json");
     if opts.resume && state_path.exists() {
         let old: serde_json::Value = std::fs::read(&state_path)
             .ok()
             .and_then(|b| serde_json::from_slice(&b).ok())
             .unwrap_or_default();
+        check_resume_format(out.staging(), opts.format)?;
         if old != state {
             return Err(Error::Usage(format!(
-                "cannot resume from {}: it was started with another campaign, seed, run count, shard, chunk size or policy list ({old} vs {state})",
+                "cannot resume from {}: it was started with another campaign, seed, run count, shard, chunk size, policy list or format ({old} vs {state})",
                 out.staging().display()
             )));
         }
@@ -193,8 +223,15 @@ pub fn run_campaign(
         start = end;
         progress(start - range.start, total, resumed);
     }
-    rows::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
-    rows::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    if opts.format.csv() {
+        rows::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
+        rows::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    }
+    if opts.format.parquet() {
+        let shard = opts.shard.unwrap_or((1, 1));
+        let ident = rows::identity(spec, shard, (range.start, range.end));
+        rows::write_parquet_pair(out, &ident, &run_parts, &fault_parts)?;
+    }
     std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
     std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
     Ok(CampaignResult {

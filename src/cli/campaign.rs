@@ -1,6 +1,7 @@
 //! `platoon campaign run FILE`.
 
 use super::{BackendChoice, CpuKernelChoice, GpuMappingChoice};
+use platoon::campaign::rows::Format;
 use platoon::campaign::{merge, run_campaign, CampaignSpec, RunOptions};
 use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
@@ -104,6 +105,29 @@ pub struct MergeArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
+    /// Row files to write: runs.csv and faults.csv, runs.parquet and
+    /// faults.parquet, or both (default: the shards' own; their union when
+    /// they differ).
+    #[arg(long, value_enum)]
+    format: Option<FormatChoice>,
+}
+
+/// `--format`: which row files a campaign output holds.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatChoice {
+    Csv,
+    Parquet,
+    Both,
+}
+
+impl From<FormatChoice> for Format {
+    fn from(f: FormatChoice) -> Format {
+        match f {
+            FormatChoice::Csv => Format::Csv,
+            FormatChoice::Parquet => Format::Parquet,
+            FormatChoice::Both => Format::Both,
+        }
+    }
 }
 
 /// The campaign and the flags that change which runs are taken on: shared
@@ -176,6 +200,10 @@ pub struct RunArgs {
     /// and the results folder on stderr).
     #[arg(long)]
     json: bool,
+    /// Row files: runs.csv and faults.csv, runs.parquet and faults.parquet
+    /// (typed columns), or both.
+    #[arg(long, value_enum, default_value_t = FormatChoice::Csv)]
+    format: FormatChoice,
 }
 
 #[derive(clap::Args, Debug)]
@@ -699,10 +727,15 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         .map(|d| merge::shard_info(d))
         .collect::<Result<Vec<_>, _>>()?;
     let shards = merge::check_shards(shards)?;
+    let format = a
+        .format
+        .map(Format::from)
+        .unwrap_or_else(|| merge::default_format(&shards));
+    platoon::campaign::rows::require_format(format)?;
     let n_shards = shards.len();
     let fsm = platoon::bondgraph::wheel_fsm()?;
     let out = OutputDir::create(&a.out)?;
-    let (spec, result) = merge::merge(shards, &out)?;
+    let (spec, result) = merge::merge(shards, &out, format)?;
     report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
     let dir = out.commit()?;
     println!(
@@ -731,6 +764,8 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     if let Some(out) = &a.out {
         report::check_out_dir(out)?;
     }
+    let format = Format::from(a.format);
+    platoon::campaign::rows::require_format(format)?;
     let Prepared {
         spec,
         source,
@@ -797,6 +832,14 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
                 dir.display()
             )));
         }
+        if info.format != format {
+            return Err(Error::usage(format!(
+                "--format {}: {} holds a finished result written with --format {}; nothing was written",
+                format.name(),
+                dir.display(),
+                info.format.name()
+            )));
+        }
         let done = format!(
             "campaign {}: {} is already complete; nothing to resume",
             spec.name,
@@ -815,6 +858,9 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             dir.display()
         )));
     }
+    if a.resume {
+        platoon::campaign::runner::check_resume_format(&OutputDir::staging_of(&dir)?, format)?;
+    }
     let out = OutputDir::resumable(&dir, a.resume)?;
     if a.resume {
         platoon::campaign::runner::check_resumable(&spec, &out)?;
@@ -827,6 +873,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         shard,
         chunk_runs: a.chunk,
         resume: a.resume,
+        format,
     };
     let total = range.end - range.start;
     let mut progress = Progress::new(total, out.staging().join("chunks"));

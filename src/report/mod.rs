@@ -115,6 +115,13 @@ impl OutputDir {
         })
     }
 
+    /// The staging folder [`OutputDir::resumable`] uses for `dir`
+    /// (`.NAME.partial` beside it); nothing is created.
+    pub fn staging_of(dir: &Path) -> Result<PathBuf> {
+        let (parent, name) = split_out(dir)?;
+        Ok(parent.join(format!(".{name}.partial")))
+    }
+
     /// A staging folder with a fixed name (`.NAME.partial`) that survives an
     /// interruption, so that `--resume` can continue from its complete chunks.
     /// The folder is locked for as long as this value lives ([`LOCK_FILE`]

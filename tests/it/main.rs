@@ -19,6 +19,8 @@ mod gpu_mapping;
 mod gpu_parity;
 mod integrity;
 mod merge;
+#[cfg(feature = "parquet")]
+mod parquet;
 mod philox;
 mod platoon_control;
 mod precision_energy;
