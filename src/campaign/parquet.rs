@@ -408,8 +408,8 @@ fn write_group<W: std::io::Write + Send>(
                     .position(|c| c.name == len)
                     .ok_or_else(|| Error::Other(format!("no column {len}")))?;
                 let (mut v, mut def, mut rep) = (Vec::new(), Vec::new(), Vec::new());
-                for i in 0..recs.len() {
-                    let n: usize = recs[i]
+                for (i, rec) in recs.iter().enumerate() {
+                    let n: usize = rec
                         .get(lk)
                         .and_then(|s| s.parse().ok())
                         .ok_or_else(|| cell_err(i, lk, "expected an integer"))?;

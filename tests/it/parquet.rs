@@ -242,13 +242,10 @@ fn merging_parquet_shards_gives_what_merging_csv_shards_gives() {
     assert_eq!(row_files(&from_pq), ["faults.parquet", "runs.parquet"]);
     assert_eq!(row_files(&from_csv), ["faults.csv", "runs.csv"]);
     // the same statistics, byte for byte
-    for f in ["summary.csv"] {
-        assert_eq!(
-            std::fs::read(from_csv.join(f)).unwrap(),
-            std::fs::read(from_pq.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    assert_eq!(
+        std::fs::read(from_csv.join("summary.csv")).unwrap(),
+        std::fs::read(from_pq.join("summary.csv")).unwrap()
+    );
     assert_eq!(figures(&from_csv), figures(&from_pq));
     assert_eq!(figures(&whole), figures(&from_pq));
     let runs = csv_records(&whole.join("runs.csv"));
