@@ -7,8 +7,9 @@
 //! formatted back to the same text when read, so a Parquet file reads back
 //! as the very records of its CSV (floats are shortest round-trip decimals
 //! in the CSV, so a DOUBLE holds exactly the value the text denotes).
-//! Writing streams: one row group per part (a chunk's CSV) or per
-//! [`GROUP_ROWS`] rows, whichever is smaller.
+//! Writing streams: row groups of [`GROUP_ROWS`] rows (the last one
+//! shorter), whatever the parts (chunks, shards) the rows come from, so that
+//! a file's bytes do not depend on the chunk size or the sharding.
 
 use super::rows::{ColType, Column};
 use crate::report::{csv_number, OutputDir};
@@ -270,8 +271,7 @@ pub(crate) fn metadata(identity: &[(&str, String)], cols: &[Column]) -> Vec<KeyV
 }
 
 /// Writes `out`'s `name` (durably) from the records of `parts` (CSV or
-/// Parquet files of `cols`), one row group per part or per [`GROUP_ROWS`]
-/// rows, with `identity` (key, value) in the file metadata.
+/// Parquet files of `cols`), in row groups of [`GROUP_ROWS`] rows, with `identity` (key, value) in the file metadata.
 pub(crate) fn write(
     out: &OutputDir,
     name: &str,
@@ -294,10 +294,26 @@ pub(crate) fn write(
         Arc::new(props),
     )
     .map_err(|e| pq_err(&p, e))?;
-    for part in parts {
+    // row groups of GROUP_ROWS rows across the parts (the last one shorter),
+    // each record with where it came from (part, row) for error messages
+    let mut buf: Vec<csv::StringRecord> = Vec::with_capacity(GROUP_ROWS);
+    let mut origin: Vec<(usize, usize)> = Vec::with_capacity(GROUP_ROWS);
+    for (pi, part) in parts.iter().enumerate() {
         for_each_group(part, cols, &mut |recs, first| {
-            write_group(&mut fw, cols, recs, part, first, &p)
+            for (i, r) in recs.iter().enumerate() {
+                buf.push(r.clone());
+                origin.push((pi, first + i));
+                if buf.len() == GROUP_ROWS {
+                    write_group(&mut fw, cols, &buf, parts, &origin, &p)?;
+                    buf.clear();
+                    origin.clear();
+                }
+            }
+            Ok(())
         })?;
+    }
+    if !buf.is_empty() {
+        write_group(&mut fw, cols, &buf, parts, &origin, &p)?;
     }
     let w = fw.into_inner().map_err(|e| pq_err(&p, e))?;
     let f = w
@@ -310,14 +326,14 @@ fn write_group<W: std::io::Write + Send>(
     fw: &mut SerializedFileWriter<W>,
     cols: &[Column],
     recs: &[csv::StringRecord],
-    part: &Path,
-    first: usize,
+    parts: &[PathBuf],
+    origin: &[(usize, usize)],
     dst: &Path,
 ) -> Result<()> {
-    // the cell's position in `part` (line 1 is a CSV's header)
+    // the cell's position in its part (line 1 is a CSV's header)
     let cell_err = |row: usize, k: usize, what: &str| Error::Input {
-        path: part.to_path_buf(),
-        line: first + row + 2,
+        path: parts[origin[row].0].clone(),
+        line: origin[row].1 + 2,
         column: 1,
         message: format!("column {}: {what}", cols[k].name),
     };

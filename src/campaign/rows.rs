@@ -578,8 +578,8 @@ pub(crate) fn identity(
 }
 
 /// Writes `runs.parquet` and `faults.parquet` into `out` from the parts of
-/// each table (CSV or Parquet files), streaming, one row group per part (or
-/// per 65,536 rows), `identity` in each file's metadata.
+/// each table (CSV or Parquet files), streaming, in row groups of 65,536
+/// rows, `identity` in each file's metadata.
 pub(crate) fn write_parquet_pair(
     out: &OutputDir,
     identity: &[(&str, String)],

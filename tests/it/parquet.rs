@@ -222,7 +222,7 @@ fn parquet_rows_are_the_csv_rows_typed_with_the_campaign_identity() {
 fn merging_parquet_shards_gives_what_merging_csv_shards_gives() {
     let d = tempfile::tempdir().unwrap();
     let whole = d.path().join("whole");
-    run(&whole, &[]);
+    run(&whole, &["--format", "both"]);
     let mut pq_shards = Vec::new();
     let mut csv_shards = Vec::new();
     for k in 1..=3 {
@@ -286,6 +286,12 @@ fn merging_parquet_shards_gives_what_merging_csv_shards_gives() {
     );
     assert_eq!(pq_records(&mixed.join("runs.parquet"), true), runs);
     assert_eq!(pq_records(&mixed.join("faults.parquet"), false), faults);
+    // the unsharded run's Parquet bytes, however the rows were sharded and read
+    for f in ["runs.parquet", "faults.parquet"] {
+        let want = std::fs::read(whole.join(f)).unwrap();
+        assert_eq!(want, std::fs::read(from_pq.join(f)).unwrap(), "{f}");
+        assert_eq!(want, std::fs::read(mixed.join(f)).unwrap(), "{f}");
+    }
     // a shard's Parquet file is verified against its manifest
     for f in ["runs.parquet", "faults.parquet"] {
         let p = pq_shards[1].join(f);
