@@ -21,6 +21,8 @@ mod gpu_parity;
 mod integrity;
 mod live;
 mod merge;
+#[cfg(feature = "parquet")]
+mod parquet;
 mod philox;
 mod platoon_control;
 mod precision_energy;
