@@ -149,7 +149,15 @@ class CampaignResult:
 
     def _frame(self, name: str, dtypes: Mapping[str, str]):
         if name not in self._cache:
-            self._cache[name] = _read_csv(self.out / name, dtypes)
+            path = self.out / name
+            parquet = path.with_suffix(".parquet")
+            if not path.exists() and parquet.exists():
+                # an output written with format="parquet": typed already
+                import pandas as pd
+
+                self._cache[name] = pd.read_parquet(parquet)
+            else:
+                self._cache[name] = _read_csv(path, dtypes)
         return self._cache[name]
 
     @property
@@ -248,6 +256,7 @@ def run_campaign(
     progress: Union[bool, Callable[[int, int, int], Any]] = True,
     resume: bool = False,
     chunk: Optional[int] = None,
+    format: str = "csv",
 ) -> CampaignResult:
     """Runs a Monte Carlo fault campaign, as ``platoon campaign run`` does.
 
@@ -277,6 +286,10 @@ def run_campaign(
         returned as it is.
     chunk
         Runs per chunk (``--chunk``; default: the backend's choice).
+    format
+        ``"csv"`` (default), ``"parquet"`` (runs.parquet and faults.parquet
+        instead of the CSVs) or ``"both"`` (``--format``); the frames are
+        read from whichever the output has.
 
     Returns
     -------
@@ -339,6 +352,7 @@ def run_campaign(
         chunk or 0,
         bool(resume),
         cb,
+        format,
     )
     return CampaignResult(Path(final), keep_alive)
 
@@ -447,10 +461,15 @@ def fsm(
 
 
 def replay(
-    out_dir: Union[str, "os.PathLike[str]"], run: int, policy: Optional[str] = None
+    out_dir: Union[str, "os.PathLike[str]"],
+    run: int,
+    policy: Optional[str] = None,
+    point: Optional[int] = None,
 ) -> Tuple[Any, Dict[str, Any]]:
     """Re-creates one run of a finished campaign output in full, as
-    ``platoon campaign replay DIR --run N [--policy P]`` (nothing written).
+    ``platoon campaign replay DIR --run N [--policy P] [--point K]``
+    (nothing written; ``point``: the sweep point, required for a sweep's
+    output, refused for a plain campaign's).
 
     Returns ``(timeseries DataFrame, summary dict)``; the summary has a
     ``"replay"`` entry: campaign, seed, run, policy, the stored
@@ -463,7 +482,8 @@ def replay(
     import warnings
 
     run = _check_int("run", run, 0)
-    csv, summary, info = _platoon.replay(os.fspath(out_dir), run, policy)
+    point = _check_int("point", point, 0)
+    csv, summary, info = _platoon.replay(os.fspath(out_dir), run, policy, point)
     summary = json.loads(summary)
     info = json.loads(info)
     summary["scenario"] = "replay"

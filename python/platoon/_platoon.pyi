@@ -28,6 +28,7 @@ def run_campaign(
     chunk: int,
     resume: bool,
     progress: Optional[Callable[[int, int, int], object]],
+    format: str,
 ) -> str:
     """Runs a campaign into `out`; returns the committed folder."""
 
@@ -48,7 +49,9 @@ def fsm(
 ) -> str:
     """`platoon fsm --json`'s text."""
 
-def replay(dir: str, run: int, policy: Optional[str]) -> Tuple[bytes, str, str]:
+def replay(
+    dir: str, run: int, policy: Optional[str], point: Optional[int]
+) -> Tuple[bytes, str, str]:
     """(timeseries.csv bytes, summary.json text, replay JSON text)."""
 
 def calibrate(

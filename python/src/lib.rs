@@ -162,7 +162,7 @@ fn toml_of_json(json: &str) -> PyResult<String> {
 /// `text`, when given, is the campaign (else `source` is read).
 /// `progress(done, total, resumed)` is called after each chunk.
 #[pyfunction]
-#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress))]
+#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress, format))]
 #[allow(clippy::too_many_arguments)]
 fn run_campaign(
     py: Python<'_>,
@@ -176,7 +176,13 @@ fn run_campaign(
     chunk: usize,
     resume: bool,
     progress: Option<Py<PyAny>>,
+    format: String,
 ) -> PyResult<PathBuf> {
+    let format = platoon::campaign::rows::Format::from_name(&format).ok_or_else(|| {
+        InputError::new_err(format!(
+            "format={format:?}: expected 'csv', 'parquet' or 'both'"
+        ))
+    })?;
     let bytes = match text {
         Some(b) => b,
         None => read_source(&source).map_err(py_err)?,
@@ -237,6 +243,9 @@ fn run_campaign(
     let job = move |tx: mpsc::Sender<(u64, u64, u64)>| -> platoon::Result<PathBuf> {
         let backend = open_backend(&backend, threads)?;
         let fsm = platoon::bondgraph::wheel_fsm()?;
+        if resume {
+            platoon::campaign::runner::check_resume_format(&OutputDir::staging_of(&out)?, format)?;
+        }
         let out = OutputDir::resumable(&out, resume)?;
         if resume {
             platoon::campaign::runner::check_resumable(&spec, &out)?;
@@ -246,6 +255,7 @@ fn run_campaign(
             shard: None,
             chunk_runs: chunk,
             resume,
+            format,
         };
         let result = engine_run(
             &spec,
@@ -339,16 +349,17 @@ fn fsm(
 /// `campaign replay DIR --run N [--policy P]` without writing:
 /// `(timeseries.csv bytes, summary.json text, replay JSON text)`.
 #[pyfunction]
-#[pyo3(signature = (dir, run, policy))]
+#[pyo3(signature = (dir, run, policy, point))]
 fn replay(
     py: Python<'_>,
     dir: PathBuf,
     run: u64,
     policy: Option<String>,
+    point: Option<u64>,
 ) -> PyResult<(Py<PyBytes>, String, String)> {
     use platoon::campaign::replay;
     use platoon::reconfig::ReconfigurationPolicy;
-    let plan = replay::plan(&dir, run, policy.as_deref()).map_err(py_err)?;
+    let plan = replay::plan(&dir, run, policy.as_deref(), point).map_err(py_err)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let job = move |_tx: mpsc::Sender<()>| {
         let r = replay::replay(&plan)?;
