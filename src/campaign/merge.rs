@@ -8,6 +8,7 @@
 //! the values. The rows carry every figure the summary needs (shortest
 //! round-trip decimal floats), so nothing is approximated.
 
+use super::roc::{parse_roc_runs, RocAggregator, ROC_RUNS_COLUMNS, ROC_RUNS_FILE};
 use super::rows::{concatenate, parse_runs, FAULTS_COLUMNS, RUNS_COLUMNS};
 use super::runner::{shard_range, CampaignResult};
 use super::spec::CampaignSpec;
@@ -306,17 +307,41 @@ pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, C
     spec.runs = first.campaign_runs;
     spec.seed = first.seed;
     let mut agg = Aggregator::new(&spec);
+    let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(&spec, r));
+    let levels = spec.roc.as_ref().map_or(0, |r| r.scales.len());
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;
-        for (draw, rows) in parse_runs(
+        let parsed = parse_runs(
             &s.dir.join("runs.csv"),
             &s.dir.join("faults.csv"),
             s.range,
             &spec.policies,
-        )? {
+        )?;
+        if let Some(ra) = roc_agg.as_mut() {
+            let p = s.dir.join(ROC_RUNS_FILE);
+            if !p.exists() {
+                return Err(bad(format!(
+                    "{}: no {ROC_RUNS_FILE}, but its campaign has [fdi] roc",
+                    s.dir.display()
+                )));
+            }
+            let nf: Vec<usize> = parsed.iter().map(|(d, _)| d.faults.len()).collect();
+            for ((draw, rows), rr) in
+                parsed
+                    .iter()
+                    .zip(parse_roc_runs(&p, s.range, &spec.policies, levels, &nf)?)
+            {
+                ra.add_run(draw, rows, &rr);
+            }
+        }
+        for (draw, rows) in parsed {
             agg.add_run(&draw, &rows);
         }
+    }
+    if roc_agg.is_some() {
+        let parts: Vec<PathBuf> = shards.iter().map(|s| s.dir.join(ROC_RUNS_FILE)).collect();
+        concatenate(out, ROC_RUNS_FILE, &ROC_RUNS_COLUMNS, &parts)?;
     }
     let runs: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("runs.csv")).collect();
     let faults: Vec<PathBuf> = shards.iter().map(|s| s.dir.join("faults.csv")).collect();
@@ -337,6 +362,7 @@ pub fn merge(shards: Vec<ShardInfo>, out: &OutputDir) -> Result<(CampaignSpec, C
         adapter: adapters.into_iter().collect::<Vec<_>>().join(" | "),
         seconds,
         resumed_runs: 0,
+        roc: roc_agg.map(RocAggregator::finish),
     };
     out.write("campaign.toml", text.as_bytes())?;
     Ok((spec, result))

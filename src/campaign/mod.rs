@@ -8,6 +8,7 @@ pub mod estimate;
 pub mod merge;
 pub mod metrics;
 pub mod replay;
+pub mod roc;
 pub mod rows;
 pub mod runner;
 pub mod sampling;

@@ -127,7 +127,7 @@ pub(crate) fn csv_bytes<const N: usize>(
         .map_err(|e| Error::Other(format!("CSV: {e}")))
 }
 
-fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
+pub(crate) fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
     let h: Vec<String> = rdr

@@ -4,6 +4,9 @@
 //! quantiles.
 
 use super::metrics::{run_metrics, RunMetrics};
+use super::roc::{
+    level_rows, parse_roc_runs, roc_record, RocAggregator, RocRow, ROC_RUNS_COLUMNS, ROC_RUNS_FILE,
+};
 use super::rows::{self, csv_bytes, fault_records, runs_record, FAULTS_COLUMNS, RUNS_COLUMNS};
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
@@ -35,6 +38,8 @@ pub struct CampaignResult {
     pub seconds: f64,
     /// Runs read back from an interrupted run's complete chunks.
     pub resumed_runs: u64,
+    /// The threshold ROC (`[fdi] roc`), if asked for.
+    pub roc: Option<super::roc::Roc>,
 }
 
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
@@ -56,6 +61,7 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
         seed: spec.seed,
         noise_std: (spec.noise.current_std_a, spec.noise.speed_std_rad_s),
         track_false_alarm_scale: false,
+        roc_scales: spec.roc_scales(),
     }
 }
 
@@ -141,6 +147,9 @@ pub fn run_campaign(
     }
     std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
     let mut agg = Aggregator::new(spec);
+    let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(spec, r));
+    let levels = spec.roc.as_ref().map_or(0, |r| r.scales.len());
+    let mut roc_parts = Vec::new();
     let per_run = spec.policies.len() + 1;
     let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;
@@ -156,10 +165,20 @@ pub fn run_campaign(
         let end = (start + chunk).min(range.end);
         let runs_name = format!("chunks/{start:012}.runs.csv");
         let faults_name = format!("chunks/{start:012}.faults.csv");
+        let roc_name = format!("chunks/{start:012}.roc.runs.csv");
         let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
-        if opts.resume && rp.exists() && fp.exists() {
+        let rocp = out.path(&roc_name);
+        if opts.resume && rp.exists() && fp.exists() && (roc_agg.is_none() || rocp.exists()) {
             // the runs file is written last: its presence marks a complete chunk
-            for (draw, rows) in rows::parse_runs(&rp, &fp, (start, end), &spec.policies)? {
+            let parsed = rows::parse_runs(&rp, &fp, (start, end), &spec.policies)?;
+            if let Some(ra) = roc_agg.as_mut() {
+                let nf: Vec<usize> = parsed.iter().map(|(d, _)| d.faults.len()).collect();
+                let roc_rows = parse_roc_runs(&rocp, (start, end), &spec.policies, levels, &nf)?;
+                for ((draw, rows), rr) in parsed.iter().zip(&roc_rows) {
+                    ra.add_run(draw, rows, rr);
+                }
+            }
+            for (draw, rows) in parsed {
                 agg.add_run(&draw, &rows);
             }
             resumed += end - start;
@@ -168,6 +187,7 @@ pub fn run_campaign(
             let lanes = Lane::of_runs(&draws, &spec.policies);
             let metrics = backend.run_lanes(&cfg, &lanes)?;
             let mut all_rows = Vec::with_capacity(draws.len() * spec.policies.len());
+            let mut all_roc = Vec::with_capacity(draws.len() * spec.policies.len() * levels);
             for (k, d) in draws.iter().enumerate() {
                 let lane = &metrics[k * per_run..(k + 1) * per_run];
                 let rows: Vec<RunMetrics> = spec
@@ -176,6 +196,18 @@ pub fn run_campaign(
                     .enumerate()
                     .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
                     .collect();
+                if let Some(ra) = roc_agg.as_mut() {
+                    let rr: Vec<RocRow> = spec
+                        .policies
+                        .iter()
+                        .enumerate()
+                        .flat_map(|(p, &pol)| {
+                            level_rows(d, pol, &lane[p + 1], &lane[0], &spec.criteria)
+                        })
+                        .collect();
+                    ra.add_run(d, &rows, &rr);
+                    all_roc.extend(rr);
+                }
                 agg.add_run(d, &rows);
                 all_rows.extend(rows);
             }
@@ -183,6 +215,12 @@ pub fn run_campaign(
                 &faults_name,
                 &csv_bytes(FAULTS_COLUMNS, draws.iter().flat_map(fault_records))?,
             )?;
+            if roc_agg.is_some() {
+                out.write_durable(
+                    &roc_name,
+                    &csv_bytes(ROC_RUNS_COLUMNS, all_roc.iter().map(roc_record))?,
+                )?;
+            }
             out.write_durable(
                 &runs_name,
                 &csv_bytes(RUNS_COLUMNS, all_rows.iter().map(runs_record))?,
@@ -190,11 +228,15 @@ pub fn run_campaign(
         }
         run_parts.push(rp);
         fault_parts.push(fp);
+        roc_parts.push(rocp);
         start = end;
         progress(start - range.start, total, resumed);
     }
     rows::concatenate(out, "runs.csv", &RUNS_COLUMNS, &run_parts)?;
     rows::concatenate(out, "faults.csv", &FAULTS_COLUMNS, &fault_parts)?;
+    if roc_agg.is_some() {
+        rows::concatenate(out, ROC_RUNS_FILE, &ROC_RUNS_COLUMNS, &roc_parts)?;
+    }
     std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
     std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
     Ok(CampaignResult {
@@ -204,5 +246,6 @@ pub fn run_campaign(
         adapter: backend.adapter(),
         seconds: started.elapsed().as_secs_f64(),
         resumed_runs: resumed,
+        roc: roc_agg.map(RocAggregator::finish),
     })
 }

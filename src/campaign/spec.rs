@@ -47,6 +47,95 @@ struct RawFdi {
     r2: Option<Spanned<f64>>,
     #[serde(default)]
     debounce: Option<Spanned<i64>>,
+    #[serde(default)]
+    roc: Option<Spanned<RawRoc>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoc {
+    #[serde(default)]
+    levels: Option<Spanned<i64>>,
+    #[serde(default)]
+    from: Option<Spanned<f64>>,
+    #[serde(default)]
+    to: Option<Spanned<f64>>,
+}
+
+/// A threshold ROC (`[fdi] roc = { levels, from, to }`): shadow diagnosers
+/// at `scales` times the `r1` and `r2` thresholds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RocSpec {
+    pub levels: usize,
+    pub from: f64,
+    pub to: f64,
+    /// `levels` scales log-spaced from `from` to `to`, each rounded to the
+    /// nearest `f32`, with 1 inserted where the grid misses it (so
+    /// `levels` or `levels + 1` of them), ascending.
+    pub scales: Vec<f64>,
+}
+
+/// Most levels `[fdi] roc` takes (the scale 1 may add one more).
+pub const MAX_ROC_LEVELS: usize = 32;
+
+impl RocSpec {
+    /// The grid of `levels` (2 to [`MAX_ROC_LEVELS`]) scales from `from` to
+    /// `to` (`0 < from < to`, finite); an error says what is wrong.
+    pub fn new(levels: usize, from: f64, to: f64) -> std::result::Result<RocSpec, String> {
+        if !(2..=MAX_ROC_LEVELS).contains(&levels) {
+            return Err(format!(
+                "fdi.roc.levels must be 2 to {MAX_ROC_LEVELS}, got {levels}"
+            ));
+        }
+        if !(from.is_finite() && from > 0.0) {
+            return Err(format!(
+                "fdi.roc.from must be a positive finite scale, got {from}"
+            ));
+        }
+        if !(to.is_finite() && to > from) {
+            return Err(format!(
+                "fdi.roc.to must be a finite scale above fdi.roc.from ({from}), got {to}"
+            ));
+        }
+        let ratio = to / from;
+        let mut scales: Vec<f64> = (0..levels)
+            .map(|k| {
+                let s = if k == 0 {
+                    from
+                } else if k == levels - 1 {
+                    to
+                } else {
+                    from * ratio.powf(k as f64 / (levels - 1) as f64)
+                };
+                f64::from(s as f32)
+            })
+            .collect();
+        if !scales.contains(&1.0) {
+            scales.push(1.0);
+            scales.sort_by(f64::total_cmp);
+        }
+        if scales.windows(2).any(|w| w[0] >= w[1])
+            || scales.iter().any(|s| !(s.is_finite() && *s > 0.0))
+        {
+            return Err(format!(
+                "fdi.roc: from {from} and to {to} are too close for {levels} distinct levels in f32"
+            ));
+        }
+        Ok(RocSpec {
+            levels,
+            from,
+            to,
+            scales,
+        })
+    }
+
+    /// The index of scale 1 among [`RocSpec::scales`].
+    pub fn unit_level(&self) -> usize {
+        self.scales
+            .iter()
+            .position(|&s| s == 1.0)
+            .expect("scale 1 is a level")
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -232,6 +321,8 @@ pub struct CampaignSpec {
     pub faults: Option<FaultModel>,
     pub noise: Noise,
     pub thresholds: Thresholds,
+    /// The threshold ROC's shadow diagnosers (`[fdi] roc`), if asked for.
+    pub roc: Option<RocSpec>,
     pub criteria: MissionCriteria,
     /// 1-based (line, column) of `runs` in the file, for messages about the
     /// run count ((1, 1) when built in code).
@@ -528,6 +619,10 @@ impl CampaignSpec {
             speed_std_rad_s: noise_std(&raw.noise.speed_std_rad_s, "noise.speed_std_rad_s")?,
         };
         let thresholds = fdi_thresholds(&ctx, raw.fdi.as_ref(), steps / per_sample)?;
+        let roc = match raw.fdi.as_ref().and_then(|f| f.roc.as_ref()) {
+            None => None,
+            Some(r) => Some(roc_spec(&ctx, r)?),
+        };
         let criteria = mission_criteria(&ctx, raw.mission.as_ref())?;
         let lateral = match &raw.control {
             None => None,
@@ -550,6 +645,7 @@ impl CampaignSpec {
             faults,
             noise,
             thresholds,
+            roc,
             criteria,
             runs_location: line_col(text, h.runs.span().start),
             debounce_location: raw
@@ -590,6 +686,13 @@ impl CampaignSpec {
             },
             ASSUMED_PLATOON_STEPS_PER_S
         ))
+    }
+
+    /// The shadow diagnosers' threshold scales (empty without `[fdi] roc`).
+    pub fn roc_scales(&self) -> Vec<f64> {
+        self.roc
+            .as_ref()
+            .map_or_else(Vec::new, |r| r.scales.clone())
     }
 
     /// Nominal run template (no faults, nominal plant) for `policy`.
@@ -652,6 +755,29 @@ fn fdi_thresholds(ctx: &Ctx, raw: Option<&RawFdi>, samples: u64) -> Result<Thres
         th.debounce = v as u32;
     }
     Ok(th)
+}
+
+fn roc_spec(ctx: &Ctx, raw: &Spanned<RawRoc>) -> Result<RocSpec> {
+    let r = raw.get_ref();
+    let levels = r.levels.as_ref().map_or(16, |l| *l.get_ref());
+    let from = r.from.as_ref().map_or(0.1, |x| *x.get_ref());
+    let to = r.to.as_ref().map_or(10.0, |x| *x.get_ref());
+    // the span of the key a message is about (the table where it is not set)
+    let span = |x: Option<std::ops::Range<usize>>| x.unwrap_or_else(|| raw.span());
+    if !(2..=MAX_ROC_LEVELS as i64).contains(&levels) {
+        return Err(ctx.err(
+            span(r.levels.as_ref().map(|l| l.span())),
+            format!("fdi.roc.levels must be 2 to {MAX_ROC_LEVELS}, got {levels}"),
+        ));
+    }
+    RocSpec::new(levels as usize, from, to).map_err(|m| {
+        let at = if m.starts_with("fdi.roc.from") {
+            r.from.as_ref().map(|x| x.span())
+        } else {
+            r.to.as_ref().map(|x| x.span())
+        };
+        ctx.err(span(at), m)
+    })
 }
 
 fn mission_criteria(ctx: &Ctx, raw: Option<&RawMission>) -> Result<MissionCriteria> {

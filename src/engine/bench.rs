@@ -56,6 +56,7 @@ pub fn workload(platoons: u64, duration: f64) -> (BatchConfig, Vec<RunDraw>) {
         seed: 0,
         noise_std: (0.0, 0.0),
         track_false_alarm_scale: false,
+        roc_scales: Vec::new(),
     };
     (cfg, draws)
 }

@@ -77,6 +77,10 @@ fn run_lane_generic(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
         sim.track_false_alarm_scale()
             .expect("a debounce the false-alarm scale tracks");
     }
+    if !cfg.roc_scales.is_empty() {
+        sim.track_roc(&cfg.roc_scales)
+            .expect("ROC scales the shadow diagnosers take");
+    }
     for _ in 0..cfg.template.total_steps() {
         sim.step();
         if sim.diverged() {
@@ -94,6 +98,7 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
         .unwrap_or(0.0);
     LaneMetrics {
         false_alarm_scale: sim.false_alarm_scale(),
+        roc_declared_t: sim.roc_declared_t(),
         ..LaneMetrics::from_supervisor(
             sim.supervisor(),
             sim.vehicles(),

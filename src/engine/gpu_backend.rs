@@ -466,6 +466,11 @@ impl Backend for GpuBackend {
                 "the false-alarm scale (campaign calibrate) is computed on the CPU backend only",
             ));
         }
+        if !cfg.roc_scales.is_empty() {
+            return Err(crate::Error::usage(
+                "--backend gpu: the threshold ROC ([fdi] roc) runs on the CPU backend only so far; use --backend cpu",
+            ));
+        }
         let started = Instant::now();
         let (n, total_steps) = check_batch(cfg)?;
         let mut stats = RunStats {

@@ -800,6 +800,7 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
             .map(|v| std::array::from_fn(|j| step_time(declared[4 * v + j], dt)))
             .collect(),
         false_alarm_scale: f64::NAN,
+        roc_declared_t: Vec::new(),
     }
 }
 
@@ -869,6 +870,7 @@ mod tests {
             seed: 0x1234_5678_9abc_def0,
             noise_std: (0.1, 0.05),
             track_false_alarm_scale: false,
+            roc_scales: Vec::new(),
         }
     }
 

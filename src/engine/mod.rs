@@ -37,6 +37,10 @@ pub struct BatchConfig {
     /// Track each lane's [`LaneMetrics::false_alarm_scale`] (CPU backend
     /// only; `campaign calibrate`). Off, the kernels do nothing more.
     pub track_false_alarm_scale: bool,
+    /// Threshold scales of the shadow diagnosers of a threshold ROC
+    /// (`[fdi] roc`; `Platoons::track_roc`), ascending; empty: none, and
+    /// the kernels do nothing more.
+    pub roc_scales: Vec<f64>,
 }
 
 /// The random draws of one run, shared by all its lanes (common random numbers).
@@ -100,6 +104,9 @@ pub struct LaneMetrics {
     /// (`sim::platoon_sim::Platoons::track_false_alarm_scale`; NaN where
     /// not tracked).
     pub false_alarm_scale: f64,
+    /// The shadow diagnosers' declaration times, `[level][vehicle][wheel]`
+    /// (NaN: never; empty without [`BatchConfig::roc_scales`]).
+    pub roc_declared_t: Vec<Vec<[f64; 4]>>,
 }
 
 impl LaneMetrics {
@@ -131,6 +138,7 @@ impl LaneMetrics {
                 .map(|v| std::array::from_fn(|j| sup.declared_at(v, j).unwrap_or(f64::NAN)))
                 .collect(),
             false_alarm_scale: f64::NAN,
+            roc_declared_t: Vec::new(),
         }
     }
 

@@ -20,7 +20,7 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
         );
     }
     let n = r.runs.end - r.runs.start;
-    json!({
+    let mut v = json!({
         "schema_version": 1,
         "campaign": spec.name,
         "seed": spec.seed,
@@ -39,7 +39,11 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
         "lateral_control": spec.lateral,
         "seconds": r.seconds,
         "policies": policies,
-    })
+    });
+    if let Some(roc) = &r.roc {
+        v["roc"] = serde_json::to_value(roc).expect("serialisable");
+    }
+    v
 }
 
 fn push(
@@ -995,7 +999,17 @@ pub fn write_campaign_reports(
             svg,
         ));
     }
-    let html = report_html(spec, r, fsm, &figures, out.final_dir());
+    let mut html = report_html(spec, r, fsm, &figures, out.final_dir());
+    if let Some(roc) = &r.roc {
+        out.write("roc.csv", &super::roc::roc_csv(roc)?)?;
+        let svg = super::roc::roc_svg(roc)?;
+        out.write("roc.svg", svg.as_bytes())?;
+        // the section goes before the failed runs, the report's last one
+        let at = html
+            .rfind("<h2>Failed runs</h2>")
+            .expect("the report has a failed-runs section");
+        html.insert_str(at, &super::roc::roc_section(roc, &svg));
+    }
     out.write("report.html", html.as_bytes())?;
     write_manifest(spec, r, shard, out)?;
     Ok(summary)

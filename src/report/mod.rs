@@ -6,6 +6,7 @@
 
 pub mod campaign;
 pub mod plots;
+pub mod roc;
 pub mod scenario;
 
 use crate::{Error, Result};

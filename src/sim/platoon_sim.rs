@@ -334,6 +334,40 @@ pub struct Platoons<L: LaneReal> {
     /// The false-alarm scale of each lane, when asked for
     /// ([`Platoons::track_false_alarm_scale`]).
     false_alarm: Option<FalseAlarmScale>,
+    /// The shadow diagnosers of a threshold ROC, when asked for
+    /// ([`Platoons::track_roc`]).
+    roc: Option<Box<RocShadows<L>>>,
+}
+
+/// Most threshold levels [`Platoons::track_roc`] takes.
+pub const MAX_ROC_LEVELS: usize = crate::campaign::spec::MAX_ROC_LEVELS + 1;
+
+/// Shadow diagnosers at threshold scales `s_0 < s_1 < ...`: per level,
+/// vehicle and diagnosed wheel the acting comparison with both thresholds
+/// scaled (`|r1| > t1 s || |r2| > t2 s`, NaN incoherent), a debounce count
+/// with the acting debounce and the first declaration time. They never act:
+/// they see the residuals and the wheels the acting diagnoser diagnoses.
+///
+/// The thresholds grow with the level, so a sample incoherent at a level is
+/// incoherent at every lower one, each level's count is at most the count
+/// of the level below, and the declared levels of a wheel are a prefix:
+/// the state is that prefix's length and the counts above it, and a sample
+/// coherent at the first undeclared level with its count at zero (the
+/// common case) costs one comparison.
+struct RocShadows<L: LaneReal> {
+    levels: usize,
+    /// `t1 s`, `t2 s` per level, rounded down to the lane precision
+    /// ([`at_most`]), as the acting `th_r1`, `th_r2`.
+    th1: Vec<L>,
+    th2: Vec<L>,
+    /// Debounce per lane (at least 1).
+    debounce: Vec<u32>,
+    /// Declared levels per lane, vehicle and wheel (`(l n + v) 4 + j`).
+    upto: Vec<u8>,
+    /// Debounce counts per wheel and level (`wheel * levels + level`).
+    count: Vec<u32>,
+    /// First declaration time per wheel and level (NaN: never).
+    declared: Vec<f64>,
 }
 
 /// Most debounce samples [`Platoons::track_false_alarm_scale`] takes.
@@ -515,6 +549,119 @@ impl<L: LaneReal> Platoons<L> {
             th_r2: threshold(|t| t.r2),
             diverged: L::per_lane(|_| false),
             false_alarm: None,
+            roc: None,
+        }
+    }
+
+    /// Runs shadow diagnosers at threshold `scales` (ascending, each lane's
+    /// `r1` and `r2` thresholds times the scale; [`RocShadows`]) from now on
+    /// (call it before the first step). Off by default: the step then does
+    /// nothing more. At most [`MAX_ROC_LEVELS`] scales, ascending, finite,
+    /// positive.
+    pub fn track_roc(&mut self, scales: &[f64]) -> Result<(), String> {
+        if scales.is_empty() || scales.len() > MAX_ROC_LEVELS {
+            return Err(format!(
+                "1 to {MAX_ROC_LEVELS} ROC levels, got {}",
+                scales.len()
+            ));
+        }
+        if scales.iter().any(|s| !(s.is_finite() && *s > 0.0))
+            || scales.windows(2).any(|w| w[0] >= w[1])
+        {
+            return Err("ROC scales must be positive, finite and ascending".into());
+        }
+        let per_level = |s: f64, r: fn(&Thresholds) -> f64| {
+            let mut th = L::c(0.0);
+            for l in 0..L::WIDTH {
+                th.set_lane(l, at_most(r(&self.sup[l].thresholds()) * s));
+            }
+            th
+        };
+        let wheels = L::WIDTH * self.n * 4;
+        let levels = scales.len();
+        self.roc = Some(Box::new(RocShadows {
+            levels,
+            th1: scales.iter().map(|&s| per_level(s, |t| t.r1)).collect(),
+            th2: scales.iter().map(|&s| per_level(s, |t| t.r2)).collect(),
+            debounce: (0..L::WIDTH)
+                .map(|l| self.sup[l].thresholds().debounce.max(1))
+                .collect(),
+            upto: vec![0; wheels],
+            count: vec![0; wheels * levels],
+            declared: vec![f64::NAN; wheels * levels],
+        }));
+        Ok(())
+    }
+
+    /// Lane `l`'s shadow declaration times, `[level][vehicle][wheel]` (NaN:
+    /// never; empty where no ROC is tracked).
+    pub fn roc_declared_t(&self, l: usize) -> Vec<Vec<[f64; 4]>> {
+        let Some(r) = self.roc.as_deref() else {
+            return Vec::new();
+        };
+        (0..r.levels)
+            .map(|i| {
+                (0..self.n)
+                    .map(|v| {
+                        std::array::from_fn(|j| {
+                            r.declared[((l * self.n + v) * 4 + j) * r.levels + i]
+                        })
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Feeds vehicle `v`'s residuals of this diagnosis sample to the shadow
+    /// diagnosers, before the acting decision changes what is diagnosed.
+    #[inline(never)]
+    fn shadow_diagnose(&mut self, v: usize, t: f64) {
+        let Some(r) = self.roc.as_deref_mut() else {
+            return;
+        };
+        let levels = r.levels;
+        for l in 0..L::WIDTH {
+            if self.diverged[l] || self.removed[v][l] {
+                continue;
+            }
+            let d = r.debounce[l];
+            for j in 0..4 {
+                if self.freed[v][j][l] {
+                    continue;
+                }
+                let w = (l * self.n + v) * 4 + j;
+                let mut upto = r.upto[w] as usize;
+                if upto == levels {
+                    continue;
+                }
+                let (r1, r2) = self.residuals[v][j];
+                let (a1, a2) = (
+                    num_traits::Float::abs(r1.lane(l)),
+                    num_traits::Float::abs(r2.lane(l)),
+                );
+                // true for NaN, as it must be
+                let incoherent = |i: usize| !(a1 <= r.th1[i].lane(l)) | !(a2 <= r.th2[i].lane(l));
+                let count = &mut r.count[w * levels..(w + 1) * levels];
+                // the levels incoherent now: `upto..k`
+                let mut k = upto;
+                while k < levels && incoherent(k) {
+                    k += 1;
+                }
+                for c in &mut count[upto..k] {
+                    *c += 1;
+                }
+                for c in &mut count[k..] {
+                    if *c == 0 {
+                        break;
+                    }
+                    *c = 0;
+                }
+                while upto < levels && count[upto] >= d {
+                    r.declared[w * levels + upto] = t;
+                    upto += 1;
+                }
+                r.upto[w] = upto as u8;
+            }
         }
     }
 
@@ -897,6 +1044,9 @@ impl<L: LaneReal> Platoons<L> {
             for l in 0..L::WIDTH {
                 within[l] |= self.removed[v][l];
             }
+            if self.roc.is_some() {
+                self.shadow_diagnose(v, t);
+            }
             self.decide(v, &within, t);
         }
         if self.false_alarm.is_some() {
@@ -1095,6 +1245,15 @@ impl<R: RngReal> PlatoonSim<R> {
     /// The run's false-alarm scale so far (NaN where it is not tracked).
     pub fn false_alarm_scale(&self) -> f64 {
         self.p.false_alarm_scale(0)
+    }
+    /// Runs shadow diagnosers at threshold `scales` ([`Platoons::track_roc`]).
+    pub fn track_roc(&mut self, scales: &[f64]) -> Result<(), String> {
+        self.p.track_roc(scales)
+    }
+    /// The shadow declaration times, `[level][vehicle][wheel]` (NaN: never;
+    /// empty where no ROC is tracked).
+    pub fn roc_declared_t(&self) -> Vec<Vec<[f64; 4]>> {
+        self.p.roc_declared_t(0)
     }
     /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
     pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {

@@ -41,6 +41,10 @@ impl<L: LaneReal> Batch<L> {
             p.track_false_alarm_scale()
                 .expect("a debounce the false-alarm scale tracks");
         }
+        if !cfg.roc_scales.is_empty() {
+            p.track_roc(&cfg.roc_scales)
+                .expect("ROC scales the shadow diagnosers take");
+        }
         Batch {
             p,
             active: lanes.len(),
@@ -83,6 +87,7 @@ impl<L: LaneReal> Batch<L> {
     fn metrics(&self, l: usize, diverged: bool) -> LaneMetrics {
         LaneMetrics {
             false_alarm_scale: self.p.false_alarm_scale(l),
+            roc_declared_t: self.p.roc_declared_t(l),
             ..LaneMetrics::from_supervisor(
                 self.p.supervisor(l),
                 self.p.vehicles(),
