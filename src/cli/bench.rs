@@ -1,6 +1,6 @@
 //! `platoon bench`.
 
-use platoon::engine::bench::{cpu_peak_flops, run_bench, BenchResult};
+use platoon::engine::bench::{cpu_peak_flops, run_bench, run_bench_roc, BenchResult};
 use platoon::engine::cpu::CpuBackend;
 use platoon::Error;
 
@@ -50,6 +50,12 @@ pub struct BenchArgs {
     /// workgroup size).
     #[arg(long, value_enum, default_value = "lane", value_delimiter = ',')]
     gpu_mapping: Vec<super::GpuMappingChoice>,
+    /// Also run the shadow diagnosers of a threshold ROC at this many
+    /// levels (`[fdi] roc = { levels = N, from = 0.1, to = 10 }`, scale 1
+    /// added where the grid misses it), 2 to 32; 0 (default): none. CPU only.
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=32))]
+    roc_levels: usize,
     /// One JSON object per backend instead of the table.
     #[arg(long)]
     json: bool,
@@ -67,6 +73,14 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     // the parsers refuse zero and negative values; the horizon must be whole steps
     platoon::sim::scenario::horizon_steps(a.duration, platoon::sim::scenario::DEFAULT_DT)
         .map_err(|m| Error::usage(format!("--duration {}: {m}", a.duration)))?;
+    let roc_scales = match a.roc_levels {
+        0 => Vec::new(),
+        n => {
+            platoon::campaign::spec::RocSpec::new(n, 0.1, 10.0)
+                .map_err(|m| Error::usage(format!("--roc-levels {n}: {m}")))?
+                .scales
+        }
+    };
     let mut results = Vec::new();
     if a.backend != BenchBackend::Gpu {
         let kernel = a.cpu_kernel.kernel()?;
@@ -79,7 +93,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
             a.platoons, a.duration, a.repeat
         );
         let runs = (0..a.repeat)
-            .map(|_| run_bench(&cpu, threads, a.platoons, a.duration, peak))
+            .map(|_| run_bench_roc(&cpu, threads, a.platoons, a.duration, peak, &roc_scales))
             .collect::<Result<Vec<_>, _>>()?;
         // the peak once more after the kernel, the better of the two: on a
         // shared host a single measurement can fall far below the machine's
@@ -88,7 +102,14 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         r.set_peak(peak.max(cpu_peak_flops(threads)));
         results.push(r);
     }
-    if a.backend != BenchBackend::Cpu {
+    if a.backend != BenchBackend::Cpu && a.roc_levels > 0 {
+        if a.backend == BenchBackend::Gpu {
+            return Err(Error::usage(
+                "--roc-levels: the threshold ROC runs on the CPU backend only so far; use --backend cpu",
+            ));
+        }
+        info!("bench: no GPU backend measured: --roc-levels runs on the CPU backend only");
+    } else if a.backend != BenchBackend::Cpu {
         match gpu(&a) {
             Ok(r) => results.extend(r),
             Err(e) if a.backend == BenchBackend::All => {
@@ -118,6 +139,9 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                 100.0 * r.flop_fraction,
                 r.peak_flops
             );
+            if r.roc_levels > 0 {
+                println!("     with {} shadow ROC levels", r.roc_levels);
+            }
             if let Some(b) = r.bytes_per_vehicle_step {
                 println!("     {b:.0} bytes moved per vehicle-step");
             }

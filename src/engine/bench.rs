@@ -36,6 +36,9 @@ pub struct BenchResult {
     /// GPU: what one invocation simulates (`lane`, `vehicle`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gpu_mapping: Option<String>,
+    /// Shadow threshold levels of a threshold ROC run beside the acting
+    /// diagnoser (`--roc-levels`; 0: none).
+    pub roc_levels: usize,
 }
 
 /// The bench workload: `platoons` lanes of `duration` s.
@@ -190,7 +193,21 @@ pub fn run_bench(
     duration: f64,
     peak_flops: f64,
 ) -> crate::Result<BenchResult> {
-    let (cfg, draws) = workload(platoons, duration);
+    run_bench_roc(backend, threads, platoons, duration, peak_flops, &[])
+}
+
+/// [`run_bench`] with the shadow diagnosers of a threshold ROC at
+/// `roc_scales` (`BatchConfig::roc_scales`; empty: none).
+pub fn run_bench_roc(
+    backend: &dyn Backend,
+    threads: usize,
+    platoons: u64,
+    duration: f64,
+    peak_flops: f64,
+    roc_scales: &[f64],
+) -> crate::Result<BenchResult> {
+    let (mut cfg, draws) = workload(platoons, duration);
+    cfg.roc_scales = roc_scales.to_vec();
     let lanes: Vec<Lane> = draws
         .iter()
         .map(|d| Lane {
@@ -236,5 +253,6 @@ pub fn run_bench(
         kernel_seconds: None,
         workgroup_size: None,
         gpu_mapping: None,
+        roc_levels: roc_scales.len(),
     })
 }

@@ -24,6 +24,7 @@ mod platoon_control;
 mod precision_energy;
 mod replay;
 mod report_browser;
+mod roc;
 mod scenarios;
 mod self_contained;
 mod shell_conventions;
