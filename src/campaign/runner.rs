@@ -165,7 +165,7 @@ pub fn run_campaign(
         let end = (start + chunk).min(range.end);
         let runs_name = format!("chunks/{start:012}.runs.csv");
         let faults_name = format!("chunks/{start:012}.faults.csv");
-        let roc_name = format!("chunks/{start:012}.roc.runs.csv");
+        let roc_name = format!("chunks/{start:012}.roc.csv");
         let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
         let rocp = out.path(&roc_name);
         if opts.resume && rp.exists() && fp.exists() && (roc_agg.is_none() || rocp.exists()) {

@@ -368,6 +368,13 @@ struct RocShadows<L: LaneReal> {
     count: Vec<u32>,
     /// First declaration time per wheel and level (NaN: never).
     declared: Vec<f64>,
+    /// Per vehicle and wheel, along the lanes: the thresholds of the first
+    /// undeclared level (`inf` once every level is declared) and whether its
+    /// count runs. A lane coherent there with no count running changes
+    /// nothing, so a wheel where every lane is so is skipped at the cost of
+    /// a few vector operations.
+    next_th: Vec<[(L, L); 4]>,
+    next_counting: Vec<[Mask<L>; 4]>,
 }
 
 /// Most debounce samples [`Platoons::track_false_alarm_scale`] takes.
@@ -579,10 +586,14 @@ impl<L: LaneReal> Platoons<L> {
         };
         let wheels = L::WIDTH * self.n * 4;
         let levels = scales.len();
+        let th1: Vec<L> = scales.iter().map(|&s| per_level(s, |t| t.r1)).collect();
+        let th2: Vec<L> = scales.iter().map(|&s| per_level(s, |t| t.r2)).collect();
         self.roc = Some(Box::new(RocShadows {
             levels,
-            th1: scales.iter().map(|&s| per_level(s, |t| t.r1)).collect(),
-            th2: scales.iter().map(|&s| per_level(s, |t| t.r2)).collect(),
+            next_th: vec![[(th1[0], th2[0]); 4]; self.n],
+            next_counting: vec![[L::per_lane(|_| false); 4]; self.n],
+            th1,
+            th2,
             debounce: (0..L::WIDTH)
                 .map(|l| self.sup[l].thresholds().debounce.max(1))
                 .collect(),
@@ -620,15 +631,34 @@ impl<L: LaneReal> Platoons<L> {
             return;
         };
         let levels = r.levels;
-        for l in 0..L::WIDTH {
-            if self.diverged[l] || self.removed[v][l] {
+        for j in 0..4 {
+            let (r1, r2) = self.residuals[v][j];
+            let (n1, n2) = r.next_th[v][j];
+            let counting = &r.next_counting[v][j];
+            // the diagnosed lanes where this sample may change something
+            // (a NaN residual: true)
+            let freed = &self.freed[v][j];
+            let removed = &self.removed[v];
+            let need: Mask<L> = L::per_lane(|l| {
+                let (a1, a2) = (
+                    num_traits::Float::abs(r1.lane(l)),
+                    num_traits::Float::abs(r2.lane(l)),
+                );
+                let diagnosed = !(self.diverged[l] | removed[l] | freed[l]);
+                diagnosed & (counting[l] | !(a1 <= n1.lane(l)) | !(a2 <= n2.lane(l)))
+            });
+            let mut any = false;
+            for l in 0..L::WIDTH {
+                any |= need[l];
+            }
+            if !any {
                 continue;
             }
-            let d = r.debounce[l];
-            for j in 0..4 {
-                if self.freed[v][j][l] {
+            for l in 0..L::WIDTH {
+                if !need[l] {
                     continue;
                 }
+                let d = r.debounce[l];
                 let w = (l * self.n + v) * 4 + j;
                 let mut upto = r.upto[w] as usize;
                 if upto == levels {
@@ -660,7 +690,17 @@ impl<L: LaneReal> Platoons<L> {
                     r.declared[w * levels + upto] = t;
                     upto += 1;
                 }
+                let running = upto < levels && count[upto] > 0;
                 r.upto[w] = upto as u8;
+                r.next_counting[v][j][l] = running;
+                let (t1, t2) = if upto < levels {
+                    (r.th1[upto].lane(l), r.th2[upto].lane(l))
+                } else {
+                    let inf = L::Elem::c(f64::INFINITY);
+                    (inf, inf)
+                };
+                r.next_th[v][j].0.set_lane(l, t1);
+                r.next_th[v][j].1.set_lane(l, t2);
             }
         }
     }

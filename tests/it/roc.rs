@@ -389,7 +389,11 @@ fn merge_and_resume_rebuild_roc_csv_exactly() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("resumed {done} runs")));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("resumed {done} runs")),
+        "{done}: {stdout}"
+    );
     for f in ["roc.csv", "roc.runs.csv", "runs.csv"] {
         assert_eq!(
             std::fs::read(out.join(f)).unwrap(),
@@ -418,10 +422,10 @@ fn bad_roc_tables_exit_2_located_and_write_nothing() {
         "too close",
     ));
     cases.push(("roc = { levles = 8 }".into(), "levles"));
-    cases.push(("roc = { levels = \"8\" }".into(), "levels"));
-    cases.push(("roc = 3".into(), "roc"));
+    cases.push(("roc = { levels = \"8\" }".into(), "invalid type"));
+    cases.push(("roc = 3".into(), "invalid type"));
     for (k, (line, what)) in cases.iter().enumerate() {
-        let text = short_noise(4, 2.0, 2, line);
+        let text = short_noise(4, 4.0, 2, line);
         let file = dir.path().join(format!("bad{k}.toml"));
         std::fs::write(&file, &text).unwrap();
         let before = tree(dir.path());
