@@ -291,7 +291,7 @@ impl RocAggregator {
                             r2_threshold: t2 * s,
                             runs: ps.runs,
                             detection: ps.detection.clone(),
-                            false_alarm: ps.false_alarm.clone(),
+                            false_alarm: ps.false_alarm,
                             coverage: ps
                                 .coverage
                                 .iter()

@@ -377,6 +377,13 @@ struct RocShadows<L: LaneReal> {
     next_counting: Vec<[Mask<L>; 4]>,
 }
 
+/// `a <= t`: false where either is NaN, so `!within(|r|, t)` is the
+/// acting diagnoser's "incoherent" (a NaN residual is).
+#[inline(always)]
+fn within<T: PartialOrd>(a: T, t: T) -> bool {
+    a <= t
+}
+
 /// Most debounce samples [`Platoons::track_false_alarm_scale`] takes.
 pub const MAX_TRACKED_DEBOUNCE: u32 = 64;
 
@@ -645,7 +652,7 @@ impl<L: LaneReal> Platoons<L> {
                     num_traits::Float::abs(r2.lane(l)),
                 );
                 let diagnosed = !(self.diverged[l] | removed[l] | freed[l]);
-                diagnosed & (counting[l] | !(a1 <= n1.lane(l)) | !(a2 <= n2.lane(l)))
+                diagnosed & (counting[l] | !within(a1, n1.lane(l)) | !within(a2, n2.lane(l)))
             });
             let mut any = false;
             for l in 0..L::WIDTH {
@@ -670,7 +677,8 @@ impl<L: LaneReal> Platoons<L> {
                     num_traits::Float::abs(r2.lane(l)),
                 );
                 // true for NaN, as it must be
-                let incoherent = |i: usize| !(a1 <= r.th1[i].lane(l)) | !(a2 <= r.th2[i].lane(l));
+                let incoherent =
+                    |i: usize| !within(a1, r.th1[i].lane(l)) | !within(a2, r.th2[i].lane(l));
                 let count = &mut r.count[w * levels..(w + 1) * levels];
                 // the levels incoherent now: `upto..k`
                 let mut k = upto;

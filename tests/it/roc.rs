@@ -36,9 +36,12 @@ fn spec_of(text: &str) -> CampaignSpec {
     CampaignSpec::parse(Path::new("short_noise.toml"), text).unwrap()
 }
 
+/// `(t, residuals [vehicle][wheel])` of one diagnosis sample.
+type Sample = (f64, Vec<[(f64, f64); 4]>);
+
 /// Steps `sim` to the horizon; `(t, residuals [vehicle][wheel])` of every
 /// diagnosis sample.
-fn record(sim: &mut PlatoonSim<f32>, steps: u64) -> Vec<(f64, Vec<[(f64, f64); 4]>)> {
+fn record(sim: &mut PlatoonSim<f32>, steps: u64) -> Vec<Sample> {
     let mut out = Vec::new();
     for _ in 0..steps {
         sim.step();
@@ -58,12 +61,7 @@ fn record(sim: &mut PlatoonSim<f32>, steps: u64) -> Vec<(f64, Vec<[(f64, f64); 4
 /// and wheel: the acting comparison in `f64` with both thresholds times the
 /// scale, `d` consecutive incoherent samples, latched (every wheel
 /// diagnosed: policy `none`).
-fn brute_force(
-    series: &[(f64, Vec<[(f64, f64); 4]>)],
-    scales: &[f64],
-    th: (f64, f64),
-    d: u32,
-) -> Vec<Vec<[f64; 4]>> {
+fn brute_force(series: &[Sample], scales: &[f64], th: (f64, f64), d: u32) -> Vec<Vec<[f64; 4]>> {
     let n = series[0].1.len();
     let incoherent = |r: f64, t: f64| r.is_nan() || r.abs() > t;
     scales
@@ -129,6 +127,7 @@ fn shadows_are_the_brute_force_counters_and_scale_one_is_the_acting_diagnoser() 
                 "run {r}, debounce {debounce}"
             );
             // scale 1 is the acting diagnoser, bit for bit
+            #[allow(clippy::needless_range_loop)]
             for v in 0..sim.vehicles() {
                 for j in 0..4 {
                     let acting = sim.declared_at(v, j).unwrap_or(f64::NAN);
