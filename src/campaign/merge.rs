@@ -8,6 +8,7 @@
 //! the values. The rows carry every figure the summary needs (shortest
 //! round-trip decimal floats), so nothing is approximated.
 
+use super::roc::{parse_roc_runs, RocAggregator, ROC_RUNS_COLUMNS, ROC_RUNS_FILE};
 use super::rows::{concatenate, faults_columns, parse_point_runs, runs_columns, Format};
 use super::runner::{shard_range, CampaignResult};
 use super::spec::CampaignSpec;
@@ -346,17 +347,38 @@ pub fn merge(
     let specs = spec.point_specs();
     let sweep = spec.sweep.is_some();
     let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
+    // the threshold ROC (a plain campaign's: the spec refuses it with a sweep)
+    let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(&spec, r));
+    let levels = spec.roc.as_ref().map_or(0, |r| r.scales.len());
     let mut seconds = 0.0;
     for s in &shards {
         seconds += s.seconds;
         let (rn, fname) = s.format.sources();
-        for (p, draw, rows) in parse_point_runs(
+        let parsed = parse_point_runs(
             &s.dir.join(rn),
             &s.dir.join(fname),
             s.range,
             &spec.policies,
             sweep.then_some(specs.len()),
-        )? {
+        )?;
+        if let Some(ra) = roc_agg.as_mut() {
+            let p = s.dir.join(ROC_RUNS_FILE);
+            if !p.exists() {
+                return Err(bad(format!(
+                    "{}: no {ROC_RUNS_FILE}, but its campaign has [fdi] roc",
+                    s.dir.display()
+                )));
+            }
+            let nf: Vec<usize> = parsed.iter().map(|(_, d, _)| d.faults.len()).collect();
+            for ((_, draw, rows), rr) in
+                parsed
+                    .iter()
+                    .zip(parse_roc_runs(&p, s.range, &spec.policies, levels, &nf)?)
+            {
+                ra.add_run(draw, rows, &rr);
+            }
+        }
+        for (p, draw, rows) in parsed {
             aggs[p].add_run(&draw, &rows);
         }
     }
@@ -364,6 +386,10 @@ pub fn merge(
     let policies = points[0].clone();
     if !sweep {
         points.clear();
+    }
+    if roc_agg.is_some() {
+        let parts: Vec<PathBuf> = shards.iter().map(|s| s.dir.join(ROC_RUNS_FILE)).collect();
+        concatenate(out, ROC_RUNS_FILE, &ROC_RUNS_COLUMNS, &parts)?;
     }
     let runs: Vec<PathBuf> = shards
         .iter()
@@ -397,6 +423,7 @@ pub fn merge(
         adapter: adapters.into_iter().collect::<Vec<_>>().join(" | "),
         seconds,
         resumed_runs: 0,
+        roc: roc_agg.map(RocAggregator::finish),
     };
     out.write("campaign.toml", text.as_bytes())?;
     Ok((spec, result))

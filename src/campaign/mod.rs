@@ -10,6 +10,7 @@ pub mod metrics;
 #[cfg(feature = "parquet")]
 pub mod parquet;
 pub mod replay;
+pub mod roc;
 pub mod rows;
 pub mod runner;
 pub mod sampling;

@@ -254,6 +254,14 @@ fn csv_err(e: csv::Error) -> Error {
     Error::Other(format!("writing CSV: {e}"))
 }
 
+/// A CSV file's bytes: `header`, then `records` of its width.
+pub(crate) fn csv_bytes<const N: usize>(
+    header: [&str; N],
+    records: impl Iterator<Item = [String; N]>,
+) -> Result<Vec<u8>> {
+    csv_records(&header, records.map(Vec::from))
+}
+
 /// The records of a table file of `cols`: a CSV, or a Parquet file (by its
 /// `.parquet` extension) read back as the CSV's text.
 pub(crate) fn read_table(path: &Path, cols: &[Column]) -> Result<Vec<csv::StringRecord>> {
@@ -270,7 +278,7 @@ pub(crate) fn read_table(path: &Path, cols: &[Column]) -> Result<Vec<csv::String
     read_csv(path, &header)
 }
 
-fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
+pub(crate) fn read_csv(path: &Path, header: &[&str]) -> Result<Vec<csv::StringRecord>> {
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
     let h: Vec<String> = rdr

@@ -4,6 +4,9 @@
 //! quantiles.
 
 use super::metrics::{run_metrics, RunMetrics};
+use super::roc::{
+    level_rows, parse_roc_runs, roc_record, RocAggregator, RocRow, ROC_RUNS_COLUMNS, ROC_RUNS_FILE,
+};
 use super::rows::{self, fault_records, point_record, runs_record};
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
@@ -41,6 +44,8 @@ pub struct CampaignResult {
     pub seconds: f64,
     /// Runs read back from an interrupted run's complete chunks.
     pub resumed_runs: u64,
+    /// The threshold ROC (`[fdi] roc`), if asked for.
+    pub roc: Option<super::roc::Roc>,
 }
 
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
@@ -62,6 +67,7 @@ pub fn batch_config(spec: &CampaignSpec) -> BatchConfig {
         seed: spec.seed,
         noise_std: (spec.noise.current_std_a, spec.noise.speed_std_rad_s),
         track_false_alarm_scale: false,
+        roc_scales: spec.roc_scales(),
     }
 }
 
@@ -207,6 +213,10 @@ pub fn run_campaign(
     }
     std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
     let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
+    // the threshold ROC (a plain campaign's: the spec refuses it with a sweep)
+    let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(spec, r));
+    let levels = spec.roc.as_ref().map_or(0, |r| r.scales.len());
+    let mut roc_parts = Vec::new();
     let per_run = spec.policies.len() + 1;
     let runs_cols = rows::runs_columns(sweep);
     let faults_cols = rows::faults_columns(sweep);
@@ -224,12 +234,21 @@ pub fn run_campaign(
         let end = (start + chunk).min(range.end);
         let runs_name = format!("chunks/{start:012}.runs.csv");
         let faults_name = format!("chunks/{start:012}.faults.csv");
+        let roc_name = format!("chunks/{start:012}.roc.csv");
         let (rp, fp) = (out.path(&runs_name), out.path(&faults_name));
-        if opts.resume && rp.exists() && fp.exists() {
+        let rocp = out.path(&roc_name);
+        if opts.resume && rp.exists() && fp.exists() && (roc_agg.is_none() || rocp.exists()) {
             // the runs file is written last: its presence marks a complete chunk
-            for (p, draw, rows) in
-                rows::parse_point_runs(&rp, &fp, (start, end), &spec.policies, sweep.then_some(np))?
-            {
+            let parsed =
+                rows::parse_point_runs(&rp, &fp, (start, end), &spec.policies, sweep.then_some(np))?;
+            if let Some(ra) = roc_agg.as_mut() {
+                let nf: Vec<usize> = parsed.iter().map(|(_, d, _)| d.faults.len()).collect();
+                let roc_rows = parse_roc_runs(&rocp, (start, end), &spec.policies, levels, &nf)?;
+                for ((_, draw, rows), rr) in parsed.iter().zip(&roc_rows) {
+                    ra.add_run(draw, rows, rr);
+                }
+            }
+            for (p, draw, rows) in parsed {
                 aggs[p].add_run(&draw, &rows);
             }
             resumed += end - start;
@@ -261,6 +280,7 @@ pub fn run_campaign(
             }
             let mut run_records = Vec::with_capacity(n * np * spec.policies.len());
             let mut fault_recs = Vec::new();
+            let mut all_roc = Vec::new();
             for k in 0..n {
                 for p in 0..np {
                     let d = &draws[p][k];
@@ -273,6 +293,18 @@ pub fn run_campaign(
                             run_metrics(d, pol, &lane[i + 1], &lane[0], &specs[p].criteria)
                         })
                         .collect();
+                    if let Some(ra) = roc_agg.as_mut() {
+                        let rr: Vec<RocRow> = spec
+                            .policies
+                            .iter()
+                            .enumerate()
+                            .flat_map(|(i, &pol)| {
+                                level_rows(d, pol, &lane[i + 1], &lane[0], &spec.criteria)
+                            })
+                            .collect();
+                        ra.add_run(d, &rows, &rr);
+                        all_roc.extend(rr);
+                    }
                     aggs[p].add_run(d, &rows);
                     let pt = sweep.then_some(p);
                     run_records.extend(rows.iter().map(|r| point_record(pt, runs_record(r))));
@@ -283,6 +315,12 @@ pub fn run_campaign(
                 &faults_name,
                 &rows::csv_records(&faults_cols, fault_recs.into_iter())?,
             )?;
+            if roc_agg.is_some() {
+                out.write_durable(
+                    &roc_name,
+                    &rows::csv_bytes(ROC_RUNS_COLUMNS, all_roc.iter().map(roc_record))?,
+                )?;
+            }
             out.write_durable(
                 &runs_name,
                 &rows::csv_records(&runs_cols, run_records.into_iter())?,
@@ -290,6 +328,7 @@ pub fn run_campaign(
         }
         run_parts.push(rp);
         fault_parts.push(fp);
+        roc_parts.push(rocp);
         start = end;
         progress(start - range.start, total, resumed);
     }
@@ -301,6 +340,9 @@ pub fn run_campaign(
         let shard = opts.shard.unwrap_or((1, 1));
         let ident = rows::identity(spec, shard, (range.start, range.end));
         rows::write_parquet_pair(out, sweep, &ident, &run_parts, &fault_parts)?;
+    }
+    if roc_agg.is_some() {
+        rows::concatenate(out, ROC_RUNS_FILE, &ROC_RUNS_COLUMNS, &roc_parts)?;
     }
     std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
     std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
@@ -318,6 +360,7 @@ pub fn run_campaign(
         adapter: backend.adapter(),
         seconds: started.elapsed().as_secs_f64(),
         resumed_runs: resumed,
+        roc: roc_agg.map(RocAggregator::finish),
     })
 }
 

@@ -7,6 +7,7 @@
 pub mod campaign;
 pub mod fmu;
 pub mod plots;
+pub mod roc;
 pub mod scenario;
 pub mod sweep;
 

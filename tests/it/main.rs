@@ -29,6 +29,7 @@ mod precision_energy;
 mod python_package;
 mod replay;
 mod report_browser;
+mod roc;
 mod scenarios;
 mod self_contained;
 mod shell_conventions;
