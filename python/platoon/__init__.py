@@ -176,6 +176,19 @@ class CampaignResult:
         return self._frame("summary.csv", SUMMARY_DTYPES)
 
     @property
+    def points(self):
+        """A sweep's ``points.csv`` (the point index and each swept value)
+        as a pandas DataFrame; None for a campaign without a ``[sweep]``."""
+        path = self.out / "points.csv"
+        if not path.exists():
+            return None
+        if "points.csv" not in self._cache:
+            import pandas as pd
+
+            self._cache["points.csv"] = pd.read_csv(path)
+        return self._cache["points.csv"]
+
+    @property
     def summary_json(self) -> Dict[str, Any]:
         """``summary.json`` as a dict."""
         if "summary.json" not in self._cache:

@@ -152,6 +152,7 @@ def test_a_bad_file_is_an_input_error_with_line_and_column(tmp_path):
         ({"chunk": -1}, "chunk=-1"),
         ({"chunk": 2_000_000}, "chunk=2000000"),
         ({"resume": True}, "resume=True needs out"),
+        ({"format": "xlsx"}, 'format="xlsx"'),
     ],
 )
 def test_bad_arguments_are_input_errors_naming_them(kwargs, what):
@@ -219,6 +220,45 @@ def test_replay_equals_the_stored_row(tmp_path):
     assert len(df) > 10
     with pytest.raises(platoon.InputError):
         platoon.replay(res.out, 99)
+
+
+def test_parquet_output_gives_the_csv_rows_typed(tmp_path):
+    both = platoon.run_campaign(
+        SMALL, backend="cpu", out=tmp_path / "b", progress=False, format="both"
+    )
+    pq = platoon.run_campaign(
+        SMALL, backend="cpu", out=tmp_path / "p", progress=False, format="parquet"
+    )
+    assert not (pq.out / "runs.csv").exists() and (pq.out / "runs.parquet").exists()
+    a, b = both.runs, pq.runs
+    assert len(a) == len(b) == 8 * 2
+    assert list(a["run"]) == list(b["run"])
+    assert list(a["outcome"].astype(str)) == list(b["outcome"].astype(str))
+    assert a["progress_ratio"].tolist() == b["progress_ratio"].tolist()
+    assert b["collision"].dtype == bool
+    # the per-fault delays are a list column in Parquet
+    assert all(len(d) == n for d, n in zip(b["fault_delays_s"], b["faults_injected"]))
+    assert len(pq.faults) == len(both.faults)
+
+
+def test_a_sweep_has_points_and_replays_by_point(tmp_path):
+    sw = dict(SMALL, sweep={"fdi.r1": [0.5, 1.0]})
+    res = platoon.run_campaign(sw, backend="cpu", out=tmp_path / "s", progress=False)
+    assert list(res.points["point"]) == [0, 1]
+    assert res.points["fdi.r1"].tolist() == [0.5, 1.0]
+    runs = res.runs
+    assert list(runs.columns)[0] == "point" and len(runs) == 8 * 2 * 2
+    assert sorted(set(runs["point"])) == [0, 1]
+    df, s = platoon.replay(res.out, 2, "none", point=1)
+    assert s["replay"]["matches_stored_row"]
+    row = runs[(runs["point"] == 1) & (runs["run"] == 2) & (runs["policy"] == "none")].iloc[0]
+    assert s["outcome"] == row["outcome"]
+    with pytest.raises(platoon.InputError, match="point"):
+        platoon.replay(res.out, 2, "none")
+    plain = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "q", progress=False)
+    assert plain.points is None
+    with pytest.raises(platoon.InputError, match="point"):
+        platoon.replay(plain.out, 2, "none", point=0)
 
 
 def test_calibrate_equals_the_cli(tmp_path):
