@@ -189,6 +189,20 @@ class CampaignResult:
         return self._cache["points.csv"]
 
     @property
+    def roc(self):
+        """``roc.csv`` (the threshold ROC of a campaign with ``[fdi] roc``:
+        per policy, level and component) as a pandas DataFrame; None
+        without a ROC."""
+        path = self.out / "roc.csv"
+        if not path.exists():
+            return None
+        if "roc.csv" not in self._cache:
+            import pandas as pd
+
+            self._cache["roc.csv"] = pd.read_csv(path)
+        return self._cache["roc.csv"]
+
+    @property
     def summary_json(self) -> Dict[str, Any]:
         """``summary.json`` as a dict."""
         if "summary.json" not in self._cache:

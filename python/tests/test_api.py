@@ -256,9 +256,25 @@ def test_a_sweep_has_points_and_replays_by_point(tmp_path):
     with pytest.raises(platoon.InputError, match="point"):
         platoon.replay(res.out, 2, "none")
     plain = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "q", progress=False)
-    assert plain.points is None
+    assert plain.points is None and plain.roc is None
     with pytest.raises(platoon.InputError, match="point"):
         platoon.replay(plain.out, 2, "none", point=0)
+
+
+def test_a_roc_campaign_has_its_roc_table(tmp_path):
+    c = {k: dict(v) if isinstance(v, dict) else v for k, v in SMALL.items()}
+    c["fdi"] = dict(SMALL["fdi"], roc={"levels": 4, "from": 0.5, "to": 2.0})
+    res = platoon.run_campaign(c, backend="cpu", out=tmp_path / "r", progress=False)
+    roc = res.roc
+    assert set(roc["policy"]) == {"paper", "none"}
+    assert 1.0 in set(roc["scale"])
+    unit = roc[(roc["scale"] == 1.0) & (roc["component"] == "all")]
+    assert len(unit) == 2
+    runs = res.runs
+    for _, row in unit.iterrows():
+        # the scale-1 level is the acting diagnoser: its false alarms are runs.csv's
+        acting = runs[runs["policy"] == row["policy"]]["false_alarm"].sum()
+        assert row["false_alarm_runs"] == acting
 
 
 def test_calibrate_equals_the_cli(tmp_path):

@@ -37,7 +37,7 @@ struct RawCampaign {
     #[serde(default)]
     control: Option<RawControl>,
     #[serde(default)]
-    sweep: Option<super::sweep::RawSweep>,
+    sweep: Option<Spanned<super::sweep::RawSweep>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -710,18 +710,32 @@ impl CampaignSpec {
     /// [`MAX_RUNS_PER_PROCESS`] runs (`runs_here`, this process's slice)
     /// unless `allow_huge`. The message says what the work would take.
     pub fn check_work(&self, runs_here: u64, allow_huge: bool) -> std::result::Result<(), String> {
-        if allow_huge || runs_here <= MAX_RUNS_PER_PROCESS {
+        // a sweep's points each run every run: the limit is on run-points
+        let points = self.point_count() as u64;
+        if allow_huge || runs_here.saturating_mul(points) <= MAX_RUNS_PER_PROCESS {
             return Ok(());
         }
-        let lanes = (self.policies.len() as f64 + 1.0) * self.point_count() as f64;
+        let lanes = (self.policies.len() as f64 + 1.0) * points as f64;
         let steps = (self.duration / self.dt).round();
         let work = runs_here as f64 * lanes * steps;
         let hours = work / ASSUMED_PLATOON_STEPS_PER_S / 3600.0;
         // shards of the whole campaign that each stay within the limit
-        let shards = self.runs.max(runs_here).div_ceil(MAX_RUNS_PER_PROCESS);
+        let shards = self
+            .runs
+            .max(runs_here)
+            .saturating_mul(points)
+            .div_ceil(MAX_RUNS_PER_PROCESS);
+        let (what, per) = if points > 1 {
+            (
+                format!("{runs_here} runs x {points} sweep points"),
+                " per point".to_string(),
+            )
+        } else {
+            (format!("{runs_here} runs"), String::new())
+        };
         Err(format!(
-            "{runs_here} runs in one process is above the limit of {MAX_RUNS_PER_PROCESS}: \
-             {runs_here} runs x {lanes} lanes ({} policies and the fault-free reference) x \
+            "{what} in one process is above the limit of {MAX_RUNS_PER_PROCESS} runs: \
+             {runs_here} runs x {lanes} lanes ({} policies and the fault-free reference{per}) x \
              {steps} steps = {work:.3e} platoon-steps, about {} at {:.0e} platoon-steps/s; \
              split it over machines with --shard K/N (N >= {shards}), or pass --allow-huge",
             self.policies.len(),

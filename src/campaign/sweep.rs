@@ -276,7 +276,7 @@ fn set_path(doc: &mut toml::Table, name: &str, value: toml::Value) {
 pub(crate) type RawSweep = BTreeMap<String, Spanned<toml::Value>>;
 
 /// Validates `raw` (the `[sweep]` table of `text`) and builds its points.
-pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
+pub(crate) fn expand(path: &Path, text: &str, raw: &Spanned<RawSweep>) -> Result<Sweep> {
     let err = |at: usize, message: String| {
         let (line, column) = line_col(text, at);
         Error::Input {
@@ -286,7 +286,9 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
             message,
         }
     };
-    let header = text.find("[sweep]").unwrap_or(0);
+    // where the table is (its header, or an inline table's braces)
+    let header = raw.span().start;
+    let raw = raw.get_ref();
     let mut mode = SweepMode::Grid;
     let mut entries: Vec<(&String, &Spanned<toml::Value>)> = Vec::new();
     for (k, v) in raw {
@@ -320,7 +322,18 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
     let mut lists: Vec<Vec<toml::Value>> = Vec::new();
     for (name, v) in &entries {
         let at = v.span().start;
-        let kind = key_kind(name).map_err(|m| err(at, format!("sweep: {m}")))?;
+        let kind = key_kind(name).map_err(|m| {
+            // `fdi.r1 = [...]` unquoted is the table `fdi` holding `r1`
+            let hint = if v.get_ref().is_table() && !name.contains('.') {
+                format!(
+                    " (an unquoted dotted key is a table: write the path in quotes, \
+                     \"{name}.KEY\" = [...])"
+                )
+            } else {
+                String::new()
+            };
+            err(at, format!("sweep: {m}{hint}"))
+        })?;
         let Some(list) = v.get_ref().as_array() else {
             return Err(err(
                 at,
@@ -346,7 +359,7 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &RawSweep) -> Result<Sweep> {
             .enumerate()
             .map(|(i, x)| {
                 normalise(x, kind)
-                    .map_err(|m| err(at, format!("sweep.\"{name}\": value {} : {m}", i + 1)))
+                    .map_err(|m| err(at, format!("sweep.\"{name}\": value {}: {m}", i + 1)))
             })
             .collect::<Result<Vec<_>>>()?;
         keys.push(SweepKey {

@@ -140,8 +140,9 @@ impl From<FormatChoice> for Format {
 pub struct CampaignInput {
     /// The campaign file: TOML with a [campaign] table (name, runs, seed,
     /// duration_s, policies) and optional [vehicle], [vehicle.motor],
-    /// [platoon], [spread], [lead], [faults], [noise], [fdi], [mission] and
-    /// [control] tables; unknown keys are errors (every key:
+    /// [platoon], [spread], [lead], [faults], [noise], [fdi] (with an
+    /// optional `roc` threshold ROC), [mission], [control] and [sweep] (a
+    /// grid or zip of settings on paired draws) tables; unknown keys are errors (every key:
     /// docs/campaigns.md in the source repository). `-` reads it from
     /// stdin (a file named `-` is `./-`).
     file: PathBuf,
