@@ -15,8 +15,9 @@ use serde::{Deserialize, Serialize};
 pub const MODEL_IDENTIFIER: &str = "platoon_fmu";
 /// Where the export puts its configuration inside the FMU.
 pub const CONFIG_FILE: &str = "platoon.json";
-/// Most vehicles an exported FMU may have.
-pub const MAX_VEHICLES: usize = 64;
+/// Most vehicles an exported FMU may have: the model's own limit
+/// (`Params::validate` refuses more), not a copy of it.
+pub use crate::model::MAX_VEHICLES;
 /// How far a communication step may be from a whole number of steps `dt`,
 /// relative to one step.
 pub const STEP_TOLERANCE: f64 = 1e-6;

@@ -16,7 +16,7 @@ pub struct ExportArgs {
     /// The FMU file to write.
     #[arg(long)]
     out: PathBuf,
-    /// Vehicles in the platoon (2 to 64; default 4).
+    /// Vehicles in the platoon (2 to 16, the model's limit; default 4).
     #[arg(long, value_parser = vehicles, allow_hyphen_values = true)]
     vehicles: Option<usize>,
     /// The start value of the `policy` parameter: paper, none,
@@ -66,6 +66,36 @@ fn find_lib() -> Result<PathBuf, Error> {
     )))
 }
 
+/// Checks that `b` is an x86-64 ELF shared object that names `fmi2DoStep`
+/// in its string tables (the file the FMU's `binaries/linux64/` needs); the
+/// message says what was expected.
+pub fn check_lib(b: &[u8]) -> Result<(), String> {
+    const WANT: &str = "expected an ELF 64-bit x86-64 shared object";
+    if b.len() < 64 || b[..4] != [0x7f, b'E', b'L', b'F'] {
+        return Err(format!("not an ELF file, {WANT}"));
+    }
+    if b[4] != 2 || b[5] != 1 {
+        return Err(format!("not a 64-bit little-endian ELF file, {WANT}"));
+    }
+    let e_type = u16::from_le_bytes([b[16], b[17]]);
+    if e_type != 3 {
+        return Err(format!(
+            "ELF type {e_type}, not a shared object (ET_DYN), {WANT}"
+        ));
+    }
+    let e_machine = u16::from_le_bytes([b[18], b[19]]);
+    if e_machine != 0x3e {
+        return Err(format!(
+            "ELF machine {e_machine:#x}, not x86-64 (0x3e), {WANT}"
+        ));
+    }
+    let sym = b"\0fmi2DoStep\0";
+    if !b.windows(sym.len()).any(|w| w == sym) {
+        return Err("does not export fmi2DoStep, expected the platoon FMU library".into());
+    }
+    Ok(())
+}
+
 pub fn run(c: FmuCommand) -> Result<(), Error> {
     match c {
         FmuCommand::Export(a) => export(a),
@@ -105,6 +135,12 @@ fn export(a: ExportArgs) -> Result<(), Error> {
     let lib_path = find_lib()?;
     let lib = std::fs::read(&lib_path)
         .map_err(|e| Error::io(format!("reading {}", lib_path.display()), e))?;
+    check_lib(&lib).map_err(|m| {
+        Error::usage(format!(
+            "the FMU library {}: {m} (the library built by `cargo build --release -p platoon-fmu`)",
+            lib_path.display()
+        ))
+    })?;
     let zip = report::fmu::zip_stored(&fmu_files(&cfg, lib))?;
     report::fmu::write_file_durable(&a.out, &zip)?;
     info!(

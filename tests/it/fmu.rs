@@ -178,3 +178,110 @@ fn fmpy_checks_the_fmu() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("6 passed"), "{text}");
 }
+
+/// `--vehicles` is the model's range, 2 to `platoon::model::MAX_VEHICLES`:
+/// inside it an FMU is written, outside it exit 2 and nothing is written.
+#[test]
+fn export_vehicles_is_the_models_range() {
+    let Some(_) = lib_or_skip("export_vehicles_is_the_models_range") else {
+        return;
+    };
+    let max = platoon::model::MAX_VEHICLES;
+    assert_eq!(platoon::fmu::MAX_VEHICLES, max);
+    let (lo, hi, over) = (max.to_string(), (max + 1).to_string(), "64".to_string());
+    let cases: &[(&str, bool)] = &[
+        ("0", false),
+        ("1", false),
+        ("2", true),
+        (&lo, true),
+        (&hi, false),
+        (&over, max >= 64),
+        ("-1", false),
+        ("x", false),
+    ];
+    for &(n, good) in cases {
+        // the export's verdict is the model's (the library initialises a platoon of n)
+        if let Some(k) = n.parse::<usize>().ok().filter(|&k| k >= 2) {
+            let mut p = platoon::model::Params::default();
+            p.platoon.vehicles = k;
+            p.platoon.initial_gaps = vec![p.platoon.initial_gaps[0]; k - 1];
+            assert_eq!(p.validate().is_ok(), good, "{n}: {:?}", p.validate());
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let before = tree(dir.path());
+        let out = platoon_in(
+            dir.path(),
+            &["fmu", "export", "--out", "p.fmu", "--vehicles", n],
+            &[],
+            None,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        if good {
+            ok(&out, n);
+            let md = std::fs::read(dir.path().join("p.fmu")).unwrap();
+            let last = format!("name=\"veh{n}.wheel4.declared\"");
+            assert!(md.windows(last.len()).any(|w| w == last.as_bytes()), "{n}");
+        } else {
+            assert_eq!(out.status.code(), Some(2), "--vehicles {n}: {err}");
+            assert!(err.contains("--vehicles"), "--vehicles {n}: {err}");
+            assert_eq!(tree(dir.path()), before, "--vehicles {n} wrote something");
+        }
+    }
+}
+
+/// `$PLATOON_FMU_LIB` must be an x86-64 ELF shared object exporting
+/// `fmi2DoStep`; anything else: exit 2 naming the file, nothing written.
+#[test]
+fn export_refuses_a_library_that_is_not_one() {
+    let Some(lib) = lib_or_skip("export_refuses_a_library_that_is_not_one") else {
+        return;
+    };
+    let real = std::fs::read(lib).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let patched = |at: usize, bytes: &[u8]| {
+        let mut b = real.clone();
+        b[at..at + bytes.len()].copy_from_slice(bytes);
+        b
+    };
+    let no_symbol = {
+        let mut b = real.clone();
+        let s = b"\0fmi2DoStep\0";
+        let mut i = 0;
+        while i + s.len() <= b.len() {
+            if &b[i..i + s.len()] == s {
+                b[i + 1] = b'X';
+            }
+            i += 1;
+        }
+        b
+    };
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("junk.txt", b"not a library\n".to_vec(), "not an ELF file"),
+        ("empty.so", Vec::new(), "not an ELF file"),
+        ("elf32.so", patched(4, &[1]), "64-bit"),
+        ("big-endian.so", patched(5, &[2]), "little-endian"),
+        ("exec.so", patched(16, &[2, 0]), "shared object"),
+        ("arm.so", patched(18, &[0xb7, 0]), "x86-64"),
+        ("other.so", no_symbol, "fmi2DoStep"),
+    ];
+    for (name, bytes, _) in &cases {
+        std::fs::write(dir.path().join(name), bytes).unwrap();
+    }
+    std::fs::create_dir(dir.path().join("w")).unwrap();
+    let w = dir.path().join("w");
+    let before = tree(&w);
+    for (name, _, says) in &cases {
+        let path = dir.path().join(name);
+        let path = path.to_str().unwrap();
+        let out = platoon_in(
+            &w,
+            &["fmu", "export", "--out", "p.fmu"],
+            &[("PLATOON_FMU_LIB", path)],
+            None,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(path) && err.contains(says), "{name}: {err}");
+        assert_eq!(tree(&w), before, "{name} wrote something");
+    }
+}
