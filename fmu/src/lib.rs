@@ -81,6 +81,9 @@ pub struct Instance {
     values: Vec<Option<Start>>,
     mode: Mode,
     start_time: f64,
+    /// `fmi2SetupExperiment`'s stopTime where defined: no step may end
+    /// past it (beyond half a step `dt`).
+    stop_time: Option<f64>,
     sim: Option<PlatoonSim<f64>>,
     /// What the simulation was last told: the leader voltage and, per
     /// vehicle and wheel, the fault (component id, mode id, magnitude).
@@ -113,6 +116,7 @@ impl Instance {
             values,
             mode: Mode::Instantiated,
             start_time: 0.0,
+            stop_time: None,
             sim: None,
             applied_lead: f64::NAN,
             applied_faults: vec![None; cfg.vehicles * 4],
@@ -333,6 +337,14 @@ impl Instance {
             return Err(format!(
                 "communicationStepSize {h} s is not a whole number of steps of dt = {dt} s ({n} steps; tolerance {STEP_TOLERANCE} of a step)"
             ));
+        }
+        if let Some(stop) = self.stop_time {
+            let end = now + k * dt;
+            if end > stop + 0.5 * dt {
+                return Err(format!(
+                    "a step from {now} s by {h} s ends at {end} s, past the experiment's stopTime {stop} s"
+                ));
+            }
         }
         self.apply_inputs()?;
         let sim = self.sim.as_mut().expect("the simulation exists");
@@ -627,8 +639,8 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     _tolerance_defined: Fmi2Boolean,
     _tolerance: f64,
     start_time: f64,
-    _stop_time_defined: Fmi2Boolean,
-    _stop_time: f64,
+    stop_time_defined: Fmi2Boolean,
+    stop_time: f64,
 ) -> Fmi2Status {
     with(c, "fmi2SetupExperiment", |i| {
         if i.mode != Mode::Instantiated {
@@ -640,7 +652,13 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
         if !start_time.is_finite() {
             return Err(format!("startTime {start_time}: expected a finite time"));
         }
+        if stop_time_defined != 0 && !(stop_time.is_finite() && stop_time >= start_time) {
+            return Err(format!(
+                "stopTime {stop_time}: expected a finite time >= startTime {start_time}"
+            ));
+        }
         i.start_time = start_time;
+        i.stop_time = (stop_time_defined != 0).then_some(stop_time);
         Ok(())
     })
 }

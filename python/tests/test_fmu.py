@@ -224,3 +224,40 @@ def test_wrong_calls_return_error_with_a_message(unzipdir):
     fmu.terminate()
     refused(lambda: fmu.doStep(0.03, 0.01), ["fmi2DoStep", "Terminated"])
     fmu.freeInstance()
+
+
+def test_do_step_past_the_stop_time_is_an_error(unzipdir):
+    logged = Logged()
+    # stopTime 0.0495 s: a step ending at 0.05 s is within half a step dt (0.001 s)
+    fmu, vr = slave(unzipdir, "stop", logged)
+    fmu.setupExperiment(startTime=0.0, stopTime=0.0495)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    for k in range(5):
+        fmu.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+    x = fmu.getReal([vr["veh1.X"]])[0]
+    for h in [0.001, 0.01]:
+        before = len(logged.messages)
+        with pytest.raises(FMICallException) as e:
+            fmu.doStep(currentCommunicationPoint=0.05, communicationStepSize=h)
+        assert e.value.status == fmi2Error
+        new = [m for s, m in logged.messages[before:] if s == fmi2Error]
+        assert new and "stopTime 0.0495" in new[-1], logged.messages[before:]
+    # refused steps leave the state alone
+    assert fmu.getReal([vr["veh1.X"]])[0] == x
+    fmu.terminate()
+    fmu.freeInstance()
+    # without a stopTime the same steps go on; a stopTime before startTime is refused
+    fmu, vr = slave(unzipdir, "nostop")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    for k in range(7):
+        fmu.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+    bad_log = Logged()
+    fmu, vr = slave(unzipdir, "badstop", bad_log)
+    with pytest.raises(FMICallException):
+        fmu.setupExperiment(startTime=1.0, stopTime=0.5)
+    fmu.freeInstance()

@@ -176,7 +176,7 @@ fn fmpy_checks_the_fmu() {
         .expect("PLATOON_PYTHON runs");
     ok(&out, "pytest python/tests/test_fmu.py");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("6 passed"), "{text}");
+    assert!(text.contains("7 passed"), "{text}");
 }
 
 /// `--vehicles` is the model's range, 2 to `platoon::model::MAX_VEHICLES`:
