@@ -43,6 +43,11 @@ pub struct ScenarioArgs {
     /// With --realtime: where the state lines go, - (stdout, the default) or udp://HOST:PORT.
     #[arg(long, requires = "realtime")]
     stream: Option<String>,
+    /// With --realtime: where commands come from, - (stdin, the default) or
+    /// udp://HOST:PORT (a socket bound there, each datagram one or more JSON
+    /// lines; port 0 picks a free port, said on stderr).
+    #[arg(long, requires = "realtime")]
+    commands: Option<String>,
     /// With --realtime: state lines per simulated second (default 10).
     #[arg(long, requires = "realtime", value_parser = super::positive_f64, allow_hyphen_values = true)]
     rate: Option<f64>,
@@ -87,6 +92,7 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         let o = super::live::LiveOptions {
             speed: a.speed.unwrap_or(1.0),
             stream: a.stream.unwrap_or_else(|| "-".into()),
+            commands: a.commands.unwrap_or_else(|| "-".into()),
             rate: a.rate.unwrap_or(10.0),
         };
         if o.rate * spec.run.dt > 1.0 {
