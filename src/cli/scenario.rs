@@ -30,11 +30,11 @@ pub struct ScenarioArgs {
     #[arg(long)]
     lane_keeping: bool,
     /// Live mode: paced to the wall clock, the state streamed as JSON lines
-    /// (--stream), commands read as JSON lines on stdin ({"cmd": "voltage",
-    /// "value": V}, {"cmd": "fault", "vehicle": v, "wheel": j, "component":
-    /// "U_m", "magnitude": d}, {"cmd": "clear_fault", ...}, {"cmd": "stop"},
-    /// each with an optional "at": t [s]); f64 only; files are written only
-    /// with --out.
+    /// (--stream), commands read as JSON lines on stdin or UDP (--commands):
+    /// {"cmd": "voltage", "value": V}, {"cmd": "fault", "vehicle": v,
+    /// "wheel": j, "component": "U_m", "magnitude": d}, {"cmd":
+    /// "clear_fault", ...}, {"cmd": "stop"}, each with an optional "at": t
+    /// [s]; f64 only; files are written only with --out.
     #[arg(long)]
     realtime: bool,
     /// With --realtime: simulated seconds per wall-clock second (default 1).
