@@ -37,6 +37,9 @@ const NV: u32 = 4u;
 // Invocations per workgroup (run_lanes: one lane each; run_vehicles: whole
 // platoons, VEHICLE_LANES of them): GpuOptions::workgroup_size.
 const WORKGROUP_SIZE: u32 = 64u;
+// Threshold ROC levels (engine::BatchConfig::roc_scales; 0: none, and the
+// shadow diagnosers fold away).
+const ROC_LEVELS: u32 = 0u;
 // @host-constants-end
 
 const NW: u32 = NV * 4u;
@@ -165,6 +168,14 @@ struct Dispatch {
 @group(0) @binding(2) var<storage, read> lane_inputs: array<LaneInput>;
 @group(0) @binding(3) var<storage, read_write> lane_states: array<LaneState>;
 @group(0) @binding(4) var<storage, read_write> lane_outputs: array<LaneOutput>;
+// The threshold ROC's shadow diagnosers (layout.rs, `roc_*`): words
+// [0, ROC_LEVELS) the levels' r1 thresholds and [ROC_LEVELS, 2 ROC_LEVELS)
+// their r2 thresholds (f32 bits, rounded down by the host as the CPU's
+// `at_most(t s)`), then per lane and wheel (vehicle * 4 + wheel)
+// ROC_WHEEL_WORDS words: the count of declared levels, a debounce count per
+// level, a declaration step per level (NONE: never). One word when off.
+@group(0) @binding(5) var<storage, read_write> roc: array<u32>;
+const ROC_WHEEL_WORDS: u32 = 1u + 2u * ROC_LEVELS;
 
 // ---- per-vehicle functions (both mappings) ----
 
@@ -358,10 +369,55 @@ fn any_not_finite(x: ptr<function, array<f32, 14>>) -> bool {
     return bad;
 }
 
-// One diagnosis sample of a vehicle at step k: its wheels' residuals,
+// The shadow diagnosers of wheel j of vehicle v of a lane at step k
+// (Platoons::shadow_diagnose): residuals r, seen before the acting decision.
+// The declared levels are a prefix (the thresholds grow with the level):
+// the levels incoherent now from the first undeclared one count up, the
+// counts above them reset, and the levels from the first undeclared one
+// whose count reached the debounce are declared. Loops over the levels
+// index storage memory (loop_iterations_per_step counts them).
+fn shadow_diagnose(lane: u32, v: u32, j: u32, k: u32, r: vec2<f32>) {
+    if (ROC_LEVELS == 0u) {
+        return;
+    }
+    let w = 2u * ROC_LEVELS + (lane * NW + v * 4u + j) * ROC_WHEEL_WORDS;
+    var upto = roc[w];
+    if (upto >= ROC_LEVELS) {
+        return;
+    }
+    let counts = w + 1u;
+    let declared = counts + ROC_LEVELS;
+    var incoherent = true;
+    for (var i = upto; i < ROC_LEVELS; i = i + 1u) {
+        let c = roc[counts + i];
+        if (incoherent) {
+            let th = Thresholds(bitcast<f32>(roc[i]), bitcast<f32>(roc[ROC_LEVELS + i]), 1u);
+            let cv = coherence_evaluate(r.x, r.y, th);
+            incoherent = cv.x || cv.y;
+        }
+        if (incoherent) {
+            roc[counts + i] = c + 1u;
+        } else {
+            if (c == 0u) {
+                break;
+            }
+            roc[counts + i] = 0u;
+        }
+    }
+    let d = max(campaign.thresholds.debounce, 1u);
+    for (; upto < ROC_LEVELS; upto = upto + 1u) {
+        if (roc[counts + upto] < d) {
+            break;
+        }
+        roc[declared + upto] = k;
+    }
+    roc[w] = upto;
+}
+
+// One diagnosis sample of vehicle v at step k: its wheels' residuals,
 // decisions and, on a new declaration, the policy (reconfigure). Returns the
 // case bits of what was done.
-fn diagnose_vehicle(lane: u32, k: u32, config: ptr<function, VehicleConfig>,
+fn diagnose_vehicle(lane: u32, v: u32, k: u32, config: ptr<function, VehicleConfig>,
                     wheels: ptr<function, array<WheelState, 4>>) -> u32 {
     let removed = (*config).removed != 0u;
     var newly = false;
@@ -376,6 +432,7 @@ fn diagnose_vehicle(lane: u32, k: u32, config: ptr<function, VehicleConfig>,
         (*wheels)[j].window = arr_window_open(win.last);
         // freed wheels and removed vehicles are masked
         if (!(removed || freed)) {
+            shadow_diagnose(lane, v, j, k, r);
             let cv = coherence_evaluate(r.x, r.y, campaign.thresholds);
             var decision = (*wheels)[j].decision;
             if (wheel_decision_update(&decision, cv, campaign.thresholds.debounce)) {
@@ -626,7 +683,7 @@ fn lane_step() {
         for (var v = 0u; v < NV; v = v + 1u) {
             var config = lane_states[lane].vehicles[v].config;
             var wheels = load_wheels(lane, v);
-            head.cases = head.cases | diagnose_vehicle(lane, head.k, &config, &wheels);
+            head.cases = head.cases | diagnose_vehicle(lane, v, head.k, &config, &wheels);
             lane_states[lane].vehicles[v].config = config;
             store_wheels(lane, v, &wheels);
         }
@@ -772,7 +829,7 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
             }
             if (diagnosed) {
                 var config = st.config;
-                cases = cases | diagnose_vehicle(i, h.k, &config, &wheels);
+                cases = cases | diagnose_vehicle(i, v, h.k, &config, &wheels);
                 st.config = config;
             }
             var after = st.split;

@@ -424,12 +424,20 @@ pub const POINT_COLUMN: Column = col("point", ColType::U32, "index");
 /// The columns of `runs.csv` / `runs.parquet` with their types: a sweep's
 /// (`sweep`) lead with [`POINT_COLUMN`].
 pub fn runs_schema(sweep: bool) -> Vec<Column> {
-    sweep.then_some(POINT_COLUMN).into_iter().chain(RUNS_SCHEMA).collect()
+    sweep
+        .then_some(POINT_COLUMN)
+        .into_iter()
+        .chain(RUNS_SCHEMA)
+        .collect()
 }
 
 /// The columns of `faults.csv` / `faults.parquet` (as [`runs_schema`]).
 pub fn faults_schema(sweep: bool) -> Vec<Column> {
-    sweep.then_some(POINT_COLUMN).into_iter().chain(FAULTS_SCHEMA).collect()
+    sweep
+        .then_some(POINT_COLUMN)
+        .into_iter()
+        .chain(FAULTS_SCHEMA)
+        .collect()
 }
 
 fn with_point(sweep: bool, cols: &[&'static str]) -> Vec<&'static str> {

@@ -239,8 +239,13 @@ pub fn run_campaign(
         let rocp = out.path(&roc_name);
         if opts.resume && rp.exists() && fp.exists() && (roc_agg.is_none() || rocp.exists()) {
             // the runs file is written last: its presence marks a complete chunk
-            let parsed =
-                rows::parse_point_runs(&rp, &fp, (start, end), &spec.policies, sweep.then_some(np))?;
+            let parsed = rows::parse_point_runs(
+                &rp,
+                &fp,
+                (start, end),
+                &spec.policies,
+                sweep.then_some(np),
+            )?;
             if let Some(ra) = roc_agg.as_mut() {
                 let nf: Vec<usize> = parsed.iter().map(|(_, d, _)| d.faults.len()).collect();
                 let roc_rows = parse_roc_runs(&rocp, (start, end), &spec.policies, levels, &nf)?;

@@ -1,6 +1,6 @@
 //! `platoon bench`.
 
-use platoon::engine::bench::{cpu_peak_flops, run_bench, run_bench_roc, BenchResult};
+use platoon::engine::bench::{cpu_peak_flops, run_bench_roc, BenchResult};
 use platoon::engine::cpu::CpuBackend;
 use platoon::Error;
 
@@ -52,7 +52,7 @@ pub struct BenchArgs {
     gpu_mapping: Vec<super::GpuMappingChoice>,
     /// Also run the shadow diagnosers of a threshold ROC at this many
     /// levels (`[fdi] roc = { levels = N, from = 0.1, to = 10 }`, scale 1
-    /// added where the grid misses it), 2 to 32; 0 (default): none. CPU only.
+    /// added where the grid misses it), 2 to 32; 0 (default): none.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=32))]
     roc_levels: usize,
@@ -102,15 +102,8 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         r.set_peak(peak.max(cpu_peak_flops(threads)));
         results.push(r);
     }
-    if a.backend != BenchBackend::Cpu && a.roc_levels > 0 {
-        if a.backend == BenchBackend::Gpu {
-            return Err(Error::usage(
-                "--roc-levels: the threshold ROC runs on the CPU backend only so far; use --backend cpu",
-            ));
-        }
-        info!("bench: no GPU backend measured: --roc-levels runs on the CPU backend only");
-    } else if a.backend != BenchBackend::Cpu {
-        match gpu(&a) {
+    if a.backend != BenchBackend::Cpu {
+        match gpu(&a, &roc_scales) {
             Ok(r) => results.extend(r),
             Err(e) if a.backend == BenchBackend::All => {
                 info!("bench: no GPU backend measured: {e}")
@@ -160,7 +153,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
 }
 
 #[cfg(feature = "gpu")]
-fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
+fn gpu(a: &BenchArgs, roc_scales: &[f64]) -> Result<Vec<BenchResult>, Error> {
     use platoon::engine::gpu_backend::{GpuBackend, GpuOptions};
     if a.workgroup_size.iter().any(|&w| w == 0 || w > 1024) {
         return Err(Error::usage("--workgroup-size: 1 to 1024 invocations"));
@@ -181,7 +174,7 @@ fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
             );
             let runs = (0..a.repeat)
                 .map(|_| {
-                    let mut r = run_bench(&g, 0, a.platoons, a.duration, f64::NAN)?;
+                    let mut r = run_bench_roc(&g, 0, a.platoons, a.duration, f64::NAN, roc_scales)?;
                     r.kernel_seconds = g.last_run().kernel_s;
                     r.workgroup_size = Some(wg);
                     r.gpu_mapping = Some(name.to_string());
@@ -195,6 +188,6 @@ fn gpu(a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu(_a: &BenchArgs) -> Result<Vec<BenchResult>, Error> {
+fn gpu(_a: &BenchArgs, _roc_scales: &[f64]) -> Result<Vec<BenchResult>, Error> {
     Err(Error::Other("built without the `gpu` feature".into()))
 }

@@ -742,22 +742,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         platoon::campaign::estimate::steps_per_lane(&spec),
         started.elapsed().as_secs_f64()
     );
-    let backend = if spec.roc.is_some() && a.engine.backend == super::BackendChoice::Auto {
-        // the threshold ROC's shadow diagnosers are in the CPU kernel only
-        let mut cpu = a.engine.clone();
-        cpu.backend = super::BackendChoice::Cpu;
-        open_backend(&cpu)?
-    } else {
-        open_backend(&a.engine)?
-    };
-    if spec.roc.is_some() && backend.kind() == "gpu" {
-        return Err(Error::usage(format!(
-            "{}: [fdi] roc (the threshold ROC) runs on the CPU backend only so far, and the backend is {} ({}); use --backend cpu",
-            source.display(),
-            backend.kind(),
-            backend.adapter()
-        )));
-    }
+    let backend = open_backend(&a.engine)?;
     // the report's structural prediction, from the shipped wheel model
     let fsm = platoon::bondgraph::wheel_fsm()?;
     let dir = a

@@ -183,8 +183,8 @@ impl GpuBackend {
         self.stats.lock().map(|s| *s).unwrap_or_default()
     }
 
-    fn kernel_for(&self, n: usize) -> Result<Arc<Kernel>> {
-        let source = KernelSource::campaign_with(n, self.options.workgroup_size)?;
+    fn kernel_for(&self, n: usize, roc_levels: usize) -> Result<Arc<Kernel>> {
+        let source = KernelSource::campaign_roc(n, self.options.workgroup_size, roc_levels)?;
         let entry = self.options.mapping.entry_point();
         let key = format!("{entry}\n{}", source.text());
         let mut cache = self
@@ -198,7 +198,7 @@ impl GpuBackend {
         }
         let program = self.gpu.compile("platoon campaign", &source.files())?;
         let kernel = Arc::new(self.gpu.kernel(&program, entry)?);
-        self.warm_up(&kernel, n)?;
+        self.warm_up(&kernel, n, roc_levels)?;
         *cache = Some((key, Arc::clone(&kernel)));
         Ok(kernel)
     }
@@ -206,7 +206,7 @@ impl GpuBackend {
     /// One dispatch over no lane: drivers that compile a pipeline at its
     /// first use (lavapipe: tens of seconds for this kernel) do it here, not
     /// in the first timed dispatch of a batch.
-    fn warm_up(&self, kernel: &Kernel, n: usize) -> Result<()> {
+    fn warm_up(&self, kernel: &Kernel, n: usize, roc_levels: usize) -> Result<()> {
         let gpu = &self.gpu;
         let words = |w: usize| 4 * w as u64;
         let dispatch = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
@@ -218,9 +218,10 @@ impl GpuBackend {
         let state = gpu.storage_buffer_zeroed("lane states", words(layout::lane_state_words(n)))?;
         let output =
             gpu.storage_buffer_zeroed("lane outputs", words(layout::lane_output_words(n)))?;
+        let roc = gpu.storage_buffer_zeroed("roc", words(layout::roc_words(n, roc_levels, 1)))?;
         gpu.dispatch(
             kernel,
-            &[&dispatch, &campaign, &input, &state, &output],
+            &[&dispatch, &campaign, &input, &state, &output, &roc],
             [1, 1, 1],
         )?;
         gpu.wait()
@@ -253,11 +254,17 @@ impl GpuBackend {
     }
 
     /// Lanes per chunk for a platoon of `n` vehicles.
-    fn chunk_lanes(&self, n: usize) -> usize {
-        let by_storage =
-            self.gpu
-                .limits()
-                .max_storage_elements(layout::max_lane_binding_bytes(n)) as usize;
+    fn chunk_lanes(&self, n: usize, roc_levels: usize) -> usize {
+        let limits = self.gpu.limits();
+        let mut by_storage =
+            limits.max_storage_elements(layout::max_lane_binding_bytes(n)) as usize;
+        if roc_levels > 0 {
+            // the roc buffer: its head, then each lane's shadow state
+            let head = 4 * layout::roc_head_words(roc_levels) as u64;
+            let lane = 4 * layout::roc_lane_words(n, roc_levels) as u64;
+            let room = u64::from(limits.max_storage_buffer_binding_size).saturating_sub(head);
+            by_storage = by_storage.min((room / lane) as usize);
+        }
         let wanted = self
             .options
             .chunk_lanes
@@ -296,6 +303,8 @@ impl GpuBackend {
         let state_buf = gpu.storage_buffer("lane states", &states)?;
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
+        let levels = cfg.roc_scales.len();
+        let roc_buf = gpu.storage_buffer("roc", &layout::initial_roc(cfg, n, lanes.len()))?;
         let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
         let per_lane = self.options.mapping.invocations_per_lane(n) as u64;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64 * per_lane)?;
@@ -308,8 +317,8 @@ impl GpuBackend {
         let faults = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
         let noise = cfg.noise_std.0 > 0.0 || cfg.noise_std.1 > 0.0;
         let per_step = match self.options.mapping {
-            GpuMapping::Lane => loop_iterations_per_step(n, faults, noise),
-            GpuMapping::Vehicle => vehicle_loop_iterations_per_step(n, faults, noise),
+            GpuMapping::Lane => loop_iterations_per_step(n, faults, noise, levels),
+            GpuMapping::Vehicle => vehicle_loop_iterations_per_step(n, faults, noise, levels),
         };
         let cap = (budget / per_step).clamp(1, u64::from(u32::MAX)) as u32;
         // at least one dispatch, which writes the outputs (a horizon of 0 steps too)
@@ -328,7 +337,14 @@ impl GpuBackend {
             let started = Instant::now();
             gpu.dispatch(
                 kernel,
-                &[&dispatch_buf, campaign, &input_buf, &state_buf, &output_buf],
+                &[
+                    &dispatch_buf,
+                    campaign,
+                    &input_buf,
+                    &state_buf,
+                    &output_buf,
+                    &roc_buf,
+                ],
                 grid,
             )?;
             gpu.wait()?;
@@ -366,10 +382,23 @@ impl GpuBackend {
                 ));
             }
         }
-        Ok(out
+        let dt = cfg.template.dt;
+        let mut metrics: Vec<LaneMetrics> = out
             .chunks_exact(wo)
-            .map(|w| layout::decode_lane_output(w, x0, cfg.template.dt))
-            .collect())
+            .map(|w| layout::decode_lane_output(w, x0, dt))
+            .collect();
+        if levels > 0 {
+            let roc: Vec<u32> =
+                gpu.read_buffer(&roc_buf, layout::roc_words(n, levels, lanes.len()))?;
+            let lane_words = &roc[layout::roc_head_words(levels)..];
+            for (m, w) in metrics
+                .iter_mut()
+                .zip(lane_words.chunks_exact(layout::roc_lane_words(n, levels)))
+            {
+                m.roc_declared_t = layout::decode_roc_lane(w, n, levels, dt);
+            }
+        }
+        Ok(metrics)
     }
 }
 
@@ -472,11 +501,6 @@ impl Backend for GpuBackend {
                 "the GPU kernel takes thresholds and noise per batch, not per lane".into(),
             ));
         }
-        if !cfg.roc_scales.is_empty() {
-            return Err(crate::Error::usage(
-                "--backend gpu: the threshold ROC ([fdi] roc) runs on the CPU backend only so far; use --backend cpu",
-            ));
-        }
         let started = Instant::now();
         let (n, total_steps) = check_batch(cfg)?;
         let mut stats = RunStats {
@@ -489,12 +513,12 @@ impl Backend for GpuBackend {
         }
         let mut out = Vec::with_capacity(lanes.len());
         if !lanes.is_empty() {
-            let kernel = self.kernel_for(n)?;
+            let kernel = self.kernel_for(n, cfg.roc_scales.len())?;
             let campaign = self
                 .gpu
                 .storage_buffer("campaign", &[layout::encode_campaign(cfg, total_steps)])?;
             let x0 = layout::initial_positions(cfg);
-            let chunk = self.chunk_lanes(n);
+            let chunk = self.chunk_lanes(n, cfg.roc_scales.len());
             // a short first dispatch (one diagnosis sample) measures the pace
             let mut steps = self
                 .options
@@ -565,10 +589,11 @@ impl Backend for GpuBackend {
 pub const SOFTWARE_LOOP_BUDGET: u64 = 65_535;
 
 /// An upper bound on the loop iterations of one step of `run_lanes` for `n`
-/// vehicles and at most `faults` faults per lane, counting every loop of
-/// kernel.wgsl and of the library functions it calls that is not written
-/// out at bake time (`// @unroll`), and every step as a diagnosis sample.
-pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
+/// vehicles, at most `faults` faults per lane and `roc_levels` threshold ROC
+/// levels, counting every loop of kernel.wgsl and of the library functions
+/// it calls that is not written out at bake time (`// @unroll`), and every
+/// step as a diagnosis sample.
+pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool, roc_levels: usize) -> u64 {
     let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
     let the_step_loop = 1;
     // per vehicle: the vehicle loop, its scan of the lane's faults, the 4
@@ -579,16 +604,32 @@ pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
     // the divergence check, diagnose, the collision pairs (the outer loop
     // and the pairs), the members
     let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n;
-    the_step_loop + n * per_vehicle + severities + diagnosis
+    the_step_loop + n * per_vehicle + severities + diagnosis + n * shadow_iterations(roc_levels)
+}
+
+/// Loop iterations of `shadow_diagnose` over one vehicle's 4 wheels at a
+/// diagnosis sample: its two loops over the levels, each at most
+/// `roc_levels` iterations and the exit test.
+fn shadow_iterations(roc_levels: usize) -> u64 {
+    if roc_levels == 0 {
+        0
+    } else {
+        4 * 2 * (roc_levels as u64 + 1)
+    }
 }
 
 /// The same bound for one invocation of `run_vehicles` (the first vehicle
 /// of a platoon, which also watches the mission): the step loop, the
 /// commands of the vehicles ahead, its own vehicle's loops as in
 /// [`loop_iterations_per_step`], the divergence flags, the mission.
-pub fn vehicle_loop_iterations_per_step(n: usize, faults: usize, noise: bool) -> u64 {
+pub fn vehicle_loop_iterations_per_step(
+    n: usize,
+    faults: usize,
+    noise: bool,
+    roc_levels: usize,
+) -> u64 {
     let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
-    let own = 1 + f + 4 + if noise { 4 * 9 } else { 0 } + 16 * f;
+    let own = 1 + f + 4 + if noise { 4 * 9 } else { 0 } + 16 * f + shadow_iterations(roc_levels);
     let mission = n + n * n.saturating_sub(1) / 2 + n;
     1 + n + own + n + mission
 }
@@ -601,9 +642,15 @@ mod tests {
     fn the_loop_bound_leaves_room_for_dispatches() {
         // that the bound holds on lavapipe is checked there
         // (gpu_parity::the_loop_bound_holds_on_a_software_adapter)
-        let b = loop_iterations_per_step(4, 1, false);
+        let b = loop_iterations_per_step(4, 1, false, 0);
         assert!(SOFTWARE_LOOP_BUDGET / b >= 32, "{b}");
-        assert!(loop_iterations_per_step(4, 1, true) > b);
-        assert!(loop_iterations_per_step(8, 16, true) < SOFTWARE_LOOP_BUDGET);
+        assert!(loop_iterations_per_step(4, 1, true, 0) > b);
+        assert!(loop_iterations_per_step(8, 16, true, 0) < SOFTWARE_LOOP_BUDGET);
+        let roc = loop_iterations_per_step(8, 16, true, crate::sim::platoon_sim::MAX_ROC_LEVELS);
+        assert!(roc < SOFTWARE_LOOP_BUDGET, "{roc}");
+        assert!(
+            vehicle_loop_iterations_per_step(8, 16, true, 33)
+                > vehicle_loop_iterations_per_step(8, 16, true, 0)
+        );
     }
 }

@@ -759,6 +759,73 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
     }
 }
 
+// ---- the threshold ROC's shadow diagnosers (`roc` in kernel.wgsl) ----
+
+/// Words of the `roc` buffer's head for `levels` levels: the levels' `r1`
+/// thresholds, then their `r2` thresholds, as `f32` bits.
+pub fn roc_head_words(levels: usize) -> usize {
+    2 * levels
+}
+
+/// Words of one wheel's shadow state (`ROC_WHEEL_WORDS`): the count of
+/// declared levels, a debounce count per level, a declaration step per
+/// level ([`NEVER`]: never).
+pub fn roc_wheel_words(levels: usize) -> usize {
+    1 + 2 * levels
+}
+
+/// Words of one lane's shadow state for `n` vehicles (`4 n` wheels).
+pub fn roc_lane_words(n: usize, levels: usize) -> usize {
+    4 * n * roc_wheel_words(levels)
+}
+
+/// Words of the `roc` buffer of `lanes` lanes: at least one (a binding is
+/// never empty; the kernel reads nothing of it without levels).
+pub fn roc_words(n: usize, levels: usize, lanes: usize) -> usize {
+    if levels == 0 {
+        1
+    } else {
+        roc_head_words(levels) + lanes * roc_lane_words(n, levels)
+    }
+}
+
+/// The `roc` buffer of `lanes` lanes of a batch at step 0: the head (each
+/// level's thresholds `t s` rounded down to `f32` exactly as the CPU's
+/// `at_most(t s)` in `Platoons::track_roc`), then every wheel with no level
+/// declared, no count running and no declaration.
+pub fn initial_roc(cfg: &BatchConfig, n: usize, lanes: usize) -> Vec<u32> {
+    let levels = cfg.roc_scales.len();
+    let mut out = vec![0u32; roc_words(n, levels, lanes)];
+    if levels == 0 {
+        return out;
+    }
+    let th = &cfg.template.thresholds;
+    for (i, &s) in cfg.roc_scales.iter().enumerate() {
+        out[i] = crate::lane::at_most::<f32>(th.r1 * s).to_bits();
+        out[levels + i] = crate::lane::at_most::<f32>(th.r2 * s).to_bits();
+    }
+    for wheel in out[roc_head_words(levels)..].chunks_exact_mut(roc_wheel_words(levels)) {
+        wheel[1 + levels..].fill(NEVER);
+    }
+    out
+}
+
+/// One lane's shadow declaration times from its words of the `roc` buffer
+/// (after the head): `[level][vehicle][wheel]`, NaN for never, as
+/// `LaneMetrics::roc_declared_t` (`t = k dt`).
+pub fn decode_roc_lane(words: &[u32], n: usize, levels: usize, dt: f64) -> Vec<Vec<[f64; 4]>> {
+    let ww = roc_wheel_words(levels);
+    (0..levels)
+        .map(|i| {
+            (0..n)
+                .map(|v| {
+                    std::array::from_fn(|j| step_time(words[(4 * v + j) * ww + 1 + levels + i], dt))
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// The fixed head of one `LaneOutput`'s words.
 pub fn lane_output_head(words: &[u32]) -> GpuLaneOutputHead {
     bytemuck::cast_slice::<u32, GpuLaneOutputHead>(&words[..words_of::<GpuLaneOutputHead>()])[0]
@@ -978,6 +1045,56 @@ mod tests {
     }
 
     /// The `u32` value of the WGSL constant `name` in `m`.
+    /// The `roc` buffer's layout is the kernel's (`ROC_WHEEL_WORDS`), its
+    /// head holds each level's thresholds as the CPU's `at_most(t s)`, and
+    /// every wheel starts with nothing declared.
+    #[test]
+    fn the_roc_buffer_follows_the_kernel() {
+        for levels in [0usize, 2, 16, crate::sim::platoon_sim::MAX_ROC_LEVELS] {
+            let m = wgsl::validate(&KernelSource::campaign_roc(3, 64, levels).unwrap().files())
+                .unwrap()
+                .module;
+            assert_eq!(wgsl_u32(&m, "ROC_LEVELS") as usize, levels);
+            assert_eq!(
+                wgsl_u32(&m, "ROC_WHEEL_WORDS") as usize,
+                roc_wheel_words(levels)
+            );
+        }
+        let mut cfg = config(Params::default());
+        cfg.template.thresholds.r1 = 0.3;
+        cfg.template.thresholds.r2 = 1.0 / 3.0;
+        cfg.roc_scales = vec![0.1, 1.0, 7.7];
+        let n = cfg.template.params.platoon.vehicles;
+        let words = initial_roc(&cfg, n, 2);
+        assert_eq!(words.len(), roc_words(n, 3, 2));
+        for (i, &s) in cfg.roc_scales.iter().enumerate() {
+            let t1 = f32::from_bits(words[i]);
+            let t2 = f32::from_bits(words[3 + i]);
+            assert_eq!(t1, crate::lane::at_most::<f32>(0.3 * s));
+            assert_eq!(t2, crate::lane::at_most::<f32>(1.0 / 3.0 * s));
+            assert!(f64::from(t1) <= 0.3 * s && f64::from(t1.next_up()) > 0.3 * s);
+        }
+        let lanes = &words[roc_head_words(3)..];
+        for lane in lanes.chunks_exact(roc_lane_words(n, 3)) {
+            let t = decode_roc_lane(lane, n, 3, 0.01);
+            assert_eq!((t.len(), t[0].len()), (3, n));
+            assert!(t.iter().flatten().flatten().all(|x| x.is_nan()));
+            for w in lane.chunks_exact(roc_wheel_words(3)) {
+                assert_eq!(&w[..4], &[0, 0, 0, 0]);
+            }
+        }
+        // a declaration step k decodes as k dt, at its level, vehicle and wheel
+        let mut lane = lanes[..roc_lane_words(n, 3)].to_vec();
+        lane[(4 + 2) * roc_wheel_words(3) + 1 + 3 + 1] = 250;
+        let t = decode_roc_lane(&lane, n, 3, 0.01);
+        assert_eq!(t[1][1][2], 250.0 * 0.01);
+        assert_eq!(
+            t.iter().flatten().flatten().filter(|x| !x.is_nan()).count(),
+            1
+        );
+        assert_eq!(roc_words(n, 0, 100), 1);
+    }
+
     fn wgsl_u32(m: &naga::Module, name: &str) -> u32 {
         let (_, c) = m
             .constants

@@ -242,6 +242,16 @@ pub fn host_constants_with(
     n: usize,
     workgroup_size: u32,
 ) -> Result<BTreeMap<&'static str, HostConst>> {
+    host_constants_roc(n, workgroup_size, 0)
+}
+
+/// The host constants with `roc_levels` threshold ROC levels (0: none; at
+/// most [`crate::sim::platoon_sim::MAX_ROC_LEVELS`]).
+pub fn host_constants_roc(
+    n: usize,
+    workgroup_size: u32,
+    roc_levels: usize,
+) -> Result<BTreeMap<&'static str, HostConst>> {
     if n == 0 || n > MAX_VEHICLES {
         return Err(Error::gpu(
             GpuFailure::Batch,
@@ -254,9 +264,19 @@ pub fn host_constants_with(
             format!("a workgroup of {workgroup_size} invocations: expected 1 to 1024"),
         ));
     }
+    if roc_levels > crate::sim::platoon_sim::MAX_ROC_LEVELS {
+        return Err(Error::gpu(
+            GpuFailure::Batch,
+            format!(
+                "{roc_levels} threshold ROC levels: the kernel takes at most {}",
+                crate::sim::platoon_sim::MAX_ROC_LEVELS
+            ),
+        ));
+    }
     Ok(BTreeMap::from([
         ("NV", HostConst::U32(n as u32)),
         ("WORKGROUP_SIZE", HostConst::U32(workgroup_size)),
+        ("ROC_LEVELS", HostConst::U32(roc_levels as u32)),
     ]))
 }
 
@@ -516,8 +536,13 @@ pub struct KernelSource {
 }
 
 impl KernelSource {
-    fn baked(n: usize, workgroup_size: u32, files: &[WgslFile<'static>]) -> Result<Self> {
-        let values = host_constants_with(n, workgroup_size)?;
+    fn baked(
+        n: usize,
+        workgroup_size: u32,
+        roc_levels: usize,
+        files: &[WgslFile<'static>],
+    ) -> Result<Self> {
+        let values = host_constants_roc(n, workgroup_size, roc_levels)?;
         let baked: Vec<(&'static str, String)> = files
             .iter()
             .map(|f| Ok((f.name, bake_constants(f, &values)?)))
@@ -541,16 +566,23 @@ impl KernelSource {
 
     /// The campaign kernel with `workgroup_size` invocations per workgroup.
     pub fn campaign_with(n: usize, workgroup_size: u32) -> Result<Self> {
+        Self::campaign_roc(n, workgroup_size, 0)
+    }
+
+    /// The campaign kernel with `roc_levels` shadow diagnosers of a
+    /// threshold ROC (`ROC_LEVELS`; 0: none, the kernel of
+    /// [`KernelSource::campaign_with`]).
+    pub fn campaign_roc(n: usize, workgroup_size: u32, roc_levels: usize) -> Result<Self> {
         let mut files = LIBRARY.to_vec();
         files.push(KERNEL);
-        Self::baked(n, workgroup_size, &files)
+        Self::baked(n, workgroup_size, roc_levels, &files)
     }
 
     /// The parity test kernel (`shaders/parity_kernel.wgsl`).
     pub fn parity() -> Result<Self> {
         let mut files = LIBRARY.to_vec();
         files.push(PARITY_KERNEL);
-        Self::baked(4, DEFAULT_WORKGROUP_SIZE, &files)
+        Self::baked(4, DEFAULT_WORKGROUP_SIZE, 0, &files)
     }
 
     pub fn files(&self) -> Vec<WgslFile<'_>> {
@@ -902,6 +934,34 @@ mod tests {
                         r.dynamic_indices.is_empty(),
                         "{n} vehicles, workgroup {wg}, {entry}: a non-constant index into \
                          function or private storage in {:?}",
+                        r.dynamic_indices
+                    );
+                }
+            }
+        }
+    }
+
+    /// The threshold ROC's shadow state lives in the `roc` storage buffer:
+    /// with levels baked in, the kernels stay register-resident and use the
+    /// same workgroup memory.
+    #[test]
+    fn the_roc_kernels_are_register_resident() {
+        let most = crate::sim::platoon_sim::MAX_ROC_LEVELS;
+        assert!(KernelSource::campaign_roc(4, 64, most + 1).is_err());
+        for n in [1usize, 4, MAX_VEHICLES] {
+            for levels in [2usize, 17, most] {
+                let src = KernelSource::campaign_roc(n, 64, levels).unwrap();
+                assert!(src
+                    .text()
+                    .contains(&format!("const ROC_LEVELS: u32 = {levels}u;")));
+                for entry in ["run_lanes", "run_vehicles"] {
+                    let r = spirv_storage(&src, entry).unwrap();
+                    let off =
+                        spirv_storage(&KernelSource::campaign_with(n, 64).unwrap(), entry).unwrap();
+                    assert_eq!(r.workgroup_words, off.workgroup_words, "{entry}");
+                    assert!(
+                        r.dynamic_indices.is_empty(),
+                        "{n} vehicles, {levels} levels, {entry}: {:?}",
                         r.dynamic_indices
                     );
                 }

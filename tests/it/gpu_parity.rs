@@ -626,6 +626,7 @@ fn the_loop_bound_holds_on_a_software_adapter() {
         spec.params.platoon.vehicles,
         faults,
         true,
+        0,
     );
     eprintln!("stopped at step {reached}: {measured:.1} loop iterations a step, bound {bound}");
     assert!(bound as f64 >= measured, "{bound} < {measured}: {err}");

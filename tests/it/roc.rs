@@ -446,3 +446,184 @@ fn bad_roc_tables_exit_2_located_and_write_nothing() {
         assert_eq!(tree(dir.path()), before, "{line}: something was written");
     }
 }
+
+/// The shadow diagnosers of the WGSL kernel (`--backend gpu`, both
+/// mappings) against the CPU's: bit for bit on short horizons (as
+/// `gpu_parity::short_horizons_agree` for the acting figures), the two
+/// mappings bit for bit with each other on a noisy campaign, the CPU and the
+/// GPU there per declaration within the parity tests' 1 %, the other
+/// metrics unchanged by tracking, and roc.csv from a `--backend gpu`
+/// campaign. Tests that need an adapter fail when `CI` is set and pass with
+/// a notice when it is not (`common::adapter_or_skip`).
+#[cfg(feature = "gpu")]
+mod gpu {
+    use super::*;
+    use crate::common;
+    use platoon::campaign::spec::RocSpec;
+    use platoon::engine::gpu_backend::{GpuBackend, GpuMapping, GpuOptions};
+
+    fn backend_or_skip(test: &str) -> Option<GpuBackend> {
+        let b = common::adapter_or_skip(test, || GpuBackend::new(false))?;
+        eprintln!("{test}: adapter {}", b.adapter());
+        Some(b)
+    }
+
+    fn scales() -> Vec<f64> {
+        let s = RocSpec::new(12, 0.2, 5.0).unwrap().scales;
+        assert!(s.contains(&1.0) && s.windows(2).all(|w| w[0] < w[1]));
+        s
+    }
+
+    /// Every metric of a lane by its bits, the shadow declarations included.
+    fn all_bits(m: &LaneMetrics) -> String {
+        format!("{} roc={:?}", bits(m), time_bits(&m.roc_declared_t))
+    }
+
+    fn shadows_declared(m: &[LaneMetrics]) -> usize {
+        m.iter()
+            .flat_map(|m| m.roc_declared_t.iter().flatten().flatten())
+            .filter(|t| t.is_finite())
+            .count()
+    }
+
+    fn vehicle(options: GpuOptions) -> GpuOptions {
+        GpuOptions {
+            mapping: GpuMapping::Vehicle,
+            ..options
+        }
+    }
+
+    #[test]
+    fn gpu_shadows_are_the_cpu_shadows_on_short_horizons_in_both_mappings() {
+        let Some(base) =
+            backend_or_skip("gpu_shadows_are_the_cpu_shadows_on_short_horizons_in_both_mappings")
+        else {
+            return;
+        };
+        let lane_gpu = base.with_options(GpuOptions::default());
+        let vehicle_gpu = GpuBackend::new(false)
+            .unwrap()
+            .with_options(vehicle(GpuOptions::default()));
+        let mut spec = crate::gpu_parity::coverage();
+        if let Some(f) = spec.faults.as_mut() {
+            f.onset_s = (0.0, 0.004);
+        }
+        let draws: Vec<RunDraw> = (0..4).map(|r| draw_run(&spec, r)).collect();
+        let cpu = CpuBackend::new(Some(1)).unwrap();
+        let mut declared = 0;
+        // no step, part of a diagnosis window, one sample, a few
+        for duration in [0.0, 0.004, 0.01, 0.05] {
+            spec.duration = duration;
+            let mut cfg = batch_config(&spec);
+            cfg.roc_scales = scales();
+            let lanes = Lane::of_runs(&draws, &spec.policies);
+            let c = cpu.run_lanes(&cfg, &lanes).unwrap();
+            declared += shadows_declared(&c);
+            for gpu in [&lane_gpu, &vehicle_gpu] {
+                let g = gpu.run_lanes(&cfg, &lanes).expect("GPU lanes");
+                for (i, (a, b)) in c.iter().zip(&g).enumerate() {
+                    let what = format!("{duration} s, lane {i}:\nCPU {a:?}\nGPU {b:?}");
+                    assert_eq!(b.roc_declared_t.len(), cfg.roc_scales.len(), "{what}");
+                    assert_eq!(
+                        time_bits(&a.roc_declared_t),
+                        time_bits(&b.roc_declared_t),
+                        "{what}"
+                    );
+                    let (mut a, mut b) = (a.clone(), b.clone());
+                    assert!((a.leader_distance - b.leader_distance).abs() < 1e-9);
+                    a.leader_distance = 0.0;
+                    b.leader_distance = 0.0;
+                    assert_eq!(bits(&a), bits(&b), "{what}");
+                }
+            }
+        }
+        eprintln!("{declared} shadow declarations on the CPU");
+        assert!(declared > 0);
+    }
+
+    #[test]
+    fn both_mappings_give_the_same_shadows_and_the_cpu_agrees_on_a_noisy_campaign() {
+        let Some(base) = backend_or_skip(
+            "both_mappings_give_the_same_shadows_and_the_cpu_agrees_on_a_noisy_campaign",
+        ) else {
+            return;
+        };
+        // noise, faults early enough to be declared and acted on, a
+        // debounce that counts: every shadow path (counts up, reset, declared)
+        let mut spec = crate::gpu_parity::coverage();
+        spec.duration = 6.0;
+        spec.noise.current_std_a = 0.05;
+        spec.noise.speed_std_rad_s = 0.002;
+        spec.thresholds.debounce = 3;
+        if let Some(f) = spec.faults.as_mut() {
+            f.onset_s = (0.3, 4.0);
+        }
+        let mut cfg = batch_config(&spec);
+        cfg.roc_scales = scales();
+        let draws: Vec<RunDraw> = (0..9).map(|r| draw_run(&spec, r)).collect();
+        let lanes = Lane::of_runs(&draws, &spec.policies);
+        let lane_m = base.run_lanes(&cfg, &lanes).expect("GPU lanes");
+        let lane: Vec<String> = lane_m.iter().map(all_bits).collect();
+        // tracking changes nothing else on the GPU
+        let mut off = cfg.clone();
+        off.roc_scales.clear();
+        let plain = base.run_lanes(&off, &lanes).expect("GPU lanes");
+        for (k, (a, b)) in lane_m.iter().zip(&plain).enumerate() {
+            assert!(b.roc_declared_t.is_empty());
+            let stripped = LaneMetrics {
+                roc_declared_t: Vec::new(),
+                ..a.clone()
+            };
+            assert_eq!(bits(&stripped), bits(b), "lane {k}");
+        }
+        // the vehicle mapping, with workgroups of one platoon and of several
+        // with a chunk tail, and dispatches of a few steps
+        let n = spec.params.platoon.vehicles as u32;
+        for (wg, chunk, steps) in [(n, None, None), (2 * n + 1, Some(7), Some(7))] {
+            let options = vehicle(GpuOptions {
+                workgroup_size: wg,
+                chunk_lanes: chunk,
+                steps_per_dispatch: steps,
+                ..GpuOptions::default()
+            });
+            let g = GpuBackend::new(false).unwrap().with_options(options);
+            let got: Vec<String> = g
+                .run_lanes(&cfg, &lanes)
+                .unwrap()
+                .iter()
+                .map(all_bits)
+                .collect();
+            for (i, (a, b)) in lane.iter().zip(&got).enumerate() {
+                assert_eq!(a, b, "lane {i}, {options:?}");
+            }
+        }
+        // the CPU: each shadow declaration (lane, level, vehicle, wheel)
+        // the same time, in all but 1 % (the parity tests' allowance for
+        // outcome classes on noisy campaigns)
+        let c = CpuBackend::new(None)
+            .unwrap()
+            .run_lanes(&cfg, &lanes)
+            .unwrap();
+        let (mut same, mut all) = (0usize, 0usize);
+        for (a, b) in c.iter().zip(&lane_m) {
+            let (a, b) = (time_bits(&a.roc_declared_t), time_bits(&b.roc_declared_t));
+            for (x, y) in a
+                .iter()
+                .flatten()
+                .flatten()
+                .zip(b.iter().flatten().flatten())
+            {
+                all += 1;
+                same += usize::from(x == y);
+            }
+        }
+        let declared = shadows_declared(&c);
+        eprintln!(
+            "{same} of {all} shadow declarations agree bit for bit between CPU and GPU; \
+             {declared} declared on the CPU, {} on the GPU",
+            shadows_declared(&lane_m)
+        );
+        assert!(declared > 0 && declared < all);
+        assert!(100 * (all - same) <= all, "{same} of {all}");
+    }
+}
