@@ -187,6 +187,10 @@ fn the_simd_kernel_gives_the_scalar_shadows_and_tracking_changes_nothing_else() 
 }
 
 fn run_campaign(dir: &Path, name: &str, text: &str, extra: &[&str]) -> PathBuf {
+    run_campaign_on("cpu", dir, name, text, extra)
+}
+
+fn run_campaign_on(backend: &str, dir: &Path, name: &str, text: &str, extra: &[&str]) -> PathBuf {
     let file = dir.join(format!("{name}.toml"));
     std::fs::write(&file, text).unwrap();
     let out = dir.join(name);
@@ -195,7 +199,7 @@ fn run_campaign(dir: &Path, name: &str, text: &str, extra: &[&str]) -> PathBuf {
         "run",
         file.to_str().unwrap(),
         "--backend",
-        "cpu",
+        backend,
         "--out",
         out.to_str().unwrap(),
     ];
@@ -219,6 +223,13 @@ fn the_campaign_outputs_agree_with_the_acting_figures_and_leave_runs_csv_alone()
     let dir = tempfile::tempdir().unwrap();
     let roc = run_campaign(dir.path(), "roc", &short_noise(16, 5.0, 2, ROC), &[]);
     let plain = run_campaign(dir.path(), "plain", &short_noise(16, 5.0, 2, ""), &[]);
+    check_outputs(&roc, &plain);
+}
+
+/// A roc campaign's outputs `roc` against the same campaign without `[fdi]
+/// roc` (`plain`): runs.csv and faults.csv unchanged, the scale-1 level
+/// exactly the acting figures, false alarms non-increasing in the scale.
+fn check_outputs(roc: &Path, plain: &Path) {
     for f in ["runs.csv", "faults.csv"] {
         assert_eq!(
             std::fs::read(roc.join(f)).unwrap(),
@@ -539,6 +550,55 @@ mod gpu {
         }
         eprintln!("{declared} shadow declarations on the CPU");
         assert!(declared > 0);
+    }
+
+    #[test]
+    fn a_gpu_campaign_gives_the_cpu_roc_csv_and_its_scale_one_is_the_acting_diagnoser() {
+        if backend_or_skip(
+            "a_gpu_campaign_gives_the_cpu_roc_csv_and_its_scale_one_is_the_acting_diagnoser",
+        )
+        .is_none()
+        {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let text = short_noise(16, 5.0, 2, ROC);
+        let roc = run_campaign_on("gpu", dir.path(), "roc", &text, &[]);
+        let plain = run_campaign_on(
+            "gpu",
+            dir.path(),
+            "plain",
+            &short_noise(16, 5.0, 2, ""),
+            &[],
+        );
+        check_outputs(&roc, &plain);
+        assert_eq!(json(&roc.join("summary.json"))["backend"]["kind"], "gpu");
+        let cpu = run_campaign(dir.path(), "cpu", &text, &[]);
+        let vehicle = run_campaign_on(
+            "gpu",
+            dir.path(),
+            "vehicle",
+            &text,
+            &["--gpu-mapping", "vehicle"],
+        );
+        // (runs.csv's continuous columns differ in the last digits, as in
+        // every CPU-GPU comparison; the declarations roc.csv is made of
+        // agree here, and so do the files)
+        for f in ["roc.csv", "roc.runs.csv"] {
+            let want = std::fs::read_to_string(cpu.join(f)).unwrap();
+            assert_eq!(std::fs::read_to_string(roc.join(f)).unwrap(), want, "{f}");
+            assert_eq!(
+                std::fs::read_to_string(vehicle.join(f)).unwrap(),
+                want,
+                "{f}"
+            );
+        }
+        // --backend auto takes roc campaigns as any other
+        let auto = run_campaign_on("auto", dir.path(), "auto", &text, &[]);
+        assert_eq!(
+            std::fs::read_to_string(auto.join("roc.csv")).unwrap(),
+            std::fs::read_to_string(cpu.join("roc.csv")).unwrap()
+        );
     }
 
     #[test]
