@@ -262,7 +262,7 @@ impl GpuBackend {
             // the roc buffer: its head, then each lane's shadow state
             let head = 4 * layout::roc_head_words(roc_levels) as u64;
             let lane = 4 * layout::roc_lane_words(n, roc_levels) as u64;
-            let room = u64::from(limits.max_storage_buffer_binding_size).saturating_sub(head);
+            let room = limits.max_storage_buffer_binding_size.saturating_sub(head);
             by_storage = by_storage.min((room / lane) as usize);
         }
         let wanted = self

@@ -553,6 +553,58 @@ mod gpu {
     }
 
     #[test]
+    fn the_loop_bound_covers_the_shadows_on_a_software_adapter() {
+        // as gpu_parity::the_loop_bound_holds_on_a_software_adapter, with the
+        // most levels and a debounce that keeps their counts running: one
+        // dispatch past the loop budget, where the lanes stop measures the
+        // loop iterations a step takes, which the bound must cover (the lane
+        // mapping: a vehicle-mapped lane cut short stores no step at all)
+        let Some(b) = backend_or_skip("the_loop_bound_covers_the_shadows_on_a_software_adapter")
+        else {
+            return;
+        };
+        if b.info().hardware {
+            eprintln!("skipped: {} has no loop budget", b.adapter());
+            return;
+        }
+        let b = b.with_options(GpuOptions {
+            steps_per_dispatch: Some(20_000),
+            loop_budget: Some(u64::MAX),
+            ..Default::default()
+        });
+        let mut spec = crate::gpu_parity::coverage();
+        spec.duration = 20.0;
+        spec.noise.current_std_a = 0.05;
+        spec.noise.speed_std_rad_s = 0.002;
+        spec.thresholds.debounce = 6;
+        let mut cfg = batch_config(&spec);
+        let most = platoon::sim::platoon_sim::MAX_ROC_LEVELS - 1;
+        cfg.roc_scales = RocSpec::new(most, 0.1, 10.0).unwrap().scales;
+        let levels = cfg.roc_scales.len();
+        let draws: Vec<RunDraw> = (0..2).map(|r| draw_run(&spec, r)).collect();
+        let faults = draws.iter().map(|d| d.faults.len()).max().unwrap();
+        let err = b
+            .run_lanes(&cfg, &Lane::of_runs(&draws, &spec.policies))
+            .unwrap_err()
+            .to_string();
+        let reached: u64 = err
+            .split("stopped at step ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|r| r.parse().ok())
+            .unwrap_or_else(|| panic!("{err}"));
+        let budget = platoon::engine::gpu_backend::SOFTWARE_LOOP_BUDGET;
+        let measured = budget as f64 / reached as f64;
+        let n = spec.params.platoon.vehicles;
+        let bound = platoon::engine::gpu_backend::loop_iterations_per_step(n, faults, true, levels);
+        eprintln!(
+            "{levels} levels: stopped at step {reached}: {measured:.1} loop iterations a step, \
+             bound {bound}"
+        );
+        assert!(bound as f64 >= measured, "{bound} < {measured}: {err}");
+    }
+
+    #[test]
     fn a_gpu_campaign_gives_the_cpu_roc_csv_and_its_scale_one_is_the_acting_diagnoser() {
         if backend_or_skip(
             "a_gpu_campaign_gives_the_cpu_roc_csv_and_its_scale_one_is_the_acting_diagnoser",
