@@ -97,9 +97,14 @@ struct LaneInput {
     // 1: sensor noise on.
     noise: u32,
     n_faults: u32,
+    // The lane's residual thresholds (rounded down as the host does for
+    // Campaign's) and sensor noise deviations: per lane, so that the points
+    // of a sweep share a launch (the Campaign's copies are not read).
+    thresholds: Thresholds,
+    noise_std_i: f32,
+    noise_std_w: f32,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
     // The actual drive parameters, [vehicle * 4 + wheel].
     plant: array<WheelDrive, NW>,
     faults: array<Fault, MAX_FAULTS>,
@@ -168,14 +173,16 @@ struct Dispatch {
 @group(0) @binding(2) var<storage, read> lane_inputs: array<LaneInput>;
 @group(0) @binding(3) var<storage, read_write> lane_states: array<LaneState>;
 @group(0) @binding(4) var<storage, read_write> lane_outputs: array<LaneOutput>;
-// The threshold ROC's shadow diagnosers (layout.rs, `roc_*`): words
-// [0, ROC_LEVELS) the levels' r1 thresholds and [ROC_LEVELS, 2 ROC_LEVELS)
-// their r2 thresholds (f32 bits, rounded down by the host as the CPU's
-// `at_most(t s)`), then per lane and wheel (vehicle * 4 + wheel)
-// ROC_WHEEL_WORDS words: the count of declared levels, a debounce count per
-// level, a declaration step per level (NONE: never). One word when off.
+// The threshold ROC's shadow diagnosers (layout.rs, `roc_*`), per lane
+// ROC_LANE_WORDS words: [0, ROC_LEVELS) the levels' r1 thresholds and
+// [ROC_LEVELS, 2 ROC_LEVELS) their r2 thresholds (f32 bits, the lane's
+// thresholds times the scale rounded down by the host as the CPU's
+// `at_most(t s)`), then per wheel (vehicle * 4 + wheel) ROC_WHEEL_WORDS
+// words: the count of declared levels, a debounce count per level, a
+// declaration step per level (NONE: never). One word when off.
 @group(0) @binding(5) var<storage, read_write> roc: array<u32>;
 const ROC_WHEEL_WORDS: u32 = 1u + 2u * ROC_LEVELS;
+const ROC_LANE_WORDS: u32 = 2u * ROC_LEVELS + NW * ROC_WHEEL_WORDS;
 
 // ---- per-vehicle functions (both mappings) ----
 
@@ -331,10 +338,10 @@ fn sample_vehicle(lane: u32, v: u32, k: u32, x: ptr<function, array<f32, 14>>,
         if (noise) {
             let z = noise_normals(seed, run, noise_block(k, NV, v, j));
             if (!e.i_stuck) {
-                i = i + campaign.noise_std_i * z.x;
+                i = i + lane_inputs[lane].noise_std_i * z.x;
             }
             if (!e.w_stuck) {
-                wm = wm + campaign.noise_std_w * z.y;
+                wm = wm + lane_inputs[lane].noise_std_w * z.y;
             }
         }
         let f_l = estimated_tyre_force(campaign.vc.fmax, campaign.vc.c_x, wheel_px(campaign.vc, j),
@@ -380,7 +387,8 @@ fn shadow_diagnose(lane: u32, v: u32, j: u32, k: u32, r: vec2<f32>) {
     if (ROC_LEVELS == 0u) {
         return;
     }
-    let w = 2u * ROC_LEVELS + (lane * NW + v * 4u + j) * ROC_WHEEL_WORDS;
+    let base = lane * ROC_LANE_WORDS;
+    let w = base + 2u * ROC_LEVELS + (v * 4u + j) * ROC_WHEEL_WORDS;
     var upto = roc[w];
     if (upto >= ROC_LEVELS) {
         return;
@@ -391,7 +399,8 @@ fn shadow_diagnose(lane: u32, v: u32, j: u32, k: u32, r: vec2<f32>) {
     for (var i = upto; i < ROC_LEVELS; i = i + 1u) {
         let c = roc[counts + i];
         if (incoherent) {
-            let th = Thresholds(bitcast<f32>(roc[i]), bitcast<f32>(roc[ROC_LEVELS + i]), 1u);
+            let th = Thresholds(bitcast<f32>(roc[base + i]), bitcast<f32>(roc[base + ROC_LEVELS + i]),
+                                1u);
             let cv = coherence_evaluate(r.x, r.y, th);
             incoherent = cv.x || cv.y;
         }
@@ -404,7 +413,7 @@ fn shadow_diagnose(lane: u32, v: u32, j: u32, k: u32, r: vec2<f32>) {
             roc[counts + i] = 0u;
         }
     }
-    let d = max(campaign.thresholds.debounce, 1u);
+    let d = max(lane_inputs[lane].thresholds.debounce, 1u);
     for (; upto < ROC_LEVELS; upto = upto + 1u) {
         if (roc[counts + upto] < d) {
             break;
@@ -433,9 +442,9 @@ fn diagnose_vehicle(lane: u32, v: u32, k: u32, config: ptr<function, VehicleConf
         // freed wheels and removed vehicles are masked
         if (!(removed || freed)) {
             shadow_diagnose(lane, v, j, k, r);
-            let cv = coherence_evaluate(r.x, r.y, campaign.thresholds);
+            let cv = coherence_evaluate(r.x, r.y, lane_inputs[lane].thresholds);
             var decision = (*wheels)[j].decision;
-            if (wheel_decision_update(&decision, cv, campaign.thresholds.debounce)) {
+            if (wheel_decision_update(&decision, cv, lane_inputs[lane].thresholds.debounce)) {
                 newly = true;
                 (*wheels)[j].declared = k;
             }

@@ -259,11 +259,9 @@ impl GpuBackend {
         let mut by_storage =
             limits.max_storage_elements(layout::max_lane_binding_bytes(n)) as usize;
         if roc_levels > 0 {
-            // the roc buffer: its head, then each lane's shadow state
-            let head = 4 * layout::roc_head_words(roc_levels) as u64;
+            // the roc buffer: each lane's thresholds and shadow state
             let lane = 4 * layout::roc_lane_words(n, roc_levels) as u64;
-            let room = limits.max_storage_buffer_binding_size.saturating_sub(head);
-            by_storage = by_storage.min((room / lane) as usize);
+            by_storage = by_storage.min((limits.max_storage_buffer_binding_size / lane) as usize);
         }
         let wanted = self
             .options
@@ -304,7 +302,12 @@ impl GpuBackend {
         let output_buf =
             gpu.storage_buffer_zeroed("lane outputs", 4 * (wo * lanes.len()) as u64)?;
         let levels = cfg.roc_scales.len();
-        let roc_buf = gpu.storage_buffer("roc", &layout::initial_roc(cfg, n, lanes.len()))?;
+        let thresholds: Vec<_> = lanes
+            .iter()
+            .map(|l| cfg.lane_inputs(l).thresholds)
+            .collect();
+        let roc_buf =
+            gpu.storage_buffer("roc", &layout::initial_roc(&cfg.roc_scales, n, &thresholds))?;
         let dispatch_buf = gpu.uniform_buffer("dispatch", &layout::GpuDispatch::zeroed())?;
         let per_lane = self.options.mapping.invocations_per_lane(n) as u64;
         let grid = gpu.dispatch_size_1d(kernel, lanes.len() as u64 * per_lane)?;
@@ -390,10 +393,9 @@ impl GpuBackend {
         if levels > 0 {
             let roc: Vec<u32> =
                 gpu.read_buffer(&roc_buf, layout::roc_words(n, levels, lanes.len()))?;
-            let lane_words = &roc[layout::roc_head_words(levels)..];
             for (m, w) in metrics
                 .iter_mut()
-                .zip(lane_words.chunks_exact(layout::roc_lane_words(n, levels)))
+                .zip(roc.chunks_exact(layout::roc_lane_words(n, levels)))
             {
                 m.roc_declared_t = layout::decode_roc_lane(w, n, levels, dt);
             }
@@ -495,12 +497,6 @@ impl Backend for GpuBackend {
                 "the false-alarm scale (campaign calibrate) is computed on the CPU backend only",
             ));
         }
-        // thresholds and noise are uniforms here (`per_lane_settings` is false)
-        if lanes.iter().any(|l| l.settings.is_some()) {
-            return Err(crate::Error::Other(
-                "the GPU kernel takes thresholds and noise per batch, not per lane".into(),
-            ));
-        }
         let started = Instant::now();
         let (n, total_steps) = check_batch(cfg)?;
         let mut stats = RunStats {
@@ -546,6 +542,11 @@ impl Backend for GpuBackend {
             *f = lanes.iter().map(|l| l.draw.faults.len()).max().unwrap_or(0);
         }
         Ok(out)
+    }
+
+    fn per_lane_settings(&self) -> bool {
+        // thresholds and noise deviations are in each lane's LaneInput
+        true
     }
 
     fn bytes_per_vehicle_step(&self, vehicles: usize) -> Option<f64> {

@@ -229,9 +229,11 @@ wgsl_struct! {
         policy: u32,
         noise: u32,
         n_faults: u32,
+        thresholds: GpuThresholds,
+        noise_std_i: f32,
+        noise_std_w: f32,
         _pad0: u32,
         _pad1: u32,
-        _pad2: u32,
     }
 }
 
@@ -544,6 +546,16 @@ fn wheel_drive(d: &WheelDrive<f32>) -> GpuWheelDrive {
     }
 }
 
+/// Thresholds as the kernel compares with them: each rounded down
+/// ([`round_down_f32`]), the debounce at least 1.
+pub fn gpu_thresholds(t: &crate::fdi::Thresholds) -> GpuThresholds {
+    GpuThresholds {
+        r1: round_down_f32(t.r1),
+        r2: round_down_f32(t.r2),
+        debounce: t.debounce.max(1),
+    }
+}
+
 /// The `Campaign` buffer of a batch: every constant as the `f32` the Rust
 /// model rounds (`R::c(x)`, i.e. `x as f32`, or the `f32` structs it builds),
 /// thresholds rounded down ([`round_down_f32`]), times as steps.
@@ -574,11 +586,7 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
             u_min: law.u_min,
             u_max: law.u_max,
         },
-        thresholds: GpuThresholds {
-            r1: round_down_f32(spec.thresholds.r1),
-            r2: round_down_f32(spec.thresholds.r2),
-            debounce: spec.thresholds.debounce.max(1),
-        },
+        thresholds: gpu_thresholds(&spec.thresholds),
         dt: spec.dt as f32,
         total_steps,
         steps_per_sample: u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX),
@@ -713,6 +721,11 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
         ));
     }
     head.n_faults = inputs.faults.len() as u32;
+    head.thresholds = gpu_thresholds(&inputs.thresholds);
+    if let Some(z) = inputs.noise {
+        head.noise_std_i = z.current_std as f32;
+        head.noise_std_w = z.speed_std as f32;
+    }
     for (f, slot) in inputs.faults.iter().zip(view_mut::<GpuFault>(faults)) {
         *slot = gpu_fault(f, cfg.template.dt)?;
     }
@@ -761,8 +774,9 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
 
 // ---- the threshold ROC's shadow diagnosers (`roc` in kernel.wgsl) ----
 
-/// Words of the `roc` buffer's head for `levels` levels: the levels' `r1`
-/// thresholds, then their `r2` thresholds, as `f32` bits.
+/// Words of the head of a lane's part of the `roc` buffer for `levels`
+/// levels: the levels' `r1` thresholds, then their `r2` thresholds, as
+/// `f32` bits.
 pub fn roc_head_words(levels: usize) -> usize {
     2 * levels
 }
@@ -774,9 +788,10 @@ pub fn roc_wheel_words(levels: usize) -> usize {
     1 + 2 * levels
 }
 
-/// Words of one lane's shadow state for `n` vehicles (`4 n` wheels).
+/// Words of one lane's part for `n` vehicles (`ROC_LANE_WORDS`): its head,
+/// then its `4 n` wheels.
 pub fn roc_lane_words(n: usize, levels: usize) -> usize {
-    4 * n * roc_wheel_words(levels)
+    roc_head_words(levels) + 4 * n * roc_wheel_words(levels)
 }
 
 /// Words of the `roc` buffer of `lanes` lanes: at least one (a binding is
@@ -785,36 +800,43 @@ pub fn roc_words(n: usize, levels: usize, lanes: usize) -> usize {
     if levels == 0 {
         1
     } else {
-        roc_head_words(levels) + lanes * roc_lane_words(n, levels)
+        (lanes * roc_lane_words(n, levels)).max(1)
     }
 }
 
-/// The `roc` buffer of `lanes` lanes of a batch at step 0: the head (each
-/// level's thresholds `t s` rounded down to `f32` exactly as the CPU's
-/// `at_most(t s)` in `Platoons::track_roc`), then every wheel with no level
-/// declared, no count running and no declaration.
-pub fn initial_roc(cfg: &BatchConfig, n: usize, lanes: usize) -> Vec<u32> {
-    let levels = cfg.roc_scales.len();
-    let mut out = vec![0u32; roc_words(n, levels, lanes)];
+/// The `roc` buffer at step 0 of lanes with thresholds `lanes` (each
+/// lane's, `BatchConfig::lane_inputs`) at threshold `scales`: per lane its
+/// head (each level's thresholds, the lane's `t` times the scale `s`,
+/// rounded down to `f32` exactly as the CPU's `at_most(t s)` in
+/// `Platoons::track_roc`), then every wheel with no level declared, no
+/// count running and no declaration.
+pub fn initial_roc(scales: &[f64], n: usize, lanes: &[crate::fdi::Thresholds]) -> Vec<u32> {
+    let levels = scales.len();
+    let mut out = vec![0u32; roc_words(n, levels, lanes.len())];
     if levels == 0 {
         return out;
     }
-    let th = &cfg.template.thresholds;
-    for (i, &s) in cfg.roc_scales.iter().enumerate() {
-        out[i] = crate::lane::at_most::<f32>(th.r1 * s).to_bits();
-        out[levels + i] = crate::lane::at_most::<f32>(th.r2 * s).to_bits();
-    }
-    for wheel in out[roc_head_words(levels)..].chunks_exact_mut(roc_wheel_words(levels)) {
-        wheel[1 + levels..].fill(NEVER);
+    for (th, words) in lanes
+        .iter()
+        .zip(out.chunks_exact_mut(roc_lane_words(n, levels)))
+    {
+        for (i, &s) in scales.iter().enumerate() {
+            words[i] = crate::lane::at_most::<f32>(th.r1 * s).to_bits();
+            words[levels + i] = crate::lane::at_most::<f32>(th.r2 * s).to_bits();
+        }
+        for wheel in words[roc_head_words(levels)..].chunks_exact_mut(roc_wheel_words(levels)) {
+            wheel[1 + levels..].fill(NEVER);
+        }
     }
     out
 }
 
-/// One lane's shadow declaration times from its words of the `roc` buffer
-/// (after the head): `[level][vehicle][wheel]`, NaN for never, as
+/// One lane's shadow declaration times from its part of the `roc` buffer:
+/// `[level][vehicle][wheel]`, NaN for never, as
 /// `LaneMetrics::roc_declared_t` (`t = k dt`).
 pub fn decode_roc_lane(words: &[u32], n: usize, levels: usize, dt: f64) -> Vec<Vec<[f64; 4]>> {
     let ww = roc_wheel_words(levels);
+    let words = &words[roc_head_words(levels)..];
     (0..levels)
         .map(|i| {
             (0..n)
@@ -1060,32 +1082,36 @@ mod tests {
                 roc_wheel_words(levels)
             );
         }
-        let mut cfg = config(Params::default());
-        cfg.template.thresholds.r1 = 0.3;
-        cfg.template.thresholds.r2 = 1.0 / 3.0;
-        cfg.roc_scales = vec![0.1, 1.0, 7.7];
-        let n = cfg.template.params.platoon.vehicles;
-        let words = initial_roc(&cfg, n, 2);
+        let n = 3;
+        let scales = [0.1, 1.0, 7.7];
+        let t = crate::fdi::Thresholds {
+            r1: 0.3,
+            r2: 1.0 / 3.0,
+            ..Default::default()
+        };
+        let u = crate::fdi::Thresholds { r1: 2.5, ..t };
+        let words = initial_roc(&scales, n, &[t, u]);
         assert_eq!(words.len(), roc_words(n, 3, 2));
-        for (i, &s) in cfg.roc_scales.iter().enumerate() {
-            let t1 = f32::from_bits(words[i]);
-            let t2 = f32::from_bits(words[3 + i]);
-            assert_eq!(t1, crate::lane::at_most::<f32>(0.3 * s));
-            assert_eq!(t2, crate::lane::at_most::<f32>(1.0 / 3.0 * s));
-            assert!(f64::from(t1) <= 0.3 * s && f64::from(t1.next_up()) > 0.3 * s);
-        }
-        let lanes = &words[roc_head_words(3)..];
-        for lane in lanes.chunks_exact(roc_lane_words(n, 3)) {
+        let lanes: Vec<&[u32]> = words.chunks_exact(roc_lane_words(n, 3)).collect();
+        assert_eq!(lanes.len(), 2);
+        for (lane, th) in lanes.iter().zip([t, u]) {
+            for (i, &s) in scales.iter().enumerate() {
+                let t1 = f32::from_bits(lane[i]);
+                let t2 = f32::from_bits(lane[3 + i]);
+                assert_eq!(t1, crate::lane::at_most::<f32>(th.r1 * s));
+                assert_eq!(t2, crate::lane::at_most::<f32>(th.r2 * s));
+                assert!(f64::from(t1) <= th.r1 * s && f64::from(t1.next_up()) > th.r1 * s);
+            }
             let t = decode_roc_lane(lane, n, 3, 0.01);
             assert_eq!((t.len(), t[0].len()), (3, n));
             assert!(t.iter().flatten().flatten().all(|x| x.is_nan()));
-            for w in lane.chunks_exact(roc_wheel_words(3)) {
+            for w in lane[roc_head_words(3)..].chunks_exact(roc_wheel_words(3)) {
                 assert_eq!(&w[..4], &[0, 0, 0, 0]);
             }
         }
         // a declaration step k decodes as k dt, at its level, vehicle and wheel
-        let mut lane = lanes[..roc_lane_words(n, 3)].to_vec();
-        lane[(4 + 2) * roc_wheel_words(3) + 1 + 3 + 1] = 250;
+        let mut lane = lanes[0].to_vec();
+        lane[roc_head_words(3) + (4 + 2) * roc_wheel_words(3) + 1 + 3 + 1] = 250;
         let t = decode_roc_lane(&lane, n, 3, 0.01);
         assert_eq!(t[1][1][2], 250.0 * 0.01);
         assert_eq!(
@@ -1221,6 +1247,30 @@ mod tests {
         );
         assert_eq!(w[at("LaneInput", "noise")], 0);
         assert_eq!(w[at("LaneInput", "n_faults")], 1);
+        // the batch's thresholds, and a lane's own settings (a sweep point)
+        let th = at("LaneInput", "thresholds");
+        assert_eq!(
+            f32::from_bits(w[th]),
+            round_down_f32(cfg.template.thresholds.r1)
+        );
+        assert_eq!(w[th + 2], cfg.template.thresholds.debounce.max(1));
+        let mut own = lane;
+        let mut t = cfg.template.thresholds;
+        t.r1 = 0.3;
+        t.r2 = 1.0 / 3.0;
+        t.debounce = 4;
+        own.settings = Some(crate::engine::LaneSettings {
+            thresholds: t,
+            noise_std: (0.25, 0.125),
+        });
+        let mut o = vec![0u32; lane_input_words(n)];
+        encode_lane_input(&cfg, &own, &mut o).unwrap();
+        assert_eq!(f32::from_bits(o[th]), round_down_f32(0.3));
+        assert_eq!(f32::from_bits(o[th + 1]), round_down_f32(1.0 / 3.0));
+        assert_eq!(o[th + 2], 4);
+        assert_eq!(o[at("LaneInput", "noise")], 1);
+        assert_eq!(f32::from_bits(o[at("LaneInput", "noise_std_i")]), 0.25);
+        assert_eq!(f32::from_bits(o[at("LaneInput", "noise_std_w")]), 0.125);
         let f = at("LaneInput", "faults");
         assert_eq!(w[f + at("Fault", "component")], Component::Tau.id());
         assert_eq!(w[f + at("Fault", "wheel")], 2);

@@ -250,8 +250,8 @@ pub trait Backend: Sync {
     /// Runs every lane; results in lane order.
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
     /// Whether `run_lanes` honours each lane's [`Lane::settings`]
-    /// (thresholds and noise per lane). A backend that does not (the GPU
-    /// kernel takes them as uniforms) gets lanes without settings only.
+    /// (thresholds and noise per lane). A backend that does not gets lanes
+    /// without settings only.
     fn per_lane_settings(&self) -> bool {
         false
     }

@@ -56,12 +56,16 @@ fn ok(o: &std::process::Output) -> String {
 }
 
 fn run(file: &Path, out: &Path, extra: &[&str]) -> String {
+    run_on("cpu", file, out, extra)
+}
+
+fn run_on(backend: &str, file: &Path, out: &Path, extra: &[&str]) -> String {
     let mut args = vec![
         "campaign",
         "run",
         file.to_str().unwrap(),
         "--backend",
-        "cpu",
+        backend,
         "--out",
         out.to_str().unwrap(),
     ];
@@ -311,6 +315,55 @@ fn sweep_shards_merge_and_resume_to_the_whole() {
         assert_eq!(read(&killed.join(f)), read(&whole.join(f)), "resumed {f}");
     }
     assert_eq!(figures(&killed), figures(whole));
+}
+
+#[test]
+fn equal_points_reproduce_the_plain_campaign_bit_for_bit_on_the_gpu() {
+    // as below on the GPU backend, both mappings: points 1 and 2 share the
+    // launch of point 0 (unreachable thresholds, no noise) with their
+    // thresholds and noise in their lanes' inputs; their rows are the plain
+    // GPU campaign's, byte for byte, and point 0 detects nothing
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("plain.toml");
+    let swept = dir.path().join("swept.toml");
+    std::fs::write(&plain, PLAIN).unwrap();
+    std::fs::write(
+        &swept,
+        with_sweep(
+            "mode = \"zip\"\n\"fdi.r1\" = [1e6, 1.0, 1.0]\n\"fdi.r2\" = [1e6, 0.5, 0.5]\n\"noise.current_std_a\" = [0.0, 0.001, 0.001]\n",
+        ),
+    )
+    .unwrap();
+    if crate::common::adapter_or_skip("equal points on the GPU", || {
+        platoon::engine::gpu_backend::GpuBackend::new(false)
+    })
+    .is_none()
+    {
+        return;
+    }
+    for mapping in ["lane", "vehicle"] {
+        let (p, s) = (
+            dir.path().join(format!("p-{mapping}")),
+            dir.path().join(format!("s-{mapping}")),
+        );
+        run_on("gpu", &plain, &p, &["--gpu-mapping", mapping]);
+        run_on("gpu", &swept, &s, &["--gpu-mapping", mapping]);
+        let (_, prow) = csv_of(&p.join("runs.csv"));
+        let (_, srow) = csv_of(&s.join("runs.csv"));
+        assert!(prow.iter().any(|r| r[8] != "0"), "no fault detected");
+        for k in 1..3 {
+            assert_eq!(
+                point_rows(&srow, k),
+                prow,
+                "{mapping}: runs.csv of point {k}"
+            );
+        }
+        assert_ne!(
+            point_rows(&srow, 0),
+            prow,
+            "{mapping}: point 0 is another campaign"
+        );
+    }
 }
 
 #[test]
@@ -600,9 +653,9 @@ fn bad_sweeps_exit_2_located_and_write_nothing() {
 }
 
 #[test]
-fn a_threshold_sweep_on_the_gpu_runs_its_points_as_separate_launches() {
-    // the GPU kernel takes thresholds as uniforms: each point is a launch
-    // of its own, and the rows agree with the CPU's within parity (here the
+fn a_threshold_sweep_on_the_gpu_agrees_with_the_cpu() {
+    // the GPU kernel takes thresholds and noise per lane: the points share
+    // a launch, and the rows agree with the CPU's within parity (here the
     // outcome and the detections, field for field)
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("g.toml");
