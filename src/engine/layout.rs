@@ -229,9 +229,11 @@ wgsl_struct! {
         policy: u32,
         noise: u32,
         n_faults: u32,
+        thresholds: GpuThresholds,
+        noise_std_i: f32,
+        noise_std_w: f32,
         _pad0: u32,
         _pad1: u32,
-        _pad2: u32,
     }
 }
 
@@ -544,6 +546,16 @@ fn wheel_drive(d: &WheelDrive<f32>) -> GpuWheelDrive {
     }
 }
 
+/// Thresholds as the kernel compares with them: each rounded down
+/// ([`round_down_f32`]), the debounce at least 1.
+pub fn gpu_thresholds(t: &crate::fdi::Thresholds) -> GpuThresholds {
+    GpuThresholds {
+        r1: round_down_f32(t.r1),
+        r2: round_down_f32(t.r2),
+        debounce: t.debounce.max(1),
+    }
+}
+
 /// The `Campaign` buffer of a batch: every constant as the `f32` the Rust
 /// model rounds (`R::c(x)`, i.e. `x as f32`, or the `f32` structs it builds),
 /// thresholds rounded down ([`round_down_f32`]), times as steps.
@@ -574,11 +586,7 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
             u_min: law.u_min,
             u_max: law.u_max,
         },
-        thresholds: GpuThresholds {
-            r1: round_down_f32(spec.thresholds.r1),
-            r2: round_down_f32(spec.thresholds.r2),
-            debounce: spec.thresholds.debounce.max(1),
-        },
+        thresholds: gpu_thresholds(&spec.thresholds),
         dt: spec.dt as f32,
         total_steps,
         steps_per_sample: u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX),
@@ -713,6 +721,11 @@ pub fn encode_lane_input(cfg: &BatchConfig, lane: &Lane, out: &mut [u32]) -> Res
         ));
     }
     head.n_faults = inputs.faults.len() as u32;
+    head.thresholds = gpu_thresholds(&inputs.thresholds);
+    if let Some(z) = inputs.noise {
+        head.noise_std_i = z.current_std as f32;
+        head.noise_std_w = z.speed_std as f32;
+    }
     for (f, slot) in inputs.faults.iter().zip(view_mut::<GpuFault>(faults)) {
         *slot = gpu_fault(f, cfg.template.dt)?;
     }
@@ -757,6 +770,82 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
     for w in view_mut::<GpuWheelState>(wheels) {
         w.declared = NEVER;
     }
+}
+
+// ---- the threshold ROC's shadow diagnosers (`roc` in kernel.wgsl) ----
+
+/// Words of the head of a lane's part of the `roc` buffer for `levels`
+/// levels: the levels' `r1` thresholds, then their `r2` thresholds, as
+/// `f32` bits.
+pub fn roc_head_words(levels: usize) -> usize {
+    2 * levels
+}
+
+/// Words of one wheel's shadow state (`ROC_WHEEL_WORDS`): the count of
+/// declared levels, a debounce count per level, a declaration step per
+/// level ([`NEVER`]: never).
+pub fn roc_wheel_words(levels: usize) -> usize {
+    1 + 2 * levels
+}
+
+/// Words of one lane's part for `n` vehicles (`ROC_LANE_WORDS`): its head,
+/// then its `4 n` wheels.
+pub fn roc_lane_words(n: usize, levels: usize) -> usize {
+    roc_head_words(levels) + 4 * n * roc_wheel_words(levels)
+}
+
+/// Words of the `roc` buffer of `lanes` lanes: at least one (a binding is
+/// never empty; the kernel reads nothing of it without levels).
+pub fn roc_words(n: usize, levels: usize, lanes: usize) -> usize {
+    if levels == 0 {
+        1
+    } else {
+        (lanes * roc_lane_words(n, levels)).max(1)
+    }
+}
+
+/// The `roc` buffer at step 0 of lanes with thresholds `lanes` (each
+/// lane's, `BatchConfig::lane_inputs`) at threshold `scales`: per lane its
+/// head (each level's thresholds, the lane's `t` times the scale `s`,
+/// rounded down to `f32` exactly as the CPU's `at_most(t s)` in
+/// `Platoons::track_roc`), then every wheel with no level declared, no
+/// count running and no declaration.
+pub fn initial_roc(scales: &[f64], n: usize, lanes: &[crate::fdi::Thresholds]) -> Vec<u32> {
+    let levels = scales.len();
+    let mut out = vec![0u32; roc_words(n, levels, lanes.len())];
+    if levels == 0 {
+        return out;
+    }
+    for (th, words) in lanes
+        .iter()
+        .zip(out.chunks_exact_mut(roc_lane_words(n, levels)))
+    {
+        for (i, &s) in scales.iter().enumerate() {
+            words[i] = crate::lane::at_most::<f32>(th.r1 * s).to_bits();
+            words[levels + i] = crate::lane::at_most::<f32>(th.r2 * s).to_bits();
+        }
+        for wheel in words[roc_head_words(levels)..].chunks_exact_mut(roc_wheel_words(levels)) {
+            wheel[1 + levels..].fill(NEVER);
+        }
+    }
+    out
+}
+
+/// One lane's shadow declaration times from its part of the `roc` buffer:
+/// `[level][vehicle][wheel]`, NaN for never, as
+/// `LaneMetrics::roc_declared_t` (`t = k dt`).
+pub fn decode_roc_lane(words: &[u32], n: usize, levels: usize, dt: f64) -> Vec<Vec<[f64; 4]>> {
+    let ww = roc_wheel_words(levels);
+    let words = &words[roc_head_words(levels)..];
+    (0..levels)
+        .map(|i| {
+            (0..n)
+                .map(|v| {
+                    std::array::from_fn(|j| step_time(words[(4 * v + j) * ww + 1 + levels + i], dt))
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The fixed head of one `LaneOutput`'s words.
@@ -978,6 +1067,60 @@ mod tests {
     }
 
     /// The `u32` value of the WGSL constant `name` in `m`.
+    /// The `roc` buffer's layout is the kernel's (`ROC_WHEEL_WORDS`), its
+    /// head holds each level's thresholds as the CPU's `at_most(t s)`, and
+    /// every wheel starts with nothing declared.
+    #[test]
+    fn the_roc_buffer_follows_the_kernel() {
+        for levels in [0usize, 2, 16, crate::sim::platoon_sim::MAX_ROC_LEVELS] {
+            let m = wgsl::validate(&KernelSource::campaign_roc(3, 64, levels).unwrap().files())
+                .unwrap()
+                .module;
+            assert_eq!(wgsl_u32(&m, "ROC_LEVELS") as usize, levels);
+            assert_eq!(
+                wgsl_u32(&m, "ROC_WHEEL_WORDS") as usize,
+                roc_wheel_words(levels)
+            );
+        }
+        let n = 3;
+        let scales = [0.1, 1.0, 7.7];
+        let t = crate::fdi::Thresholds {
+            r1: 0.3,
+            r2: 1.0 / 3.0,
+            ..Default::default()
+        };
+        let u = crate::fdi::Thresholds { r1: 2.5, ..t };
+        let words = initial_roc(&scales, n, &[t, u]);
+        assert_eq!(words.len(), roc_words(n, 3, 2));
+        let lanes: Vec<&[u32]> = words.chunks_exact(roc_lane_words(n, 3)).collect();
+        assert_eq!(lanes.len(), 2);
+        for (lane, th) in lanes.iter().zip([t, u]) {
+            for (i, &s) in scales.iter().enumerate() {
+                let t1 = f32::from_bits(lane[i]);
+                let t2 = f32::from_bits(lane[3 + i]);
+                assert_eq!(t1, crate::lane::at_most::<f32>(th.r1 * s));
+                assert_eq!(t2, crate::lane::at_most::<f32>(th.r2 * s));
+                assert!(f64::from(t1) <= th.r1 * s && f64::from(t1.next_up()) > th.r1 * s);
+            }
+            let t = decode_roc_lane(lane, n, 3, 0.01);
+            assert_eq!((t.len(), t[0].len()), (3, n));
+            assert!(t.iter().flatten().flatten().all(|x| x.is_nan()));
+            for w in lane[roc_head_words(3)..].chunks_exact(roc_wheel_words(3)) {
+                assert_eq!(&w[..4], &[0, 0, 0, 0]);
+            }
+        }
+        // a declaration step k decodes as k dt, at its level, vehicle and wheel
+        let mut lane = lanes[0].to_vec();
+        lane[roc_head_words(3) + (4 + 2) * roc_wheel_words(3) + 1 + 3 + 1] = 250;
+        let t = decode_roc_lane(&lane, n, 3, 0.01);
+        assert_eq!(t[1][1][2], 250.0 * 0.01);
+        assert_eq!(
+            t.iter().flatten().flatten().filter(|x| !x.is_nan()).count(),
+            1
+        );
+        assert_eq!(roc_words(n, 0, 100), 1);
+    }
+
     fn wgsl_u32(m: &naga::Module, name: &str) -> u32 {
         let (_, c) = m
             .constants
@@ -1104,6 +1247,30 @@ mod tests {
         );
         assert_eq!(w[at("LaneInput", "noise")], 0);
         assert_eq!(w[at("LaneInput", "n_faults")], 1);
+        // the batch's thresholds, and a lane's own settings (a sweep point)
+        let th = at("LaneInput", "thresholds");
+        assert_eq!(
+            f32::from_bits(w[th]),
+            round_down_f32(cfg.template.thresholds.r1)
+        );
+        assert_eq!(w[th + 2], cfg.template.thresholds.debounce.max(1));
+        let mut own = lane;
+        let mut t = cfg.template.thresholds;
+        t.r1 = 0.3;
+        t.r2 = 1.0 / 3.0;
+        t.debounce = 4;
+        own.settings = Some(crate::engine::LaneSettings {
+            thresholds: t,
+            noise_std: (0.25, 0.125),
+        });
+        let mut o = vec![0u32; lane_input_words(n)];
+        encode_lane_input(&cfg, &own, &mut o).unwrap();
+        assert_eq!(f32::from_bits(o[th]), round_down_f32(0.3));
+        assert_eq!(f32::from_bits(o[th + 1]), round_down_f32(1.0 / 3.0));
+        assert_eq!(o[th + 2], 4);
+        assert_eq!(o[at("LaneInput", "noise")], 1);
+        assert_eq!(f32::from_bits(o[at("LaneInput", "noise_std_i")]), 0.25);
+        assert_eq!(f32::from_bits(o[at("LaneInput", "noise_std_w")]), 0.125);
         let f = at("LaneInput", "faults");
         assert_eq!(w[f + at("Fault", "component")], Component::Tau.id());
         assert_eq!(w[f + at("Fault", "wheel")], 2);
