@@ -358,34 +358,11 @@ fn replay(
     point: Option<u64>,
 ) -> PyResult<(Py<PyBytes>, String, String)> {
     use platoon::campaign::replay;
-    use platoon::reconfig::ReconfigurationPolicy;
     let plan = replay::plan(&dir, run, policy.as_deref(), point).map_err(py_err)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let job = move |_tx: mpsc::Sender<()>| {
         let r = replay::replay(&plan)?;
-        let row: serde_json::Map<String, serde_json::Value> = platoon::campaign::rows::RUNS_COLUMNS
-            .iter()
-            .zip(&r.record)
-            .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
-            .collect();
-        let mismatches: Vec<serde_json::Value> = r
-            .mismatches
-            .iter()
-            .map(|(c, s, p)| serde_json::json!({"column": c, "stored": s, "replayed": p}))
-            .collect();
-        let info = serde_json::json!({
-            "campaign": plan.spec.name,
-            "campaign_sha256": plan.spec.sha256,
-            "source": plan.dir.display().to_string(),
-            "seed": plan.spec.seed,
-            "run": plan.run,
-            "policy": plan.policy.name(),
-            "runs_csv_row": row,
-            "matches_stored_row": r.mismatches.is_empty(),
-            "stored_rows_from_gpu": plan.rows_from_gpu(),
-            "mismatches": mismatches,
-            "adapter": plan.info.adapter,
-        });
+        let info = replay::replay_json(&plan, &r);
         let csv = report::scenario::timeseries_csv(&r.result)?;
         let summary = report::scenario::summary_json(&r.result);
         Ok((csv, summary.to_string(), info.to_string()))

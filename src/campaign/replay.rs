@@ -208,6 +208,40 @@ impl ReplayPlan {
 
 /// Simulates the planned run (and its fault-free reference) and compares
 /// its row with the stored one.
+/// The `replay` block of a replayed run's `summary.json` (and of Python's
+/// `replay()`): the campaign, seed, run, policy (and point), the rebuilt
+/// `runs.csv` row by column, whether it matches the stored one, and the
+/// fields that differ.
+pub fn replay_json(plan: &ReplayPlan, r: &Replayed) -> serde_json::Value {
+    let row: serde_json::Map<String, serde_json::Value> = RUNS_COLUMNS
+        .iter()
+        .zip(&r.record)
+        .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
+        .collect();
+    let mismatches: Vec<serde_json::Value> = r
+        .mismatches
+        .iter()
+        .map(|(c, s, p)| serde_json::json!({"column": c, "stored": s, "replayed": p}))
+        .collect();
+    let mut v = serde_json::json!({
+        "campaign": plan.spec.name,
+        "campaign_sha256": plan.spec.sha256,
+        "source": plan.dir.display().to_string(),
+        "seed": plan.spec.seed,
+        "run": plan.run,
+        "policy": plan.policy.name(),
+        "runs_csv_row": row,
+        "matches_stored_row": r.mismatches.is_empty(),
+        "stored_rows_from_gpu": plan.rows_from_gpu(),
+        "mismatches": mismatches,
+        "adapter": plan.info.adapter,
+    });
+    if let Some(p) = plan.point {
+        v["point"] = p.into();
+    }
+    v
+}
+
 pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     let spec = &plan.spec;
     let draw = draw_run(spec, plan.run);

@@ -612,30 +612,9 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
             plan.policy.name()
         ))
     });
-    let row: serde_json::Map<String, serde_json::Value> = platoon::campaign::rows::RUNS_COLUMNS
-        .iter()
-        .zip(&r.record)
-        .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
-        .collect();
     let mut extra = serde_json::Map::new();
     extra.insert("scenario".into(), "replay".into());
-    extra.insert(
-        "replay".into(),
-        serde_json::json!({
-            "campaign": plan.spec.name,
-            "campaign_sha256": plan.spec.sha256,
-            "source": plan.dir.display().to_string(),
-            "seed": plan.spec.seed,
-            "run": plan.run,
-            "policy": plan.policy.name(),
-            "runs_csv_row": row,
-            "matches_stored_row": r.mismatches.is_empty(),
-            "stored_rows_from_gpu": plan.rows_from_gpu(),
-        }),
-    );
-    if let Some(p) = plan.point {
-        extra["replay"]["point"] = p.into();
-    }
+    extra.insert("replay".into(), replay::replay_json(&plan, &r));
     let dir = report::scenario::write_scenario_with(&r.result, &dir, !a.no_plots, extra)?;
     println!(
         "campaign {}{} run {} policy {}: outcome {}, progress ratio {}",
@@ -700,21 +679,36 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
     report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
     let dir = out.commit()?;
     println!(
-        "merged {} shards of campaign {} ({} runs x {} policies) into {}",
+        "merged {} shards of campaign {} ({} runs x {} policies{}) into {}",
         n_shards,
         spec.name,
         spec.runs,
         spec.policies.len(),
+        spec.sweep
+            .as_ref()
+            .map(|s| format!(" x {} points", s.points.len()))
+            .unwrap_or_default(),
         dir.display()
     );
-    for (p, s) in &result.policies {
+    let line = |indent: &str,
+                p: &platoon::reconfig::Policy,
+                s: &platoon::campaign::summary::PolicySummary| {
         println!(
-            "  {:<18} success {:.3} [{:.3}, {:.3}]",
+            "{indent}{:<18} success {:.3} [{:.3}, {:.3}]",
             p.name(),
             s.success.rate,
             s.success.ci_low,
             s.success.ci_high
-        );
+        )
+    };
+    match &spec.sweep {
+        None => result.policies.iter().for_each(|(p, s)| line("  ", p, s)),
+        Some(sw) => {
+            for (k, pol) in result.points.iter().enumerate() {
+                println!("  point {k}: {}", sw.describe(k));
+                pol.iter().for_each(|(p, s)| line("    ", p, s));
+            }
+        }
     }
     Ok(())
 }

@@ -287,7 +287,19 @@ fn sweep_shards_merge_and_resume_to_the_whole() {
     let mut args = vec!["campaign", "merge"];
     args.extend(shards.iter().map(|d| d.to_str().unwrap()));
     args.extend(["--out", merged.to_str().unwrap()]);
-    ok(&platoon(&args));
+    let m = platoon(&args);
+    ok(&m);
+    // the merge says every point, as `campaign run` does
+    let said = String::from_utf8_lossy(&m.stdout);
+    let points = std::fs::read_to_string(whole.join("points.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(said.contains(&format!(" x {points} points")), "{said}");
+    for k in 0..points {
+        assert!(said.contains(&format!("  point {k}: ")), "{said}");
+    }
     for f in ["runs.csv", "faults.csv", "summary.csv", "points.csv"] {
         assert_eq!(read(&merged.join(f)), read(&whole.join(f)), "merged {f}");
     }
