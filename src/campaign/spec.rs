@@ -54,7 +54,10 @@ struct RawFdi {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "a table { levels = N, from = LO, to = HI } (threshold scales)"
+)]
 struct RawRoc {
     #[serde(default)]
     levels: Option<Spanned<i64>>,

@@ -1018,6 +1018,14 @@ fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
             names.len()
         ),
     }
+    if let Some(r) = &spec.roc {
+        println!(
+            "  roc      {} threshold scales from {} to {} (shadow diagnosers; not in the estimate)",
+            r.scales.len(),
+            r.from,
+            r.to
+        );
+    }
     if spec.sweep.is_some() {
         println!("  steps    {work:.3e} platoon-steps in all, over the points' horizons");
     } else {
