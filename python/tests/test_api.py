@@ -312,16 +312,27 @@ def test_the_gil_is_released_while_the_engine_runs(tmp_path):
         def progress(d, tot, r):
             seen.append(count[0])
 
-        platoon.run_campaign(
-            SMALL, runs=16, chunk=4, backend="cpu", threads=1, out=tmp_path / "g", progress=progress
-        )
+        # campaigns until at least a second of engine time, however fast
+        # the build: a release wheel runs one of these in a fraction of it
+        i = 0
+        while time.monotonic() - started < 1.0 and i < 200:
+            platoon.run_campaign(
+                SMALL,
+                runs=16,
+                chunk=4,
+                backend="cpu",
+                threads=1,
+                out=tmp_path / f"g{i}",
+                progress=progress,
+            )
+            i += 1
         elapsed = time.monotonic() - started
     finally:
         stop.set()
         t.join()
     # the other thread ran all along (about one increment per ms), not only
     # in the moments the waiting thread held the GIL to call progress()
-    assert elapsed > 0.5, elapsed
+    assert elapsed >= 1.0, (elapsed, i)
     assert count[0] >= 0.25 * elapsed * 1000, (count[0], elapsed, seen)
 
 
