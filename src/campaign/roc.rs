@@ -198,19 +198,8 @@ pub(crate) fn parse_roc_runs(
                 )
             };
             let nf = faults_per_run[k];
-            let fault_delays: Vec<Option<f64>> = if nf == 0 {
-                Vec::new()
-            } else {
-                r[6].split(';')
-                    .map(|s| {
-                        if s.is_empty() {
-                            Ok(None)
-                        } else {
-                            s.parse().map(Some).map_err(|_| err("fault_delays_s"))
-                        }
-                    })
-                    .collect::<Result<_>>()?
-            };
+            let fault_delays =
+                super::rows::parse_fault_delays(&r[6], nf).ok_or_else(|| err("fault_delays_s"))?;
             if fault_delays.len() != nf {
                 return Err(err("fault_delays_s"));
             }

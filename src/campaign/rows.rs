@@ -349,21 +349,27 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
         cases,
         min_gap_m: f(13, "min_gap_m")?,
         max_abs_y_m: f(14, "max_abs_y_m")?,
-        fault_delays: if r[15].is_empty() && u(7, "faults_injected")? == 0 {
-            Vec::new()
-        } else {
-            r[15]
-                .split(';')
-                .map(|s| {
-                    if s.is_empty() {
-                        Ok(None)
-                    } else {
-                        s.parse().map(Some).map_err(|_| err("fault_delays_s"))
-                    }
-                })
-                .collect::<Result<_>>()?
-        },
+        fault_delays: parse_fault_delays(&r[15], u(7, "faults_injected")? as usize)
+            .ok_or_else(|| err("fault_delays_s"))?,
     })
+}
+
+/// A `fault_delays_s` cell of a run with `faults` injected faults: its
+/// `;`-joined delays, an empty entry an undetected fault (an empty cell, no
+/// fault); `None` where an entry is not a number.
+pub(crate) fn parse_fault_delays(cell: &str, faults: usize) -> Option<Vec<Option<f64>>> {
+    if cell.is_empty() && faults == 0 {
+        return Some(Vec::new());
+    }
+    cell.split(';')
+        .map(|s| {
+            if s.is_empty() {
+                Some(None)
+            } else {
+                s.parse().ok().map(Some)
+            }
+        })
+        .collect()
 }
 
 fn parse_fault(path: &Path, line: usize, r: &csv::StringRecord) -> Result<(u64, Fault)> {
