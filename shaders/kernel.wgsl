@@ -87,6 +87,12 @@ struct Campaign {
     k_y: f32,
     k_theta: f32,
     max_steer: f32,
+    // The range sensor's reach [m] and the vehicle width (model::platoon::sees).
+    range: f32,
+    width: f32,
+    // The command change above which a diagnosis window is not judged [V]
+    // (fdi::JUMP_MASK_V).
+    jump_mask: f32,
 }
 
 // What one lane simulates, written by the host.
@@ -113,7 +119,17 @@ struct LaneInput {
 struct VehicleState {
     split: SplitState,
     config: VehicleConfig,
-    _pad0: u32,
+    // The command of the last step: what the vehicle broadcasts, its
+    // follower's feed-forward (Platoons::u_cmd).
+    u_cmd: f32,
+    // run_lanes' scratch within a step: the step's command, and what the
+    // vehicle offers a follower before it (feed-forward, X speed).
+    u_next: f32,
+    offer_ff: f32,
+    offer_xd: f32,
+    // 1: the command jumped within the current diagnosis window (it is not
+    // judged: Platoons::jumped).
+    jumped: u32,
     _pad1: u32,
 }
 
@@ -209,49 +225,85 @@ fn departs_lane(y: f32) -> bool {
     return abs(y) + campaign.half_width > campaign.half_lane_width;
 }
 
-// What a follower's command needs of its predecessor (the last member before
-// it that is in the lane), before the step: v (NONE: no predecessor, the
-// follower drives on the leader's profile), its command, X speed, freed
-// wheel count and split X.
-struct Pred {
+// Whether a vehicle's forward range sensor sees another one at X gap `gap`
+// (centre to centre, the other's X minus its own) and lateral offset dy: it
+// is ahead within reach, and both are platoon members in the lane (members)
+// or the other is in the vehicle's own path (model::platoon::sees).
+fn sees(gap: f32, dy: f32, members: bool) -> bool {
+    return gap > 0.0 && gap <= campaign.range && (members || abs(dy) < campaign.width);
+}
+
+// What a vehicle's range sensor finds of the others before a step, and a
+// follower's command needs of it: v (NONE: nobody seen, the vehicle drives
+// on the leader's profile), the X gap, the feed-forward it offers and its X
+// speed (Platoons::sense, Platoons::command_voltages).
+struct Sight {
     v: u32,
-    u: f32,
+    gap: f32,
+    ff: f32,
     xd: f32,
-    freed: u32,
+}
+
+fn no_sight() -> Sight {
+    return Sight(NONE, 0.0, 0.0, 0.0);
+}
+
+// What a vehicle shows the others' range sensors before a step: split X,
+// lateral offset, X speed, the feed-forward it offers a follower (its last
+// command as a four-wheel voltage where it is a platoon member in the lane,
+// else the back-EMF voltage of its speed), flags (bit 0 removed, bit 1 a
+// member in the lane).
+struct PreStep {
     x_hi: f32,
     x_lo: f32,
+    y: f32,
+    xd: f32,
+    ff: f32,
+    flags: u32,
 }
 
-fn no_pred() -> Pred {
-    return Pred(NONE, 0.0, 0.0, 0u, 0.0, 0.0);
+// PreStep of a vehicle from its state (x: its value) and last command.
+fn pre_step(s: ptr<function, SplitState>, x: ptr<function, array<f32, 14>>,
+            config: VehicleConfig, u_cmd: f32) -> PreStep {
+    let removed = config.removed != 0u;
+    let xd = x_speed(*x);
+    let member = !removed && in_lane((*x)[Y]);
+    let freed = countOneBits(config.freed);
+    var v2v = u_cmd;
+    if (freed != 0u) {
+        v2v = feed_forward(u_cmd, 0.25 * f32(freed), campaign.k_over_rad, xd);
+    }
+    let ff = select(campaign.k_over_rad * xd, v2v, member);
+    return PreStep((*s).hi[X], (*s).lo[X], (*x)[Y], xd, ff,
+                   select(0u, 1u, removed) | select(0u, 2u, member));
 }
 
-// A vehicle's commanded voltage at step k (command_voltages), from its split
-// X (x_hi, x_lo) and X speed xd before the step.
-fn vehicle_command(k: u32, removed: bool, p: Pred, x_hi: f32, x_lo: f32, xd: f32) -> f32 {
+// The sight of a vehicle (me) once vehicle a (q) is looked at: the nearest
+// seen so far, the first in platoon order on a tie.
+fn sight_update(s: Sight, a: u32, me: PreStep, q: PreStep) -> Sight {
+    let gap = (q.x_hi - me.x_hi) + (q.x_lo - me.x_lo);
+    let members = (q.flags & 2u) != 0u && (me.flags & 2u) != 0u;
+    if (sees(gap, q.y - me.y, members) && (s.v == NONE || gap < s.gap)) {
+        return Sight(a, gap, q.ff, q.xd);
+    }
+    return s;
+}
+
+// A vehicle's commanded voltage at step k (command_voltages), from what its
+// range sensor sees and its own X speed xd before the step.
+fn vehicle_command(k: u32, removed: bool, s: Sight, xd: f32) -> f32 {
     if (removed) {
         return 0.0;
     }
-    if (p.v == NONE) {
+    if (s.v == NONE) {
         return lead_voltage(k);
     }
-    var ff = p.u;
-    if (p.freed != 0u) {
-        ff = feed_forward(p.u, 0.25 * f32(p.freed), campaign.k_over_rad, p.xd);
+    let u = follower_voltage(campaign.law, s.ff, s.gap, s.xd, xd);
+    // a follower brakes to a standstill but never drives backwards
+    if (u < 0.0 && xd <= 0.0) {
+        return 0.0;
     }
-    // X gap, exact in the split representation
-    let gap = (p.x_hi - x_hi) + (p.x_lo - x_lo);
-    return follower_voltage(campaign.law, ff, gap, p.xd, xd);
-}
-
-// The predecessor the next follower sees once vehicle v (command u; in the
-// lane or not, freed wheels, split X, X speed before the step) is counted.
-fn next_pred(p: Pred, v: u32, removed: bool, in_the_lane: bool, freed: u32, u: f32, x_hi: f32,
-             x_lo: f32, xd: f32) -> Pred {
-    if (removed || !in_the_lane) {
-        return p;
-    }
-    return Pred(v, u, xd, freed, x_hi, x_lo);
+    return u;
 }
 
 // The fault effects on vehicle v's four wheels at step k (apply_faults),
@@ -425,9 +477,11 @@ fn shadow_diagnose(lane: u32, v: u32, j: u32, k: u32, r: vec2<f32>) {
 
 // One diagnosis sample of vehicle v at step k: its wheels' residuals,
 // decisions and, on a new declaration, the policy (reconfigure). Returns the
-// case bits of what was done.
+// case bits of what was done. A window across a jump of the vehicle's
+// command (jumped) is evaluated but not judged: the decisions and the
+// shadow diagnosers hold.
 fn diagnose_vehicle(lane: u32, v: u32, k: u32, config: ptr<function, VehicleConfig>,
-                    wheels: ptr<function, array<WheelState, 4>>) -> u32 {
+                    jumped: bool, wheels: ptr<function, array<WheelState, 4>>) -> u32 {
     let removed = (*config).removed != 0u;
     var newly = false;
     for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
@@ -439,8 +493,8 @@ fn diagnose_vehicle(lane: u32, v: u32, k: u32, config: ptr<function, VehicleConf
         let win = (*wheels)[j].window;
         let r = arr_window_residuals(win, model, campaign.vc.rad);
         (*wheels)[j].window = arr_window_open(win.last);
-        // freed wheels and removed vehicles are masked
-        if (!(removed || freed)) {
+        // freed wheels, removed vehicles and windows across a jump are masked
+        if (!(removed || freed || jumped)) {
             shadow_diagnose(lane, v, j, k, r);
             let cv = coherence_evaluate(r.x, r.y, lane_inputs[lane].thresholds);
             var decision = (*wheels)[j].decision;
@@ -541,24 +595,27 @@ fn store_head(i: u32, h: LaneHead) {
     lane_states[i].max_abs_y = h.max_abs_y;
 }
 
+// What a vehicle at pose p shows the others' range sensors (PreStep without
+// the speed and feed-forward, which the monitors do not need).
+fn pose_pre(p: Pose) -> PreStep {
+    let y = p.y_hi + p.y_lo;
+    let member = p.removed == 0u && in_lane(y);
+    return PreStep(p.x_hi, p.x_lo, y, 0.0, 0.0,
+                   select(0u, 1u, p.removed != 0u) | select(0u, 2u, member));
+}
+
 // The monitors of one member (not removed) at pose p (watch_mission's
-// member loop), with prev the last in-lane member before it.
-fn watch_member(h: ptr<function, LaneHead>, k: u32, prev: ptr<function, Pose>,
-                has_prev: ptr<function, bool>, p: Pose) {
+// member loop), with s what its range sensor sees after the step.
+fn watch_member(h: ptr<function, LaneHead>, k: u32, p: Pose, s: Sight) {
     let y = p.y_hi + p.y_lo;
     let ay = abs(y);
     (*h).max_abs_y = select((*h).max_abs_y, ay, ay > (*h).max_abs_y);
     if ((*h).departure_k == NONE && departs_lane(y)) {
         (*h).departure_k = k;
     }
-    // the gap a follower keeps: to its predecessor
-    if (*has_prev) {
-        let g = ((*prev).x_hi - p.x_hi) + ((*prev).x_lo - p.x_lo);
-        (*h).min_gap = select((*h).min_gap, g, g < (*h).min_gap);
-    }
-    if (in_lane(y)) {
-        *prev = p;
-        *has_prev = true;
+    // the gap it keeps to the vehicle it follows
+    if (s.v != NONE) {
+        (*h).min_gap = select((*h).min_gap, s.gap, s.gap < (*h).min_gap);
     }
 }
 
@@ -631,6 +688,19 @@ fn lane_pose(v: u32) -> Pose {
     return pose_of(&s, lane_states[lane].vehicles[v].config.removed);
 }
 
+// What vehicle v of this lane shows the range sensors before a step, from
+// its state and the offer lane_step wrote.
+fn lane_sensed(v: u32) -> PreStep {
+    let hi = lane_states[lane].vehicles[v].split.hi;
+    let lo = lane_states[lane].vehicles[v].split.lo;
+    let removed = lane_states[lane].vehicles[v].config.removed != 0u;
+    let y = hi[Y] + lo[Y];
+    let member = !removed && in_lane(y);
+    return PreStep(hi[X], lo[X], y, lane_states[lane].vehicles[v].offer_xd,
+                   lane_states[lane].vehicles[v].offer_ff,
+                   select(0u, 1u, removed) | select(0u, 2u, member));
+}
+
 fn watch_mission(k: u32) {
     if (head.collision_k == NONE) {
         for (var a = 0u; a < NV && head.collision_k == NONE; a = a + 1u) {
@@ -644,39 +714,65 @@ fn watch_mission(k: u32) {
         }
     }
     var h = head;
-    var prev: Pose;
-    var has_prev = false;
     for (var v = 0u; v < NV; v = v + 1u) {
         let p = lane_pose(v);
         if (p.removed == 0u) {
-            watch_member(&h, k, &prev, &has_prev, p);
+            let me = pose_pre(p);
+            var sight = no_sight();
+            for (var a = 0u; a < NV; a = a + 1u) {
+                if (a != v) {
+                    sight = sight_update(sight, a, me, pose_pre(lane_pose(a)));
+                }
+            }
+            watch_member(&h, k, p, sight);
         }
     }
     head = h;
 }
 
-// One integration step (PlatoonSim::step). Within a step the vehicles are
-// independent once their commands are set, and a follower's command needs
-// only its predecessor's state before the step: one pass over the vehicles,
-// each commanded, moved and sampled in turn.
+// One integration step (PlatoonSim::step). Every command is set from the
+// state before the step (what each range sensor sees, the feed-forward the
+// vehicle seen offers from its last command); then the vehicles, independent
+// within the step, are moved and sampled in turn.
 fn lane_step() {
     if (head.diverged != 0u) {
         return;
     }
     let k = head.k;
-    var p = no_pred();
+    // what each vehicle offers a follower
     for (var v = 0u; v < NV; v = v + 1u) {
         var st = lane_states[lane].vehicles[v];
         var s = st.split;
         var x = split_value(&s);
-        let removed = st.config.removed != 0u;
-        let xd = x_speed(x);
-        let u = vehicle_command(k, removed, p, s.hi[X], s.lo[X], xd);
-        p = next_pred(p, v, removed, in_lane(x[Y]), countOneBits(st.config.freed), u, s.hi[X],
-                      s.lo[X], xd);
+        let q = pre_step(&s, &x, st.config, st.u_cmd);
+        lane_states[lane].vehicles[v].offer_ff = q.ff;
+        lane_states[lane].vehicles[v].offer_xd = q.xd;
+    }
+    // the commands
+    for (var v = 0u; v < NV; v = v + 1u) {
+        let me = lane_sensed(v);
+        var sight = no_sight();
+        for (var a = 0u; a < NV; a = a + 1u) {
+            if (a != v) {
+                sight = sight_update(sight, a, me, lane_sensed(a));
+            }
+        }
+        let removed = lane_states[lane].vehicles[v].config.removed != 0u;
+        let u = vehicle_command(k, removed, sight, me.xd);
+        lane_states[lane].vehicles[v].u_next = u;
+        if (abs(u - lane_states[lane].vehicles[v].u_cmd) > campaign.jump_mask) {
+            lane_states[lane].vehicles[v].jumped = 1u;
+        }
+    }
+    for (var v = 0u; v < NV; v = v + 1u) {
+        var st = lane_states[lane].vehicles[v];
+        var s = st.split;
+        var x = split_value(&s);
+        st.u_cmd = st.u_next;
         var wheels = load_wheels(lane, v);
-        vehicle_step(lane, v, k, u, &st, &x, &wheels);
+        vehicle_step(lane, v, k, st.u_cmd, &st, &x, &wheels);
         lane_states[lane].vehicles[v].split = st.split;
+        lane_states[lane].vehicles[v].u_cmd = st.u_cmd;
         store_wheels(lane, v, &wheels);
     }
     head.k = k + 1u;
@@ -692,7 +788,9 @@ fn lane_step() {
         for (var v = 0u; v < NV; v = v + 1u) {
             var config = lane_states[lane].vehicles[v].config;
             var wheels = load_wheels(lane, v);
-            head.cases = head.cases | diagnose_vehicle(lane, v, head.k, &config, &wheels);
+            let jumped = lane_states[lane].vehicles[v].jumped != 0u;
+            lane_states[lane].vehicles[v].jumped = 0u;
+            head.cases = head.cases | diagnose_vehicle(lane, v, head.k, &config, jumped, &wheels);
             lane_states[lane].vehicles[v].config = config;
             store_wheels(lane, v, &wheels);
         }
@@ -731,16 +829,6 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
 const VEHICLE_LANES: u32 = max(1u, WORKGROUP_SIZE / NV);
 const WG_VEHICLES: u32 = VEHICLE_LANES * NV;
 
-// What the followers' commands need of a vehicle before a step: split X, X
-// speed, flags (bit 0 removed, bit 1 in the lane, from bit 2 the freed
-// wheel count).
-struct PreStep {
-    x_hi: f32,
-    x_lo: f32,
-    xd: f32,
-    flags: u32,
-}
-
 // Double-buffered by step parity: one barrier per step orders every write
 // of a step after every read of the step before.
 var<workgroup> wg_pre: array<array<PreStep, WG_VEHICLES>, 2>;
@@ -763,12 +851,17 @@ fn watch_mission_wg(h: ptr<function, LaneHead>, base: u32, k: u32) {
             }
         }
     }
-    var prev: Pose;
-    var has_prev = false;
     for (var v = 0u; v < NV; v = v + 1u) {
         let p = wg_pose[base + v];
         if (p.removed == 0u) {
-            watch_member(h, k, &prev, &has_prev, p);
+            let me = pose_pre(p);
+            var sight = no_sight();
+            for (var a = 0u; a < NV; a = a + 1u) {
+                if (a != v) {
+                    sight = sight_update(sight, a, me, pose_pre(wg_pose[base + a]));
+                }
+            }
+            watch_member(h, k, p, sight);
         }
     }
 }
@@ -804,24 +897,23 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
         var s = st.split;
         var x = split_value(&s);
         let removed = st.config.removed != 0u;
-        let xd = x_speed(x);
-        wg_pre[parity][li] = PreStep(s.hi[X], s.lo[X], xd,
-                                     select(0u, 1u, removed) | select(0u, 2u, in_lane(x[Y]))
-                                     | (countOneBits(st.config.freed) << 2u));
+        let me = pre_step(&s, &x, st.config, st.u_cmd);
+        wg_pre[parity][li] = me;
         workgroupBarrier();
         if (live) {
-            // the commands of the vehicles ahead, in order (each follower
-            // works its predecessors' out again: O(NV) scalar work)
-            var p = no_pred();
-            for (var a = 0u; a < v; a = a + 1u) {
-                let q = wg_pre[parity][base + a];
-                let ra = (q.flags & 1u) != 0u;
-                let ua = vehicle_command(k, ra, p, q.x_hi, q.x_lo, q.xd);
-                p = next_pred(p, a, ra, (q.flags & 2u) != 0u, q.flags >> 2u, ua, q.x_hi, q.x_lo,
-                              q.xd);
+            // what its range sensor sees of the others before the step
+            var sight = no_sight();
+            for (var a = 0u; a < NV; a = a + 1u) {
+                if (a != v) {
+                    sight = sight_update(sight, a, me, wg_pre[parity][base + a]);
+                }
             }
-            let u = vehicle_command(k, removed, p, s.hi[X], s.lo[X], xd);
-            vehicle_step(i, v, k, u, &st, &x, &wheels);
+            let u = vehicle_command(k, removed, sight, me.xd);
+            if (abs(u - st.u_cmd) > campaign.jump_mask) {
+                st.jumped = 1u;
+            }
+            st.u_cmd = u;
+            vehicle_step(i, v, k, st.u_cmd, &st, &x, &wheels);
             h.k = k + 1u;
         }
         // a diagnosis sample: the same step for every live lane
@@ -838,8 +930,9 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
             }
             if (diagnosed) {
                 var config = st.config;
-                cases = cases | diagnose_vehicle(i, v, h.k, &config, &wheels);
+                cases = cases | diagnose_vehicle(i, v, h.k, &config, st.jumped != 0u, &wheels);
                 st.config = config;
+                st.jumped = 0u;
             }
             var after = st.split;
             wg_pose[li] = pose_of(&after, st.config.removed);

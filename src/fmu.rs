@@ -235,6 +235,12 @@ pub const MODEL_PARAMS: &[ModelParam] = &[
         description: "extra steering angle of a vehicle leaving the platoon",
         get: |p| &mut p.platoon.alpha_e,
     },
+    ModelParam {
+        name: "platoon.range",
+        unit: "m",
+        description: "reach of each vehicle's forward range sensor",
+        get: |p| &mut p.platoon.range,
+    },
 ];
 
 /// What a variable is, for the cdylib.

@@ -432,10 +432,11 @@ pub fn vehicle_workgroup_invocations(workgroup_size: u32, n: usize) -> u32 {
     (workgroup_size / n).max(1) * n
 }
 
-/// Bytes of workgroup memory `run_vehicles` uses per invocation (the step's
-/// predecessor data twice, a flag word, a pose; checked against the
-/// compiled kernel by `engine::wgsl`'s tests).
-pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 4 + 1 + 6);
+/// Bytes of workgroup memory `run_vehicles` uses per invocation (what the
+/// vehicle shows the range sensors before the step, `PreStep`, twice, a
+/// flag word, a pose; checked against the compiled kernel by
+/// `engine::wgsl`'s tests).
+pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 6 + 1 + 6);
 
 /// The platoon sizes the kernel is built for.
 pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;

@@ -194,6 +194,9 @@ wgsl_struct! {
         k_y: f32,
         k_theta: f32,
         max_steer: f32,
+        range: f32,
+        width: f32,
+        jump_mask: f32,
     }
 }
 
@@ -258,7 +261,11 @@ wgsl_struct! {
     GpuVehicleState = "VehicleState" {
         split: GpuSplitState,
         config: GpuVehicleConfig,
-        _pad0: u32,
+        u_cmd: f32,
+        u_next: f32,
+        offer_ff: f32,
+        offer_xd: f32,
+        jumped: u32,
         _pad1: u32,
     }
 }
@@ -609,6 +616,9 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
         k_y: lat.map_or(0.0, |l| l.k_y as f32),
         k_theta: lat.map_or(0.0, |l| l.k_theta as f32),
         max_steer: lat.map_or(0.0, |l| l.max_steer as f32),
+        range: p.platoon.range as f32,
+        width: p.vehicle.width as f32,
+        jump_mask: crate::fdi::JUMP_MASK_V as f32,
     }
 }
 

@@ -8,6 +8,21 @@ pub mod residuals;
 pub use coherence::{CoherenceVector, Thresholds, WheelDecision};
 pub use residuals::{ArrWindow, Measurement};
 
+/// The command change [V] from one step to the next above which a
+/// vehicle's diagnosis window is not judged. The ARR integrals are
+/// trapezoidal sums over sampled measurements; across a jump of the
+/// voltage the diagnoser itself commanded (the start from rest, a step of
+/// the lead profile, a follower that starts or stops seeing a vehicle, a
+/// feed-forward that changes with a reconfiguration ahead) the current's
+/// fast rise makes their error read as a residual. So, as a real
+/// diagnoser blanks its own transients, the window in which the command
+/// jumps is evaluated but neither compared with the thresholds nor counted
+/// for the debounce (the counts hold). A smooth command changes by well
+/// under 0.1 V per step at any accepted step; a 1 V jump leaves under 2 %
+/// of a threshold in the next window at `dt = 2 ms`
+/// (`sim::step_check`'s twin checks what remains).
+pub const JUMP_MASK_V: f64 = 1.0;
+
 /// A set of wheels of one vehicle, bit `j` for wheel `j` (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 pub struct WheelSet(pub u8);

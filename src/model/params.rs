@@ -84,6 +84,16 @@ pub struct PlatoonParams {
     pub lane_width: f64,
     /// Extra steering angle `alpha_e` of a vehicle leaving the platoon (front wheels) [rad].
     pub alpha_e: f64,
+    /// Reach of each vehicle's forward range sensor [m]: the largest X gap
+    /// (centre to centre) at which it sees a vehicle ahead
+    /// (`model::platoon::sees`).
+    #[serde(default = "default_range")]
+    pub range: f64,
+}
+
+/// The range sensor's default reach [m]: a long-range automotive radar's.
+fn default_range() -> f64 {
+    150.0
 }
 
 /// How far from its default (either way) a parameter may be set: beyond it
@@ -154,6 +164,7 @@ impl Default for PlatoonParams {
             initial_gaps: vec![7.0, 3.5, 6.5],
             lane_width: 3.5,
             alpha_e: 0.1,
+            range: default_range(),
         }
     }
 }
@@ -183,6 +194,7 @@ impl Params {
             ("vehicle.motor.j_a", m.j_a),
             ("platoon.s_ref", self.platoon.s_ref),
             ("platoon.lane_width", self.platoon.lane_width),
+            ("platoon.range", self.platoon.range),
         ];
         // the defaults, for the plausible range of each value
         let d = Params::default();
@@ -264,6 +276,12 @@ impl Params {
             return Err(format!(
                 "platoon.initial_gaps: every gap must exceed the vehicle length {} m and be at most {MAX_GAP} m, got {g}",
                 v.length
+            ));
+        }
+        if p.range <= p.s_ref {
+            return Err(format!(
+                "platoon.range ({} m) must exceed platoon.s_ref ({} m): a follower must see the vehicle it keeps its gap to",
+                p.range, p.s_ref
             ));
         }
         if p.u_min.is_nan() || p.u_max.is_nan() || p.u_min >= p.u_max {

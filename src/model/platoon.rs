@@ -5,12 +5,19 @@
 //! `U_self = clamp(U_pred_cmd + K_s (s - s_ref) + B_s (Xdot_pred - Xdot_self), U_min, U_max)`.
 //! The information bond is one-way: the follower never acts on its predecessor.
 //!
-//! A follower's predecessor is the nearest platoon member ahead of it (in
-//! platoon order) that is [`in_lane`]; a follower with none drives on the
-//! leader's profile, as the leader does (its range sensor has nothing to
-//! track). `U_pred_cmd` is the predecessor's command as a four-wheel voltage
-//! ([`feed_forward`]). Optionally, every member steers its front wheels to
-//! keep the lane ([`LateralControl`]).
+//! The vehicle a follower keeps its gap to is what its forward range sensor
+//! sees ([`sees`]): the nearest vehicle ahead of it in `X`, within the
+//! sensor's reach, that is, as the follower itself, a platoon member
+//! [`in_lane`] or, whatever it is, in the follower's own path (a removed
+//! vehicle still in front of it, a member that left the lane in front of
+//! it). A vehicle that sees nobody
+//! drives on the leader's profile, as the leader does. `U_pred_cmd` is that
+//! vehicle's command as broadcast over the vehicle-to-vehicle link at the
+//! previous step, as a four-wheel voltage ([`feed_forward`]); a vehicle that
+//! is not a platoon member broadcasts nothing, and is followed with the
+//! back-EMF voltage of its speed, `k/rad Xdot_pred`, in its place.
+//! Optionally, every member steers its front wheels to keep the lane
+//! ([`LateralControl`]).
 
 /// Constants of the interdistance law in the working precision.
 #[derive(Debug, Clone, Copy)]
@@ -67,6 +74,27 @@ pub fn in_lane<R: crate::real::Arith + PartialOrd>(
     half_lane_width: R,
 ) -> bool {
     y.abs() - half_width < half_lane_width
+}
+
+/// Whether a vehicle's forward range sensor sees another one: the other is
+/// ahead in `X` (`gap = X_other - X_self > 0`, centre to centre) within
+/// the sensor's reach `range`, and either both are platoon members in the
+/// lane (`members`: neither removed, both [`in_lane`]: the sensor looks
+/// along the lane) or the other, whatever it is, is in the vehicle's own
+/// path, the two footprints overlapping across the road (`|Y_other -
+/// Y_self| < width`). Evaluated in the working precision on the sampled
+/// state; a NaN is seen by nobody. Of the vehicles a sensor sees, the
+/// nearest (the smallest gap; the first in platoon order on a tie) is
+/// followed.
+#[inline(always)]
+pub fn sees<R: crate::real::Arith + PartialOrd>(
+    gap: R,
+    dy: R,
+    members: bool,
+    range: R,
+    width: R,
+) -> bool {
+    gap > R::c(0.0) && gap <= range && (members || dy.abs() < width)
 }
 
 /// The predecessor's command as the voltage that drives four wheels the way

@@ -15,14 +15,17 @@ pub struct Traffic {
 }
 
 impl Traffic {
-    /// From the platoon members' `X` and `Xdot`, leader first.
+    /// From the `X` and `Xdot` of the platoon members on the road, in any
+    /// order: the `n - 1` headways are those between neighbours along the
+    /// road (the members sorted by `X`), so their mean is the platoon's
+    /// length over `n - 1` and never negative; with every member at one `X`
+    /// the density is undefined.
     pub fn from_members(x: impl Iterator<Item = (f64, f64)>) -> Traffic {
-        let (mut n, mut sum_s, mut sum_v, mut prev) = (0usize, 0.0, 0.0, None);
+        let (mut n, mut sum_v) = (0usize, 0.0);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (xk, vk) in x {
-            if let Some(xp) = prev {
-                sum_s += xp - xk;
-            }
-            prev = Some(xk);
+            lo = lo.min(xk);
+            hi = hi.max(xk);
             sum_v += vk;
             n += 1;
         }
@@ -30,13 +33,13 @@ impl Traffic {
             return Traffic::default();
         }
         let mean_speed = Some(sum_v / n as f64);
-        if n < 2 {
+        let s_bar = (hi - lo) / (n - 1).max(1) as f64;
+        if n < 2 || !(s_bar > 0.0) {
             return Traffic {
                 mean_speed,
                 ..Traffic::default()
             };
         }
-        let s_bar = sum_s / (n - 1) as f64;
         let rho = 1.0 / s_bar;
         Traffic {
             mean_headway: Some(s_bar),
@@ -68,6 +71,18 @@ mod tests {
         assert!((t.density_per_km().unwrap() - 1000.0 / 6.0).abs() < 1e-9);
         assert_eq!(t.mean_speed, Some(6.0));
         assert!((t.flow_per_hour().unwrap() - 3600.0).abs() < 1e-9);
+    }
+
+    /// The headways are along the road, whatever the members' order: a
+    /// member that fell behind the others gives no negative density.
+    #[test]
+    fn headways_do_not_depend_on_the_order() {
+        let a = Traffic::from_members([(20.0, 5.0), (15.0, 6.0), (8.0, 7.0)].into_iter());
+        let b = Traffic::from_members([(8.0, 7.0), (20.0, 5.0), (15.0, 6.0)].into_iter());
+        assert_eq!(a, b);
+        let c = Traffic::from_members([(5.0, 1.0), (5.0, 1.0)].into_iter());
+        assert_eq!(c.density, None);
+        assert_eq!(c.mean_speed, Some(1.0));
     }
 
     #[test]

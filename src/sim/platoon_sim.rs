@@ -12,12 +12,17 @@
 //!
 //! Each step (integer counter `k`, `t = k dt`):
 //! 1. fault effects at `t`;
-//! 2. commanded voltages: the leader's profile, then each follower's
-//!    interdistance law from the sampled state of its predecessor in the platoon;
+//! 2. commanded voltages: each vehicle's interdistance law towards the
+//!    vehicle its range sensor saw at the end of the previous step
+//!    ([`crate::model::platoon::sees`]), with that vehicle's previous
+//!    command as the feed-forward, or the leader's profile where it saw
+//!    nobody;
 //! 3. one RK4 step per vehicle (voltages, parameters and steering held);
 //! 4. sensor samples (with sensor faults) fed to each wheel's ARR window;
 //! 5. every diagnosis period: residuals, coherence vectors, decisions, the
-//!    policy's actions (effective from the next step), and the mission monitors.
+//!    policy's actions (effective from the next step);
+//! 6. the range sensors on the new state (who follows whom at the next step),
+//!    and every diagnosis period the mission monitors.
 //!
 //! The vehicles are independent within a step (every command is set before
 //! any vehicle moves), so a vehicle's sensors are sampled right after its
@@ -45,8 +50,8 @@ use crate::fdi::{ArrWindow, Measurement, Thresholds};
 use crate::lane::{at_most, LaneReal, Mask};
 use crate::mission::MissionRecord;
 use crate::model::platoon::{
-    feed_forward, follower_voltage, in_lane, lane_keeping_steer, Interdistance, LateralControl,
-    LateralGains, LeadProfile,
+    feed_forward, follower_voltage, in_lane, lane_keeping_steer, sees, Interdistance,
+    LateralControl, LateralGains, LeadProfile,
 };
 use crate::model::vehicle::{
     vehicle_derivatives_with, x_speed, SplitState, VehicleConsts, VehicleInputs, I0, NS, THETA, VX,
@@ -283,6 +288,9 @@ pub struct Platoons<L: LaneReal> {
     /// `width / 2`, `lane_width / 2`: the lane predicate's constants.
     half_width: L::Elem,
     half_lane_width: L::Elem,
+    /// The range sensor's reach and the vehicle width ([`sees`]).
+    range: L::Elem,
+    width: L::Elem,
     lateral: Option<LateralGains<L>>,
     /// The diagnoser's wheel drive.
     nominal: WheelDrive<L::Elem>,
@@ -301,7 +309,24 @@ pub struct Platoons<L: LaneReal> {
     /// Freed wheels over 4, per vehicle and lane (the feed-forward's `missing`).
     missing: Vec<L>,
     factors: Vec<[WheelFactors<L>; 4]>,
+    /// The command of the step (until the next step's commands are set:
+    /// what the vehicle broadcast, the feed-forward of whoever follows it).
     u_cmd: Vec<L>,
+    /// Per vehicle and lane, as its range sensor saw the state at the end
+    /// of the last step ([`Platoons::sense`]): the vehicle it follows
+    /// ([`NO_TARGET`]: none), its X gap to it (`inf` where none), and
+    /// whether each vehicle is a platoon member in the lane.
+    target: Vec<L::Arr<u8>>,
+    target_gap: Vec<L>,
+    member: Vec<Mask<L>>,
+    /// Per vehicle and lane: its command jumped by more than
+    /// [`crate::fdi::JUMP_MASK_V`] within the current diagnosis window
+    /// (the window is not judged), and whether the last sample's was.
+    jumped: Vec<Mask<L>>,
+    masked: Vec<Mask<L>>,
+    /// Per vehicle, this step: the feed-forward it offers its follower and
+    /// its X speed before the step (scratch of `command_voltages`).
+    offer: Vec<(L, L)>,
     wheel_u_cmd: Vec<[L; 4]>,
     inputs: Vec<VehicleInputs<L>>,
     /// Whether a vehicle's faults or configuration changed since its inputs
@@ -338,6 +363,9 @@ pub struct Platoons<L: LaneReal> {
     /// ([`Platoons::track_roc`]).
     roc: Option<Box<RocShadows<L>>>,
 }
+
+/// A vehicle whose range sensor sees nobody ([`Platoons::sense`]).
+pub const NO_TARGET: u8 = u8::MAX;
 
 /// Most threshold levels [`Platoons::track_roc`] takes.
 pub const MAX_ROC_LEVELS: usize = crate::campaign::spec::MAX_ROC_LEVELS + 1;
@@ -402,7 +430,8 @@ struct FalseAlarmScale {
     thresholds: Vec<(f64, f64)>,
     /// The last `debounce` values of `q` per lane, vehicle and wheel.
     ring: Vec<f64>,
-    /// Diagnosis samples fed, per lane.
+    /// Diagnosis samples fed, per lane and vehicle (a window across a
+    /// command jump is not fed: `JUMP_MASK_V`).
     samples: Vec<u64>,
     scale: Vec<f64>,
 }
@@ -518,7 +547,7 @@ impl<L: LaneReal> Platoons<L> {
             th
         };
         let alpha_e = L::Elem::c(p.platoon.alpha_e);
-        Platoons {
+        let mut p = Platoons {
             n,
             dt: L::c(template.dt),
             dt64: template.dt,
@@ -530,6 +559,8 @@ impl<L: LaneReal> Platoons<L> {
             k_over_rad: L::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
             half_width: L::Elem::c(0.5 * p.vehicle.width),
             half_lane_width: L::Elem::c(0.5 * p.platoon.lane_width),
+            range: L::Elem::c(p.platoon.range),
+            width: L::Elem::c(p.vehicle.width),
             lateral: template.lateral.as_ref().map(LateralGains::from_control),
             nominal: WheelDrive::from_params(&p.vehicle.motor),
             lead: template.lead,
@@ -544,6 +575,12 @@ impl<L: LaneReal> Platoons<L> {
             missing: vec![zero; n],
             factors: vec![[WheelFactors::identity(); 4]; n],
             u_cmd: vec![zero; n],
+            target: vec![L::per_lane(|_| NO_TARGET); n],
+            target_gap: vec![L::c(f64::INFINITY); n],
+            member: vec![L::per_lane(|_| false); n],
+            jumped: vec![L::per_lane(|_| false); n],
+            masked: vec![L::per_lane(|_| false); n],
+            offer: vec![(zero, zero); n],
             wheel_u_cmd: vec![[zero; 4]; n],
             inputs: vec![zero_inputs; n],
             inputs_stale: vec![true; n],
@@ -564,7 +601,9 @@ impl<L: LaneReal> Platoons<L> {
             diverged: L::per_lane(|_| false),
             false_alarm: None,
             roc: None,
-        }
+        };
+        p.sense();
+        p
     }
 
     /// Runs shadow diagnosers at threshold `scales` (ascending, each lane's
@@ -646,12 +685,13 @@ impl<L: LaneReal> Platoons<L> {
             // (a NaN residual: true)
             let freed = &self.freed[v][j];
             let removed = &self.removed[v];
+            let masked = &self.masked[v];
             let need: Mask<L> = L::per_lane(|l| {
                 let (a1, a2) = (
                     num_traits::Float::abs(r1.lane(l)),
                     num_traits::Float::abs(r2.lane(l)),
                 );
-                let diagnosed = !(self.diverged[l] | removed[l] | freed[l]);
+                let diagnosed = !(self.diverged[l] | removed[l] | freed[l] | masked[l]);
                 diagnosed & (counting[l] | !within(a1, n1.lane(l)) | !within(a2, n2.lane(l)))
             });
             let mut any = false;
@@ -732,7 +772,7 @@ impl<L: LaneReal> Platoons<L> {
             debounce: d,
             thresholds: ths.iter().map(|t| (t.r1, t.r2)).collect(),
             ring: vec![0.0; L::WIDTH * self.n * 4 * d],
-            samples: vec![0; L::WIDTH],
+            samples: vec![0; L::WIDTH * self.n],
             scale: vec![0.0; L::WIDTH],
         });
         Ok(())
@@ -756,12 +796,14 @@ impl<L: LaneReal> Platoons<L> {
                 continue;
             }
             let (t1, t2) = fa.thresholds[l];
-            let slot = (fa.samples[l] % d as u64) as usize;
-            let full = fa.samples[l] + 1 >= d as u64;
             for v in 0..self.n {
-                if self.removed[v][l] {
+                if self.removed[v][l] || self.masked[v][l] {
                     continue;
                 }
+                let fed = &mut fa.samples[l * self.n + v];
+                let slot = (*fed % d as u64) as usize;
+                let full = *fed + 1 >= d as u64;
+                *fed += 1;
                 for j in 0..4 {
                     if self.freed[v][j][l] {
                         continue;
@@ -777,7 +819,6 @@ impl<L: LaneReal> Platoons<L> {
                     }
                 }
             }
-            fa.samples[l] += 1;
         }
     }
 
@@ -873,14 +914,17 @@ impl<L: LaneReal> Platoons<L> {
         }
         self.step += 1;
         let mut newly_diverged = false;
-        if self.step.is_multiple_of(self.steps_per_sample) {
-            let t_now = self.time();
+        let sample = self.step.is_multiple_of(self.steps_per_sample);
+        if sample {
             newly_diverged = self.check_divergence();
             if newly_diverged && (0..L::WIDTH).all(|l| self.diverged[l]) {
                 return true;
             }
-            self.diagnose(t_now);
-            self.watch_mission(t_now);
+            self.diagnose(self.time());
+        }
+        self.sense();
+        if sample {
+            self.watch_mission(self.time());
         }
         newly_diverged
     }
@@ -910,40 +954,96 @@ impl<L: LaneReal> Platoons<L> {
         }
     }
 
-    /// Each vehicle's commanded voltage: the leader's profile, or the
-    /// interdistance law from its predecessor (the last member so far that
-    /// is in the lane); zero on a removed vehicle.
+    /// What each vehicle's forward range sensor sees on the current
+    /// (sampled) state: the nearest vehicle it [`sees`], its X gap (exact in
+    /// the split representation) and who is a platoon member in the lane;
+    /// into `target`, `target_gap`, `member`. Called once the step's
+    /// policy actions are applied, for the next step's commands and this
+    /// step's monitors.
+    #[inline(always)]
+    fn sense(&mut self) {
+        let (hw, hlw) = (self.half_width, self.half_lane_width);
+        for u in 0..self.n {
+            let (removed, y) = (&self.removed[u], &self.state[u][Y]);
+            self.member[u] = L::per_lane(|l| !removed[l] && in_lane(y.lane(l), hw, hlw));
+        }
+        let (range, width) = (self.range, self.width);
+        for v in 0..self.n {
+            let (sv, yv, own) = (&self.split[v], self.state[v][Y], self.member[v]);
+            let mut best = L::c(f64::INFINITY);
+            let mut target = L::per_lane(|_| NO_TARGET);
+            for u in 0..self.n {
+                if u == v {
+                    continue;
+                }
+                let su = &self.split[u];
+                let gap = (su.hi[X] - sv.hi[X]) + (su.lo[X] - sv.lo[X]);
+                let dy = self.state[u][Y] - yv;
+                let member = &self.member[u];
+                // the nearest so far; on a tie the first in platoon order
+                let seen: Mask<L> = L::per_lane(|l| {
+                    let g = gap.lane(l);
+                    sees(g, dy.lane(l), member[l] & own[l], range, width) & (g < best.lane(l))
+                });
+                best = L::select(&seen, gap, best);
+                for l in 0..L::WIDTH {
+                    if seen[l] {
+                        target[l] = u as u8;
+                    }
+                }
+            }
+            self.target[v] = target;
+            self.target_gap[v] = best;
+        }
+    }
+
+    /// Each vehicle's commanded voltage: the interdistance law towards the
+    /// vehicle its range sensor sees ([`Self::sense`]), cut to zero where it
+    /// is negative at a standstill (a follower brakes to rest, it never
+    /// backs up to open its gap), or the leader's profile where it sees
+    /// nobody; zero on a removed vehicle. The
+    /// feed-forward is what the vehicle followed broadcast at the previous
+    /// step (its command as a four-wheel voltage, [`feed_forward`]) where
+    /// it is a platoon member in the lane, else the back-EMF voltage of its
+    /// speed, `k/rad Xdot`.
     #[inline(always)]
     fn command_voltages(&mut self, t: f64) {
         let zero = L::c(0.0);
         let lead = L::c(self.lead.voltage(t));
-        let mut has_pred: Mask<L> = L::per_lane(|_| false);
-        let (mut pu, mut p_hi, mut p_lo, mut p_xd, mut pm) = (zero, zero, zero, zero, zero);
-        for v in 0..self.n {
-            let xd = x_speed(&self.state[v]);
-            let sp = &self.split[v];
-            // the X gap to the predecessor, exact in the split representation
-            let gap = (p_hi - sp.hi[X]) + (p_lo - sp.lo[X]);
-            // the predecessor's command itself where none of its wheels is freed
+        for u in 0..self.n {
+            let xd = x_speed(&self.state[u]);
+            let (pu, pm) = (self.u_cmd[u], self.missing[u]);
+            // the command itself where none of its wheels is freed
             let none_freed: Mask<L> = L::per_lane(|l| pm.lane(l) == L::Elem::c(0.0));
-            let ff = L::select(&none_freed, pu, feed_forward(pu, pm, self.k_over_rad, p_xd));
-            let follow = follower_voltage(&self.law, ff, gap, p_xd, xd);
-            let u = L::select(&has_pred, follow, lead);
-            let removed = self.removed[v];
-            let u = L::select(&removed, zero, u);
-            self.u_cmd[v] = u;
-            // the next vehicles' predecessor: a member in the lane
-            let y = &self.state[v][Y];
-            let (hw, hlw) = (self.half_width, self.half_lane_width);
-            let member: Mask<L> = L::per_lane(|l| !removed[l] && in_lane(y.lane(l), hw, hlw));
-            pu = L::select(&member, u, pu);
-            p_hi = L::select(&member, sp.hi[X], p_hi);
-            p_lo = L::select(&member, sp.lo[X], p_lo);
-            p_xd = L::select(&member, xd, p_xd);
-            pm = L::select(&member, self.missing[v], pm);
-            for l in 0..L::WIDTH {
-                has_pred[l] |= member[l];
+            let v2v = L::select(&none_freed, pu, feed_forward(pu, pm, self.k_over_rad, xd));
+            let ff = L::select(&self.member[u], v2v, self.k_over_rad * xd);
+            self.offer[u] = (ff, xd);
+        }
+        for v in 0..self.n {
+            let target = &self.target[v];
+            let (mut ff, mut p_xd) = (zero, zero);
+            for (u, &(ff_u, xd_u)) in self.offer.iter().enumerate() {
+                let is: Mask<L> = L::per_lane(|l| target[l] == u as u8);
+                ff = L::select(&is, ff_u, ff);
+                p_xd = L::select(&is, xd_u, p_xd);
             }
+            let own_xd = self.offer[v].1;
+            let follow = follower_voltage(&self.law, ff, self.target_gap[v], p_xd, own_xd);
+            // a follower brakes to a standstill but never drives backwards
+            let backwards: Mask<L> = L::per_lane(|l| {
+                follow.lane(l) < L::Elem::c(0.0) && own_xd.lane(l) <= L::Elem::c(0.0)
+            });
+            let follow = L::select(&backwards, zero, follow);
+            let sees_one: Mask<L> = L::per_lane(|l| target[l] != NO_TARGET);
+            let u = L::select(&sees_one, follow, lead);
+            let u = L::select(&self.removed[v], zero, u);
+            // a jump of the command: the window is not judged
+            let change = (u - self.u_cmd[v]).abs();
+            let jumped = &mut self.jumped[v];
+            for l in 0..L::WIDTH {
+                jumped[l] |= change.lane(l) > L::Elem::c(crate::fdi::JUMP_MASK_V);
+            }
+            self.u_cmd[v] = u;
         }
     }
 
@@ -1116,6 +1216,10 @@ impl<L: LaneReal> Platoons<L> {
                     within[l] &= self.freed[v][j][l] | ok;
                 }
             });
+            // a window across a command jump is not judged: as if the
+            // sample were not there (the debounce counts hold)
+            self.masked[v] = self.jumped[v];
+            self.jumped[v] = L::per_lane(|_| false);
             for l in 0..L::WIDTH {
                 within[l] |= self.removed[v][l];
             }
@@ -1136,7 +1240,7 @@ impl<L: LaneReal> Platoons<L> {
     #[inline(never)]
     fn decide(&mut self, v: usize, within: &Mask<L>, t: f64) {
         for l in 0..L::WIDTH {
-            if self.diverged[l] || (within[l] && !self.counting[v][l]) {
+            if self.diverged[l] || self.masked[v][l] || (within[l] && !self.counting[v][l]) {
                 continue;
             }
             let r = &self.residuals[v];
@@ -1145,15 +1249,31 @@ impl<L: LaneReal> Platoons<L> {
             let changed = self.sup[l].diagnose_vehicle(v, &res, t);
             self.counting[v][l] = self.sup[l].counting(v);
             if changed {
-                let cfg = self.sup[l].config(v);
-                for j in 0..4 {
-                    self.freed[v][j][l] = cfg.freed.contains(j);
-                }
-                self.removed[v][l] = cfg.removed;
-                self.missing[v].set_lane(l, L::Elem::c(0.25 * cfg.freed.len() as f64));
-                self.inputs_stale[v] = true;
+                self.take_config(l, v);
             }
         }
+    }
+
+    /// Lane `l`'s plant and masks take vehicle `v`'s configuration from its
+    /// supervisor (effective from the next step).
+    fn take_config(&mut self, l: usize, v: usize) {
+        let cfg = self.sup[l].config(v);
+        for j in 0..4 {
+            self.freed[v][j][l] = cfg.freed.contains(j);
+        }
+        self.removed[v][l] = cfg.removed;
+        self.missing[v].set_lane(l, L::Elem::c(0.25 * cfg.freed.len() as f64));
+        self.inputs_stale[v] = true;
+    }
+
+    /// Runtime control: lane `l`'s vehicle `v` takes the reconfiguration
+    /// `cfg` (added to what was done to it) from the next step on, as if
+    /// its policy had decided it, without a declaration or a record
+    /// (`sim::step_check` makes every command jump a policy can cause).
+    pub fn impose_config(&mut self, l: usize, v: usize, cfg: VehicleConfig) {
+        self.sup[l].impose_config(v, cfg);
+        self.counting[v][l] = self.sup[l].counting(v);
+        self.take_config(l, v);
     }
 
     #[inline(never)]
@@ -1163,20 +1283,15 @@ impl<L: LaneReal> Platoons<L> {
                 continue;
             }
             let (split, state) = (&self.split, &self.state);
-            let (hw, hlw) = (self.half_width, self.half_lane_width);
+            let (target, gap) = (&self.target, &self.target_gap);
             let exact =
                 |v: usize, k: usize| split[v].hi[k].lane_f64(l) + split[v].lo[k].lane_f64(l);
             self.sup[l].watch_mission(
                 t,
                 |v| (exact(v, X), exact(v, Y), state[v][THETA].lane_f64(l)),
-                |v| in_lane(state[v][Y].lane(l), hw, hlw),
-                // the X gap as in `command_voltages`, on lane `l` alone (on
-                // `Lanes` it would compute every lane for each one)
-                |a, b| {
-                    let (pa, pb) = (&split[a], &split[b]);
-                    ((pa.hi[X].lane(l) - pb.hi[X].lane(l)) + (pa.lo[X].lane(l) - pb.lo[X].lane(l)))
-                        .f64()
-                },
+                // the X gap to the vehicle it follows at the next step, as
+                // its command takes it
+                |v| (target[v][l] != NO_TARGET).then(|| gap[v].lane(l).f64()),
             );
         }
     }
@@ -1295,16 +1410,12 @@ impl<R: RngReal> PlatoonSim<R> {
             self.p.half_lane_width,
         )
     }
-    /// The member vehicle `v` follows at the next step: the nearest platoon
-    /// member before it that is in the lane; `None` when it drives on the
-    /// leader's profile (or is removed).
+    /// The vehicle `v` follows at the next step: what its range sensor sees
+    /// on the current state (`model::platoon::sees`); `None` when it drives
+    /// on the leader's profile (or is removed).
     pub fn predecessor(&self, v: usize) -> Option<usize> {
-        if self.config(v).removed {
-            return None;
-        }
-        (0..v)
-            .rev()
-            .find(|&p| !self.config(p).removed && self.in_lane(p))
+        let t = self.p.target[v][0];
+        (!self.config(v).removed && t != NO_TARGET).then_some(t as usize)
     }
     pub fn config(&self, v: usize) -> VehicleConfig {
         self.supervisor().config(v)
@@ -1334,6 +1445,16 @@ impl<R: RngReal> PlatoonSim<R> {
     pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {
         let (r1, r2) = self.p.residuals[v][j];
         (r1.f64(), r2.f64())
+    }
+    /// Whether vehicle `v`'s last diagnosis window was not judged: its
+    /// command jumped within it ([`crate::fdi::JUMP_MASK_V`]).
+    pub fn window_masked(&self, v: usize) -> bool {
+        self.p.masked[v][0]
+    }
+    /// Runtime control: vehicle `v` takes the reconfiguration `cfg`
+    /// ([`Platoons::impose_config`]).
+    pub fn impose_config(&mut self, v: usize, cfg: VehicleConfig) {
+        self.p.impose_config(0, v, cfg);
     }
     /// The current platoon leader (first member), if any.
     pub fn leader(&self) -> Option<usize> {

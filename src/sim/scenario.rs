@@ -269,7 +269,9 @@ pub struct ScenarioResult {
     /// Distance travelled by the fault-free run's leader [m].
     pub reference_distance: f64,
     pub energy: Option<EnergyAudit>,
-    /// Largest `|r1|`, `|r2|` over all masked-off-free wheels and samples.
+    /// Largest `|r1|`, `|r2|` over the judged samples: every diagnosed
+    /// wheel (not freed, vehicle not removed) at every sample whose window
+    /// is not across a command jump (`fdi::JUMP_MASK_V`).
     pub max_residual: [f64; 2],
 }
 
@@ -455,7 +457,12 @@ pub fn record_controlled<R: RngReal>(
             break;
         }
         if sim.is_diagnosis_sample() {
-            for (v, cfg) in masks.iter().enumerate().filter(|(_, c)| !c.removed) {
+            for (v, cfg) in masks.iter().enumerate() {
+                // judged: the vehicle diagnosed, its window not across a
+                // command jump
+                if cfg.removed || sim.window_masked(v) {
+                    continue;
+                }
                 for j in 0..4 {
                     if !cfg.freed.contains(j) {
                         let (r1, r2) = sim.residual(v, j);

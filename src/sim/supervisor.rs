@@ -39,8 +39,9 @@ pub struct Monitor {
     pub collision: Option<(f64, usize, usize)>,
     /// First lane departure of a platoon member: `(t, vehicle)`, 1-based.
     pub lane_departure: Option<(f64, usize)>,
-    /// Smallest centre-to-centre X gap of a follower to its predecessor
-    /// (the member it follows, see `model::platoon`) [m].
+    /// Smallest centre-to-centre X gap of a platoon member to the vehicle
+    /// it follows (what its range sensor sees, `model::platoon::sees`:
+    /// always positive) [m].
     pub min_gap: f64,
     /// Largest `|Y|` of a platoon member [m].
     pub max_abs_y: f64,
@@ -113,6 +114,15 @@ impl Supervisor {
 
     pub fn config(&self, v: usize) -> VehicleConfig {
         self.config[v]
+    }
+
+    /// Runtime control: vehicle `v` takes `cfg` too (its freed wheels added,
+    /// removed if `cfg` is), without a declaration or a reconfiguration
+    /// record.
+    pub fn impose_config(&mut self, v: usize, cfg: VehicleConfig) {
+        let c = &mut self.config[v];
+        c.freed = c.freed.union(cfg.freed);
+        c.removed |= cfg.removed;
     }
 
     /// The current platoon leader (first member), if any.
@@ -212,15 +222,13 @@ impl Supervisor {
     }
 
     /// Updates the monitors at the sample `t` from each vehicle's pose
-    /// `(X, Y, theta)`, whether it is in the lane (`model::platoon::in_lane`
-    /// on the sampled state: who follows whom) and the X gap between two
-    /// vehicles (ahead, behind).
+    /// `(X, Y, theta)` and the X gap it keeps to the vehicle it follows
+    /// (`None` where its range sensor sees nobody: `model::platoon::sees`).
     pub fn watch_mission(
         &mut self,
         t: f64,
         pose: impl Fn(usize) -> (f64, f64, f64),
-        in_lane: impl Fn(usize) -> bool,
-        gap: impl Fn(usize, usize) -> f64,
+        gap: impl Fn(usize) -> Option<f64>,
     ) {
         let g = self.geometry;
         // every pose once (the pair loop below would ask for each twice or more)
@@ -249,7 +257,6 @@ impl Supervisor {
                 }
             }
         }
-        let mut prev: Option<usize> = None;
         for (v, &(_, y, _)) in poses[..self.n].iter().enumerate() {
             if self.config[v].removed {
                 continue;
@@ -258,12 +265,9 @@ impl Supervisor {
             if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
                 self.monitor.lane_departure = Some((t, v + 1));
             }
-            // the gap a follower keeps: to its predecessor
-            if let Some(p) = prev {
-                self.monitor.min_gap = self.monitor.min_gap.min(gap(p, v));
-            }
-            if in_lane(v) {
-                prev = Some(v);
+            // the gap it keeps to the vehicle it follows
+            if let Some(s) = gap(v) {
+                self.monitor.min_gap = self.monitor.min_gap.min(s);
             }
         }
     }
@@ -345,7 +349,7 @@ mod tests {
                 half_width: 0.5 * g.width,
             };
             let mut sup = Supervisor::new(2, Thresholds::default(), Policy::Paper, g);
-            sup.watch_mission(1.0, |v| if v == 0 { pa } else { pb }, |_| true, |_, _| 1.0);
+            sup.watch_mission(1.0, |v| if v == 0 { pa } else { pb }, |_| Some(1.0));
             assert_eq!(
                 sup.monitor.collision.is_some(),
                 fp(pa).overlaps(&fp(pb)),

@@ -19,6 +19,7 @@ mod gpu_infra;
 mod gpu_mapping;
 mod gpu_parity;
 mod integrity;
+mod invariants;
 mod live;
 mod merge;
 #[cfg(feature = "parquet")]

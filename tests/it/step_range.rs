@@ -66,12 +66,16 @@ fn steps_above_the_diagnosable_one_are_refused_with_the_residual() {
     let base = ScenarioSpec::seed(ScenarioName::Normal);
     let top = largest_diagnosable_step(&base.run);
     let stable = step_limit(&base.run.params).dt_max;
-    for dt in [top * 1.05, 2e-3, 0.5 * (top + stable), stable * 0.999] {
+    // the windows across a command jump are not judged: 2 ms passes
+    assert!(top >= 2e-3, "{top}");
+    assert!(top < stable, "{top} {stable}");
+    for dt in [top * 1.05, 0.5 * (top + stable), stable * 0.999] {
         let s = spec(ScenarioName::Normal, dt, 60.0);
         match check_step(&s.run) {
             Err(StepRefusal::Diagnosis { worst, largest }) => {
                 assert!(worst.ratio > DIAGNOSIS_MARGIN, "dt {dt}: {worst:?}");
-                assert!((largest / top - 1.0).abs() < 0.03, "{largest} vs {top}");
+                // the same figure whatever the step asked for
+                assert_eq!(largest, top, "dt {dt}");
             }
             other => panic!("dt {dt}: {other:?}"),
         }
@@ -128,7 +132,8 @@ fn overridden_parameters_get_their_own_limits() {
 fn largest_unmasked_residual_includes_the_sample_that_frees_a_wheel() {
     use platoon::sim::PlatoonSim;
     // every seed scenario: the figure is the largest |r| over the wheels that
-    // were unmasked when each sample was computed, freed there or not
+    // were unmasked when each sample was computed, freed there or not, in
+    // the windows that are judged (not across a command jump)
     for name in [
         ScenarioName::Reconfigured,
         ScenarioName::Faulty,
@@ -142,7 +147,12 @@ fn largest_unmasked_residual_includes_the_sample_that_frees_a_wheel() {
             let before: Vec<_> = (0..sim.vehicles()).map(|v| sim.config(v)).collect();
             sim.step();
             if sim.is_diagnosis_sample() {
-                for (v, c) in before.iter().enumerate() {
+                // a window across a command jump is not judged
+                for (v, c) in before
+                    .iter()
+                    .enumerate()
+                    .filter(|&(v, _)| !sim.window_masked(v))
+                {
                     for j in (0..4).filter(|&j| !c.removed && !c.freed.contains(j)) {
                         let (r1, r2) = sim.residual(v, j);
                         want = [want[0].max(r1.abs()), want[1].max(r2.abs())];
