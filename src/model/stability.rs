@@ -334,6 +334,116 @@ mod tests {
         assert!(l.fastest_rate > 500.0 && l.fastest_rate < 700.0, "{l:?}");
     }
 
+    /// The steady state at cruise: all wheels driven at the lead voltage,
+    /// 60 s from rest (the speed's time constant is 2.7 s).
+    fn cruise_state(p: &Params) -> [f64; NS] {
+        let vc = VehicleConsts::<f64>::from_params(&p.vehicle);
+        let inp = inputs(p, Config::Driven, p.platoon.u_lead);
+        let mut s = [0.0; NS];
+        for _ in 0..60_000 {
+            rk4(&vc, &inp, &mut s, 1e-3);
+        }
+        s
+    }
+
+    /// The real eigenvalues of the linearised vehicle at `s`, each with its
+    /// eigenvector (unit norm): the right singular vector of `J - lambda I`
+    /// of the smallest singular value.
+    fn real_modes(
+        vc: &VehicleConsts<f64>,
+        inp: &VehicleInputs<f64>,
+        s: &[f64; NS],
+    ) -> Vec<(f64, [f64; NS])> {
+        let jac = jacobian(vc, inp, s);
+        let eig = nalgebra::Schur::try_new(jac, 1e-13, 10_000)
+            .unwrap()
+            .complex_eigenvalues();
+        let mut out = Vec::new();
+        for l in eig.iter().filter(|l| l.im == 0.0 && l.re < 0.0) {
+            let m = jac - SMatrix::<f64, NS, NS>::identity() * l.re;
+            let svd = m.svd(false, true);
+            let k = svd.singular_values.imin();
+            let v_t = svd.v_t.unwrap();
+            out.push((l.re, std::array::from_fn(|i| v_t[(k, i)])));
+        }
+        out
+    }
+
+    /// The figures docs/parameters.md gives at cruise [1/s], to the 0.05 1/s
+    /// of their one decimal (the winding to 0.5 1/s): the lateral mode (`vy`
+    /// alone: `-4 C_y / m`), the yaw mode (`r`, dragging `vy` along and
+    /// turning the left and right wheels opposite ways), the yaw rate's own
+    /// rate with the wheels held (the Jacobian's diagonal entry, not a mode:
+    /// `-(4 C_y a^2 + 4 C_x c^2) / J` for `a = b`), the wheel-slip mode (all
+    /// four wheels together) and the winding.
+    const CRUISE_LATERAL: f64 = -11.4;
+    const CRUISE_YAW: f64 = -9.6;
+    const CRUISE_YAW_WHEELS_HELD: f64 = -30.1;
+    const CRUISE_SLIP: f64 = -570.6;
+    const CRUISE_WINDING: f64 = -211.0;
+
+    #[test]
+    fn the_body_modes_at_cruise_are_the_documented_ones() {
+        use super::super::vehicle::{VX, VY, W0, YAW};
+        let p = Params::default();
+        let vc = VehicleConsts::<f64>::from_params(&p.vehicle);
+        let inp = inputs(&p, Config::Driven, p.platoon.u_lead);
+        let s = cruise_state(&p);
+        assert!(s[VX] > 6.5 && s[VX] < 6.6, "{s:?}");
+        let modes = real_modes(&vc, &inp, &s);
+        // each mode by its eigenvector: the one most in vy, the one most in r
+        let by = |c: usize| {
+            *modes
+                .iter()
+                .max_by(|a, b| a.1[c].abs().total_cmp(&b.1[c].abs()))
+                .unwrap()
+        };
+        let (lateral, vl) = by(VY);
+        let (yaw, vr) = by(YAW);
+        // the lateral mode moves vy alone (and Y, its integral); the yaw mode
+        // turns the body, drags vy along (through vx r) and turns the left
+        // and right wheels opposite ways
+        assert!(vl[VY].abs() > 0.99, "{vl:?}");
+        assert!(vl[YAW].abs() < 1e-6 && vl[W0].abs() < 1e-6, "{vl:?}");
+        assert!(
+            vr[YAW].abs() > 0.1 && vr[VY].abs() > vr[YAW].abs(),
+            "{vr:?}"
+        );
+        assert!(
+            vr[W0] * vr[W0 + 1] < 0.0 && vr[W0 + 2] * vr[W0 + 3] < 0.0,
+            "{vr:?}"
+        );
+        assert!((lateral - CRUISE_LATERAL).abs() < 0.05, "{lateral}");
+        assert!((yaw - CRUISE_YAW).abs() < 0.05, "{yaw}");
+        let v = &p.vehicle;
+        assert!((lateral + 4.0 * v.c_y / v.mass).abs() < 1e-6 * lateral.abs());
+        let jac = jacobian(&vc, &inp, &s);
+        let held = -(4.0 * v.c_y * v.a * v.a + 4.0 * v.c_x * v.c * v.c) / v.yaw_inertia;
+        // (the driven tyres' slight slip at cruise flattens their tanh: 0.1 %)
+        assert!((jac[(YAW, YAW)] - held).abs() < 2e-3 * held.abs());
+        assert!((jac[(YAW, YAW)] - CRUISE_YAW_WHEELS_HELD).abs() < 0.05);
+        let fastest = modes.iter().map(|m| m.0).fold(0.0, f64::min);
+        assert!((fastest - CRUISE_SLIP).abs() < 0.05, "{fastest}");
+        assert!(
+            modes.iter().any(|m| (m.0 - CRUISE_WINDING).abs() < 0.5),
+            "{modes:?}"
+        );
+        // and the documentation says so, in both places
+        let doc = include_str!("../../docs/parameters.md");
+        for figure in [
+            "-11.4 1/s",
+            "-9.6 1/s",
+            "-30.1 1/s",
+            "-570.6 1/s",
+            "-211 1/s",
+        ] {
+            assert!(doc.contains(figure), "docs/parameters.md lacks {figure}");
+        }
+        let row = doc.lines().find(|l| l.starts_with("| `k_y` |")).unwrap();
+        assert!(row.contains("-11.4") && row.contains("-9.6"), "{row}");
+        assert!(!doc.contains("about 21 1/s") && !doc.contains("~21 1/s"));
+    }
+
     #[test]
     fn a_stiffer_tyre_lowers_the_limit_in_proportion() {
         let p = Params::default();
