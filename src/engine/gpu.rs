@@ -107,15 +107,87 @@ pub fn choose_adapter(
         .map(|(k, _)| k)
 }
 
-/// An instance over every backend compiled in (`WGPU_BACKEND` narrows it,
-/// as in wgpu's examples).
-fn instance() -> wgpu::Instance {
-    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env())
+/// The adapters of every backend compiled in (`WGPU_BACKEND` narrows them,
+/// as in wgpu's examples), Vulkan's first.
+///
+/// On Linux the Vulkan instance is made here, without the window-system
+/// surface extensions (see [`vulkan_adapters`]); the other backends come
+/// from an ordinary wgpu instance without a display handle.
+fn adapters() -> Vec<wgpu::Adapter> {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle().with_env();
+    #[cfg(target_os = "linux")]
+    if desc.backends.contains(wgpu::Backends::VULKAN) {
+        let mut all = vulkan_adapters(&desc);
+        let others = wgpu::InstanceDescriptor {
+            backends: desc.backends - wgpu::Backends::VULKAN,
+            ..desc
+        };
+        let instance = wgpu::Instance::new(others);
+        all.extend(pollster::block_on(
+            instance.enumerate_adapters(wgpu::Backends::all()),
+        ));
+        return all;
+    }
+    let instance = wgpu::Instance::new(desc);
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
 }
 
-fn adapters() -> Vec<wgpu::Adapter> {
-    let instance = instance();
-    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+/// Instance extensions that only create presentation surfaces for a window
+/// system, which a compute-only program never does.
+#[cfg(target_os = "linux")]
+const WINDOW_SURFACE_EXTENSIONS: [&std::ffi::CStr; 3] = [
+    c"VK_KHR_wayland_surface",
+    c"VK_KHR_xcb_surface",
+    c"VK_KHR_xlib_surface",
+];
+
+/// The Vulkan adapters, from an instance made without
+/// [`WINDOW_SURFACE_EXTENSIONS`]; none when there is no Vulkan loader or
+/// driver.
+///
+/// Why: wgpu enables every surface extension the loader offers, and Mesa's
+/// implicit `VK_LAYER_MESA_device_select` layer (Mesa 22.3, Debian 12's;
+/// later versions first look at `WAYLAND_DISPLAY`) then connects to the
+/// Wayland compositor in `vkEnumeratePhysicalDevices`, to find the
+/// display's GPU, whenever the instance has `VK_KHR_wayland_surface`;
+/// libwayland-client prints `error: XDG_RUNTIME_DIR is invalid or not set in
+/// the environment.` on stderr (fd 2) when it is not, once per call, so twice
+/// per probe, in a root shell, a container or a batch job. Without the
+/// surface extensions the layer asks no window system. wgpu's public
+/// `InstanceDescriptor` has no option for that, so the instance is made
+/// through wgpu-hal's instance callback, which sees the extension list.
+#[cfg(target_os = "linux")]
+fn vulkan_adapters(desc: &wgpu::InstanceDescriptor) -> Vec<wgpu::Adapter> {
+    use wgpu::hal;
+    let hal_desc = hal::InstanceDescriptor {
+        name: "wgpu",
+        flags: desc.flags,
+        memory_budget_thresholds: desc.memory_budget_thresholds,
+        backend_options: desc.backend_options.clone(),
+        telemetry: None,
+        display: None,
+    };
+    let drop_surfaces: Box<hal::vulkan::CreateInstanceCallback> = Box::new(|args| {
+        args.extensions
+            .retain(|e| !WINDOW_SURFACE_EXTENSIONS.contains(e));
+    });
+    // SAFETY: no display handle is given and no surface is ever created from
+    // this instance. The callback only removes window-system surface
+    // extensions (wgpu-hal asks for them "if available", and checks that they
+    // were enabled before it creates a surface of their kind: its only use of
+    // them); the list it leaves is the one wgpu-hal records as enabled, so
+    // the instance is made with exactly the extensions wgpu-hal believes it
+    // has. (wgpu-hal's documentation of the callback asks callers not to
+    // remove extensions in general; these three gate nothing but surfaces.)
+    let hal_instance = match unsafe {
+        hal::vulkan::Instance::init_with_callback(&hal_desc, Some(drop_surfaces))
+    } {
+        Ok(i) => i,
+        Err(_) => return Vec::new(),
+    };
+    // SAFETY: a valid Vulkan instance, owned by wgpu from here on.
+    let instance = unsafe { wgpu::Instance::from_hal::<hal::api::Vulkan>(hal_instance) };
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN))
 }
 
 /// Lists the compute adapters wgpu can see.

@@ -1,6 +1,7 @@
 //! Shell conventions of the binary: completions, the man page, `-q`/`-v`,
 //! `campaign run --json`, `campaign validate`, a campaign read from stdin
-//! (`-`) and the value lists of `--backend`, `--cpu-kernel`, `--precision`.
+//! (`-`), the value lists of `--backend`, `--cpu-kernel`, `--precision`, and
+//! a stderr free of messages from the GPU drivers the adapter probe loads.
 
 use crate::common::*;
 use std::path::Path;
@@ -857,4 +858,41 @@ fn a_closed_stdout_ends_the_process_by_sigpipe_not_a_panic() {
     assert!(!e.contains("panicked"), "{e}");
     // the results were committed before the summary was printed
     assert!(d.path().join("o/manifest.json").is_file());
+}
+
+/// Issue 24 item 5a: the README's main job (`--backend auto`) probed the
+/// adapters, and with Mesa's drivers (22.3: the implicit device-select
+/// Vulkan layer asks the Wayland compositor for the display's GPU) and no
+/// `XDG_RUNTIME_DIR` (a root shell, a container, a batch job),
+/// libwayland-client printed `error: XDG_RUNTIME_DIR is invalid or not set
+/// in the environment.` twice on stderr, then the job went on on the CPU.
+/// Probing must not print what the user did not cause. (On a machine
+/// without those drivers this passes either way; .ci/run installs them.)
+#[test]
+fn adapter_probing_prints_no_driver_errors_without_xdg_runtime_dir() {
+    let d = tempfile::tempdir().unwrap();
+    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/quick.toml");
+    let quick = quick.to_str().unwrap();
+    // the main job, on fewer runs (the probe is the same), and `devices`
+    for args in [
+        &["campaign", "run", quick, "--runs", "2", "--out", "out"][..],
+        &["devices"][..],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .current_dir(d.path())
+            .args(args)
+            .env_remove("XDG_RUNTIME_DIR")
+            .stdin(Stdio::null())
+            .output()
+            .expect("the binary runs");
+        assert_ok(&o, &args.join(" "));
+        let err = text(&o.stderr);
+        for line in err.lines() {
+            assert!(
+                !line.contains("XDG_RUNTIME_DIR") && !line.starts_with("error"),
+                "{}: a line on stderr that platoon did not write: {line:?}\n{err}",
+                args.join(" ")
+            );
+        }
+    }
 }
