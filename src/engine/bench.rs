@@ -65,26 +65,194 @@ pub fn workload(platoons: u64, duration: f64) -> (BatchConfig, Vec<RunDraw>) {
 }
 
 /// Peak single-precision FMA rate of this CPU with `threads` threads
-/// [FLOP/s, an FMA counting 2], from independent FMA chains. Uses AVX-512F or
-/// AVX2+FMA when the CPU has them (runtime detection; the shipped build
-/// targets plain x86-64), else the baseline multiply-add.
+/// [FLOP/s, an FMA counting 2]: one OS thread per thread asked for, each
+/// pinned to a CPU of its own where the OS allows it (Linux: one per
+/// physical core first, `pin_order`), each running independent FMA chains
+/// (enough to keep two FMA units busy through their latency), released
+/// together and timed from their release to the end of the last one; the
+/// best of 7. Uses AVX-512F or AVX2+FMA when the CPU has them (runtime
+/// detection; the shipped build targets plain x86-64), else the baseline
+/// multiply-add.
+///
+/// (Until 2026-12-20 the chain sets went to a rayon pool as one task per
+/// thread, which need not give each worker one, nor each worker a core of
+/// its own: on a shared 2-core EPYC it reported the 1-thread figure for 2
+/// threads, half the machine's peak; BENCHMARKS.md, 2026-12-20.)
 pub fn cpu_peak_flops(threads: usize) -> f64 {
-    use rayon::prelude::*;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
-        .build();
-    let run = || {
+    (0..7)
+        .map(|_| peak_run(threads).flops_per_s())
+        .fold(0.0, f64::max)
+}
+
+/// One timed run of [`cpu_peak_flops`].
+#[derive(Debug, Clone)]
+struct PeakRun {
+    /// What each thread did.
+    workers: Vec<PeakWorker>,
+    seconds: f64,
+}
+
+#[derive(Debug, Clone)]
+struct PeakWorker {
+    thread: std::thread::ThreadId,
+    /// The CPU it was pinned to (`None`: not pinned).
+    cpu: Option<usize>,
+    flops: f64,
+}
+
+impl PeakRun {
+    fn flops_per_s(&self) -> f64 {
+        self.workers.iter().map(|w| w.flops).sum::<f64>() / self.seconds
+    }
+}
+
+/// A start gate: the timer starts when every worker spawned is ready, and
+/// they all start then (a worker that could not be spawned is not waited for).
+#[derive(Default)]
+struct Gate {
+    state: std::sync::Mutex<(usize, bool)>,
+    changed: std::sync::Condvar,
+}
+
+impl Gate {
+    fn worker_ready_then_wait(&self) {
+        let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        st.0 += 1;
+        self.changed.notify_all();
+        while !st.1 {
+            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// Opens the gate once `workers` are ready; returns when it opened,
+    /// taken before any worker can start (a clock read after opening could
+    /// come late on a busy host, and count less time than the work took).
+    fn open_when_ready(&self, workers: usize) -> std::time::Instant {
+        let mut st = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        while st.0 < workers {
+            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
         let t0 = std::time::Instant::now();
-        let flops: f64 = (0..threads.max(1))
-            .into_par_iter()
-            .map(|k| fma_chains(k as f32))
-            .sum();
-        flops / t0.elapsed().as_secs_f64()
-    };
-    let best = |f: &dyn Fn() -> f64| (0..7).map(|_| f()).fold(0.0, f64::max);
-    match pool {
-        Ok(p) => p.install(|| best(&run)),
-        Err(_) => best(&run),
+        st.1 = true;
+        self.changed.notify_all();
+        t0
+    }
+}
+
+fn peak_run(threads: usize) -> PeakRun {
+    let n = threads.max(1);
+    let order = pin_order(&allowed_cpus(), &|c| thread_siblings(c));
+    let gate = Gate::default();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..n)
+            .filter_map(|k| {
+                let cpu = (!order.is_empty()).then(|| order[k % order.len()]);
+                let gate = &gate;
+                std::thread::Builder::new()
+                    .name(format!("fma-peak-{k}"))
+                    .spawn_scoped(s, move || {
+                        let cpu = cpu.filter(|&c| pin_to_cpu(c));
+                        gate.worker_ready_then_wait();
+                        let flops = fma_chains(k as f32);
+                        PeakWorker {
+                            thread: std::thread::current().id(),
+                            cpu,
+                            flops,
+                        }
+                    })
+                    .ok()
+            })
+            .collect();
+        let t0 = gate.open_when_ready(handles.len());
+        let workers: Vec<PeakWorker> = handles.into_iter().filter_map(|h| h.join().ok()).collect();
+        PeakRun {
+            workers,
+            seconds: t0.elapsed().as_secs_f64(),
+        }
+    })
+}
+
+/// The order in which the peak's threads take CPUs among `allowed`: the
+/// first CPU of each physical core (the lowest of its `siblings`, its
+/// hardware threads) first, in increasing order, then the cores' other
+/// hardware threads; thread `k` takes entry `k` modulo the length. So up to
+/// one thread per core, no two threads share a core's FMA units.
+fn pin_order(allowed: &[usize], siblings: &dyn Fn(usize) -> Vec<usize>) -> Vec<usize> {
+    let mut keyed: Vec<(usize, usize)> = allowed
+        .iter()
+        .map(|&c| {
+            // rank among the allowed hardware threads of its core
+            let rank = siblings(c)
+                .iter()
+                .filter(|&&o| o < c && allowed.contains(&o))
+                .count();
+            (rank, c)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.dedup();
+    keyed.into_iter().map(|(_, c)| c).collect()
+}
+
+/// The CPUs this process may run on (empty where that is not known).
+fn allowed_cpus() -> Vec<usize> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: a zeroed cpu_set_t is a valid empty set; the call writes at
+        // most its size.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
+                return (0..libc::CPU_SETSIZE as usize)
+                    .filter(|&c| libc::CPU_ISSET(c, &set))
+                    .collect();
+            }
+        }
+    }
+    Vec::new()
+}
+
+/// The hardware threads of `cpu`'s core, from sysfs (`[cpu]` where unknown).
+fn thread_siblings(cpu: usize) -> Vec<usize> {
+    std::fs::read_to_string(format!(
+        "/sys/devices/system/cpu/cpu{cpu}/topology/thread_siblings_list"
+    ))
+    .ok()
+    .and_then(|s| parse_cpu_list(s.trim()))
+    .unwrap_or_else(|| vec![cpu])
+}
+
+/// A Linux CPU list (`0-3,8,10-11`).
+fn parse_cpu_list(s: &str) -> Option<Vec<usize>> {
+    let mut out = Vec::new();
+    for part in s.split(',').filter(|p| !p.is_empty()) {
+        match part.split_once('-') {
+            Some((a, b)) => out.extend(a.trim().parse::<usize>().ok()?..=b.trim().parse().ok()?),
+            None => out.push(part.trim().parse().ok()?),
+        }
+    }
+    Some(out)
+}
+
+/// Pins the calling thread to `cpu`; false where that failed or is not
+/// supported.
+fn pin_to_cpu(cpu: usize) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        if cpu >= libc::CPU_SETSIZE as usize {
+            return false;
+        }
+        // SAFETY: as in `allowed_cpus`; pid 0 is the calling thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = cpu;
+        false
     }
 }
 
@@ -106,6 +274,8 @@ pub fn cpu_simd_level() -> &'static str {
 }
 
 const FMA_ITERS: usize = 4_000_000;
+const AVX2_CHAINS: usize = 12;
+const AVX512_CHAINS: usize = 20;
 
 /// Runs independent FMA chains for a while; returns the FLOPs done.
 fn fma_chains(seed: f32) -> f64 {
@@ -144,17 +314,18 @@ fn fma_portable(seed: f32) -> f64 {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn fma_avx2(seed: f32) -> f64 {
     use std::arch::x86_64::*;
-    // 10 independent chains hide the FMA latency (4-5 cycles, 2 ports)
+    // 12 independent chains hide the FMA latency (4-5 cycles) on 2 FMA
+    // units, and with `a` and `b` fit in the 16 ymm registers
     let a = _mm256_set1_ps(std::hint::black_box(0.999_999));
     let b = _mm256_set1_ps(std::hint::black_box(1e-7));
-    let mut r = [_mm256_set1_ps(1.0 + seed * 1e-3); 10];
+    let mut r = [_mm256_set1_ps(1.0 + seed * 1e-3); AVX2_CHAINS];
     for _ in 0..FMA_ITERS {
         for x in r.iter_mut() {
             *x = _mm256_fmadd_ps(*x, a, b);
         }
     }
     std::hint::black_box(r);
-    (2 * 8 * 10 * FMA_ITERS) as f64
+    (2 * 8 * AVX2_CHAINS * FMA_ITERS) as f64
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -163,14 +334,15 @@ unsafe fn fma_avx512(seed: f32) -> f64 {
     use std::arch::x86_64::*;
     let a = _mm512_set1_ps(std::hint::black_box(0.999_999));
     let b = _mm512_set1_ps(std::hint::black_box(1e-7));
-    let mut r = [_mm512_set1_ps(1.0 + seed * 1e-3); 10];
+    // 20 chains: twice what 2 FMA units of latency 4-5 need (32 zmm registers)
+    let mut r = [_mm512_set1_ps(1.0 + seed * 1e-3); AVX512_CHAINS];
     for _ in 0..FMA_ITERS {
         for x in r.iter_mut() {
             *x = _mm512_fmadd_ps(*x, a, b);
         }
     }
     std::hint::black_box(r);
-    (2 * 16 * 10 * FMA_ITERS) as f64
+    (2 * 16 * AVX512_CHAINS * FMA_ITERS) as f64
 }
 
 impl BenchResult {
@@ -252,4 +424,49 @@ pub fn run_bench_roc(
         gpu_mapping: None,
         roc_levels: roc_scales.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_peak_thread_runs_its_own_chains_on_its_own_cpu() {
+        // the rayon version could run both chain sets on one worker
+        let run = peak_run(2);
+        assert_eq!(run.workers.len(), 2, "{run:?}");
+        assert_ne!(run.workers[0].thread, run.workers[1].thread, "{run:?}");
+        let one = fma_chains(0.0);
+        assert!(run.workers.iter().all(|w| w.flops == one), "{run:?}");
+        assert!(run.seconds > 0.0 && run.flops_per_s().is_finite());
+        if cfg!(target_os = "linux") && allowed_cpus().len() >= 2 {
+            let cpus: Vec<_> = run.workers.iter().map(|w| w.cpu).collect();
+            assert!(cpus.iter().all(Option::is_some), "{run:?}");
+            assert_ne!(cpus[0], cpus[1], "{run:?}");
+        }
+    }
+
+    #[test]
+    fn peak_threads_take_one_cpu_per_core_first() {
+        // 4 cores with 2 hardware threads each, numbered core-major (0,1 on
+        // core 0) and numbered thread-major (0,4 on core 0)
+        let core_major = |c: usize| vec![c & !1, c | 1];
+        let thread_major = |c: usize| vec![c % 4, c % 4 + 4];
+        let all: Vec<usize> = (0..8).collect();
+        assert_eq!(pin_order(&all, &core_major), [0, 2, 4, 6, 1, 3, 5, 7]);
+        assert_eq!(pin_order(&all, &thread_major), [0, 1, 2, 3, 4, 5, 6, 7]);
+        // a sibling outside the affinity mask leaves its core's other thread first
+        assert_eq!(pin_order(&[1, 2, 3], &core_major), [1, 2, 3]);
+        // no SMT: every CPU its own core
+        assert_eq!(pin_order(&[3, 0, 1], &|c| vec![c]), [0, 1, 3]);
+        assert_eq!(pin_order(&[], &|c| vec![c]), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn cpu_lists_parse_as_sysfs_writes_them() {
+        assert_eq!(parse_cpu_list("0-1"), Some(vec![0, 1]));
+        assert_eq!(parse_cpu_list("0,64"), Some(vec![0, 64]));
+        assert_eq!(parse_cpu_list("2-3,8"), Some(vec![2, 3, 8]));
+        assert_eq!(parse_cpu_list("x"), None);
+    }
 }
