@@ -92,10 +92,13 @@ struct PeakRun {
     seconds: f64,
 }
 
+/// One thread of a [`PeakRun`]; where it ran is what the tests check.
 #[derive(Debug, Clone)]
 struct PeakWorker {
+    #[cfg_attr(not(test), allow(dead_code, reason = "read by the tests"))]
     thread: std::thread::ThreadId,
     /// The CPU it was pinned to (`None`: not pinned).
+    #[cfg_attr(not(test), allow(dead_code, reason = "read by the tests"))]
     cpu: Option<usize>,
     flops: f64,
 }
