@@ -424,6 +424,8 @@ pub fn merge(
         seconds,
         resumed_runs: 0,
         roc: roc_agg.map(RocAggregator::finish),
+        // a function of the campaign file alone: the unsharded run's figures
+        detectability: super::detectability::detectability(&spec),
     };
     out.write("campaign.toml", text.as_bytes())?;
     Ok((spec, result))

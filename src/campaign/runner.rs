@@ -46,6 +46,9 @@ pub struct CampaignResult {
     pub resumed_runs: u64,
     /// The threshold ROC (`[fdi] roc`), if asked for.
     pub roc: Option<super::roc::Roc>,
+    /// What the campaign's profile and thresholds can reveal of each
+    /// injected component ([`super::detectability`]; `None` without faults).
+    pub detectability: Option<super::detectability::Detectability>,
 }
 
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
@@ -366,6 +369,7 @@ pub fn run_campaign(
         seconds: started.elapsed().as_secs_f64(),
         resumed_runs: resumed,
         roc: roc_agg.map(RocAggregator::finish),
+        detectability: super::detectability::detectability(spec),
     })
 }
 

@@ -1,6 +1,7 @@
 //! The integrator, one platoon through time, and the seed's scenarios.
 
 pub mod energy;
+pub mod excitation;
 pub mod integrator;
 pub mod platoon_sim;
 pub mod scenario;
