@@ -915,29 +915,37 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             p.name()
         );
         println!(
-            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}",
+            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}  {}",
             "component",
             "monitorable",
             "isolable",
             "injected",
             "detected",
             "rate",
-            "mean delay [s]"
+            "mean delay [s]",
+            "revealed here (noise-free, largest magnitude)"
         );
         for c in platoon::faults::Component::ALL.map(|c| c.name()) {
             let Some(d) = s.coverage.get(c).filter(|d| d.injected > 0) else {
                 continue;
             };
             let (m, i) = fsm.structure(c).unwrap_or((false, false));
+            let here = result
+                .detectability
+                .as_ref()
+                .and_then(|x| x.get(c))
+                .map(platoon::campaign::detectability::describe)
+                .unwrap_or_default();
             println!(
-                "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}",
+                "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}  {}",
                 c,
                 if m { "yes" } else { "no" },
                 if i { "yes" } else { "no" },
                 d.injected,
                 d.detected,
                 d.rate,
-                d.mean_delay_s
+                d.mean_delay_s,
+                here
             );
         }
     }

@@ -77,7 +77,48 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
     if let Some(roc) = &r.roc {
         v["roc"] = serde_json::to_value(roc).expect("serialisable");
     }
+    if let Some(d) = &r.detectability {
+        add_detectability(&mut v, d, spec.sweep.is_some());
+    }
     v
+}
+
+/// The `detectability` block (of a sweep: its point 0's), and beside each
+/// coverage entry of a component (of a sweep: point 0's) its `excitation`:
+/// `{peak_ratio, fault_free_ratio, revealed, verdict}`.
+fn add_detectability(
+    v: &mut Value,
+    d: &crate::campaign::detectability::Detectability,
+    sweep: bool,
+) {
+    let mut block = serde_json::to_value(d).expect("serialisable");
+    block["profile"] = "abrupt".into();
+    if sweep {
+        block["point"] = 0.into();
+    }
+    let policies = if sweep {
+        v.pointer_mut("/points/0/policies")
+    } else {
+        v.get_mut("policies")
+    };
+    if let Some(Value::Object(policies)) = policies {
+        for s in policies.values_mut() {
+            let Some(Value::Object(cov)) = s.get_mut("coverage") else {
+                continue;
+            };
+            for (c, entry) in cov.iter_mut() {
+                if let Some(e) = d.get(c) {
+                    entry["excitation"] = json!({
+                        "peak_ratio": e.peak_ratio,
+                        "fault_free_ratio": e.fault_free_ratio,
+                        "revealed": e.revealed,
+                        "verdict": e.verdict,
+                    });
+                }
+            }
+        }
+    }
+    v["detectability"] = block;
 }
 
 /// `points.csv` of a sweep: `point`, then a column per swept key (a
@@ -832,6 +873,9 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
         })
         .collect();
     let mut head = String::from("<tr><th>component</th><th>monitorable</th><th>isolable</th>");
+    if r.detectability.is_some() {
+        head += "<th>revealed here (peak / threshold)</th><th>fault-free twin</th>";
+    }
     for ((name, _), (_, cols)) in metrics.iter().zip(&columns) {
         for c in cols {
             match c {
@@ -855,6 +899,19 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
             .map(|(m, i)| (yes(m), yes(i)))
             .unwrap_or(("?", "?"));
         rows += &format!("<tr><td>{}</td><td>{m}</td><td>{i}</td>", html_escape(c));
+        if let Some(d) = &r.detectability {
+            let (here, twin) = d.get(c).map_or((String::new(), String::new()), |e| {
+                (
+                    crate::campaign::detectability::describe(e),
+                    format!("{:.2e}", e.fault_free_ratio),
+                )
+            });
+            rows += &format!(
+                "<td class=\"num\">{}</td><td class=\"num\">{}</td>",
+                html_escape(&here),
+                html_escape(&twin)
+            );
+        }
         for ((_, f), (_, cols)) in metrics.iter().zip(&columns) {
             for k in cols {
                 let s = &r.policies[k.unwrap_or(0)].1;
@@ -879,6 +936,9 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
     };
     format!("{note}<div class=\"wide\"><table>{head}{rows}</table></div>\n")
 }
+
+/// The report's sentence on the coverage table's "revealed here" column.
+const EXCITATION_NOTE: &str = "<p>Monitorable says that a fault enters a residual; <em>revealed here</em> says whether it enters it enough on this campaign's own lead profile, horizon, thresholds and debounce: each component's fault, abrupt, at the end of the campaign's magnitude range with the larger |d|, in each sensor mode drawn, at the earliest and latest onset, on the first candidate wheel of the first and last candidate vehicles, simulated noise-free with policy none; the peak is the largest threshold scale at which the fault's own wheel is declared at or after the onset (above 1: detected). The fault-free twin's figure over the same samples is the discretisation alone. A component monitorable but not revealed (L_m, J_a at cruise: they enter only through L di/dt and J dw/dt) needs a manoeuvre, e.g. a step of the lead profile, or lower thresholds.</p>\n";
 
 /// The runs that did not succeed, with the command that replays each (the
 /// first [`crate::campaign::summary::FAILED_LISTED`] per policy).
@@ -1025,6 +1085,11 @@ pub fn report_html(
         );
     }
     let coverage = coverage_table(r, fsm);
+    let excitation = if r.detectability.is_some() {
+        EXCITATION_NOTE
+    } else {
+        ""
+    };
     let failed = failed_runs_html(r, dir);
     let figures: String = svgs
         .iter()
@@ -1048,7 +1113,7 @@ pub fn report_html(
 {policy_rows}</table></div>
 <h2>Fault coverage per component</h2>
 <p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>
-{coverage}
+{excitation}{coverage}
 <h2>Figures</h2>
 {figures}
 <h2>Failed runs</h2>

@@ -11,6 +11,7 @@ mod campaign;
 mod campaign_robustness;
 mod cli;
 mod deploy;
+mod detectability;
 mod device_check;
 mod fault_bins;
 mod fdi_reconfig;

@@ -51,6 +51,14 @@ fn merging_1_3_and_7_shards_reproduces_the_unsharded_run() {
     run("tests/data/small.toml", &whole, &[]);
     let runs = std::fs::read(whole.join("runs.csv")).unwrap();
     let faults = std::fs::read(whole.join("faults.csv")).unwrap();
+    // the excitation figures are in the compared summary (a function of
+    // the campaign file: every shard and the merge recompute them)
+    assert!(
+        figures(&whole)["detectability"]["components"]["U_m"]["peak_ratio"]
+            .as_f64()
+            .unwrap()
+            > 1.0
+    );
     for n in [1, 3, 7] {
         let mut shards = Vec::new();
         // out of order on purpose: merge sorts by shard index
