@@ -135,6 +135,9 @@ class CampaignResult:
         ``summary.csv``: ``policy, metric, estimate, ci_low, ci_high, n``.
     summary_json : dict
         ``summary.json`` as a dict.
+    detectability : pandas.DataFrame or None
+        Per injected component, whether the campaign's profile and
+        thresholds can reveal it (``summary.json``'s ``detectability``).
 
     The frames are read from the files on first use and kept. When
     :func:`run_campaign` was given ``out=None`` the folder is a temporary
@@ -201,6 +204,46 @@ class CampaignResult:
 
             self._cache["roc.csv"] = pd.read_csv(path)
         return self._cache["roc.csv"]
+
+    @property
+    def detectability(self):
+        """What the campaign's own profile and thresholds can reveal of each
+        injected component (``summary.json``'s ``detectability``) as a pandas
+        DataFrame, one row per component: ``component, peak_ratio,
+        fault_free_ratio, revealed, verdict, revealed_cases, cases``
+        (``revealed``: ``peak_ratio > 1``, some simulated fault of the
+        component detected, noise-free; ``verdict``: ``yes`` at every
+        simulated onset, ``partly``, or ``no``); None for a campaign
+        without faults."""
+        block = self.summary_json.get("detectability")
+        if block is None:
+            return None
+        import pandas as pd
+
+        rows = [
+            {
+                "component": c,
+                "peak_ratio": e["peak_ratio"],
+                "fault_free_ratio": e["fault_free_ratio"],
+                "revealed": e["revealed"],
+                "verdict": e["verdict"],
+                "revealed_cases": e["revealed_cases"],
+                "cases": len(e["cases"]),
+            }
+            for c, e in block["components"].items()
+        ]
+        return pd.DataFrame(
+            rows,
+            columns=[
+                "component",
+                "peak_ratio",
+                "fault_free_ratio",
+                "revealed",
+                "verdict",
+                "revealed_cases",
+                "cases",
+            ],
+        ).astype({"peak_ratio": "float64", "fault_free_ratio": "float64", "revealed": bool})
 
     @property
     def summary_json(self) -> Dict[str, Any]:

@@ -71,6 +71,25 @@ def test_run_campaign_from_a_path_gives_typed_frames(tmp_path):
         assert row["estimate"] == pytest.approx(len(ok) / 6)
 
 
+def test_detectability_frame_is_the_summary_block(tmp_path):
+    res = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "x", progress=False)
+    d = res.detectability
+    block = res.summary_json["detectability"]["components"]
+    assert list(d.columns) == [
+        "component", "peak_ratio", "fault_free_ratio", "revealed", "verdict",
+        "revealed_cases", "cases",
+    ]
+    assert set(d["component"]) == set(block)
+    assert d["revealed"].dtype == bool
+    by = d.set_index("component")
+    # L_m enters only through L di/dt, which the start-up and cruise hardly excite
+    assert by.loc["L_m", "verdict"] == "no" and by.loc["L_m", "peak_ratio"] < 1.0
+    assert by.loc["U_m", "verdict"] == "yes" and by.loc["U_m", "peak_ratio"] > 1.0
+    for p, ps in res.summary_json["policies"].items():
+        for c, cov in ps["coverage"].items():
+            assert cov["excitation"]["peak_ratio"] == block[c]["peak_ratio"], (p, c)
+
+
 def test_a_dict_campaign_is_stored_as_toml_and_equals_the_file(tmp_path):
     res = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "d", progress=False)
     stored = (res.out / "campaign.toml").read_text()
