@@ -85,81 +85,153 @@ fn bare(template: &RunSpec) -> RunSpec {
     s
 }
 
-/// `(r1, r2)` of wheel `(v, j)` at every diagnosis sample of `spec`'s run
-/// (the sample's time with it); stops at a divergence, whose sample has
-/// NaN residuals.
-fn trace(spec: &RunSpec, v: usize, j: usize) -> Vec<(f64, f64, f64)> {
-    let mut sim = PlatoonSim::<f64>::new(spec);
-    let mut out = Vec::with_capacity((spec.total_steps() / spec.steps_per_sample()) as usize);
-    for _ in 0..spec.total_steps() {
-        sim.step();
-        if sim.diverged() {
-            out.push((sim.time(), f64::NAN, f64::NAN));
-            break;
-        }
-        if sim.is_diagnosis_sample() {
-            let (r1, r2) = sim.residual(v, j);
-            out.push((sim.time(), r1, r2));
-        }
+/// The first step at whose start a fault of onset `onset` acts: the
+/// smallest `k` with `k dt >= onset` (a fault acts at a step whose start
+/// time is at or after its onset).
+fn onset_step(onset: f64, dt: f64) -> u64 {
+    let mut k = (onset / dt).floor().max(0.0) as u64;
+    while (k as f64) * dt < onset {
+        k += 1;
     }
-    out
+    while k > 0 && ((k - 1) as f64) * dt >= onset {
+        k -= 1;
+    }
+    k
 }
 
-/// Each of `faults` alone on `template`'s noise-free, nominal, policy-free
-/// run ([`Excitation`]), in order. Deterministic: `f64`, the same whatever
-/// the thread count. The fault-free twin is simulated once.
+/// Steps `sim` up to step `until` (or its divergence), pushing
+/// `(diagnosis sample index, r1, r2)` of each of `wheels` at every
+/// diagnosis sample to `out[w]` (NaN residuals at a divergence). Inlined
+/// into its callers, as the step itself, so that the FMA build below gets
+/// fused multiply-adds as instructions.
+#[inline(always)]
+fn advance(
+    sim: &mut PlatoonSim<f64>,
+    until: u64,
+    sps: u64,
+    wheels: &[(usize, usize)],
+    out: &mut [Vec<(u64, f64, f64)>],
+) {
+    while sim.step_count() < until {
+        sim.step();
+        let diverged = sim.diverged();
+        if diverged || sim.is_diagnosis_sample() {
+            let i = sim.step_count().div_ceil(sps);
+            for (w, &(v, j)) in wheels.iter().enumerate() {
+                let (r1, r2) = if diverged {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    sim.residual(v, j)
+                };
+                out[w].push((i, r1, r2));
+            }
+        }
+        if diverged {
+            break;
+        }
+    }
+}
+
+/// [`advance`] compiled for FMA hardware (the same bits: `mul_add` rounds
+/// once either way; without it `f64::mul_add` is a libm call).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn advance_fma(
+    sim: &mut PlatoonSim<f64>,
+    until: u64,
+    sps: u64,
+    wheels: &[(usize, usize)],
+    out: &mut [Vec<(u64, f64, f64)>],
+) {
+    advance(sim, until, sps, wheels, out)
+}
+
+fn run_to(
+    sim: &mut PlatoonSim<f64>,
+    until: u64,
+    sps: u64,
+    wheels: &[(usize, usize)],
+    out: &mut [Vec<(u64, f64, f64)>],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: AVX2 and FMA were detected at run time.
+        return unsafe { advance_fma(sim, until, sps, wheels, out) };
+    }
+    advance(sim, until, sps, wheels, out)
+}
+
+/// Each of `faults` (abrupt: their profiles are not looked at) alone on
+/// `template`'s noise-free, nominal, policy-free run ([`Excitation`]), in
+/// order. The fault-free twin is simulated once; each fault's run is the
+/// twin's state at its onset with the fault injected there (the run a
+/// fault of that onset gives, without its fault-free prefix), to the
+/// horizon. Deterministic: `f64`, the same whatever the thread count.
 pub fn excitations(template: &RunSpec, faults: &[Fault]) -> Vec<Excitation> {
     let th = template.thresholds;
     let twin_spec = bare(template);
+    let total = twin_spec.total_steps();
+    let sps = twin_spec.steps_per_sample();
     let mut wheels: Vec<(usize, usize)> = faults.iter().map(|f| (f.vehicle, f.wheel)).collect();
     wheels.sort_unstable();
     wheels.dedup();
-    let twin = {
-        let mut sim = PlatoonSim::<f64>::new(&twin_spec);
-        let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new(); wheels.len()];
-        for _ in 0..twin_spec.total_steps() {
-            sim.step();
-            if sim.is_diagnosis_sample() || sim.diverged() {
-                for (k, &(v, j)) in wheels.iter().enumerate() {
-                    let (r1, r2) = if sim.diverged() {
-                        (f64::NAN, f64::NAN)
-                    } else {
-                        sim.residual(v, j)
-                    };
-                    out[k].push((r1, r2));
-                }
-            }
-            if sim.diverged() {
-                break;
-            }
-        }
-        out
-    };
+    // the twin, with its state at the start of each onset's first step
+    let mut starts: Vec<u64> = faults
+        .iter()
+        .map(|f| onset_step(f.onset_s, twin_spec.dt).min(total))
+        .collect();
+    starts.sort_unstable();
+    starts.dedup();
+    let mut twin = PlatoonSim::<f64>::new(&twin_spec);
+    let mut free: Vec<Vec<(u64, f64, f64)>> = vec![Vec::new(); wheels.len()];
+    let mut snapshots = Vec::with_capacity(starts.len());
+    for &k in &starts {
+        run_to(&mut twin, k, sps, &wheels, &mut free);
+        snapshots.push(twin.clone());
+    }
+    run_to(&mut twin, total, sps, &wheels, &mut free);
     faults
         .par_iter()
         .map(|f| {
-            let mut spec = twin_spec.clone();
-            spec.faults = vec![*f];
-            let run = trace(&spec, f.vehicle, f.wheel);
-            let free = &twin[wheels
+            let k = onset_step(f.onset_s, twin_spec.dt).min(total);
+            let mut sim =
+                snapshots[starts.binary_search(&k).expect("every onset's snapshot")].clone();
+            let w = wheels
                 .binary_search(&(f.vehicle, f.wheel))
-                .expect("every fault's wheel is traced")];
+                .expect("every fault's wheel is traced");
+            if !sim.diverged() {
+                sim.inject_fault(f.vehicle, f.wheel, f.component, f.sensor_mode, f.magnitude)
+                    .expect("a campaign's fault: an existing wheel, a valid magnitude");
+            }
+            let mut run = [Vec::new()];
+            run_to(&mut sim, total, sps, &[(f.vehicle, f.wheel)], &mut run);
+            let run = &run[0];
+            // the twin's sample i is its i-th (1-based) unless it diverged
+            let twin_at = |i: u64| {
+                free[w]
+                    .get((i as usize).wrapping_sub(1))
+                    .filter(|s| s.0 == i)
+                    .map_or((f64::NAN, f64::NAN), |s| (s.1, s.2))
+            };
             let mut faulty = Debounced::new(th.debounce);
             let mut clean = Debounced::new(th.debounce);
-            for (i, &(t, r1, r2)) in run.iter().enumerate() {
-                if t < f.onset_s {
+            for (n, &(i, r1, r2)) in run.iter().enumerate() {
+                if (i * sps) as f64 * twin_spec.dt < f.onset_s {
                     continue;
                 }
-                faulty.push(threshold_ratio(r1, r2, th.r1, th.r2), i);
-                let (c1, c2) = free.get(i).copied().unwrap_or((f64::NAN, f64::NAN));
-                clean.push(threshold_ratio(c1, c2, th.r1, th.r2), i);
+                faulty.push(threshold_ratio(r1, r2, th.r1, th.r2), n);
+                let (c1, c2) = twin_at(i);
+                clean.push(threshold_ratio(c1, c2, th.r1, th.r2), n);
             }
             let (residual, at_s) = match faulty.at {
-                Some(i) => {
-                    let (t, r1, r2) = run[i];
+                Some(n) => {
+                    let (i, r1, r2) = run[n];
                     let q1 = threshold_ratio(r1, 0.0, th.r1, th.r2);
                     let q2 = threshold_ratio(0.0, r2, th.r1, th.r2);
-                    (if q2 > q1 { "r2" } else { "r1" }, t)
+                    (
+                        if q2 > q1 { "r2" } else { "r1" },
+                        (i * sps) as f64 * twin_spec.dt,
+                    )
                 }
                 None => ("r1", f64::NAN),
             };

@@ -224,6 +224,7 @@ impl<L: LaneReal> WheelFactors<L> {
 
 /// The sensor noise of each lane ([`SensorNoise`]); lanes without noise
 /// are off (and draw from key 0, unused).
+#[derive(Clone)]
 struct NoiseLanes<L: LaneReal> {
     on: Mask<L>,
     /// Philox key (`seed_key`) and the run's counter words (`stream_counter`).
@@ -269,6 +270,7 @@ pub trait StepObserver<L> {
 impl<L> StepObserver<L> for () {}
 
 /// `L::WIDTH` platoon runs of one template, stepped together, one per lane.
+#[derive(Clone)]
 pub struct Platoons<L: LaneReal> {
     n: usize,
     dt: L,
@@ -354,6 +356,7 @@ pub const MAX_ROC_LEVELS: usize = crate::campaign::spec::MAX_ROC_LEVELS + 1;
 /// the state is that prefix's length and the counts above it, and a sample
 /// coherent at the first undeclared level with its count at zero (the
 /// common case) costs one comparison.
+#[derive(Clone)]
 struct RocShadows<L: LaneReal> {
     levels: usize,
     /// `t1 s`, `t2 s` per level, rounded down to the lane precision
@@ -1184,6 +1187,7 @@ impl<L: LaneReal> Platoons<L> {
 
 /// The energy audit as a [`StepObserver`]: the power flows before and
 /// after each vehicle's step, integrated by the trapezoidal rule.
+#[derive(Clone)]
 struct Audit {
     sum: EnergyAudit,
     before: PowerFlows,
@@ -1209,6 +1213,7 @@ impl<R: Real> StepObserver<R> for Option<Audit> {
 /// One platoon through time: [`Platoons`] of one lane (`f64`, `f32` or the
 /// counting float), with what a scenario records of it and the optional
 /// energy audit.
+#[derive(Clone)]
 pub struct PlatoonSim<R: RngReal> {
     p: Platoons<R>,
     audit: Option<Audit>,
