@@ -1,6 +1,6 @@
 //! Whether a campaign's own operating profile and thresholds can reveal
 //! each fault component it injects, beside the fault signature matrix's
-//! structural answer (docs/campaigns.md, "Excitation").
+//! structural answer (docs/campaigns.md, "Revealed here: what the campaign's profile can detect").
 //!
 //! For every component the campaign draws, a few representative faults are
 //! simulated noise-free on the campaign's template ([`sim::excitation`]:

@@ -915,15 +915,14 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             p.name()
         );
         println!(
-            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}  {}",
+            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}  revealed here (noise-free, largest magnitude)",
             "component",
             "monitorable",
             "isolable",
             "injected",
             "detected",
             "rate",
-            "mean delay [s]",
-            "revealed here (noise-free, largest magnitude)"
+            "mean delay [s]"
         );
         for c in platoon::faults::Component::ALL.map(|c| c.name()) {
             let Some(d) = s.coverage.get(c).filter(|d| d.injected > 0) else {
