@@ -138,7 +138,46 @@ fn cases_of(spec: &CampaignSpec, c: Component) -> Vec<(Fault, Option<&'static st
 /// The campaign's figures (of a sweep: of its point 0); `None` without
 /// faults.
 pub fn detectability(spec: &CampaignSpec) -> Option<Detectability> {
-    let spec = spec.point_specs().swap_remove(0);
+    of_point(&spec.point_specs().swap_remove(0))
+}
+
+/// The figures of point 0 (of a plain campaign: its own) and of a sweep's
+/// every point (empty for a plain campaign); points whose template and
+/// simulated faults are the same (that differ in noise, spread, mission
+/// criteria or fault weights that keep the same components) share one
+/// computation.
+pub fn of_campaign(spec: &CampaignSpec) -> (Option<Detectability>, Vec<Option<Detectability>>) {
+    if spec.sweep.is_none() {
+        return (of_point(spec), Vec::new());
+    }
+    let mut memo: Vec<(String, Option<Detectability>)> = Vec::new();
+    let all: Vec<Option<Detectability>> = spec
+        .point_specs()
+        .iter()
+        .map(|p| {
+            let cases: Vec<_> = Component::ALL
+                .into_iter()
+                .filter(|c| {
+                    p.faults
+                        .as_ref()
+                        .is_some_and(|m| m.weights[c.id() as usize] > 0.0)
+                })
+                .map(|c| cases_of(p, c))
+                .collect();
+            let key = format!("{:?}|{cases:?}", p.run_template(Policy::None));
+            if let Some((_, d)) = memo.iter().find(|(k, _)| *k == key) {
+                return d.clone();
+            }
+            let d = of_point(p);
+            memo.push((key, d.clone()));
+            d
+        })
+        .collect();
+    (all[0].clone(), all)
+}
+
+/// The figures of `spec`, a campaign without a `[sweep]` (or one point).
+fn of_point(spec: &CampaignSpec) -> Option<Detectability> {
     let m = spec.faults.as_ref()?;
     let comps: Vec<Component> = Component::ALL
         .into_iter()
@@ -146,7 +185,7 @@ pub fn detectability(spec: &CampaignSpec) -> Option<Detectability> {
         .collect();
     let cases: Vec<(Component, Fault, Option<&'static str>)> = comps
         .iter()
-        .flat_map(|&c| cases_of(&spec, c).into_iter().map(move |(f, n)| (c, f, n)))
+        .flat_map(|&c| cases_of(spec, c).into_iter().map(move |(f, n)| (c, f, n)))
         .collect();
     let faults: Vec<Fault> = cases.iter().map(|(_, f, _)| *f).collect();
     let figures = excitations(&spec.run_template(Policy::None), &faults);

@@ -411,6 +411,8 @@ pub fn merge(
         shards.iter().map(|s| s.backend.as_str()).collect();
     let adapters: std::collections::BTreeSet<&str> =
         shards.iter().map(|s| s.adapter.as_str()).collect();
+    // a function of the campaign file alone: the unsharded run's figures
+    let (detectability, points_detectability) = super::detectability::of_campaign(&spec);
     let result = CampaignResult {
         runs: 0..spec.runs,
         policies,
@@ -424,8 +426,8 @@ pub fn merge(
         seconds,
         resumed_runs: 0,
         roc: roc_agg.map(RocAggregator::finish),
-        // a function of the campaign file alone: the unsharded run's figures
-        detectability: super::detectability::detectability(&spec),
+        detectability,
+        points_detectability,
     };
     out.write("campaign.toml", text.as_bytes())?;
     Ok((spec, result))

@@ -49,6 +49,9 @@ pub struct CampaignResult {
     /// What the campaign's profile and thresholds can reveal of each
     /// injected component ([`super::detectability`]; `None` without faults).
     pub detectability: Option<super::detectability::Detectability>,
+    /// A sweep's figures per point (each as `detectability`); empty for a
+    /// plain campaign.
+    pub points_detectability: Vec<Option<super::detectability::Detectability>>,
 }
 
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
@@ -360,16 +363,19 @@ pub fn run_campaign(
     if !sweep {
         points.clear();
     }
+    let seconds = started.elapsed().as_secs_f64();
+    let (detectability, points_detectability) = super::detectability::of_campaign(spec);
     Ok(CampaignResult {
         runs: range,
         policies,
         points,
         backend_kind: backend.kind(),
         adapter: backend.adapter(),
-        seconds: started.elapsed().as_secs_f64(),
+        seconds,
         resumed_runs: resumed,
         roc: roc_agg.map(RocAggregator::finish),
-        detectability: super::detectability::detectability(spec),
+        detectability,
+        points_detectability,
     })
 }
 

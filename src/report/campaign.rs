@@ -77,31 +77,27 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
     if let Some(roc) = &r.roc {
         v["roc"] = serde_json::to_value(roc).expect("serialisable");
     }
-    if let Some(d) = &r.detectability {
-        add_detectability(&mut v, d, spec.sweep.is_some());
+    if spec.sweep.is_none() {
+        if let Some(d) = &r.detectability {
+            add_detectability(&mut v, d);
+        }
+    } else if let Some(Value::Array(points)) = v.get_mut("points") {
+        for (p, d) in points.iter_mut().zip(&r.points_detectability) {
+            if let Some(d) = d {
+                add_detectability(p, d);
+            }
+        }
     }
     v
 }
 
-/// The `detectability` block (of a sweep: its point 0's), and beside each
-/// coverage entry of a component (of a sweep: point 0's) its `excitation`:
-/// `{peak_ratio, fault_free_ratio, revealed, verdict}`.
-fn add_detectability(
-    v: &mut Value,
-    d: &crate::campaign::detectability::Detectability,
-    sweep: bool,
-) {
+/// `v`'s `detectability` block (`v`: the summary, or a sweep's point), and
+/// beside each coverage entry of a component of `v`'s `policies` its
+/// `excitation`: `{peak_ratio, fault_free_ratio, revealed, verdict}`.
+fn add_detectability(v: &mut Value, d: &crate::campaign::detectability::Detectability) {
     let mut block = serde_json::to_value(d).expect("serialisable");
     block["profile"] = "abrupt".into();
-    if sweep {
-        block["point"] = 0.into();
-    }
-    let policies = if sweep {
-        v.pointer_mut("/points/0/policies")
-    } else {
-        v.get_mut("policies")
-    };
-    if let Some(Value::Object(policies)) = policies {
+    if let Some(Value::Object(policies)) = v.get_mut("policies") {
         for s in policies.values_mut() {
             let Some(Value::Object(cov)) = s.get_mut("coverage") else {
                 continue;
