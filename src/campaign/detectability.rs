@@ -79,6 +79,34 @@ impl ComponentExcitation {
     pub fn verdict(&self) -> &'static str {
         self.verdict
     }
+
+    /// The figures against both thresholds scaled by `s` (a threshold ROC's
+    /// level): the ratios over `s` and the verdict they give; at `s = 1`
+    /// exactly the component's own.
+    pub fn at_scale(&self, s: f64) -> ScaledExcitation {
+        let above = |r: f64| r / s > 1.0;
+        ScaledExcitation {
+            peak_ratio: self.peak_ratio / s,
+            fault_free_ratio: self.fault_free_ratio / s,
+            revealed: above(self.peak_ratio),
+            verdict: if self.by_onset.iter().all(|o| above(o.peak_ratio)) {
+                "yes"
+            } else if above(self.peak_ratio) {
+                "partly"
+            } else {
+                "no"
+            },
+        }
+    }
+}
+
+/// A component's figures beside a coverage entry (`excitation`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScaledExcitation {
+    pub peak_ratio: f64,
+    pub fault_free_ratio: f64,
+    pub revealed: bool,
+    pub verdict: &'static str,
 }
 
 /// The figures of every component the campaign injects, in

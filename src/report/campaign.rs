@@ -92,7 +92,8 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
 }
 
 /// `v`'s `detectability` block (`v`: the summary, or a sweep's point), and
-/// beside each coverage entry of a component of `v`'s `policies` its
+/// beside each coverage entry of a component of `v`'s `policies` (and of
+/// its threshold ROC's levels, against the level's thresholds) its
 /// `excitation`: `{peak_ratio, fault_free_ratio, revealed, verdict}`.
 fn add_detectability(v: &mut Value, d: &crate::campaign::detectability::Detectability) {
     let mut block = serde_json::to_value(d).expect("serialisable");
@@ -104,12 +105,28 @@ fn add_detectability(v: &mut Value, d: &crate::campaign::detectability::Detectab
             };
             for (c, entry) in cov.iter_mut() {
                 if let Some(e) = d.get(c) {
-                    entry["excitation"] = json!({
-                        "peak_ratio": e.peak_ratio,
-                        "fault_free_ratio": e.fault_free_ratio,
-                        "revealed": e.revealed,
-                        "verdict": e.verdict,
-                    });
+                    entry["excitation"] =
+                        serde_json::to_value(e.at_scale(1.0)).expect("serialisable");
+                }
+            }
+        }
+    }
+    // a threshold ROC's levels: the figures against their scaled thresholds
+    if let Some(Value::Array(policies)) = v.pointer_mut("/roc/policies") {
+        for p in policies {
+            let Some(Value::Array(levels)) = p.get_mut("levels") else {
+                continue;
+            };
+            for l in levels {
+                let scale = l["scale"].as_f64().unwrap_or(1.0);
+                let Some(Value::Object(cov)) = l.get_mut("coverage") else {
+                    continue;
+                };
+                for (c, entry) in cov.iter_mut() {
+                    if let Some(e) = d.get(c) {
+                        entry["excitation"] =
+                            serde_json::to_value(e.at_scale(scale)).expect("serialisable");
+                    }
                 }
             }
         }
