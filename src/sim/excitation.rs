@@ -100,8 +100,9 @@ fn onset_step(onset: f64, dt: f64) -> u64 {
 }
 
 /// Steps `sim` up to step `until` (or its divergence), pushing
-/// `(diagnosis sample index, r1, r2)` of each of `wheels` at every
-/// diagnosis sample to `out[w]` (NaN residuals at a divergence). Inlined
+/// `(diagnosis sample index, r1, r2)` of each of `wheels` at every judged
+/// diagnosis sample to `out[w]` (NaN residuals at a divergence; none for a
+/// window across a command jump, `fdi::JUMP_MASK_V`). Inlined
 /// into its callers, as the step itself, so that the FMA build below gets
 /// fused multiply-adds as instructions.
 #[inline(always)]
@@ -118,6 +119,11 @@ fn advance(
         if diverged || sim.is_diagnosis_sample() {
             let i = sim.step_count().div_ceil(sps);
             for (w, &(v, j)) in wheels.iter().enumerate() {
+                // a window across a command jump is not judged: the
+                // diagnoser's debounce runs over the samples around it
+                if !diverged && sim.window_masked(v) {
+                    continue;
+                }
                 let (r1, r2) = if diverged {
                     (f64::NAN, f64::NAN)
                 } else {
@@ -206,12 +212,13 @@ pub fn excitations(template: &RunSpec, faults: &[Fault]) -> Vec<Excitation> {
             let mut run = [Vec::new()];
             run_to(&mut sim, total, sps, &[(f.vehicle, f.wheel)], &mut run);
             let run = &run[0];
-            // the twin's sample i is its i-th (1-based) unless it diverged
+            // the twin's sample i, where it has one: it is not judged across
+            // a command jump of its own, and has none past a divergence
             let twin_at = |i: u64| {
                 free[w]
-                    .get((i as usize).wrapping_sub(1))
-                    .filter(|s| s.0 == i)
-                    .map_or((f64::NAN, f64::NAN), |s| (s.1, s.2))
+                    .binary_search_by_key(&i, |s| s.0)
+                    .ok()
+                    .map(|p| (free[w][p].1, free[w][p].2))
             };
             let mut faulty = Debounced::new(th.debounce);
             let mut clean = Debounced::new(th.debounce);
@@ -220,8 +227,9 @@ pub fn excitations(template: &RunSpec, faults: &[Fault]) -> Vec<Excitation> {
                     continue;
                 }
                 faulty.push(threshold_ratio(r1, r2, th.r1, th.r2), n);
-                let (c1, c2) = twin_at(i);
-                clean.push(threshold_ratio(c1, c2, th.r1, th.r2), n);
+                if let Some((c1, c2)) = twin_at(i) {
+                    clean.push(threshold_ratio(c1, c2, th.r1, th.r2), n);
+                }
             }
             let (residual, at_s) = match faulty.at {
                 Some(n) => {
