@@ -1277,6 +1277,8 @@ impl<L: LaneReal> Platoons<L> {
         self.sup[l].impose_config(v, cfg);
         self.counting[v][l] = self.sup[l].counting(v);
         self.take_config(l, v);
+        // who is a member changed: the next step's sight with it
+        self.sense();
     }
 
     #[inline(never)]
