@@ -157,6 +157,9 @@ struct LaneOutput {
     min_gap: f32,
     max_abs_y: f32,
     declared: array<u32, NW>,
+    // Each vehicle's final X (split hi, lo): the distances it travelled.
+    x_hi: array<f32, NV>,
+    x_lo: array<f32, NV>,
 }
 
 struct Dispatch {
@@ -718,6 +721,8 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
     for (var v = 0u; v < NV; v = v + 1u) {
         output_count(&o, v, lane_states[i].vehicles[v].config,
                      lane_states[i].vehicles[v].split.hi[X], lane_states[i].vehicles[v].split.lo[X]);
+        lane_outputs[i].x_hi[v] = lane_states[i].vehicles[v].split.hi[X];
+        lane_outputs[i].x_lo[v] = lane_states[i].vehicles[v].split.lo[X];
         for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
             lane_outputs[i].declared[v * 4u + j] = lane_states[i].wheels[v * 4u + j].declared;
         }
@@ -860,6 +865,8 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
         for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
             lane_outputs[i].declared[v * 4u + j] = wheels[j].declared;
         }
+        lane_outputs[i].x_hi[v] = st.split.hi[X];
+        lane_outputs[i].x_lo[v] = st.split.lo[X];
     }
     workgroupBarrier();
     if (valid && v == 0u) {

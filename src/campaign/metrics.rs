@@ -33,6 +33,63 @@ pub struct RunMetrics {
     pub max_abs_y_m: f64,
     /// Per injected fault: the detection delay, if detected.
     pub fault_delays: Vec<Option<f64>>,
+    /// The outcome class of the run's fault-free, noise-free, policy-free
+    /// twin (the progress ratio's reference, on the same draws): `Nominal`,
+    /// `Failed` or `Diverged` (it has no policy, so it is never degraded).
+    pub twin_outcome: Outcome,
+    /// Why the twin failed: [`TWIN_COLLISION`], [`TWIN_LANE_DEPARTURE`],
+    /// [`TWIN_PROGRESS`] bits (0 when it did not).
+    pub twin_failure: u32,
+}
+
+/// [`RunMetrics::twin_failure`] bit: two footprints of the twin overlapped.
+pub const TWIN_COLLISION: u32 = 1;
+/// [`RunMetrics::twin_failure`] bit: a vehicle of the twin left the lane.
+pub const TWIN_LANE_DEPARTURE: u32 = 2;
+/// [`RunMetrics::twin_failure`] bit: the twin's leader travelled no
+/// distance (zero or not finite), so no progress ratio is defined.
+pub const TWIN_PROGRESS: u32 = 4;
+/// The labels of the [`RunMetrics::twin_failure`] bits, in bit order.
+pub const TWIN_FAILURE_LABELS: [&str; 3] = ["collision", "lane_departure", "progress"];
+
+/// The twin's outcome class and failure bits from its metrics: `Diverged`
+/// when it diverged, `Failed` on a collision, a lane departure or a leader
+/// that travelled no (finite) distance, else `Nominal`.
+pub fn classify_twin(reference: &LaneMetrics) -> (Outcome, u32) {
+    let d = reference.leader_distance;
+    let bits = (reference.collision as u32 * TWIN_COLLISION)
+        | (reference.lane_departure as u32 * TWIN_LANE_DEPARTURE)
+        | (!(d.is_finite() && d != 0.0) as u32 * TWIN_PROGRESS);
+    if reference.diverged {
+        (Outcome::Diverged, bits)
+    } else if bits != 0 {
+        (Outcome::Failed, bits)
+    } else {
+        (Outcome::Nominal, 0)
+    }
+}
+
+/// Labels of [`RunMetrics::twin_failure`] bits, joined by `+` (empty when none).
+pub fn twin_failure_labels(bits: u32) -> String {
+    TWIN_FAILURE_LABELS
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| bits & (1 << k) != 0)
+        .map(|(_, l)| *l)
+        .collect::<Vec<_>>()
+        .join("+")
+}
+
+/// The bits of `+`-joined [`TWIN_FAILURE_LABELS`]; `None` for another label.
+pub fn parse_twin_failure(cell: &str) -> Option<u32> {
+    cell.split('+')
+        .filter(|s| !s.is_empty())
+        .try_fold(0, |acc, l| {
+            TWIN_FAILURE_LABELS
+                .iter()
+                .position(|x| *x == l)
+                .map(|k| acc | (1 << k))
+        })
 }
 
 fn has_active_fault(faults: &[Fault], v: usize, j: usize, t: f64) -> bool {
@@ -49,7 +106,15 @@ pub fn run_metrics(
     reference: &LaneMetrics,
     criteria: &MissionCriteria,
 ) -> RunMetrics {
-    let progress_ratio = lane.leader_distance / reference.leader_distance;
+    // like for like: the final leader against the same vehicle of the twin
+    // (a follower that became leader is not credited with the gap it
+    // closed on the vehicles removed ahead of it)
+    let reference_distance = lane
+        .leader
+        .and_then(|l| reference.distances.get(l).copied())
+        .unwrap_or(reference.leader_distance);
+    let progress_ratio = lane.leader_distance / reference_distance;
+    let (twin_outcome, twin_failure) = classify_twin(reference);
     let rec = MissionRecord {
         collision: lane.collision,
         lane_departure: lane.lane_departure,
@@ -105,6 +170,8 @@ pub fn run_metrics(
         min_gap_m: lane.min_gap,
         max_abs_y_m: lane.max_abs_y,
         fault_delays,
+        twin_outcome,
+        twin_failure,
     }
 }
 

@@ -12,7 +12,7 @@
 
 use super::merge::{shard_info, ShardInfo};
 use super::metrics::{run_metrics, RunMetrics};
-use super::rows::{runs_record, stored_point_row, RUNS_COLUMNS};
+use super::rows::{runs_record, stored_point_row, RUNS_COLUMNS, RUNS_WIDTH};
 use super::runner::batch_config;
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
@@ -43,7 +43,7 @@ pub struct Replayed {
     pub result: ScenarioResult,
     /// The replayed run's row, and its `runs.csv` fields.
     pub row: RunMetrics,
-    pub record: [String; 16],
+    pub record: [String; RUNS_WIDTH],
     /// The stored row's fields.
     pub stored: Vec<String>,
     /// `(column, stored, replayed)` for every field that differs.
@@ -250,7 +250,7 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     let scenario = plan.scenario_spec();
     let (mut result, lane) = {
         let _ftz = FlushDenormals::new();
-        let (result, sim) = record::<f32>(&scenario, Some(reference.leader_distance), false);
+        let (result, sim) = record::<f32>(&scenario, Some(&reference.distances), false);
         (result, cpu::lane_metrics(&sim))
     };
     let row = run_metrics(&draw, plan.policy, &lane, &reference, &spec.criteria);

@@ -3,7 +3,7 @@
 //! pair of them back (a chunk's, to resume, or a shard's, to merge) with
 //! order and completeness checked. Nothing else knows a column's position.
 
-use super::metrics::{case_labels, RunMetrics};
+use super::metrics::{case_labels, parse_twin_failure, twin_failure_labels, RunMetrics};
 use crate::engine::RunDraw;
 use crate::faults::{Component, Fault, Profile, SensorMode};
 use crate::mission::Outcome;
@@ -63,7 +63,7 @@ const fn names<const N: usize>(cols: [Column; N]) -> [&'static str; N] {
 
 /// The columns of `runs.csv` and `runs.parquet`: one row per (run, policy).
 /// A new column is one line here (and its cell in [`runs_record`]).
-pub const RUNS_SCHEMA: [Column; 16] = {
+pub const RUNS_SCHEMA: [Column; RUNS_WIDTH] = {
     use ColType::*;
     [
         col("run", U64, "index"),
@@ -88,8 +88,13 @@ pub const RUNS_SCHEMA: [Column; 16] = {
             },
             "s",
         ),
+        col("twin_outcome", Str, "class"),
+        col("twin_failure", Str, "labels"),
     ]
 };
+
+/// The number of columns of `runs.csv` (without a sweep's `point`).
+pub const RUNS_WIDTH: usize = 18;
 
 /// The columns of `faults.csv` and `faults.parquet`: one row per injected
 /// fault. A new column is one line here (and its cell in [`fault_records`]).
@@ -111,7 +116,7 @@ pub const FAULTS_SCHEMA: [Column; 11] = {
 };
 
 /// The column names of `runs.csv`, from [`RUNS_SCHEMA`].
-pub const RUNS_COLUMNS: [&str; 16] = names(RUNS_SCHEMA);
+pub const RUNS_COLUMNS: [&str; RUNS_WIDTH] = names(RUNS_SCHEMA);
 
 /// The column names of `faults.csv`, from [`FAULTS_SCHEMA`].
 pub const FAULTS_COLUMNS: [&str; 11] = names(FAULTS_SCHEMA);
@@ -194,7 +199,7 @@ pub fn require_format(f: Format) -> Result<()> {
 }
 
 /// A `runs.csv` record of one row.
-pub fn runs_record(r: &RunMetrics) -> [String; 16] {
+pub fn runs_record(r: &RunMetrics) -> [String; RUNS_WIDTH] {
     let b = |x: bool| if x { "1".to_string() } else { "0".to_string() };
     [
         r.run.to_string(),
@@ -219,6 +224,8 @@ pub fn runs_record(r: &RunMetrics) -> [String; 16] {
             .map(|d| d.map(csv_number).unwrap_or_default())
             .collect::<Vec<_>>()
             .join(";"),
+        r.twin_outcome.name().to_string(),
+        twin_failure_labels(r.twin_failure),
     ]
 }
 
@@ -321,13 +328,19 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
         }
     };
     let u = |k: usize, what: &str| -> Result<u64> { r[k].parse().map_err(|_| err(what)) };
-    let outcome = match &r[2] {
-        "nominal" => Outcome::Nominal,
-        "degraded" => Outcome::Degraded,
-        "failed" => Outcome::Failed,
-        "diverged" => Outcome::Diverged,
-        _ => return Err(err("outcome")),
+    let class = |k: usize, what: &str| match &r[k] {
+        "nominal" => Ok(Outcome::Nominal),
+        "degraded" => Ok(Outcome::Degraded),
+        "failed" => Ok(Outcome::Failed),
+        "diverged" => Ok(Outcome::Diverged),
+        _ => Err(err(what)),
     };
+    let outcome = class(2, "outcome")?;
+    let twin_outcome = class(16, "twin_outcome")?;
+    if twin_outcome == Outcome::Degraded {
+        return Err(err("twin_outcome"));
+    }
+    let twin_failure = parse_twin_failure(&r[17]).ok_or_else(|| err("twin_failure"))?;
     let cases = r[12]
         .split('+')
         .filter(|s| !s.is_empty())
@@ -351,6 +364,8 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
         max_abs_y_m: f(14, "max_abs_y_m")?,
         fault_delays: parse_fault_delays(&r[15], u(7, "faults_injected")? as usize)
             .ok_or_else(|| err("fault_delays_s"))?,
+        twin_outcome,
+        twin_failure,
     })
 }
 

@@ -48,6 +48,42 @@ pub struct CampaignResult {
     pub roc: Option<super::roc::Roc>,
 }
 
+impl CampaignResult {
+    /// The warnings of this result (`summary.json`'s `warnings`, the
+    /// report's box, the CLI's stderr): a campaign (or sweep point, named)
+    /// whose fault-free twins fail more than
+    /// [`super::summary::TWIN_FAILURE_SHARE`] of the time, with the cause
+    /// and what to change ([`super::summary::TwinSummary::warning`]).
+    pub fn warnings(&self, spec: &CampaignSpec) -> Vec<String> {
+        let of = |s: &CampaignSpec, pol: &[(Policy, PolicySummary)]| {
+            pol.first().and_then(|(_, p)| {
+                p.twins
+                    .warning(s.lateral.is_some(), s.spread != Default::default())
+            })
+        };
+        match &spec.sweep {
+            None => of(spec, &self.policies).into_iter().collect(),
+            Some(sw) => self
+                .points
+                .iter()
+                .zip(&sw.points)
+                .enumerate()
+                .filter_map(|(k, (pol, pt))| {
+                    of(&pt.spec, pol).map(|w| format!("sweep point {k}: {w}"))
+                })
+                .collect(),
+        }
+    }
+
+    /// The fault-free twins of this result's runs (of a sweep: of point 0).
+    pub fn twins(&self) -> super::summary::TwinSummary {
+        self.policies
+            .first()
+            .map(|(_, s)| s.twins)
+            .unwrap_or_default()
+    }
+}
+
 /// The run indices of shard `(k, n)` of `runs` runs: `[(k-1) R / n, k R / n)`.
 pub fn shard_range(runs: u64, shard: Option<(u64, u64)>) -> Range<u64> {
     match shard {

@@ -306,16 +306,19 @@ impl Default for Sample {
     }
 }
 
-/// Paired comparison of policy A against policy B on the same runs.
+/// Paired comparison of policy A against policy B on the same runs: of an
+/// event (success, or a fault-attributable failure), how often it happened
+/// to one policy only.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Paired {
     /// Runs compared (both not diverged).
     pub n: u64,
-    /// A succeeded where B failed.
+    /// The event happened to A and not to B (for success: A succeeded
+    /// where B failed).
     pub a_only: u64,
-    /// B succeeded where A failed.
+    /// The event happened to B and not to A.
     pub b_only: u64,
-    /// Success rate of A minus that of B.
+    /// The event's rate of A minus that of B.
     pub difference: f64,
     /// 95 % interval of the difference (Wald interval for paired proportions).
     pub ci_low: f64,
@@ -353,7 +356,7 @@ pub fn mcnemar_exact(b: u64, c: u64) -> f64 {
     (2.0 * tail).min(1.0)
 }
 
-/// Paired difference of success rates from the discordant counts.
+/// Paired difference of two rates (of success, or of failure) from the discordant counts.
 pub fn paired(n: u64, a_only: u64, b_only: u64) -> Paired {
     let nf = n as f64;
     let d = (a_only as f64 - b_only as f64) / nf;

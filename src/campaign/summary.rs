@@ -1,11 +1,13 @@
 //! Reduction of run rows to the campaign's statistics (`summary.json`).
 
-use super::metrics::RunMetrics;
+use super::metrics::{
+    RunMetrics, TWIN_COLLISION, TWIN_FAILURE_LABELS, TWIN_LANE_DEPARTURE, TWIN_PROGRESS,
+};
 use super::stats::{paired, wilson, Distribution, Paired, Proportion, Sample, Z95};
 use crate::engine::RunDraw;
 use crate::faults::Component;
 use crate::mission::Outcome;
-use crate::reconfig::Policy;
+use crate::reconfig::{Policy, ReconfigurationPolicy};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -28,6 +30,129 @@ struct PolicyAcc {
     /// The first [`FAILED_LISTED`] runs that did not succeed, and how many did not.
     failed: Vec<FailedRun>,
     failed_runs: u64,
+    /// Runs (not diverged) whose twin is nominal, and of them those that failed.
+    twin_nominal: u64,
+    attributable: u64,
+    /// Failed runs whose twin failed too.
+    failed_with_twin: u64,
+    /// Against every policy `j` of the campaign, on the runs whose twin is
+    /// nominal and neither diverged: (n, this one failed only, `j` failed only).
+    attributable_vs: Vec<(u64, u64, u64)>,
+}
+
+/// Runs' twins: how many there were, and how many of them failed, by cause.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TwinSummary {
+    /// Runs (one twin each).
+    pub runs: u64,
+    pub nominal: u64,
+    pub failed: u64,
+    pub diverged: u64,
+    /// Of the failed twins: those with a collision, a lane departure, a
+    /// leader that travelled no distance (a twin may have several).
+    pub collision: u64,
+    pub lane_departure: u64,
+    pub progress: u64,
+    /// `(failed + diverged) / runs`.
+    pub failed_share: f64,
+    /// Above this share of failing twins a campaign is warned about
+    /// ([`TWIN_FAILURE_SHARE`]).
+    pub warn_above: f64,
+}
+
+/// The share of failing (failed or diverged) fault-free twins above which a
+/// campaign is warned about: its failures are then largely not the faults'.
+pub const TWIN_FAILURE_SHARE: f64 = 0.05;
+
+impl TwinSummary {
+    fn add(&mut self, row: &RunMetrics) {
+        self.runs += 1;
+        match row.twin_outcome {
+            Outcome::Diverged => self.diverged += 1,
+            Outcome::Failed => {
+                self.failed += 1;
+                self.collision += (row.twin_failure & TWIN_COLLISION != 0) as u64;
+                self.lane_departure += (row.twin_failure & TWIN_LANE_DEPARTURE != 0) as u64;
+                self.progress += (row.twin_failure & TWIN_PROGRESS != 0) as u64;
+            }
+            _ => self.nominal += 1,
+        }
+    }
+
+    fn finish(mut self) -> Self {
+        self.failed_share = if self.runs == 0 {
+            0.0
+        } else {
+            (self.failed + self.diverged) as f64 / self.runs as f64
+        };
+        self.warn_above = TWIN_FAILURE_SHARE;
+        self
+    }
+
+    /// The most frequent cause among the failing twins: `collision`,
+    /// `lane_departure`, `progress` or `diverged` (ties in that order);
+    /// `None` when no twin failed.
+    pub fn dominant_cause(&self) -> Option<&'static str> {
+        let counts = [
+            (TWIN_FAILURE_LABELS[1], self.lane_departure),
+            (TWIN_FAILURE_LABELS[0], self.collision),
+            (TWIN_FAILURE_LABELS[2], self.progress),
+            ("diverged", self.diverged),
+        ];
+        counts
+            .iter()
+            .filter(|(_, c)| *c > 0)
+            .fold(
+                None,
+                |best: Option<(&'static str, u64)>, &(l, c)| match best {
+                    Some((_, b)) if b >= c => best,
+                    _ => Some((l, c)),
+                },
+            )
+            .map(|(l, _)| l)
+    }
+
+    /// The warning of a campaign whose twins fail (more than
+    /// [`TWIN_FAILURE_SHARE`] of them): how many, by cause, the dominant
+    /// cause and what to change. `lateral`: the campaign has `[control]`
+    /// lane keeping; `spread`: it has a manufacturing spread. `None` at or
+    /// below the share.
+    pub fn warning(&self, lateral: bool, spread: bool) -> Option<String> {
+        if self.runs == 0 || self.failed_share <= TWIN_FAILURE_SHARE {
+            return None;
+        }
+        let cause = self.dominant_cause()?;
+        let spread_hint = if spread { " or reduce `[spread]`" } else { "" };
+        let advice = match cause {
+            "lane_departure" if !lateral => format!(
+                "with open-loop steering (the paper's) the drive asymmetry of the wheels{} turns into a heading error nothing corrects: enable `[control] lateral = true` (lane keeping){spread_hint}",
+                if spread { " (the manufacturing spread)" } else { "" }
+            ),
+            "lane_departure" => format!(
+                "the lane keeping does not hold the lane: raise `[control]` `k_y`, `k_theta` or `max_steer`{spread_hint}"
+            ),
+            "collision" => format!(
+                "the platoon collides without faults: widen `[platoon] initial_gaps`, retune the interdistance law (`[platoon] k_s`, `b_s`){spread_hint}"
+            ),
+            "progress" => "the leader does not move without faults: give `[lead] profile` a voltage that drives it".to_string(),
+            _ => "the fault-free model diverges: check `[vehicle]`, `[platoon]` and `dt_s`".to_string(),
+        };
+        let cause_text = match cause {
+            "lane_departure" => "lane departure",
+            c => c,
+        };
+        Some(format!(
+            "{} of {} fault-free twins ({:.1} %, above the {:.0} % tolerated) failed (lane departure {}, collision {}, progress {}, diverged {}): their runs fail without any fault, so success does not measure the policies; cause: {cause_text}; {advice}",
+            self.failed + self.diverged,
+            self.runs,
+            100.0 * self.failed_share,
+            100.0 * TWIN_FAILURE_SHARE,
+            self.lane_departure,
+            self.collision,
+            self.progress,
+            self.diverged,
+        ))
+    }
 }
 
 /// Counts of one bin: faults, of them detected, of them in a successful run.
@@ -115,6 +240,7 @@ pub struct Aggregator {
     acc: Vec<PolicyAcc>,
     /// Per component: the magnitude's and the onset's bin edges.
     edges: Vec<[Vec<f64>; 2]>,
+    twins: TwinSummary,
 }
 
 /// Detection figures.
@@ -160,6 +286,20 @@ pub struct PolicySummary {
     pub failed_runs: u64,
     /// The first [`FAILED_LISTED`] of them, in run order.
     pub failed_listed: Vec<FailedRun>,
+    /// Failures caused by the faults: among the runs (not diverged) whose
+    /// fault-free twin is nominal, those that failed.
+    pub attributable_failure: Proportion,
+    /// Failed runs whose twin failed too (not attributable to the faults).
+    pub failed_with_twin: u64,
+    /// Per other policy of the campaign: this policy's attributable failure
+    /// rate minus the other's, on the runs whose twin is nominal and
+    /// neither diverged (`a_only`: this one failed where the other did not;
+    /// `b_only`: the reverse).
+    pub attributable_vs: BTreeMap<&'static str, Paired>,
+    /// The campaign's twins (the same for every policy; serialised once,
+    /// at the top of `summary.json`).
+    #[serde(skip)]
+    pub twins: TwinSummary,
 }
 
 fn detection(injected: u64, detected: u64, delays: &Sample) -> Detection {
@@ -208,12 +348,14 @@ impl Aggregator {
         };
         let acc = PolicyAcc {
             by_fault: edges.iter().map(bins).collect(),
+            attributable_vs: vec![(0, 0, 0); spec.policies.len()],
             ..PolicyAcc::default()
         };
         Aggregator {
             policies: spec.policies.clone(),
             acc: vec![acc; spec.policies.len()],
             edges,
+            twins: TwinSummary::default(),
         }
     }
 
@@ -224,6 +366,30 @@ impl Aggregator {
             .iter()
             .position(|&p| p == Policy::Paper)
             .map(|k| &rows[k]);
+        if let Some(first) = rows.first() {
+            self.twins.add(first);
+        }
+        // the runs whose twin is nominal: their failures are the faults'
+        let counted =
+            |r: &RunMetrics| r.twin_outcome == Outcome::Nominal && r.outcome != Outcome::Diverged;
+        let failed = |r: &RunMetrics| r.outcome == Outcome::Failed;
+        for (k, row) in rows.iter().enumerate() {
+            let a = &mut self.acc[k];
+            if counted(row) {
+                a.twin_nominal += 1;
+                a.attributable += failed(row) as u64;
+                for (j, other) in rows.iter().enumerate() {
+                    if j != k && counted(other) {
+                        let c = &mut a.attributable_vs[j];
+                        c.0 += 1;
+                        c.1 += (failed(row) && !failed(other)) as u64;
+                        c.2 += (failed(other) && !failed(row)) as u64;
+                    }
+                }
+            } else if failed(row) && row.twin_outcome != Outcome::Nominal {
+                a.failed_with_twin += 1;
+            }
+        }
         for (k, row) in rows.iter().enumerate() {
             let a = &mut self.acc[k];
             a.runs += 1;
@@ -290,6 +456,8 @@ impl Aggregator {
     pub fn finish(self) -> Vec<(Policy, PolicySummary)> {
         let has_paper = self.policies.contains(&Policy::Paper);
         let edges = self.edges;
+        let twins = self.twins.finish();
+        let policies = &self.policies;
         self.policies
             .iter()
             .zip(self.acc)
@@ -358,6 +526,15 @@ impl Aggregator {
                     by_fault,
                     failed_runs: a.failed_runs,
                     failed_listed: a.failed,
+                    attributable_failure: wilson(a.attributable, a.twin_nominal, Z95),
+                    failed_with_twin: a.failed_with_twin,
+                    attributable_vs: policies
+                        .iter()
+                        .zip(&a.attributable_vs)
+                        .filter(|(o, c)| **o != p && c.0 > 0)
+                        .map(|(o, c)| (o.name(), paired(c.0, c.1, c.2)))
+                        .collect(),
+                    twins,
                 };
                 (p, summary)
             })

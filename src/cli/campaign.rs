@@ -678,6 +678,7 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
     let (spec, result) = merge::merge(shards, &out, format)?;
     report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
     let dir = out.commit()?;
+    print_warnings(&spec, &result);
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies{}) into {}",
         n_shards,
@@ -702,7 +703,10 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         )
     };
     match &spec.sweep {
-        None => result.policies.iter().for_each(|(p, s)| line("  ", p, s)),
+        None => {
+            result.policies.iter().for_each(|(p, s)| line("  ", p, s));
+            print_attributable(&result.policies, result.twins());
+        }
         Some(sw) => {
             for (k, pol) in result.points.iter().enumerate() {
                 println!("  point {k}: {}", sw.describe(k));
@@ -711,6 +715,66 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// The campaign's warnings on stderr (twins that fail: see
+/// `CampaignResult::warnings`), whatever the verbosity.
+fn print_warnings(
+    spec: &platoon::campaign::CampaignSpec,
+    result: &platoon::campaign::CampaignResult,
+) {
+    for w in result.warnings(spec) {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// The failures caused by the faults, per policy: among the runs whose
+/// fault-free twin is nominal, and against each other policy on the same runs.
+fn print_attributable(
+    policies: &[(
+        platoon::reconfig::Policy,
+        platoon::campaign::summary::PolicySummary,
+    )],
+    twins: platoon::campaign::summary::TwinSummary,
+) {
+    println!(
+        "  fault-free twins: {} of {} nominal, {} failed (lane departure {}, collision {}, progress {}), {} diverged",
+        twins.nominal,
+        twins.runs,
+        twins.failed,
+        twins.lane_departure,
+        twins.collision,
+        twins.progress,
+        twins.diverged
+    );
+    println!(
+        "  {:<18} {:>26} {:>9}  difference to each other policy [95% CI]",
+        "policy", "attributable failure", "with twin"
+    );
+    for (p, s) in policies {
+        let af = &s.attributable_failure;
+        let vs: Vec<String> = s
+            .attributable_vs
+            .iter()
+            .map(|(o, d)| {
+                format!(
+                    "{o} {:+.3} [{:+.3}, {:+.3}]",
+                    d.difference, d.ci_low, d.ci_high
+                )
+            })
+            .collect();
+        println!(
+            "  {:<18} {:>4}/{:<4} {:.3} [{:.3}, {:.3}] {:>9}  {}",
+            p.name(),
+            af.k,
+            af.n,
+            af.rate,
+            af.ci_low,
+            af.ci_high,
+            s.failed_with_twin,
+            vs.join(", ")
+        );
+    }
 }
 
 fn run_cmd(a: RunArgs) -> Result<(), Error> {
@@ -845,6 +909,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     let shard_id = shard.unwrap_or((1, 1));
     report::campaign::write_campaign_reports(&spec, &result, shard_id, &fsm, &out)?;
     let dir = out.commit()?;
+    print_warnings(&spec, &result);
     detail!(
         "timing: {:.3} s running, {:.3} s for the reports, {:.3} s in all",
         result.seconds,
@@ -889,9 +954,10 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             s.detection.rate
         );
     }
+    print_attributable(&result.policies, result.twins());
     if let Some(sw) = &spec.sweep {
         println!(
-            "  (the table above: point 0; every point below, as in points.csv and summary.csv)"
+            "  (the tables above: point 0; every point below, as in points.csv and summary.csv)"
         );
         for (k, pol) in result.points.iter().enumerate() {
             println!("  point {k}: {}", sw.describe(k));

@@ -92,19 +92,13 @@ fn run_lane_generic(cfg: &BatchConfig, lane: &Lane) -> LaneMetrics {
 
 /// The metrics of a finished simulation.
 pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
-    let leader_distance = sim
-        .leader()
-        .map(|l| sim.x(l) - sim.x_start(l))
-        .unwrap_or(0.0);
+    let distances = (0..sim.vehicles())
+        .map(|v| sim.x(v) - sim.x_start(v))
+        .collect();
     LaneMetrics {
         false_alarm_scale: sim.false_alarm_scale(),
         roc_declared_t: sim.roc_declared_t(),
-        ..LaneMetrics::from_supervisor(
-            sim.supervisor(),
-            sim.vehicles(),
-            leader_distance,
-            sim.diverged(),
-        )
+        ..LaneMetrics::from_supervisor(sim.supervisor(), sim.vehicles(), distances, sim.diverged())
     }
 }
 

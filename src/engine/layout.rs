@@ -16,7 +16,7 @@
 //! | `Campaign`    | [`GpuCampaign`]                                 | constants shared by all lanes           |
 //! | `LaneInput`   | [`GpuLaneInputHead`], `4 n` [`GpuWheelDrive`], [`MAX_FAULTS`] [`GpuFault`] | run, policy, noise flag, plant, faults |
 //! | `LaneState`   | [`GpuLaneStateHead`], `n` [`GpuVehicleState`], `4 n` [`GpuWheelState`] | step, monitors, split states, ARR windows, decisions |
-//! | `LaneOutput`  | [`GpuLaneOutputHead`], `4 n` declaration steps  | the lane's metrics                      |
+//! | `LaneOutput`  | [`GpuLaneOutputHead`], `4 n` declaration steps, `n` final X (`hi`, then `n` `lo`) | the lane's metrics                      |
 //! | `Dispatch`    | [`GpuDispatch`]                                 | lanes and steps of one dispatch         |
 //!
 //! (`n` vehicles; the platoon size is baked into the kernel, so the three
@@ -321,7 +321,8 @@ wgsl_struct! {
 
 wgsl_struct! {
     /// The fixed head of `LaneOutput` (kernel.wgsl); `declared` (`4 n`
-    /// steps, [`NEVER`]: never) follows. `flags`: [`flags`].
+    /// steps, [`NEVER`]: never) follows, then each vehicle's final `X`,
+    /// `x_hi` (`n` f32) and `x_lo` (`n` f32). `flags`: [`flags`].
     GpuLaneOutputHead = "LaneOutput" {
         leader: u32,
         leader_x_hi: f32,
@@ -428,7 +429,7 @@ pub fn lane_state_members(n: usize) -> Vec<Member> {
 
 /// Words of one `LaneOutput` for `n` vehicles.
 pub fn lane_output_words(n: usize) -> usize {
-    words_of::<GpuLaneOutputHead>() + 4 * n
+    words_of::<GpuLaneOutputHead>() + 4 * n + 2 * n
 }
 
 /// The members of `LaneOutput` for `n` vehicles.
@@ -439,6 +440,9 @@ pub fn lane_output_members(n: usize) -> Vec<Member> {
         words_of::<GpuLaneOutputHead>(),
         4 * n,
     ));
+    let x = words_of::<GpuLaneOutputHead>() + 4 * n;
+    m.push(array_member::<f32>("x_hi", x, n));
+    m.push(array_member::<f32>("x_lo", x + n, n));
     m
 }
 
@@ -867,14 +871,22 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
     let n = x0.len();
     let o = lane_output_head(words);
     let declared = &words[words_of::<GpuLaneOutputHead>()..];
-    let leader = o.leader as usize;
-    let leader_distance = if leader < n {
-        (f64::from(o.leader_x_hi) + f64::from(o.leader_x_lo)) - x0[leader]
-    } else {
-        0.0
+    let final_x = &declared[4 * n..];
+    let distances: Vec<f64> = (0..n)
+        .map(|v| {
+            let (hi, lo) = (f32::from_bits(final_x[v]), f32::from_bits(final_x[n + v]));
+            (f64::from(hi) + f64::from(lo)) - x0[v]
+        })
+        .collect();
+    let leader = Some(o.leader as usize).filter(|&l| l < n);
+    let leader_distance = match leader {
+        Some(l) => (f64::from(o.leader_x_hi) + f64::from(o.leader_x_lo)) - x0[l],
+        None => 0.0,
     };
     LaneMetrics {
         leader_distance,
+        leader,
+        distances,
         collision: o.flags & flags::COLLISION != 0,
         lane_departure: o.flags & flags::DEPARTURE != 0,
         diverged: o.flags & flags::DIVERGED != 0,

@@ -116,8 +116,16 @@ impl<'a> Lane<'a> {
 /// What a lane reports (the same from every backend).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LaneMetrics {
-    /// Distance travelled by the final platoon leader [m].
+    /// Distance travelled by the final platoon leader [m]
+    /// (`distances[leader]`; 0 without a leader).
     pub leader_distance: f64,
+    /// The final platoon leader: the first vehicle not removed (`None`
+    /// when every vehicle was removed).
+    pub leader: Option<usize>,
+    /// Distance each vehicle travelled in `X` [m] (its final `X` minus its
+    /// initial one), by vehicle: what the progress ratio compares the final
+    /// leader with, the same vehicle of the fault-free twin.
+    pub distances: Vec<f64>,
     pub collision: bool,
     pub lane_departure: bool,
     pub diverged: bool,
@@ -144,16 +152,20 @@ pub struct LaneMetrics {
 
 impl LaneMetrics {
     /// The metrics of a finished run from its supervisor (decisions,
-    /// reconfigurations, monitors) and the final leader's distance.
+    /// reconfigurations, monitors) and the distance each of its `n`
+    /// vehicles travelled.
     pub fn from_supervisor(
         sup: &crate::sim::supervisor::Supervisor,
         n: usize,
-        leader_distance: f64,
+        distances: Vec<f64>,
         diverged: bool,
     ) -> LaneMetrics {
         let m = &sup.monitor;
+        let leader = sup.leader();
         LaneMetrics {
-            leader_distance,
+            leader_distance: leader.map(|l| distances[l]).unwrap_or(0.0),
+            leader,
+            distances,
             collision: m.collision.is_some(),
             lane_departure: m.lane_departure.is_some(),
             diverged,

@@ -42,6 +42,8 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
         "noise": {"current_std_a": spec.noise.current_std_a, "speed_std_rad_s": spec.noise.speed_std_rad_s},
         "lateral_control": spec.lateral,
         "seconds": r.seconds,
+        "twins": r.twins(),
+        "warnings": r.warnings(spec),
         "policies": policies,
     });
     if let Some(sw) = &spec.sweep {
@@ -67,6 +69,7 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
                         json!({
                             "point": p,
                             "values": sw.values_json(p),
+                            "twins": pol.first().map(|(_, s)| s.twins).unwrap_or_default(),
                             "policies": policies_json(pol),
                         })
                     })
@@ -251,6 +254,50 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
                     d.detected,
                 );
             }
+        }
+        let af = &s.attributable_failure;
+        push(
+            &mut rows,
+            name,
+            "attributable_failure",
+            af.rate,
+            af.ci_low,
+            af.ci_high,
+            af.n,
+        );
+        let t = crate::campaign::stats::wilson(
+            s.twins.failed + s.twins.diverged,
+            s.twins.runs,
+            crate::campaign::stats::Z95,
+        );
+        push(
+            &mut rows,
+            name,
+            "twin.failed",
+            t.rate,
+            t.ci_low,
+            t.ci_high,
+            t.n,
+        );
+        for (other, pp) in &s.attributable_vs {
+            push(
+                &mut rows,
+                name,
+                &format!("attributable_vs.{other}.difference"),
+                pp.difference,
+                pp.ci_low,
+                pp.ci_high,
+                pp.n,
+            );
+            push(
+                &mut rows,
+                name,
+                &format!("attributable_vs.{other}.mcnemar_p"),
+                pp.mcnemar_p,
+                nan,
+                nan,
+                pp.n,
+            );
         }
         if let Some(pp) = &s.paired_vs_paper {
             push(
@@ -971,6 +1018,24 @@ fn failed_of(
     out
 }
 
+/// The report's line on the fault-free twins of the runs (of a sweep: of
+/// point 0).
+fn twins_html(r: &CampaignResult) -> String {
+    let t = r.twins();
+    format!(
+        "<p>Fault-free twins: {} runs, {} nominal, {} failed (lane departure {}, collision {}, progress {}), {} diverged: {} % failing (a warning above {} %).</p>\n",
+        t.runs,
+        t.nominal,
+        t.failed,
+        t.lane_departure,
+        t.collision,
+        t.progress,
+        t.diverged,
+        fmt(100.0 * t.failed_share),
+        fmt(100.0 * t.warn_above),
+    )
+}
+
 /// A self-contained HTML report (inline SVG, no external assets); `fsm` is
 /// the structural prediction set beside the measured detection.
 pub fn report_html(
@@ -1024,8 +1089,52 @@ pub fn report_html(
             s.false_alarm_runs,
         );
     }
+    let mut attributable_rows = String::new();
+    for (p, s) in &r.policies {
+        let af = &s.attributable_failure;
+        let vs: String = r
+            .policies
+            .iter()
+            .map(|(o, _)| match s.attributable_vs.get(o.name()) {
+                Some(pp) => format!(
+                    "<td class=\"num\">{} [{}, {}], p = {}</td>",
+                    fmt(pp.difference),
+                    fmt(pp.ci_low),
+                    fmt(pp.ci_high),
+                    fmt(pp.mcnemar_p)
+                ),
+                None => "<td class=\"num\">–</td>".to_string(),
+            })
+            .collect();
+        attributable_rows += &format!(
+            "<tr><td>{}</td><td class=\"num\">{} / {}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{}</td>{vs}</tr>\n",
+            html_escape(p.name()),
+            af.k,
+            af.n,
+            fmt(af.rate),
+            fmt(af.ci_low),
+            fmt(af.ci_high),
+            s.failed_with_twin,
+        );
+    }
+    let attributable_head: String = r
+        .policies
+        .iter()
+        .map(|(o, _)| format!("<th>− {} [95 % CI], McNemar</th>", html_escape(o.name())))
+        .collect();
     let coverage = coverage_table(r, fsm);
     let failed = failed_runs_html(r, dir);
+    let warnings: String = r
+        .warnings(spec)
+        .iter()
+        .map(|w| {
+            format!(
+                "<div class=\"warning\" role=\"alert\"><strong>Warning:</strong> {}</div>\n",
+                html_escape(w)
+            )
+        })
+        .collect();
+    let twins = twins_html(r);
     let figures: String = svgs
         .iter()
         .map(|(title, svg)| {
@@ -1038,14 +1147,18 @@ pub fn report_html(
     format!(
         r#"<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>platoon campaign: {name}</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 8px;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}td.num,td code{{white-space:nowrap}}div.wide{{overflow-x:auto}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}svg{{max-width:100%;height:auto}}p code{{overflow-wrap:anywhere}}</style>
+<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 8px;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}td.num,td code{{white-space:nowrap}}div.wide{{overflow-x:auto}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}svg{{max-width:100%;height:auto}}p code{{overflow-wrap:anywhere}}div.warning{{border:2px solid #c60;background:#fff3e0;padding:8px 12px;margin:1em 0}}</style>
 </head><body>
 <h1>Campaign {name}</h1>
 <p>{description}</p>
-<p>runs {lo}..{hi} of {total}, seed {seed}, horizon {horizon} s, dt {dt} s; backend {kind} ({adapter}); {secs:.1} s; campaign sha256 <code>{sha}</code></p>
+{warnings}<p>runs {lo}..{hi} of {total}, seed {seed}, horizon {horizon} s, dt {dt} s; backend {kind} ({adapter}); {secs:.1} s; campaign sha256 <code>{sha}</code></p>
 {sweep}<h2>Policies</h2>
 <div class="wide"><table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>
 {policy_rows}</table></div>
+<h2>Failures caused by the faults</h2>
+{twins}<p>A failure is the faults' when the run's fault-free, noise-free, policy-free twin (same draws) does not fail. Rate: failed runs among the runs (not diverged) whose twin is nominal; differences: the row's policy minus the column's, on the runs whose twin is nominal and neither diverged.</p>
+<div class="wide"><table><tr><th>policy</th><th>failed / twin nominal</th><th>attributable failure [95 % CI]</th><th>failed with their twin</th>{attributable_head}</tr>
+{attributable_rows}</table></div>
 <h2>Fault coverage per component</h2>
 <p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>
 {coverage}

@@ -266,7 +266,8 @@ pub struct ScenarioResult {
     pub monitor: Monitor,
     pub mission: MissionRecord,
     pub outcome: Outcome,
-    /// Distance travelled by the fault-free run's leader [m].
+    /// Distance the final leader's vehicle travelled in the fault-free
+    /// twin [m] (the progress ratio's reference).
     pub reference_distance: f64,
     pub energy: Option<EnergyAudit>,
     /// Largest `|r1|`, `|r2|` over all masked-off-free wheels and samples.
@@ -379,16 +380,16 @@ pub fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     ]);
 }
 
-/// Distance the leader of a run travels (no recording): the progress reference.
-pub fn leader_distance<R: RngReal>(spec: &RunSpec) -> f64 {
+/// Distance each vehicle of a run travels in `X` (no recording), by
+/// vehicle: the progress reference (of the fault-free twin).
+pub fn vehicle_distances<R: RngReal>(spec: &RunSpec) -> Vec<f64> {
     let mut sim = PlatoonSim::<R>::new(spec);
     for _ in 0..spec.total_steps() {
         sim.step();
     }
-    match sim.leader() {
-        Some(l) => sim.x(l) - sim.x_start(l),
-        None => 0.0,
-    }
+    (0..sim.vehicles())
+        .map(|v| sim.x(v) - sim.x_start(v))
+        .collect()
 }
 
 /// Runs a scenario in precision `R`, recording every output sample.
@@ -397,21 +398,22 @@ pub fn run_scenario<R: RngReal>(spec: &ScenarioSpec) -> Result<ScenarioResult> {
     // the fault-free twin of a run without faults, noise and policy is the run itself
     let is_own_twin =
         spec.run.faults.is_empty() && spec.run.noise.is_none() && spec.run.policy == Policy::None;
-    let twin = (!is_own_twin).then(|| leader_distance::<R>(&spec.fault_free().run));
-    Ok(record::<R>(spec, twin, true).0)
+    let twin = (!is_own_twin).then(|| vehicle_distances::<R>(&spec.fault_free().run));
+    Ok(record::<R>(spec, twin.as_deref(), true).0)
 }
 
 /// Runs `spec.run` in precision `R` without checking it, recording every
 /// output sample, and returns the result with the final simulation (whose
-/// supervisor a campaign replay reads). `reference_distance`: the
-/// fault-free leader distance for the progress ratio (`None`: the run's own).
+/// supervisor a campaign replay reads). `twin`: the fault-free twin's
+/// distance of every vehicle, whose entry of the final leader is the
+/// progress ratio's reference (`None`: the run is its own twin).
 /// The energy audit only reads the state: the steps are the same without it.
 pub fn record<R: RngReal>(
     spec: &ScenarioSpec,
-    reference_distance: Option<f64>,
+    twin: Option<&[f64]>,
     energy_audit: bool,
 ) -> (ScenarioResult, PlatoonSim<R>) {
-    record_controlled(spec, reference_distance, energy_audit, |_| true)
+    record_controlled(spec, twin, energy_audit, |_| true)
 }
 
 /// [`record`] with `control` called before every step (the runtime
@@ -419,11 +421,10 @@ pub fn record<R: RngReal>(
 /// `inject_fault`, ...); the run ends early where it returns false.
 pub fn record_controlled<R: RngReal>(
     spec: &ScenarioSpec,
-    reference_distance: Option<f64>,
+    twin: Option<&[f64]>,
     energy_audit: bool,
     mut control: impl FnMut(&mut PlatoonSim<R>) -> bool,
 ) -> (ScenarioResult, PlatoonSim<R>) {
-    let twin = reference_distance;
     let run = &spec.run;
     let mut sim = PlatoonSim::<R>::new(run);
     if energy_audit {
@@ -470,10 +471,15 @@ pub fn record_controlled<R: RngReal>(
             ts.rows.push(buf.clone());
         }
     }
-    let reference_distance = twin.unwrap_or_else(|| match sim.leader() {
-        Some(l) => sim.x(l) - sim.x_start(l),
+    // like for like: the final leader against the same vehicle of the twin
+    // (without a leader, the twin's leader: the ratio is 0 either way)
+    let own = |v: usize| sim.x(v) - sim.x_start(v);
+    let leader = sim.leader().unwrap_or(0);
+    let reference_distance = match twin {
+        Some(d) => d.get(leader).copied().unwrap_or(f64::NAN),
+        None if sim.leader().is_some() => own(leader),
         None => 0.0,
-    });
+    };
     let mission = sim.mission_record(reference_distance);
     let result = ScenarioResult {
         name: spec.name,

@@ -90,8 +90,10 @@ pub fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> 
 pub fn bits(m: &LaneMetrics) -> String {
     let f = |x: f64| format!("{:016x}", x.to_bits());
     format!(
-        "d={} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} fas={} decl={:?}",
+        "d={} ld={:?} dv={:?} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} fas={} decl={:?}",
         f(m.leader_distance),
+        m.leader,
+        m.distances.iter().map(|&x| f(x)).collect::<Vec<_>>(),
         m.collision,
         m.lane_departure,
         m.diverged,
@@ -205,4 +207,53 @@ pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     count()
+}
+
+/// A campaign evaluated in process on the CPU backend (all threads): every
+/// lane's metrics, every row, and the statistics, as `campaign run`
+/// computes them (the same `run_metrics` and `Aggregator`).
+pub struct Evaluated {
+    pub spec: CampaignSpec,
+    pub draws: Vec<RunDraw>,
+    /// Per run: the twin's metrics, then one per policy.
+    pub lanes: Vec<Vec<LaneMetrics>>,
+    /// Per run: one row per policy.
+    pub rows: Vec<Vec<platoon::campaign::metrics::RunMetrics>>,
+    pub policies: Vec<(
+        platoon::reconfig::Policy,
+        platoon::campaign::summary::PolicySummary,
+    )>,
+}
+
+/// [`Evaluated`] of `spec` (its `runs` as given).
+pub fn evaluate(spec: CampaignSpec) -> Evaluated {
+    use platoon::engine::Backend;
+    let cfg = platoon::campaign::runner::batch_config(&spec);
+    let draws: Vec<RunDraw> = (0..spec.runs)
+        .map(|r| platoon::campaign::sampling::draw_run(&spec, r))
+        .collect();
+    let backend = platoon::engine::cpu::CpuBackend::new(None).unwrap();
+    let metrics = backend
+        .run_lanes(&cfg, &Lane::of_runs(&draws, &spec.policies))
+        .unwrap();
+    let mut agg = platoon::campaign::summary::Aggregator::new(&spec);
+    let per = spec.policies.len() + 1;
+    let mut rows = Vec::new();
+    for (d, m) in draws.iter().zip(metrics.chunks(per)) {
+        let r: Vec<_> = spec
+            .policies
+            .iter()
+            .zip(&m[1..])
+            .map(|(&p, l)| platoon::campaign::metrics::run_metrics(d, p, l, &m[0], &spec.criteria))
+            .collect();
+        agg.add_run(d, &r);
+        rows.push(r);
+    }
+    Evaluated {
+        lanes: metrics.chunks(per).map(<[_]>::to_vec).collect(),
+        policies: agg.finish(),
+        spec,
+        draws,
+        rows,
+    }
 }

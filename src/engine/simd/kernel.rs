@@ -11,6 +11,7 @@
 
 use crate::engine::{BatchConfig, Lane, LaneMetrics};
 use crate::lane::LaneReal;
+use crate::model::vehicle::X;
 use crate::sim::platoon_sim::Platoons;
 
 /// Up to `L::WIDTH` lanes of one batch configuration, stepped together.
@@ -91,7 +92,9 @@ impl<L: LaneReal> Batch<L> {
             ..LaneMetrics::from_supervisor(
                 self.p.supervisor(l),
                 self.p.vehicles(),
-                self.p.leader_distance(l),
+                (0..self.p.vehicles())
+                    .map(|v| self.p.exact(v, X, l) - self.p.x_start(v))
+                    .collect(),
                 diverged,
             )
         }
