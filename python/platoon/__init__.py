@@ -11,7 +11,8 @@ campaign files, the same engine and the same output files as the
 Functions: :func:`run_campaign`, :func:`scenario`, :func:`fsm`,
 :func:`calibrate`, :func:`replay`. Exceptions: :class:`InputError` (what the
 CLI exits with code 2 on), :class:`PlatoonError` (anything else); Ctrl-C
-raises ``KeyboardInterrupt``. Reference: docs/python.md.
+raises ``KeyboardInterrupt``. Warnings: :class:`TwinWarning` (a campaign
+whose fault-free twins fail). Reference: docs/python.md.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import os
 import sys
 import tempfile
 import time
+import warnings as _warnings
 from pathlib import Path
 from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Tuple, Union
 
@@ -32,6 +34,7 @@ __all__ = [
     "CampaignResult",
     "InputError",
     "PlatoonError",
+    "TwinWarning",
     "calibrate",
     "fsm",
     "replay",
@@ -61,7 +64,16 @@ RUNS_DTYPES: Dict[str, str] = {
     "min_gap_m": "float64",
     "max_abs_y_m": "float64",
     "fault_delays_s": "str",
+    "twin_outcome": "category",
+    "twin_failure": "str",
 }
+
+
+class TwinWarning(UserWarning):
+    """A campaign whose fault-free twins fail (more than
+    ``summary_json["twins"]["warn_above"]`` of them): its failures are then
+    largely not the faults'. The message names the cause and what to change
+    (the CLI prints the same on stderr)."""
 
 #: Column dtypes of ``faults.csv``.
 FAULTS_DTYPES: Dict[str, str] = {
@@ -135,6 +147,17 @@ class CampaignResult:
         ``summary.csv``: ``policy, metric, estimate, ci_low, ci_high, n``.
     summary_json : dict
         ``summary.json`` as a dict.
+    attributable : pandas.DataFrame
+        per policy, the failures caused by the faults (the run failed, its
+        fault-free twin did not): ``policy, k, n, rate, ci_low, ci_high,
+        failed_with_twin`` (``n``: runs not diverged whose twin is nominal).
+    attributable_paired : pandas.DataFrame
+        per pair of policies, ``policy`` minus ``other`` on that rate over
+        the runs whose twin is nominal and neither diverged: ``policy,
+        other, n, a_only, b_only, difference, ci_low, ci_high, mcnemar_p``.
+    warnings : list of str
+        ``summary.json``'s ``warnings`` (each also raised as a
+        :class:`TwinWarning` by :func:`run_campaign`).
 
     The frames are read from the files on first use and kept. When
     :func:`run_campaign` was given ``out=None`` the folder is a temporary
@@ -210,6 +233,83 @@ class CampaignResult:
                 (self.out / "summary.json").read_text(encoding="utf-8")
             )
         return self._cache["summary.json"]
+
+    @property
+    def warnings(self) -> list:
+        """``summary.json``'s ``warnings``: empty unless the campaign's
+        fault-free twins fail (see :class:`TwinWarning`)."""
+        return list(self.summary_json.get("warnings", []))
+
+    def _policies_json(self) -> Dict[str, Any]:
+        sj = self.summary_json
+        if "policies" in sj:
+            return sj["policies"]
+        # a sweep: point 0, as the report's tables
+        return sj["points"][0]["policies"]
+
+    @property
+    def attributable(self):
+        """Failures caused by the faults, per policy, as a pandas DataFrame
+        (columns ``policy, k, n, rate, ci_low, ci_high, failed_with_twin``;
+        of a sweep: point 0)."""
+        if "attributable" not in self._cache:
+            import pandas as pd
+
+            rows = [
+                {
+                    "policy": p,
+                    **{k: s["attributable_failure"][k] for k in ("k", "n", "rate", "ci_low", "ci_high")},
+                    "failed_with_twin": s["failed_with_twin"],
+                }
+                for p, s in self._policies_json().items()
+            ]
+            df = pd.DataFrame(
+                rows,
+                columns=["policy", "k", "n", "rate", "ci_low", "ci_high", "failed_with_twin"],
+            )
+            self._cache["attributable"] = df.astype(
+                {
+                    "policy": "str",
+                    "k": "int64",
+                    "n": "int64",
+                    "rate": "float64",
+                    "ci_low": "float64",
+                    "ci_high": "float64",
+                    "failed_with_twin": "int64",
+                }
+            )
+        return self._cache["attributable"]
+
+    @property
+    def attributable_paired(self):
+        """Paired differences of the attributable failure rate, ``policy``
+        minus ``other`` on common runs, as a pandas DataFrame (columns
+        ``policy, other, n, a_only, b_only, difference, ci_low, ci_high,
+        mcnemar_p``; of a sweep: point 0)."""
+        if "attributable_paired" not in self._cache:
+            import pandas as pd
+
+            cols = ["n", "a_only", "b_only", "difference", "ci_low", "ci_high", "mcnemar_p"]
+            rows = [
+                {"policy": p, "other": o, **{k: d[k] for k in cols}}
+                for p, s in self._policies_json().items()
+                for o, d in s["attributable_vs"].items()
+            ]
+            df = pd.DataFrame(rows, columns=["policy", "other"] + cols)
+            self._cache["attributable_paired"] = df.astype(
+                {
+                    "policy": "str",
+                    "other": "str",
+                    "n": "int64",
+                    "a_only": "int64",
+                    "b_only": "int64",
+                    "difference": "float64",
+                    "ci_low": "float64",
+                    "ci_high": "float64",
+                    "mcnemar_p": "float64",
+                }
+            )
+        return self._cache["attributable_paired"]
 
     def to_polars(self) -> Dict[str, Any]:
         """The three tables as polars DataFrames: ``{"runs", "faults", "summary"}``.
@@ -381,7 +481,10 @@ def run_campaign(
         cb,
         format,
     )
-    return CampaignResult(Path(final), keep_alive)
+    res = CampaignResult(Path(final), keep_alive)
+    for w in res.warnings:
+        _warnings.warn(w, TwinWarning, stacklevel=2)
+    return res
 
 
 def scenario(

@@ -57,6 +57,20 @@ def test_run_campaign_from_a_path_gives_typed_frames(tmp_path):
     for c in ("vehicles_removed", "faults_injected", "faults_detected", "wheels_freed"):
         assert str(runs[c].dtype) == "int64", c
     assert str(runs["outcome"].dtype) == "category"
+    assert str(runs["twin_outcome"].dtype) == "category"
+    # no spread: every fault-free twin is nominal, every failure the faults'
+    assert set(runs["twin_outcome"].astype(str)) == {"nominal"}
+    assert (runs["twin_failure"] == "").all()
+    assert res.warnings == []
+    att = res.attributable
+    assert list(att["policy"]) == pols
+    for p in pols:
+        row = att[att["policy"] == p].iloc[0]
+        failed = ((runs["policy"] == p) & (runs["outcome"] == "failed")).sum()
+        assert row["k"] == failed and row["n"] == 6 and row["failed_with_twin"] == 0
+    pairs = res.attributable_paired
+    assert len(pairs) == len(pols) * (len(pols) - 1)
+    assert str(pairs["difference"].dtype) == "float64"
     # one fault per platoon in quick.toml
     assert len(faults) == 6 and (runs["faults_injected"] == 1).all()
     assert faults["magnitude"].dtype == "float64"
@@ -398,3 +412,18 @@ def test_compare_policies_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "paper" in r.stdout
+
+
+def test_a_campaign_whose_twins_fail_raises_a_twin_warning(tmp_path):
+    with pytest.warns(platoon.TwinWarning, match="cause: lane departure"):
+        res = platoon.run_campaign(
+            ROOT / "tests" / "data" / "twins_fail.toml",
+            backend="cpu",
+            out=tmp_path / "t",
+            progress=False,
+        )
+    assert len(res.warnings) == 1 and "[control] lateral = true" in res.warnings[0]
+    runs = res.runs
+    assert "failed" in set(runs["twin_outcome"].astype(str))
+    twins = res.summary_json["twins"]
+    assert (res.attributable["n"] == twins["nominal"]).all()
