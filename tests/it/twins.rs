@@ -273,4 +273,7 @@ fn the_progress_ratio_compares_the_final_leader_with_the_same_vehicle_of_the_twi
         }
     }
     eprintln!("no spread: like for like {worst}, against the twin's leader {worst_old}");
+    // what the like-for-like reference fixes: against the twin's leader the
+    // new leader was credited with closing up on it (1.0043 on 2026-12-20)
+    assert!(worst_old > 1.0 + 1e-4, "{worst_old}");
 }
