@@ -380,6 +380,20 @@ pub fn row<R: RngReal>(sim: &PlatoonSim<R>, out: &mut Vec<f64>) {
     ]);
 }
 
+/// Distance the leader of a run travels (no recording): the fault-free
+/// twin's leader (the progress ratio's reference where no vehicle is
+/// removed; [`vehicle_distances`] has every vehicle's).
+pub fn leader_distance<R: RngReal>(spec: &RunSpec) -> f64 {
+    let mut sim = PlatoonSim::<R>::new(spec);
+    for _ in 0..spec.total_steps() {
+        sim.step();
+    }
+    match sim.leader() {
+        Some(l) => sim.x(l) - sim.x_start(l),
+        None => 0.0,
+    }
+}
+
 /// Distance each vehicle of a run travels in `X` (no recording), by
 /// vehicle: the progress reference (of the fault-free twin).
 pub fn vehicle_distances<R: RngReal>(spec: &RunSpec) -> Vec<f64> {
