@@ -981,7 +981,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             p.name()
         );
         println!(
-            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}",
+            "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8} {:>15}  revealed here (noise-free, largest magnitude)",
             "component",
             "monitorable",
             "isolable",
@@ -995,15 +995,22 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
                 continue;
             };
             let (m, i) = fsm.structure(c).unwrap_or((false, false));
+            let here = result
+                .detectability
+                .as_ref()
+                .and_then(|x| x.get(c))
+                .map(platoon::campaign::detectability::describe)
+                .unwrap_or_default();
             println!(
-                "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}",
+                "  {:<8} {:>11} {:>8} {:>9} {:>9} {:>8.3} {:>15.4}  {}",
                 c,
                 if m { "yes" } else { "no" },
                 if i { "yes" } else { "no" },
                 d.injected,
                 d.detected,
                 d.rate,
-                d.mean_delay_s
+                d.mean_delay_s,
+                here
             );
         }
     }

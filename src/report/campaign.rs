@@ -80,7 +80,61 @@ pub fn summary_json(spec: &CampaignSpec, r: &CampaignResult, shard: (u64, u64)) 
     if let Some(roc) = &r.roc {
         v["roc"] = serde_json::to_value(roc).expect("serialisable");
     }
+    if spec.sweep.is_none() {
+        if let Some(d) = &r.detectability {
+            add_detectability(&mut v, d);
+        }
+    } else if let Some(Value::Array(points)) = v.get_mut("points") {
+        for (p, d) in points.iter_mut().zip(&r.points_detectability) {
+            if let Some(d) = d {
+                add_detectability(p, d);
+            }
+        }
+    }
     v
+}
+
+/// `v`'s `detectability` block (`v`: the summary, or a sweep's point), and
+/// beside each coverage entry of a component of `v`'s `policies` (and of
+/// its threshold ROC's levels, against the level's thresholds) its
+/// `excitation`: `{peak_ratio, fault_free_ratio, revealed, verdict}`.
+fn add_detectability(v: &mut Value, d: &crate::campaign::detectability::Detectability) {
+    let mut block = serde_json::to_value(d).expect("serialisable");
+    block["profile"] = "abrupt".into();
+    if let Some(Value::Object(policies)) = v.get_mut("policies") {
+        for s in policies.values_mut() {
+            let Some(Value::Object(cov)) = s.get_mut("coverage") else {
+                continue;
+            };
+            for (c, entry) in cov.iter_mut() {
+                if let Some(e) = d.get(c) {
+                    entry["excitation"] =
+                        serde_json::to_value(e.at_scale(1.0)).expect("serialisable");
+                }
+            }
+        }
+    }
+    // a threshold ROC's levels: the figures against their scaled thresholds
+    if let Some(Value::Array(policies)) = v.pointer_mut("/roc/policies") {
+        for p in policies {
+            let Some(Value::Array(levels)) = p.get_mut("levels") else {
+                continue;
+            };
+            for l in levels {
+                let scale = l["scale"].as_f64().unwrap_or(1.0);
+                let Some(Value::Object(cov)) = l.get_mut("coverage") else {
+                    continue;
+                };
+                for (c, entry) in cov.iter_mut() {
+                    if let Some(e) = d.get(c) {
+                        entry["excitation"] =
+                            serde_json::to_value(e.at_scale(scale)).expect("serialisable");
+                    }
+                }
+            }
+        }
+    }
+    v["detectability"] = block;
 }
 
 /// `points.csv` of a sweep: `point`, then a column per swept key (a
@@ -879,6 +933,9 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
         })
         .collect();
     let mut head = String::from("<tr><th>component</th><th>monitorable</th><th>isolable</th>");
+    if r.detectability.is_some() {
+        head += "<th>revealed here (peak / threshold)</th><th>fault-free twin</th>";
+    }
     for ((name, _), (_, cols)) in metrics.iter().zip(&columns) {
         for c in cols {
             match c {
@@ -902,6 +959,19 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
             .map(|(m, i)| (yes(m), yes(i)))
             .unwrap_or(("?", "?"));
         rows += &format!("<tr><td>{}</td><td>{m}</td><td>{i}</td>", html_escape(c));
+        if let Some(d) = &r.detectability {
+            let (here, twin) = d.get(c).map_or((String::new(), String::new()), |e| {
+                (
+                    crate::campaign::detectability::describe(e),
+                    format!("{:.2e}", e.fault_free_ratio),
+                )
+            });
+            rows += &format!(
+                "<td class=\"num\">{}</td><td class=\"num\">{}</td>",
+                html_escape(&here),
+                html_escape(&twin)
+            );
+        }
         for ((_, f), (_, cols)) in metrics.iter().zip(&columns) {
             for k in cols {
                 let s = &r.policies[k.unwrap_or(0)].1;
@@ -926,6 +996,9 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
     };
     format!("{note}<div class=\"wide\"><table>{head}{rows}</table></div>\n")
 }
+
+/// The report's sentence on the coverage table's "revealed here" column.
+const EXCITATION_NOTE: &str = "<p>Monitorable says that a fault enters a residual; <em>revealed here</em> says whether it enters it enough on this campaign's own lead profile, horizon, thresholds and debounce: each component's fault, abrupt, at the end of the campaign's magnitude range with the larger |d|, in each sensor mode drawn, at the earliest and latest onset, on the first candidate wheel of the first candidate vehicle, simulated noise-free with policy none; the peak is the largest threshold scale at which the fault's own wheel is declared at or after the onset (above 1: detected); <em>yes</em> when it is above 1 at every simulated onset, <em>partly</em> at some, <em>no</em> at none. The figure describes the profile, not the detection rate: the campaign draws smaller magnitudes, other wheels, onsets and profiles, and noise. The fault-free twin's figure over the same samples is the discretisation alone. A component monitorable but not revealed (L_m, J_a at cruise: they enter only through L di/dt and J dw/dt) needs a manoeuvre, e.g. a step of the lead profile, or lower thresholds.</p>\n";
 
 /// The runs that did not succeed, with the command that replays each (the
 /// first [`crate::campaign::summary::FAILED_LISTED`] per policy).
@@ -1123,6 +1196,11 @@ pub fn report_html(
         .map(|(o, _)| format!("<th>− {} [95 % CI], McNemar</th>", html_escape(o.name())))
         .collect();
     let coverage = coverage_table(r, fsm);
+    let excitation = if r.detectability.is_some() {
+        EXCITATION_NOTE
+    } else {
+        ""
+    };
     let failed = failed_runs_html(r, dir);
     let warnings: String = r
         .warnings(spec)
@@ -1161,7 +1239,7 @@ pub fn report_html(
 {attributable_rows}</table></div>
 <h2>Fault coverage per component</h2>
 <p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>
-{coverage}
+{excitation}{coverage}
 <h2>Figures</h2>
 {figures}
 <h2>Failed runs</h2>

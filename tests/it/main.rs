@@ -11,6 +11,7 @@ mod campaign;
 mod campaign_robustness;
 mod cli;
 mod deploy;
+mod detectability;
 mod device_check;
 mod fault_bins;
 mod fdi_reconfig;
@@ -19,6 +20,7 @@ mod gpu_infra;
 mod gpu_mapping;
 mod gpu_parity;
 mod integrity;
+mod invariants;
 mod live;
 mod merge;
 #[cfg(feature = "parquet")]

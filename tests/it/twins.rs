@@ -273,7 +273,8 @@ fn the_progress_ratio_compares_the_final_leader_with_the_same_vehicle_of_the_twi
         }
     }
     eprintln!("no spread: like for like {worst}, against the twin's leader {worst_old}");
-    // what the like-for-like reference fixes: against the twin's leader the
-    // new leader was credited with closing up on it (1.0043 on 2026-12-20)
-    assert!(worst_old > 1.0 + 1e-4, "{worst_old}");
+    // against the twin's leader the new leader was credited with closing up
+    // on it: 1.0043 here before the range-sensor predecessor rule (the
+    // follower now keeps a larger gap: 0.9955 since, 2026-12-20), which the
+    // bound above no longer depends on
 }
