@@ -1,4 +1,4 @@
-//! The physical invariants of every sample (docs/model.md, "Invariants"),
+//! The physical invariants of every sample (docs/model.md, "Physical invariants"),
 //! over random long campaigns: spread, sensor noise, one to three faults per
 //! platoon on any vehicle, a lead profile that slows down and speeds up,
 //! every policy, lane keeping off and on, horizons of 300 and 600 s. The

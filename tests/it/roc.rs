@@ -37,7 +37,9 @@ fn spec_of(text: &str) -> CampaignSpec {
 }
 
 /// `(t, residuals [vehicle][wheel])` of one diagnosis sample.
-type Sample = (f64, Vec<[(f64, f64); 4]>);
+/// A diagnosis sample: its time, every wheel's residuals, and per vehicle
+/// whether its window was across a command jump (not judged).
+type Sample = (f64, Vec<[(f64, f64); 4]>, Vec<bool>);
 
 /// Steps `sim` to the horizon; `(t, residuals [vehicle][wheel])` of every
 /// diagnosis sample.
@@ -51,6 +53,7 @@ fn record(sim: &mut PlatoonSim<f32>, steps: u64) -> Vec<Sample> {
                 (0..sim.vehicles())
                     .map(|v| std::array::from_fn(|j| sim.residual(v, j)))
                     .collect(),
+                (0..sim.vehicles()).map(|v| sim.window_masked(v)).collect(),
             ));
         }
     }
@@ -60,7 +63,8 @@ fn record(sim: &mut PlatoonSim<f32>, steps: u64) -> Vec<Sample> {
 /// The shadow declaration times by their definition, per level, vehicle
 /// and wheel: the acting comparison in `f64` with both thresholds times the
 /// scale, `d` consecutive incoherent samples, latched (every wheel
-/// diagnosed: policy `none`).
+/// diagnosed: policy `none`); a window across a command jump is not
+/// judged (the count holds).
 fn brute_force(series: &[Sample], scales: &[f64], th: (f64, f64), d: u32) -> Vec<Vec<[f64; 4]>> {
     let n = series[0].1.len();
     let incoherent = |r: f64, t: f64| r.is_nan() || r.abs() > t;
@@ -71,7 +75,10 @@ fn brute_force(series: &[Sample], scales: &[f64], th: (f64, f64), d: u32) -> Vec
                 .map(|v| {
                     std::array::from_fn(|j| {
                         let mut count = 0;
-                        for (t, res) in series {
+                        for (t, res, masked) in series {
+                            if masked[v] {
+                                continue;
+                            }
                             let (r1, r2) = res[v][j];
                             if incoherent(r1, th.0 * s) || incoherent(r2, th.1 * s) {
                                 count += 1;
