@@ -603,10 +603,18 @@ pub fn loop_iterations_per_step(n: usize, faults: usize, noise: bool, roc_levels
     let per_vehicle = 1 + f + 4 + if noise { 4 * 9 } else { 0 };
     // intermittent_on's two loops of at most 8, once per fault
     let severities = 16 * f;
+    // the offers and the commands (each vehicle's range sensor over every
+    // vehicle)
+    let commands = n + n + n * n;
     // the divergence check, diagnose, the collision pairs (the outer loop
-    // and the pairs), the members
-    let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n;
-    the_step_loop + n * per_vehicle + severities + diagnosis + n * shadow_iterations(roc_levels)
+    // and the pairs), the members and each one's range sensor
+    let diagnosis = n + n + n + n * n.saturating_sub(1) / 2 + n + n * n;
+    the_step_loop
+        + commands
+        + n * per_vehicle
+        + severities
+        + diagnosis
+        + n * shadow_iterations(roc_levels)
 }
 
 /// Loop iterations of `shadow_diagnose` over one vehicle's 4 wheels at a
@@ -621,8 +629,8 @@ fn shadow_iterations(roc_levels: usize) -> u64 {
 }
 
 /// The same bound for one invocation of `run_vehicles` (the first vehicle
-/// of a platoon, which also watches the mission): the step loop, the
-/// commands of the vehicles ahead, its own vehicle's loops as in
+/// of a platoon, which also watches the mission): the step loop, its range
+/// sensor over every vehicle, its own vehicle's loops as in
 /// [`loop_iterations_per_step`], the divergence flags, the mission.
 pub fn vehicle_loop_iterations_per_step(
     n: usize,
@@ -632,7 +640,8 @@ pub fn vehicle_loop_iterations_per_step(
 ) -> u64 {
     let (n, f) = (n as u64, faults.min(layout::MAX_FAULTS) as u64);
     let own = 1 + f + 4 + if noise { 4 * 9 } else { 0 } + 16 * f + shadow_iterations(roc_levels);
-    let mission = n + n * n.saturating_sub(1) / 2 + n;
+    // the collision pairs, the members and each one's range sensor
+    let mission = n + n * n.saturating_sub(1) / 2 + n + n * n;
     1 + n + own + n + mission
 }
 

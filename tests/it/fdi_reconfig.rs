@@ -175,7 +175,7 @@ fn case_iii_two_wheels_on_different_axles_remove_the_vehicle() {
 }
 
 #[test]
-fn case_iii_on_the_leader_hands_the_lead_profile_to_vehicle_2() {
+fn case_iii_on_the_leader_hands_the_lead_profile_to_vehicle_2_once_it_is_out_of_its_path() {
     let r = with_faults(
         vec![
             fault(1, 1, Component::K, 0.5, 10.0),
@@ -187,10 +187,30 @@ fn case_iii_on_the_leader_hands_the_lead_profile_to_vehicle_2() {
     let t_removed = assert_removed(&r, 1);
     let t = column(&r, "t");
     let u_lead = r.spec.run.params.platoon.u_lead;
+    // vehicle 2 follows the removed leader while it is in its path (its
+    // range sensor sees it: it brakes with it), then, seeing nobody, drives
+    // on the leader's profile
+    let pred2 = column(&r, "veh2.predecessor");
+    let clear = t
+        .iter()
+        .zip(&pred2)
+        .find(|&(&t, &p)| t > t_removed + 1e-9 && p == 0.0)
+        .map(|(&t, _)| t)
+        .expect("vehicle 2 loses the removed leader");
+    assert!(
+        clear - t_removed < 3.0,
+        "the removed leader leaves vehicle 2's path within 3 s: {t_removed} -> {clear}"
+    );
+    for (t, p) in t.iter().zip(&pred2) {
+        if *t > t_removed + 1e-9 {
+            let want = if *t < clear { 1.0 } else { 0.0 };
+            assert_eq!(*p, want, "vehicle 2 follows at t = {t}");
+        }
+    }
     for j in 1..=4 {
         let u = column(&r, &format!("veh2.wheel{j}.U"));
         for (t, u) in t.iter().zip(&u) {
-            if *t > t_removed + 1e-9 {
+            if *t > clear + 0.011 {
                 assert_eq!(*u, u_lead, "vehicle 2 wheel {j} at t = {t}");
             }
         }

@@ -1,6 +1,7 @@
 //! The platoon's control logic off the defaults (issue 14, items 3, 4, 6):
-//! followers track only a predecessor in the lane, the feed-forward is the
-//! predecessor's effective drive, and the optional lane keeping.
+//! followers track what their range sensor sees (a member ahead in the
+//! lane, or a vehicle in their path), the feed-forward is the predecessor's
+//! effective drive, and the optional lane keeping.
 
 use crate::common::*;
 use platoon::engine::cpu::run_lane;
@@ -33,12 +34,15 @@ fn with_faults(
 }
 
 /// Row by row, for every vehicle: `in_lane` is the some-of-the-footprint-
-/// on-the-lane test on `Y`, `predecessor` is the nearest member before it in the lane (0:
-/// none), `gap{v}` is the gap to it, and the traffic values are those of the
-/// members in the lane.
+/// on-the-lane test on `Y`, `predecessor` is what its range sensor sees
+/// (docs/model.md, "The platoon": the nearest vehicle ahead within `range`
+/// that is, as itself, a member in the lane, or is in its path; 0: none),
+/// `gap{v}` is the gap to it, and the traffic values are those of the
+/// members in the lane, along the road.
 fn check_the_relations(r: &ScenarioResult) {
     let p = &r.spec.run.params;
     let (hw, hlw) = (0.5 * p.vehicle.width, 0.5 * p.platoon.lane_width);
+    let (range, width) = (p.platoon.range, p.vehicle.width);
     let n = p.platoon.vehicles;
     let col = |q: &str| column(r, q);
     let (xs, ys, lane, member, pred): (Vec<_>, Vec<_>, Vec<_>, Vec<_>, Vec<_>) = (
@@ -55,13 +59,13 @@ fn check_the_relations(r: &ScenarioResult) {
     let gaps: Vec<Vec<f64>> = (1..n).map(|v| col(&format!("gap{v}"))).collect();
     let density = col("traffic.density");
     for k in 0..xs[0].len() {
-        let mut expect_pred = None;
+        let in_lane: Vec<bool> = (0..n).map(|v| ys[v][k].abs() - hw < hlw).collect();
+        let on: Vec<bool> = (0..n).map(|v| member[v][k] == 1.0 && in_lane[v]).collect();
         let mut on_road = Vec::new();
         for v in 0..n {
-            let in_lane = ys[v][k].abs() - hw < hlw;
             assert_eq!(
                 lane[v][k],
-                in_lane as u8 as f64,
+                in_lane[v] as u8 as f64,
                 "row {k}, vehicle {}",
                 v + 1
             );
@@ -69,23 +73,36 @@ fn check_the_relations(r: &ScenarioResult) {
                 assert!(pred[v][k].is_nan(), "row {k}: removed vehicle {}", v + 1);
                 continue;
             }
-            let want = expect_pred.map_or(0.0, |p: usize| (p + 1) as f64);
+            let mut expect: Option<(usize, f64)> = None;
+            for u in (0..n).filter(|&u| u != v) {
+                let g = xs[u][k] - xs[v][k];
+                let seen = g > 0.0
+                    && g <= range
+                    && ((on[u] && on[v]) || (ys[u][k] - ys[v][k]).abs() < width);
+                if seen && expect.is_none_or(|(_, best)| g < best) {
+                    expect = Some((u, g));
+                }
+            }
+            let want = expect.map_or(0.0, |(u, _)| (u + 1) as f64);
             assert_eq!(pred[v][k], want, "row {k}, predecessor of {}", v + 1);
             if v > 0 {
                 let g = gaps[v - 1][k];
-                match expect_pred {
-                    Some(p) => assert_eq!(g, xs[p][k] - xs[v][k], "row {k}, gap{v}"),
+                match expect {
+                    Some((u, _)) => assert_eq!(g, xs[u][k] - xs[v][k], "row {k}, gap{v}"),
                     None => assert!(g.is_nan(), "row {k}: gap{v} {g} without predecessor"),
                 }
             }
-            if in_lane {
-                expect_pred = Some(v);
+            if in_lane[v] {
                 on_road.push(xs[v][k]);
             }
         }
         if on_road.len() >= 2 {
-            let want =
-                1000.0 * (on_road.len() - 1) as f64 / (on_road[0] - on_road[on_road.len() - 1]);
+            let (lo, hi) = on_road
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            let want = 1000.0 * (on_road.len() - 1) as f64 / (hi - lo);
             assert!(
                 (density[k] - want).abs() <= 1e-9 * want.abs(),
                 "row {k}: density {} for {want}",
