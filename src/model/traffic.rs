@@ -34,7 +34,8 @@ impl Traffic {
         }
         let mean_speed = Some(sum_v / n as f64);
         let s_bar = (hi - lo) / (n - 1).max(1) as f64;
-        if n < 2 || !(s_bar > 0.0) {
+        // (a NaN position leaves the density undefined too)
+        if n < 2 || s_bar.is_nan() || s_bar <= 0.0 {
             return Traffic {
                 mean_speed,
                 ..Traffic::default()
