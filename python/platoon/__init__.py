@@ -290,6 +290,14 @@ class CampaignResult:
         # a sweep: point 0, as the report's tables
         return sj["points"][0]["policies"]
 
+    def _policies_in_file_order(self):
+        """``(policy, summary block)`` in the campaign file's order (the
+        order of the runs frame), not the JSON object's."""
+        blocks = self._policies_json()
+        order = list(dict.fromkeys(self.runs["policy"].astype(str)))
+        order += [p for p in blocks if p not in order]
+        return [(p, blocks[p]) for p in order if p in blocks]
+
     @property
     def attributable(self):
         """Failures caused by the faults, per policy, as a pandas DataFrame
@@ -304,7 +312,7 @@ class CampaignResult:
                     **{k: s["attributable_failure"][k] for k in ("k", "n", "rate", "ci_low", "ci_high")},
                     "failed_with_twin": s["failed_with_twin"],
                 }
-                for p, s in self._policies_json().items()
+                for p, s in self._policies_in_file_order()
             ]
             df = pd.DataFrame(
                 rows,
@@ -335,7 +343,7 @@ class CampaignResult:
             cols = ["n", "a_only", "b_only", "difference", "ci_low", "ci_high", "mcnemar_p"]
             rows = [
                 {"policy": p, "other": o, **{k: d[k] for k in cols}}
-                for p, s in self._policies_json().items()
+                for p, s in self._policies_in_file_order()
                 for o, d in s["attributable_vs"].items()
             ]
             df = pd.DataFrame(rows, columns=["policy", "other"] + cols)
