@@ -71,7 +71,13 @@ pub fn classify_twin(reference: &LaneMetrics) -> (Outcome, u32) {
 
 /// Labels of [`RunMetrics::twin_failure`] bits, joined by `+` (empty when none).
 pub fn twin_failure_labels(bits: u32) -> String {
-    TWIN_FAILURE_LABELS
+    bit_labels(bits, &TWIN_FAILURE_LABELS)
+}
+
+/// The labels of the set bits of `bits` (bit `k`: `labels[k]`), joined by
+/// `+` (empty when none).
+fn bit_labels(bits: u32, labels: &[&str]) -> String {
+    labels
         .iter()
         .enumerate()
         .filter(|(k, _)| bits & (1 << k) != 0)
@@ -177,11 +183,5 @@ pub fn run_metrics(
 
 /// Case labels of a bit set, joined by `+` (empty when none).
 pub fn case_labels(bits: u32) -> String {
-    ["I", "II", "III", "free", "remove"]
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| bits & (1 << k) != 0)
-        .map(|(_, l)| *l)
-        .collect::<Vec<_>>()
-        .join("+")
+    bit_labels(bits, &["I", "II", "III", "free", "remove"])
 }
