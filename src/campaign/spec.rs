@@ -80,8 +80,9 @@ pub struct RocSpec {
     pub scales: Vec<f64>,
 }
 
-/// Most levels `[fdi] roc` takes (the scale 1 may add one more).
-pub const MAX_ROC_LEVELS: usize = 32;
+/// Most levels `[fdi] roc` takes (32: the scale 1 may add one more, up to
+/// the shadow diagnosers' [`crate::sim::platoon_sim::MAX_ROC_LEVELS`]).
+pub const MAX_ROC_LEVELS: usize = crate::sim::platoon_sim::MAX_ROC_LEVELS - 1;
 
 impl RocSpec {
     /// The grid of `levels` (2 to [`MAX_ROC_LEVELS`]) scales from `from` to

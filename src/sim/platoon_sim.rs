@@ -369,8 +369,10 @@ pub struct Platoons<L: LaneReal> {
 /// A vehicle whose range sensor sees nobody ([`Platoons::sense`]).
 pub const NO_TARGET: u8 = u8::MAX;
 
-/// Most threshold levels [`Platoons::track_roc`] takes.
-pub const MAX_ROC_LEVELS: usize = crate::campaign::spec::MAX_ROC_LEVELS + 1;
+/// Most threshold levels [`Platoons::track_roc`] takes: a campaign's 32
+/// `[fdi] roc` levels and the scale 1 it may insert (defined here, in the
+/// simulator, so that it does not depend on the campaign).
+pub const MAX_ROC_LEVELS: usize = 33;
 
 /// Shadow diagnosers at threshold scales `s_0 < s_1 < ...`: per level,
 /// vehicle and diagnosed wheel the acting comparison with both thresholds
