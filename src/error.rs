@@ -32,9 +32,38 @@ pub enum Error {
     /// or the check said.
     #[error("{message}")]
     Gpu { kind: GpuFailure, message: String },
+    /// A value the model, the simulator or a campaign does not accept
+    /// (exit code 2), not yet located in a file or at a flag.
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
     /// Anything else (exit code 1).
     #[error("{0}")]
     Other(String),
+}
+
+/// A value that the model, the simulator or a campaign does not accept:
+/// which key it is (a dotted parameter path such as `vehicle.mass`, or an
+/// argument's name) and why. The library returns it unlocated; its caller
+/// locates it: at the key's line of a campaign file ([`Error::Input`]), at a
+/// flag ([`Error::Usage`]), or at a Python argument.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct Invalid {
+    /// The key or argument the message is about (may be empty where the
+    /// value has no name of its own, e.g. a run's horizon before the caller
+    /// names it).
+    pub key: String,
+    /// What is wrong, as it is printed (it names the key where it has one).
+    pub message: String,
+}
+
+impl Invalid {
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Invalid {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
 }
 
 /// What failed on the GPU path (see [`Error::Gpu`]).
@@ -83,7 +112,7 @@ impl Error {
     /// for an interruption, 1 otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Usage(_) | Error::Input { .. } => 2,
+            Error::Usage(_) | Error::Input { .. } | Error::Invalid(_) => 2,
             Error::Interrupted(_) => 130,
             _ => 1,
         }

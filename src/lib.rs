@@ -29,4 +29,4 @@ pub mod report;
 pub mod rng;
 pub mod sim;
 
-pub use error::{Error, GpuFailure, Result};
+pub use error::{Error, GpuFailure, Invalid, Result};
