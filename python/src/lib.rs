@@ -36,12 +36,12 @@ create_exception!(
 );
 
 /// The Python exception of a library error: the CLI's exit code 2 is
-/// `InputError`, an interruption `KeyboardInterrupt`, the rest `PlatoonError`.
+/// `InputError`, an interruption (130) `KeyboardInterrupt`, the rest `PlatoonError`.
 fn py_err(e: Error) -> PyErr {
     let msg = e.to_string();
-    match e {
-        Error::Usage(_) | Error::Input { .. } => InputError::new_err(msg),
-        Error::Interrupted(_) => PyKeyboardInterrupt::new_err(msg),
+    match e.exit_code() {
+        2 => InputError::new_err(msg),
+        130 => PyKeyboardInterrupt::new_err(msg),
         _ => PlatoonError::new_err(msg),
     }
 }
