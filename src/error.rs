@@ -32,6 +32,49 @@ pub enum Error {
     /// or the check said.
     #[error("{message}")]
     Gpu { kind: GpuFailure, message: String },
+    /// Encoding or decoding JSON (exit code 1): what was being written or
+    /// read.
+    #[error("{context}: {source}")]
+    Json {
+        context: String,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// Writing or reading CSV (exit code 1): which file or table.
+    #[error("{context}: {source}")]
+    Csv {
+        context: String,
+        #[source]
+        source: csv::Error,
+    },
+    /// Writing a TOML value (exit code 1): what was being written.
+    #[error("{context}: {source}")]
+    Toml {
+        context: String,
+        #[source]
+        source: toml::ser::Error,
+    },
+    /// Starting the CPU backend's thread pool (exit code 1).
+    #[error("thread pool: {0}")]
+    ThreadPool(#[source] rayon::ThreadPoolBuildError),
+    /// A bond graph that the structural analysis cannot complete (exit
+    /// code 1): which model, and why (a causality conflict, an algebraic
+    /// loop, an undetermined variable).
+    #[error("{model}: {message}")]
+    Analysis { model: String, message: String },
+    /// Drawing a figure (exit code 1): which figure, and what the plotting
+    /// library said (its error types borrow the drawing backend, so its
+    /// text is kept).
+    #[error("{figure}: {message}")]
+    Plot { figure: String, message: String },
+    /// Writing or reading a Parquet file (exit code 1): which file.
+    #[cfg(feature = "parquet")]
+    #[error("{}: {source}", path.display())]
+    Parquet {
+        path: PathBuf,
+        #[source]
+        source: parquet::errors::ParquetError,
+    },
     /// A value the model, the simulator or a campaign does not accept
     /// (exit code 2), not yet located in a file or at a flag.
     #[error(transparent)]
@@ -101,6 +144,34 @@ impl Error {
         }
     }
 
+    pub fn json(context: impl Into<String>, source: serde_json::Error) -> Self {
+        Error::Json {
+            context: context.into(),
+            source,
+        }
+    }
+
+    pub fn csv(context: impl Into<String>, source: csv::Error) -> Self {
+        Error::Csv {
+            context: context.into(),
+            source,
+        }
+    }
+
+    pub fn toml(context: impl Into<String>, source: toml::ser::Error) -> Self {
+        Error::Toml {
+            context: context.into(),
+            source,
+        }
+    }
+
+    pub fn plot(figure: impl Into<String>, message: impl std::fmt::Display) -> Self {
+        Error::Plot {
+            figure: figure.into(),
+            message: message.to_string(),
+        }
+    }
+
     pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
         Error::Io {
             context: context.into(),
@@ -117,6 +188,15 @@ impl Error {
             _ => 1,
         }
     }
+}
+
+/// 1-based (line, column) of byte offset `at` in `text`.
+pub fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let at = at.min(text.len());
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map(|p| at - p).unwrap_or(at + 1);
+    (line, col)
 }
 
 pub type Result<T> = std::result::Result<T, Error>;

@@ -19,6 +19,7 @@ pub mod error;
 pub mod faults;
 pub mod fdi;
 pub mod fmu;
+pub mod jobs;
 pub mod lane;
 pub mod mathf;
 pub mod mission;
@@ -28,5 +29,6 @@ pub mod reconfig;
 pub mod report;
 pub mod rng;
 pub mod sim;
+pub mod store;
 
 pub use error::{Error, GpuFailure, Invalid, Result};

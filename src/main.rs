@@ -1,5 +1,6 @@
 //! The `platoon` binary: parses flags, calls the library, maps errors to exit
-//! codes (0 success, 2 bad usage or input, 1 anything else).
+//! codes (0 success, 2 bad usage or input, 130 interrupted by Ctrl-C, 1
+//! anything else).
 
 mod cli;
 

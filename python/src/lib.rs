@@ -1,16 +1,19 @@
 //! `platoon._platoon`: the small Rust layer of the `platoon` Python package.
 //!
-//! Every function here calls the same library functions as the CLI
-//! (src/cli), in the same order, and hands plain data (paths, CSV bytes,
+//! Every function here parses its arguments and calls the same library
+//! functions as the CLI (src/cli): a campaign is `platoon::jobs`' one
+//! orchestration, whose messages name the Python arguments. It hands plain data (paths, CSV bytes,
 //! JSON text) to the Python layer (python/platoon/__init__.py), which builds
 //! the DataFrames. The engine runs on a Rust thread with the GIL released;
 //! the calling thread waits in 50 ms slices, checking for signals, so that
 //! Ctrl-C stops a campaign at its next chunk boundary.
 
-use platoon::campaign::{merge, run_campaign as engine_run, CampaignSpec, RunOptions};
+use platoon::campaign::CampaignSpec;
 use platoon::engine::cpu::CpuBackend;
 use platoon::engine::Backend;
-use platoon::report::{self, OutputDir};
+use platoon::jobs::{self, CampaignDone, CampaignJob, Names};
+use platoon::report;
+use platoon::store;
 use platoon::Error;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
@@ -188,7 +191,7 @@ fn run_campaign(
         None => read_source(&source).map_err(py_err)?,
     };
     let mut spec = CampaignSpec::from_bytes(&source, &bytes).map_err(py_err)?;
-    report::check_out_dir(&out).map_err(py_err)?;
+    store::check_out_dir(&out).map_err(py_err)?;
     if let Some(r) = runs {
         spec.runs = r;
     }
@@ -212,68 +215,42 @@ fn run_campaign(
             threads.unwrap_or(0)
         )));
     }
-    if resume && out.exists() {
-        // a finished result: check it is this campaign's, then it is done
-        let info = merge::shard_info(&out).map_err(|e| {
-            InputError::new_err(format!(
-                "resume: {} exists and is not a finished result of this campaign ({e}); nothing was written",
-                out.display()
-            ))
-        })?;
-        if info.sha256 != spec.sha256
-            || info.seed != spec.seed
-            || (info.k, info.n) != (1, 1)
-            || info.campaign_runs != spec.runs
-        {
-            return Err(InputError::new_err(format!(
-                "resume: {} holds a finished result of another campaign, seed, run count or shard",
-                out.display()
-            )));
-        }
-        return Ok(out);
-    }
-    if out.exists() {
-        return Err(InputError::new_err(format!(
-            "out={}: the folder exists already",
-            out.display()
-        )));
-    }
     let cancel = Arc::new(AtomicBool::new(false));
     let stop = cancel.clone();
     let job = move |tx: mpsc::Sender<(u64, u64, u64)>| -> platoon::Result<PathBuf> {
-        let backend = open_backend(&backend, threads)?;
-        let fsm = platoon::bondgraph::wheel_fsm()?;
-        if resume {
-            platoon::campaign::runner::check_resume_format(&OutputDir::staging_of(&out)?, format)?;
-        }
-        let out = OutputDir::resumable(&out, resume)?;
-        if resume {
-            platoon::campaign::runner::check_resumable(&spec, &out)?;
-        }
-        out.write("campaign.toml", &bytes)?;
-        let opts = RunOptions {
+        let job = CampaignJob {
+            spec: &spec,
+            campaign_toml: &bytes,
+            out: &out,
+            resume,
             shard: None,
             chunk_runs: chunk,
-            resume,
             format,
+            names: Names::PYTHON,
         };
-        let result = engine_run(
-            &spec,
-            backend.as_ref(),
-            &opts,
-            &out,
+        let mut progress = Chunks(tx);
+        match jobs::run_campaign_into(
+            &job,
+            || open_backend(&backend, threads),
             &stop,
-            &mut |d, t, r| {
-                let _ = tx.send((d, t, r));
-            },
-        )?;
-        report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
-        out.commit()
+            &mut progress,
+        )? {
+            CampaignDone::Complete(dir) | CampaignDone::Ran { dir, .. } => Ok(dir),
+        }
     };
     run_engine(py, cancel, job, |py, (d, t, r)| match &progress {
         Some(f) => f.call1(py, (d, t, r)).map(|_| ()),
         None => Ok(()),
     })
+}
+
+/// The job's progress, sent to the waiting Python thread.
+struct Chunks(mpsc::Sender<(u64, u64, u64)>);
+
+impl jobs::Progress for Chunks {
+    fn chunk(&mut self, done: u64, total: u64, resumed: u64) {
+        let _ = self.0.send((done, total, resumed));
+    }
 }
 
 /// One of the seed paper's scenarios, as `platoon scenario NAME` runs it:

@@ -82,7 +82,7 @@ pub struct Diagnosis {
 }
 
 /// Runs the ARR derivation on `g`. A causal conflict in the physical model
-/// or an algebraic loop that no orientation avoids is an [`Error::Other`]
+/// or an algebraic loop that no orientation avoids is an [`Error::Analysis`]
 /// naming the elements.
 pub fn diagnose(g: &BondGraph) -> crate::Result<Diagnosis> {
     assign_causality(g, Preference::Integral)?;

@@ -348,8 +348,10 @@ impl<'a> Scap<'a> {
     fn run(mut self) -> crate::Result<CausalAssignment> {
         let g = self.g;
         // a graph built in code may not have been through the parser's checks
-        g.check()
-            .map_err(|(_, _, m)| Error::Other(format!("{}: {m}", g.name)))?;
+        g.check().map_err(|(_, _, m)| Error::Analysis {
+            model: g.name.clone(),
+            message: m,
+        })?;
         // 1. fixed causalities
         for (b, bond) in g.bonds.iter().enumerate() {
             match bond.kind {

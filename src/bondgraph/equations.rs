@@ -26,7 +26,6 @@
 use super::causality::{assign_causality, CausalAssignment, Preference, StorageCausality};
 use super::expr::{Expr, Solvability, SymKind};
 use super::graph::{BondGraph, BondId, BondKind, ComponentRef, ElementKind, NodeId};
-use crate::Error;
 use std::collections::{BTreeSet, HashMap};
 use std::fmt;
 
@@ -562,7 +561,7 @@ impl fmt::Display for StateEquations {
 
 /// Derives the state equations of `g` (SCAP in preferred integral causality,
 /// then elimination along causal paths). A causal conflict or an algebraic
-/// loop is an [`Error::Other`] naming the elements involved.
+/// loop is an [`Error::Analysis`] naming the elements involved.
 pub fn state_equations(g: &BondGraph) -> crate::Result<StateEquations> {
     let ca = assign_causality(g, Preference::Integral)?;
     let sys = EquationSystem::build(g, &ca, Form::Simulation);
@@ -586,7 +585,7 @@ pub fn state_equations(g: &BondGraph) -> crate::Result<StateEquations> {
                         ),
                     )
                 }
-                ExpandError::Undetermined(x) => Error::Other(format!(
+                ExpandError::Undetermined(x) => g.analysis_error(format!(
                     "{} is not determined by the model (while deriving d({})/dt)",
                     sys.describe_unknown(g, x),
                     st.name

@@ -224,7 +224,7 @@ impl BondGraph {
 
     /// An error about node `n`: located at its declaration
     /// ([`crate::Error::Input`], exit code 2) when the graph was parsed from
-    /// a file, else [`crate::Error::Other`].
+    /// a file, else [`crate::Error::Analysis`] naming the model.
     pub fn error_at(&self, n: NodeId, message: String) -> crate::Error {
         match self.elements.get(n) {
             Some(e) if e.line > 0 && !self.path.as_os_str().is_empty() => crate::Error::Input {
@@ -233,7 +233,16 @@ impl BondGraph {
                 column: e.column.max(1),
                 message,
             },
-            _ => crate::Error::Other(message),
+            _ => self.analysis_error(message),
+        }
+    }
+
+    /// An error of the analysis that no element locates:
+    /// [`crate::Error::Analysis`] naming this model.
+    pub fn analysis_error(&self, message: String) -> crate::Error {
+        crate::Error::Analysis {
+            model: self.name.clone(),
+            message,
         }
     }
 
@@ -241,7 +250,7 @@ impl BondGraph {
     pub fn error_at_name(&self, names: &[String], message: String) -> crate::Error {
         match names.iter().find_map(|n| self.node(n)) {
             Some(n) => self.error_at(n, message),
-            None => crate::Error::Other(message),
+            None => self.analysis_error(message),
         }
     }
 

@@ -193,7 +193,7 @@ impl CalibrationRun {
             })
             .collect();
         let mut v = serde_json::to_value(&self.calibration)
-            .map_err(|e| crate::Error::Other(e.to_string()))?;
+            .map_err(|e| crate::Error::json("calibration.json", e))?;
         v["detection"] = serde_json::json!({
             "runs": self.tuned.runs,
             "seed": self.tuned.seed,
@@ -218,7 +218,7 @@ pub fn calibrate_file(
 ) -> Result<CalibrationRun> {
     use crate::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
     use crate::Error;
-    let runs_error = |m: String| match runs_flag {
+    let runs_error = |m: crate::Invalid| match runs_flag {
         Some(flag) => Error::usage(format!("{flag} {}: {m}", spec.runs)),
         None => Error::Input {
             path: source.to_path_buf(),
@@ -242,11 +242,14 @@ pub fn calibrate_file(
     let cal = match calibrate(spec, backend, target, confidence)? {
         Ok(c) => c,
         Err(needed) => {
-            return Err(runs_error(format!(
-                "too few runs: even no false alarm in {} runs has a {} % upper bound above {}; at least {needed} runs are needed",
-                spec.runs,
-                confidence * 100.0,
-                target
+            return Err(runs_error(crate::Invalid::new(
+                "runs",
+                format!(
+                    "too few runs: even no false alarm in {} runs has a {} % upper bound above {}; at least {needed} runs are needed",
+                    spec.runs,
+                    confidence * 100.0,
+                    target
+                ),
             )))
         }
     };

@@ -13,7 +13,8 @@ use super::rows::{concatenate, faults_columns, parse_point_runs, runs_columns, F
 use super::runner::{shard_range, CampaignResult};
 use super::spec::CampaignSpec;
 use super::summary::Aggregator;
-use crate::report::OutputDir;
+use crate::store::manifest::{self, MANIFEST};
+use crate::store::OutputDir;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -61,76 +62,23 @@ pub fn manifest_format(manifest: &serde_json::Value) -> Option<Format> {
 /// reads are listed. Returns the manifest. A missing manifest, a missing or
 /// changed file is a usage error naming the folder and the file.
 pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
-    use crate::report::campaign::{file_digest, MANIFEST};
-    let p = dir.join(MANIFEST);
-    let text = match std::fs::read_to_string(&p) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Err(bad(format!(
-                "{}: no {MANIFEST}: not a complete campaign output (interrupted, or written by a version without manifests)",
-                dir.display()
-            )))
-        }
-        Err(e) => return Err(bad(format!("{}: {e}", p.display()))),
-    };
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Input {
-        path: p.clone(),
-        line: e.line(),
-        column: e.column(),
-        message: e.to_string(),
-    })?;
-    let Some(files) = v["files"].as_object() else {
-        return Err(bad(format!("{}: {MANIFEST} has no 'files'", dir.display())));
-    };
-    for name in MERGED_INPUTS {
-        if !files.contains_key(name) {
-            return Err(bad(format!(
-                "{}: {MANIFEST} does not list {name}",
-                dir.display()
-            )));
-        }
-    }
-    if manifest_format(&v).is_none() {
-        return Err(bad(format!(
-            "{}: {MANIFEST} lists neither runs.csv and faults.csv nor runs.parquet and faults.parquet",
-            dir.display()
-        )));
-    }
-    for (name, want) in files {
-        let plain = Path::new(name)
-            .file_name()
-            .is_some_and(|n| n == name.as_str());
-        let (Some(sha), Some(bytes)) = (want["sha256"].as_str(), want["bytes"].as_u64()) else {
-            return Err(bad(format!(
-                "{}: {MANIFEST}: entry {name} has no valid 'sha256' and 'bytes'",
-                dir.display()
-            )));
-        };
-        if !plain || name == MANIFEST {
-            return Err(bad(format!(
-                "{}: {MANIFEST}: '{name}' is not a file of this folder",
-                dir.display()
-            )));
-        }
-        let fp = dir.join(name);
-        let (got, size) = match file_digest(&fp) {
-            Ok(d) => d,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+    manifest::verify(dir, |v, files| {
+        for name in MERGED_INPUTS {
+            if !files.contains_key(name) {
                 return Err(bad(format!(
-                    "{}: {name} is listed in {MANIFEST} but missing",
+                    "{}: {MANIFEST} does not list {name}",
                     dir.display()
-                )))
+                )));
             }
-            Err(e) => return Err(bad(format!("{}: {e}", fp.display()))),
-        };
-        if size != bytes || got != sha {
+        }
+        if manifest_format(v).is_none() {
             return Err(bad(format!(
-                "{}: {name} does not match {MANIFEST} ({size} bytes, SHA-256 {got}; the manifest says {bytes} bytes, {sha}): it changed after it was written",
+                "{}: {MANIFEST} lists neither runs.csv and faults.csv nor runs.parquet and faults.parquet",
                 dir.display()
             )));
         }
-    }
-    Ok(v)
+        Ok(())
+    })
 }
 
 /// Reads a shard folder's `summary.json`, after verifying the folder
@@ -309,7 +257,7 @@ pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
             d.display()
         )));
     }
-    crate::report::check_out_free(out)
+    crate::store::check_out_free(out)
 }
 
 /// The format a merge writes by default: that of its shards (the union of

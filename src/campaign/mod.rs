@@ -4,6 +4,7 @@
 //! statistics ([`stats`], [`summary`]) and the chunked driver ([`runner`]).
 
 pub mod calibrate;
+pub mod columns;
 pub mod detectability;
 pub mod estimate;
 pub mod merge;

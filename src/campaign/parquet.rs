@@ -11,8 +11,8 @@
 //! shorter), whatever the parts (chunks, shards) the rows come from, so that
 //! a file's bytes do not depend on the chunk size or the sharding.
 
-use super::rows::{ColType, Column};
-use crate::report::{csv_number, OutputDir};
+use super::columns::{ColType, Column};
+use crate::store::{csv_number, OutputDir};
 use crate::{Error, Result};
 use parquet::basic::{Compression, IntType, LogicalType, Repetition, Type as Physical};
 use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int32Type, Int64Type};
@@ -29,7 +29,10 @@ use std::sync::Arc;
 pub const GROUP_ROWS: usize = 1 << 16;
 
 fn pq_err(what: &Path, e: parquet::errors::ParquetError) -> Error {
-    Error::Other(format!("{}: Parquet: {e}", what.display()))
+    Error::Parquet {
+        path: what.to_path_buf(),
+        source: e,
+    }
 }
 
 fn bad(path: &Path, e: impl std::fmt::Display) -> Error {
@@ -285,8 +288,7 @@ pub(crate) fn write(
         .set_key_value_metadata(Some(metadata(identity, cols)))
         .set_created_by(format!("platoon {}", env!("CARGO_PKG_VERSION")))
         .build();
-    let f =
-        std::fs::File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
+    let f = out.create_file(name)?;
     let w = std::io::BufWriter::with_capacity(1 << 20, f);
     let mut fw = SerializedFileWriter::new(
         w,
@@ -318,7 +320,7 @@ pub(crate) fn write(
     let w = fw.into_inner().map_err(|e| pq_err(&p, e))?;
     let f = w
         .into_inner()
-        .map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        .map_err(|e| Error::io(name, e.into_error()))?;
     f.sync_all().map_err(|e| Error::io(name, e))
 }
 

@@ -18,7 +18,7 @@ use crate::engine::{LaneMetrics, RunDraw};
 use crate::fdi::Thresholds;
 use crate::mission::MissionCriteria;
 use crate::reconfig::{Policy, ReconfigurationPolicy};
-use crate::report::csv_number;
+use crate::store::csv_number;
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;

@@ -3,62 +3,20 @@
 //! pair of them back (a chunk's, to resume, or a shard's, to merge) with
 //! order and completeness checked. Nothing else knows a column's position.
 
+use super::columns::{col, names};
+pub use super::columns::{ColType, Column};
 use super::metrics::{case_labels, parse_twin_failure, twin_failure_labels, RunMetrics};
 use crate::engine::RunDraw;
 use crate::faults::{Component, Fault, Profile, SensorMode};
 use crate::mission::Outcome;
 use crate::reconfig::{Policy, ReconfigurationPolicy};
-use crate::report::{csv_number, OutputDir};
+use crate::store::{csv_number, OutputDir};
 use crate::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 fn bad(msg: String) -> Error {
     Error::Usage(msg)
-}
-
-/// A column's type in `runs.parquet` / `faults.parquet`: what its CSV
-/// cell's text is parsed into (and formatted back from, to the same text).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ColType {
-    /// UINT_64 (INT64): a decimal integer.
-    U64,
-    /// UINT_32 (INT32): a decimal integer.
-    U32,
-    /// BOOLEAN: `1` or `0`.
-    Bool,
-    /// DOUBLE, the value the (shortest round-trip) text denotes; an empty
-    /// cell is null.
-    F64,
-    /// UTF8 (STRING logical type), dictionary-encoded; an empty cell is null.
-    Str,
-    /// LIST of DOUBLE from `;`-joined entries, an empty entry a null
-    /// element; the column named gives the list's length (an empty cell is
-    /// one null element when it says 1, no element when it says 0).
-    F64List { len: &'static str },
-}
-
-/// One column of `runs.csv` / `faults.csv` (and of their Parquet files):
-/// its name, its Parquet type and its unit (docs/interface.md).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Column {
-    pub name: &'static str,
-    pub ty: ColType,
-    pub unit: &'static str,
-}
-
-const fn col(name: &'static str, ty: ColType, unit: &'static str) -> Column {
-    Column { name, ty, unit }
-}
-
-const fn names<const N: usize>(cols: [Column; N]) -> [&'static str; N] {
-    let mut out = [""; N];
-    let mut i = 0;
-    while i < N {
-        out[i] = cols[i].name;
-        i += 1;
-    }
-    out
 }
 
 /// The columns of `runs.csv` and `runs.parquet`: one row per (run, policy).
@@ -258,7 +216,7 @@ pub fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
 }
 
 fn csv_err(e: csv::Error) -> Error {
-    Error::Other(format!("writing CSV: {e}"))
+    Error::csv("writing CSV", e)
 }
 
 /// A CSV file's bytes: `header`, then `records` of its width.
@@ -488,8 +446,7 @@ pub(crate) fn csv_records(
     for r in records {
         w.write_record(r).map_err(csv_err)?;
     }
-    w.into_inner()
-        .map_err(|e| Error::Other(format!("CSV: {e}")))
+    w.into_inner().map_err(|e| Error::io("CSV", e.into_error()))
 }
 
 /// Parses the rows of runs `range` from a `runs.csv` / `faults.csv` pair
@@ -607,15 +564,15 @@ pub(crate) fn concatenate(
     header: &[&str],
     parts: &[PathBuf],
 ) -> Result<()> {
-    let p = out.path(name);
-    let f =
-        std::fs::File::create(&p).map_err(|e| Error::io(format!("creating {}", p.display()), e))?;
+    let f = out.create_file(name)?;
     let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
     let mut h = csv::Writer::from_writer(Vec::new());
-    h.write_record(header)
-        .map_err(|e| Error::Other(e.to_string()))?;
-    w.write_all(&h.into_inner().map_err(|e| Error::Other(e.to_string()))?)
-        .map_err(|e| Error::io(name, e))?;
+    h.write_record(header).map_err(|e| Error::csv(name, e))?;
+    w.write_all(
+        &h.into_inner()
+            .map_err(|e| Error::io(name, e.into_error()))?,
+    )
+    .map_err(|e| Error::io(name, e))?;
     for part in parts {
         if part.extension().is_some_and(|e| e == "parquet") {
             // a Parquet shard's rows, written as the CSV writes them
@@ -636,7 +593,7 @@ pub(crate) fn concatenate(
     }
     let f = w
         .into_inner()
-        .map_err(|e| Error::Other(format!("{name}: {e}")))?;
+        .map_err(|e| Error::io(name, e.into_error()))?;
     f.sync_all().map_err(|e| Error::io(name, e))
 }
 

@@ -13,7 +13,7 @@ use super::spec::CampaignSpec;
 use super::summary::{Aggregator, PolicySummary};
 use crate::engine::{Backend, BatchConfig, Lane, LaneSettings, RunDraw};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
-use crate::report::OutputDir;
+use crate::store::OutputDir;
 use crate::{Error, Result};
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -147,7 +147,7 @@ pub fn check_resumable(spec: &CampaignSpec, out: &OutputDir) -> Result<()> {
         .map_err(|e| Error::io(format!("reading {}", staging.display()), e))?
     {
         let e = e.map_err(|e| Error::io(format!("reading {}", staging.display()), e))?;
-        if e.file_name() != crate::report::LOCK_FILE {
+        if e.file_name() != crate::store::LOCK_FILE {
             names.push(e.file_name());
         }
     }
@@ -247,13 +247,12 @@ pub fn run_campaign(
             )));
         }
     } else {
-        let chunks = out.path("chunks");
-        if chunks.exists() {
-            std::fs::remove_dir_all(&chunks).map_err(|e| Error::io("clearing chunks", e))?;
+        if out.path("chunks").exists() {
+            out.remove_dir("chunks", "clearing chunks")?;
         }
         out.write_durable("progress.json", state.to_string().as_bytes())?;
     }
-    std::fs::create_dir_all(out.path("chunks")).map_err(|e| Error::io("creating chunks", e))?;
+    out.make_dir("chunks", "chunks")?;
     let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
     // the threshold ROC (a plain campaign's: the spec refuses it with a sweep)
     let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(spec, r));
@@ -391,8 +390,8 @@ pub fn run_campaign(
     if roc_agg.is_some() {
         rows::concatenate(out, ROC_RUNS_FILE, &ROC_RUNS_COLUMNS, &roc_parts)?;
     }
-    std::fs::remove_dir_all(out.path("chunks")).map_err(|e| Error::io("removing chunks", e))?;
-    std::fs::remove_file(&state_path).map_err(|e| Error::io("removing progress.json", e))?;
+    out.remove_dir("chunks", "removing chunks")?;
+    out.remove_file("progress.json", "removing progress.json")?;
     let mut points: Vec<Vec<(Policy, PolicySummary)>> =
         aggs.into_iter().map(Aggregator::finish).collect();
     let policies = points[0].clone();

@@ -87,20 +87,23 @@ pub const MAX_ROC_LEVELS: usize = crate::sim::platoon_sim::MAX_ROC_LEVELS - 1;
 impl RocSpec {
     /// The grid of `levels` (2 to [`MAX_ROC_LEVELS`]) scales from `from` to
     /// `to` (`0 < from < to`, finite); an error says what is wrong.
-    pub fn new(levels: usize, from: f64, to: f64) -> std::result::Result<RocSpec, String> {
+    pub fn new(levels: usize, from: f64, to: f64) -> std::result::Result<RocSpec, crate::Invalid> {
         if !(2..=MAX_ROC_LEVELS).contains(&levels) {
-            return Err(format!(
-                "fdi.roc.levels must be 2 to {MAX_ROC_LEVELS}, got {levels}"
+            return Err(crate::Invalid::new(
+                "fdi.roc.levels",
+                format!("fdi.roc.levels must be 2 to {MAX_ROC_LEVELS}, got {levels}"),
             ));
         }
         if !(from.is_finite() && from > 0.0) {
-            return Err(format!(
-                "fdi.roc.from must be a positive finite scale, got {from}"
+            return Err(crate::Invalid::new(
+                "fdi.roc.from",
+                format!("fdi.roc.from must be a positive finite scale, got {from}"),
             ));
         }
         if !(to.is_finite() && to > from) {
-            return Err(format!(
-                "fdi.roc.to must be a finite scale above fdi.roc.from ({from}), got {to}"
+            return Err(crate::Invalid::new(
+                "fdi.roc.to",
+                format!("fdi.roc.to must be a finite scale above fdi.roc.from ({from}), got {to}"),
             ));
         }
         let ratio = to / from;
@@ -123,8 +126,11 @@ impl RocSpec {
         if scales.windows(2).any(|w| w[0] >= w[1])
             || scales.iter().any(|s| !(s.is_finite() && *s > 0.0))
         {
-            return Err(format!(
+            return Err(crate::Invalid::new(
+                "fdi.roc",
+                format!(
                 "fdi.roc: from {from} and to {to} are too close for {levels} distinct levels in f32"
+            ),
             ));
         }
         Ok(RocSpec {
@@ -340,7 +346,7 @@ pub struct CampaignSpec {
     pub lateral: Option<crate::model::platoon::LateralControl>,
     /// `[sweep]`: the points; `None` for a plain campaign (the fields
     /// above are then the file's without its `[sweep]`).
-    pub sweep: Option<super::sweep::Sweep>,
+    pub sweep: Option<CampaignSweep>,
 }
 
 /// Most runs one process (one shard, or an unsharded campaign) takes on
@@ -352,14 +358,10 @@ pub const MAX_RUNS_PER_PROCESS: u64 = 10_000_000;
 /// (BENCHMARKS.md), so a rough figure, not a promise.
 pub const ASSUMED_PLATOON_STEPS_PER_S: f64 = 1e7;
 
-/// 1-based (line, column) of byte offset `at` in `text`.
-pub fn line_col(text: &str, at: usize) -> (usize, usize) {
-    let at = at.min(text.len());
-    let before = &text[..at];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rfind('\n').map(|p| at - p).unwrap_or(at + 1);
-    (line, col)
-}
+pub use crate::error::line_col;
+
+/// A campaign's `[sweep]`: its keys and points, each point a campaign.
+pub type CampaignSweep = super::sweep::Sweep<CampaignSpec>;
 
 struct Ctx<'a> {
     path: &'a Path,
@@ -387,7 +389,7 @@ fn merge_table<T: serde::de::DeserializeOwned + serde::Serialize>(
     let Some(over) = over else {
         return Ok(serde_json::from_value(serde_json::to_value(base).expect("ser")).expect("de"));
     };
-    let mut b = toml::Value::try_from(base).map_err(|e| Error::Other(e.to_string()))?;
+    let mut b = toml::Value::try_from(base).map_err(|e| Error::toml("the default campaign", e))?;
     fn merge(dst: &mut toml::Value, src: &toml::Value) {
         match (dst, src) {
             (toml::Value::Table(d), toml::Value::Table(s)) => {
@@ -481,7 +483,7 @@ impl CampaignSpec {
             ctx.err(span, e.message().to_string())
         })?;
         let h = &raw.campaign;
-        crate::report::check_output_name(h.name.get_ref())
+        crate::store::check_output_name(h.name.get_ref())
             .map_err(|m| ctx.err(h.name.span(), format!("name: {m}")))?;
         if *h.runs.get_ref() <= 0 {
             return Err(ctx.err(
@@ -676,7 +678,7 @@ impl CampaignSpec {
                      (run the ROC as a campaign of its own, or sweep fdi.r1/fdi.r2)",
                 ));
             }
-            spec.sweep = Some(super::sweep::expand(path, text, sw)?);
+            spec.sweep = Some(super::sweep::expand(path, text, sw, CampaignSpec::parse)?);
         }
         Ok(spec)
     }
@@ -713,7 +715,11 @@ impl CampaignSpec {
     /// Refuses work that one process should not take on: more than
     /// [`MAX_RUNS_PER_PROCESS`] runs (`runs_here`, this process's slice)
     /// unless `allow_huge`. The message says what the work would take.
-    pub fn check_work(&self, runs_here: u64, allow_huge: bool) -> std::result::Result<(), String> {
+    pub fn check_work(
+        &self,
+        runs_here: u64,
+        allow_huge: bool,
+    ) -> std::result::Result<(), crate::Invalid> {
         // a sweep's points each run every run: the limit is on run-points
         let points = self.point_count() as u64;
         if allow_huge || runs_here.saturating_mul(points) <= MAX_RUNS_PER_PROCESS {
@@ -737,7 +743,7 @@ impl CampaignSpec {
         } else {
             (format!("{runs_here} runs"), String::new())
         };
-        Err(format!(
+        let message = format!(
             "{what} in one process is above the limit of {MAX_RUNS_PER_PROCESS} runs: \
              {runs_here} runs x {lanes} lanes ({} policies and the fault-free reference{per}) x \
              {steps} steps = {work:.3e} platoon-steps, about {} at {:.0e} platoon-steps/s; \
@@ -749,7 +755,8 @@ impl CampaignSpec {
                 format!("{hours:.1} hours")
             },
             ASSUMED_PLATOON_STEPS_PER_S
-        ))
+        );
+        Err(crate::Invalid::new("runs", message))
     }
 
     /// The shadow diagnosers' threshold scales (empty without `[fdi] roc`).
@@ -835,12 +842,11 @@ fn roc_spec(ctx: &Ctx, raw: &Spanned<RawRoc>) -> Result<RocSpec> {
         ));
     }
     RocSpec::new(levels as usize, from, to).map_err(|m| {
-        let at = if m.starts_with("fdi.roc.from") {
-            r.from.as_ref().map(|x| x.span())
-        } else {
-            r.to.as_ref().map(|x| x.span())
+        let at = match m.key.as_str() {
+            "fdi.roc.from" => r.from.as_ref().map(|x| x.span()),
+            _ => r.to.as_ref().map(|x| x.span()),
         };
-        ctx.err(span(at), m)
+        ctx.err(span(at), m.message)
     })
 }
 

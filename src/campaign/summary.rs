@@ -302,6 +302,46 @@ pub struct PolicySummary {
     pub twins: TwinSummary,
 }
 
+impl PolicySummary {
+    /// The share of the runs with outcome `o` (a key of `outcomes`), with
+    /// its 95 % Wilson interval.
+    pub fn outcome_share(&self, o: &str) -> Proportion {
+        wilson(self.outcomes.get(o).copied().unwrap_or(0), self.runs, Z95)
+    }
+
+    /// The share of the fault-free twins that failed or diverged, with its
+    /// 95 % Wilson interval.
+    pub fn twin_failure(&self) -> Proportion {
+        wilson(
+            self.twins.failed + self.twins.diverged,
+            self.twins.runs,
+            Z95,
+        )
+    }
+
+    /// The mean progress ratio of the valid runs and its 95 % normal
+    /// interval: `(low, mean, high)` (the mean alone below two runs).
+    pub fn progress_mean_ci(&self) -> (f64, f64, f64) {
+        let w = self.progress_sample.weighted();
+        let n: u64 = w
+            .iter()
+            .filter(|(x, _)| x.is_finite())
+            .map(|(_, c)| c)
+            .sum();
+        let mean = self.progress_ratio.mean;
+        if n < 2 {
+            return (mean, mean, mean);
+        }
+        let ss: f64 = w
+            .iter()
+            .filter(|(x, _)| x.is_finite())
+            .map(|(x, c)| (x - mean).powi(2) * *c as f64)
+            .sum();
+        let half = Z95 * (ss / (n - 1) as f64).sqrt() / (n as f64).sqrt();
+        (mean - half, mean, mean + half)
+    }
+}
+
 fn detection(injected: u64, detected: u64, delays: &Sample) -> Detection {
     let p = wilson(detected, injected, Z95);
     let d = delays.distribution();

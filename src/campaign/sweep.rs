@@ -3,12 +3,12 @@
 //!
 //! Each point is the campaign file with the point's values written into
 //! its tables, validated by the very parser of a plain file
-//! ([`CampaignSpec::parse`]); an error of a point is located at the
+//! (`CampaignSpec::parse`); an error of a point is located at the
 //! `[sweep]` value list that produced it. Every point runs the same run
 //! indices with the campaign's seed ([`super::sampling::draw_run`] of the
 //! point's spec), so differences between points are paired.
 
-use super::spec::{line_col, CampaignSpec};
+use crate::error::line_col;
 use crate::faults::Component;
 use crate::{Error, Result};
 use std::collections::BTreeMap;
@@ -62,28 +62,31 @@ pub struct SweepKey {
 
 /// One point: a value per key (in key order) and the campaign it makes.
 #[derive(Debug, Clone)]
-pub struct SweepPoint {
+pub struct SweepPoint<S> {
     pub values: Vec<toml::Value>,
-    /// The point's campaign; its identity (name, file, SHA-256, runs, seed)
-    /// is the sweep file's: use [`CampaignSpec::point_specs`].
-    pub spec: CampaignSpec,
+    /// The point's campaign (a `CampaignSpec`); its identity (name, file,
+    /// SHA-256, runs, seed) is the sweep file's: use
+    /// `CampaignSpec::point_specs`.
+    pub spec: S,
 }
 
-/// A validated `[sweep]`.
+/// A validated `[sweep]` whose points are campaigns of type `S` (a
+/// `CampaignSpec`: [`super::spec::CampaignSweep`]; generic so that this
+/// file does not depend on the parser that calls it).
 #[derive(Debug, Clone)]
-pub struct Sweep {
+pub struct Sweep<S> {
     pub mode: SweepMode,
     pub keys: Vec<SweepKey>,
     /// How many values each key's list has.
     pub lengths: Vec<usize>,
-    pub points: Vec<SweepPoint>,
+    pub points: Vec<SweepPoint<S>>,
 }
 
 /// A value as text: a number as `csv_number` writes it, a pair as `[lo, hi]`.
 pub fn value_text(v: &toml::Value) -> String {
     match v {
         toml::Value::Integer(i) => i.to_string(),
-        toml::Value::Float(x) => crate::report::csv_number(*x),
+        toml::Value::Float(x) => crate::store::csv_number(*x),
         toml::Value::Array(a) => format!(
             "[{}]",
             a.iter().map(value_text).collect::<Vec<_>>().join(", ")
@@ -102,7 +105,7 @@ pub fn value_json(v: &toml::Value) -> serde_json::Value {
     }
 }
 
-impl Sweep {
+impl<S> Sweep<S> {
     /// `points.csv`'s header: `point`, then a column per key (a pair key
     /// as two, `key.lo` and `key.hi`).
     pub fn columns(&self) -> Vec<String> {
@@ -164,7 +167,12 @@ impl Sweep {
 }
 
 /// What kind of value `name` takes, or why it cannot be swept.
-pub fn key_kind(name: &str) -> std::result::Result<KeyKind, String> {
+pub fn key_kind(name: &str) -> std::result::Result<KeyKind, crate::Invalid> {
+    kind_of(name).map_err(|m| crate::Invalid::new(name, m))
+}
+
+/// [`key_kind`]'s decision, the message without its key.
+fn kind_of(name: &str) -> std::result::Result<KeyKind, String> {
     use KeyKind::*;
     let parts: Vec<&str> = name.split('.').collect();
     let fixed = |what: &str| Err(format!("'{name}' cannot be swept: {what}"));
@@ -275,8 +283,15 @@ fn set_path(doc: &mut toml::Table, name: &str, value: toml::Value) {
 /// The `[sweep]` table as read (values with their spans).
 pub(crate) type RawSweep = BTreeMap<String, Spanned<toml::Value>>;
 
-/// Validates `raw` (the `[sweep]` table of `text`) and builds its points.
-pub(crate) fn expand(path: &Path, text: &str, raw: &Spanned<RawSweep>) -> Result<Sweep> {
+/// Validates `raw` (the `[sweep]` table of `text`) and builds its points,
+/// each the file's text with the point's values written in, read by
+/// `parse` (the plain campaign parser).
+pub(crate) fn expand<S>(
+    path: &Path,
+    text: &str,
+    raw: &Spanned<RawSweep>,
+    parse: impl Fn(&Path, &str) -> Result<S>,
+) -> Result<Sweep<S>> {
     let err = |at: usize, message: String| {
         let (line, column) = line_col(text, at);
         Error::Input {
@@ -422,13 +437,13 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &Spanned<RawSweep>) -> Result
     }
     let mut doc: toml::Table = toml::from_str(text).map_err(|e| err(0, e.to_string()))?;
     doc.remove("sweep");
-    let build = |values: &[(usize, &toml::Value)]| -> Result<CampaignSpec> {
+    let build = |values: &[(usize, &toml::Value)]| -> Result<S> {
         let mut d = doc.clone();
         for (k, v) in values {
             set_path(&mut d, &keys[*k].name, (*v).clone());
         }
-        let t = toml::to_string(&d).map_err(|e| Error::Other(format!("sweep point: {e}")))?;
-        CampaignSpec::parse(path, &t)
+        let t = toml::to_string(&d).map_err(|e| Error::toml("sweep point", e))?;
+        parse(path, &t)
     };
     let mut points = Vec::with_capacity(combos.len());
     for (p, c) in combos.iter().enumerate() {
@@ -467,6 +482,7 @@ pub(crate) fn expand(path: &Path, text: &str, raw: &Spanned<RawSweep>) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::campaign::spec::CampaignSpec;
 
     const BASE: &str = r#"
 [campaign]

@@ -2,11 +2,13 @@
 
 use super::{BackendChoice, CpuKernelChoice, GpuMappingChoice};
 use platoon::campaign::rows::Format;
-use platoon::campaign::{merge, run_campaign, CampaignSpec, RunOptions};
+use platoon::campaign::{merge, CampaignSpec};
 use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
+use platoon::jobs::{self, CampaignDone, CampaignJob, Names};
 use platoon::reconfig::ReconfigurationPolicy;
-use platoon::report::{self, OutputDir};
+use platoon::report;
+use platoon::store;
 use platoon::Error;
 use std::io::{IsTerminal, Read, Write};
 use std::path::{Path, PathBuf};
@@ -588,7 +590,7 @@ fn calibrate_cmd(a: CalibrateArgs) -> Result<(), Error> {
 fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
     use platoon::campaign::replay;
     if let Some(out) = &a.out {
-        report::check_out_dir(out)?;
+        store::check_out_dir(out)?;
     }
     let plan = replay::plan(&a.dir, a.run, a.policy.as_deref(), a.point)?;
     if let Some(out) = &a.out {
@@ -604,7 +606,7 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
     );
     let r = replay::replay(&plan)?;
     let dir = a.out.clone().unwrap_or_else(|| {
-        report::default_out_dir(&format!(
+        store::default_out_dir(&format!(
             "{}-{}run{}-{}",
             plan.spec.name,
             plan.point.map(|p| format!("point{p}-")).unwrap_or_default(),
@@ -658,26 +660,12 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
 }
 
 fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
-    // validate everything (manifests first) before the output folder exists
-    report::check_out_dir(&a.out)?;
-    merge::check_out(&a.dirs, &a.out)?;
-    let shards = a
-        .dirs
-        .iter()
-        .map(|d| merge::shard_info(d))
-        .collect::<Result<Vec<_>, _>>()?;
-    let shards = merge::check_shards(shards)?;
-    let format = a
-        .format
-        .map(Format::from)
-        .unwrap_or_else(|| merge::default_format(&shards));
-    platoon::campaign::rows::require_format(format)?;
-    let n_shards = shards.len();
-    let fsm = platoon::bondgraph::wheel_fsm()?;
-    let out = OutputDir::create(&a.out)?;
-    let (spec, result) = merge::merge(shards, &out, format)?;
-    report::campaign::write_campaign_reports(&spec, &result, (1, 1), &fsm, &out)?;
-    let dir = out.commit()?;
+    let jobs::Merged {
+        spec,
+        result,
+        dir,
+        shards: n_shards,
+    } = jobs::merge_into(&a.dirs, &a.out, a.format.map(Format::from))?;
     print_warnings(&spec, &result);
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies{}) into {}",
@@ -781,7 +769,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     let started = std::time::Instant::now();
     let loaded = load(&a.input.file)?;
     if let Some(out) = &a.out {
-        report::check_out_dir(out)?;
+        store::check_out_dir(out)?;
     }
     let format = Format::from(a.format);
     platoon::campaign::rows::require_format(format)?;
@@ -801,25 +789,24 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
         platoon::campaign::estimate::steps_per_lane(&spec),
         started.elapsed().as_secs_f64()
     );
-    let backend = open_backend(&a.engine)?;
-    // the report's structural prediction, from the shipped wheel model
-    let fsm = platoon::bondgraph::wheel_fsm()?;
     let dir = a
         .out
         .clone()
-        .unwrap_or_else(|| report::default_out_dir(&spec.name));
-    info!(
-        "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
-        spec.name,
-        range.start,
-        range.end,
-        spec.runs,
-        spec.policies.len(),
-        spec.duration,
-        spec.dt,
-        backend.kind(),
-        backend.adapter()
-    );
+        .unwrap_or_else(|| store::default_out_dir(&spec.name));
+    let job = CampaignJob {
+        spec: &spec,
+        campaign_toml: &bytes,
+        out: &dir,
+        resume: a.resume,
+        shard,
+        chunk_runs: a.chunk,
+        format,
+        names: Names::CLI,
+    };
+    // every check that needs no backend, before the adapter is probed
+    if let Some(dir) = jobs::check_campaign(&job)? {
+        return already_complete(&spec, &dir, a.json);
+    }
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();
@@ -831,89 +818,31 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
             info!("\ninterrupt: stopping after the current chunk; no result file will be written");
         });
     }
-    if a.resume && dir.exists() {
-        // a requeued task whose shard finished already: check it is this one
-        // (its manifest verified); any other existing folder is refused
-        let info = platoon::campaign::merge::shard_info(&dir).map_err(|e| {
-            Error::usage(format!(
-                "--resume: --out {} exists and is not a finished result of this campaign ({e}); nothing was written",
-                dir.display()
-            ))
-        })?;
-        let want = shard.unwrap_or((1, 1));
-        if info.sha256 != spec.sha256
-            || info.seed != spec.seed
-            || (info.k, info.n) != want
-            || info.campaign_runs != spec.runs
-        {
-            return Err(Error::usage(format!(
-                "--resume: {} holds a finished result of another campaign, seed, run count or shard",
-                dir.display()
-            )));
-        }
-        if info.format != format {
-            return Err(Error::usage(format!(
-                "--format {}: {} holds a finished result written with --format {}; nothing was written",
-                format.name(),
-                dir.display(),
-                info.format.name()
-            )));
-        }
-        let done = format!(
-            "campaign {}: {} is already complete; nothing to resume",
-            spec.name,
-            dir.display()
-        );
-        if a.json {
-            info!("{done}");
-            return print_summary_json(&dir);
-        }
-        println!("{done}");
-        return Ok(());
-    }
-    if dir.exists() && !a.resume {
-        return Err(Error::usage(format!(
-            "--out {}: the folder exists already",
-            dir.display()
-        )));
-    }
-    if a.resume {
-        platoon::campaign::runner::check_resume_format(&OutputDir::staging_of(&dir)?, format)?;
-    }
-    let out = OutputDir::resumable(&dir, a.resume)?;
-    if a.resume {
-        platoon::campaign::runner::check_resumable(&spec, &out)?;
-    }
-    // the bytes that were checked, not the file read again: the stored copy
-    // is the campaign that ran (and the only copy of one read from stdin)
-    out.write("campaign.toml", &bytes)?;
-    detail!("staging in {}", out.staging().display());
-    let opts = RunOptions {
-        shard,
-        chunk_runs: a.chunk,
-        resume: a.resume,
-        format,
-    };
     let total = range.end - range.start;
-    let mut progress = Progress::new(total, out.staging().join("chunks"));
-    let result = run_campaign(
-        &spec,
-        backend.as_ref(),
-        &opts,
-        &out,
-        &cancel,
-        &mut |d, t, r| progress.update(d, t, r),
-    )?;
-    progress.finish();
-    let t_reports = std::time::Instant::now();
-    let shard_id = shard.unwrap_or((1, 1));
-    report::campaign::write_campaign_reports(&spec, &result, shard_id, &fsm, &out)?;
-    let dir = out.commit()?;
+    let mut progress = RunProgress {
+        spec: &spec,
+        range: range.clone(),
+        bar: None,
+        total,
+    };
+    let done = jobs::run_campaign_into(&job, || open_backend(&a.engine), &cancel, &mut progress)?;
+    let (dir, result, report_seconds) = match done {
+        CampaignDone::Complete(dir) => return already_complete(&spec, &dir, a.json),
+        CampaignDone::Ran {
+            dir,
+            result,
+            report_seconds,
+        } => (dir, result, report_seconds),
+    };
+    if let Some(p) = progress.bar.as_mut() {
+        p.finish();
+    }
+    let fsm = platoon::bondgraph::wheel_fsm()?;
     print_warnings(&spec, &result);
     detail!(
         "timing: {:.3} s running, {:.3} s for the reports, {:.3} s in all",
         result.seconds,
-        t_reports.elapsed().as_secs_f64(),
+        report_seconds,
         started.elapsed().as_secs_f64()
     );
     if a.json {
@@ -1022,6 +951,56 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     }
     println!("  results in {}", dir.display());
     Ok(())
+}
+
+/// A `--resume` whose folder holds this campaign's finished result.
+fn already_complete(spec: &CampaignSpec, dir: &Path, json: bool) -> Result<(), Error> {
+    let done = format!(
+        "campaign {}: {} is already complete; nothing to resume",
+        spec.name,
+        dir.display()
+    );
+    if json {
+        info!("{done}");
+        return print_summary_json(dir);
+    }
+    println!("{done}");
+    Ok(())
+}
+
+/// What `campaign run` shows while the job runs: the start banner once the
+/// backend is open, then the progress bar or lines.
+struct RunProgress<'a> {
+    spec: &'a CampaignSpec,
+    range: std::ops::Range<u64>,
+    bar: Option<Progress>,
+    total: u64,
+}
+
+impl jobs::Progress for RunProgress<'_> {
+    fn started(&mut self, backend: &dyn Backend, staging: &Path) {
+        let spec = self.spec;
+        info!(
+            "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
+            spec.name,
+            self.range.start,
+            self.range.end,
+            spec.runs,
+            spec.policies.len(),
+            spec.duration,
+            spec.dt,
+            backend.kind(),
+            backend.adapter()
+        );
+        detail!("staging in {}", staging.display());
+        self.bar = Some(Progress::new(self.total, staging.join("chunks")));
+    }
+
+    fn chunk(&mut self, done: u64, total: u64, resumed: u64) {
+        if let Some(p) = self.bar.as_mut() {
+            p.update(done, total, resumed);
+        }
+    }
 }
 
 /// `--json`: the committed folder's summary.json, byte for byte, on stdout.

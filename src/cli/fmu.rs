@@ -142,7 +142,7 @@ fn export(a: ExportArgs) -> Result<(), Error> {
         ))
     })?;
     let zip = report::fmu::zip_stored(&fmu_files(&cfg, lib))?;
-    report::fmu::write_file_durable(&a.out, &zip)?;
+    platoon::store::write_file_durable(&a.out, &zip)?;
     info!(
         "FMU of {} vehicles (policy {}) from {}",
         cfg.vehicles,

@@ -1,7 +1,7 @@
 //! `platoon scenario NAME`.
 
 use platoon::sim::{run_scenario, ScenarioName, ScenarioResult, ScenarioSpec};
-use platoon::{report, Error};
+use platoon::{report, store, Error};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -69,7 +69,7 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
     }
     spec.validate()?;
     if let Some(out) = &a.out {
-        report::check_out_dir(out)?;
+        store::check_out_dir(out)?;
     }
     info!(
         "scenario {}: {} vehicles, {} s, dt {} s, {}{}",
@@ -81,7 +81,7 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
         if a.lane_keeping { ", lane keeping" } else { "" }
     );
     if let Some(dir) = &a.out {
-        report::check_out_free(dir)?;
+        store::check_out_free(dir)?;
     }
     if a.realtime {
         if a.precision != super::PrecisionChoice::F64 {
@@ -116,9 +116,7 @@ pub fn run(a: ScenarioArgs) -> Result<(), Error> {
     };
     detail!("timing: {:.3} s simulating", t.elapsed().as_secs_f64());
     let t = std::time::Instant::now();
-    let dir = a
-        .out
-        .unwrap_or_else(|| report::default_out_dir(name.name()));
+    let dir = a.out.unwrap_or_else(|| store::default_out_dir(name.name()));
     let dir = report::scenario::write_scenario(&result, &dir, !a.no_plots)?;
     detail!(
         "timing: {:.3} s writing {}",

@@ -126,7 +126,7 @@ impl CpuBackend {
             .num_threads(threads.map_or(0, |t| t.max(1)))
             .stack_size(KERNEL_STACK_BYTES)
             .build()
-            .map_err(|e| crate::Error::Other(format!("thread pool: {e}")))?;
+            .map_err(crate::Error::ThreadPool)?;
         Ok(CpuBackend { pool, kernel })
     }
 

@@ -1,11 +1,12 @@
 //! `campaign run` outputs besides the streamed CSVs: `summary.json`,
 //! `summary.csv`, SVG plots and a self-contained `report.html`.
 
-use super::{csv_number, OutputDir};
+use super::html_escape;
 use crate::bondgraph::FaultSignatureMatrix;
 use crate::campaign::summary::{Detection, PolicySummary};
 use crate::campaign::{CampaignResult, CampaignSpec};
 use crate::reconfig::ReconfigurationPolicy;
+use crate::store::{csv_number, manifest, OutputDir};
 use crate::{Error, Result};
 use plotters::prelude::*;
 use serde_json::{json, Value};
@@ -139,15 +140,15 @@ fn add_detectability(v: &mut Value, d: &crate::campaign::detectability::Detectab
 
 /// `points.csv` of a sweep: `point`, then a column per swept key (a
 /// `[lo, hi]` key as `key.lo` and `key.hi`).
-pub fn points_csv(sweep: &crate::campaign::sweep::Sweep) -> Result<Vec<u8>> {
+pub fn points_csv(sweep: &crate::campaign::spec::CampaignSweep) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let err = |e: csv::Error| Error::Other(format!("points.csv: {e}"));
+    let err = |e: csv::Error| Error::csv("points.csv", e);
     w.write_record(sweep.columns()).map_err(err)?;
     for p in 0..sweep.points.len() {
         w.write_record(sweep.record(p)).map_err(err)?;
     }
     w.into_inner()
-        .map_err(|e| Error::Other(format!("points.csv: {e}")))
+        .map_err(|e| Error::io("points.csv", e.into_error()))
 }
 
 fn push(
@@ -173,7 +174,7 @@ fn push(
 /// sweep's: `point` first, the rows of every point in point order).
 pub fn summary_csv(r: &CampaignResult) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let err = |e: csv::Error| Error::Other(format!("summary.csv: {e}"));
+    let err = |e: csv::Error| Error::csv("summary.csv", e);
     let header = ["policy", "metric", "estimate", "ci_low", "ci_high", "n"];
     if r.points.is_empty() {
         w.write_record(header).map_err(err)?;
@@ -191,7 +192,7 @@ pub fn summary_csv(r: &CampaignResult) -> Result<Vec<u8>> {
         }
     }
     w.into_inner()
-        .map_err(|e| Error::Other(format!("summary.csv: {e}")))
+        .map_err(|e| Error::io("summary.csv", e.into_error()))
 }
 
 fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[String; 6]> {
@@ -209,8 +210,8 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
             s.success.ci_high,
             valid,
         );
-        for (o, k) in &s.outcomes {
-            let w = crate::campaign::stats::wilson(*k, s.runs, crate::campaign::stats::Z95);
+        for o in s.outcomes.keys() {
+            let w = s.outcome_share(o);
             push(
                 &mut rows,
                 name,
@@ -319,11 +320,7 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
             af.ci_high,
             af.n,
         );
-        let t = crate::campaign::stats::wilson(
-            s.twins.failed + s.twins.diverged,
-            s.twins.runs,
-            crate::campaign::stats::Z95,
-        );
+        let t = s.twin_failure();
         push(
             &mut rows,
             name,
@@ -378,7 +375,7 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
 }
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
-    Error::Other(format!("plot: {e}"))
+    Error::plot("plot", e)
 }
 
 /// One point and interval per category: `(category, low, point, high)`.
@@ -871,23 +868,6 @@ fn fmt(x: f64) -> String {
     }
 }
 
-/// `text` for HTML element content and attribute values: `&`, `<`, `>`,
-/// `"` and `'` replaced by their character references.
-pub fn html_escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for ch in text.chars() {
-        match ch {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&#39;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
 /// The coverage table: one row per injected component, the structural
 /// prediction beside the measured figures. A figure that is the same under
 /// every policy (detection depends on the policy only after a first
@@ -1276,7 +1256,7 @@ pub fn write_campaign_reports(
     let summary = summary_json(spec, r, shard);
     out.write(
         "summary.json",
-        &serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?,
+        &serde_json::to_vec_pretty(&summary).map_err(|e| Error::json("summary.json", e))?,
     )?;
     out.write("summary.csv", &summary_csv(r)?)?;
     if let Some(sw) = &spec.sweep {
@@ -1329,68 +1309,26 @@ pub fn write_campaign_reports(
     Ok(summary)
 }
 
-/// The name of a campaign output folder's manifest.
-pub const MANIFEST: &str = "manifest.json";
-
-/// SHA-256 (lowercase hex) and size in bytes of the file at `path`.
-pub fn file_digest(path: &std::path::Path) -> std::io::Result<(String, u64)> {
-    use sha2::Digest;
-    let mut f = std::fs::File::open(path)?;
-    let mut h = sha2::Sha256::new();
-    let bytes = std::io::copy(&mut f, &mut h)?;
-    Ok((
-        h.finalize().iter().map(|b| format!("{b:02x}")).collect(),
-        bytes,
-    ))
-}
-
 /// Writes `manifest.json`, last: the campaign's identity (campaign file
 /// SHA-256, seed, run count, shard, run range) and the SHA-256 and size of
-/// every other file in the folder, so that `campaign merge` can refuse a
-/// shard whose files changed after they were written.
+/// every other file in the folder ([`crate::store::manifest`]), so that
+/// `campaign merge` can refuse a shard whose files changed after they were
+/// written.
 pub fn write_manifest(
     spec: &CampaignSpec,
     r: &CampaignResult,
     shard: (u64, u64),
     out: &OutputDir,
 ) -> Result<()> {
-    let staging = out.staging();
-    let read_err = |e| Error::io(format!("reading {}", staging.display()), e);
-    let mut names = Vec::new();
-    for e in std::fs::read_dir(staging).map_err(read_err)? {
-        let e = e.map_err(read_err)?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name == MANIFEST || name == super::LOCK_FILE {
-            continue;
-        }
-        if !e.file_type().map_err(read_err)?.is_file() {
-            return Err(Error::Other(format!(
-                "{}: unexpected entry {name} in a campaign output",
-                staging.display()
-            )));
-        }
-        names.push(name);
-    }
-    names.sort();
-    let mut files = serde_json::Map::new();
-    for name in names {
-        let p = out.path(&name);
-        let (sha, bytes) =
-            file_digest(&p).map_err(|e| Error::io(format!("reading {}", p.display()), e))?;
-        files.insert(name, json!({"sha256": sha, "bytes": bytes}));
-    }
-    let manifest = json!({
-        "schema_version": 1,
-        "campaign": spec.name,
-        "campaign_sha256": spec.sha256,
-        "seed": spec.seed,
-        "campaign_runs": spec.runs,
-        "shard": {"k": shard.0, "n": shard.1},
-        "run_range": [r.runs.start, r.runs.end],
-        "files": files,
-    });
-    out.write_durable(
-        MANIFEST,
-        &serde_json::to_vec_pretty(&manifest).map_err(|e| Error::Other(e.to_string()))?,
+    manifest::write(
+        out,
+        json!({
+            "campaign": spec.name,
+            "campaign_sha256": spec.sha256,
+            "seed": spec.seed,
+            "campaign_runs": spec.runs,
+            "shard": {"k": shard.0, "n": shard.1},
+            "run_range": [r.runs.start, r.runs.end],
+        }),
     )
 }

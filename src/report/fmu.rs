@@ -4,9 +4,6 @@
 //! rename) or not at all.
 
 use crate::{Error, Result};
-use std::fs;
-use std::io::Write;
-use std::path::Path;
 
 /// CRC-32 (IEEE 802.3, reflected, as zip uses it).
 pub fn crc32(bytes: &[u8]) -> u32 {
@@ -96,36 +93,6 @@ pub fn zip_stored(files: &[(String, Vec<u8>)]) -> Result<Vec<u8>> {
     out.extend(cd_offset.to_le_bytes());
     out.extend(0u16.to_le_bytes());
     Ok(out)
-}
-
-/// Writes `bytes` to `path` durably: beside it under a temporary name,
-/// fsync, rename; nothing at `path` on failure.
-pub fn write_file_durable(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::usage(format!("--out '{}': expected a file name", path.display())))?;
-    let tmp = path.with_file_name(format!(".{}.tmp", name.to_string_lossy()));
-    let written = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if let Err(e) = written {
-        let _ = fs::remove_file(&tmp);
-        return Err(Error::io(format!("writing {}", path.display()), e));
-    }
-    if let Some(d) = path.parent().and_then(|p| {
-        fs::File::open(if p.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            p
-        })
-        .ok()
-    }) {
-        let _ = d.sync_all();
-    }
-    Ok(())
 }
 
 #[cfg(test)]

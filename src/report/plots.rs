@@ -4,8 +4,8 @@
 //! residuals with thresholds, positions and gaps, speeds, density and flow, and
 //! the leader's trajectory in the road plane.
 
-use super::OutputDir;
 use crate::sim::ScenarioResult;
+use crate::store::OutputDir;
 use crate::{Error, Result};
 use plotters::prelude::*;
 
@@ -86,7 +86,7 @@ pub fn legend_strip<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     items: &[LegendItem],
 ) -> Result<()> {
-    let e = |x: String| Error::Other(format!("plot: {x}"));
+    let e = |x: String| Error::plot("plot", x);
     for (k, it) in items.iter().enumerate() {
         let y = 40 + 20 * k as i32;
         match it.line {
@@ -133,7 +133,7 @@ pub fn render(charts: &[Chart], width: u32, panel_height: u32) -> Result<String>
     {
         let root = SVGBackend::with_string(&mut svg, (width, panel_height * charts.len() as u32))
             .into_drawing_area();
-        let e = |e: String| Error::Other(format!("plot: {e}"));
+        let e = |e: String| Error::plot("plot", e);
         root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
         let panels = root.split_evenly((charts.len(), 1));
         for (chart, panel) in charts.iter().zip(panels.iter()) {

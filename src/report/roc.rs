@@ -1,14 +1,14 @@
 //! The threshold ROC's outputs (`[fdi] roc`): `roc.csv`, `roc.svg` and the
 //! report's "Threshold ROC" section, from [`crate::campaign::roc::Roc`].
 
-use super::campaign::html_escape;
+use super::html_escape;
 use crate::campaign::roc::{Roc, ROC_COLUMNS};
 use crate::campaign::rows::csv_bytes;
 use crate::{Error, Result};
 use plotters::prelude::*;
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
-    Error::Other(format!("plot: {e}"))
+    Error::plot("roc.svg", e)
 }
 
 /// `roc.csv` (columns: [`ROC_COLUMNS`]).

@@ -1,7 +1,8 @@
 //! `scenario` outputs: `timeseries.csv`, `summary.json` and the SVG plots.
 
-use super::{csv_number, plots, OutputDir};
+use super::plots;
 use crate::sim::ScenarioResult;
+use crate::store::{csv_number, OutputDir};
 use crate::{Error, Result};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -9,14 +10,14 @@ use std::path::{Path, PathBuf};
 /// `timeseries.csv` as bytes (columns of docs/interface.md, empty cells for undefined values).
 pub fn timeseries_csv(r: &ScenarioResult) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let err = |e: csv::Error| Error::Other(format!("timeseries.csv: {e}"));
+    let err = |e: csv::Error| Error::csv("timeseries.csv", e);
     w.write_record(&r.timeseries.columns).map_err(err)?;
     for row in &r.timeseries.rows {
         w.write_record(row.iter().map(|&x| csv_number(x)))
             .map_err(err)?;
     }
     w.into_inner()
-        .map_err(|e| Error::Other(format!("timeseries.csv: {e}")))
+        .map_err(|e| Error::io("timeseries.csv", e.into_error()))
 }
 
 /// `summary.json`.
@@ -113,7 +114,8 @@ pub fn write_scenario_with(
     if let Some(obj) = summary.as_object_mut() {
         obj.extend(extra);
     }
-    let summary = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
+    let summary =
+        serde_json::to_vec_pretty(&summary).map_err(|e| Error::json("summary.json", e))?;
     out.write("summary.json", &summary)?;
     if with_plots {
         plots::scenario_plots(r, &out)?;

@@ -8,39 +8,18 @@
 //! three or more keys: the four panels against the point index (points.csv
 //! gives each point's values).
 
-use super::campaign::html_escape;
+use super::html_escape;
 use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
-use crate::campaign::stats::Z95;
+use crate::campaign::spec::CampaignSweep as Sweep;
 use crate::campaign::summary::PolicySummary;
-use crate::campaign::sweep::{Sweep, SweepMode};
+use crate::campaign::sweep::SweepMode;
 use crate::campaign::CampaignResult;
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::{Error, Result};
 use plotters::prelude::*;
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
-    Error::Other(format!("sweep plot: {e}"))
-}
-
-/// Mean progress ratio and its 95 % normal interval.
-pub fn progress_mean_ci(s: &PolicySummary) -> (f64, f64, f64) {
-    let w = s.progress_sample.weighted();
-    let n: u64 = w
-        .iter()
-        .filter(|(x, _)| x.is_finite())
-        .map(|(_, c)| c)
-        .sum();
-    let mean = s.progress_ratio.mean;
-    if n < 2 {
-        return (mean, mean, mean);
-    }
-    let ss: f64 = w
-        .iter()
-        .filter(|(x, _)| x.is_finite())
-        .map(|(x, c)| (x - mean).powi(2) * *c as f64)
-        .sum();
-    let half = Z95 * (ss / (n - 1) as f64).sqrt() / (n as f64).sqrt();
-    (mean - half, mean, mean + half)
+    Error::plot("sweep.svg", e)
 }
 
 /// The four figures of one policy at one point: `(low, estimate, high)`.
@@ -51,7 +30,7 @@ fn figures(s: &PolicySummary) -> [(f64, f64, f64); 4] {
         p(&s.success),
         (d.ci_low, d.rate, d.ci_high),
         p(&s.false_alarm),
-        progress_mean_ci(s),
+        s.progress_mean_ci(),
     ]
 }
 

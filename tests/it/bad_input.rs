@@ -852,7 +852,7 @@ fn onsets_debounce_and_progress_edges() {
 fn output_names_stay_one_folder_under_results() {
     for good in ["a", "bad-input", "quick_2.v1", "A9", &"x".repeat(64)] {
         parse(&set("name", &format!("{good:?}"))).unwrap_or_else(|e| panic!("{good}: {e}"));
-        let dir = platoon::report::default_out_dir(good);
+        let dir = platoon::store::default_out_dir(good);
         assert_eq!(dir.parent(), Some(Path::new("results")), "{good}");
         assert!(dir.file_name().unwrap().to_str().unwrap().starts_with(good));
     }
@@ -875,7 +875,7 @@ fn output_names_stay_one_folder_under_results() {
         let (l, c, m) = refused_at(&text, bad);
         assert_eq!((l, c), (2, 8), "{bad:?}: {m}");
         // and a library caller passing it anyway still stays under results/
-        let dir = platoon::report::default_out_dir(bad);
+        let dir = platoon::store::default_out_dir(bad);
         assert_eq!(dir.parent(), Some(Path::new("results")), "{bad:?}");
         assert_eq!(dir.components().count(), 2, "{bad:?}");
     }
@@ -888,7 +888,7 @@ fn the_run_limit_is_per_process_and_can_be_lifted() {
         assert!(spec.check_work(n, false).is_ok(), "{n}");
     }
     for n in [MAX_RUNS_PER_PROCESS + 1, 1_000_000_000_000, u64::MAX] {
-        let m = spec.check_work(n, false).unwrap_err();
+        let m = spec.check_work(n, false).unwrap_err().message;
         assert!(
             m.contains("platoon-steps") && m.contains("--allow-huge"),
             "{m}"
@@ -896,7 +896,10 @@ fn the_run_limit_is_per_process_and_can_be_lifted() {
         assert!(spec.check_work(n, true).is_ok(), "{n} with --allow-huge");
     }
     // 1e12 runs x 3 lanes x 5000 steps
-    let m = spec.check_work(1_000_000_000_000, false).unwrap_err();
+    let m = spec
+        .check_work(1_000_000_000_000, false)
+        .unwrap_err()
+        .message;
     assert!(m.contains("1.500e16 platoon-steps"), "{m}");
 }
 

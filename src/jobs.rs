@@ -1,0 +1,234 @@
+//! What a command does from end to end, written once for every front end
+//! (the CLI, the Python package): a campaign run into a folder, shards
+//! merged into one. A front end parses its arguments, calls these, and
+//! prints; the messages name its arguments through [`Names`].
+
+use crate::bondgraph::FaultSignatureMatrix;
+use crate::campaign::merge;
+use crate::campaign::rows::{require_format, Format};
+use crate::campaign::runner::{check_resumable, check_resume_format};
+use crate::campaign::{run_campaign, CampaignResult, CampaignSpec, RunOptions};
+use crate::engine::Backend;
+use crate::report::campaign::write_campaign_reports;
+use crate::store::{check_out_dir, OutputDir};
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// How a front end names the arguments that the messages of a job mention.
+#[derive(Debug, Clone, Copy)]
+pub struct Names {
+    /// Before the output folder's path: `"--out "` (CLI), `"out="` (Python).
+    pub out: &'static str,
+    /// The resume switch: `"--resume"`, `"resume"`.
+    pub resume: &'static str,
+    /// Before a format's name: `"--format "`, `"format="`.
+    pub format: &'static str,
+}
+
+impl Names {
+    /// The CLI's flags.
+    pub const CLI: Names = Names {
+        out: "--out ",
+        resume: "--resume",
+        format: "--format ",
+    };
+    /// The Python package's keyword arguments.
+    pub const PYTHON: Names = Names {
+        out: "out=",
+        resume: "resume",
+        format: "format=",
+    };
+}
+
+/// A campaign to run into a folder.
+#[derive(Clone, Copy)]
+pub struct CampaignJob<'a> {
+    /// The campaign, with the front end's overrides (runs, seed) applied and
+    /// its work checked (`CampaignSpec::check_work`).
+    pub spec: &'a CampaignSpec,
+    /// The bytes the campaign was read from, stored as `campaign.toml`.
+    pub campaign_toml: &'a [u8],
+    /// The output folder: must not exist, unless `resume`.
+    pub out: &'a Path,
+    /// Continue an interrupted run in the folder's staging folder, or
+    /// accept the folder when it is this campaign's finished result.
+    pub resume: bool,
+    /// `(k, n)`: this process runs shard k of n.
+    pub shard: Option<(u64, u64)>,
+    /// Runs per chunk (the unit of durability and of the cancel check).
+    pub chunk_runs: usize,
+    pub format: Format,
+    pub names: Names,
+}
+
+/// How a campaign job ended.
+pub enum CampaignDone {
+    /// The folder held this campaign's finished result already (`resume`);
+    /// nothing was run or written.
+    Complete(PathBuf),
+    /// The campaign ran; its result is committed in `dir`.
+    Ran {
+        dir: PathBuf,
+        result: Box<CampaignResult>,
+        /// Seconds spent writing the reports (the run's are in `result`).
+        report_seconds: f64,
+    },
+}
+
+/// What a job tells its front end while it runs.
+pub trait Progress {
+    /// The backend is open and the staging folder holds `campaign.toml`.
+    fn started(&mut self, _backend: &dyn Backend, _staging: &Path) {}
+    /// After each chunk: `done` of `total` runs, `resumed` of them from an
+    /// earlier process.
+    fn chunk(&mut self, _done: u64, _total: u64, _resumed: u64) {}
+}
+
+/// No progress reported.
+impl Progress for () {}
+
+/// The checks of a campaign job that need no backend, in the order a user
+/// meets them: the output folder's name, the format built in, and, where the
+/// folder exists, whether it is this campaign's finished result (with
+/// `resume`: then the job is [`CampaignDone::Complete`]) or refused.
+/// Returns the finished folder, or `None` when the campaign is to run.
+pub fn check_campaign(job: &CampaignJob) -> Result<Option<PathBuf>> {
+    let (n, dir, spec) = (job.names, job.out, job.spec);
+    check_out_dir(dir)?;
+    require_format(job.format)?;
+    if job.resume && dir.exists() {
+        // a requeued task whose shard finished already: check it is this one
+        // (its manifest verified); any other existing folder is refused
+        let info = merge::shard_info(dir).map_err(|e| {
+            Error::usage(format!(
+                "{}: {}{} exists and is not a finished result of this campaign ({e}); nothing was written",
+                n.resume,
+                n.out,
+                dir.display()
+            ))
+        })?;
+        let want = job.shard.unwrap_or((1, 1));
+        if info.sha256 != spec.sha256
+            || info.seed != spec.seed
+            || (info.k, info.n) != want
+            || info.campaign_runs != spec.runs
+        {
+            return Err(Error::usage(format!(
+                "{}: {} holds a finished result of another campaign, seed, run count or shard",
+                n.resume,
+                dir.display()
+            )));
+        }
+        if info.format != job.format {
+            return Err(Error::usage(format!(
+                "{}{}: {} holds a finished result written with {}{}; nothing was written",
+                n.format,
+                job.format.name(),
+                dir.display(),
+                n.format,
+                info.format.name()
+            )));
+        }
+        return Ok(Some(dir.to_path_buf()));
+    }
+    if dir.exists() {
+        return Err(Error::usage(format!(
+            "{}{}: the folder exists already",
+            n.out,
+            dir.display()
+        )));
+    }
+    if job.resume {
+        check_resume_format(&OutputDir::staging_of(dir)?, job.format)?;
+    }
+    Ok(None)
+}
+
+/// Runs a campaign into its folder: [`check_campaign`], the staging folder
+/// (locked; resumed from its complete chunks with `resume`), `campaign.toml`,
+/// the run on the backend that `open_backend` opens (only once the checks
+/// pass), the reports, and the commit. `cancel` stops the run at the next
+/// chunk boundary ([`Error::Interrupted`]; a resumable staging folder is
+/// kept).
+pub fn run_campaign_into(
+    job: &CampaignJob,
+    open_backend: impl FnOnce() -> Result<Box<dyn Backend>>,
+    cancel: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<CampaignDone> {
+    if let Some(dir) = check_campaign(job)? {
+        return Ok(CampaignDone::Complete(dir));
+    }
+    let spec = job.spec;
+    let backend = open_backend()?;
+    // the report's structural prediction, from the shipped wheel model
+    let fsm = crate::bondgraph::wheel_fsm()?;
+    let out = OutputDir::resumable(job.out, job.resume)?;
+    if job.resume {
+        check_resumable(spec, &out)?;
+    }
+    // the bytes that were checked, not the file read again: the stored copy
+    // is the campaign that ran (and the only copy of one read from stdin)
+    out.write("campaign.toml", job.campaign_toml)?;
+    progress.started(backend.as_ref(), out.staging());
+    let opts = RunOptions {
+        shard: job.shard,
+        chunk_runs: job.chunk_runs,
+        resume: job.resume,
+        format: job.format,
+    };
+    let result = run_campaign(
+        spec,
+        backend.as_ref(),
+        &opts,
+        &out,
+        cancel,
+        &mut |d, t, r| progress.chunk(d, t, r),
+    )?;
+    let t_reports = std::time::Instant::now();
+    write_campaign_reports(spec, &result, job.shard.unwrap_or((1, 1)), &fsm, &out)?;
+    let dir = out.commit()?;
+    Ok(CampaignDone::Ran {
+        dir,
+        result: Box::new(result),
+        report_seconds: t_reports.elapsed().as_secs_f64(),
+    })
+}
+
+/// Shards merged into one result.
+pub struct Merged {
+    pub spec: CampaignSpec,
+    pub result: CampaignResult,
+    pub dir: PathBuf,
+    pub shards: usize,
+}
+
+/// Merges the shard folders `dirs` into `out`: every check first (the
+/// output folder, each shard's manifest, that they are exactly the shards of
+/// one campaign, the format: `format` or the shards' own), then the rows,
+/// recomputed statistics, the reports and the commit; the result is
+/// byte-identical to the unsharded run's.
+pub fn merge_into(dirs: &[PathBuf], out: &Path, format: Option<Format>) -> Result<Merged> {
+    check_out_dir(out)?;
+    merge::check_out(dirs, out)?;
+    let shards = dirs
+        .iter()
+        .map(|d| merge::shard_info(d))
+        .collect::<Result<Vec<_>>>()?;
+    let shards = merge::check_shards(shards)?;
+    let format = format.unwrap_or_else(|| merge::default_format(&shards));
+    require_format(format)?;
+    let n = shards.len();
+    let fsm: FaultSignatureMatrix = crate::bondgraph::wheel_fsm()?;
+    let staged = OutputDir::create(out)?;
+    let (spec, result) = merge::merge(shards, &staged, format)?;
+    write_campaign_reports(&spec, &result, (1, 1), &fsm, &staged)?;
+    let dir = staged.commit()?;
+    Ok(Merged {
+        spec,
+        result,
+        dir,
+        shards: n,
+    })
+}
