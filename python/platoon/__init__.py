@@ -8,7 +8,7 @@ campaign files, the same engine and the same output files as the
 >>> res = platoon.run_campaign("campaigns/quick.toml", runs=8, backend="cpu")
 >>> res.summary_json["policies"]["paper"]["success"]["rate"]  # doctest: +SKIP
 
-Functions: :func:`run_campaign`, :func:`scenario`, :func:`fsm`,
+Functions: :func:`run_campaign`, :func:`merge`, :func:`scenario`, :func:`fsm`,
 :func:`calibrate`, :func:`replay`. Exceptions: :class:`InputError` (what the
 CLI exits with code 2 on), :class:`PlatoonError` (anything else); Ctrl-C
 raises ``KeyboardInterrupt``. Warnings: :class:`TwinWarning` (a campaign
@@ -25,10 +25,31 @@ import tempfile
 import time
 import warnings as _warnings
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Tuple, Union
+from typing import (
+    TYPE_CHECKING,
+    Any,
+    Callable,
+    Dict,
+    Iterable,
+    Literal,
+    Mapping,
+    Optional,
+    Tuple,
+    Union,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas
 
 from . import _platoon
 from ._platoon import InputError, PlatoonError
+
+# the exceptions show as platoon.InputError, platoon.PlatoonError
+for _e in (InputError, PlatoonError):
+    try:
+        _e.__module__ = "platoon"
+    except (AttributeError, TypeError):  # pragma: no cover
+        pass
 
 __all__ = [
     "CampaignResult",
@@ -37,6 +58,7 @@ __all__ = [
     "TwinWarning",
     "calibrate",
     "fsm",
+    "merge",
     "replay",
     "run_campaign",
     "scenario",
@@ -45,8 +67,24 @@ __all__ = [
 
 __version__: str = _platoon.__version__
 
-#: Column dtypes of ``runs.csv`` (docs/interface.md); float columns read an
-#: empty cell as NaN, string columns as "".
+#: The outcome classes of a run (``outcome``, ``twin_outcome``), in order:
+#: the categories of those columns whatever the rows hold.
+OUTCOMES: Tuple[str, ...] = ("nominal", "degraded", "failed", "diverged")
+
+#: The fault components (Table 1; ``faults.component``, ``roc.component``
+#: without ``all``), in the engine's order.
+COMPONENTS: Tuple[str, ...] = ("U_m", "R_m", "D_f:i", "L_m", "k", "D_f:w", "R_a", "J_a", "tau")
+
+#: The fault profiles (``faults.profile``).
+PROFILES: Tuple[str, ...] = ("abrupt", "incipient", "intermittent")
+
+#: Column dtypes of ``runs.csv`` (docs/interface.md), the same whether the
+#: frame is read from the CSV or from ``runs.parquet``: counts are signed
+#: ``int64`` (so differences of counts do not wrap), ``policy`` a category
+#: in the campaign file's order, ``outcome``/``twin_outcome`` categories of
+#: :data:`OUTCOMES`, ``fault_delays_s`` a list of floats per row (one per
+#: injected fault, NaN: not detected). Float columns read an empty cell as
+#: NaN, string columns as "".
 RUNS_DTYPES: Dict[str, str] = {
     "run": "int64",
     "policy": "category",
@@ -63,7 +101,7 @@ RUNS_DTYPES: Dict[str, str] = {
     "cases": "str",
     "min_gap_m": "float64",
     "max_abs_y_m": "float64",
-    "fault_delays_s": "str",
+    "fault_delays_s": "list[float64]",
     "twin_outcome": "category",
     "twin_failure": "str",
 }
@@ -90,9 +128,47 @@ FAULTS_DTYPES: Dict[str, str] = {
     "duty": "float64",
 }
 
+#: Units of the ``runs`` columns (``df.attrs["units"]``; the Parquet
+#: files' ``platoon.units`` metadata says the same).
+RUNS_UNITS: Dict[str, str] = {
+    "run": "index",
+    "policy": "name",
+    "outcome": "class",
+    "collision": "1/0",
+    "lane_departure": "1/0",
+    "progress_ratio": "-",
+    "vehicles_removed": "count",
+    "faults_injected": "count",
+    "faults_detected": "count",
+    "first_detection_delay_s": "s",
+    "false_alarm": "1/0",
+    "wheels_freed": "count",
+    "cases": "labels",
+    "min_gap_m": "m",
+    "max_abs_y_m": "m",
+    "fault_delays_s": "s",
+    "twin_outcome": "class",
+    "twin_failure": "labels",
+}
+
+#: Units of the ``faults`` columns.
+FAULTS_UNITS: Dict[str, str] = {
+    "run": "index",
+    "vehicle": "number",
+    "wheel": "number",
+    "component": "name",
+    "profile": "name",
+    "magnitude": "see docs/interface.md",
+    "onset_s": "s",
+    "sensor_mode": "name",
+    "ramp_s": "s",
+    "period_s": "s",
+    "duty": "-",
+}
+
 #: Column dtypes of ``summary.csv``.
 SUMMARY_DTYPES: Dict[str, str] = {
-    "policy": "str",
+    "policy": "category",
     "metric": "str",
     "estimate": "float64",
     "ci_low": "float64",
@@ -101,13 +177,76 @@ SUMMARY_DTYPES: Dict[str, str] = {
 }
 
 
-def _read_csv(source: Any, dtypes: Mapping[str, str]):
-    """A CSV the engine wrote, with the given dtypes (empty float cells: NaN)."""
+def _delays(cell: str, n: int) -> list:
+    """``fault_delays_s``'s CSV text (``;``-joined, an empty entry: not
+    detected) as the list of floats the Parquet file holds."""
+    if n == 0:
+        return []
+    return [float(x) if x != "" else float("nan") for x in cell.split(";")]
+
+
+def _categories(dtypes: Mapping[str, str], policies: Optional[list]) -> Dict[str, list]:
+    """The fixed categories of each category column of a table."""
+    fixed = {
+        "outcome": list(OUTCOMES),
+        "twin_outcome": list(OUTCOMES),
+        "component": list(COMPONENTS),
+        "profile": list(PROFILES),
+    }
+    if policies is not None:
+        fixed["policy"] = list(policies)
+    return {c: fixed[c] for c, t in dtypes.items() if t == "category" and c in fixed}
+
+
+def _typed(df, dtypes: Mapping[str, str], policies: Optional[list], units: Optional[Mapping[str, str]]):
+    """``df`` (read from a CSV or a Parquet file) with the table's one
+    schema: ``dtypes``, the fixed categories, units in ``attrs``."""
+    import pandas as pd
+
+    cats = _categories(dtypes, policies)
+    for c, t in dtypes.items():
+        if c not in df.columns:
+            continue
+        if t == "category":
+            values = df[c].astype("str")
+            if c in cats:
+                # values outside the fixed list (a newer engine) are kept
+                extra = [v for v in dict.fromkeys(values) if v not in cats[c]]
+                df[c] = pd.Categorical(values, categories=cats[c] + extra, ordered=False)
+            else:
+                df[c] = values.astype("category")
+        elif t == "list[float64]":
+            df[c] = [
+                [float("nan") if x is None else float(x) for x in v]
+                for v in df[c]
+            ]
+        elif t == "bool":
+            df[c] = df[c].astype("bool")
+        elif t == "str":
+            df[c] = df[c].astype("str")
+        else:
+            df[c] = df[c].astype(t)
+    if "point" in df.columns:
+        df["point"] = df["point"].astype("int64")
+    if units is not None:
+        df.attrs["units"] = {c: units[c] for c in df.columns if c in units}
+    return df
+
+
+def _read_csv(
+    source: Any,
+    dtypes: Mapping[str, str],
+    policies: Optional[list] = None,
+    units: Optional[Mapping[str, str]] = None,
+):
+    """A CSV the engine wrote, in the table's schema (empty float cells: NaN)."""
     import pandas as pd
 
     floats = [c for c, t in dtypes.items() if t.startswith("float") or t == "Int64"]
     bools = [c for c, t in dtypes.items() if t == "bool"]
-    read_as = {c: ("str" if t in ("str", "category") else t) for c, t in dtypes.items()}
+    read_as = {
+        c: ("str" if t in ("str", "category", "list[float64]") else t) for c, t in dtypes.items()
+    }
     for c in bools:
         read_as[c] = "int8"
     df = pd.read_csv(
@@ -116,19 +255,29 @@ def _read_csv(source: Any, dtypes: Mapping[str, str]):
         keep_default_na=False,
         na_values={c: [""] for c in floats},
     )
-    for c in bools:
-        df[c] = df[c].astype("bool")
     for c, t in dtypes.items():
-        if t == "category":
-            df[c] = df[c].astype("category")
-    return df
+        if t == "list[float64]" and c in df.columns:
+            df[c] = [_delays(cell, n) for cell, n in zip(df[c], df["faults_injected"])]
+    return _typed(df, dtypes, policies, units)
+
+
+def _read_parquet(path: Path, dtypes: Mapping[str, str], policies: Optional[list], units):
+    """A Parquet file the engine wrote, in the same schema as its CSV."""
+    import pandas as pd
+
+    return _typed(pd.read_parquet(path), dtypes, policies, units)
 
 
 def _bytes_frame(csv: bytes):
-    """A time series (timeseries.csv bytes): every column float64."""
+    """A time series (timeseries.csv bytes): float64 columns, the flags
+    (``vehN.in_platoon``, ``vehN.in_lane``) bool."""
     import pandas as pd
 
-    return pd.read_csv(io.BytesIO(csv), dtype="float64")
+    df = pd.read_csv(io.BytesIO(csv), dtype="float64")
+    for c in df.columns:
+        if c.endswith(".in_platoon") or c.endswith(".in_lane"):
+            df[c] = df[c].astype("bool")
+    return df
 
 
 class CampaignResult:
@@ -173,33 +322,44 @@ class CampaignResult:
         self._keep_alive = keep_alive
         self._cache: Dict[str, Any] = {}
 
-    def _frame(self, name: str, dtypes: Mapping[str, str]):
+    def policies(self) -> list:
+        """The campaign's policies in its file's order (the categories of
+        every ``policy`` column)."""
+        if "policies" not in self._cache:
+            order = _read_csv(self.out / "summary.csv", {"policy": "str"})["policy"]
+            self._cache["policies"] = list(dict.fromkeys(order))
+        return self._cache["policies"]
+
+    def _frame(self, name: str, dtypes: Mapping[str, str], units=None):
         if name not in self._cache:
             path = self.out / name
             parquet = path.with_suffix(".parquet")
             if not path.exists() and parquet.exists():
-                # an output written with format="parquet": typed already
-                import pandas as pd
-
-                self._cache[name] = pd.read_parquet(parquet)
+                # an output written with format="parquet": the same schema
+                self._cache[name] = _read_parquet(parquet, dtypes, self.policies(), units)
             else:
-                self._cache[name] = _read_csv(path, dtypes)
+                self._cache[name] = _read_csv(path, dtypes, self.policies(), units)
         return self._cache[name]
 
     @property
-    def runs(self):
+    def runs(self) -> "pandas.DataFrame":
         """``runs.csv`` as a pandas DataFrame."""
-        return self._frame("runs.csv", RUNS_DTYPES)
+        return self._frame("runs.csv", RUNS_DTYPES, RUNS_UNITS)
 
     @property
-    def faults(self):
+    def faults(self) -> "pandas.DataFrame":
         """``faults.csv`` as a pandas DataFrame."""
-        return self._frame("faults.csv", FAULTS_DTYPES)
+        return self._frame("faults.csv", FAULTS_DTYPES, FAULTS_UNITS)
 
     @property
-    def summary(self):
-        """``summary.csv`` as a pandas DataFrame."""
-        return self._frame("summary.csv", SUMMARY_DTYPES)
+    def summary(self) -> "pandas.DataFrame":
+        """``summary.csv`` as a pandas DataFrame (``policy`` a category in
+        the file's order)."""
+        if "summary.csv" not in self._cache:
+            self._cache["summary.csv"] = _read_csv(
+                self.out / "summary.csv", SUMMARY_DTYPES, self.policies()
+            )
+        return self._cache["summary.csv"]
 
     @property
     def points(self):
@@ -225,7 +385,12 @@ class CampaignResult:
         if "roc.csv" not in self._cache:
             import pandas as pd
 
-            self._cache["roc.csv"] = pd.read_csv(path)
+            df = pd.read_csv(path)
+            df["policy"] = pd.Categorical(df["policy"].astype(str), categories=self.policies())
+            comps = ["all", *COMPONENTS]
+            comps += [c for c in dict.fromkeys(df["component"].astype(str)) if c not in comps]
+            df["component"] = pd.Categorical(df["component"].astype(str), categories=comps)
+            self._cache["roc.csv"] = df
         return self._cache["roc.csv"]
 
     @property
@@ -294,7 +459,7 @@ class CampaignResult:
         """``(policy, summary block)`` in the campaign file's order (the
         order of the runs frame), not the JSON object's."""
         blocks = self._policies_json()
-        order = list(dict.fromkeys(self.runs["policy"].astype(str)))
+        order = list(self.policies())
         order += [p for p in blocks if p not in order]
         return [(p, blocks[p]) for p in order if p in blocks]
 
@@ -363,7 +528,10 @@ class CampaignResult:
         return self._cache["attributable_paired"]
 
     def to_polars(self) -> Dict[str, Any]:
-        """The three tables as polars DataFrames: ``{"runs", "faults", "summary"}``.
+        """The tables as polars DataFrames, in the same schema as the pandas
+        frames (categories as ``pl.Categorical``, ``fault_delays_s`` a
+        ``List(Float64)``): ``{"runs", "faults", "summary"}``, and
+        ``"points"``, ``"roc"`` where the output has them.
 
         Raises ImportError (saying how to install it) when polars is missing.
         """
@@ -374,14 +542,80 @@ class CampaignResult:
                 "CampaignResult.to_polars() needs polars: pip install polars "
                 "(or pip install 'platoon[polars]')"
             ) from e
-        return {
-            "runs": pl.from_pandas(self.runs),
-            "faults": pl.from_pandas(self.faults),
-            "summary": pl.from_pandas(self.summary),
-        }
+        frames = {"runs": self.runs, "faults": self.faults, "summary": self.summary}
+        if self.points is not None:
+            frames["points"] = self.points
+        if self.roc is not None:
+            frames["roc"] = self.roc
+        return {k: pl.from_pandas(v) for k, v in frames.items()}
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: per policy, success and the attributable
+        failure rate with their 95 % intervals, and each paired difference."""
+        import html
+
+        rows = []
+        for p, s in self._policies_in_file_order():
+            su, af = s["success"], s["attributable_failure"]
+            rows.append(
+                "<tr><td>{}</td><td>{:.3f} [{:.3f}, {:.3f}]</td><td>{}/{} = {:.3f} [{:.3f}, {:.3f}]</td><td>{}</td></tr>".format(
+                    html.escape(p),
+                    su["rate"],
+                    su["ci_low"],
+                    su["ci_high"],
+                    af["k"],
+                    af["n"],
+                    af["rate"],
+                    af["ci_low"],
+                    af["ci_high"],
+                    html.escape(
+                        ", ".join(
+                            f"{o} {d['difference']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
+                            for o, d in s["attributable_vs"].items()
+                        )
+                    ),
+                )
+            )
+        sj = self.summary_json
+        title = html.escape(str(sj.get("campaign", "")))
+        point = " (point 0 of the sweep)" if "points" in sj else ""
+        return (
+            f"<div><b>platoon campaign {title}</b>{point}: {sj.get('runs', '')} runs, "
+            f"<code>{html.escape(str(self.out))}</code>"
+            "<table><thead><tr><th>policy</th><th>success [95 % CI]</th>"
+            "<th>attributable failure [95 % CI]</th><th>difference to each other policy [95 % CI]</th>"
+            "</tr></thead><tbody>" + "".join(rows) + "</tbody></table></div>"
+        )
 
     def __repr__(self) -> str:
         return f"CampaignResult(out={str(self.out)!r})"
+
+
+class _TqdmProgress:
+    """A notebook-aware bar (tqdm.auto: a widget in Jupyter, a text bar
+    elsewhere), runs as its unit; the resumed runs count in the position."""
+
+    def __init__(self) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=None, unit="run", desc="platoon", leave=True)
+
+    def __call__(self, done: int, total: int, resumed: int) -> None:
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress_display():
+    """tqdm's bar where tqdm is installed, else a line on stderr."""
+    try:
+        import tqdm.auto  # noqa: F401
+    except ImportError:
+        return _StderrProgress()
+    return _TqdmProgress()
 
 
 class _StderrProgress:
@@ -414,13 +648,80 @@ class _StderrProgress:
 
 
 def _check_int(name: str, v: Optional[int], lo: int) -> Optional[int]:
+    """``v`` as an int (a numpy integer too), or an InputError naming the
+    argument."""
+    import numbers
+
     if v is None:
         return None
-    if isinstance(v, bool) or not isinstance(v, int):
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
         raise InputError(f"{name}={v!r}: expected a whole number")
+    v = int(v)
     if v < lo:
         raise InputError(f"{name}={v}: expected a whole number >= {lo}")
     return v
+
+
+def _plain(value: Any, path: str) -> Any:
+    """A campaign dict's value as plain JSON data: numpy scalars and arrays
+    as Python numbers and lists, tuples as lists; ``None`` (no TOML value)
+    or another type is an InputError naming the key path."""
+    import numbers
+
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        # a numpy array or scalar
+        return _plain(value.tolist(), path)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
+    if value is None:
+        raise InputError(
+            f"{path} = None: a campaign value cannot be None (leave the key out for its default)"
+        )
+    if isinstance(value, bool) or isinstance(value, str):
+        return value
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    raise InputError(
+        f"{path} = {value!r}: expected a number, a string, a bool, a list or a table, "
+        f"got {type(value).__name__}"
+    )
+
+
+def _key_at(toml_text: str, line: int) -> Optional[str]:
+    """The dotted key path of ``line`` (1-based) of the TOML text that
+    ``toml_of_json`` wrote from a dict: its table header and its key."""
+    table = ""
+    lines = toml_text.splitlines()
+    for k, text in enumerate(lines[: max(line, 0)], start=1):
+        t = text.strip()
+        if t.startswith("[") and t.endswith("]"):
+            table = t.strip("[]").strip()
+            if k == line:
+                return table
+        elif k == line and "=" in t:
+            key = t.split("=", 1)[0].strip().strip('"')
+            return f"{table}.{key}" if table else key
+    return table or None
+
+
+def _dict_error(e: Exception, toml_text: str) -> Exception:
+    """An InputError of a dict campaign (``<dict>:LINE:COL: message``,
+    a line of a TOML text the user never saw) restated at the key path."""
+    msg = str(e)
+    prefix = "<dict>:"
+    if not msg.startswith(prefix):
+        return e
+    parts = msg[len(prefix) :].split(":", 2)
+    if len(parts) < 3 or not parts[0].isdigit():
+        return e
+    key = _key_at(toml_text, int(parts[0]))
+    if key is None:
+        return e
+    return InputError(f"{key}: {parts[2].strip()}")
 
 
 def run_campaign(
@@ -428,13 +729,14 @@ def run_campaign(
     *,
     runs: Optional[int] = None,
     seed: Optional[int] = None,
-    backend: str = "auto",
+    backend: Literal["auto", "cpu", "gpu"] = "auto",
     threads: Optional[int] = None,
     out: Union[str, "os.PathLike[str]", None] = None,
     progress: Union[bool, Callable[[int, int, int], Any]] = True,
     resume: bool = False,
     chunk: Optional[int] = None,
-    format: str = "csv",
+    format: Literal["csv", "parquet", "both"] = "csv",
+    shard: Optional[Tuple[int, int]] = None,
 ) -> CampaignResult:
     """Runs a Monte Carlo fault campaign, as ``platoon campaign run`` does.
 
@@ -468,6 +770,10 @@ def run_campaign(
         ``"csv"`` (default), ``"parquet"`` (runs.parquet and faults.parquet
         instead of the CSVs) or ``"both"`` (``--format``); the frames are
         read from whichever the output has.
+    shard
+        ``(K, N)``: run only shard K of N (``--shard K/N``), the runs
+        ``K-1`` N-th of the way through; :func:`merge` joins the N folders
+        into the unsharded result, byte for byte.
 
     Returns
     -------
@@ -489,12 +795,17 @@ def run_campaign(
     seed = _check_int("seed", seed, 0)
     threads = _check_int("threads", threads, 1)
     chunk = _check_int("chunk", chunk, 0)
+    if shard is not None:
+        if not (isinstance(shard, (tuple, list)) and len(shard) == 2):
+            raise InputError(f"shard={shard!r}: expected (K, N) with 1 <= K <= N, e.g. (2, 8)")
+        shard = (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
     if chunk is not None and chunk > 1_000_000:
         raise InputError(f"chunk={chunk}: expected 0 to 1000000 runs per chunk")
     if backend not in ("auto", "cpu", "gpu"):
         raise InputError(f"backend={backend!r}: expected 'auto', 'cpu' or 'gpu'")
     if isinstance(path_or_dict, Mapping):
-        text: Optional[bytes] = _platoon.toml_of_json(json.dumps(path_or_dict)).encode()
+        toml_text = _platoon.toml_of_json(json.dumps(_plain(path_or_dict, "")))
+        text: Optional[bytes] = toml_text.encode()
         source = "<dict>"
     elif isinstance(path_or_dict, (str, os.PathLike)):
         text = None
@@ -512,30 +823,68 @@ def run_campaign(
     else:
         out_path = Path(out)
     if progress is True:
-        cb: Optional[Callable[[int, int, int], Any]] = _StderrProgress()
+        cb: Optional[Callable[[int, int, int], Any]] = _progress_display()
     elif progress is False or progress is None:
         cb = None
     elif callable(progress):
         cb = progress
     else:
         raise TypeError("progress: expected True, False or a callable(done, total, resumed)")
-    final = _platoon.run_campaign(
-        source,
-        text,
-        os.fspath(out_path),
-        runs,
-        seed,
-        backend,
-        threads,
-        chunk or 0,
-        bool(resume),
-        cb,
-        format,
-    )
+    try:
+        final = _platoon.run_campaign(
+            source,
+            text,
+            os.fspath(out_path),
+            runs,
+            seed,
+            backend,
+            threads,
+            chunk or 0,
+            bool(resume),
+            cb,
+            format,
+            shard,
+        )
+    except InputError as e:
+        if text is not None:
+            raise _dict_error(e, toml_text) from None
+        raise
+    except KeyboardInterrupt as e:
+        if out is None:
+            raise
+        partial = out_path.parent / f".{out_path.name}.partial"
+        raise KeyboardInterrupt(
+            f"{e}; the complete chunks are in {partial}: run again with "
+            f"out={os.fspath(out_path)!r}, resume=True to continue"
+            if partial.exists()
+            else str(e)
+        ) from None
+    finally:
+        if isinstance(cb, _TqdmProgress):
+            cb.close()
     res = CampaignResult(Path(final), keep_alive)
     for w in res.warnings:
         _warnings.warn(w, TwinWarning, stacklevel=2)
     return res
+
+
+def merge(
+    dirs: Iterable[Union[str, "os.PathLike[str]"]],
+    out: Union[str, "os.PathLike[str]"],
+    *,
+    format: Optional[Literal["csv", "parquet", "both"]] = None,
+) -> CampaignResult:
+    """Merges the shard folders of one campaign into ``out``, as
+    ``platoon campaign merge --out OUT DIRS...``: every shard's manifest
+    verified, the statistics recomputed from the rows in run order, so the
+    result is the unsharded run's byte for byte. ``format``: the row files'
+    format (default: the shards' own). ``out`` must not exist.
+    """
+    paths = [os.fspath(d) for d in dirs]
+    if not paths:
+        raise InputError("dirs: expected at least one shard folder")
+    final = _platoon.merge(paths, os.fspath(out), format)
+    return CampaignResult(Path(final))
 
 
 def scenario(
@@ -543,9 +892,9 @@ def scenario(
     *,
     duration: Optional[float] = None,
     dt: Optional[float] = None,
-    precision: str = "f64",
+    precision: Literal["f64", "f32"] = "f64",
     lane_keeping: bool = False,
-) -> Tuple[Any, Dict[str, Any]]:
+) -> Tuple["pandas.DataFrame", Dict[str, Any]]:
     """Runs one of the seed paper's scenarios, as ``platoon scenario NAME``.
 
     Parameters
@@ -668,6 +1017,7 @@ def replay(
     summary = json.loads(summary)
     info = json.loads(info)
     summary["scenario"] = "replay"
+    info["runs_csv_row"] = _typed_row(info["runs_csv_row"])
     summary["replay"] = info
     if info["mismatches"]:
         what = "; ".join(
@@ -684,6 +1034,26 @@ def replay(
         else:
             raise PlatoonError(f"the replayed row differs from the stored row of runs.csv ({what})")
     return _bytes_frame(csv), summary
+
+
+def _typed_row(row: Mapping[str, str]) -> Dict[str, Any]:
+    """A runs.csv row given as text, with each value in the type its
+    column has in :attr:`CampaignResult.runs` (counts int, flags bool,
+    empty floats NaN, ``fault_delays_s`` a list of floats)."""
+    out: Dict[str, Any] = {}
+    for c, v in row.items():
+        t = RUNS_DTYPES.get(c, "str")
+        if t in ("int64", "Int64"):
+            out[c] = int(v)
+        elif t == "float64":
+            out[c] = float(v) if v != "" else float("nan")
+        elif t == "bool":
+            out[c] = v == "1"
+        elif t == "list[float64]":
+            out[c] = _delays(v, int(row.get("faults_injected", "1") or 0))
+        else:
+            out[c] = v
+    return out
 
 
 def calibrate(

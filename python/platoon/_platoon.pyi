@@ -29,8 +29,12 @@ def run_campaign(
     resume: bool,
     progress: Optional[Callable[[int, int, int], object]],
     format: str,
+    shard: Optional[Tuple[int, int]] = None,
 ) -> str:
-    """Runs a campaign into `out`; returns the committed folder."""
+    """Runs a campaign (or shard (K, N) of it) into `out`; returns the committed folder."""
+
+def merge(dirs: List[str], out: str, format: Optional[str]) -> str:
+    """Merges the shard folders `dirs` into `out`; returns the committed folder."""
 
 def scenario(
     name: str,

@@ -165,7 +165,7 @@ fn toml_of_json(json: &str) -> PyResult<String> {
 /// `text`, when given, is the campaign (else `source` is read).
 /// `progress(done, total, resumed)` is called after each chunk.
 #[pyfunction]
-#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress, format))]
+#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress, format, shard=None))]
 #[allow(clippy::too_many_arguments)]
 fn run_campaign(
     py: Python<'_>,
@@ -180,7 +180,15 @@ fn run_campaign(
     resume: bool,
     progress: Option<Py<PyAny>>,
     format: String,
+    shard: Option<(u64, u64)>,
 ) -> PyResult<PathBuf> {
+    if let Some((k, n)) = shard {
+        if n == 0 || k == 0 || k > n {
+            return Err(InputError::new_err(format!(
+                "shard=({k}, {n}): expected (K, N) with 1 <= K <= N, e.g. (2, 8)"
+            )));
+        }
+    }
     let format = platoon::campaign::rows::Format::from_name(&format).ok_or_else(|| {
         InputError::new_err(format!(
             "format={format:?}: expected 'csv', 'parquet' or 'both'"
@@ -198,7 +206,8 @@ fn run_campaign(
     if let Some(s) = seed {
         spec.seed = s;
     }
-    spec.check_work(spec.runs, false)
+    let range = platoon::campaign::shard_range(spec.runs, shard);
+    spec.check_work(range.end - range.start, false)
         .map_err(|m| match runs {
             Some(r) => Error::usage(format!("runs={r}: {m}")),
             None => Error::Input {
@@ -223,7 +232,7 @@ fn run_campaign(
             campaign_toml: &bytes,
             out: &out,
             resume,
-            shard: None,
+            shard,
             chunk_runs: chunk,
             format,
             names: Names::PYTHON,
@@ -251,6 +260,29 @@ impl jobs::Progress for Chunks {
     fn chunk(&mut self, done: u64, total: u64, resumed: u64) {
         let _ = self.0.send((done, total, resumed));
     }
+}
+
+/// `campaign merge --out OUT DIRS...`: the shard folders merged into
+/// `out`; returns the committed folder. `format`: `None` is the shards' own.
+#[pyfunction]
+#[pyo3(signature = (dirs, out, format))]
+fn merge(
+    py: Python<'_>,
+    dirs: Vec<PathBuf>,
+    out: PathBuf,
+    format: Option<String>,
+) -> PyResult<PathBuf> {
+    let format = match format {
+        None => None,
+        Some(f) => Some(
+            platoon::campaign::rows::Format::from_name(&f).ok_or_else(|| {
+                InputError::new_err(format!("format={f:?}: expected 'csv', 'parquet' or 'both'"))
+            })?,
+        ),
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    let job = move |_tx: mpsc::Sender<()>| Ok(jobs::merge_into(&dirs, &out, format)?.dir);
+    run_engine(py, cancel, job, |_, ()| Ok(()))
 }
 
 /// One of the seed paper's scenarios, as `platoon scenario NAME` runs it:
@@ -391,6 +423,7 @@ fn _platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add_function(wrap_pyfunction!(run_campaign, m)?)?;
+    m.add_function(wrap_pyfunction!(merge, m)?)?;
     m.add_function(wrap_pyfunction!(scenario, m)?)?;
     m.add_function(wrap_pyfunction!(fsm, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;

@@ -164,9 +164,9 @@ def test_a_bad_file_is_an_input_error_with_line_and_column(tmp_path):
     assert not (tmp_path / "o").exists()
     r = cli("campaign", "run", f, "--out", tmp_path / "o2", check=False)
     assert r.returncode == 2 and msg in r.stderr
-    # a dict names <dict>
+    # a dict's error names the key path, not a line of a text never seen
     bad = {"campaign": dict(SMALL["campaign"], runs=-1)}
-    with pytest.raises(platoon.InputError, match=r"^<dict>:\d+:\d+"):
+    with pytest.raises(platoon.InputError, match=r"^campaign\.runs: "):
         platoon.run_campaign(bad, progress=False)
     with pytest.raises(platoon.InputError, match="cannot read"):
         platoon.run_campaign(tmp_path / "missing.toml", progress=False)
@@ -205,7 +205,9 @@ def test_an_existing_out_folder_is_refused_and_left_alone(tmp_path):
 def test_scenario_frame_and_summary():
     df, s = platoon.scenario("faulty", duration=3.0)
     assert len(df) > 100 and "t" in df.columns
-    assert all(str(t) == "float64" for t in df.dtypes)
+    flags = [c for c in df.columns if c.endswith((".in_platoon", ".in_lane"))]
+    assert len(flags) == 2 * 4 and all(df[c].dtype == bool for c in flags)
+    assert all(str(df[c].dtype) == "float64" for c in df.columns if c not in flags)
     assert df["t"].iloc[-1] == pytest.approx(3.0, abs=0.02)
     assert s["scenario"] == "faulty" and "outcome" in s
     df32, _ = platoon.scenario("normal", duration=1.0, precision="f32", dt=0.0005)
@@ -446,3 +448,115 @@ def test_a_campaign_whose_twins_fail_raises_a_twin_warning(tmp_path):
     assert "failed" in set(runs["twin_outcome"].astype(str))
     twins = res.summary_json["twins"]
     assert (res.attributable["n"] == twins["nominal"]).all()
+
+
+def _same(a, b):
+    """Cell equality with NaN equal to NaN, lists elementwise."""
+    import math
+
+    if isinstance(a, list) or isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    return a == b
+
+
+def test_one_schema_from_csv_parquet_pandas_and_polars(tmp_path):
+    """The frames have one schema whatever the file they come from, and
+    polars the same; categories are fixed by the model and the file."""
+    import pandas as pd
+
+    cfg = dict(SMALL)
+    cfg["campaign"] = dict(SMALL["campaign"], policies=["none", "paper"])
+    both = platoon.run_campaign(cfg, backend="cpu", out=tmp_path / "b", progress=False, format="both")
+    pq = platoon.run_campaign(cfg, backend="cpu", out=tmp_path / "p", progress=False, format="parquet")
+    for name in ("runs", "faults"):
+        a, b = getattr(both, name), getattr(pq, name)
+        assert dict(a.dtypes.astype(str)) == dict(b.dtypes.astype(str)), name
+        for c in a.columns:
+            if str(a[c].dtype) == "category":
+                assert list(a[c].cat.categories) == list(b[c].cat.categories), c
+            assert all(_same(x, y) for x, y in zip(a[c].tolist(), b[c].tolist())), c
+        assert a.attrs["units"] == b.attrs["units"] and set(a.attrs["units"]) == set(a.columns)
+    runs = both.runs
+    # every outcome class, whatever the rows; policies in the file's order
+    assert list(runs["outcome"].cat.categories) == list(platoon.OUTCOMES)
+    assert list(runs["twin_outcome"].cat.categories) == list(platoon.OUTCOMES)
+    assert list(runs["policy"].cat.categories) == ["none", "paper"]
+    assert list(both.summary["policy"].cat.categories) == ["none", "paper"]
+    assert list(runs.groupby("policy", observed=True).size().index) == ["none", "paper"]
+    assert list(both.faults["component"].cat.categories) == list(platoon.COMPONENTS)
+    # signed counts: a difference of counts does not wrap, from either file
+    for r in (runs, pq.runs):
+        d = r["faults_detected"] - r["faults_injected"]
+        assert str(d.dtype) == "int64" and d.max() <= 0 and d.min() >= -8
+    # the delays are lists of floats from either file (NaN: not detected)
+    assert all(isinstance(v, list) for v in runs["fault_delays_s"])
+    assert all(len(v) == n for v, n in zip(runs["fault_delays_s"], runs["faults_injected"]))
+    # concatenating two results keeps the categories
+    cat = pd.concat([both.runs, pq.runs])
+    assert str(cat["policy"].dtype) == "category" and str(cat["outcome"].dtype) == "category"
+    # units from the CSV path equal the Parquet files' own metadata
+    import json
+    import pyarrow.parquet as papq
+
+    meta = papq.read_schema(pq.out / "runs.parquet").metadata
+    assert json.loads(meta[b"platoon.units"]) == runs.attrs["units"]
+    pl = pytest.importorskip("polars")
+    ta, tb = both.to_polars(), pq.to_polars()
+    for name in ("runs", "faults", "summary"):
+        assert ta[name].schema == tb[name].schema, name
+    assert ta["runs"].schema["fault_delays_s"] == pl.List(pl.Float64)
+    assert ta["runs"].schema["policy"] == pl.Categorical or str(ta["runs"].schema["policy"]).startswith("Categorical")
+
+
+def test_numpy_numbers_and_bad_dict_values(tmp_path):
+    np = pytest.importorskip("numpy")
+    cfg = dict(SMALL)
+    cfg["campaign"] = dict(SMALL["campaign"], runs=np.int64(2), seed=np.int32(7))
+    cfg["faults"] = dict(SMALL["faults"], onset_s=np.array([2.0, 6.0]))
+    res = platoon.run_campaign(cfg, runs=np.int64(2), seed=np.uint8(7), backend="cpu",
+                               out=tmp_path / "n", progress=False)
+    ref = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "r", progress=False)
+    assert (res.out / "runs.csv").read_bytes() == (ref.out / "runs.csv").read_bytes()
+    with pytest.raises(platoon.InputError, match=r"^campaign\.runs = None: "):
+        platoon.run_campaign({"campaign": dict(SMALL["campaign"], runs=None)}, progress=False)
+    with pytest.raises(platoon.InputError, match=r"^campaign\.rnus: .*unknown field"):
+        platoon.run_campaign({"campaign": dict(SMALL["campaign"], rnus=3)}, progress=False)
+    with pytest.raises(platoon.InputError, match=r"^campaign\.runs: .*"):
+        platoon.run_campaign({"campaign": dict(SMALL["campaign"], runs="16")}, progress=False)
+    assert platoon.InputError.__module__ == "platoon"
+    assert platoon.PlatoonError.__module__ == "platoon"
+
+
+def test_a_replayed_row_is_typed_and_a_result_shows_in_a_notebook(tmp_path):
+    res = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "t", progress=False)
+    _, s = platoon.replay(res.out, 1, "paper")
+    row = s["replay"]["runs_csv_row"]
+    assert isinstance(row["run"], int) and row["run"] == 1
+    assert isinstance(row["collision"], bool) and isinstance(row["progress_ratio"], float)
+    assert isinstance(row["fault_delays_s"], list)
+    stored = res.runs[(res.runs["run"] == 1) & (res.runs["policy"] == "paper")].iloc[0]
+    assert row["faults_injected"] == stored["faults_injected"]
+    assert _same(row["fault_delays_s"], stored["fault_delays_s"])
+    html = res._repr_html_()
+    for p in ("paper", "none"):
+        assert f"<td>{p}</td>" in html
+    assert "[95 % CI]" in html and "attributable" in html
+
+
+def test_shards_run_from_python_merge_into_the_unsharded_result(tmp_path):
+    ref = platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / "all", progress=False)
+    parts = [
+        platoon.run_campaign(SMALL, backend="cpu", out=tmp_path / f"s{k}", progress=False,
+                             shard=(k, 3)).out
+        for k in (1, 2, 3)
+    ]
+    assert sum(len(platoon.CampaignResult(p).runs) for p in parts) == len(ref.runs)
+    m = platoon.merge(parts, tmp_path / "m")
+    for f in ("runs.csv", "faults.csv", "summary.csv"):
+        assert (m.out / f).read_bytes() == (ref.out / f).read_bytes(), f
+    with pytest.raises(platoon.InputError, match="shard"):
+        platoon.run_campaign(SMALL, progress=False, shard=(4, 3))
+    with pytest.raises(platoon.InputError):
+        platoon.merge(parts[:2], tmp_path / "m2")
