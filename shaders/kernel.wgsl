@@ -53,7 +53,6 @@ struct Campaign {
     vc: VehicleConsts,
     nominal: WheelDrive,
     law: Interdistance,
-    thresholds: Thresholds,
     // Integration step [s], steps of a run, steps per diagnosis sample.
     dt: f32,
     total_steps: u32,
@@ -61,9 +60,6 @@ struct Campaign {
     // The campaign seed's (low, high) words.
     seed_lo: u32,
     seed_hi: u32,
-    // Sensor noise standard deviations: current [A], wheel speed [rad/s].
-    noise_std_i: f32,
-    noise_std_w: f32,
     // Extra steering of a removed vehicle's front wheels, with its cosine
     // and sine as the Rust model rounds them.
     alpha_e: f32,
@@ -103,9 +99,9 @@ struct LaneInput {
     // 1: sensor noise on.
     noise: u32,
     n_faults: u32,
-    // The lane's residual thresholds (rounded down as the host does for
-    // Campaign's) and sensor noise deviations: per lane, so that the points
-    // of a sweep share a launch (the Campaign's copies are not read).
+    // The lane's residual thresholds (rounded down by the host as the CPU's
+    // `at_most`) and sensor noise standard deviations (current [A], wheel
+    // speed [rad/s]): per lane, so that the points of a sweep share a launch.
     thresholds: Thresholds,
     noise_std_i: f32,
     noise_std_w: f32,
@@ -432,7 +428,7 @@ fn any_not_finite(x: ptr<function, array<f32, 14>>) -> bool {
 }
 
 // The shadow diagnosers of wheel j of vehicle v of a lane at step k
-// (Platoons::shadow_diagnose): residuals r, seen before the acting decision.
+// (sim::roc_shadows::RocShadows, a diagnosis observer of Platoons): residuals r, seen before the acting decision.
 // The declared levels are a prefix (the thresholds grow with the level):
 // the levels incoherent now from the first undeclared one count up, the
 // counts above them reset, and the levels from the first undeclared one

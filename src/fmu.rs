@@ -42,16 +42,19 @@ impl Default for FmuConfig {
 }
 
 impl FmuConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Invalid> {
         if !(2..=MAX_VEHICLES).contains(&self.vehicles) {
-            return Err(format!(
-                "an FMU has 2 to {MAX_VEHICLES} vehicles, got {}",
-                self.vehicles
+            return Err(crate::Invalid::new(
+                "vehicles",
+                format!(
+                    "an FMU has 2 to {MAX_VEHICLES} vehicles, got {}",
+                    self.vehicles
+                ),
             ));
         }
-        policy_from_id(self.policy)
-            .map(|_| ())
-            .ok_or_else(|| format!("unknown policy id {}", self.policy))
+        policy_from_id(self.policy).map(|_| ()).ok_or_else(|| {
+            crate::Invalid::new("policy", format!("unknown policy id {}", self.policy))
+        })
     }
 }
 

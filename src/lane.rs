@@ -39,15 +39,31 @@ pub trait LaneReal: Arith {
     fn normals(ctr: &[Self::Arr<u32>; 4], key: &[Self::Arr<u32>; 2]) -> (Self, Self);
 }
 
-/// The largest `T` not above `x` (NaN for NaN): a `T` value within it is
-/// within `x` in `f64`. (`T::c` rounds to nearest; only a narrower `T` can
-/// land above, and then one step down is the answer.)
-pub fn at_most<T: Real>(x: f64) -> T {
-    let y = T::c(x);
-    if y.f64() > x {
-        T::c(f64::from((x as f32).next_down()))
-    } else {
-        y
+/// `L` with lane `l` `f(l)`: a value built lane by lane.
+#[inline(always)]
+pub fn lanes<L: LaneReal>(mut f: impl FnMut(usize) -> L::Elem) -> L {
+    let mut x = L::c(0.0);
+    for l in 0..L::WIDTH {
+        x.set_lane(l, f(l));
+    }
+    x
+}
+
+/// Whether any lane of `m` is set.
+#[inline(always)]
+pub fn any<L: LaneReal>(m: &Mask<L>) -> bool {
+    let mut any = false;
+    for l in 0..L::WIDTH {
+        any |= m[l];
+    }
+    any
+}
+
+/// `a[l] |= b[l]` in every lane.
+#[inline(always)]
+pub fn or_assign<L: LaneReal>(a: &mut Mask<L>, b: &Mask<L>) {
+    for l in 0..L::WIDTH {
+        a[l] |= b[l];
     }
 }
 
@@ -93,16 +109,6 @@ impl<T: RngReal> LaneReal for T {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn at_most_rounds_down_in_narrow_types_only() {
-        for x in [0.1, 0.3, 1.0 / 3.0, 2.5, 1e-3, 7.77e5] {
-            let y: f32 = at_most(x);
-            assert!(y as f64 <= x && (y.next_up() as f64) > x, "{x}");
-            assert_eq!(at_most::<f64>(x), x);
-        }
-        assert!(at_most::<f32>(f64::NAN).is_nan());
-    }
 
     /// The one-lane `normals` are `noise_normals` of the run's stream, in
     /// both precisions (the counter layout and the key words included).

@@ -165,3 +165,86 @@ impl Real for f32 {
     }
     const NAME: &'static str = "f32";
 }
+
+/// The largest `T` not above `x` (NaN for NaN): a `T` value `r` is within
+/// `x` in `f64` exactly when `r <= at_most(x)` in `T`. The one rounding of
+/// every threshold the diagnosers compare in a narrower precision: the
+/// acting diagnoser's and the ROC's, on the CPU and for the GPU's buffers.
+/// (`T::c` rounds to nearest; only a narrower `T` can land above, and then
+/// one step down is the answer.)
+pub fn at_most<T: Real>(x: f64) -> T {
+    let y = T::c(x);
+    if y.f64() > x {
+        T::c(f64::from((x as f32).next_down()))
+    } else {
+        y
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn at_most_rounds_down_in_narrow_types_only() {
+        for x in [0.1, 0.3, 1.0 / 3.0, 2.5, 1e-3, 7.77e5] {
+            let y: f32 = at_most(x);
+            assert!(y as f64 <= x && (y.next_up() as f64) > x, "{x}");
+            assert_eq!(at_most::<f64>(x), x);
+        }
+        assert!(at_most::<f32>(f64::NAN).is_nan());
+    }
+
+    /// Over random `f64` bit patterns (every sign, exponent and special)
+    /// and the edges: `at_most::<f32>(x)` is the largest `f32` not above
+    /// `x`, and exactly `x` where `x` is an `f32`.
+    #[test]
+    fn at_most_is_the_largest_f32_not_above() {
+        let check = |x: f64| {
+            let y: f32 = at_most(x);
+            if x.is_nan() {
+                assert!(y.is_nan(), "{x:e}");
+                return;
+            }
+            assert!(f64::from(y) <= x, "{x:e}: {y:e} above");
+            // nothing between: the next f32 up is above x
+            if y != f32::INFINITY {
+                assert!(f64::from(y.next_up()) > x, "{x:e}: {y:e} not the largest");
+            }
+            if f64::from(x as f32) == x {
+                assert_eq!(y.to_bits(), (x as f32).to_bits(), "{x:e} is an f32");
+            }
+        };
+        let mut s = 0x853c_49e6_748f_ea9bu64;
+        for _ in 0..200_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            check(f64::from_bits(s));
+            // and values of f32 magnitude, where the rounding matters
+            let m = f64::from_bits(s) % 1e6;
+            check(m);
+            check(f64::from(m as f32));
+        }
+        let f = |x: f32| f64::from(x);
+        for x in [
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f(f32::MAX),
+            f(f32::MAX) * (1.0 + f64::EPSILON),
+            -f(f32::MAX) * (1.0 + f64::EPSILON),
+            f(f32::MIN_POSITIVE),
+            f(f32::from_bits(1)),
+            f(f32::from_bits(1)) / 3.0,
+            -f(f32::from_bits(1)) / 3.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            1.0 + f64::EPSILON,
+            1.0 - f64::EPSILON,
+        ] {
+            check(x);
+        }
+    }
+}

@@ -4,7 +4,7 @@
 //!
 //! Each fault-free run (the file's noise and spread, no faults, policy
 //! `none`) yields its false-alarm scale `s_run`
-//! (`sim::platoon_sim::Platoons::track_false_alarm_scale`): with both
+//! (`sim::false_alarm::FalseAlarmScale`): with both
 //! thresholds scaled by `s`, the run raises a false alarm iff `s_run > s`.
 //! So one pass gives the false-alarm count at every scale, and
 //! [`choose_scale`] picks the smallest scale whose one-sided upper Wilson

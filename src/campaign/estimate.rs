@@ -27,7 +27,7 @@ pub struct Calibration {
 
 /// Steps per lane of the campaign's horizon.
 pub fn steps_per_lane(spec: &CampaignSpec) -> u64 {
-    (spec.duration / spec.dt).round() as u64
+    crate::sim::platoon_sim::steps_of(spec.duration, spec.dt) as u64
 }
 
 /// Lanes of runs `range`: runs x (policies + the fault-free reference) x

@@ -552,20 +552,25 @@ impl CampaignSpec {
                 .collect();
         }
         let params = Params { vehicle, platoon };
-        if let Err(m) = params.validate() {
-            let key = m
-                .split(' ')
-                .next()
-                .unwrap_or("")
-                .rsplit('.')
-                .next()
-                .unwrap_or("");
+        if let Err(e) = params.validate() {
+            // the line that sets the key (`name = ...` in its table), else the platoon table
+            let name = e.key.rsplit('.').next().unwrap_or("");
+            let sets = |line: &str| {
+                let rest = line.trim_start().strip_prefix(name);
+                rest.is_some_and(|r| r.trim_start().starts_with('='))
+            };
             let at = text
-                .find(&format!("\n{key}"))
-                .map(|p| p + 1)
+                .split_inclusive('\n')
+                .scan(0, |start, line| {
+                    let at = *start;
+                    *start += line.len();
+                    Some((at, line))
+                })
+                .find(|(_, line)| !name.is_empty() && sets(line))
+                .map(|(at, _)| at)
                 .or_else(|| text.find("[platoon"))
                 .unwrap_or(0);
-            return Err(ctx.err(at..at, m));
+            return Err(ctx.err(at..at, e.message));
         }
         let s = &raw.spread;
         let spread = Spread {
@@ -720,7 +725,7 @@ impl CampaignSpec {
             return Ok(());
         }
         let lanes = (self.policies.len() as f64 + 1.0) * points as f64;
-        let steps = (self.duration / self.dt).round();
+        let steps = crate::sim::platoon_sim::steps_of(self.duration, self.dt);
         let work = runs_here as f64 * lanes * steps;
         let hours = work / ASSUMED_PLATOON_STEPS_PER_S / 3600.0;
         // shards of the whole campaign that each stay within the limit

@@ -115,7 +115,7 @@ fn export(a: ExportArgs) -> Result<(), Error> {
         vehicles: a.vehicles.unwrap_or(FmuConfig::default().vehicles),
         policy: policy.id(),
     };
-    cfg.validate().map_err(Error::usage)?;
+    cfg.validate().map_err(|e| Error::usage(e.message))?;
     debug_assert!(policy_from_id(cfg.policy).is_some());
     if a.out.is_dir() {
         return Err(Error::usage(format!(

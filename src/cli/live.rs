@@ -257,7 +257,7 @@ impl Source {
     }
 }
 
-fn apply(sim: &mut PlatoonSim<f64>, a: &Action) -> Result<(), String> {
+fn apply(sim: &mut PlatoonSim<f64>, a: &Action) -> Result<(), platoon::Invalid> {
     match *a {
         Action::Voltage(u) => sim.set_lead_voltage(u),
         Action::Stop => {

@@ -24,20 +24,21 @@ impl CpuKernel {
 
     /// `auto`, `avx512`, `avx2`, `baseline` or `scalar`; an error for a
     /// level this CPU does not have.
-    pub fn parse(s: &str) -> Result<CpuKernel, String> {
+    pub fn parse(s: &str) -> Result<CpuKernel, crate::Invalid> {
+        let invalid = |m: String| crate::Invalid::new("cpu_kernel", m);
         match s {
             "auto" => Ok(CpuKernel::detect()),
             "scalar" => Ok(CpuKernel::Scalar),
             _ => match SimdLevel::from_name(s) {
                 Some(l) if l.available() => Ok(CpuKernel::Simd(l)),
-                Some(l) => Err(format!(
+                Some(l) => Err(invalid(format!(
                     "this CPU cannot run the {} kernel (it has {})",
                     l.name(),
                     SimdLevel::detect().name()
-                )),
-                None => Err(format!(
+                ))),
+                None => Err(invalid(format!(
                     "unknown CPU kernel {s:?}: expected auto, avx512, avx2, baseline or scalar"
-                )),
+                ))),
             },
         }
     }

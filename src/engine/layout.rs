@@ -32,6 +32,7 @@ use crate::faults::{Component, Fault, Profile, SensorMode};
 use crate::model::platoon::Interdistance;
 use crate::model::vehicle::VehicleConsts;
 use crate::model::wheel::WheelDrive;
+use crate::real::at_most;
 use crate::{Error, GpuFailure, Result};
 use bytemuck::{Pod, Zeroable};
 use std::mem::size_of;
@@ -171,14 +172,11 @@ wgsl_struct! {
         vc: GpuVehicleConsts,
         nominal: GpuWheelDrive,
         law: GpuInterdistance,
-        thresholds: GpuThresholds,
         dt: f32,
         total_steps: u32,
         steps_per_sample: u32,
         seed_lo: u32,
         seed_hi: u32,
-        noise_std_i: f32,
-        noise_std_w: f32,
         alpha_e: f32,
         cos_alpha_e: f32,
         sin_alpha_e: f32,
@@ -504,26 +502,6 @@ fn fixed_steps(x: f64) -> [u32; 2] {
     [whole as u32, frac as u32]
 }
 
-/// The largest `f32` not above `x`: for an `f32` value `r`, `r <= x` in f64
-/// exactly when `r <= round_down_f32(x)` in f32.
-pub fn round_down_f32(x: f64) -> f32 {
-    if x >= f64::from(f32::MAX) {
-        return f32::MAX;
-    }
-    let y = x as f32;
-    if f64::from(y) <= x {
-        return y;
-    }
-    // y > x: the next f32 below y
-    if y > 0.0 {
-        f32::from_bits(y.to_bits() - 1)
-    } else if y == 0.0 {
-        -f32::from_bits(1)
-    } else {
-        f32::from_bits(y.to_bits() + 1)
-    }
-}
-
 /// The [`GpuVehicleConsts`] of the Rust model's `f32` values.
 pub fn vehicle_consts(vc: &VehicleConsts<f32>) -> GpuVehicleConsts {
     GpuVehicleConsts {
@@ -558,18 +536,19 @@ fn wheel_drive(d: &WheelDrive<f32>) -> GpuWheelDrive {
 }
 
 /// Thresholds as the kernel compares with them: each rounded down
-/// ([`round_down_f32`]), the debounce at least 1.
+/// ([`at_most`], as the CPU's), the debounce at least 1.
 pub fn gpu_thresholds(t: &crate::fdi::Thresholds) -> GpuThresholds {
     GpuThresholds {
-        r1: round_down_f32(t.r1),
-        r2: round_down_f32(t.r2),
+        r1: at_most(t.r1),
+        r2: at_most(t.r2),
         debounce: t.debounce.max(1),
     }
 }
 
 /// The `Campaign` buffer of a batch: every constant as the `f32` the Rust
 /// model rounds (`R::c(x)`, i.e. `x as f32`, or the `f32` structs it builds),
-/// thresholds rounded down ([`round_down_f32`]), times as steps.
+/// times as steps (the thresholds and the noise are each lane's own:
+/// [`GpuLaneInputHead`]).
 pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
     let spec = &cfg.template;
     let p = &spec.params;
@@ -597,14 +576,11 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
             u_min: law.u_min,
             u_max: law.u_max,
         },
-        thresholds: gpu_thresholds(&spec.thresholds),
         dt: spec.dt as f32,
         total_steps,
         steps_per_sample: u32::try_from(spec.steps_per_sample()).unwrap_or(u32::MAX),
         seed_lo: cfg.seed as u32,
         seed_hi: (cfg.seed >> 32) as u32,
-        noise_std_i: cfg.noise_std.0 as f32,
-        noise_std_w: cfg.noise_std.1 as f32,
         alpha_e,
         cos_alpha_e: alpha_e.cos(),
         sin_alpha_e: alpha_e.sin(),
@@ -822,7 +798,7 @@ pub fn roc_words(n: usize, levels: usize, lanes: usize) -> usize {
 /// lane's, `BatchConfig::lane_inputs`) at threshold `scales`: per lane its
 /// head (each level's thresholds, the lane's `t` times the scale `s`,
 /// rounded down to `f32` exactly as the CPU's `at_most(t s)` in
-/// `Platoons::track_roc`), then every wheel with no level declared, no
+/// `sim::roc_shadows::RocShadows::new`), then every wheel with no level declared, no
 /// count running and no declaration.
 pub fn initial_roc(scales: &[f64], n: usize, lanes: &[crate::fdi::Thresholds]) -> Vec<u32> {
     let levels = scales.len();
@@ -835,8 +811,8 @@ pub fn initial_roc(scales: &[f64], n: usize, lanes: &[crate::fdi::Thresholds]) -
         .zip(out.chunks_exact_mut(roc_lane_words(n, levels)))
     {
         for (i, &s) in scales.iter().enumerate() {
-            words[i] = crate::lane::at_most::<f32>(th.r1 * s).to_bits();
-            words[levels + i] = crate::lane::at_most::<f32>(th.r2 * s).to_bits();
+            words[i] = at_most::<f32>(th.r1 * s).to_bits();
+            words[levels + i] = at_most::<f32>(th.r2 * s).to_bits();
         }
         for wheel in words[roc_head_words(levels)..].chunks_exact_mut(roc_wheel_words(levels)) {
             wheel[1 + levels..].fill(NEVER);
@@ -934,20 +910,6 @@ mod tests {
         }
         assert_eq!(first_step_at(1e30, 1e-3), NEVER);
         assert_eq!(first_step_at(f64::NAN, 1e-3), NEVER);
-    }
-
-    #[test]
-    fn thresholds_round_down() {
-        for x in [1.0, 0.5, 0.1, 0.3, 1e-7, 123.456, 2.0f64.sqrt(), -0.1] {
-            let y = round_down_f32(x);
-            assert!(f64::from(y) <= x, "{x} {y}");
-            let up = if y >= 0.0 {
-                f32::from_bits(y.to_bits() + 1)
-            } else {
-                f32::from_bits(y.to_bits() - 1)
-            };
-            assert!(f64::from(up) > x, "{x} {y} {up}");
-        }
     }
 
     #[test]
@@ -1120,8 +1082,8 @@ mod tests {
             for (i, &s) in scales.iter().enumerate() {
                 let t1 = f32::from_bits(lane[i]);
                 let t2 = f32::from_bits(lane[3 + i]);
-                assert_eq!(t1, crate::lane::at_most::<f32>(th.r1 * s));
-                assert_eq!(t2, crate::lane::at_most::<f32>(th.r2 * s));
+                assert_eq!(t1, at_most::<f32>(th.r1 * s));
+                assert_eq!(t2, at_most::<f32>(th.r2 * s));
                 assert!(f64::from(t1) <= th.r1 * s && f64::from(t1.next_up()) > th.r1 * s);
             }
             let t = decode_roc_lane(lane, n, 3, 0.01);
@@ -1220,8 +1182,6 @@ mod tests {
         assert_eq!(&c.lead_k[..3], &[0, 12_500, NEVER]);
         assert_eq!((c.lead_u[0], c.lead_u[1]), (60.0, 30.0));
         assert_eq!(c.cos_alpha_e, 0.1f32.cos());
-        assert_eq!(c.thresholds.r2, round_down_f32(0.5));
-        assert_eq!(c.thresholds.debounce, 1);
     }
 
     #[test]
@@ -1273,7 +1233,7 @@ mod tests {
         let th = at("LaneInput", "thresholds");
         assert_eq!(
             f32::from_bits(w[th]),
-            round_down_f32(cfg.template.thresholds.r1)
+            at_most::<f32>(cfg.template.thresholds.r1)
         );
         assert_eq!(w[th + 2], cfg.template.thresholds.debounce.max(1));
         let mut own = lane;
@@ -1287,8 +1247,8 @@ mod tests {
         });
         let mut o = vec![0u32; lane_input_words(n)];
         encode_lane_input(&cfg, &own, &mut o).unwrap();
-        assert_eq!(f32::from_bits(o[th]), round_down_f32(0.3));
-        assert_eq!(f32::from_bits(o[th + 1]), round_down_f32(1.0 / 3.0));
+        assert_eq!(f32::from_bits(o[th]), at_most::<f32>(0.3));
+        assert_eq!(f32::from_bits(o[th + 1]), at_most::<f32>(1.0 / 3.0));
         assert_eq!(o[th + 2], 4);
         assert_eq!(o[at("LaneInput", "noise")], 1);
         assert_eq!(f32::from_bits(o[at("LaneInput", "noise_std_i")]), 0.25);

@@ -38,7 +38,7 @@ pub struct BatchConfig {
     /// only; `campaign calibrate`). Off, the kernels do nothing more.
     pub track_false_alarm_scale: bool,
     /// Threshold scales of the shadow diagnosers of a threshold ROC
-    /// (`[fdi] roc`; `Platoons::track_roc`), ascending; empty: none, and
+    /// (`[fdi] roc`; `sim::roc_shadows::RocShadows`), ascending; empty: none, and
     /// the kernels do nothing more.
     pub roc_scales: Vec<f64>,
 }
@@ -142,7 +142,7 @@ pub struct LaneMetrics {
     /// When each wheel was declared faulty, `[vehicle][wheel]` (NaN: never).
     pub declared_t: Vec<[f64; 4]>,
     /// The threshold scale above which this run raises no false alarm
-    /// (`sim::platoon_sim::Platoons::track_false_alarm_scale`; NaN where
+    /// (`sim::false_alarm::FalseAlarmScale`; NaN where
     /// not tracked).
     pub false_alarm_scale: f64,
     /// The shadow diagnosers' declaration times, `[level][vehicle][wheel]`

@@ -3,6 +3,7 @@
 //! its values; these were chosen (and are documented in `docs/parameters.md`)
 //! so that the seed's three scenarios show the reported behaviour.
 
+use crate::Invalid;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of one wheel drive (L1): DC motor, axle, wheel.
@@ -171,7 +172,7 @@ impl Default for PlatoonParams {
 
 impl Params {
     /// Checks physical sanity; the message names the offending parameter.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let v = &self.vehicle;
         let m = &v.motor;
         let positive = [
@@ -207,20 +208,26 @@ impl Params {
             }
             v.as_f64().unwrap_or(f64::NAN)
         };
-        let plausible = |name: &str, x: f64| -> Result<(), String> {
+        let plausible = |name: &str, x: f64| -> Result<(), Invalid> {
             let def = default_of(name);
             let (lo, hi) = (def / PLAUSIBLE_FACTOR, def * PLAUSIBLE_FACTOR);
             if x > hi || (x > 0.0 && x < lo) {
-                return Err(format!(
-                    "{name} {x} is outside the plausible range [{lo:e}, {hi:e}] \
-                     ({PLAUSIBLE_FACTOR:e} times the default {def} either way)"
+                return Err(Invalid::new(
+                    name,
+                    format!(
+                        "{name} {x} is outside the plausible range [{lo:e}, {hi:e}] \
+                         ({PLAUSIBLE_FACTOR:e} times the default {def} either way)"
+                    ),
                 ));
             }
             Ok(())
         };
         for (name, x) in positive {
             if !(x.is_finite() && x > 0.0) {
-                return Err(format!("{name} must be a positive number, got {x}"));
+                return Err(Invalid::new(
+                    name,
+                    format!("{name} must be a positive number, got {x}"),
+                ));
             }
             plausible(name, x)?;
         }
@@ -232,7 +239,10 @@ impl Params {
             ("platoon.b_s", self.platoon.b_s),
         ] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err(format!("{name} must be a non-negative number, got {x}"));
+                return Err(Invalid::new(
+                    name,
+                    format!("{name} must be a non-negative number, got {x}"),
+                ));
             }
             plausible(name, x)?;
         }
@@ -242,30 +252,40 @@ impl Params {
             ("platoon.u_lead", self.platoon.u_lead),
         ] {
             if !(x.is_finite() && x.abs() <= MAX_VOLTAGE) {
-                return Err(format!(
-                    "{name} must be a voltage between -{MAX_VOLTAGE} and {MAX_VOLTAGE} V, got {x}"
+                return Err(Invalid::new(
+                    name,
+                    format!(
+                        "{name} must be a voltage between -{MAX_VOLTAGE} and {MAX_VOLTAGE} V, got {x}"
+                    ),
                 ));
             }
         }
         let a = self.platoon.alpha_e;
         if !(a.is_finite() && a.abs() < std::f64::consts::FRAC_PI_2) {
-            return Err(format!(
-                "platoon.alpha_e must be a steering angle in (-pi/2, pi/2) rad, got {a}"
+            return Err(Invalid::new(
+                "platoon.alpha_e",
+                format!("platoon.alpha_e must be a steering angle in (-pi/2, pi/2) rad, got {a}"),
             ));
         }
         let p = &self.platoon;
         if p.vehicles == 0 || p.vehicles > crate::model::MAX_VEHICLES {
-            return Err(format!(
-                "platoon.vehicles must be between 1 and {}, got {}",
-                crate::model::MAX_VEHICLES,
-                p.vehicles
+            return Err(Invalid::new(
+                "platoon.vehicles",
+                format!(
+                    "platoon.vehicles must be between 1 and {}, got {}",
+                    crate::model::MAX_VEHICLES,
+                    p.vehicles
+                ),
             ));
         }
         if p.initial_gaps.len() != p.vehicles - 1 {
-            return Err(format!(
-                "platoon.initial_gaps needs one gap per follower ({}), got {}",
-                p.vehicles - 1,
-                p.initial_gaps.len()
+            return Err(Invalid::new(
+                "platoon.initial_gaps",
+                format!(
+                    "platoon.initial_gaps needs one gap per follower ({}), got {}",
+                    p.vehicles - 1,
+                    p.initial_gaps.len()
+                ),
             ));
         }
         if let Some(g) = p
@@ -273,21 +293,28 @@ impl Params {
             .iter()
             .find(|g| !(g.is_finite() && **g > v.length && **g <= MAX_GAP))
         {
-            return Err(format!(
+            return Err(Invalid::new(
+                "platoon.initial_gaps",
+                format!(
                 "platoon.initial_gaps: every gap must exceed the vehicle length {} m and be at most {MAX_GAP} m, got {g}",
-                v.length
+                v.length),
             ));
         }
         if p.range <= p.s_ref {
-            return Err(format!(
+            return Err(Invalid::new(
+                "platoon.range",
+                format!(
                 "platoon.range ({} m) must exceed platoon.s_ref ({} m): a follower must see the vehicle it keeps its gap to",
-                p.range, p.s_ref
+                p.range, p.s_ref),
             ));
         }
         if p.u_min.is_nan() || p.u_max.is_nan() || p.u_min >= p.u_max {
-            return Err(format!(
-                "platoon.u_min ({}) must be below platoon.u_max ({})",
-                p.u_min, p.u_max
+            return Err(Invalid::new(
+                "platoon.u_min",
+                format!(
+                    "platoon.u_min ({}) must be below platoon.u_max ({})",
+                    p.u_min, p.u_max
+                ),
             ));
         }
         Ok(())

@@ -19,6 +19,8 @@
 //! Optionally, every member steers its front wheels to keep the lane
 //! ([`LateralControl`]).
 
+use crate::Invalid;
+
 /// Constants of the interdistance law in the working precision.
 #[derive(Debug, Clone, Copy)]
 pub struct Interdistance<R> {
@@ -144,16 +146,20 @@ impl Default for LateralControl {
 
 impl LateralControl {
     /// Checks the gains; the message names the key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         for (name, x) in [("k_y", self.k_y), ("k_theta", self.k_theta)] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err(format!("{name} must be a non-negative number, got {x}"));
+                return Err(Invalid::new(
+                    name,
+                    format!("{name} must be a non-negative number, got {x}"),
+                ));
             }
         }
         let m = self.max_steer;
         if !(m.is_finite() && m > 0.0 && m < std::f64::consts::FRAC_PI_2) {
-            return Err(format!(
-                "max_steer must be a number of radians in (0, pi/2), got {m}"
+            return Err(Invalid::new(
+                "max_steer",
+                format!("max_steer must be a number of radians in (0, pi/2), got {m}"),
             ));
         }
         Ok(())
@@ -203,21 +209,22 @@ impl LeadProfile {
     }
 
     /// `(t_k, U_k)`: `U(t) = U_k` for `t_k <= t < t_{k+1}`; times increasing, first at 0.
-    pub fn steps(points: &[(f64, f64)]) -> Result<Self, String> {
+    pub fn steps(points: &[(f64, f64)]) -> Result<Self, Invalid> {
+        let invalid = |m: String| Invalid::new("lead.profile", m);
         if points.is_empty() || points.len() > Self::MAX_POINTS {
-            return Err(format!(
+            return Err(invalid(format!(
                 "a lead profile needs 1 to {} points",
                 Self::MAX_POINTS
-            ));
+            )));
         }
         if points[0].0 != 0.0 {
-            return Err("a lead profile starts at t = 0".into());
+            return Err(invalid("a lead profile starts at t = 0".into()));
         }
         if points
             .windows(2)
             .any(|w| w[1].0.is_nan() || w[1].0 <= w[0].0)
         {
-            return Err("lead profile times must increase".into());
+            return Err(invalid("lead profile times must increase".into()));
         }
         let mut p = LeadProfile {
             n: points.len(),
@@ -351,7 +358,8 @@ mod tests {
             }
             .validate()
             .unwrap_err();
-            assert!(e.starts_with(key), "{e}");
+            assert!(e.message.starts_with(key), "{e}");
+            assert_eq!(e.key, key);
         }
     }
 }

@@ -1,9 +1,14 @@
-//! The integrator, one platoon through time, and the seed's scenarios.
+//! The integrator, one platoon through time (the model and the acting
+//! diagnoser, with the observers that ride on its diagnosis: the ROC's
+//! shadow diagnosers and the false-alarm scale), and the seed's scenarios.
 
 pub mod energy;
 pub mod excitation;
+pub mod false_alarm;
 pub mod integrator;
+pub mod observer;
 pub mod platoon_sim;
+pub mod roc_shadows;
 pub mod scenario;
 pub mod step_check;
 pub mod supervisor;

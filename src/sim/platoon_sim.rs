@@ -42,12 +42,16 @@
 //! copied by value in the step (LLVM turns such copies into `memcpy` calls).
 
 use super::energy::{vehicle_energy, vehicle_power, EnergyAudit, PowerFlows};
+pub use super::false_alarm::{threshold_ratio, MAX_TRACKED_DEBOUNCE};
 use super::integrator::rk4_step_split;
+pub use super::observer::StepObserver;
+use super::observer::{Diagnosis, DiagnosisRiders, LaneRecord};
+pub use super::roc_shadows::MAX_ROC_LEVELS;
 use super::supervisor::{Geometry, Supervisor};
 use crate::faults::{Component, Fault, SensorMode, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
-use crate::lane::{at_most, LaneReal, Mask};
+use crate::lane::{any, or_assign, LaneReal, Mask};
 use crate::mission::MissionRecord;
 use crate::model::platoon::{
     feed_forward, follower_voltage, in_lane, lane_keeping_steer, sees, Interdistance,
@@ -59,9 +63,10 @@ use crate::model::vehicle::{
 };
 use crate::model::wheel::WheelDrive;
 use crate::model::{MotorParams, Params};
-use crate::real::{Arith, Real};
+use crate::real::{at_most, Arith, Real};
 use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::{box_muller, philox4x32_10, seed_key, stream_counter, streams, RngReal};
+use crate::Invalid;
 
 /// Everything that defines one platoon run.
 #[derive(Debug, Clone)]
@@ -118,14 +123,22 @@ pub fn noise_normals<R: RngReal>(seed: u64, run: u64, block: u32) -> (R, R) {
     )
 }
 
+/// The whole number of steps of `dt` nearest to `duration` (as `f64`:
+/// `duration / dt` rounded): a run's horizon, a diagnosis period. The one
+/// place where a time becomes a step count.
+#[inline]
+pub fn steps_of(duration: f64, dt: f64) -> f64 {
+    (duration / dt).round()
+}
+
 impl RunSpec {
     /// Steps per diagnosis sample.
     pub fn steps_per_sample(&self) -> u64 {
-        ((self.diag_period / self.dt).round() as u64).max(1)
+        (steps_of(self.diag_period, self.dt) as u64).max(1)
     }
     /// Total number of steps.
     pub fn total_steps(&self) -> u64 {
-        (self.duration / self.dt).round() as u64
+        steps_of(self.duration, self.dt) as u64
     }
 }
 
@@ -263,17 +276,6 @@ impl<L: LaneReal> NoiseLanes<L> {
     }
 }
 
-/// What is observed around each vehicle's RK4 step: nothing (`()`, the
-/// batch kernel), or the energy audit of a scenario ([`PlatoonSim`]).
-pub trait StepObserver<L> {
-    #[inline(always)]
-    fn before(&mut self, _c: &VehicleConsts<L>, _inp: &VehicleInputs<L>, _s: &[L; NS]) {}
-    #[inline(always)]
-    fn after(&mut self, _c: &VehicleConsts<L>, _inp: &VehicleInputs<L>, _s: &[L; NS]) {}
-}
-
-impl<L> StepObserver<L> for () {}
-
 /// `L::WIDTH` platoon runs of one template, stepped together, one per lane.
 #[derive(Clone)]
 pub struct Platoons<L: LaneReal> {
@@ -358,102 +360,44 @@ pub struct Platoons<L: LaneReal> {
     /// Lanes whose state went non-finite (at a diagnosis sample); their
     /// supervisors and monitors stop there.
     diverged: Mask<L>,
-    /// The false-alarm scale of each lane, when asked for
-    /// ([`Platoons::track_false_alarm_scale`]).
-    false_alarm: Option<FalseAlarmScale>,
-    /// The shadow diagnosers of a threshold ROC, when asked for
-    /// ([`Platoons::track_roc`]).
-    roc: Option<Box<RocShadows<L>>>,
 }
 
 /// A vehicle whose range sensor sees nobody ([`Platoons::sense`]).
 pub const NO_TARGET: u8 = u8::MAX;
 
-/// Most threshold levels [`Platoons::track_roc`] takes: a campaign's 32
-/// `[fdi] roc` levels and the scale 1 it may insert (defined here, in the
-/// simulator, so that it does not depend on the campaign).
-pub const MAX_ROC_LEVELS: usize = 33;
-
-/// Shadow diagnosers at threshold scales `s_0 < s_1 < ...`: per level,
-/// vehicle and diagnosed wheel the acting comparison with both thresholds
-/// scaled (`|r1| > t1 s || |r2| > t2 s`, NaN incoherent), a debounce count
-/// with the acting debounce and the first declaration time. They never act:
-/// they see the residuals and the wheels the acting diagnoser diagnoses.
-///
-/// The thresholds grow with the level, so a sample incoherent at a level is
-/// incoherent at every lower one, each level's count is at most the count
-/// of the level below, and the declared levels of a wheel are a prefix:
-/// the state is that prefix's length and the counts above it, and a sample
-/// coherent at the first undeclared level with its count at zero (the
-/// common case) costs one comparison.
-#[derive(Clone)]
-struct RocShadows<L: LaneReal> {
-    levels: usize,
-    /// `t1 s`, `t2 s` per level, rounded down to the lane precision
-    /// ([`at_most`]), as the acting `th_r1`, `th_r2`.
-    th1: Vec<L>,
-    th2: Vec<L>,
-    /// Debounce per lane (at least 1).
-    debounce: Vec<u32>,
-    /// Declared levels per lane, vehicle and wheel (`(l n + v) 4 + j`).
-    upto: Vec<u8>,
-    /// Debounce counts per wheel and level (`wheel * levels + level`).
-    count: Vec<u32>,
-    /// First declaration time per wheel and level (NaN: never).
-    declared: Vec<f64>,
-    /// Per vehicle and wheel, along the lanes: the thresholds of the first
-    /// undeclared level (`inf` once every level is declared) and whether its
-    /// count runs. A lane coherent there with no count running changes
-    /// nothing, so a wheel where every lane is so is skipped at the cost of
-    /// a few vector operations.
-    next_th: Vec<[(L, L); 4]>,
-    next_counting: Vec<[Mask<L>; 4]>,
-}
-
-/// `a <= t`: false where either is NaN, so `!within(|r|, t)` is the
-/// acting diagnoser's "incoherent" (a NaN residual is).
+/// The lanes where `|r1| <= th1` and `|r2| <= th2` (false for NaN, as it
+/// must be: a NaN residual is incoherent).
 #[inline(always)]
-fn within<T: PartialOrd>(a: T, t: T) -> bool {
-    a <= t
+fn within_thresholds<L: LaneReal>(r1: L, r2: L, th1: L, th2: L) -> Mask<L> {
+    L::per_lane(|l| {
+        (num_traits::Float::abs(r1.lane(l)) <= th1.lane(l))
+            & (num_traits::Float::abs(r2.lane(l)) <= th2.lane(l))
+    })
 }
 
-/// Most debounce samples [`Platoons::track_false_alarm_scale`] takes.
-pub const MAX_TRACKED_DEBOUNCE: u32 = 64;
-
-/// The threshold scale at which a lane's run would first raise a false
-/// alarm: per lane, the largest over its diagnosed wheels and over every
-/// window of `debounce` consecutive diagnosis samples of the window's
-/// smallest `q = max(|r1| / t1, |r2| / t2)` (a NaN residual: `q = inf`).
-/// With both thresholds scaled by `s`, a wheel is declared faulty exactly
-/// where some window has all its `q > s`, so the run raises an alarm at
-/// scale `s` iff its scale is `> s` (as long as the residuals do not depend
-/// on the thresholds: policy `none`).
-#[derive(Debug, Clone)]
-struct FalseAlarmScale {
-    debounce: usize,
-    /// `(t1, t2)` per lane.
-    thresholds: Vec<(f64, f64)>,
-    /// The last `debounce` values of `q` per lane, vehicle and wheel.
-    ring: Vec<f64>,
-    /// Diagnosis samples fed, per lane and vehicle (a window across a
-    /// command jump is not fed: `JUMP_MASK_V`).
-    samples: Vec<u64>,
-    scale: Vec<f64>,
-}
-
-/// `q = max(|r1| / t1, |r2| / t2)` of one sample; `inf` where a residual
-/// is NaN (incoherent at every threshold), `|r| / 0 = inf` for `r != 0`.
-pub fn threshold_ratio(r1: f64, r2: f64, t1: f64, t2: f64) -> f64 {
-    let ratio = |r: f64, t: f64| {
-        if r.is_nan() {
-            f64::INFINITY
-        } else if r == 0.0 {
-            0.0
-        } else {
-            r.abs() / t
+/// `a[l] = x` where `m[l]`.
+#[inline(always)]
+fn set_where<L: LaneReal, T: Copy>(a: &mut L::Arr<T>, m: &Mask<L>, x: T) {
+    for l in 0..L::WIDTH {
+        if m[l] {
+            a[l] = x;
         }
-    };
-    ratio(r1, t1).max(ratio(r2, t2))
+    }
+}
+
+/// Lane `l` of `drive` takes `d`.
+fn set_drive_lane<L: LaneReal>(drive: &mut WheelDrive<L>, l: usize, d: &WheelDrive<L::Elem>) {
+    drive.r_m.set_lane(l, d.r_m);
+    drive.l_m.set_lane(l, d.l_m);
+    drive.k.set_lane(l, d.k);
+    drive.r_a.set_lane(l, d.r_a);
+    drive.j_a.set_lane(l, d.j_a);
+}
+
+/// The lanes where `x` is not finite.
+#[inline(always)]
+fn non_finite<L: LaneReal>(x: &L) -> Mask<L> {
+    L::per_lane(|l| !num_traits::Float::is_finite(x.lane(l)))
 }
 
 /// Bytes of the per-vehicle arrays a vehicle-step reads and writes, per
@@ -494,12 +438,7 @@ impl<L: LaneReal> Platoons<L> {
                 for (v, wheels) in pl.iter().enumerate().take(n) {
                     for (j, m) in wheels.iter().enumerate() {
                         let d = WheelDrive::<L::Elem>::from_params(m);
-                        let pv = &mut plant[v][j];
-                        pv.r_m.set_lane(l, d.r_m);
-                        pv.l_m.set_lane(l, d.l_m);
-                        pv.k.set_lane(l, d.k);
-                        pv.r_a.set_lane(l, d.r_a);
-                        pv.j_a.set_lane(l, d.j_a);
+                        set_drive_lane(&mut plant[v][j], l, &d);
                     }
                 }
             }
@@ -545,11 +484,7 @@ impl<L: LaneReal> Platoons<L> {
             })
             .collect();
         let threshold = |r: fn(&Thresholds) -> f64| {
-            let mut th = zero;
-            for l in 0..L::WIDTH {
-                th.set_lane(l, at_most(r(&lane(l).thresholds)));
-            }
-            th
+            crate::lane::lanes::<L>(|l| at_most(r(&lane(l).thresholds)))
         };
         let alpha_e = L::Elem::c(p.platoon.alpha_e);
         let mut p = Platoons {
@@ -604,227 +539,15 @@ impl<L: LaneReal> Platoons<L> {
             th_r1: threshold(|t| t.r1),
             th_r2: threshold(|t| t.r2),
             diverged: L::per_lane(|_| false),
-            false_alarm: None,
-            roc: None,
         };
         p.sense();
         p
     }
 
-    /// Runs shadow diagnosers at threshold `scales` (ascending, each lane's
-    /// `r1` and `r2` thresholds times the scale; [`RocShadows`]) from now on
-    /// (call it before the first step). Off by default: the step then does
-    /// nothing more. At most [`MAX_ROC_LEVELS`] scales, ascending, finite,
-    /// positive.
-    pub fn track_roc(&mut self, scales: &[f64]) -> Result<(), String> {
-        if scales.is_empty() || scales.len() > MAX_ROC_LEVELS {
-            return Err(format!(
-                "1 to {MAX_ROC_LEVELS} ROC levels, got {}",
-                scales.len()
-            ));
-        }
-        if scales.iter().any(|s| !(s.is_finite() && *s > 0.0))
-            || scales.windows(2).any(|w| w[0] >= w[1])
-        {
-            return Err("ROC scales must be positive, finite and ascending".into());
-        }
-        let per_level = |s: f64, r: fn(&Thresholds) -> f64| {
-            let mut th = L::c(0.0);
-            for l in 0..L::WIDTH {
-                th.set_lane(l, at_most(r(&self.sup[l].thresholds()) * s));
-            }
-            th
-        };
-        let wheels = L::WIDTH * self.n * 4;
-        let levels = scales.len();
-        let th1: Vec<L> = scales.iter().map(|&s| per_level(s, |t| t.r1)).collect();
-        let th2: Vec<L> = scales.iter().map(|&s| per_level(s, |t| t.r2)).collect();
-        self.roc = Some(Box::new(RocShadows {
-            levels,
-            next_th: vec![[(th1[0], th2[0]); 4]; self.n],
-            next_counting: vec![[L::per_lane(|_| false); 4]; self.n],
-            th1,
-            th2,
-            debounce: (0..L::WIDTH)
-                .map(|l| self.sup[l].thresholds().debounce.max(1))
-                .collect(),
-            upto: vec![0; wheels],
-            count: vec![0; wheels * levels],
-            declared: vec![f64::NAN; wheels * levels],
-        }));
-        Ok(())
-    }
-
-    /// Lane `l`'s shadow declaration times, `[level][vehicle][wheel]` (NaN:
-    /// never; empty where no ROC is tracked).
-    pub fn roc_declared_t(&self, l: usize) -> Vec<Vec<[f64; 4]>> {
-        let Some(r) = self.roc.as_deref() else {
-            return Vec::new();
-        };
-        (0..r.levels)
-            .map(|i| {
-                (0..self.n)
-                    .map(|v| {
-                        std::array::from_fn(|j| {
-                            r.declared[((l * self.n + v) * 4 + j) * r.levels + i]
-                        })
-                    })
-                    .collect()
-            })
-            .collect()
-    }
-
-    /// Feeds vehicle `v`'s residuals of this diagnosis sample to the shadow
-    /// diagnosers, before the acting decision changes what is diagnosed.
-    #[inline(never)]
-    fn shadow_diagnose(&mut self, v: usize, t: f64) {
-        let Some(r) = self.roc.as_deref_mut() else {
-            return;
-        };
-        let levels = r.levels;
-        for j in 0..4 {
-            let (r1, r2) = self.residuals[v][j];
-            let (n1, n2) = r.next_th[v][j];
-            let counting = &r.next_counting[v][j];
-            // the diagnosed lanes where this sample may change something
-            // (a NaN residual: true)
-            let freed = &self.freed[v][j];
-            let removed = &self.removed[v];
-            let masked = &self.masked[v];
-            let need: Mask<L> = L::per_lane(|l| {
-                let (a1, a2) = (
-                    num_traits::Float::abs(r1.lane(l)),
-                    num_traits::Float::abs(r2.lane(l)),
-                );
-                let diagnosed = !(self.diverged[l] | removed[l] | freed[l] | masked[l]);
-                diagnosed & (counting[l] | !within(a1, n1.lane(l)) | !within(a2, n2.lane(l)))
-            });
-            let mut any = false;
-            for l in 0..L::WIDTH {
-                any |= need[l];
-            }
-            if !any {
-                continue;
-            }
-            for l in 0..L::WIDTH {
-                if !need[l] {
-                    continue;
-                }
-                let d = r.debounce[l];
-                let w = (l * self.n + v) * 4 + j;
-                let mut upto = r.upto[w] as usize;
-                if upto == levels {
-                    continue;
-                }
-                let (r1, r2) = self.residuals[v][j];
-                let (a1, a2) = (
-                    num_traits::Float::abs(r1.lane(l)),
-                    num_traits::Float::abs(r2.lane(l)),
-                );
-                // true for NaN, as it must be
-                let incoherent =
-                    |i: usize| !within(a1, r.th1[i].lane(l)) | !within(a2, r.th2[i].lane(l));
-                let count = &mut r.count[w * levels..(w + 1) * levels];
-                // the levels incoherent now: `upto..k`
-                let mut k = upto;
-                while k < levels && incoherent(k) {
-                    k += 1;
-                }
-                for c in &mut count[upto..k] {
-                    *c += 1;
-                }
-                for c in &mut count[k..] {
-                    if *c == 0 {
-                        break;
-                    }
-                    *c = 0;
-                }
-                while upto < levels && count[upto] >= d {
-                    r.declared[w * levels + upto] = t;
-                    upto += 1;
-                }
-                let running = upto < levels && count[upto] > 0;
-                r.upto[w] = upto as u8;
-                r.next_counting[v][j][l] = running;
-                let (t1, t2) = if upto < levels {
-                    (r.th1[upto].lane(l), r.th2[upto].lane(l))
-                } else {
-                    let inf = L::Elem::c(f64::INFINITY);
-                    (inf, inf)
-                };
-                r.next_th[v][j].0.set_lane(l, t1);
-                r.next_th[v][j].1.set_lane(l, t2);
-            }
-        }
-    }
-
-    /// Tracks each lane's false-alarm scale from now on ([`FalseAlarmScale`];
-    /// call it before the first step). Off by default: the step then does
-    /// nothing more. `debounce` above [`MAX_TRACKED_DEBOUNCE`] is refused.
-    pub fn track_false_alarm_scale(&mut self) -> Result<(), String> {
-        let ths: Vec<Thresholds> = (0..L::WIDTH).map(|l| self.sup[l].thresholds()).collect();
-        let d = ths.iter().map(|t| t.debounce.max(1)).max().unwrap_or(1);
-        if d > MAX_TRACKED_DEBOUNCE {
-            return Err(format!(
-                "debounce {d} is more than the {MAX_TRACKED_DEBOUNCE} samples the false-alarm scale tracks"
-            ));
-        }
-        if ths.iter().any(|t| t.debounce.max(1) != d) {
-            return Err("the lanes' debounce counts differ".into());
-        }
-        let d = d as usize;
-        self.false_alarm = Some(FalseAlarmScale {
-            debounce: d,
-            thresholds: ths.iter().map(|t| (t.r1, t.r2)).collect(),
-            ring: vec![0.0; L::WIDTH * self.n * 4 * d],
-            samples: vec![0; L::WIDTH * self.n],
-            scale: vec![0.0; L::WIDTH],
-        });
-        Ok(())
-    }
-
-    /// Lane `l`'s false-alarm scale so far (NaN where it is not tracked).
-    pub fn false_alarm_scale(&self, l: usize) -> f64 {
-        self.false_alarm.as_ref().map_or(f64::NAN, |f| f.scale[l])
-    }
-
-    /// Feeds the residuals of this diagnosis sample, as each lane's
-    /// supervisor saw them (in `f64`), to the false-alarm scale.
-    #[inline(never)]
-    fn track_false_alarm(&mut self) {
-        let Some(fa) = self.false_alarm.as_mut() else {
-            return;
-        };
-        let d = fa.debounce;
-        for l in 0..L::WIDTH {
-            if self.diverged[l] {
-                continue;
-            }
-            let (t1, t2) = fa.thresholds[l];
-            for v in 0..self.n {
-                if self.removed[v][l] || self.masked[v][l] {
-                    continue;
-                }
-                let fed = &mut fa.samples[l * self.n + v];
-                let slot = (*fed % d as u64) as usize;
-                let full = *fed + 1 >= d as u64;
-                *fed += 1;
-                for j in 0..4 {
-                    if self.freed[v][j][l] {
-                        continue;
-                    }
-                    let (r1, r2) = self.residuals[v][j];
-                    let q = threshold_ratio(r1.lane_f64(l), r2.lane_f64(l), t1, t2);
-                    let base = ((l * self.n + v) * 4 + j) * d;
-                    let ring = &mut fa.ring[base..base + d];
-                    ring[slot] = q;
-                    if full {
-                        let m = ring.iter().copied().fold(f64::INFINITY, f64::min);
-                        fa.scale[l] = fa.scale[l].max(m);
-                    }
-                }
-            }
-        }
+    /// Each lane's thresholds (what its diagnosis observers scale:
+    /// [`DiagnosisRiders`]).
+    pub fn lane_thresholds(&self) -> Vec<Thresholds> {
+        self.sup.iter().map(|s| s.thresholds()).collect()
     }
 
     /// Runtime control: lane `l`'s leader drives on `u` [V] from the next
@@ -892,8 +615,9 @@ impl<L: LaneReal> Platoons<L> {
             .unwrap_or(0.0)
     }
 
-    /// One step of every lane, `observer` around each vehicle's RK4 step;
-    /// true when a lane diverged at this step.
+    /// One step of every lane, `observer` around each vehicle's RK4 step
+    /// and its diagnosis samples (`()`: nothing); true when a lane diverged
+    /// at this step.
     #[inline(always)]
     pub fn step(&mut self, observer: &mut impl StepObserver<L>) -> bool {
         let t = self.time();
@@ -925,7 +649,7 @@ impl<L: LaneReal> Platoons<L> {
             if newly_diverged && (0..L::WIDTH).all(|l| self.diverged[l]) {
                 return true;
             }
-            self.diagnose(self.time());
+            self.diagnose(self.time(), observer);
         }
         self.sense();
         if sample {
@@ -991,11 +715,7 @@ impl<L: LaneReal> Platoons<L> {
                     sees(g, dy.lane(l), member[l] & own[l], range, width) & (g < best.lane(l))
                 });
                 best = L::select(&seen, gap, best);
-                for l in 0..L::WIDTH {
-                    if seen[l] {
-                        target[l] = u as u8;
-                    }
-                }
+                set_where::<L, u8>(&mut target, &seen, u as u8);
             }
             self.target[v] = target;
             self.target_gap[v] = best;
@@ -1044,10 +764,9 @@ impl<L: LaneReal> Platoons<L> {
             let u = L::select(&self.removed[v], zero, u);
             // a jump of the command: the window is not judged
             let change = (u - self.u_cmd[v]).abs();
-            let jumped = &mut self.jumped[v];
-            for l in 0..L::WIDTH {
-                jumped[l] |= change.lane(l) > L::Elem::c(crate::fdi::JUMP_MASK_V);
-            }
+            let jump: Mask<L> =
+                L::per_lane(|l| change.lane(l) > L::Elem::c(crate::fdi::JUMP_MASK_V));
+            or_assign::<L>(&mut self.jumped[v], &jump);
             self.u_cmd[v] = u;
         }
     }
@@ -1179,23 +898,20 @@ impl<L: LaneReal> Platoons<L> {
         let mut bad: Mask<L> = L::per_lane(|_| false);
         for s in &self.state {
             for x in s {
-                for l in 0..L::WIDTH {
-                    bad[l] |= !num_traits::Float::is_finite(x.lane(l));
-                }
+                or_assign::<L>(&mut bad, &non_finite(x));
             }
         }
-        let mut newly = false;
-        for l in 0..L::WIDTH {
-            newly |= bad[l] & !self.diverged[l];
-            self.diverged[l] |= bad[l];
-        }
+        let diverged = &self.diverged;
+        let newly = any::<L>(&L::per_lane(|l| bad[l] & !diverged[l]));
+        or_assign::<L>(&mut self.diverged, &bad);
         newly
     }
 
     /// The residuals of every wheel (a freed wheel's with `k = 0`), along
-    /// the lanes, then the decisions per lane ([`Self::decide`]).
+    /// the lanes, then the decisions per lane ([`Self::decide`]), each
+    /// vehicle's sample shown to `observer` before and after them.
     #[inline(always)]
-    fn diagnose(&mut self, t: f64) {
+    fn diagnose(&mut self, t: f64, observer: &mut impl StepObserver<L>) {
         let zero = L::c(0.0);
         let nom = self.nominal;
         for v in 0..self.n {
@@ -1213,28 +929,34 @@ impl<L: LaneReal> Platoons<L> {
                 let (r1, r2) = self.windows[v][j].residuals(&model, self.consts.rad);
                 self.residuals[v][j] = (r1, r2);
                 self.windows[v][j].reopen();
+                let ok = within_thresholds(r1, r2, self.th_r1, self.th_r2);
+                let freed = &self.freed[v][j];
                 for l in 0..L::WIDTH {
-                    let (r1, r2) = (r1.lane(l), r2.lane(l));
-                    // false for NaN, as it must be
-                    let ok = (num_traits::Float::abs(r1) <= self.th_r1.lane(l))
-                        & (num_traits::Float::abs(r2) <= self.th_r2.lane(l));
-                    within[l] &= self.freed[v][j][l] | ok;
+                    within[l] &= freed[l] | ok[l];
                 }
             });
             // a window across a command jump is not judged: as if the
             // sample were not there (the debounce counts hold)
             self.masked[v] = self.jumped[v];
             self.jumped[v] = L::per_lane(|_| false);
-            for l in 0..L::WIDTH {
-                within[l] |= self.removed[v][l];
-            }
-            if self.roc.is_some() {
-                self.shadow_diagnose(v, t);
-            }
+            or_assign::<L>(&mut within, &self.removed[v]);
+            observer.diagnosis(&self.diagnosis_of(v, t));
             self.decide(v, &within, t);
+            observer.decided(&self.diagnosis_of(v, t));
         }
-        if self.false_alarm.is_some() {
-            self.track_false_alarm();
+    }
+
+    /// Vehicle `v`'s diagnosis sample at `t`, for the observers.
+    #[inline(always)]
+    fn diagnosis_of(&self, v: usize, t: f64) -> Diagnosis<'_, L> {
+        Diagnosis {
+            v,
+            t,
+            residuals: &self.residuals[v],
+            freed: &self.freed[v],
+            removed: &self.removed[v],
+            masked: &self.masked[v],
+            diverged: &self.diverged,
         }
     }
 
@@ -1313,29 +1035,26 @@ struct Audit {
     dt: f64,
 }
 
-impl<R: Real> StepObserver<R> for Option<Audit> {
+impl<R: RngReal> StepObserver<R> for Audit {
     #[inline(always)]
     fn before(&mut self, c: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) {
-        if let Some(a) = self {
-            a.before = vehicle_power(c, inp, s);
-        }
+        self.before = vehicle_power(c, inp, s);
     }
     #[inline(always)]
     fn after(&mut self, c: &VehicleConsts<R>, inp: &VehicleInputs<R>, s: &[R; NS]) {
-        if let Some(a) = self {
-            let after = vehicle_power(c, inp, s);
-            a.sum.add_step(&a.before, &after, a.dt);
-        }
+        let after = vehicle_power(c, inp, s);
+        self.sum.add_step(&self.before, &after, self.dt);
     }
 }
 
 /// One platoon through time: [`Platoons`] of one lane (`f64`, `f32` or the
-/// counting float), with what a scenario records of it and the optional
-/// energy audit.
+/// counting float), with what a scenario records of it, the optional
+/// energy audit and the optional diagnosis observers.
 #[derive(Clone)]
 pub struct PlatoonSim<R: RngReal> {
     p: Platoons<R>,
     audit: Option<Audit>,
+    riders: DiagnosisRiders<R>,
 }
 
 impl<R: RngReal> PlatoonSim<R> {
@@ -1348,6 +1067,7 @@ impl<R: RngReal> PlatoonSim<R> {
         PlatoonSim {
             p: Platoons::new(template, &[lane]),
             audit: None,
+            riders: DiagnosisRiders::default(),
         }
     }
 
@@ -1433,22 +1153,31 @@ impl<R: RngReal> PlatoonSim<R> {
     pub fn applied_voltage(&self, v: usize, j: usize) -> f64 {
         self.p.inputs[v].u[j].f64()
     }
-    /// Tracks the run's false-alarm scale ([`Platoons::track_false_alarm_scale`]).
-    pub fn track_false_alarm_scale(&mut self) -> Result<(), String> {
-        self.p.track_false_alarm_scale()
+    /// Tracks the run's false-alarm scale from now on (call it before the
+    /// first step; [`super::false_alarm::FalseAlarmScale`]). Off by
+    /// default: the step then does nothing more. A debounce above
+    /// [`MAX_TRACKED_DEBOUNCE`] is refused.
+    pub fn track_false_alarm_scale(&mut self) -> Result<(), Invalid> {
+        self.riders
+            .track_false_alarm_scale(&self.p.lane_thresholds(), self.p.n)
     }
     /// The run's false-alarm scale so far (NaN where it is not tracked).
     pub fn false_alarm_scale(&self) -> f64 {
-        self.p.false_alarm_scale(0)
+        self.riders.false_alarm_scale(0)
     }
-    /// Runs shadow diagnosers at threshold `scales` ([`Platoons::track_roc`]).
-    pub fn track_roc(&mut self, scales: &[f64]) -> Result<(), String> {
-        self.p.track_roc(scales)
+    /// Runs shadow diagnosers at threshold `scales` (ascending, the run's
+    /// `r1` and `r2` thresholds times the scale;
+    /// [`super::roc_shadows::RocShadows`]) from now on (call it before the
+    /// first step). Off by default. At most [`MAX_ROC_LEVELS`] scales,
+    /// ascending, finite, positive.
+    pub fn track_roc(&mut self, scales: &[f64]) -> Result<(), Invalid> {
+        self.riders
+            .track_roc(&self.p.lane_thresholds(), self.p.n, scales)
     }
     /// The shadow declaration times, `[level][vehicle][wheel]` (NaN: never;
     /// empty where no ROC is tracked).
     pub fn roc_declared_t(&self) -> Vec<Vec<[f64; 4]>> {
-        self.p.roc_declared_t(0)
+        self.riders.roc_declared_t(0)
     }
     /// `(r1, r2)` of wheel `j` at the last diagnosis sample.
     pub fn residual(&self, v: usize, j: usize) -> (f64, f64) {
@@ -1503,7 +1232,7 @@ impl<R: RngReal> PlatoonSim<R> {
     #[inline(always)]
     pub fn step(&mut self) {
         if !self.diverged() {
-            self.p.step(&mut self.audit);
+            self.p.step(&mut (&mut self.audit, &mut self.riders));
         }
     }
 
@@ -1511,11 +1240,14 @@ impl<R: RngReal> PlatoonSim<R> {
     /// command is `u` [V] from the next step on, in place of its lead
     /// profile. A finite `u` within the drives' limit
     /// ([`crate::model::params::MAX_VOLTAGE`]) or an error saying what is wrong.
-    pub fn set_lead_voltage(&mut self, u: f64) -> Result<(), String> {
+    pub fn set_lead_voltage(&mut self, u: f64) -> Result<(), Invalid> {
         let max = crate::model::params::MAX_VOLTAGE;
         if !(u.is_finite() && u.abs() <= max) {
-            return Err(format!(
-                "a leader voltage must be a finite number of volts within +-{max} V, got {u}"
+            return Err(Invalid::new(
+                "voltage",
+                format!(
+                    "a leader voltage must be a finite number of volts within +-{max} V, got {u}"
+                ),
             ));
         }
         self.p.set_lead_voltage(u);
@@ -1540,14 +1272,17 @@ impl<R: RngReal> PlatoonSim<R> {
         component: Component,
         mode: SensorMode,
         d: f64,
-    ) -> Result<(), String> {
+    ) -> Result<(), Invalid> {
         self.check_wheel(vehicle, wheel)?;
         let range = component.magnitude_range(mode);
         if !range.contains(d) {
-            return Err(format!(
-                "a {} fault's magnitude must be in {range} ({}), got {d}",
-                component.name(),
-                range.why
+            return Err(Invalid::new(
+                "magnitude",
+                format!(
+                    "a {} fault's magnitude must be in {range} ({}), got {d}",
+                    component.name(),
+                    range.why
+                ),
             ));
         }
         let fault = Fault {
@@ -1566,21 +1301,27 @@ impl<R: RngReal> PlatoonSim<R> {
     /// Runtime control: every fault of wheel `wheel` of vehicle `vehicle`
     /// (0-based) ends; the wheel is healthy from the next step on (what the
     /// diagnoser declared and the policy did stays).
-    pub fn clear_fault(&mut self, vehicle: usize, wheel: usize) -> Result<(), String> {
+    pub fn clear_fault(&mut self, vehicle: usize, wheel: usize) -> Result<(), Invalid> {
         self.check_wheel(vehicle, wheel)?;
         self.p.clear_faults(0, vehicle, wheel);
         Ok(())
     }
 
-    fn check_wheel(&self, vehicle: usize, wheel: usize) -> Result<(), String> {
+    fn check_wheel(&self, vehicle: usize, wheel: usize) -> Result<(), Invalid> {
         if vehicle >= self.p.n {
-            return Err(format!(
-                "vehicle {vehicle} (0-based) does not exist: the platoon has {} vehicles",
-                self.p.n
+            return Err(Invalid::new(
+                "vehicle",
+                format!(
+                    "vehicle {vehicle} (0-based) does not exist: the platoon has {} vehicles",
+                    self.p.n
+                ),
             ));
         }
         if wheel >= 4 {
-            return Err(format!("wheel {wheel} (0-based) does not exist: 0 to 3"));
+            return Err(Invalid::new(
+                "wheel",
+                format!("wheel {wheel} (0-based) does not exist: 0 to 3"),
+            ));
         }
         Ok(())
     }

@@ -12,7 +12,7 @@ use crate::model::traffic::Traffic;
 use crate::model::Params;
 use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::RngReal;
-use crate::{Error, Result};
+use crate::{Error, Invalid, Result};
 
 /// The seed's runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,24 +76,28 @@ pub const MAX_TIMESERIES_BYTES: u64 = 1 << 30;
 
 /// The step count of a horizon `duration` at step `dt` (both positive and
 /// finite): a whole number of steps, at least one, at most [`MAX_STEPS`].
-/// The message says what is wrong, without naming the key or flag.
-pub fn horizon_steps(duration: f64, dt: f64) -> std::result::Result<u64, String> {
+/// The message says what is wrong, without naming the key or flag (the
+/// [`Invalid`]'s key is empty: its caller names it).
+pub fn horizon_steps(duration: f64, dt: f64) -> std::result::Result<u64, Invalid> {
+    let invalid = |m: String| Invalid::new("", m);
     let n = duration / dt;
     if !(n.is_finite() && n <= MAX_STEPS as f64 + 0.5) {
-        return Err(format!(
+        return Err(invalid(format!(
             "{duration} s at a step of {dt} s is {n:.3e} steps, above the limit of {MAX_STEPS} \
              steps per run (at this step: at most {} s)",
             MAX_STEPS as f64 * dt
-        ));
+        )));
     }
-    let k = n.round();
+    let k = super::platoon_sim::steps_of(duration, dt);
     if n < 1.0 - 1e-6 {
-        return Err(format!("{duration} s is shorter than one step of {dt} s"));
+        return Err(invalid(format!(
+            "{duration} s is shorter than one step of {dt} s"
+        )));
     }
     if (n - k).abs() > 1e-6 {
-        return Err(format!(
+        return Err(invalid(format!(
             "{duration} s is not a whole number of steps of {dt} s ({n} steps)"
-        ));
+        )));
     }
     Ok(k as u64)
 }
@@ -209,7 +213,7 @@ impl ScenarioSpec {
                 r.diag_period, r.dt
             )));
         }
-        r.params.validate().map_err(Error::usage)?;
+        r.params.validate().map_err(|e| Error::usage(e.message))?;
         super::step_check::check_step(r)
             .map_err(|e| Error::usage(format!("--dt {}", e.explain(r.dt))))?;
         Ok(())

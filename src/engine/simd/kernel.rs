@@ -12,11 +12,15 @@
 use crate::engine::{BatchConfig, Lane, LaneMetrics};
 use crate::lane::LaneReal;
 use crate::model::vehicle::X;
+use crate::sim::observer::{DiagnosisRiders, LaneRecord, StepObserver};
 use crate::sim::platoon_sim::Platoons;
 
 /// Up to `L::WIDTH` lanes of one batch configuration, stepped together.
 pub struct Batch<L: LaneReal> {
     p: Platoons<L>,
+    /// The ROC's shadows and the false-alarm scale, where the batch asks
+    /// for them (without, the step runs with `()`: no work of theirs).
+    riders: DiagnosisRiders<L>,
     /// Lanes that carry a real run (the rest repeat the last one).
     active: usize,
     /// Metrics of lanes that diverged, taken when they did.
@@ -34,20 +38,25 @@ impl<L: LaneReal> Batch<L> {
     ///
     /// # Panics
     /// With `cfg.track_false_alarm_scale` and a debounce that
-    /// `Platoons::track_false_alarm_scale` refuses (`CpuBackend` checks it).
+    /// `sim::false_alarm::FalseAlarmScale::new` refuses (`CpuBackend`
+    /// checks it).
     pub fn new(cfg: &BatchConfig, lanes: &[Lane]) -> Self {
         let inputs: Vec<_> = lanes.iter().map(|l| cfg.lane_inputs(l)).collect();
-        let mut p = Platoons::new(&cfg.template, &inputs);
+        let p = Platoons::new(&cfg.template, &inputs);
+        let mut riders = DiagnosisRiders::default();
         if cfg.track_false_alarm_scale {
-            p.track_false_alarm_scale()
+            riders
+                .track_false_alarm_scale(&p.lane_thresholds(), p.vehicles())
                 .expect("a debounce the false-alarm scale tracks");
         }
         if !cfg.roc_scales.is_empty() {
-            p.track_roc(&cfg.roc_scales)
+            riders
+                .track_roc(&p.lane_thresholds(), p.vehicles(), &cfg.roc_scales)
                 .expect("ROC scales the shadow diagnosers take");
         }
         Batch {
             p,
+            riders,
             active: lanes.len(),
             finished: vec![None; L::WIDTH],
         }
@@ -58,9 +67,21 @@ impl<L: LaneReal> Batch<L> {
     pub fn run(mut self) -> Vec<LaneMetrics> {
         // the kernel sets its own floating-point mode: no caller can forget it
         let _ftz = super::FlushDenormals::new();
+        if self.riders.is_empty() {
+            // the step loop with nothing riding on it
+            self.run_with(&mut ())
+        } else {
+            let mut riders = std::mem::take(&mut self.riders);
+            self.run_with(&mut riders)
+        }
+    }
+
+    /// [`Self::run`] with `obs` observing every step.
+    #[inline(always)]
+    fn run_with<O: StepObserver<L> + LaneRecord>(&mut self, obs: &mut O) -> Vec<LaneMetrics> {
         for _ in 0..self.p.total_steps() {
-            if self.p.step(&mut ()) {
-                self.finish_diverged();
+            if self.p.step(obs) {
+                self.finish_diverged(obs);
             }
             if self.finished[..self.active].iter().all(|f| f.is_some()) {
                 break;
@@ -70,25 +91,25 @@ impl<L: LaneReal> Batch<L> {
             .map(|l| {
                 self.finished[l]
                     .take()
-                    .unwrap_or_else(|| self.metrics(l, false))
+                    .unwrap_or_else(|| self.metrics(obs, l, false))
             })
             .collect()
     }
 
     /// The metrics of the lanes that diverged at this step.
     #[inline(never)]
-    fn finish_diverged(&mut self) {
+    fn finish_diverged(&mut self, obs: &impl LaneRecord) {
         for l in 0..L::WIDTH {
             if self.p.diverged(l) && self.finished[l].is_none() {
-                self.finished[l] = Some(self.metrics(l, true));
+                self.finished[l] = Some(self.metrics(obs, l, true));
             }
         }
     }
 
-    fn metrics(&self, l: usize, diverged: bool) -> LaneMetrics {
+    fn metrics(&self, obs: &impl LaneRecord, l: usize, diverged: bool) -> LaneMetrics {
         LaneMetrics {
-            false_alarm_scale: self.p.false_alarm_scale(l),
-            roc_declared_t: self.p.roc_declared_t(l),
+            false_alarm_scale: obs.false_alarm_scale(l),
+            roc_declared_t: obs.roc_declared_t(l),
             ..LaneMetrics::from_supervisor(
                 self.p.supervisor(l),
                 self.p.vehicles(),

@@ -223,4 +223,12 @@ mod tests {
         }
         assert_eq!(denormals_flushed(), before);
     }
+
+    /// The ROC shadows' skips along 16 and 32 SIMD lanes (lanes that need
+    /// the sample next to lanes that do not) against the plain loop.
+    #[test]
+    fn roc_skips_along_the_lanes_are_the_plain_loop() {
+        crate::sim::roc_shadows::check_skips_against_plain_loop::<Lanes<16>>();
+        crate::sim::roc_shadows::check_skips_against_plain_loop::<SoftLanes<32>>();
+    }
 }
