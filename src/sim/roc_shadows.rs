@@ -407,6 +407,58 @@ mod tests {
         check_skips_against_plain_loop::<f64>();
     }
 
+    /// The same on runs: the scenarios' residuals with sensor noise, the
+    /// reconfigurations of their policy (freed wheels, removed vehicles)
+    /// and the command-jump masks, the shadows and the plain loop observing
+    /// one step loop.
+    #[test]
+    fn skips_are_the_plain_loop_on_runs() {
+        use super::plain::PlainShadows;
+        use crate::sim::platoon_sim::{Platoons, SensorNoise};
+        use crate::sim::scenario::{ScenarioName, ScenarioSpec};
+        let mut declared = 0;
+        for (name, debounce, levels) in [
+            (ScenarioName::Faulty, 1, 17),
+            (ScenarioName::Reconfigured, 3, 33),
+            (ScenarioName::Normal, 1, 2),
+            (ScenarioName::Faulty, 3, 2),
+        ] {
+            for seed in 0..2 {
+                let mut run = ScenarioSpec::seed(name).run;
+                run.duration = 4.0;
+                run.thresholds.debounce = debounce;
+                run.noise = Some(SensorNoise {
+                    current_std: 0.05,
+                    speed_std: 0.02,
+                    seed,
+                    run: 3,
+                });
+                let scales: Vec<f64> = (0..levels)
+                    .map(|i| 0.25 * 16f64.powf(i as f64 / (levels - 1) as f64))
+                    .collect();
+                let mut p = Platoons::<f32>::new(&run, &[run.lane_inputs()]);
+                let th = p.lane_thresholds();
+                let mut fast = RocShadows::<f32>::new(&th, p.vehicles(), &scales).unwrap();
+                let mut slow = PlainShadows::<f32>::new(&th, p.vehicles(), &scales);
+                for _ in 0..p.total_steps() {
+                    if p.step(&mut (&mut fast, &mut slow)) {
+                        break;
+                    }
+                }
+                let bits = |d: Vec<Vec<[f64; 4]>>| -> Vec<u64> {
+                    d.iter().flatten().flatten().map(|t| t.to_bits()).collect()
+                };
+                let (a, b) = (bits(fast.declared_t(0)), bits(slow.declared_t(0)));
+                assert_eq!(
+                    a, b,
+                    "{name:?}, seed {seed}, debounce {debounce}, {levels} levels"
+                );
+                declared += a.iter().filter(|t| !f64::from_bits(**t).is_nan()).count();
+            }
+        }
+        assert!(declared > 20, "{declared} declarations");
+    }
+
     #[test]
     fn bad_scales_are_refused() {
         let th = [Thresholds::default()];
