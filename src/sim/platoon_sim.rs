@@ -24,6 +24,15 @@
 //! 6. the range sensors on the new state (who follows whom at the next step),
 //!    and every diagnosis period the mission monitors.
 //!
+//! What observes the loop without acting on it rides on it as a
+//! [`StepObserver`] (`sim::observer`), the argument of [`Platoons::step`]:
+//! the energy audit around each vehicle's RK4 step ([`PlatoonSim`]), and at
+//! each vehicle's diagnosis sample the threshold ROC's shadow diagnosers
+//! (`sim::roc_shadows`) and the false-alarm scale (`sim::false_alarm`),
+//! carried by `sim::observer::DiagnosisRiders`. With `()` the step compiles
+//! to the loop without them; an observer reads, it never writes what the
+//! model or the acting diagnoser reads, so the bits are the same with it.
+//!
 //! The vehicles are independent within a step (every command is set before
 //! any vehicle moves), so a vehicle's sensors are sampled right after its
 //! own RK4 step. Nothing in [`Platoons::step`] allocates once the run has
