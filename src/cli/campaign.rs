@@ -1152,8 +1152,17 @@ impl Progress {
             let b = indicatif::ProgressBar::new(total);
             b.set_style(
                 indicatif::ProgressStyle::with_template(
-                    "{bar:40} {pos}/{len} runs  {per_sec}  ETA {eta}",
+                    "{bar:40} {pos}/{len} runs  {rate}  ETA {eta}",
                 )
+                .map(|s| {
+                    // indicatif's {per_sec} prints every digit (83.5577/s)
+                    s.with_key(
+                        "rate",
+                        |st: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                            let _ = w.write_fmt(format_args!("{:.1} runs/s", st.per_sec()));
+                        },
+                    )
+                })
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
             b

@@ -374,6 +374,9 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
     rows
 }
 
+/// The policies of one result (a plain campaign's, or a sweep point's).
+type Pols = [(crate::reconfig::Policy, PolicySummary)];
+
 fn plot_err(e: impl std::fmt::Display) -> Error {
     Error::plot("plot", e)
 }
@@ -430,16 +433,15 @@ fn interval_chart(
 }
 
 /// Success rate per policy with its Wilson interval.
-pub fn success_svg(r: &CampaignResult) -> Result<String> {
-    let names: Vec<&str> = r.policies.iter().map(|(p, _)| p.name()).collect();
-    let items: Vec<_> = r
-        .policies
+pub fn success_svg(pols: &Pols, label: &str) -> Result<String> {
+    let names: Vec<&str> = pols.iter().map(|(p, _)| p.name()).collect();
+    let items: Vec<_> = pols
         .iter()
         .enumerate()
         .map(|(k, (_, s))| (k, s.success.ci_low, s.success.rate, s.success.ci_high))
         .collect();
     interval_chart(
-        "Mission success per policy (95 % Wilson interval)",
+        &format!("Mission success per policy (95 % Wilson interval){label}"),
         "success rate",
         &names,
         1.05,
@@ -451,9 +453,9 @@ pub fn success_svg(r: &CampaignResult) -> Result<String> {
 
 /// Histograms of the progress ratio, one line per policy, over the range
 /// the data spans (every policy's smallest to largest valid run).
-pub fn progress_svg(r: &CampaignResult) -> Result<String> {
+pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, s) in &r.policies {
+    for (_, s) in pols {
         for (v, _) in s.progress_sample.weighted() {
             if v.is_finite() {
                 lo = lo.min(v);
@@ -468,8 +470,7 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
         (lo, hi) = (lo - 0.005, hi + 0.005);
     }
     let bins = 40;
-    let charts: Vec<super::plots::Series> = r
-        .policies
+    let charts: Vec<super::plots::Series> = pols
         .iter()
         .map(|(p, s)| {
             let mut h = vec![0u64; bins];
@@ -501,10 +502,11 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
         .collect();
     super::plots::render(
         &[super::plots::Chart {
-            title: "Progress ratio (final leader distance / fault-free)".into(),
+            title: format!("Progress ratio (final leader distance / fault-free){label}"),
             x_label: "progress ratio".into(),
             y_label: "fraction of runs".into(),
             series: charts,
+            vlines: Vec::new(),
         }],
         900,
         380,
@@ -514,12 +516,12 @@ pub fn progress_svg(r: &CampaignResult) -> Result<String> {
 /// Detection delay per component and policy on a log axis: median and
 /// 5-95 % range; a cross where a policy detected none of the component's
 /// injected faults. Delays shorter than `floor` [s] are drawn at `floor`.
-pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
-    use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
+pub fn delays_svg(pols: &Pols, floor: f64, label: &str) -> Result<String> {
+    use super::plots::{color, legend_strip, LegendItem, Line, Marker, LEGEND_WIDTH};
     // the components injected under any policy
     let comps: Vec<usize> = (0..crate::faults::Component::ALL.len())
         .filter(|&c| {
-            r.policies.iter().any(|(_, s)| {
+            pols.iter().any(|(_, s)| {
                 s.coverage
                     .get(crate::faults::Component::ALL[c].name())
                     .is_some_and(|d| d.injected > 0)
@@ -530,9 +532,9 @@ pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
         .iter()
         .map(|&c| crate::faults::Component::ALL[c].name())
         .collect();
-    let np = r.policies.len().max(1);
+    let np = pols.len().max(1);
     let mut y_max = floor * 10.0;
-    for (_, s) in &r.policies {
+    for (_, s) in pols {
         for &c in &comps {
             let d = &s.delays_by_component[c].1;
             if !d.is_empty() {
@@ -549,7 +551,7 @@ pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
         let n = names.len().max(1);
         let mut c = ChartBuilder::on(&area)
             .caption(
-                "Detection delay per component (median, 5-95 %), every policy",
+                format!("Detection delay per component (median, 5-95 %){label}"),
                 ("sans-serif", 18),
             )
             .margin(14)
@@ -572,7 +574,7 @@ pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
             .draw()
             .map_err(plot_err)?;
         let clamp = |v: f64| v.max(floor);
-        for (p, (_, s)) in r.policies.iter().enumerate() {
+        for (p, (_, s)) in pols.iter().enumerate() {
             let col = color(p);
             let dx = (p as f64 - (np as f64 - 1.0) / 2.0) * 0.7 / np as f64;
             for (k, &ci) in comps.iter().enumerate() {
@@ -607,21 +609,17 @@ pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
                 .map_err(plot_err)?;
             }
         }
-        let mut items: Vec<LegendItem> = r
-            .policies
+        let mut items: Vec<LegendItem> = pols
             .iter()
             .enumerate()
-            .map(|(k, (p, _))| LegendItem {
-                name: p.name().to_string(),
-                color: color(k),
-                line: Some(false),
-            })
+            .map(|(k, (p, _))| LegendItem::new(p.name(), color(k), Line::Solid, Marker::Dot))
             .collect();
-        items.push(LegendItem {
-            name: "none detected".into(),
-            color: RGBColor(60, 60, 60),
-            line: None,
-        });
+        items.push(LegendItem::new(
+            "none detected",
+            RGBColor(60, 60, 60),
+            Line::None,
+            Marker::Cross,
+        ));
         legend_strip(&legend, &items)?;
         root.present().map_err(plot_err)?;
     }
@@ -630,9 +628,8 @@ pub fn delays_svg(r: &CampaignResult, floor: f64) -> Result<String> {
 
 /// The forest plot: each policy's success minus the paper policy's on the
 /// same draws, with its 95 % interval (`None` without `paper` or another policy).
-pub fn paired_svg(r: &CampaignResult) -> Result<Option<String>> {
-    let items: Vec<(&str, crate::campaign::stats::Paired)> = r
-        .policies
+pub fn paired_svg(pols: &Pols, label: &str) -> Result<Option<String>> {
+    let items: Vec<(&str, crate::campaign::stats::Paired)> = pols
         .iter()
         .filter_map(|(p, s)| s.paired_vs_paper.map(|pp| (p.name(), pp)))
         .filter(|(_, pp)| pp.difference.is_finite())
@@ -660,7 +657,7 @@ pub fn paired_svg(r: &CampaignResult) -> Result<Option<String>> {
         root.fill(&WHITE).map_err(plot_err)?;
         let mut c = ChartBuilder::on(&root)
             .caption(
-                "Success difference against paper (paired, 95 % CI)",
+                format!("Success difference against paper (paired, 95 % CI){label}"),
                 ("sans-serif", 18),
             )
             .margin(14)
@@ -711,19 +708,22 @@ pub fn paired_svg(r: &CampaignResult) -> Result<Option<String>> {
 
 /// Success and detection against each injected component's fault magnitude
 /// and onset time, binned, with 95 % Wilson intervals: a row of two panels
-/// per component; success per policy (solid), detection dashed (one line
-/// when every policy's bins are the same). `None` without faults.
-pub fn fault_params_svg(r: &CampaignResult) -> Result<Option<String>> {
-    use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
+/// per component; per bin a marker and interval per policy's success
+/// (filled shapes) and detection (a ring; one when every policy's bins are
+/// the same), side by side within the bin, not joined (bins are not a
+/// curve); the bin's number of faults printed above it. `None` without
+/// faults.
+pub fn fault_params_svg(pols: &Pols, label: &str) -> Result<Option<String>> {
+    use super::plots::{color, draw_marker, legend_strip, marker, LegendItem, Line, Marker};
     use crate::campaign::summary::FaultBin;
-    let Some((_, first)) = r.policies.first() else {
+    let Some((_, first)) = pols.first() else {
         return Ok(None);
     };
     let comps: Vec<&'static str> = first.by_fault.keys().copied().collect();
     if comps.is_empty() {
         return Ok(None);
     }
-    let same_detection = r.policies.iter().all(|(_, s)| {
+    let same_detection = pols.iter().all(|(_, s)| {
         comps.iter().all(|c| {
             let key = |b: &Option<&crate::campaign::summary::FaultBins>| {
                 b.map(|b| {
@@ -737,13 +737,25 @@ pub fn fault_params_svg(r: &CampaignResult) -> Result<Option<String>> {
             key(&s.by_fault.get(c)) == key(&first.by_fault.get(c))
         })
     });
-    let (width, row_h) = (960u32, 270u32);
+    // the series of a bin, left to right: success per policy, then
+    // detection (one, or per policy)
+    let np = pols.len();
+    let nseries = np + if same_detection { 1 } else { np };
+    let (width, row_h, legend_w) = (1000u32, 290u32, 210u32);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (width, row_h * comps.len() as u32))
+        let root = SVGBackend::with_string(&mut svg, (width, 40 + row_h * comps.len() as u32))
             .into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let (plots, legend) = root.split_horizontally(width - LEGEND_WIDTH);
+        let (title, body) = root.split_vertically(40);
+        title
+            .draw(&Text::new(
+                format!("Success and detection against the fault (95 % Wilson intervals){label}"),
+                (14, 12),
+                ("sans-serif", 18).into_font(),
+            ))
+            .map_err(plot_err)?;
+        let (plots, legend) = body.split_horizontally(width - legend_w);
         let panels = plots.split_evenly((comps.len(), 2));
         for (i, comp) in comps.iter().enumerate() {
             for axis in 0..2 {
@@ -766,92 +778,142 @@ pub fn fault_params_svg(r: &CampaignResult) -> Result<Option<String>> {
                     (Some(a), _) => (a.lo - 0.5, a.lo + 0.5),
                     _ => (0.0, 1.0),
                 };
-                let what = if axis == 0 { "magnitude" } else { "onset [s]" };
+                let what = if axis == 0 {
+                    "fault magnitude d"
+                } else {
+                    "fault onset [s]"
+                };
                 let mut c = ChartBuilder::on(area)
                     .caption(format!("{comp}: against {what}"), ("sans-serif", 15))
                     .margin(8)
-                    .x_label_area_size(30)
-                    .y_label_area_size(45)
-                    .build_cartesian_2d(x0..x1, 0f64..1.05)
+                    .x_label_area_size(42)
+                    .y_label_area_size(52)
+                    .build_cartesian_2d(x0..x1, 0f64..1.12)
                     .map_err(plot_err)?;
+                let span = x1 - x0;
                 c.configure_mesh()
                     .x_labels(6)
                     .y_labels(6)
+                    .x_desc(what)
+                    .y_desc("rate (95 % CI)")
+                    .x_label_formatter(&|x| super::plots::tick(*x, span))
+                    .y_label_formatter(&|y| {
+                        if *y > 1.0 + 1e-9 {
+                            String::new()
+                        } else {
+                            super::plots::tick(*y, 1.0)
+                        }
+                    })
                     .light_line_style(WHITE.mix(0.0))
                     .draw()
                     .map_err(plot_err)?;
+                // the bin boundaries, light
+                for b in &b0 {
+                    if b.lo > x0 {
+                        c.draw_series(std::iter::once(PathElement::new(
+                            vec![(b.lo, 0.0), (b.lo, 1.0)],
+                            RGBColor(210, 210, 210).stroke_width(1),
+                        )))
+                        .map_err(plot_err)?;
+                    }
+                    if b.faults > 0 {
+                        let x = if b.hi > b.lo {
+                            0.5 * (b.lo + b.hi)
+                        } else {
+                            b.lo
+                        };
+                        c.draw_series(std::iter::once(Text::new(
+                            format!("n={}", b.faults),
+                            (x, 1.1),
+                            ("sans-serif", 11)
+                                .into_font()
+                                .color(&RGBColor(90, 90, 90))
+                                .pos(plotters::style::text_anchor::Pos::new(
+                                    plotters::style::text_anchor::HPos::Center,
+                                    plotters::style::text_anchor::VPos::Top,
+                                )),
+                        )))
+                        .map_err(plot_err)?;
+                    }
+                }
                 let mut draw = |bins: &[FaultBin],
                                 rate: &dyn Fn(&FaultBin) -> crate::campaign::stats::Proportion,
                                 col: RGBColor,
-                                dashed: bool,
-                                dx: f64|
+                                m: Marker,
+                                slot: usize|
                  -> Result<()> {
-                    let pts: Vec<(f64, f64, f64, f64)> = bins
-                        .iter()
-                        .filter(|b| b.faults > 0)
-                        .map(|b| {
-                            let p = rate(b);
-                            let x = if b.hi > b.lo {
-                                0.5 * (b.lo + b.hi) + dx * (b.hi - b.lo)
-                            } else {
-                                b.lo
-                            };
-                            (x, p.ci_low, p.rate, p.ci_high)
-                        })
-                        .collect();
-                    let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.2)).collect();
-                    if dashed {
-                        c.draw_series(DashedLineSeries::new(line, 5, 4, col.stroke_width(2)))
+                    for b in bins.iter().filter(|b| b.faults > 0) {
+                        let p = rate(b);
+                        // slots spread over the middle 70 % of the bin
+                        let off = (slot as f64 + 0.5) / nseries as f64 - 0.5;
+                        let x = if b.hi > b.lo {
+                            0.5 * (b.lo + b.hi) + 0.7 * off * (b.hi - b.lo)
+                        } else {
+                            b.lo + 0.7 * off * span / 10.0
+                        };
+                        if p.ci_low.is_finite() && p.ci_high.is_finite() {
+                            c.draw_series(std::iter::once(PathElement::new(
+                                vec![(x, p.ci_low), (x, p.ci_high)],
+                                col.mix(0.8).stroke_width(2),
+                            )))
                             .map_err(plot_err)?;
-                    } else {
-                        c.draw_series(LineSeries::new(line, col.stroke_width(2)))
-                            .map_err(plot_err)?;
-                    }
-                    for (x, lo, mid, hi) in pts {
-                        c.draw_series(std::iter::once(PathElement::new(
-                            vec![(x, lo), (x, hi)],
-                            col.mix(0.7).stroke_width(1),
-                        )))
-                        .map_err(plot_err)?;
-                        c.draw_series(std::iter::once(Circle::new((x, mid), 3, col.filled())))
-                            .map_err(plot_err)?;
+                        }
+                        if p.rate.is_finite() {
+                            draw_marker(&mut c, (x, p.rate), m, 4, col)?;
+                        }
                     }
                     Ok(())
                 };
-                let np = r.policies.len();
-                for (k, (_, s)) in r.policies.iter().enumerate() {
-                    let dx = (k as f64 - (np as f64 - 1.0) / 2.0) * 0.1 / np as f64;
-                    draw(&bins_of(s), &|b| b.success, color(k), false, dx)?;
+                for (k, (_, s)) in pols.iter().enumerate() {
+                    draw(&bins_of(s), &|b| b.success, color(k), marker(k), k)?;
                     if !same_detection {
-                        draw(&bins_of(s), &|b| b.detection, color(k), true, dx)?;
+                        draw(
+                            &bins_of(s),
+                            &|b| b.detection,
+                            color(k),
+                            Marker::Ring,
+                            np + k,
+                        )?;
                     }
                 }
                 if same_detection {
-                    draw(&b0, &|b| b.detection, RGBColor(40, 40, 40), true, 0.0)?;
+                    draw(
+                        &b0,
+                        &|b| b.detection,
+                        RGBColor(40, 40, 40),
+                        Marker::Ring,
+                        np,
+                    )?;
                 }
             }
         }
-        let mut items: Vec<LegendItem> = r
-            .policies
+        let mut items: Vec<LegendItem> = pols
             .iter()
             .enumerate()
-            .map(|(k, (p, _))| LegendItem {
-                name: format!("success, {}", p.name()),
-                color: color(k),
-                line: Some(false),
+            .map(|(k, (p, _))| {
+                LegendItem::new(
+                    format!("success, {}", p.name()),
+                    color(k),
+                    Line::None,
+                    marker(k),
+                )
             })
             .collect();
         if same_detection {
-            items.push(LegendItem {
-                name: "detection (all)".into(),
-                color: RGBColor(40, 40, 40),
-                line: Some(true),
-            });
+            items.push(LegendItem::new(
+                "detection (all policies)",
+                RGBColor(40, 40, 40),
+                Line::None,
+                Marker::Ring,
+            ));
         } else {
-            items.extend(r.policies.iter().enumerate().map(|(k, (p, _))| LegendItem {
-                name: format!("detection, {}", p.name()),
-                color: color(k),
-                line: Some(true),
+            items.extend(pols.iter().enumerate().map(|(k, (p, _))| {
+                LegendItem::new(
+                    format!("detection, {}", p.name()),
+                    color(k),
+                    Line::None,
+                    Marker::Ring,
+                )
             }));
         }
         legend_strip(&legend, &items)?;
@@ -872,13 +934,16 @@ fn fmt(x: f64) -> String {
 /// prediction beside the measured figures. A figure that is the same under
 /// every policy (detection depends on the policy only after a first
 /// reconfiguration) has one column; one that differs has a column per policy.
-pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String {
+pub fn coverage_table(
+    pols: &Pols,
+    detectability: Option<&crate::campaign::detectability::Detectability>,
+    fsm: &FaultSignatureMatrix,
+) -> String {
     let comps: Vec<&str> = crate::faults::Component::ALL
         .iter()
         .map(|c| c.name())
         .filter(|c| {
-            r.policies
-                .iter()
+            pols.iter()
                 .any(|(_, s)| s.coverage.get(c).is_some_and(|d| d.injected > 0))
         })
         .collect();
@@ -901,19 +966,18 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
         .iter()
         .map(|(name, f)| {
             let same = comps.iter().all(|c| {
-                r.policies
-                    .iter()
-                    .all(|(_, s)| cell(s, c, *f) == cell(&r.policies[0].1, c, *f))
+                pols.iter()
+                    .all(|(_, s)| cell(s, c, *f) == cell(&pols[0].1, c, *f))
             });
             if same {
                 (name.to_string(), vec![None])
             } else {
-                (name.to_string(), (0..r.policies.len()).map(Some).collect())
+                (name.to_string(), (0..pols.len()).map(Some).collect())
             }
         })
         .collect();
     let mut head = String::from("<tr><th>component</th><th>monitorable</th><th>isolable</th>");
-    if r.detectability.is_some() {
+    if detectability.is_some() {
         head += "<th>revealed here (peak / threshold)</th><th>fault-free twin</th>";
     }
     for ((name, _), (_, cols)) in metrics.iter().zip(&columns) {
@@ -924,7 +988,7 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
                     head += &format!(
                         "<th>{}<br>{}</th>",
                         html_escape(name),
-                        html_escape(r.policies[*k].0.name())
+                        html_escape(pols[*k].0.name())
                     )
                 }
             }
@@ -939,7 +1003,7 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
             .map(|(m, i)| (yes(m), yes(i)))
             .unwrap_or(("?", "?"));
         rows += &format!("<tr><td>{}</td><td>{m}</td><td>{i}</td>", html_escape(c));
-        if let Some(d) = &r.detectability {
+        if let Some(d) = &detectability {
             let (here, twin) = d.get(c).map_or((String::new(), String::new()), |e| {
                 (
                     crate::campaign::detectability::describe(e),
@@ -954,7 +1018,7 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
         }
         for ((_, f), (_, cols)) in metrics.iter().zip(&columns) {
             for k in cols {
-                let s = &r.policies[k.unwrap_or(0)].1;
+                let s = &pols[k.unwrap_or(0)].1;
                 rows += &format!("<td class=\"num\">{}</td>", html_escape(&cell(s, c, *f)));
             }
         }
@@ -964,7 +1028,7 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
         format!(
             "<p>The same under every policy ({}): one table.</p>\n",
             html_escape(
-                &r.policies
+                &pols
                     .iter()
                     .map(|(p, _)| p.name())
                     .collect::<Vec<_>>()
@@ -980,66 +1044,29 @@ pub fn coverage_table(r: &CampaignResult, fsm: &FaultSignatureMatrix) -> String 
 /// The report's sentence on the coverage table's "revealed here" column.
 const EXCITATION_NOTE: &str = "<p>Monitorable says that a fault enters a residual; <em>revealed here</em> says whether it enters it enough on this campaign's own lead profile, horizon, thresholds and debounce: each component's fault, abrupt, at the end of the campaign's magnitude range with the larger |d|, in each sensor mode drawn, at the earliest and latest onset, on the first candidate wheel of the first candidate vehicle, simulated noise-free with policy none; the peak is the largest threshold scale at which the fault's own wheel is declared at or after the onset (above 1: detected); <em>yes</em> when it is above 1 at every simulated onset, <em>partly</em> at some, <em>no</em> at none. The figure describes the profile, not the detection rate: the campaign draws smaller magnitudes, other wheels, onsets and profiles, and noise. The fault-free twin's figure over the same samples is the discretisation alone. A component monitorable but not revealed (L_m, J_a at cruise: they enter only through L di/dt and J dw/dt) needs a manoeuvre, e.g. a step of the lead profile, or lower thresholds.</p>\n";
 
-/// The runs that did not succeed, with the command that replays each (the
-/// first [`crate::campaign::summary::FAILED_LISTED`] per policy).
-pub fn failed_runs_html(r: &CampaignResult, dir: &std::path::Path) -> String {
-    if r.points.is_empty() {
-        return failed_of(&r.policies, None, dir);
-    }
-    // a sweep: the failed runs of each point, the first SWEEP_FAILED_POINTS
-    // points with any
-    const SWEEP_FAILED_POINTS: usize = 20;
-    let mut out = String::new();
-    let mut shown = 0;
-    let failing = r
-        .points
-        .iter()
-        .filter(|pol| pol.iter().any(|(_, s)| s.failed_runs > 0))
-        .count();
-    for (k, pol) in r.points.iter().enumerate() {
-        if pol.iter().all(|(_, s)| s.failed_runs == 0) {
-            continue;
-        }
-        if shown == SWEEP_FAILED_POINTS {
-            out += &format!(
-                "<p>… and failed runs at {} more points (runs.csv has every row).</p>\n",
-                failing - shown
-            );
-            break;
-        }
-        shown += 1;
-        out += &format!("<h3>Point {k}</h3>\n");
-        out += &failed_of(pol, Some(k), dir);
-    }
-    if shown == 0 {
-        return "<p>Every run succeeded under every policy at every point.</p>\n".into();
-    }
-    out
-}
-
-fn failed_of(
-    policies: &[(crate::reconfig::Policy, PolicySummary)],
-    point: Option<usize>,
-    dir: &std::path::Path,
-) -> String {
-    let total: u64 = policies.iter().map(|(_, s)| s.failed_runs).sum();
+/// The runs that did not succeed under `pols` (`point`: the sweep point
+/// they belong to), with the command that replays each (the first
+/// [`crate::campaign::summary::FAILED_LISTED`] per policy): a line per
+/// policy, its table folded in a `<details>` (open it to read the runs).
+pub fn failed_runs_html(pols: &Pols, point: Option<usize>, dir: &std::path::Path) -> String {
+    let total: u64 = pols.iter().map(|(_, s)| s.failed_runs).sum();
     if total == 0 {
         return "<p>Every run succeeded under every policy.</p>\n".into();
     }
     let mut out = String::new();
-    for (p, s) in policies {
+    for (p, s) in pols {
         if s.failed_runs == 0 {
             out += &format!("<p>{}: no failed run.</p>\n", html_escape(p.name()));
             continue;
         }
         let listed = s.failed_listed.len() as u64;
         out += &format!(
-            "<h3>{} ({} of {} runs did not succeed{})</h3>\n<div class=\"wide\"><table><tr><th>run</th><th>outcome</th><th>why</th><th>progress</th><th>replay</th></tr>\n",
+            "<details class=\"failed\"><summary>{}: {} of {} runs did not succeed{}</summary>\n<div class=\"wide\"><table><tr><th>run</th><th>outcome</th><th>why</th><th>progress</th><th>replay</th></tr>\n",
             html_escape(p.name()),
             s.failed_runs,
             s.runs,
             if listed < s.failed_runs {
-                format!("; the first {listed} listed")
+                format!(" (the first {listed} listed)")
             } else {
                 String::new()
             }
@@ -1067,14 +1094,14 @@ fn failed_of(
                 s.failed_runs - listed
             );
         }
+        out += "</details>\n";
     }
     out
 }
 
-/// The report's line on the fault-free twins of the runs (of a sweep: of
-/// point 0).
-fn twins_html(r: &CampaignResult) -> String {
-    let t = r.twins();
+/// The report's line on the fault-free twins of `pols`' runs.
+fn twins_html(pols: &Pols) -> String {
+    let t = pols.first().map(|(_, s)| s.twins).unwrap_or_default();
     format!(
         "<p>Fault-free twins: {} runs, {} nominal, {} failed (lane departure {}, collision {}, progress {}), {} diverged: {} % failing (a warning above {} %).</p>\n",
         t.runs,
@@ -1089,42 +1116,164 @@ fn twins_html(r: &CampaignResult) -> String {
     )
 }
 
-/// A self-contained HTML report (inline SVG, no external assets); `fsm` is
-/// the structural prediction set beside the measured detection.
-pub fn report_html(
-    spec: &CampaignSpec,
-    r: &CampaignResult,
+/// A McNemar p-value as the report prints it: `p = 0.0123`, or
+/// `p < 0.0001` below what four decimals show.
+pub fn p_text(p: f64) -> String {
+    if !p.is_finite() {
+        "p –".into()
+    } else if p < 0.0001 {
+        "p < 0.0001".into()
+    } else {
+        format!("p = {p:.4}")
+    }
+}
+
+/// A paired difference as the report prints it: `difference [low, high],
+/// p = …`, or, where the two policies agree on every paired run (neither
+/// has a run the other has not), that they are identical on every run.
+pub fn paired_text(pp: &crate::campaign::stats::Paired) -> String {
+    if pp.n > 0 && pp.a_only == 0 && pp.b_only == 0 {
+        format!("identical on every run ({} paired)", pp.n)
+    } else {
+        format!(
+            "{} [{}, {}], {}",
+            fmt(pp.difference),
+            fmt(pp.ci_low),
+            fmt(pp.ci_high),
+            p_text(pp.mcnemar_p)
+        )
+    }
+}
+
+/// The ranking of `pols` by estimated success, best first (policies of
+/// equal estimates share a rank), each with its Wilson interval, its
+/// paired difference against paper and, against the next-ranked policy,
+/// the paired difference of their attributable failure rates.
+pub fn ranking_table(pols: &Pols) -> String {
+    let mut order: Vec<usize> = (0..pols.len()).collect();
+    let rate = |k: usize| {
+        let r = pols[k].1.success.rate;
+        if r.is_finite() {
+            r
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
+    order.sort_by(|&a, &b| rate(b).total_cmp(&rate(a)));
+    let mut rows = String::new();
+    let mut rank = 0;
+    for (i, &k) in order.iter().enumerate() {
+        if i == 0 || rate(k) != rate(order[i - 1]) {
+            rank = i + 1;
+        }
+        let (p, s) = &pols[k];
+        let paper = s
+            .paired_vs_paper
+            .as_ref()
+            .map(paired_text)
+            .unwrap_or_else(|| "–".into());
+        let next = order.get(i + 1).map(|&n| pols[n].0.name());
+        let vs_next = next
+            .and_then(|n| s.attributable_vs.get(n).map(|pp| (n, pp)))
+            .map(|(n, pp)| format!("− {}: {}", html_escape(n), paired_text(pp)))
+            .unwrap_or_else(|| "–".into());
+        rows += &format!(
+            "<tr><td class=\"num\">{rank}</td><td>{}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{paper}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{vs_next}</td></tr>\n",
+            html_escape(p.name()),
+            fmt(s.success.rate),
+            fmt(s.success.ci_low),
+            fmt(s.success.ci_high),
+            fmt(s.attributable_failure.rate),
+            fmt(s.attributable_failure.ci_low),
+            fmt(s.attributable_failure.ci_high),
+        );
+    }
+    format!(
+        "<p>Best first by estimated success; where two intervals overlap the order between them is not established by these runs (the paired columns say more: they compare the same draws).</p>\n<div class=\"wide\"><table class=\"ranking\"><tr><th>rank</th><th>policy</th><th>success [95 % CI]</th><th>success − paper [95 % CI], McNemar</th><th>attributable failure [95 % CI]</th><th>attributable failure − next-ranked [95 % CI], McNemar</th></tr>\n{rows}</table></div>\n"
+    )
+}
+
+/// A figure of the report: the file it is written to (a plain campaign's,
+/// or a sweep's point 0), its caption and its SVG.
+pub struct Figure {
+    pub file: &'static str,
+    pub caption: String,
+    pub svg: String,
+}
+
+/// The figures of `pols` (`label`: appended to each title, `", point 3"`
+/// for a sweep's point 3, empty for a plain campaign).
+pub fn figures(pols: &Pols, dt: f64, label: &str) -> Result<Vec<Figure>> {
+    let mut out = vec![
+        Figure {
+            file: "success.svg",
+            caption: "Success per policy".into(),
+            svg: success_svg(pols, label)?,
+        },
+        Figure {
+            file: "progress.svg",
+            caption: "Progress ratio".into(),
+            svg: progress_svg(pols, label)?,
+        },
+        Figure {
+            file: "delays.svg",
+            caption: "Detection delay (log axis; a delay below one step is drawn at one step)"
+                .into(),
+            svg: delays_svg(pols, dt, label)?,
+        },
+    ];
+    if let Some(svg) = paired_svg(pols, label)? {
+        out.push(Figure {
+            file: "paired.svg",
+            caption: "Paired difference against paper".into(),
+            svg,
+        });
+    }
+    if let Some(svg) = fault_params_svg(pols, label)? {
+        out.push(Figure {
+            file: "faults.svg",
+            caption:
+                "Success and detection against fault magnitude and onset (95 % Wilson intervals)"
+                    .into(),
+            svg,
+        });
+    }
+    Ok(out)
+}
+
+/// The sections of one result (a plain campaign's, or a sweep point's):
+/// policies, ranking, failures caused by the faults, coverage, figures,
+/// the threshold ROC (`roc`) and the failed runs. `h`: the heading level
+/// (`2` in a plain report, `3` inside a sweep point's section); `id`: the
+/// prefix of the headings' ids; `of`: the text that names the point in
+/// every caption (empty for a plain campaign). Returns the HTML and the
+/// table of contents' entries `(id, title)`.
+#[allow(clippy::too_many_arguments)]
+fn result_sections(
+    pols: &Pols,
+    detectability: Option<&crate::campaign::detectability::Detectability>,
     fsm: &FaultSignatureMatrix,
-    svgs: &[(&str, &str)],
-    sweep_svg: Option<&str>,
+    figures: &[Figure],
+    roc: Option<&str>,
+    point: Option<usize>,
+    h: u8,
+    id: &str,
+    of: &str,
     dir: &std::path::Path,
-) -> String {
-    let sweep = match &spec.sweep {
-        Some(sw) => format!(
-            "<h2>Sweep</h2>\n{}{}",
-            super::sweep::points_html(sw, r),
-            sweep_svg
-                .map(|svg| format!(
-                    "<figure><figcaption>{}</figcaption>{svg}</figure>\n",
-                    super::sweep::caption(sw)
-                ))
-                .unwrap_or_default()
-        ),
-        None => String::new(),
+) -> (String, Vec<(String, String)>) {
+    let mut toc = Vec::new();
+    let mut out = String::new();
+    let mut heading = |out: &mut String, key: &str, title: &str| {
+        let hid = format!("{id}{key}");
+        *out += &format!("<span id=\"{hid}\"></span><h{h}>{title}{of}</h{h}>\n");
+        toc.push((hid, title.to_string()));
     };
     let mut policy_rows = String::new();
-    for (p, s) in &r.policies {
+    for (p, s) in pols {
         let paired = s
             .paired_vs_paper
-            .map(|pp| {
-                format!(
-                    "{} [{}, {}], p = {}",
-                    fmt(pp.difference),
-                    fmt(pp.ci_low),
-                    fmt(pp.ci_high),
-                    fmt(pp.mcnemar_p)
-                )
-            })
+            .as_ref()
+            .map(paired_text)
             .unwrap_or_else(|| "–".into());
         policy_rows += &format!(
             "<tr><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{} [{}, {}]</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{paired}</td></tr>\n",
@@ -1142,20 +1291,17 @@ pub fn report_html(
             s.false_alarm_runs,
         );
     }
+    heading(&mut out, "policies", "Policies");
+    out += &format!("<div class=\"wide\"><table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>\n{policy_rows}</table></div>\n");
+    heading(&mut out, "ranking", "Ranking");
+    out += &ranking_table(pols);
     let mut attributable_rows = String::new();
-    for (p, s) in &r.policies {
+    for (p, s) in pols {
         let af = &s.attributable_failure;
-        let vs: String = r
-            .policies
+        let vs: String = pols
             .iter()
             .map(|(o, _)| match s.attributable_vs.get(o.name()) {
-                Some(pp) => format!(
-                    "<td class=\"num\">{} [{}, {}], p = {}</td>",
-                    fmt(pp.difference),
-                    fmt(pp.ci_low),
-                    fmt(pp.ci_high),
-                    fmt(pp.mcnemar_p)
-                ),
+                Some(pp) => format!("<td class=\"num\">{}</td>", paired_text(pp)),
                 None => "<td class=\"num\">–</td>".to_string(),
             })
             .collect();
@@ -1170,18 +1316,132 @@ pub fn report_html(
             s.failed_with_twin,
         );
     }
-    let attributable_head: String = r
-        .policies
+    let attributable_head: String = pols
         .iter()
         .map(|(o, _)| format!("<th>− {} [95 % CI], McNemar</th>", html_escape(o.name())))
         .collect();
-    let coverage = coverage_table(r, fsm);
-    let excitation = if r.detectability.is_some() {
-        EXCITATION_NOTE
-    } else {
-        ""
-    };
-    let failed = failed_runs_html(r, dir);
+    heading(&mut out, "attributable", "Failures caused by the faults");
+    out += &twins_html(pols);
+    out += &format!("<p>A failure is the faults' when the run's fault-free, noise-free, policy-free twin (same draws) does not fail. Rate: failed runs among the runs (not diverged) whose twin is nominal; differences: the row's policy minus the column's, on the runs whose twin is nominal and neither diverged.</p>\n<div class=\"wide\"><table><tr><th>policy</th><th>failed / twin nominal</th><th>attributable failure [95 % CI]</th><th>failed with their twin</th>{attributable_head}</tr>\n{attributable_rows}</table></div>\n");
+    heading(&mut out, "coverage", "Fault coverage per component");
+    out += "<p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>\n";
+    if detectability.is_some() {
+        out += EXCITATION_NOTE;
+    }
+    out += &coverage_table(pols, detectability, fsm);
+    heading(&mut out, "figures", "Figures");
+    for f in figures {
+        out += &format!(
+            "<figure><figcaption>{}{of}</figcaption>{}</figure>\n",
+            html_escape(&f.caption),
+            f.svg
+        );
+    }
+    if let Some(roc) = roc {
+        heading(&mut out, "roc", "Threshold ROC");
+        out += roc;
+    }
+    heading(&mut out, "failed", "Failed runs");
+    out += "<p>Each command re-creates the run and records it in full (timeseries.csv, summary.json, plots).</p>\n";
+    out += &failed_runs_html(pols, point, dir);
+    (out, toc)
+}
+
+/// A self-contained HTML report (inline SVG, no external assets); `fsm` is
+/// the structural prediction set beside the measured detection;
+/// `figures`: per point (one for a plain campaign) its figures; `roc`: the
+/// threshold ROC's section body.
+pub fn report_html(
+    spec: &CampaignSpec,
+    r: &CampaignResult,
+    fsm: &FaultSignatureMatrix,
+    figures: &[Vec<Figure>],
+    sweep_svg: Option<&str>,
+    roc: Option<&str>,
+    dir: &std::path::Path,
+) -> String {
+    // (id, title, the sections under it)
+    type Entry = (String, String, Vec<(String, String)>);
+    let mut toc: Vec<Entry> = Vec::new();
+    let mut body = String::new();
+    match &spec.sweep {
+        None => {
+            let (html, entries) = result_sections(
+                &r.policies,
+                r.detectability.as_ref(),
+                fsm,
+                figures.first().map_or(&[][..], |f| f.as_slice()),
+                roc,
+                None,
+                2,
+                "",
+                "",
+                dir,
+            );
+            body += &html;
+            for (id, title) in entries {
+                toc.push((id, title, Vec::new()));
+            }
+        }
+        Some(sw) => {
+            body += &format!(
+                "<span id=\"sweep\"></span><h2>Sweep</h2>\n{}{}",
+                super::sweep::points_html(sw, r),
+                sweep_svg
+                    .map(|svg| format!(
+                        "<figure><figcaption>{}</figcaption>{svg}</figure>\n",
+                        super::sweep::caption(sw)
+                    ))
+                    .unwrap_or_default()
+            );
+            toc.push(("sweep".into(), "Sweep".into(), Vec::new()));
+            body += "<p>Each point's sections follow, folded: open a point to read its tables and figures (every caption names its point).</p>\n";
+            for (k, pol) in r.points.iter().enumerate() {
+                let values = html_escape(&sw.describe(k));
+                let of = format!(", point {k}");
+                let (html, entries) = result_sections(
+                    pol,
+                    r.points_detectability.get(k).and_then(|d| d.as_ref()),
+                    fsm,
+                    figures.get(k).map_or(&[][..], |f| f.as_slice()),
+                    None,
+                    Some(k),
+                    3,
+                    &format!("p{k}-"),
+                    &of,
+                    dir,
+                );
+                let headline: String = pol
+                    .iter()
+                    .map(|(p, s)| format!("{} {}", html_escape(p.name()), fmt(s.success.rate)))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                body += &format!(
+                    "<details class=\"point\" id=\"point-{k}\" data-point=\"{k}\"><summary><h2>Point {k}: {values}</h2> <span class=\"headline\">success: {headline}</span></summary>\n{html}</details>\n"
+                );
+                toc.push((
+                    format!("point-{k}"),
+                    format!("Point {k}: {values}"),
+                    entries,
+                ));
+            }
+        }
+    }
+    let mut nav = String::from("<nav class=\"toc\"><h2>Contents</h2><ol>\n");
+    for (id, title, sub) in &toc {
+        nav += &format!("<li><a href=\"#{id}\">{title}</a>");
+        if !sub.is_empty() {
+            nav += " <span class=\"sub\">(";
+            nav += &sub
+                .iter()
+                .map(|(id, t)| format!("<a href=\"#{id}\">{}</a>", t.to_lowercase()))
+                .collect::<Vec<_>>()
+                .join(", ");
+            nav += ")</span>";
+        }
+        nav += "</li>\n";
+    }
+    nav += "</ol></nav>\n";
     let warnings: String = r
         .warnings(spec)
         .iter()
@@ -1192,40 +1452,15 @@ pub fn report_html(
             )
         })
         .collect();
-    let twins = twins_html(r);
-    let figures: String = svgs
-        .iter()
-        .map(|(title, svg)| {
-            format!(
-                "<figure><figcaption>{}</figcaption>{svg}</figure>\n",
-                html_escape(title)
-            )
-        })
-        .collect();
     format!(
         r#"<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>platoon campaign: {name}</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 8px;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}td.num,td code{{white-space:nowrap}}div.wide{{overflow-x:auto}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}svg{{max-width:100%;height:auto}}p code{{overflow-wrap:anywhere}}div.warning{{border:2px solid #c60;background:#fff3e0;padding:8px 12px;margin:1em 0}}</style>
+<style>body{{font-family:sans-serif;margin:2em 16px;color:#222}}p,h1,nav,div.warning{{max-width:75em}}table{{border-collapse:collapse;margin:1em 0;font-size:14px}}td,th{{border:1px solid #ccc;padding:3px 6px;text-align:right}}td:first-child,th:first-child{{text-align:left}}td.num,td code{{white-space:nowrap}}div.wide{{overflow-x:auto;max-width:100%}}figure{{margin:1.5em 0}}figcaption{{font-weight:bold}}svg{{max-width:100%;height:auto}}p code{{overflow-wrap:anywhere}}div.warning{{border:2px solid #c60;background:#fff3e0;padding:8px 12px;margin:1em 0}}details.point{{border-top:1px solid #ccc;padding:4px 0}}details.point>summary{{cursor:pointer}}details.point>summary h2{{display:inline;font-size:1.25em}}span.headline{{color:#555;margin-left:1em}}details.failed{{margin:0.5em 0}}nav.toc ol{{margin:0.3em 0}}nav.toc span.sub{{color:#555;font-size:90%}}</style>
 </head><body>
 <h1>Campaign {name}</h1>
 <p>{description}</p>
 {warnings}<p>runs {lo}..{hi} of {total}, seed {seed}, horizon {horizon} s, dt {dt} s; backend {kind} ({adapter}); {secs:.1} s; campaign sha256 <code>{sha}</code></p>
-{sweep}<h2>Policies</h2>
-<div class="wide"><table><tr><th>policy</th><th>runs</th><th>success [95 % CI]</th><th>nominal</th><th>degraded</th><th>failed</th><th>diverged</th><th>mean progress</th><th>detection rate</th><th>false-alarm runs</th><th>success − paper [95 % CI], McNemar</th></tr>
-{policy_rows}</table></div>
-<h2>Failures caused by the faults</h2>
-{twins}<p>A failure is the faults' when the run's fault-free, noise-free, policy-free twin (same draws) does not fail. Rate: failed runs among the runs (not diverged) whose twin is nominal; differences: the row's policy minus the column's, on the runs whose twin is nominal and neither diverged.</p>
-<div class="wide"><table><tr><th>policy</th><th>failed / twin nominal</th><th>attributable failure [95 % CI]</th><th>failed with their twin</th>{attributable_head}</tr>
-{attributable_rows}</table></div>
-<h2>Fault coverage per component</h2>
-<p>Structural prediction (monitorable, isolable) from the paper's fault signature matrix beside the measured detection.</p>
-{excitation}{coverage}
-<h2>Figures</h2>
-{figures}
-<h2>Failed runs</h2>
-<p>Each command re-creates the run and records it in full (timeseries.csv, summary.json, plots).</p>
-{failed}
-</body></html>
+{nav}{body}</body></html>
 "#,
         // every text from a file or a driver is escaped; numbers are not text
         name = html_escape(&spec.name),
@@ -1245,7 +1480,10 @@ pub fn report_html(
 
 /// Writes `summary.json`, `summary.csv`, the plots and `report.html`
 /// (whose coverage tables set `fsm`'s structural prediction beside the
-/// measured detection; see [`crate::bondgraph::wheel_fsm`]).
+/// measured detection; see [`crate::bondgraph::wheel_fsm`]). A sweep's
+/// `success.svg`, `progress.svg`, `delays.svg`, `paired.svg` and
+/// `faults.svg` are its point 0's (their titles say so); report.html has
+/// every point's.
 pub fn write_campaign_reports(
     spec: &CampaignSpec,
     r: &CampaignResult,
@@ -1262,48 +1500,40 @@ pub fn write_campaign_reports(
     if let Some(sw) = &spec.sweep {
         out.write("points.csv", &points_csv(sw)?)?;
     }
-    let success = success_svg(r)?;
-    let progress = progress_svg(r)?;
-    let delays = delays_svg(r, spec.dt)?;
-    out.write("success.svg", success.as_bytes())?;
-    out.write("progress.svg", progress.as_bytes())?;
-    out.write("delays.svg", delays.as_bytes())?;
-    let mut figures: Vec<(&str, &str)> = vec![
-        ("Success per policy", &success),
-        ("Progress ratio", &progress),
-        (
-            "Detection delay (log axis; a delay below one step is drawn at one step)",
-            &delays,
-        ),
-    ];
-    let paired = paired_svg(r)?;
-    if let Some(svg) = &paired {
-        out.write("paired.svg", svg.as_bytes())?;
-        figures.push(("Paired difference against paper", svg));
-    }
-    let faults = fault_params_svg(r)?;
-    if let Some(svg) = &faults {
-        out.write("faults.svg", svg.as_bytes())?;
-        figures.push((
-            "Success and detection against fault magnitude and onset (95 % Wilson intervals)",
-            svg,
-        ));
+    let per_point: Vec<Vec<Figure>> = if spec.sweep.is_some() && !r.points.is_empty() {
+        r.points
+            .iter()
+            .enumerate()
+            .map(|(k, pol)| figures(pol, spec.dt, &format!(", point {k}")))
+            .collect::<Result<_>>()?
+    } else {
+        vec![figures(&r.policies, spec.dt, "")?]
+    };
+    for f in per_point.first().into_iter().flatten() {
+        out.write(f.file, f.svg.as_bytes())?;
     }
     let sweep = super::sweep::sweep_svg(spec.sweep.as_ref(), r)?;
     if let Some(svg) = &sweep {
         out.write("sweep.svg", svg.as_bytes())?;
     }
-    let mut html = report_html(spec, r, fsm, &figures, sweep.as_deref(), out.final_dir());
-    if let Some(roc) = &r.roc {
-        out.write("roc.csv", &super::roc::roc_csv(roc)?)?;
-        let svg = super::roc::roc_svg(roc)?;
-        out.write("roc.svg", svg.as_bytes())?;
-        // the section goes before the failed runs, the report's last one
-        let at = html
-            .rfind("<h2>Failed runs</h2>")
-            .expect("the report has a failed-runs section");
-        html.insert_str(at, &super::roc::roc_section(roc, &svg));
-    }
+    let roc = match &r.roc {
+        Some(roc) => {
+            out.write("roc.csv", &super::roc::roc_csv(roc)?)?;
+            let svg = super::roc::roc_svg(roc)?;
+            out.write("roc.svg", svg.as_bytes())?;
+            Some(super::roc::roc_section(roc, &svg))
+        }
+        None => None,
+    };
+    let html = report_html(
+        spec,
+        r,
+        fsm,
+        &per_point,
+        sweep.as_deref(),
+        roc.as_deref(),
+        out.final_dir(),
+    );
     out.write("report.html", html.as_bytes())?;
     write_manifest(spec, r, shard, out)?;
     Ok(summary)
@@ -1331,4 +1561,45 @@ pub fn write_manifest(
             "run_range": [r.runs.start, r.runs.end],
         }),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{p_text, paired_text};
+    use crate::campaign::stats::Paired;
+
+    fn paired(a_only: u64, b_only: u64, p: f64) -> Paired {
+        Paired {
+            n: 10,
+            a_only,
+            b_only,
+            difference: (a_only as f64 - b_only as f64) / 10.0,
+            ci_low: -0.1,
+            ci_high: 0.3,
+            mcnemar_p: p,
+        }
+    }
+
+    #[test]
+    fn p_values_below_four_decimals_read_as_a_bound() {
+        assert_eq!(p_text(0.0), "p < 0.0001");
+        assert_eq!(p_text(3e-7), "p < 0.0001");
+        assert_eq!(p_text(0.0001), "p = 0.0001");
+        assert_eq!(p_text(0.0314159), "p = 0.0314");
+        assert_eq!(p_text(f64::NAN), "p –");
+    }
+
+    #[test]
+    fn policies_that_agree_on_every_run_are_called_identical() {
+        assert_eq!(
+            paired_text(&paired(0, 0, 1.0)),
+            "identical on every run (10 paired)"
+        );
+        assert_eq!(
+            paired_text(&paired(2, 0, 0.5)),
+            "0.2000 [-0.1000, 0.3000], p = 0.5000"
+        );
+        // a difference of 0 from runs that disagree both ways is not identity
+        assert!(paired_text(&paired(1, 1, 1.0)).starts_with("0.0000 ["));
+    }
 }

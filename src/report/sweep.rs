@@ -9,7 +9,7 @@
 //! gives each point's values).
 
 use super::html_escape;
-use super::plots::{color, legend_strip, LegendItem, LEGEND_WIDTH};
+use super::plots::{color, draw_marker, legend_strip, marker, LegendItem, Line, LEGEND_WIDTH};
 use crate::campaign::spec::CampaignSweep as Sweep;
 use crate::campaign::summary::PolicySummary;
 use crate::campaign::sweep::SweepMode;
@@ -34,10 +34,44 @@ fn figures(s: &PolicySummary) -> [(f64, f64, f64); 4] {
     ]
 }
 
+/// The unit of sweep key `name` as an axis shows it (`None`: none known).
+pub fn key_unit(name: &str) -> Option<String> {
+    let u = match name {
+        "fdi.r1" => "V",
+        "fdi.r2" => "N m",
+        "fdi.debounce" => "samples",
+        "noise.current_std_a" => "A",
+        "noise.speed_std_rad_s" => "rad/s",
+        "faults.per_platoon" => "faults",
+        "faults.intermittent_duty" => "fraction of the period",
+        "mission.min_progress" | "mission.nominal_progress" => "progress ratio",
+        "control.max_steer" => "rad",
+        n if n.starts_with("spread.") => "relative std",
+        n if n.starts_with("faults.components.") => "relative weight",
+        n if n.starts_with("faults.magnitude.") => "d",
+        n if n.ends_with("_s") => "s",
+        n => {
+            return crate::fmu::MODEL_PARAMS
+                .iter()
+                .find(|p| p.name == n)
+                .map(|p| p.unit.to_string())
+        }
+    };
+    Some(u.to_string())
+}
+
+/// `name [unit]`, or `name` where no unit is known.
+pub fn key_label(name: &str) -> String {
+    match key_unit(name) {
+        Some(u) => format!("{name} [{u}]"),
+        None => name.to_string(),
+    }
+}
+
 /// What `sweep.svg` draws, for its caption.
 pub fn caption(sw: &Sweep) -> &'static str {
     if sw.mode == SweepMode::Grid && sw.keys.len() == 2 {
-        "Success rate per policy over the grid (the value in each cell)"
+        "Success rate per policy over the grid (the value in each cell; the colour bar gives the scale)"
     } else if sw.mode == SweepMode::Grid && sw.keys.len() > 2 {
         "Success, detection, false alarms and mean progress against the point index (95 % intervals; points.csv gives the values)"
     } else {
@@ -66,9 +100,9 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
     let x_desc = if by_index {
         "point (points.csv)".to_string()
     } else if key.kind.is_pair() {
-        format!("{} (midpoint of [lo, hi])", key.name)
+        format!("{} (midpoint of [lo, hi])", key_label(&key.name))
     } else {
-        key.name.clone()
+        key_label(&key.name)
     };
     let (mut x0, mut x1) = xs
         .iter()
@@ -88,6 +122,12 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
     // the order of the points along x
     let mut order: Vec<usize> = (0..xs.len()).collect();
     order.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
+    let y_descs = [
+        "success rate",
+        "detection rate",
+        "false-alarm rate",
+        "progress ratio",
+    ];
     let titles = [
         "Success rate",
         "Detection rate",
@@ -129,8 +169,12 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                 .y_label_area_size(50)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(plot_err)?;
+            let (x_span, y_span) = (x1 - x0, y1 - y0);
             c.configure_mesh()
                 .x_desc(x_desc.as_str())
+                .y_desc(y_descs[m])
+                .x_label_formatter(&|x| super::plots::tick(*x, x_span))
+                .y_label_formatter(&|y| super::plots::tick(*y, y_span))
                 .x_labels(8)
                 .y_labels(6)
                 .light_line_style(WHITE.mix(0.0))
@@ -161,6 +205,7 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                     col.stroke_width(2),
                 ))
                 .map_err(plot_err)?;
+                let m = marker(k);
                 for (x, (lo, mid, hi)) in &pts {
                     if lo.is_finite() && hi.is_finite() {
                         c.draw_series(std::iter::once(PathElement::new(
@@ -169,19 +214,14 @@ fn lines(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                         )))
                         .map_err(plot_err)?;
                     }
-                    c.draw_series(std::iter::once(Circle::new((*x, *mid), 3, col.filled())))
-                        .map_err(plot_err)?;
+                    draw_marker(&mut c, (*x, *mid), m, 4, col)?;
                 }
             }
         }
         let items: Vec<LegendItem> = policies
             .iter()
             .enumerate()
-            .map(|(k, p)| LegendItem {
-                name: p.name().to_string(),
-                color: color(k),
-                line: Some(false),
-            })
+            .map(|(k, p)| LegendItem::new(p.name(), color(k), Line::Solid, marker(k)))
             .collect();
         legend_strip(&legend, &items)?;
         root.present().map_err(plot_err)?;
@@ -199,13 +239,17 @@ fn heat_map(sw: &Sweep, r: &CampaignResult) -> Result<String> {
     let cell_h = (300 / n0.max(1)).clamp(22, 80) as u32;
     let panel_w = 150 + cell_w * n1 as u32;
     let panel_h = 110 + cell_h * n0 as u32;
-    let (width, height) = (panel_w * cols as u32, panel_h * rows as u32);
+    // the colour bar's strip, right of the panels
+    let bar_w = 110u32;
+    let (width, height) = (panel_w * cols as u32 + bar_w, panel_h * rows as u32);
     let label = |p: usize, k: usize| crate::campaign::sweep::value_text(&sw.points[p].values[k]);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let panels = root.split_evenly((rows, cols));
+        let (grid, bar) = root.split_horizontally(width - bar_w);
+        colour_bar(&bar, panel_h.min(height))?;
+        let panels = grid.split_evenly((rows, cols));
         for (k, policy) in policies.iter().enumerate() {
             let area = &panels[k];
             let mut c = ChartBuilder::on(area)
@@ -240,8 +284,8 @@ fn heat_map(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                 .y_labels(n0)
                 .x_label_formatter(&xl)
                 .y_label_formatter(&yl)
-                .x_desc(sw.keys[1].name.as_str())
-                .y_desc(sw.keys[0].name.as_str())
+                .x_desc(key_label(&sw.keys[1].name))
+                .y_desc(key_label(&sw.keys[0].name))
                 .draw()
                 .map_err(plot_err)?;
             for i in 0..n0 {
@@ -249,9 +293,7 @@ fn heat_map(sw: &Sweep, r: &CampaignResult) -> Result<String> {
                     let p = i * n1 + j;
                     let rate = r.points[p][k].1.success.rate;
                     let t = if rate.is_finite() { rate } else { 0.0 };
-                    // white (0) to dark blue (1)
-                    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
-                    let fill = RGBColor(mix(255, 8), mix(255, 48), mix(255, 107));
+                    let fill = heat(t);
                     let (x, y) = (j as f64, i as f64);
                     c.draw_series(std::iter::once(Rectangle::new(
                         [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
@@ -282,6 +324,63 @@ fn heat_map(sw: &Sweep, r: &CampaignResult) -> Result<String> {
     Ok(svg)
 }
 
+/// The heat map's colour of a rate `t` in `[0, 1]`: white (0) to dark
+/// blue (1).
+fn heat(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+    RGBColor(mix(255, 8), mix(255, 48), mix(255, 107))
+}
+
+/// The heat map's colour bar: success rate 0 (bottom) to 1 (top), ticked
+/// every 0.2, in a strip `height` px tall.
+fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    height: u32,
+) -> Result<()> {
+    let (top, bottom) = (50i32, height as i32 - 60);
+    let (x0, x1) = (20i32, 40i32);
+    let span = (bottom - top).max(10);
+    let steps = 50;
+    for i in 0..steps {
+        let t0 = i as f64 / steps as f64;
+        let y_hi = bottom - (span as f64 * (i + 1) as f64 / steps as f64).round() as i32;
+        let y_lo = bottom - (span as f64 * i as f64 / steps as f64).round() as i32;
+        area.draw(&Rectangle::new(
+            [(x0, y_hi), (x1, y_lo)],
+            heat(t0 + 0.5 / steps as f64).filled(),
+        ))
+        .map_err(plot_err)?;
+    }
+    area.draw(&Rectangle::new(
+        [(x0, top), (x1, bottom)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(plot_err)?;
+    for j in 0..=5 {
+        let t = j as f64 / 5.0;
+        let y = bottom - (span as f64 * t).round() as i32;
+        area.draw(&PathElement::new(
+            vec![(x1, y), (x1 + 5, y)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(plot_err)?;
+        area.draw(&Text::new(
+            format!("{t:.1}"),
+            (x1 + 8, y - 6),
+            ("sans-serif", 12).into_font(),
+        ))
+        .map_err(plot_err)?;
+    }
+    area.draw(&Text::new(
+        "success rate",
+        (4, top - 28),
+        ("sans-serif", 13).into_font(),
+    ))
+    .map_err(plot_err)?;
+    Ok(())
+}
+
 /// The points table of report.html: each point's values and, per policy,
 /// success [95 % CI], detection rate, false-alarm rate and mean progress.
 pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
@@ -294,7 +393,7 @@ pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
     };
     let mut head = String::from("<tr><th>point</th>");
     for k in &sw.keys {
-        head += &format!("<th>{}</th>", html_escape(&k.name));
+        head += &format!("<th>{}</th>", html_escape(&key_label(&k.name)));
     }
     head += "<th>policy</th><th>success [95 % CI]</th><th>detection rate</th><th>false-alarm rate</th><th>mean progress</th></tr>\n";
     let mut body = String::new();
@@ -303,7 +402,9 @@ pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
             body += "<tr>";
             if i == 0 {
                 let span = pol.len();
-                body += &format!("<td rowspan=\"{span}\" class=\"num\">{p}</td>");
+                body += &format!(
+                    "<td rowspan=\"{span}\" class=\"num\"><a href=\"#point-{p}\">{p}</a></td>"
+                );
                 for v in &sw.points[p].values {
                     body += &format!(
                         "<td rowspan=\"{span}\" class=\"num\">{}</td>",
@@ -324,7 +425,7 @@ pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
         }
     }
     format!(
-        "<p>{} points ({} over {}); every point runs the same run indices on the same draws where the swept value does not enter them (paired). The sections after this one show point 0; points.csv, summary.csv and summary.json have every point.</p>\n<div class=\"wide\"><table>{head}{body}</table></div>\n",
+        "<p>{} points ({} over {}); every point runs the same run indices on the same draws where the swept value does not enter them (paired). Each point has its own section below (the report's figures and tables of that point); points.csv, summary.csv and summary.json have every point.</p>\n<div class=\"wide\"><table>{head}{body}</table></div>\n",
         sw.points.len(),
         sw.mode.name(),
         sw.keys
@@ -333,4 +434,22 @@ pub fn points_html(sw: &Sweep, r: &CampaignResult) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::key_label;
+
+    #[test]
+    fn sweep_axes_carry_units() {
+        assert_eq!(key_label("fdi.r1"), "fdi.r1 [V]");
+        assert_eq!(key_label("fdi.debounce"), "fdi.debounce [samples]");
+        assert_eq!(
+            key_label("noise.speed_std_rad_s"),
+            "noise.speed_std_rad_s [rad/s]"
+        );
+        assert_eq!(key_label("faults.onset_s"), "faults.onset_s [s]");
+        assert_eq!(key_label("vehicle.mass"), "vehicle.mass [kg]");
+        assert_eq!(key_label("control.k_y"), "control.k_y");
+    }
 }

@@ -116,7 +116,16 @@ fn the_man_page_is_roff_for_the_command_and_its_subcommands() {
     assert_ok(&o, "man");
     let s = text(&o.stdout);
     assert_roff(&s, ".TH platoon 1");
-    for needle in [".SH NAME", ".SH SYNOPSIS", "campaign", "\\-\\-quiet"] {
+    for needle in [
+        ".SH NAME",
+        ".SH SYNOPSIS",
+        "campaign",
+        "\\-\\-quiet",
+        ".SH \"EXIT STATUS\"",
+        ".SH ENVIRONMENT",
+        "WGPU_ADAPTER_NAME",
+        ".SH EXAMPLES",
+    ] {
         assert!(s.contains(needle), "no {needle:?} in the man page");
     }
     for (args, title, flag) in [
