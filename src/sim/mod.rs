@@ -8,6 +8,7 @@ pub mod false_alarm;
 pub mod integrator;
 pub mod observer;
 pub mod platoon_sim;
+pub mod riders;
 pub mod roc_shadows;
 pub mod scenario;
 pub mod step_check;

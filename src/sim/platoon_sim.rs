@@ -29,7 +29,7 @@
 //! the energy audit around each vehicle's RK4 step ([`PlatoonSim`]), and at
 //! each vehicle's diagnosis sample the threshold ROC's shadow diagnosers
 //! (`sim::roc_shadows`) and the false-alarm scale (`sim::false_alarm`),
-//! carried by `sim::observer::DiagnosisRiders`. With `()` the step compiles
+//! carried by `sim::riders::DiagnosisRiders`. With `()` the step compiles
 //! to the loop without them; an observer reads, it never writes what the
 //! model or the acting diagnoser reads, so the bits are the same with it.
 //!
@@ -54,7 +54,8 @@ use super::energy::{vehicle_energy, vehicle_power, EnergyAudit, PowerFlows};
 pub use super::false_alarm::{threshold_ratio, MAX_TRACKED_DEBOUNCE};
 use super::integrator::rk4_step_split;
 pub use super::observer::StepObserver;
-use super::observer::{Diagnosis, DiagnosisRiders, LaneRecord};
+use super::observer::{Diagnosis, LaneRecord};
+use super::riders::DiagnosisRiders;
 pub use super::roc_shadows::MAX_ROC_LEVELS;
 use super::supervisor::{Geometry, Supervisor};
 use crate::faults::{Component, Fault, SensorMode, WheelFaultEffect};

@@ -12,8 +12,9 @@
 use crate::engine::{BatchConfig, Lane, LaneMetrics};
 use crate::lane::LaneReal;
 use crate::model::vehicle::X;
-use crate::sim::observer::{DiagnosisRiders, LaneRecord, StepObserver};
+use crate::sim::observer::{LaneRecord, StepObserver};
 use crate::sim::platoon_sim::Platoons;
+use crate::sim::riders::DiagnosisRiders;
 
 /// Up to `L::WIDTH` lanes of one batch configuration, stepped together.
 pub struct Batch<L: LaneReal> {
