@@ -2,7 +2,7 @@
 
 Runs the CLI (PLATOON_BIN, else `platoon` on PATH) on a small campaign with
 `--format both` and checks the Parquet files against the CSVs of the same
-run: column types (booleans, unsigned integers, doubles, strings, a list of
+run: column types (booleans, signed integers, doubles, strings, a list of
 doubles for the per-fault delays), row counts and every value, and the
 campaign's identity in the file metadata. Run from the repository root
 (tests/it/parquet.rs does, with PLATOON_BIN set).
@@ -77,7 +77,8 @@ def test_pyarrow_types_and_metadata(out):
         f = pq.ParquetFile(out / f"{name}.parquet")
         schema = f.schema_arrow
         for c, bits in uints.items():
-            assert schema.field(c).type == (pa.uint64() if bits == 64 else pa.uint32()), c
+            # signed: a difference of counts does not wrap in any reader
+            assert schema.field(c).type == (pa.int64() if bits == 64 else pa.int32()), c
         for c in floats:
             assert schema.field(c).type == pa.float64(), c
         for c in strings:
@@ -116,7 +117,7 @@ def test_pandas_values_equal_the_csv(out):
         floats = RUN_FLOATS if name == "runs" else FAULT_FLOATS
         strings = RUN_STRINGS if name == "runs" else FAULT_STRINGS
         for c in uints:
-            assert pd.api.types.is_unsigned_integer_dtype(df[c]), (c, df[c].dtype)
+            assert pd.api.types.is_signed_integer_dtype(df[c]), (c, df[c].dtype)
             assert [str(v) for v in df[c]] == list(text[c]), c
         for c in floats:
             assert pd.api.types.is_float_dtype(df[c]), c
@@ -152,7 +153,7 @@ def test_polars_values_equal_the_csv(out):
         floats = RUN_FLOATS if name == "runs" else FAULT_FLOATS
         strings = RUN_STRINGS if name == "runs" else FAULT_STRINGS
         for c, bits in uints.items():
-            assert df.schema[c] == (pl.UInt64 if bits == 64 else pl.UInt32), c
+            assert df.schema[c] == (pl.Int64 if bits == 64 else pl.Int32), c
             assert [str(v) for v in df[c].to_list()] == list(text[c]), c
         for c in floats:
             assert df.schema[c] == pl.Float64, c

@@ -7,16 +7,18 @@
 /// cell's text is parsed into (and formatted back from, to the same text).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ColType {
-    /// UINT_64 (INT64): a decimal integer.
+    /// INT64 (signed, so that readers' differences of counts do not wrap):
+    /// a decimal integer from 0 to 2^63 - 1.
     U64,
-    /// UINT_32 (INT32): a decimal integer.
+    /// INT32 (signed): a decimal integer from 0 to 2^31 - 1.
     U32,
     /// BOOLEAN: `1` or `0`.
     Bool,
     /// DOUBLE, the value the (shortest round-trip) text denotes; an empty
     /// cell is null.
     F64,
-    /// UTF8 (STRING logical type), dictionary-encoded; an empty cell is null.
+    /// UTF8 (STRING logical type), stored dictionary-encoded (the page
+    /// encoding; readers give plain strings); an empty cell is null.
     Str,
     /// LIST of DOUBLE from `;`-joined entries, an empty entry a null
     /// element; the column named gives the list's length (an empty cell is

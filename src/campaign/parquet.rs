@@ -56,7 +56,7 @@ pub fn schema(cols: &[Column]) -> std::result::Result<Type, parquet::errors::Par
                 Repetition::REQUIRED,
                 Some(LogicalType::Integer(IntType {
                     bit_width: 64,
-                    is_signed: false,
+                    is_signed: true,
                 })),
             )?,
             ColType::U32 => prim(
@@ -65,7 +65,7 @@ pub fn schema(cols: &[Column]) -> std::result::Result<Type, parquet::errors::Par
                 Repetition::REQUIRED,
                 Some(LogicalType::Integer(IntType {
                     bit_width: 32,
-                    is_signed: false,
+                    is_signed: true,
                 })),
             )?,
             ColType::Bool => prim(c.name, Physical::BOOLEAN, Repetition::REQUIRED, None)?,
@@ -229,6 +229,10 @@ fn text_record(
             _ => Err(wrong()),
         };
         let text = match (c.ty, field) {
+            // signed since the counts' differences must not wrap in
+            // readers; files written before hold the unsigned types
+            (ColType::U64, Field::Long(x)) if *x >= 0 => x.to_string(),
+            (ColType::U32, Field::Int(x)) if *x >= 0 => x.to_string(),
             (ColType::U64, Field::ULong(x)) => x.to_string(),
             (ColType::U32, Field::UInt(x)) => x.to_string(),
             (ColType::Bool, Field::Bool(b)) => if *b { "1" } else { "0" }.to_string(),
@@ -356,9 +360,10 @@ fn write_group<W: std::io::Write + Send>(
                 let v = (0..recs.len())
                     .map(|i| {
                         cell(i)?
-                            .parse::<u64>()
-                            .map(|x| x as i64)
-                            .map_err(|_| cell_err(i, k, "expected an integer"))
+                            .parse::<i64>()
+                            .ok()
+                            .filter(|x| *x >= 0)
+                            .ok_or_else(|| cell_err(i, k, "expected an integer from 0 to 2^63 - 1"))
                     })
                     .collect::<Result<Vec<i64>>>()?;
                 cw.typed::<Int64Type>()
@@ -369,9 +374,10 @@ fn write_group<W: std::io::Write + Send>(
                 let v = (0..recs.len())
                     .map(|i| {
                         cell(i)?
-                            .parse::<u32>()
-                            .map(|x| x as i32)
-                            .map_err(|_| cell_err(i, k, "expected an integer"))
+                            .parse::<i32>()
+                            .ok()
+                            .filter(|x| *x >= 0)
+                            .ok_or_else(|| cell_err(i, k, "expected an integer from 0 to 2^31 - 1"))
                     })
                     .collect::<Result<Vec<i32>>>()?;
                 cw.typed::<Int32Type>()
