@@ -272,9 +272,12 @@ impl BondGraph {
         name: &str,
         kind: ElementKind,
         param: Option<Expr>,
-    ) -> Result<NodeId, String> {
+    ) -> Result<NodeId, crate::Invalid> {
         if self.node(name).is_some() {
-            return Err(format!("'{name}' is already declared"));
+            return Err(crate::Invalid::new(
+                name,
+                format!("'{name}' is already declared"),
+            ));
         }
         let explicit_param = param.is_some();
         let param = if kind.is_junction() {
@@ -313,29 +316,32 @@ impl BondGraph {
         kind: DetectorKind,
         name: &str,
         junction: NodeId,
-    ) -> Result<usize, String> {
+    ) -> Result<usize, crate::Invalid> {
         if self.detectors.iter().any(|d| d.name == name) {
-            return Err(format!("a detector named '{name}' already exists"));
+            return Err(crate::Invalid::new(
+                name,
+                format!("a detector named '{name}' already exists"),
+            ));
         }
         let jk = self.kind(junction);
         let jname = self.name_of(junction).to_string();
         match (kind, jk) {
             (DetectorKind::De, ElementKind::Zero) | (DetectorKind::Df, ElementKind::One) => {}
             (DetectorKind::De, _) => {
-                return Err(format!(
+                return Err(crate::Invalid::new(name, format!(
                     "De:{name} measures a common effort and must be attached to a 0-junction; '{jname}' is not one"
-                ))
+                )))
             }
             (DetectorKind::Df, _) => {
-                return Err(format!(
+                return Err(crate::Invalid::new(name, format!(
                     "Df:{name} measures a common flow and must be attached to a 1-junction; '{jname}' is not one"
-                ))
+                )))
             }
         }
         if self.constant_parameter_names().contains(name) {
-            return Err(format!(
+            return Err(crate::Invalid::new(name, format!(
                 "detector name '{name}' is already a parameter or source name; the measured signal needs its own name"
-            ));
+            )));
         }
         let seq = self.next_seq;
         self.next_seq += 1;

@@ -112,7 +112,7 @@ pub fn apply_sensor_changes(
             )));
         };
         g.add_detector(spec.kind, &spec.name, j)
-            .map_err(|m| Error::Usage(format!("--add-sensor {a}: {m}")))?;
+            .map_err(|e| Error::Usage(format!("--add-sensor {a}: {}", e.message)))?;
     }
     Ok(())
 }

@@ -175,7 +175,7 @@ impl Parser<'_> {
         let n = self
             .g
             .add_element(name, kind, param)
-            .map_err(|m| self.err(line, col, m))?;
+            .map_err(|e| self.err(line, col, e.message))?;
         self.g.elements[n].line = line;
         self.g.elements[n].column = col;
         self.decl.push((line, col));
@@ -395,7 +395,7 @@ impl Parser<'_> {
             let d = self
                 .g
                 .add_detector(spec.kind, &spec.name, j)
-                .map_err(|m| self.err(line, col, m))?;
+                .map_err(|e| self.err(line, col, e.message))?;
             self.g.detectors[d].line = line;
         }
         self.g.order_by_lines();
