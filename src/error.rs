@@ -201,9 +201,68 @@ pub fn line_col(text: &str, at: usize) -> (usize, usize) {
 
 pub type Result<T> = std::result::Result<T, Error>;
 
+/// How a front end names the arguments that the messages of a job mention.
+#[derive(Debug, Clone, Copy)]
+pub struct Names {
+    /// Before the output folder's path: `"--out "` (CLI), `"out="` (Python).
+    pub out: &'static str,
+    /// The resume switch: `"--resume"`, `"resume"`.
+    pub resume: &'static str,
+    /// Before a format's name: `"--format "`, `"format="`.
+    pub format: &'static str,
+    /// Python's keyword arguments (`run=5`) rather than the CLI's flags
+    /// (`--run 5`): how [`Names::arg`] spells the others.
+    pub python: bool,
+}
+
+impl Names {
+    /// The CLI's flags.
+    pub const CLI: Names = Names {
+        out: "--out ",
+        resume: "--resume",
+        format: "--format ",
+        python: false,
+    };
+    /// The Python package's keyword arguments.
+    pub const PYTHON: Names = Names {
+        out: "out=",
+        resume: "resume",
+        format: "format=",
+        python: true,
+    };
+
+    /// The argument `name` (the CLI's flag name, `lane-keeping`) with its
+    /// value, as the front end spells it: `--run 5` or `run=5`.
+    pub fn arg(&self, name: &str, value: impl std::fmt::Display) -> String {
+        if self.python {
+            format!("{}={value}", name.replace('-', "_"))
+        } else {
+            format!("--{name} {value}")
+        }
+    }
+
+    /// The argument `name` alone: `--point` or `point`.
+    pub fn flag(&self, name: &str) -> String {
+        if self.python {
+            name.replace('-', "_")
+        } else {
+            format!("--{name}")
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_front_end_spells_its_arguments() {
+        assert_eq!(Names::CLI.arg("run", 5), "--run 5");
+        assert_eq!(Names::PYTHON.arg("run", 5), "run=5");
+        assert_eq!(Names::CLI.flag("lane-keeping"), "--lane-keeping");
+        assert_eq!(Names::PYTHON.flag("lane-keeping"), "lane_keeping");
+        assert_eq!(Names::PYTHON.arg("calibrate-s", 0.5), "calibrate_s=0.5");
+    }
 
     #[test]
     fn gpu_failures_exit_with_1_and_keep_their_message() {

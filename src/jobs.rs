@@ -9,37 +9,12 @@ use crate::campaign::rows::{require_format, Format};
 use crate::campaign::runner::{check_resumable, check_resume_format};
 use crate::campaign::{run_campaign, CampaignResult, CampaignSpec, RunOptions};
 use crate::engine::Backend;
+pub use crate::error::Names;
 use crate::report::campaign::write_campaign_reports;
-use crate::store::{check_out_dir, OutputDir};
+use crate::store::{check_out_dir_named, OutputDir};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-
-/// How a front end names the arguments that the messages of a job mention.
-#[derive(Debug, Clone, Copy)]
-pub struct Names {
-    /// Before the output folder's path: `"--out "` (CLI), `"out="` (Python).
-    pub out: &'static str,
-    /// The resume switch: `"--resume"`, `"resume"`.
-    pub resume: &'static str,
-    /// Before a format's name: `"--format "`, `"format="`.
-    pub format: &'static str,
-}
-
-impl Names {
-    /// The CLI's flags.
-    pub const CLI: Names = Names {
-        out: "--out ",
-        resume: "--resume",
-        format: "--format ",
-    };
-    /// The Python package's keyword arguments.
-    pub const PYTHON: Names = Names {
-        out: "out=",
-        resume: "resume",
-        format: "format=",
-    };
-}
 
 /// A campaign to run into a folder.
 #[derive(Clone, Copy)]
@@ -83,6 +58,9 @@ pub trait Progress {
     /// After each chunk: `done` of `total` runs, `resumed` of them from an
     /// earlier process.
     fn chunk(&mut self, _done: u64, _total: u64, _resumed: u64) {}
+    /// While a chunk runs, as its runs finish: `done` of `total` runs
+    /// finished (not yet durable; the next [`Progress::chunk`] makes them so).
+    fn running(&mut self, _done: u64, _total: u64) {}
 }
 
 /// No progress reported.
@@ -95,7 +73,7 @@ impl Progress for () {}
 /// Returns the finished folder, or `None` when the campaign is to run.
 pub fn check_campaign(job: &CampaignJob) -> Result<Option<PathBuf>> {
     let (n, dir, spec) = (job.names, job.out, job.spec);
-    check_out_dir(dir)?;
+    check_out_dir_named(dir, n)?;
     require_format(job.format)?;
     if job.resume && dir.exists() {
         // a requeued task whose shard finished already: check it is this one
@@ -164,7 +142,7 @@ pub fn run_campaign_into(
     let backend = open_backend()?;
     // the report's structural prediction, from the shipped wheel model
     let fsm = crate::bondgraph::wheel_fsm()?;
-    let out = OutputDir::resumable(job.out, job.resume)?;
+    let out = OutputDir::resumable_named(job.out, job.resume, job.names)?;
     if job.resume {
         check_resumable(spec, &out)?;
     }
@@ -184,7 +162,13 @@ pub fn run_campaign_into(
         &opts,
         &out,
         cancel,
-        &mut |d, t, r| progress.chunk(d, t, r),
+        &mut |d, t, r, chunk_end| {
+            if chunk_end {
+                progress.chunk(d, t, r)
+            } else {
+                progress.running(d, t)
+            }
+        },
     )?;
     let t_reports = std::time::Instant::now();
     write_campaign_reports(spec, &result, job.shard.unwrap_or((1, 1)), &fsm, &out)?;
@@ -209,9 +193,14 @@ pub struct Merged {
 /// one campaign, the format: `format` or the shards' own), then the rows,
 /// recomputed statistics, the reports and the commit; the result is
 /// byte-identical to the unsharded run's.
-pub fn merge_into(dirs: &[PathBuf], out: &Path, format: Option<Format>) -> Result<Merged> {
-    check_out_dir(out)?;
-    merge::check_out(dirs, out)?;
+pub fn merge_into(
+    dirs: &[PathBuf],
+    out: &Path,
+    format: Option<Format>,
+    names: Names,
+) -> Result<Merged> {
+    check_out_dir_named(out, names)?;
+    merge::check_out(dirs, out, names)?;
     let shards = dirs
         .iter()
         .map(|d| merge::shard_info(d))
@@ -221,7 +210,7 @@ pub fn merge_into(dirs: &[PathBuf], out: &Path, format: Option<Format>) -> Resul
     require_format(format)?;
     let n = shards.len();
     let fsm: FaultSignatureMatrix = crate::bondgraph::wheel_fsm()?;
-    let staged = OutputDir::create(out)?;
+    let staged = OutputDir::create_named(out, names)?;
     let (spec, result) = merge::merge(shards, &staged, format)?;
     write_campaign_reports(&spec, &result, (1, 1), &fsm, &staged)?;
     let dir = staged.commit()?;

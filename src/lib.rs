@@ -31,4 +31,4 @@ pub mod rng;
 pub mod sim;
 pub mod store;
 
-pub use error::{Error, GpuFailure, Invalid, Result};
+pub use error::{Error, GpuFailure, Invalid, Names, Result};

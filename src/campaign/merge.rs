@@ -238,7 +238,7 @@ fn resolved(path: &Path) -> PathBuf {
 /// Checks a merge's `--out` before anything is written: not one of the
 /// shard folders, not inside one nor containing one, and not an existing
 /// folder with files in it.
-pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
+pub fn check_out(dirs: &[PathBuf], out: &Path, names: crate::Names) -> Result<()> {
     let o = resolved(out);
     for d in dirs {
         let r = resolved(d);
@@ -252,12 +252,13 @@ pub fn check_out(dirs: &[PathBuf], out: &Path) -> Result<()> {
             continue;
         };
         return Err(bad(format!(
-            "--out {}: {why} the input shard {}; merge into a new folder",
+            "{}{}: {why} the input shard {}; merge into a new folder",
+            names.out,
             out.display(),
             d.display()
         )));
     }
-    crate::store::check_out_free(out)
+    crate::store::check_out_free_named(out, names)
 }
 
 /// The format a merge writes by default: that of its shards (the union of

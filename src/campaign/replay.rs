@@ -20,7 +20,7 @@ use crate::engine::{cpu, simd::FlushDenormals, Lane};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::sim::scenario::{record, MAX_TIMESERIES_BYTES};
 use crate::sim::{ScenarioName, ScenarioResult, ScenarioSpec};
-use crate::{Error, Result};
+use crate::{Error, Names, Result};
 use std::path::{Path, PathBuf};
 
 /// A checked replay request: the campaign as it ran, the run and the policy.
@@ -72,8 +72,15 @@ pub fn replay_command(dir: &Path, run: u64, policy: Policy, point: Option<usize>
 /// Checks `dir` (a complete campaign output: its manifest verified), the
 /// run (one of the folder's runs) and the policy (one the campaign ran;
 /// default: its first) and the point (required of a sweep, refused
-/// otherwise) before anything is simulated or written.
-pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> Result<ReplayPlan> {
+/// otherwise) before anything is simulated or written. The messages name
+/// the arguments as the front end spells them (`names`).
+pub fn plan(
+    dir: &Path,
+    run: u64,
+    policy: Option<&str>,
+    point: Option<u64>,
+    names: Names,
+) -> Result<ReplayPlan> {
     if !dir.is_dir() {
         return Err(Error::usage(format!(
             "{}: not a folder (expected a campaign output folder)",
@@ -99,20 +106,25 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> R
         (None, 1) if spec.sweep.is_none() => None,
         (None, n) => {
             return Err(Error::usage(format!(
-                "--point: campaign {} is a sweep of {n} points; name one with --point K (0 to {}; points.csv lists them)",
+                "{}: campaign {} is a sweep of {n} points; name one with {} (0 to {}; points.csv lists them)",
+                names.flag("point"),
                 spec.name,
+                names.arg("point", "K"),
                 n - 1
             )))
         }
         (Some(k), _) if spec.sweep.is_none() => {
             return Err(Error::usage(format!(
-                "--point {k}: campaign {} has no [sweep]; leave --point out",
-                spec.name
+                "{}: campaign {} has no [sweep]; leave {} out",
+                names.arg("point", k),
+                spec.name,
+                names.flag("point")
             )))
         }
         (Some(k), n) if k >= n as u64 => {
             return Err(Error::usage(format!(
-                "--point {k}: campaign {} has {n} points (0 to {})",
+                "{}: campaign {} has {n} points (0 to {})",
+                names.arg("point", k),
                 spec.name,
                 n - 1
             )))
@@ -122,7 +134,7 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> R
     if let Some(k) = point {
         spec = spec.point_specs().swap_remove(k);
     }
-    let names = || {
+    let ran = || {
         spec.policies
             .iter()
             .map(|p| p.name())
@@ -135,15 +147,17 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> R
             Some(p) if spec.policies.contains(&p) => p,
             Some(_) => {
                 return Err(Error::usage(format!(
-                    "--policy {name}: campaign {} did not run it (its policies: {})",
+                    "{}: campaign {} did not run it (its policies: {})",
+                    names.arg("policy", name),
                     spec.name,
-                    names()
+                    ran()
                 )))
             }
             None => {
                 return Err(Error::usage(format!(
-                    "--policy {name}: unknown policy; expected one the campaign ran: {}",
-                    names()
+                    "{}: unknown policy; expected one the campaign ran: {}",
+                    names.arg("policy", name),
+                    ran()
                 )))
             }
         },
@@ -151,7 +165,8 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> R
     let (lo, hi) = info.range;
     if !(lo..hi).contains(&run) {
         return Err(Error::usage(format!(
-            "--run {run}: {} holds runs {lo} to {} of the campaign's {} (a shard holds its slice; replay from the shard or the merged output)",
+            "{}: {} holds runs {lo} to {} of the campaign's {} (a shard holds its slice; replay from the shard or the merged output)",
+            names.arg("run", run),
             dir.display(),
             hi.saturating_sub(1),
             info.campaign_runs
@@ -168,7 +183,8 @@ pub fn plan(dir: &Path, run: u64, policy: Option<&str>, point: Option<u64>) -> R
     let bytes = plan.scenario_spec().timeseries_bytes();
     if bytes > MAX_TIMESERIES_BYTES as f64 {
         return Err(Error::usage(format!(
-            "--run {run}: the campaign's horizon ({} s at a diagnosis period of {} s) would take {bytes:.3e} bytes of time series, above the limit of {MAX_TIMESERIES_BYTES}",
+            "{}: the campaign's horizon ({} s at a diagnosis period of {} s) would take {bytes:.3e} bytes of time series, above the limit of {MAX_TIMESERIES_BYTES}",
+            names.arg("run", run),
             plan.spec.duration, plan.spec.diag_period
         )));
     }

@@ -11,7 +11,7 @@ use super::rows::{self, fault_records, point_record, runs_record};
 use super::sampling::draw_run;
 use super::spec::CampaignSpec;
 use super::summary::{Aggregator, PolicySummary};
-use crate::engine::{Backend, BatchConfig, Lane, LaneSettings, RunDraw};
+use crate::engine::{run_lanes_watched, Backend, BatchConfig, Lane, LaneSettings, RunDraw};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::store::OutputDir;
 use crate::{Error, Result};
@@ -192,16 +192,19 @@ pub fn check_resume_format(staging: &std::path::Path, format: rows::Format) -> R
 /// by an interrupted run are read back instead of recomputed. At the end the
 /// chunks are concatenated into `runs.csv` and `faults.csv` and/or
 /// converted into `runs.parquet` and `faults.parquet` (`opts.format`).
-/// `progress(done, total, resumed)` is called after each chunk (`resumed`:
-/// how many of the `done` runs were read back rather than computed by this
-/// process); `cancel` stops between chunks with [`Error::Interrupted`].
+/// `progress(done, total, resumed, chunk_end)` is called after each chunk
+/// with `chunk_end` true (`resumed`: how many of the `done` runs were read
+/// back rather than computed by this process), and while a chunk runs with
+/// `chunk_end` false as its runs finish (`done` counts the runs whose lanes
+/// are all finished, in lane order's proportion: finer than a chunk, never
+/// durable); `cancel` stops between chunks with [`Error::Interrupted`].
 pub fn run_campaign(
     spec: &CampaignSpec,
     backend: &dyn Backend,
     opts: &RunOptions,
     out: &OutputDir,
     cancel: &AtomicBool,
-    progress: &mut dyn FnMut(u64, u64, u64),
+    progress: &mut dyn FnMut(u64, u64, u64, bool),
 ) -> Result<CampaignResult> {
     let started = std::time::Instant::now();
     let range = shard_range(spec.runs, opts.shard);
@@ -264,7 +267,7 @@ pub fn run_campaign(
     let (mut run_parts, mut fault_parts) = (Vec::new(), Vec::new());
     let mut start = range.start;
     let mut resumed = 0;
-    progress(0, total, 0);
+    progress(0, total, 0, true);
     while start < range.end {
         if cancel.load(Ordering::SeqCst) {
             return Err(Error::Interrupted(format!(
@@ -307,6 +310,8 @@ pub fn run_campaign(
                 .collect();
             // metrics[p]: the lanes of point p, run by run
             let mut metrics: Vec<Vec<crate::engine::LaneMetrics>> = vec![Vec::new(); np];
+            // the chunk's lanes finished so far, over its launch groups
+            let (chunk_lanes, mut lanes_before, mut told) = (n * per_run * np, 0, 0);
             for g in &groups {
                 let shared = g.len() > 1;
                 let lanes: Vec<Lane> = g
@@ -319,7 +324,17 @@ pub fn run_campaign(
                         Lane::of_runs_with(&draws[p], &spec.policies, settings)
                     })
                     .collect();
-                let mut m = backend.run_lanes(&cfgs[g[0]], &lanes)?.into_iter();
+                let mut tick = |d: usize| {
+                    // strictly inside the chunk: its ends are told as chunk ends
+                    let runs = (lanes_before + d) * n / chunk_lanes;
+                    if runs > told && runs < n {
+                        told = runs;
+                        progress(start - range.start + runs as u64, total, resumed, false);
+                    }
+                };
+                let m = run_lanes_watched(backend, &cfgs[g[0]], &lanes, &mut tick)?;
+                lanes_before += lanes.len();
+                let mut m = m.into_iter();
                 for &p in g {
                     metrics[p] = m.by_ref().take(n * per_run).collect();
                 }
@@ -376,7 +391,7 @@ pub fn run_campaign(
         fault_parts.push(fp);
         roc_parts.push(rocp);
         start = end;
-        progress(start - range.start, total, resumed);
+        progress(start - range.start, total, resumed, true);
     }
     if opts.format.csv() {
         rows::concatenate(out, "runs.csv", &runs_cols, &run_parts)?;

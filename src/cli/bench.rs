@@ -31,7 +31,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 10.0, allow_hyphen_values = true, value_parser = super::positive_f64)]
     duration: f64,
     /// CPU threads, 1 to 1024 (default: all).
-    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
+    #[arg(short = 'j', long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
     /// CPU kernel.
     #[arg(long, value_enum, default_value_t = super::CpuKernelChoice::Auto)]

@@ -56,7 +56,7 @@ pub struct CalibrateArgs {
     #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
     seed: Option<u64>,
     /// CPU threads, 1 to 1024 (default: all). Calibration runs on the CPU backend.
-    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
+    #[arg(short = 'j', long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
     /// Prints a JSON object instead of the TOML snippet.
     #[arg(long)]
@@ -96,7 +96,7 @@ pub struct ReplayArgs {
     #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
     point: Option<u64>,
     /// Output folder (default: a new folder under results/).
-    #[arg(long)]
+    #[arg(short, long)]
     out: Option<PathBuf>,
     /// Skip the SVG plots.
     #[arg(long)]
@@ -109,7 +109,7 @@ pub struct MergeArgs {
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
     /// Output folder.
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     /// Row files to write: runs.csv and faults.csv, runs.parquet and
     /// faults.parquet, or both (default: the shards' own; their union when
@@ -177,7 +177,7 @@ pub struct EngineArgs {
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
     /// CPU threads, 1 to 1024 (default: all).
-    #[arg(long, allow_hyphen_values = true, value_parser = super::thread_count)]
+    #[arg(short = 'j', long, allow_hyphen_values = true, value_parser = super::thread_count)]
     threads: Option<usize>,
     /// CPU kernel; all give bit-identical results.
     #[arg(long, value_enum, default_value_t = CpuKernelChoice::Auto)]
@@ -192,7 +192,7 @@ pub struct RunArgs {
     #[command(flatten)]
     input: CampaignInput,
     /// Output folder (default: a new folder under results/).
-    #[arg(long)]
+    #[arg(short, long)]
     out: Option<PathBuf>,
     #[command(flatten)]
     engine: EngineArgs,
@@ -451,12 +451,7 @@ fn open_backend(engine: &EngineArgs) -> Result<Box<dyn Backend>, Error> {
 /// The warning `--backend gpu` prints when its choice is a software adapter
 /// (chosen only when there is no hardware one).
 fn software_warning(b: &dyn Backend) -> Option<String> {
-    b.software().then(|| {
-        format!(
-            "warning: --backend gpu: no hardware adapter; using the software adapter {}, usually far slower than --backend cpu",
-            b.adapter()
-        )
-    })
+    platoon::engine::software_adapter_note(b, Names::CLI).map(|m| format!("warning: {m}"))
 }
 
 #[cfg(feature = "gpu")]
@@ -592,9 +587,9 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
     if let Some(out) = &a.out {
         store::check_out_dir(out)?;
     }
-    let plan = replay::plan(&a.dir, a.run, a.policy.as_deref(), a.point)?;
+    let plan = replay::plan(&a.dir, a.run, a.policy.as_deref(), a.point, Names::CLI)?;
     if let Some(out) = &a.out {
-        merge::check_out(std::slice::from_ref(&a.dir), out)?;
+        merge::check_out(std::slice::from_ref(&a.dir), out, Names::CLI)?;
     }
     info!(
         "campaign {}: replaying run {} under {} ({} s, dt {} s, f32)",
@@ -665,7 +660,7 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         result,
         dir,
         shards: n_shards,
-    } = jobs::merge_into(&a.dirs, &a.out, a.format.map(Format::from))?;
+    } = jobs::merge_into(&a.dirs, &a.out, a.format.map(Format::from), Names::CLI)?;
     print_warnings(&spec, &result);
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies{}) into {}",
@@ -1001,6 +996,12 @@ impl jobs::Progress for RunProgress<'_> {
             p.update(done, total, resumed);
         }
     }
+
+    fn running(&mut self, done: u64, total: u64) {
+        if let Some(p) = self.bar.as_mut() {
+            p.running(done, total);
+        }
+    }
 }
 
 /// `--json`: the committed folder's summary.json, byte for byte, on stdout.
@@ -1212,13 +1213,26 @@ impl Progress {
             return;
         }
         self.resumed = resumed;
+        self.plain_line(done, total);
+    }
+
+    /// Inside a chunk: `done` runs finished, not yet durable.
+    fn running(&mut self, done: u64, total: u64) {
+        match &self.bar {
+            Some(b) => b.set_position(done),
+            None => self.plain_line(done, total),
+        }
+    }
+
+    /// Without a terminal: a line every 5 s and at the end (none under -q).
+    fn plain_line(&mut self, done: u64, total: u64) {
         if super::quiet() {
             return;
         }
         if self.last.elapsed().as_secs_f64() >= 5.0 || (done == total && done > 0) {
             self.last = std::time::Instant::now();
             let el = self.start.elapsed().as_secs_f64();
-            let rate = (done - resumed) as f64 / el.max(1e-9);
+            let rate = done.saturating_sub(self.resumed) as f64 / el.max(1e-9);
             let eta = if rate > 0.0 {
                 (total - done) as f64 / rate
             } else {

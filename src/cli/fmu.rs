@@ -14,7 +14,7 @@ pub enum FmuCommand {
 #[derive(clap::Args, Debug)]
 pub struct ExportArgs {
     /// The FMU file to write.
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     /// Vehicles in the platoon (2 to 16, the model's limit; default 4).
     #[arg(long, value_parser = vehicles, allow_hyphen_values = true)]

@@ -292,74 +292,37 @@ fn run(cli: Cli) -> Result<(), Error> {
     }
 }
 
-/// The CPU backend as `devices` lists it.
-fn cpu_entry() -> (usize, serde_json::Value) {
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let kernel = format!(
-        "rayon, f32, {}",
-        platoon::engine::cpu::CpuKernel::detect().name()
-    );
-    let v = serde_json::json!({
-        "kind": "cpu",
-        "name": "cpu",
-        "device_type": "Cpu",
-        "backend": "cpu",
-        "driver": kernel,
-        "hardware": true,
-        "threads": threads,
-    });
-    (threads, v)
-}
-
-#[cfg(feature = "gpu")]
+/// `platoon devices [--json]`: the list of `platoon::engine::devices_json`.
 fn devices(json: bool) -> Result<(), Error> {
-    let list = platoon::engine::gpu::list_devices()?;
-    let (threads, cpu) = cpu_entry();
+    let all = platoon::engine::devices_json()?;
     if json {
-        // every adapter (kind "gpu": what --backend gpu chooses from), then the CPU
-        let mut all = Vec::new();
-        for d in &list {
-            let mut v = serde_json::to_value(d).map_err(|e| Error::Other(e.to_string()))?;
-            v["kind"] = "gpu".into();
-            all.push(v);
-        }
-        all.push(cpu);
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&all).map_err(|e| Error::Other(e.to_string()))?
-        );
+        let text = serde_json::to_string_pretty(&all)
+            .map_err(|e| Error::json("writing the device list", e))?;
+        println!("{text}");
         return Ok(());
     }
-    if list.is_empty() {
+    let gpus: Vec<_> = all.iter().filter(|d| d["kind"] == "gpu").collect();
+    if !cfg!(feature = "gpu") {
+        println!("built without the `gpu` feature: only the CPU backend is available");
+    } else if gpus.is_empty() {
         println!("no GPU or software Vulkan adapter found; the CPU backend is always available");
     }
-    for d in &list {
+    let s = |v: &serde_json::Value| v.as_str().unwrap_or("?").to_string();
+    for d in gpus {
         println!(
             "{} [{}] backend {} driver {}{}",
-            d.name,
-            d.device_type,
-            d.backend,
-            d.driver,
-            if d.hardware { "" } else { " (software)" }
+            s(&d["name"]),
+            s(&d["device_type"]),
+            s(&d["backend"]),
+            s(&d["driver"]),
+            if d["hardware"] == true {
+                ""
+            } else {
+                " (software)"
+            }
         );
     }
-    println!("cpu: {threads} threads (rayon), always available");
-    Ok(())
-}
-
-#[cfg(not(feature = "gpu"))]
-fn devices(json: bool) -> Result<(), Error> {
-    let (threads, cpu) = cpu_entry();
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&vec![cpu]).map_err(|e| Error::Other(e.to_string()))?
-        );
-        return Ok(());
-    }
-    println!("built without the `gpu` feature: only the CPU backend is available");
+    let threads = all.last().map_or(1, |c| c["threads"].as_u64().unwrap_or(1));
     println!("cpu: {threads} threads (rayon), always available");
     Ok(())
 }

@@ -7,9 +7,10 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug)]
 pub struct ScenarioArgs {
     /// normal, faulty, reconfigured or stop (the seed paper's runs).
+    #[arg(value_parser = ScenarioNames)]
     name: String,
     /// Output folder (default: a new folder under results/).
-    #[arg(long)]
+    #[arg(short, long)]
     out: Option<PathBuf>,
     /// Horizon [s] (default 60; 90 for stop).
     #[arg(long, allow_hyphen_values = true)]
@@ -166,4 +167,32 @@ fn print_summary(r: &ScenarioResult, dir: &std::path::Path) {
         println!("  vehicle {v} left the lane at t = {t:.2} s");
     }
     println!("  results in {}", dir.display());
+}
+
+/// The scenario argument: any text (checked by `ScenarioName::parse`, whose
+/// message lists the names), offering the names to shell completion.
+#[derive(Clone)]
+struct ScenarioNames;
+
+impl clap::builder::TypedValueParser for ScenarioNames {
+    type Value = String;
+
+    fn parse_ref(
+        &self,
+        _cmd: &clap::Command,
+        _arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<String, clap::Error> {
+        Ok(value.to_string_lossy().into_owned())
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(
+            ScenarioName::ALL
+                .into_iter()
+                .map(|n| clap::builder::PossibleValue::new(n.name())),
+        ))
+    }
 }

@@ -110,6 +110,7 @@ fmu export: the FMU's shared library (default: libplatoon_fmu.so beside the plat
 platoon scenario faulty \-\-out out/faulty
 platoon campaign validate campaigns/quick.toml
 platoon campaign run campaigns/quick.toml \-\-out out/quick
+platoon campaign run campaigns/policies.toml \-o out/policies \-j 8
 platoon campaign replay out/quick \-\-run 3 \-\-policy paper \-\-out out/run3
 platoon campaign merge out/shard1 out/shard2 \-\-out out/whole
 platoon man campaign run

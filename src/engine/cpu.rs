@@ -6,6 +6,7 @@
 use super::simd::{self, SimdLevel};
 use super::{Backend, BatchConfig, Lane, LaneMetrics};
 use crate::sim::PlatoonSim;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Which CPU kernel runs the lanes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,6 +153,14 @@ impl Backend for CpuBackend {
         )
     }
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>> {
+        self.run_lanes_counted(cfg, lanes, &AtomicUsize::new(0))
+    }
+    fn run_lanes_counted(
+        &self,
+        cfg: &BatchConfig,
+        lanes: &[Lane],
+        done: &AtomicUsize,
+    ) -> crate::Result<Vec<LaneMetrics>> {
         use rayon::prelude::*;
         let max = crate::sim::platoon_sim::MAX_TRACKED_DEBOUNCE;
         if cfg.track_false_alarm_scale && cfg.template.thresholds.debounce > max {
@@ -160,11 +169,23 @@ impl Backend for CpuBackend {
                 cfg.template.thresholds.debounce
             )));
         }
+        let counted = |n: usize| done.fetch_add(n, Ordering::Relaxed);
         let work = || match self.kernel {
-            CpuKernel::Scalar => lanes.par_iter().map(|l| run_lane(cfg, l)).collect(),
+            CpuKernel::Scalar => lanes
+                .par_iter()
+                .map(|l| {
+                    let m = run_lane(cfg, l);
+                    counted(1);
+                    m
+                })
+                .collect(),
             CpuKernel::Simd(level) => lanes
                 .par_chunks(level.lanes())
-                .flat_map_iter(|group| simd::run_batch(cfg, group, level))
+                .flat_map_iter(|group| {
+                    let m = simd::run_batch(cfg, group, level);
+                    counted(group.len());
+                    m
+                })
                 .collect(),
         };
         Ok(self.pool.install(work))

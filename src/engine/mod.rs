@@ -25,6 +25,10 @@ use crate::model::MotorParams;
 use crate::reconfig::Policy;
 pub use crate::sim::LaneInputs;
 use crate::sim::{RunSpec, SensorNoise};
+use crate::Names;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
 
 /// What is shared by every lane of a campaign.
 #[derive(Debug, Clone)]
@@ -261,6 +265,18 @@ pub trait Backend: Sync {
     }
     /// Runs every lane; results in lane order.
     fn run_lanes(&self, cfg: &BatchConfig, lanes: &[Lane]) -> crate::Result<Vec<LaneMetrics>>;
+    /// [`Backend::run_lanes`], adding to `done` the lanes finished as they
+    /// finish (a backend that cannot tell adds them all at the end).
+    fn run_lanes_counted(
+        &self,
+        cfg: &BatchConfig,
+        lanes: &[Lane],
+        done: &AtomicUsize,
+    ) -> crate::Result<Vec<LaneMetrics>> {
+        let m = self.run_lanes(cfg, lanes)?;
+        done.fetch_add(lanes.len(), Ordering::Relaxed);
+        Ok(m)
+    }
     /// Whether `run_lanes` honours each lane's [`Lane::settings`]
     /// (thresholds and noise per lane). A backend that does not gets lanes
     /// without settings only.
@@ -275,5 +291,156 @@ pub trait Backend: Sync {
     /// not known.
     fn bytes_per_vehicle_step(&self, _vehicles: usize) -> Option<f64> {
         None
+    }
+}
+
+/// How often [`run_lanes_watched`] reports the lanes finished.
+pub const WATCH_PERIOD: Duration = Duration::from_millis(200);
+
+/// Runs `lanes` on `backend` on a scoped thread while the calling thread
+/// reports progress: `tick(lanes finished)` about every [`WATCH_PERIOD`]
+/// while the count grows (progress finer than a chunk, on the caller's
+/// thread, so `tick` need not be `Send`). The result is `run_lanes`'s.
+pub fn run_lanes_watched(
+    backend: &dyn Backend,
+    cfg: &BatchConfig,
+    lanes: &[Lane],
+    tick: &mut dyn FnMut(usize),
+) -> crate::Result<Vec<LaneMetrics>> {
+    let done = AtomicUsize::new(0);
+    let (tx, rx) = mpsc::channel();
+    std::thread::scope(|s| {
+        let done = &done;
+        s.spawn(move || {
+            // the receiver waits for this message, or for the disconnect of a panic
+            let _ = tx.send(backend.run_lanes_counted(cfg, lanes, done));
+        });
+        let mut reported = 0;
+        loop {
+            match rx.recv_timeout(WATCH_PERIOD) {
+                Ok(r) => return r,
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    let d = done.load(Ordering::Relaxed);
+                    if d > reported {
+                        reported = d;
+                        tick(d);
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    // the scope re-raises the backend thread's panic when it joins
+                    return Err(crate::Error::Other("the backend thread panicked".into()));
+                }
+            }
+        }
+    })
+}
+
+/// What a user whose GPU backend is a software adapter (chosen only where
+/// there is no hardware one) is told, naming the arguments as `names`
+/// spells them: it is usually far slower than the CPU backend. `None` for a
+/// hardware adapter and the CPU.
+pub fn software_adapter_note(b: &dyn Backend, names: Names) -> Option<String> {
+    b.software().then(|| {
+        format!(
+            "{}: no hardware adapter; using the software adapter {}, usually far slower than {}",
+            names.arg("backend", "gpu"),
+            b.adapter(),
+            names.arg("backend", "cpu")
+        )
+    })
+}
+
+/// The machine's compute devices as `platoon devices --json` lists them:
+/// every GPU adapter wgpu sees (kind "gpu", what the GPU backend chooses
+/// from; none in a build without the `gpu` feature), then the CPU backend.
+pub fn devices_json() -> crate::Result<Vec<serde_json::Value>> {
+    let mut all = Vec::new();
+    #[cfg(feature = "gpu")]
+    for d in gpu::list_devices()? {
+        let mut v =
+            serde_json::to_value(&d).map_err(|e| crate::Error::json("listing the devices", e))?;
+        v["kind"] = "gpu".into();
+        all.push(v);
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    all.push(serde_json::json!({
+        "kind": "cpu",
+        "name": "cpu",
+        "device_type": "Cpu",
+        "backend": "cpu",
+        "driver": format!("rayon, f32, {}", cpu::CpuKernel::detect().name()),
+        "hardware": true,
+        "threads": threads,
+    }));
+    Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicBool;
+
+    /// Finishes one lane, then waits until the watcher has seen it before
+    /// finishing the rest: a deterministic in-flight count.
+    struct Slow {
+        seen: AtomicBool,
+    }
+
+    impl Backend for Slow {
+        fn kind(&self) -> &'static str {
+            "cpu"
+        }
+        fn adapter(&self) -> String {
+            "slow".into()
+        }
+        fn run_lanes(&self, _: &BatchConfig, _: &[Lane]) -> crate::Result<Vec<LaneMetrics>> {
+            unreachable!("the watcher calls run_lanes_counted")
+        }
+        fn run_lanes_counted(
+            &self,
+            _: &BatchConfig,
+            lanes: &[Lane],
+            done: &AtomicUsize,
+        ) -> crate::Result<Vec<LaneMetrics>> {
+            done.fetch_add(1, Ordering::Relaxed);
+            while !self.seen.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            done.fetch_add(lanes.len() - 1, Ordering::Relaxed);
+            Err(crate::Error::Other(format!("{} lanes", lanes.len())))
+        }
+        fn preferred_batch(&self) -> usize {
+            1
+        }
+    }
+
+    #[test]
+    fn the_watcher_reports_lanes_in_flight_and_returns_the_backends_result() {
+        let cfg = BatchConfig {
+            template: crate::sim::ScenarioSpec::seed(crate::sim::ScenarioName::Normal).run,
+            seed: 1,
+            noise_std: (0.0, 0.0),
+            track_false_alarm_scale: false,
+            roc_scales: Vec::new(),
+        };
+        let draws = [RunDraw {
+            run: 0,
+            plant: Vec::new(),
+            faults: Vec::new(),
+        }];
+        let lanes = Lane::of_runs(&draws, &[Policy::Paper, Policy::None]);
+        assert_eq!(lanes.len(), 3);
+        let b = Slow {
+            seen: AtomicBool::new(false),
+        };
+        let mut ticks = Vec::new();
+        let r = run_lanes_watched(&b, &cfg, &lanes, &mut |d| {
+            ticks.push(d);
+            b.seen.store(true, Ordering::SeqCst);
+        });
+        // the one lane finished before the backend waited, then the
+        // backend's own result (here its error)
+        assert_eq!(ticks, vec![1]);
+        assert!(matches!(r, Err(crate::Error::Other(m)) if m == "3 lanes"));
     }
 }

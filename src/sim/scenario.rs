@@ -12,7 +12,7 @@ use crate::model::traffic::Traffic;
 use crate::model::Params;
 use crate::reconfig::{Policy, VehicleConfig};
 use crate::rng::RngReal;
-use crate::{Error, Invalid, Result};
+use crate::{Error, Invalid, Names, Result};
 
 /// The seed's runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -163,25 +163,34 @@ impl ScenarioSpec {
         }
     }
 
-    /// Checks the numbers a user can set; errors are usage errors (exit code 2).
+    /// Checks the numbers a user can set; errors are usage errors (exit code
+    /// 2) naming the CLI's flags.
     pub fn validate(&self) -> Result<()> {
+        self.validate_named(Names::CLI)
+    }
+
+    /// [`ScenarioSpec::validate`], the messages naming the arguments as the
+    /// front end spells them.
+    pub fn validate_named(&self, names: Names) -> Result<()> {
+        let (dt, duration) = (names.flag("dt"), names.flag("duration"));
         let r = &self.run;
         if !(r.dt.is_finite() && r.dt > 0.0) {
             return Err(Error::usage(format!(
-                "--dt must be a positive number of seconds, got {}",
+                "{dt} must be a positive number of seconds, got {}",
                 r.dt
             )));
         }
         if !(r.duration.is_finite() && r.duration > 0.0) {
             return Err(Error::usage(format!(
-                "--duration must be a positive number of seconds, got {}",
+                "{duration} must be a positive number of seconds, got {}",
                 r.duration
             )));
         }
         if r.duration < r.dt {
             return Err(Error::usage(format!(
-                "--duration {} s is shorter than one step (--dt {} s)",
-                r.duration, r.dt
+                "{} s is shorter than one step ({} s)",
+                names.arg("duration", r.duration),
+                names.arg("dt", r.dt)
             )));
         }
         // the recorded time series first: its size is what a user can act on
@@ -189,10 +198,10 @@ impl ScenarioSpec {
         if bytes > MAX_TIMESERIES_BYTES as f64 {
             let per_s = bytes / r.duration;
             return Err(Error::usage(format!(
-                "--duration {} s: the time series would take {} in memory ({:.3e} rows of {} \
+                "{} s: the time series would take {} in memory ({:.3e} rows of {} \
                  columns, one per {} s), above the limit of {}; at most about {:.0} s can be \
                  recorded",
-                r.duration,
+                names.arg("duration", r.duration),
                 human_bytes(bytes),
                 (r.duration / self.output_period).floor() + 1.0,
                 columns(r.params.platoon.vehicles).len(),
@@ -203,8 +212,9 @@ impl ScenarioSpec {
         }
         horizon_steps(r.duration, r.dt).map_err(|m| {
             Error::usage(format!(
-                "--duration {} s / --dt {} s: {m}",
-                r.duration, r.dt
+                "{} s / {} s: {m}",
+                names.arg("duration", r.duration),
+                names.arg("dt", r.dt)
             ))
         })?;
         if !(r.diag_period.is_finite() && r.diag_period >= r.dt) {
@@ -215,7 +225,7 @@ impl ScenarioSpec {
         }
         r.params.validate().map_err(|e| Error::usage(e.message))?;
         super::step_check::check_step(r)
-            .map_err(|e| Error::usage(format!("--dt {}", e.explain(r.dt))))?;
+            .map_err(|e| Error::usage(names.arg("dt", e.explain(r.dt))))?;
         Ok(())
     }
 

@@ -9,7 +9,7 @@
 
 pub mod manifest;
 
-use crate::{Error, Invalid, Result};
+use crate::{Error, Invalid, Names, Result};
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -24,6 +24,8 @@ pub struct OutputDir {
     /// The staging folder itself, opened and exclusively locked (resumable
     /// folders, whose name is fixed); released when this value is dropped.
     lock: Option<fs::File>,
+    /// How the messages name the output folder's argument.
+    names: Names,
 }
 
 /// The file in a locked staging folder that names the process holding it.
@@ -32,7 +34,7 @@ pub const LOCK_FILE: &str = ".lock";
 /// Locks `staging` (an advisory `flock` on the folder itself, so that the
 /// lock stays on the folder when it is renamed into place) without waiting;
 /// a folder locked by another process is an error naming its PID.
-fn lock_staging(staging: &Path, out: &Path) -> Result<fs::File> {
+fn lock_staging(staging: &Path, out: &Path, names: Names) -> Result<fs::File> {
     let what = |e| Error::io(format!("locking {}", staging.display()), e);
     let dir = fs::File::open(staging).map_err(what)?;
     match dir.try_lock() {
@@ -54,7 +56,8 @@ fn lock_staging(staging: &Path, out: &Path) -> Result<fs::File> {
                 pid = "unknown".into();
             }
             Err(Error::usage(format!(
-                "--out {}: in use by PID {pid} (its staging folder {} is locked); wait for it to finish or stop it",
+                "{}{}: in use by PID {pid} (its staging folder {} is locked); wait for it to finish or stop it",
+                names.out,
                 out.display(),
                 staging.display()
             )))
@@ -72,9 +75,16 @@ fn is_empty_dir(dir: &Path) -> bool {
 /// not exist or is an empty folder ([`OutputDir::commit`] refuses anything
 /// else, so this only says so early).
 pub fn check_out_free(dir: &Path) -> Result<()> {
+    check_out_free_named(dir, Names::CLI)
+}
+
+/// [`check_out_free`], the error naming the output folder's argument as
+/// `names` spells it.
+pub fn check_out_free_named(dir: &Path, names: Names) -> Result<()> {
     if dir.exists() && !is_empty_dir(dir) {
         return Err(Error::usage(format!(
-            "--out {}: exists and is not an empty folder; results are never written beside other files",
+            "{}{}: exists and is not an empty folder; results are never written beside other files",
+            names.out,
             dir.display()
         )));
     }
@@ -99,6 +109,12 @@ fn split_out(dir: &Path) -> Result<(PathBuf, String)> {
 impl OutputDir {
     /// Creates the staging folder next to `dir` (nothing appears under `dir` yet).
     pub fn create(dir: &Path) -> Result<Self> {
+        Self::create_named(dir, Names::CLI)
+    }
+
+    /// [`OutputDir::create`], its messages naming the output folder's
+    /// argument as `names` spells it.
+    pub fn create_named(dir: &Path, names: Names) -> Result<Self> {
         let (parent, name) = split_out(dir)?;
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
         if staging.exists() {
@@ -113,6 +129,7 @@ impl OutputDir {
             committed: false,
             keep: false,
             lock: None,
+            names,
         })
     }
 
@@ -130,11 +147,17 @@ impl OutputDir {
     /// refused ("in use by PID N") before it touches anything. Without
     /// `resume`, a leftover partial folder is then cleared.
     pub fn resumable(dir: &Path, resume: bool) -> Result<Self> {
+        Self::resumable_named(dir, resume, Names::CLI)
+    }
+
+    /// [`OutputDir::resumable`], its messages naming the output folder's
+    /// argument as `names` spells it.
+    pub fn resumable_named(dir: &Path, resume: bool, names: Names) -> Result<Self> {
         let (parent, name) = split_out(dir)?;
         let staging = parent.join(format!(".{name}.partial"));
         fs::create_dir_all(&staging)
             .map_err(|e| Error::io(format!("creating {}", staging.display()), e))?;
-        let lock = lock_staging(&staging, dir)?;
+        let lock = lock_staging(&staging, dir, names)?;
         if !resume {
             let entries = fs::read_dir(&staging)
                 .map_err(|e| Error::io(format!("clearing {}", staging.display()), e))?;
@@ -158,6 +181,7 @@ impl OutputDir {
             committed: false,
             keep: true,
             lock: Some(lock),
+            names,
         })
     }
 
@@ -242,9 +266,10 @@ impl OutputDir {
         if self.lock.is_some() {
             let _ = fs::remove_file(self.path(LOCK_FILE));
         }
+        let out = self.names.out;
         let refuse = |d: &Path| {
             Error::usage(format!(
-                "--out {}: the folder exists and is not empty; nothing was written into it",
+                "{out}{}: the folder exists and is not empty; nothing was written into it",
                 d.display()
             ))
         };
@@ -323,9 +348,16 @@ pub fn check_output_name(name: &str) -> std::result::Result<(), Invalid> {
 /// a folder above it is an existing file. Errors are usage errors naming
 /// `--out`.
 pub fn check_out_dir(dir: &Path) -> Result<()> {
+    check_out_dir_named(dir, Names::CLI)
+}
+
+/// [`check_out_dir`], the errors naming the output folder's argument as
+/// `names` spells it (`--out`, `out=`).
+pub fn check_out_dir_named(dir: &Path, names: Names) -> Result<()> {
+    let out = names.out;
     if dir.as_os_str().is_empty() || dir.file_name().is_none() {
         return Err(Error::usage(format!(
-            "--out '{}': expected a folder name",
+            "{out}'{}': expected a folder name",
             dir.display()
         )));
     }
@@ -336,12 +368,12 @@ pub fn check_out_dir(dir: &Path) -> Result<()> {
         if a.exists() && !a.is_dir() {
             return Err(Error::usage(if a == dir {
                 format!(
-                    "--out {}: a file exists there, expected a folder",
+                    "{out}{}: a file exists there, expected a folder",
                     dir.display()
                 )
             } else {
                 format!(
-                    "--out {}: {} is a file, not a folder",
+                    "{out}{}: {} is a file, not a folder",
                     dir.display(),
                     a.display()
                 )

@@ -63,6 +63,36 @@ fn workdir() -> tempfile::TempDir {
 }
 
 #[test]
+fn short_flags_for_the_output_folder_and_the_threads() {
+    let d = workdir();
+    let out = d.path().join("o");
+    let o = platoon_stdin(
+        d.path(),
+        &[
+            "campaign",
+            "run",
+            "small.toml",
+            "-o",
+            out.to_str().unwrap(),
+            "-j",
+            "1",
+            "-q",
+        ],
+        None,
+    );
+    assert_ok(&o, "campaign run -o -j");
+    assert!(out.join("summary.json").is_file());
+    // -j is --threads: its range check holds
+    let o = platoon_stdin(
+        d.path(),
+        &["campaign", "validate", "small.toml", "-j", "0"],
+        None,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("1 to 1024"), "{}", text(&o.stderr));
+}
+
+#[test]
 fn completions_for_every_shell_name_the_subcommands() {
     for shell in ["bash", "zsh", "fish", "powershell", "elvish"] {
         let o = platoon(&["completions", shell]);
@@ -85,6 +115,11 @@ fn completions_for_every_shell_name_the_subcommands() {
         assert!(s.contains("cpu-kernel"), "{shell}");
         if ["bash", "zsh", "fish"].contains(&shell) {
             assert!(s.contains("avx512") && s.contains("baseline"), "{shell}");
+        }
+        // `scenario <TAB>` offers the scenario names (clap's fish script
+        // completes no positional values)
+        if ["bash", "zsh"].contains(&shell) {
+            assert!(s.contains("reconfigured"), "{shell}: no scenario names");
         }
         assert!(o.stderr.is_empty(), "{shell}: {}", text(&o.stderr));
     }
