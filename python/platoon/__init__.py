@@ -8,8 +8,9 @@ campaign files, the same engine and the same output files as the
 >>> res = platoon.run_campaign("campaigns/quick.toml", runs=8, backend="cpu")
 >>> res.summary_json["policies"]["paper"]["success"]["rate"]  # doctest: +SKIP
 
-Functions: :func:`run_campaign`, :func:`merge`, :func:`scenario`, :func:`fsm`,
-:func:`calibrate`, :func:`replay`. Exceptions: :class:`InputError` (what the
+Functions: :func:`run_campaign`, :func:`validate`, :func:`merge`,
+:func:`scenario`, :func:`fsm`, :func:`calibrate`, :func:`replay`,
+:func:`devices`. Exceptions: :class:`InputError` (what the
 CLI exits with code 2 on), :class:`PlatoonError` (anything else); Ctrl-C
 raises ``KeyboardInterrupt``. Warnings: :class:`TwinWarning` (a campaign
 whose fault-free twins fail). Reference: docs/python.md.
@@ -31,6 +32,7 @@ from typing import (
     Callable,
     Dict,
     Iterable,
+    List,
     Literal,
     Mapping,
     Optional,
@@ -57,11 +59,13 @@ __all__ = [
     "PlatoonError",
     "TwinWarning",
     "calibrate",
+    "devices",
     "fsm",
     "merge",
     "replay",
     "run_campaign",
     "scenario",
+    "validate",
     "__version__",
 ]
 
@@ -207,6 +211,9 @@ def _typed(df, dtypes: Mapping[str, str], policies: Optional[list], units: Optio
     for c, t in dtypes.items():
         if c not in df.columns:
             continue
+        if t in ("category", "str"):
+            # an empty CSV cell is the empty text; Parquet stores it as null
+            df[c] = df[c].fillna("")
         if t == "category":
             values = df[c].astype("str")
             if c in cats:
@@ -322,7 +329,7 @@ class CampaignResult:
         self._keep_alive = keep_alive
         self._cache: Dict[str, Any] = {}
 
-    def policies(self) -> list:
+    def policies(self) -> List[str]:
         """The campaign's policies in its file's order (the categories of
         every ``policy`` column)."""
         if "policies" not in self._cache:
@@ -342,17 +349,17 @@ class CampaignResult:
         return self._cache[name]
 
     @property
-    def runs(self) -> "pandas.DataFrame":
+    def runs(self) -> pandas.DataFrame:
         """``runs.csv`` as a pandas DataFrame."""
         return self._frame("runs.csv", RUNS_DTYPES, RUNS_UNITS)
 
     @property
-    def faults(self) -> "pandas.DataFrame":
+    def faults(self) -> pandas.DataFrame:
         """``faults.csv`` as a pandas DataFrame."""
         return self._frame("faults.csv", FAULTS_DTYPES, FAULTS_UNITS)
 
     @property
-    def summary(self) -> "pandas.DataFrame":
+    def summary(self) -> pandas.DataFrame:
         """``summary.csv`` as a pandas DataFrame (``policy`` a category in
         the file's order)."""
         if "summary.csv" not in self._cache:
@@ -362,7 +369,7 @@ class CampaignResult:
         return self._cache["summary.csv"]
 
     @property
-    def points(self):
+    def points(self) -> Optional[pandas.DataFrame]:
         """A sweep's ``points.csv`` (the point index and each swept value)
         as a pandas DataFrame; None for a campaign without a ``[sweep]``."""
         path = self.out / "points.csv"
@@ -375,7 +382,7 @@ class CampaignResult:
         return self._cache["points.csv"]
 
     @property
-    def roc(self):
+    def roc(self) -> Optional[pandas.DataFrame]:
         """``roc.csv`` (the threshold ROC of a campaign with ``[fdi] roc``:
         per policy, level and component) as a pandas DataFrame; None
         without a ROC."""
@@ -394,7 +401,7 @@ class CampaignResult:
         return self._cache["roc.csv"]
 
     @property
-    def detectability(self):
+    def detectability(self) -> Optional[pandas.DataFrame]:
         """What the campaign's own profile and thresholds can reveal of each
         injected component (``summary.json``'s ``detectability``) as a pandas
         DataFrame, one row per component: ``component, peak_ratio,
@@ -443,7 +450,7 @@ class CampaignResult:
         return self._cache["summary.json"]
 
     @property
-    def warnings(self) -> list:
+    def warnings(self) -> List[str]:
         """``summary.json``'s ``warnings``: empty unless the campaign's
         fault-free twins fail (see :class:`TwinWarning`)."""
         return list(self.summary_json.get("warnings", []))
@@ -464,7 +471,7 @@ class CampaignResult:
         return [(p, blocks[p]) for p in order if p in blocks]
 
     @property
-    def attributable(self):
+    def attributable(self) -> pandas.DataFrame:
         """Failures caused by the faults, per policy, as a pandas DataFrame
         (columns ``policy, k, n, rate, ci_low, ci_high, failed_with_twin``;
         of a sweep: point 0)."""
@@ -497,7 +504,7 @@ class CampaignResult:
         return self._cache["attributable"]
 
     @property
-    def attributable_paired(self):
+    def attributable_paired(self) -> pandas.DataFrame:
         """Paired differences of the attributable failure rate, ``policy``
         minus ``other`` on common runs, as a pandas DataFrame (columns
         ``policy, other, n, a_only, b_only, difference, ci_low, ci_high,
@@ -628,17 +635,20 @@ class _StderrProgress:
 
     def __call__(self, done: int, total: int, resumed: int) -> None:
         now = time.monotonic()
+        if done <= resumed and done < total:
+            # nothing computed yet: no rate to show
+            return
         if done < total and now - self.last < (0.2 if self.tty else 5.0):
             return
         self.last = now
         el = max(now - self.start, 1e-9)
         rate = (done - resumed) / el
-        eta = (total - done) / rate if rate > 0 else float("nan")
+        eta = f"ETA {(total - done) / rate:.0f} s" if rate > 0 else "ETA ?"
         width = 30
         fill = int(width * done / total) if total else width
         line = (
             f"[{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs "
-            f"{rate:.1f} runs/s ETA {eta:.0f} s"
+            f"{rate:.1f} runs/s {eta}"
         )
         if self.tty:
             sys.stderr.write("\r" + line + ("\n" if done >= total else ""))
@@ -724,19 +734,47 @@ def _dict_error(e: Exception, toml_text: str) -> Exception:
     return InputError(f"{key}: {parts[2].strip()}")
 
 
+#: The CPU kernels (``cpu_kernel=``, the CLI's ``--cpu-kernel``).
+CpuKernelName = Literal["auto", "avx512", "avx2", "baseline", "scalar"]
+
+
+def _check_backend(backend: Any, cpu_kernel: Any) -> None:
+    if backend not in ("auto", "cpu", "gpu"):
+        raise InputError(f"backend={backend!r}: expected 'auto', 'cpu' or 'gpu'")
+    kernels = ("auto", "avx512", "avx2", "baseline", "scalar")
+    if cpu_kernel not in kernels:
+        raise InputError(
+            f"cpu_kernel={cpu_kernel!r}: expected one of " + ", ".join(repr(k) for k in kernels)
+        )
+
+
+def _campaign_source(
+    what: str, path_or_dict: Any
+) -> Tuple[str, Optional[bytes], Optional[str]]:
+    """``(source name, text or None, TOML text of a dict or None)`` of a
+    campaign given as a path or a dict."""
+    if isinstance(path_or_dict, Mapping):
+        toml_text = _platoon.toml_of_json(json.dumps(_plain(path_or_dict, "")))
+        return "<dict>", toml_text.encode(), toml_text
+    if isinstance(path_or_dict, (str, os.PathLike)):
+        return os.fspath(path_or_dict), None, None
+    raise TypeError(f"{what}: expected a path or a dict, got {type(path_or_dict).__name__}")
+
+
 def run_campaign(
-    path_or_dict: Union[str, "os.PathLike[str]", Mapping[str, Any]],
+    path_or_dict: Union[str, os.PathLike[str], Mapping[str, Any]],
     *,
     runs: Optional[int] = None,
     seed: Optional[int] = None,
     backend: Literal["auto", "cpu", "gpu"] = "auto",
     threads: Optional[int] = None,
-    out: Union[str, "os.PathLike[str]", None] = None,
+    out: Union[str, os.PathLike[str], None] = None,
     progress: Union[bool, Callable[[int, int, int], Any]] = True,
     resume: bool = False,
     chunk: Optional[int] = None,
     format: Literal["csv", "parquet", "both"] = "csv",
     shard: Optional[Tuple[int, int]] = None,
+    cpu_kernel: CpuKernelName = "auto",
 ) -> CampaignResult:
     """Runs a Monte Carlo fault campaign, as ``platoon campaign run`` does.
 
@@ -758,8 +796,11 @@ def run_campaign(
         a new temporary directory, removed when the result is garbage
         collected.
     progress
-        True: a progress line on stderr; False: none; a callable:
-        ``progress(done, total, resumed)`` after each chunk.
+        True: a bar (tqdm's, a widget in Jupyter, where tqdm is installed;
+        else a line on stderr); False: none; a callable:
+        ``progress(done, total, resumed)``, called as runs finish (about
+        every 0.2 s while a chunk runs, and after each chunk; ``resumed``:
+        runs read back from an interrupted run's chunks).
     resume
         Continue an interrupted run into the same ``out`` from its complete
         chunks (``--resume``); a finished ``out`` of the same campaign is
@@ -774,6 +815,11 @@ def run_campaign(
         ``(K, N)``: run only shard K of N (``--shard K/N``), the runs
         ``K-1`` N-th of the way through; :func:`merge` joins the N folders
         into the unsharded result, byte for byte.
+    cpu_kernel
+        The CPU backend's kernel (``--cpu-kernel``): ``"auto"`` (the widest
+        SIMD level this CPU has), ``"avx512"``, ``"avx2"``, ``"baseline"``
+        (SSE2) or ``"scalar"`` (one platoon at a time, the reference); the
+        rows are the same bit for bit.
 
     Returns
     -------
@@ -789,6 +835,14 @@ def run_campaign(
         Ctrl-C (SIGINT): the engine stops at its next chunk boundary; the
         complete chunks stay in ``out``'s staging folder for ``resume=True``.
 
+    Warns
+    -----
+    RuntimeWarning
+        ``backend="gpu"`` found no hardware adapter and runs on a software
+        one (lavapipe), usually far slower than ``backend="cpu"``.
+    TwinWarning
+        The campaign's fault-free twins fail.
+
     The GIL is released while the engine runs.
     """
     runs = _check_int("runs", runs, 1)
@@ -801,19 +855,8 @@ def run_campaign(
         shard = (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
     if chunk is not None and chunk > 1_000_000:
         raise InputError(f"chunk={chunk}: expected 0 to 1000000 runs per chunk")
-    if backend not in ("auto", "cpu", "gpu"):
-        raise InputError(f"backend={backend!r}: expected 'auto', 'cpu' or 'gpu'")
-    if isinstance(path_or_dict, Mapping):
-        toml_text = _platoon.toml_of_json(json.dumps(_plain(path_or_dict, "")))
-        text: Optional[bytes] = toml_text.encode()
-        source = "<dict>"
-    elif isinstance(path_or_dict, (str, os.PathLike)):
-        text = None
-        source = os.fspath(path_or_dict)
-    else:
-        raise TypeError(
-            f"run_campaign: expected a path or a dict, got {type(path_or_dict).__name__}"
-        )
+    _check_backend(backend, cpu_kernel)
+    source, text, toml_text = _campaign_source("run_campaign", path_or_dict)
     keep_alive = None
     if out is None:
         if resume:
@@ -844,20 +887,19 @@ def run_campaign(
             cb,
             format,
             shard,
+            cpu_kernel,
         )
     except InputError as e:
-        if text is not None:
+        if toml_text is not None:
             raise _dict_error(e, toml_text) from None
         raise
-    except KeyboardInterrupt as e:
-        if out is None:
-            raise
+    except KeyboardInterrupt:
         partial = out_path.parent / f".{out_path.name}.partial"
+        if out is None or not partial.exists():
+            raise
         raise KeyboardInterrupt(
-            f"{e}; the complete chunks are in {partial}: run again with "
+            f"interrupted: the complete chunks are in {partial}; run again with "
             f"out={os.fspath(out_path)!r}, resume=True to continue"
-            if partial.exists()
-            else str(e)
         ) from None
     finally:
         if isinstance(cb, _TqdmProgress):
@@ -869,8 +911,8 @@ def run_campaign(
 
 
 def merge(
-    dirs: Iterable[Union[str, "os.PathLike[str]"]],
-    out: Union[str, "os.PathLike[str]"],
+    dirs: Iterable[Union[str, os.PathLike[str]]],
+    out: Union[str, os.PathLike[str]],
     *,
     format: Optional[Literal["csv", "parquet", "both"]] = None,
 ) -> CampaignResult:
@@ -894,7 +936,7 @@ def scenario(
     dt: Optional[float] = None,
     precision: Literal["f64", "f32"] = "f64",
     lane_keeping: bool = False,
-) -> Tuple["pandas.DataFrame", Dict[str, Any]]:
+) -> Tuple[pandas.DataFrame, Dict[str, Any]]:
     """Runs one of the seed paper's scenarios, as ``platoon scenario NAME``.
 
     Parameters
@@ -946,7 +988,7 @@ def fsm(
     all_relations: bool = False,
     add_sensor: Union[str, Iterable[str]] = (),
     remove_sensor: Union[str, Iterable[str]] = (),
-):
+) -> pandas.DataFrame:
     """The fault signature matrix of a bond-graph model, as ``platoon fsm``.
 
     Parameters
@@ -991,7 +1033,7 @@ def fsm(
 
 
 def replay(
-    out_dir: Union[str, "os.PathLike[str]"],
+    out_dir: Union[str, os.PathLike[str]],
     run: int,
     policy: Optional[str] = None,
     point: Optional[int] = None,
@@ -1057,7 +1099,7 @@ def _typed_row(row: Mapping[str, str]) -> Dict[str, Any]:
 
 
 def calibrate(
-    path: Union[str, "os.PathLike[str]"],
+    path: Union[str, os.PathLike[str]],
     false_alarm_rate: float = 0.01,
     confidence: float = 0.95,
     runs: Optional[int] = None,
@@ -1080,3 +1122,71 @@ def calibrate(
         os.fspath(path), float(false_alarm_rate), float(confidence), runs, seed, threads
     )
     return json.loads(text)
+
+
+def validate(
+    path_or_dict: Union[str, os.PathLike[str], Mapping[str, Any]],
+    *,
+    runs: Optional[int] = None,
+    seed: Optional[int] = None,
+    shard: Optional[Tuple[int, int]] = None,
+    estimate: bool = True,
+    backend: Literal["auto", "cpu", "gpu"] = "auto",
+    threads: Optional[int] = None,
+    cpu_kernel: CpuKernelName = "auto",
+    calibrate_s: float = 0.3,
+) -> Dict[str, Any]:
+    """Checks a campaign as :func:`run_campaign` would and measures how long
+    it would take, as ``platoon campaign validate``; nothing is written.
+
+    Returns a dict: ``campaign``, ``source``, ``sha256``, ``seed``, ``runs``
+    (this shard's), ``campaign_runs``, ``shard``, ``run_range``,
+    ``policies``, ``points``, ``lanes`` (runs x (policies + the fault-free
+    twin) x points), ``steps_per_lane``, ``platoon_steps``, ``roc_levels``
+    and ``estimate``: with ``estimate=True`` (and runs to do) the measured
+    ``seconds`` the run would take on the chosen backend, from running the
+    campaign's first lanes for at least ``calibrate_s`` seconds (0.01 to
+    60), with ``platoon_steps_per_s``, ``backend``, ``adapter`` and the
+    calibration batch (writing the rows and reports is not included);
+    else None.
+
+    A bad campaign or argument is an :class:`InputError`, as in
+    :func:`run_campaign`.
+    """
+    runs = _check_int("runs", runs, 1)
+    seed = _check_int("seed", seed, 0)
+    threads = _check_int("threads", threads, 1)
+    if shard is not None:
+        if not (isinstance(shard, (tuple, list)) and len(shard) == 2):
+            raise InputError(f"shard={shard!r}: expected (K, N) with 1 <= K <= N, e.g. (2, 8)")
+        shard = (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
+    if isinstance(calibrate_s, bool) or not isinstance(calibrate_s, (int, float)):
+        raise InputError(f"calibrate_s={calibrate_s!r}: expected a number of seconds")
+    _check_backend(backend, cpu_kernel)
+    source, text, toml_text = _campaign_source("validate", path_or_dict)
+    try:
+        out = _platoon.validate(
+            source,
+            text,
+            runs,
+            seed,
+            shard,
+            backend,
+            threads,
+            cpu_kernel,
+            float(calibrate_s) if estimate else None,
+        )
+    except InputError as e:
+        if toml_text is not None:
+            raise _dict_error(e, toml_text) from None
+        raise
+    return json.loads(out)
+
+
+def devices() -> List[Dict[str, Any]]:
+    """The machine's compute devices, as ``platoon devices --json``: each
+    GPU adapter wgpu sees (``kind`` "gpu": ``name``, ``device_type``,
+    ``backend``, ``driver``, ``hardware``; a software adapter has
+    ``hardware`` False), then the CPU backend (``kind`` "cpu", with its
+    ``threads`` and SIMD kernel in ``driver``)."""
+    return json.loads(_platoon.devices())

@@ -30,6 +30,7 @@ def run_campaign(
     progress: Optional[Callable[[int, int, int], object]],
     format: str,
     shard: Optional[Tuple[int, int]] = None,
+    cpu_kernel: str = "auto",
 ) -> str:
     """Runs a campaign (or shard (K, N) of it) into `out`; returns the committed folder."""
 
@@ -67,3 +68,19 @@ def calibrate(
     threads: Optional[int],
 ) -> str:
     """`campaign calibrate --json`'s text."""
+
+def devices() -> str:
+    """`platoon devices --json`'s text."""
+
+def validate(
+    source: str,
+    text: Optional[bytes],
+    runs: Optional[int],
+    seed: Optional[int],
+    shard: Optional[Tuple[int, int]],
+    backend: str,
+    threads: Optional[int],
+    cpu_kernel: str,
+    calibrate_s: Optional[float],
+) -> str:
+    """`campaign validate`'s facts and estimate as JSON text."""

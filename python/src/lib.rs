@@ -9,12 +9,14 @@
 //! Ctrl-C stops a campaign at its next chunk boundary.
 
 use platoon::campaign::CampaignSpec;
-use platoon::engine::cpu::CpuBackend;
+use platoon::engine::cpu::{CpuBackend, CpuKernel};
 use platoon::engine::Backend;
-use platoon::jobs::{self, CampaignDone, CampaignJob, Names};
+use platoon::jobs::{self, CampaignDone, CampaignJob};
+use platoon::reconfig::ReconfigurationPolicy;
 use platoon::report;
 use platoon::store;
 use platoon::Error;
+use platoon::Names;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -110,15 +112,28 @@ where
     r.map_err(py_err)
 }
 
+/// The CPU kernel of `cpu_kernel` ("auto", "avx512", "avx2", "baseline",
+/// "scalar"), as the CLI's `--cpu-kernel` chooses it.
+fn cpu_kernel_of(name: &str) -> platoon::Result<CpuKernel> {
+    CpuKernel::parse(name).map_err(|m| Error::usage(format!("cpu_kernel={name:?}: {m}")))
+}
+
 /// The backend for `backend` ("auto", "cpu" or "gpu"), as the CLI's
 /// `--backend` chooses it: auto takes a hardware GPU, else the CPU.
-fn open_backend(kind: &str, threads: Option<usize>) -> platoon::Result<Box<dyn Backend>> {
+fn open_backend(
+    kind: &str,
+    threads: Option<usize>,
+    cpu_kernel: CpuKernel,
+) -> platoon::Result<Box<dyn Backend>> {
+    let cpu = || -> platoon::Result<Box<dyn Backend>> {
+        Ok(Box::new(CpuBackend::with_kernel(threads, cpu_kernel)?))
+    };
     match kind {
-        "cpu" => Ok(Box::new(CpuBackend::new(threads)?)),
+        "cpu" => cpu(),
         "gpu" => gpu_backend(false),
         "auto" => match gpu_backend(true) {
             Ok(b) => Ok(b),
-            Err(_) => Ok(Box::new(CpuBackend::new(threads)?)),
+            Err(_) => cpu(),
         },
         other => Err(Error::usage(format!(
             "backend={other:?}: expected \"auto\", \"cpu\" or \"gpu\""
@@ -150,6 +165,49 @@ fn read_source(path: &Path) -> platoon::Result<Vec<u8>> {
     })
 }
 
+/// The campaign of `source` (its bytes `text`, else the file read), with
+/// `runs` and `seed` applied and its work checked for `shard`'s runs, as
+/// `campaign run` and `campaign validate` check it: `(spec, bytes, runs)`.
+fn checked_spec(
+    source: &Path,
+    text: Option<Vec<u8>>,
+    runs: Option<u64>,
+    seed: Option<u64>,
+    shard: Option<(u64, u64)>,
+) -> PyResult<(CampaignSpec, Vec<u8>, std::ops::Range<u64>)> {
+    if let Some((k, n)) = shard {
+        if n == 0 || k == 0 || k > n {
+            return Err(InputError::new_err(format!(
+                "shard=({k}, {n}): expected (K, N) with 1 <= K <= N, e.g. (2, 8)"
+            )));
+        }
+    }
+    let bytes = match text {
+        Some(b) => b,
+        None => read_source(source).map_err(py_err)?,
+    };
+    let mut spec = CampaignSpec::from_bytes(source, &bytes).map_err(py_err)?;
+    if let Some(r) = runs {
+        spec.runs = r;
+    }
+    if let Some(s) = seed {
+        spec.seed = s;
+    }
+    let range = platoon::campaign::shard_range(spec.runs, shard);
+    spec.check_work(range.end - range.start, false)
+        .map_err(|m| match runs {
+            Some(r) => Error::usage(format!("runs={r}: {m}")),
+            None => Error::Input {
+                path: source.to_path_buf(),
+                line: spec.runs_location.0,
+                column: spec.runs_location.1,
+                message: format!("runs = {}: {m}", spec.runs),
+            },
+        })
+        .map_err(py_err)?;
+    Ok((spec, bytes, range))
+}
+
 /// TOML text of a campaign given as JSON (the Python dict, serialised by
 /// `json.dumps`).
 #[pyfunction]
@@ -165,7 +223,7 @@ fn toml_of_json(json: &str) -> PyResult<String> {
 /// `text`, when given, is the campaign (else `source` is read).
 /// `progress(done, total, resumed)` is called after each chunk.
 #[pyfunction]
-#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress, format, shard=None))]
+#[pyo3(signature = (source, text, out, runs, seed, backend, threads, chunk, resume, progress, format, shard=None, cpu_kernel="auto"))]
 #[allow(clippy::too_many_arguments)]
 fn run_campaign(
     py: Python<'_>,
@@ -181,43 +239,16 @@ fn run_campaign(
     progress: Option<Py<PyAny>>,
     format: String,
     shard: Option<(u64, u64)>,
+    cpu_kernel: &str,
 ) -> PyResult<PathBuf> {
-    if let Some((k, n)) = shard {
-        if n == 0 || k == 0 || k > n {
-            return Err(InputError::new_err(format!(
-                "shard=({k}, {n}): expected (K, N) with 1 <= K <= N, e.g. (2, 8)"
-            )));
-        }
-    }
+    let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
     let format = platoon::campaign::rows::Format::from_name(&format).ok_or_else(|| {
         InputError::new_err(format!(
             "format={format:?}: expected 'csv', 'parquet' or 'both'"
         ))
     })?;
-    let bytes = match text {
-        Some(b) => b,
-        None => read_source(&source).map_err(py_err)?,
-    };
-    let mut spec = CampaignSpec::from_bytes(&source, &bytes).map_err(py_err)?;
-    store::check_out_dir(&out).map_err(py_err)?;
-    if let Some(r) = runs {
-        spec.runs = r;
-    }
-    if let Some(s) = seed {
-        spec.seed = s;
-    }
-    let range = platoon::campaign::shard_range(spec.runs, shard);
-    spec.check_work(range.end - range.start, false)
-        .map_err(|m| match runs {
-            Some(r) => Error::usage(format!("runs={r}: {m}")),
-            None => Error::Input {
-                path: source.clone(),
-                line: spec.runs_location.0,
-                column: spec.runs_location.1,
-                message: format!("runs = {}: {m}", spec.runs),
-            },
-        })
-        .map_err(py_err)?;
+    let (spec, bytes, _) = checked_spec(&source, text, runs, seed, shard)?;
+    store::check_out_dir_named(&out, Names::PYTHON).map_err(py_err)?;
     if threads == Some(0) || threads.is_some_and(|t| t > 1024) {
         return Err(InputError::new_err(format!(
             "threads={}: expected a thread count from 1 to 1024",
@@ -226,7 +257,7 @@ fn run_campaign(
     }
     let cancel = Arc::new(AtomicBool::new(false));
     let stop = cancel.clone();
-    let job = move |tx: mpsc::Sender<(u64, u64, u64)>| -> platoon::Result<PathBuf> {
+    let job = move |tx: mpsc::Sender<Event>| -> platoon::Result<PathBuf> {
         let job = CampaignJob {
             spec: &spec,
             campaign_toml: &bytes,
@@ -240,25 +271,73 @@ fn run_campaign(
         let mut progress = Chunks(tx);
         match jobs::run_campaign_into(
             &job,
-            || open_backend(&backend, threads),
+            || open_backend(&backend, threads, cpu_kernel),
             &stop,
             &mut progress,
         )? {
             CampaignDone::Complete(dir) | CampaignDone::Ran { dir, .. } => Ok(dir),
         }
     };
-    run_engine(py, cancel, job, |py, (d, t, r)| match &progress {
-        Some(f) => f.call1(py, (d, t, r)).map(|_| ()),
-        None => Ok(()),
+    let mut resumed = 0;
+    run_engine(py, cancel, job, |py, ev| match ev {
+        Event::Warn(m) => warn(py, &m),
+        Event::Runs { done, total, chunk } => {
+            if let Some(r) = chunk {
+                resumed = r;
+            }
+            match &progress {
+                Some(f) => f.call1(py, (done, total, resumed)).map(|_| ()),
+                None => Ok(()),
+            }
+        }
     })
 }
 
+/// What the engine thread tells the waiting Python thread.
+enum Event {
+    /// A `RuntimeWarning` to raise through `warnings` (a software adapter).
+    Warn(String),
+    /// `done` of `total` runs; `chunk`: `Some(resumed)` at a chunk's end.
+    Runs {
+        done: u64,
+        total: u64,
+        chunk: Option<u64>,
+    },
+}
+
+/// `warnings.warn(message, RuntimeWarning)` from the caller's frame.
+fn warn(py: Python<'_>, message: &str) -> PyResult<()> {
+    let text = std::ffi::CString::new(message.replace('\0', " ")).expect("the NULs are replaced");
+    PyErr::warn(
+        py,
+        &py.get_type::<pyo3::exceptions::PyRuntimeWarning>(),
+        &text,
+        1,
+    )
+}
+
 /// The job's progress, sent to the waiting Python thread.
-struct Chunks(mpsc::Sender<(u64, u64, u64)>);
+struct Chunks(mpsc::Sender<Event>);
 
 impl jobs::Progress for Chunks {
+    fn started(&mut self, backend: &dyn Backend, _staging: &Path) {
+        if let Some(m) = platoon::engine::software_adapter_note(backend, Names::PYTHON) {
+            let _ = self.0.send(Event::Warn(m));
+        }
+    }
     fn chunk(&mut self, done: u64, total: u64, resumed: u64) {
-        let _ = self.0.send((done, total, resumed));
+        let _ = self.0.send(Event::Runs {
+            done,
+            total,
+            chunk: Some(resumed),
+        });
+    }
+    fn running(&mut self, done: u64, total: u64) {
+        let _ = self.0.send(Event::Runs {
+            done,
+            total,
+            chunk: None,
+        });
     }
 }
 
@@ -281,7 +360,8 @@ fn merge(
         ),
     };
     let cancel = Arc::new(AtomicBool::new(false));
-    let job = move |_tx: mpsc::Sender<()>| Ok(jobs::merge_into(&dirs, &out, format)?.dir);
+    let job =
+        move |_tx: mpsc::Sender<()>| Ok(jobs::merge_into(&dirs, &out, format, Names::PYTHON)?.dir);
     run_engine(py, cancel, job, |_, ()| Ok(()))
 }
 
@@ -311,7 +391,8 @@ fn scenario(
     if lane_keeping {
         spec.run.lateral = Some(platoon::model::platoon::LateralControl::default());
     }
-    spec.validate().map_err(py_err)?;
+    spec.validate_named(platoon::Names::PYTHON)
+        .map_err(py_err)?;
     let f32_precision = match precision {
         "f32" => true,
         "f64" => false,
@@ -367,7 +448,8 @@ fn replay(
     point: Option<u64>,
 ) -> PyResult<(Py<PyBytes>, String, String)> {
     use platoon::campaign::replay;
-    let plan = replay::plan(&dir, run, policy.as_deref(), point).map_err(py_err)?;
+    let plan = replay::plan(&dir, run, policy.as_deref(), point, platoon::Names::PYTHON)
+        .map_err(py_err)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let job = move |_tx: mpsc::Sender<()>| {
         let r = replay::replay(&plan)?;
@@ -416,6 +498,81 @@ fn calibrate(
     run_engine(py, cancel, job, |_, ()| Ok(()))
 }
 
+/// `platoon devices --json`: the JSON list's text.
+#[pyfunction]
+fn devices() -> PyResult<String> {
+    let all = platoon::engine::devices_json().map_err(py_err)?;
+    serde_json::to_string(&all).map_err(|e| PlatoonError::new_err(e.to_string()))
+}
+
+/// `campaign validate FILE`: everything `run_campaign` checks, the work, and
+/// (with `calibrate_s`) a time estimate measured on the backend; the JSON
+/// object's text. Nothing is written.
+#[pyfunction]
+#[pyo3(signature = (source, text, runs, seed, shard, backend, threads, cpu_kernel, calibrate_s))]
+#[allow(clippy::too_many_arguments)]
+fn validate(
+    py: Python<'_>,
+    source: PathBuf,
+    text: Option<Vec<u8>>,
+    runs: Option<u64>,
+    seed: Option<u64>,
+    shard: Option<(u64, u64)>,
+    backend: String,
+    threads: Option<usize>,
+    cpu_kernel: &str,
+    calibrate_s: Option<f64>,
+) -> PyResult<String> {
+    use platoon::campaign::estimate;
+    let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
+    let (spec, _, range) = checked_spec(&source, text, runs, seed, shard)?;
+    if let Some(c) = calibrate_s {
+        if !(c.is_finite() && (0.01..=60.0).contains(&c)) {
+            return Err(InputError::new_err(format!(
+                "calibrate_s={c}: expected a number of seconds from 0.01 to 60"
+            )));
+        }
+    }
+    let mut v = serde_json::json!({
+        "campaign": spec.name,
+        "source": source.display().to_string(),
+        "sha256": spec.sha256,
+        "seed": spec.seed,
+        "runs": range.end - range.start,
+        "campaign_runs": spec.runs,
+        "shard": shard.map(|(k, n)| vec![k, n]),
+        "run_range": [range.start, range.end],
+        "policies": spec.policies.iter().map(|p| p.name()).collect::<Vec<_>>(),
+        "points": spec.point_count(),
+        "lanes": estimate::lanes(&spec, &range) as u64,
+        "steps_per_lane": estimate::steps_per_lane(&spec),
+        "platoon_steps": estimate::platoon_steps(&spec, &range),
+        "roc_levels": spec.roc.as_ref().map_or(0, |r| r.scales.len()),
+        "estimate": serde_json::Value::Null,
+    });
+    let (Some(c), true) = (calibrate_s, range.end > range.start) else {
+        return Ok(v.to_string());
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    let job = move |_tx: mpsc::Sender<()>| {
+        let b = open_backend(&backend, threads, cpu_kernel)?;
+        let cal = estimate::calibrate(&spec, b.as_ref(), &range, c)?;
+        let work = estimate::platoon_steps(&spec, &range);
+        Ok(serde_json::json!({
+            "seconds": work / cal.platoon_steps_per_s,
+            "platoon_steps_per_s": cal.platoon_steps_per_s,
+            "backend": b.kind(),
+            "adapter": b.adapter(),
+            "calibration_lanes": cal.lanes,
+            "calibration_steps": cal.steps,
+            "calibration_seconds": cal.seconds,
+            "includes_writing": false,
+        }))
+    };
+    v["estimate"] = run_engine(py, cancel, job, |_, ()| Ok(()))?;
+    Ok(v.to_string())
+}
+
 #[pymodule]
 fn _platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InputError", m.py().get_type::<InputError>())?;
@@ -428,5 +585,7 @@ fn _platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fsm, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
     Ok(())
 }

@@ -142,7 +142,103 @@ def test_progress_callable_sees_every_chunk(tmp_path):
     platoon.run_campaign(
         SMALL, backend="cpu", out=tmp_path / "p", chunk=2, progress=lambda d, t, r: seen.append((d, t, r))
     )
-    assert seen == [(0, 8, 0), (2, 8, 0), (4, 8, 0), (6, 8, 0), (8, 8, 0)]
+    # every chunk's end, in order; between them (as runs finish inside a
+    # chunk, when a chunk outlasts 0.2 s) only counts strictly inside it
+    ends = [(0, 8, 0), (2, 8, 0), (4, 8, 0), (6, 8, 0), (8, 8, 0)]
+    assert [x for x in seen if x in ends] == ends, seen
+    assert [d for d, _, _ in seen] == sorted(d for d, _, _ in seen), seen
+    assert all(t == 8 and r == 0 for _, t, r in seen), seen
+    assert len(set(seen)) == len(seen), seen
+
+
+def test_progress_inside_one_long_chunk_and_the_cpu_kernel(tmp_path):
+    # one chunk of 24 runs on one thread, one platoon at a time: long
+    # enough (seconds) to be reported as its runs finish
+    seen = []
+    res = platoon.run_campaign(
+        SMALL, runs=24, backend="cpu", threads=1, cpu_kernel="scalar", chunk=24,
+        out=tmp_path / "s", progress=lambda d, t, r: seen.append(d),
+    )
+    assert seen[0] == 0 and seen[-1] == 24, seen
+    inside = [d for d in seen if 0 < d < 24]
+    assert inside, f"no progress inside the chunk: {seen}"
+    assert inside == sorted(set(inside)), seen
+    # the scalar kernel's rows are the SIMD kernel's, bit for bit
+    simd = platoon.run_campaign(SMALL, runs=24, backend="cpu", out=tmp_path / "v", progress=False)
+    assert (res.out / "runs.csv").read_bytes() == (simd.out / "runs.csv").read_bytes()
+    with pytest.raises(platoon.InputError, match="cpu_kernel='sse9'"):
+        platoon.run_campaign(SMALL, backend="cpu", cpu_kernel="sse9", progress=False)
+
+
+def test_validate_checks_and_estimates_without_writing(tmp_path):
+    v = platoon.validate(SMALL, backend="cpu", calibrate_s=0.05)
+    assert v["campaign"] == "small" and v["runs"] == 8 and v["policies"] == ["paper", "none"]
+    assert v["lanes"] == 8 * 3 and v["points"] == 1
+    assert v["steps_per_lane"] == 10_000
+    assert v["platoon_steps"] == pytest.approx(8 * 3 * 10_000)
+    e = v["estimate"]
+    assert e["backend"] == "cpu" and e["seconds"] > 0 and e["platoon_steps_per_s"] > 0
+    assert e["includes_writing"] is False
+    # a shard's slice, no estimate
+    v = platoon.validate(SMALL, shard=(2, 4), estimate=False)
+    assert v["runs"] == 2 and v["run_range"] == [2, 4] and v["shard"] == [2, 4]
+    assert v["estimate"] is None
+    # the same refusals as run_campaign, by key path for a dict
+    bad = {**SMALL, "campaign": {**SMALL["campaign"], "rnus": 3}}
+    with pytest.raises(platoon.InputError, match="rnus"):
+        platoon.validate(bad, estimate=False)
+    with pytest.raises(platoon.InputError, match="calibrate_s=100"):
+        platoon.validate(SMALL, calibrate_s=100.0)
+    assert not any(tmp_path.iterdir())
+
+
+def test_devices_lists_the_cpu_last():
+    ds = platoon.devices()
+    assert ds and ds[-1]["kind"] == "cpu" and ds[-1]["threads"] >= 1
+    for d in ds[:-1]:
+        assert d["kind"] == "gpu" and isinstance(d["hardware"], bool)
+    if BIN:
+        import json
+
+        assert json.loads(cli("devices", "--json").stdout) == ds
+
+
+def test_messages_name_the_python_arguments(tmp_path):
+    res = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "m", progress=False)
+    with pytest.raises(platoon.InputError) as e:
+        platoon.replay(res.out, 1000)
+    assert str(e.value).startswith("run=1000:"), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.replay(res.out, 0, point=1)
+    assert "point=1" in str(e.value) and "--point" not in str(e.value), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.replay(res.out, 0, policy="remove-vehicle")
+    assert str(e.value).startswith("policy=remove-vehicle:"), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.run_campaign(SMALL, runs=2, backend="cpu", out=res.out, progress=False)
+    assert str(e.value).startswith(f"out={res.out}:"), e.value
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(platoon.InputError) as e:
+        platoon.run_campaign(SMALL, runs=2, out=tmp_path / "file" / "o", progress=False)
+    assert str(e.value).startswith("out=") and "--out" not in str(e.value), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.merge([res.out], res.out / "inside")
+    assert str(e.value).startswith("out=") and "--out" not in str(e.value), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.scenario("normal", dt=-1.0)
+    assert str(e.value).startswith("dt must be"), e.value
+    with pytest.raises(platoon.InputError) as e:
+        platoon.scenario("normal", duration=0.0005)
+    assert "duration=0.0005" in str(e.value) and "--" not in str(e.value), e.value
+
+
+def test_a_software_gpu_adapter_warns(tmp_path):
+    soft = [d for d in platoon.devices() if d["kind"] == "gpu" and not d["hardware"]]
+    hard = [d for d in platoon.devices() if d["kind"] == "gpu" and d["hardware"]]
+    if not soft or hard:
+        pytest.skip("needs a software adapter (lavapipe) and no hardware one")
+    with pytest.warns(RuntimeWarning, match="backend=gpu: no hardware adapter"):
+        platoon.run_campaign(SMALL, runs=1, backend="gpu", out=tmp_path / "g", progress=False)
 
 
 def test_polars(tmp_path):
@@ -560,3 +656,41 @@ def test_shards_run_from_python_merge_into_the_unsharded_result(tmp_path):
         platoon.run_campaign(SMALL, progress=False, shard=(4, 3))
     with pytest.raises(platoon.InputError):
         platoon.merge(parts[:2], tmp_path / "m2")
+
+
+def test_annotations_read_plainly_and_type_check():
+    import inspect
+
+    import re
+    import typing
+
+    # help() shows each annotation as written, not a quoted string inside
+    # another (only a Literal's values are quoted), and every one resolves
+    for f in (platoon.run_campaign, platoon.validate, platoon.scenario, platoon.fsm,
+              platoon.replay, platoon.merge, platoon.calibrate, platoon.devices):
+        for name, a in f.__annotations__.items():
+            plain = re.sub(r"Literal\[[^\]]*\]", "Literal[...]", str(a))
+            assert "'" not in plain and '"' not in plain, (f, name, a)
+        typing.get_type_hints(f, localns={"pandas": pytest.importorskip("pandas")})
+    for name in ("runs", "faults", "summary", "points", "roc", "detectability",
+                 "attributable", "attributable_paired"):
+        ann = inspect.signature(getattr(platoon.CampaignResult, name).fget).return_annotation
+        assert "DataFrame" in str(ann), (name, ann)
+    mypy = pytest.importorskip("mypy.api")
+    snippet = textwrap.dedent(
+        """
+        import platoon
+        res = platoon.run_campaign("x.toml")
+        reveal_type(res.runs)
+        reveal_type(platoon.scenario("normal")[0])
+        reveal_type(platoon.fsm())
+        platoon.run_campaign("x.toml", backend="cuda")
+        """
+    )
+    out, err, code = mypy.run(["--no-incremental", "--cache-dir=/dev/null", "-c", snippet])
+    revealed = [l for l in out.splitlines() if "Revealed type" in l]
+    assert len(revealed) == 3, out + err
+    for l in revealed:
+        assert "pandas.core.frame.DataFrame" in l, out
+    # backend is a Literal: "cuda" does not type-check
+    assert 'Argument "backend"' in out and "cuda" in out, out
