@@ -672,6 +672,16 @@ def _check_int(name: str, v: Optional[int], lo: int) -> Optional[int]:
     return v
 
 
+def _check_shard(shard: Any) -> Optional[Tuple[int, int]]:
+    """``shard=(K, N)`` as two whole numbers (numpy integers included), or
+    None; the range 1 <= K <= N is the engine's check."""
+    if shard is None:
+        return None
+    if not (isinstance(shard, (tuple, list)) and len(shard) == 2):
+        raise InputError(f"shard={shard!r}: expected (K, N) with 1 <= K <= N, e.g. (2, 8)")
+    return (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
+
+
 def _plain(value: Any, path: str) -> Any:
     """A campaign dict's value as plain JSON data: numpy scalars and arrays
     as Python numbers and lists, tuples as lists; ``None`` (no TOML value)
@@ -849,10 +859,7 @@ def run_campaign(
     seed = _check_int("seed", seed, 0)
     threads = _check_int("threads", threads, 1)
     chunk = _check_int("chunk", chunk, 0)
-    if shard is not None:
-        if not (isinstance(shard, (tuple, list)) and len(shard) == 2):
-            raise InputError(f"shard={shard!r}: expected (K, N) with 1 <= K <= N, e.g. (2, 8)")
-        shard = (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
+    shard = _check_shard(shard)
     if chunk is not None and chunk > 1_000_000:
         raise InputError(f"chunk={chunk}: expected 0 to 1000000 runs per chunk")
     _check_backend(backend, cpu_kernel)
@@ -1156,10 +1163,7 @@ def validate(
     runs = _check_int("runs", runs, 1)
     seed = _check_int("seed", seed, 0)
     threads = _check_int("threads", threads, 1)
-    if shard is not None:
-        if not (isinstance(shard, (tuple, list)) and len(shard) == 2):
-            raise InputError(f"shard={shard!r}: expected (K, N) with 1 <= K <= N, e.g. (2, 8)")
-        shard = (_check_int("shard[0]", shard[0], 1), _check_int("shard[1]", shard[1], 1))
+    shard = _check_shard(shard)
     if isinstance(calibrate_s, bool) or not isinstance(calibrate_s, (int, float)):
         raise InputError(f"calibrate_s={calibrate_s!r}: expected a number of seconds")
     _check_backend(backend, cpu_kernel)
