@@ -16,6 +16,48 @@ use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+/// `runs` and `seed` (a front end's overrides) applied to `spec`, and its
+/// work checked for the runs of `shard` (`CampaignSpec::check_work`), as
+/// `campaign run` and `campaign validate` do: the shard's run range. An
+/// override's error names it as `names` spells it (`--runs 5`, `runs=5`);
+/// the file's own `runs` is located in `source`.
+pub fn apply_overrides(
+    spec: &mut CampaignSpec,
+    source: &Path,
+    runs: Option<u64>,
+    seed: Option<u64>,
+    shard: Option<(u64, u64)>,
+    allow_huge: bool,
+    names: Names,
+) -> Result<std::ops::Range<u64>> {
+    if let Some((k, n)) = shard {
+        if n == 0 || k == 0 || k > n {
+            return Err(Error::usage(format!(
+                "{}: expected K/N with 1 <= K <= N",
+                names.arg("shard", format!("{k}/{n}"))
+            )));
+        }
+    }
+    if let Some(r) = runs {
+        spec.runs = r;
+    }
+    if let Some(s) = seed {
+        spec.seed = s;
+    }
+    let range = crate::campaign::shard_range(spec.runs, shard);
+    spec.check_work(range.end - range.start, allow_huge)
+        .map_err(|m| match runs {
+            Some(r) => Error::usage(format!("{}: {m}", names.arg("runs", r))),
+            None => Error::Input {
+                path: source.to_path_buf(),
+                line: spec.runs_location.0,
+                column: spec.runs_location.1,
+                message: format!("runs = {}: {m}", spec.runs),
+            },
+        })?;
+    Ok(range)
+}
+
 /// A campaign to run into a folder.
 #[derive(Clone, Copy)]
 pub struct CampaignJob<'a> {

@@ -187,23 +187,7 @@ fn checked_spec(
         None => read_source(source).map_err(py_err)?,
     };
     let mut spec = CampaignSpec::from_bytes(source, &bytes).map_err(py_err)?;
-    if let Some(r) = runs {
-        spec.runs = r;
-    }
-    if let Some(s) = seed {
-        spec.seed = s;
-    }
-    let range = platoon::campaign::shard_range(spec.runs, shard);
-    spec.check_work(range.end - range.start, false)
-        .map_err(|m| match runs {
-            Some(r) => Error::usage(format!("runs={r}: {m}")),
-            None => Error::Input {
-                path: source.to_path_buf(),
-                line: spec.runs_location.0,
-                column: spec.runs_location.1,
-                message: format!("runs = {}: {m}", spec.runs),
-            },
-        })
+    let range = jobs::apply_overrides(&mut spec, source, runs, seed, shard, false, Names::PYTHON)
         .map_err(py_err)?;
     Ok((spec, bytes, range))
 }

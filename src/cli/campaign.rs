@@ -271,12 +271,6 @@ fn prepare(
     input: &CampaignInput,
     (mut spec, source, bytes): (CampaignSpec, PathBuf, Vec<u8>),
 ) -> Result<Prepared, Error> {
-    if let Some(r) = input.runs {
-        spec.runs = r;
-    }
-    if let Some(s) = input.seed {
-        spec.seed = s;
-    }
     let shard = if input.shard_from_env {
         Some(shard_from_env(
             |k| std::env::var(k).ok(),
@@ -285,17 +279,15 @@ fn prepare(
     } else {
         input.shard.as_deref().map(parse_shard).transpose()?
     };
-    let range = platoon::campaign::shard_range(spec.runs, shard);
-    spec.check_work(range.end - range.start, input.allow_huge)
-        .map_err(|m| match input.runs {
-            Some(r) => Error::usage(format!("--runs {r}: {m}")),
-            None => Error::Input {
-                path: source.clone(),
-                line: spec.runs_location.0,
-                column: spec.runs_location.1,
-                message: format!("runs = {}: {m}", spec.runs),
-            },
-        })?;
+    let range = jobs::apply_overrides(
+        &mut spec,
+        &source,
+        input.runs,
+        input.seed,
+        shard,
+        input.allow_huge,
+        Names::CLI,
+    )?;
     Ok(Prepared {
         spec,
         source,
