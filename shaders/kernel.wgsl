@@ -148,7 +148,7 @@ struct LaneState {
     cases: u32,
     min_gap: f32,
     max_abs_y: f32,
-    _pad0: u32,
+    min_separation: f32,
     vehicles: array<VehicleState, NV>,
     wheels: array<WheelState, NW>,
 }
@@ -168,6 +168,7 @@ struct LaneOutput {
     departure_k: u32,
     min_gap: f32,
     max_abs_y: f32,
+    min_separation: f32,
     declared: array<u32, NW>,
     // Each vehicle's final X (split hi, lo): the distances it travelled.
     x_hi: array<f32, NV>,
@@ -546,25 +547,47 @@ fn pose_of(s: ptr<function, SplitState>, removed: u32) -> Pose {
                 removed);
 }
 
-// Separating-axis test of the oriented footprints of vehicles at poses a and
-// b (mission::Footprint::overlaps), removed vehicles included.
-fn footprints_overlap(a: Pose, b: Pose) -> bool {
+// The lowest finite f32: below every gap a pose can give (WGSL has no
+// infinite literal).
+const F32_LOWEST: f32 = -3.40282347e38;
+
+// The separation of the oriented footprints of vehicles at poses a and b
+// (mission::Footprint::separation): the largest gap along the four edge
+// normals, at most 0 exactly when they overlap.
+fn footprint_separation(a: Pose, b: Pose) -> f32 {
     let dx = (b.x_hi - a.x_hi) + (b.x_lo - a.x_lo);
     let dy = (b.y_hi - a.y_hi) + (b.y_lo - a.y_lo);
-    if (dx * dx + dy * dy > campaign.footprint_r2) {
-        return false;
-    }
     let ta = m_sin_cos(a.theta);
     let tb = m_sin_cos(b.theta);
     let axes = array<vec2<f32>, 4>(vec2<f32>(ta.y, ta.x), vec2<f32>(-ta.x, ta.y),
                                    vec2<f32>(tb.y, tb.x), vec2<f32>(-tb.x, tb.y));
+    var sep = F32_LOWEST;
     for (var n = 0u; n < 4u; n = n + 1u) { // @unroll
-        let dist = abs(dx * axes[n].x + dy * axes[n].y);
-        if (dist > footprint_extent(ta, axes[n]) + footprint_extent(tb, axes[n])) {
-            return false;
-        }
+        let gap = abs(dx * axes[n].x + dy * axes[n].y)
+            - (footprint_extent(ta, axes[n]) + footprint_extent(tb, axes[n]));
+        sep = select(sep, gap, gap > sep);
     }
-    return true;
+    return sep;
+}
+
+// Whether the bounding circles of the footprints at poses a and b touch
+// (the quick rejection of mission::Footprint::overlaps_within).
+fn within_reach(a: Pose, b: Pose) -> bool {
+    let dx = (b.x_hi - a.x_hi) + (b.x_lo - a.x_lo);
+    let dy = (b.y_hi - a.y_hi) + (b.y_lo - a.y_lo);
+    return !(dx * dx + dy * dy > campaign.footprint_r2);
+}
+
+// The collision monitor over one pair a < b of a lane at step k
+// (Supervisor::watch_mission): the collision margin, and the first
+// collision while none was seen (mission::Footprint::overlaps, removed
+// vehicles included).
+fn watch_pair(h: ptr<function, LaneHead>, k: u32, pa: Pose, pb: Pose) {
+    let sep = footprint_separation(pa, pb);
+    (*h).min_separation = select((*h).min_separation, sep, sep < (*h).min_separation);
+    if ((*h).collision_k == NONE && within_reach(pa, pb) && !(sep > 0.0)) {
+        (*h).collision_k = k;
+    }
 }
 
 // The lane's scalars (LaneState's head): step, divergence, monitors, cases.
@@ -576,12 +599,13 @@ struct LaneHead {
     cases: u32,
     min_gap: f32,
     max_abs_y: f32,
+    min_separation: f32,
 }
 
 fn load_head(i: u32) -> LaneHead {
     return LaneHead(lane_states[i].k, lane_states[i].diverged, lane_states[i].collision_k,
                     lane_states[i].departure_k, lane_states[i].cases, lane_states[i].min_gap,
-                    lane_states[i].max_abs_y);
+                    lane_states[i].max_abs_y, lane_states[i].min_separation);
 }
 
 fn store_head(i: u32, h: LaneHead) {
@@ -592,6 +616,7 @@ fn store_head(i: u32, h: LaneHead) {
     lane_states[i].cases = h.cases;
     lane_states[i].min_gap = h.min_gap;
     lane_states[i].max_abs_y = h.max_abs_y;
+    lane_states[i].min_separation = h.min_separation;
 }
 
 // What a vehicle at pose p shows the others' range sensors (PreStep without
@@ -659,6 +684,7 @@ fn write_output_head(i: u32, h: LaneHead, o: OutputHead) {
     lane_outputs[i].departure_k = h.departure_k;
     lane_outputs[i].min_gap = h.min_gap;
     lane_outputs[i].max_abs_y = h.max_abs_y;
+    lane_outputs[i].min_separation = h.min_separation;
 }
 
 fn load_wheels(i: u32, v: u32) -> array<WheelState, 4> {
@@ -701,18 +727,13 @@ fn lane_sensed(v: u32) -> PreStep {
 }
 
 fn watch_mission(k: u32) {
-    if (head.collision_k == NONE) {
-        for (var a = 0u; a < NV && head.collision_k == NONE; a = a + 1u) {
-            let pa = lane_pose(a);
-            for (var b = a + 1u; b < NV; b = b + 1u) {
-                if (footprints_overlap(pa, lane_pose(b))) {
-                    head.collision_k = k;
-                    break;
-                }
-            }
+    var h = head;
+    for (var a = 0u; a < NV; a = a + 1u) {
+        let pa = lane_pose(a);
+        for (var b = a + 1u; b < NV; b = b + 1u) {
+            watch_pair(&h, k, pa, lane_pose(b));
         }
     }
-    var h = head;
     for (var v = 0u; v < NV; v = v + 1u) {
         let p = lane_pose(v);
         if (p.removed == 0u) {
@@ -841,15 +862,10 @@ var<workgroup> wg_pose: array<Pose, WG_VEHICLES>;
 
 // watch_mission over the lane's poses in wg_pose[base..base + NV].
 fn watch_mission_wg(h: ptr<function, LaneHead>, base: u32, k: u32) {
-    if ((*h).collision_k == NONE) {
-        for (var a = 0u; a < NV && (*h).collision_k == NONE; a = a + 1u) {
-            let pa = wg_pose[base + a];
-            for (var b = a + 1u; b < NV; b = b + 1u) {
-                if (footprints_overlap(pa, wg_pose[base + b])) {
-                    (*h).collision_k = k;
-                    break;
-                }
-            }
+    for (var a = 0u; a < NV; a = a + 1u) {
+        let pa = wg_pose[base + a];
+        for (var b = a + 1u; b < NV; b = b + 1u) {
+            watch_pair(h, k, pa, wg_pose[base + b]);
         }
     }
     for (var v = 0u; v < NV; v = v + 1u) {

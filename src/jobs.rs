@@ -84,6 +84,11 @@ pub enum CampaignDone {
     /// The folder held this campaign's finished result already (`resume`);
     /// nothing was run or written.
     Complete(PathBuf),
+    /// A `[rare]` campaign ran; its result is committed in `dir`.
+    Rare {
+        dir: PathBuf,
+        result: Box<crate::campaign::rare::RareResult>,
+    },
     /// The campaign ran; its result is committed in `dir`.
     Ran {
         dir: PathBuf,
@@ -116,6 +121,9 @@ impl Progress for () {}
 pub fn check_campaign(job: &CampaignJob) -> Result<Option<PathBuf>> {
     let (n, dir, spec) = (job.names, job.out, job.spec);
     check_out_dir_named(dir, n)?;
+    if spec.rare.is_some() {
+        return check_rare(job).map(|()| None);
+    }
     require_format(job.format)?;
     if job.resume && dir.exists() {
         // a requeued task whose shard finished already: check it is this one
@@ -177,6 +185,9 @@ pub fn run_campaign_into(
     cancel: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> Result<CampaignDone> {
+    if job.spec.rare.is_some() {
+        return run_rare_into(job, open_backend, cancel, progress);
+    }
     if let Some(dir) = check_campaign(job)? {
         return Ok(CampaignDone::Complete(dir));
     }
@@ -219,6 +230,81 @@ pub fn run_campaign_into(
         dir,
         result: Box::new(result),
         report_seconds: t_reports.elapsed().as_secs_f64(),
+    })
+}
+
+/// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): not
+/// sharded nor resumable (refused), the adaptation and the final stage run
+/// in one process; `rare_runs.csv`, `summary.json`, `rare.svg`,
+/// `report.html` and the manifest written, then committed. `progress`
+/// hears the final stage's runs as chunks.
+/// [`check_campaign`] of a `[rare]` campaign: no shard, no resume, a new
+/// folder.
+fn check_rare(job: &CampaignJob) -> Result<()> {
+    let n = job.names;
+    if let Some((k, m)) = job.shard {
+        return Err(Error::usage(format!(
+            "{}: a [rare] campaign is not sharded yet (its stages adapt on the runs before)",
+            n.arg("shard", format!("{k}/{m}"))
+        )));
+    }
+    if job.resume {
+        return Err(Error::usage(format!(
+            "{}: a [rare] campaign is not resumable yet",
+            n.resume
+        )));
+    }
+    check_out_dir_named(job.out, n)?;
+    if job.out.exists() {
+        return Err(Error::usage(format!(
+            "{}{}: the folder exists already",
+            n.out,
+            job.out.display()
+        )));
+    }
+    Ok(())
+}
+
+fn run_rare_into(
+    job: &CampaignJob,
+    open_backend: impl FnOnce() -> Result<Box<dyn Backend>>,
+    cancel: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<CampaignDone> {
+    let (n, spec) = (job.names, job.spec);
+    check_rare(job)?;
+    let backend = open_backend()?;
+    let out = OutputDir::resumable_named(job.out, false, n)?;
+    out.write("campaign.toml", job.campaign_toml)?;
+    progress.started(backend.as_ref(), out.staging());
+    let path = out.path(crate::campaign::rows::RARE_RUNS_FILE);
+    let file = out.create_file(crate::campaign::rows::RARE_RUNS_FILE)?;
+    let mut csv = csv::Writer::from_writer(std::io::BufWriter::new(file));
+    let csv_err = |e: csv::Error| Error::csv(format!("writing {}", path.display()), e);
+    csv.write_record(crate::campaign::rows::RARE_RUNS_COLUMNS)
+        .map_err(csv_err)?;
+    let result = crate::campaign::rare::run_rare(
+        spec,
+        backend.as_ref(),
+        cancel,
+        &mut |done, total| progress.chunk(done, total, 0),
+        &mut |row, faults| {
+            csv.write_record(crate::campaign::rows::rare_record(row, faults))
+                .map_err(csv_err)
+        },
+    )?;
+    let file = csv
+        .into_inner()
+        .map_err(|e| Error::io(format!("writing {}", path.display()), e.into_error()))?
+        .into_inner()
+        .map_err(|e| Error::io(format!("writing {}", path.display()), e.into_error()))?;
+    file.sync_all()
+        .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+    crate::report::rare::write_rare_reports(spec, &result, &out)?;
+    let dir = out.commit()?;
+    Ok(CampaignDone::Rare {
+        dir,
+        result: Box::new(result),
     })
 }
 

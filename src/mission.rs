@@ -34,22 +34,69 @@ impl Footprint {
     /// circles, then the separating-axis test.
     pub fn overlaps_within(&self, o: &Footprint, reach: f64) -> bool {
         let (dx, dy) = (o.x - self.x, o.y - self.y);
-        if dx * dx + dy * dy > reach * reach {
-            return false;
-        }
-        // each heading's sine and cosine once (not once per axis and extent)
-        let (sa, so) = (self.theta.sin_cos(), o.theta.sin_cos());
+        not_above(dx * dx + dy * dy, reach * reach)
+            && not_above(
+                self.separation_with(self.theta.sin_cos(), o, o.theta.sin_cos()),
+                0.0,
+            )
+    }
+
+    /// How far apart `self` and `o` are along the separating axes (the
+    /// four edge normals): the largest of `|d . n| - e_self(n) - e_o(n)`
+    /// over them, with `d` the centres' offset and `e(n)` a footprint's
+    /// half extent along `n` [m]. Positive: they are apart, by at least
+    /// this much (exactly the bumper-to-bumper gap of two aligned
+    /// footprints one behind the other; a lower bound of their distance
+    /// otherwise); zero or negative: they overlap ([`Footprint::overlaps`]
+    /// holds exactly then), and its opposite is the depth of the overlap
+    /// (the shortest translation that separates them). Continuous in the
+    /// poses.
+    pub fn separation(&self, o: &Footprint) -> f64 {
+        self.separation_with(self.theta.sin_cos(), o, o.theta.sin_cos())
+    }
+
+    /// [`Footprint::separation`] with each heading's `sin_cos` given (once
+    /// per footprint, not once per pair).
+    pub fn separation_with(&self, sa: (f64, f64), o: &Footprint, so: (f64, f64)) -> f64 {
+        let (dx, dy) = (o.x - self.x, o.y - self.y);
         let axes = |(s, c): (f64, f64)| [(c, s), (-s, c)];
         let extent = |f: &Footprint, (s, c): (f64, f64), (ax, ay): (f64, f64)| {
             f.half_length * (c * ax + s * ay).abs() + f.half_width * (-s * ax + c * ay).abs()
         };
-        for axis in axes(sa).into_iter().chain(axes(so)) {
-            let dist = (dx * axis.0 + dy * axis.1).abs();
-            if dist > extent(self, sa, axis) + extent(o, so, axis) {
-                return false;
-            }
-        }
-        true
+        axes(sa)
+            .into_iter()
+            .chain(axes(so))
+            .map(|axis| {
+                let dist = (dx * axis.0 + dy * axis.1).abs();
+                dist - (extent(self, sa, axis) + extent(o, so, axis))
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+/// `!(x > limit)`: true for a NaN `x` too, as the separating-axis test
+/// has always read its comparisons (a NaN finds no separating axis).
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+pub fn not_above(x: f64, limit: f64) -> bool {
+    !(x > limit)
+}
+
+/// The geometry the mission monitors need [m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geometry {
+    pub length: f64,
+    pub width: f64,
+    pub lane_width: f64,
+}
+
+impl Geometry {
+    /// How far inside the lane a vehicle at lateral offset `y` stays: the
+    /// distance from its footprint's side to the lane's edge,
+    /// `lane_width/2 - (|y| + width/2)` [m]; negative exactly when it
+    /// departs the lane ([`departs_lane`]). Non-increasing in `|y|`, so the
+    /// margin of the largest `|y|` is the smallest margin.
+    pub fn lane_margin(&self, y: f64) -> f64 {
+        0.5 * self.lane_width - (y.abs() + 0.5 * self.width)
     }
 }
 
@@ -134,6 +181,42 @@ impl MissionRecord {
     }
 }
 
+/// A run's severity margins: how close it came to a collision, a lane
+/// departure and too little progress. Each is below 0 exactly when the run
+/// failed that way, but the collision margin, at or below 0 exactly then
+/// (touching footprints collide; a vehicle on the lane's edge is in it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margins {
+    /// Smallest separation of two footprints at a diagnosis sample
+    /// (`sim::supervisor::Monitor::min_separation`) [m]; `<= 0`: a collision.
+    pub collision_m: f64,
+    /// Smallest distance from a member's side to the lane's edge,
+    /// `lane_width/2 - (max_abs_y + width/2)` [m]; `< 0`: a lane departure.
+    pub lane_m: f64,
+    /// `progress_ratio - min_progress` [-]; `< 0` (or NaN): too little
+    /// progress.
+    pub progress: f64,
+}
+
+impl Margins {
+    /// The margins of a run whose monitors saw `min_separation` (the
+    /// smallest [`Footprint::separation`]) and `max_abs_y` (the largest
+    /// `|Y|` of a member), with the progress ratio `progress_ratio`.
+    pub fn new(
+        min_separation: f64,
+        max_abs_y: f64,
+        progress_ratio: f64,
+        geometry: &Geometry,
+        criteria: &MissionCriteria,
+    ) -> Margins {
+        Margins {
+            collision_m: min_separation,
+            lane_m: geometry.lane_margin(max_abs_y),
+            progress: progress_ratio - criteria.min_progress,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,6 +245,100 @@ mod tests {
         assert!(!fp(0.0, 0.0, 0.0).overlaps(&fp(1.6, 0.0, std::f64::consts::FRAC_PI_2)));
         // corner to corner at 45 degrees: the bounding circles overlap, the boxes do not
         assert!(!fp(0.0, 0.0, 0.0).overlaps(&fp(1.8, 1.2, std::f64::consts::FRAC_PI_4)));
+    }
+
+    /// The distance between two separated rectangles: the least distance
+    /// from a corner of one to an edge of the other.
+    fn distance(a: &Footprint, b: &Footprint) -> f64 {
+        let corners = |f: &Footprint| {
+            let (s, c) = f.theta.sin_cos();
+            [(1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)].map(|(i, j)| {
+                (
+                    f.x + i * f.half_length * c - j * f.half_width * s,
+                    f.y + i * f.half_length * s + j * f.half_width * c,
+                )
+            })
+        };
+        let to_segment = |p: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+            let (vx, vy) = (b.0 - a.0, b.1 - a.1);
+            let t = (((p.0 - a.0) * vx + (p.1 - a.1) * vy) / (vx * vx + vy * vy)).clamp(0.0, 1.0);
+            ((p.0 - a.0 - t * vx).powi(2) + (p.1 - a.1 - t * vy).powi(2)).sqrt()
+        };
+        let one_way = |p: &Footprint, q: &Footprint| {
+            let (cp, cq) = (corners(p), corners(q));
+            cp.iter()
+                .flat_map(|&x| (0..4).map(move |e| (x, e)))
+                .map(|(x, e)| to_segment(x, cq[e], cq[(e + 1) % 4]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        one_way(a, b).min(one_way(b, a))
+    }
+
+    #[test]
+    fn separation_is_the_gap_of_aligned_footprints() {
+        // one behind the other: the bumper-to-bumper gap; side by side: the
+        // gap between their sides; overlapping: minus the depth
+        let a = fp(0.0, 0.0, 0.0);
+        assert!((a.separation(&fp(2.5, 0.0, 0.0)) - 0.6).abs() < 1e-12);
+        assert!((a.separation(&fp(-2.5, 0.0, 0.0)) - 0.6).abs() < 1e-12);
+        assert!((a.separation(&fp(0.3, 1.5, 0.0)) - 0.3).abs() < 1e-12);
+        assert!((a.separation(&fp(1.5, 0.0, 0.0)) + 0.4).abs() < 1e-12);
+        assert!((a.separation(&a) + 1.2).abs() < 1e-12);
+    }
+
+    /// Over random pairs of poses: the separation is positive exactly when
+    /// the separating-axis test finds no overlap, symmetric, and at most
+    /// the distance between separated footprints.
+    #[test]
+    fn separation_agrees_with_the_overlap_test_and_bounds_the_distance() {
+        let mut rng = crate::rng::RunRng::new(11, 0, 0);
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform_f64();
+        let (mut apart, mut overlapping) = (0, 0);
+        for _ in 0..20_000 {
+            let a = fp(u(-1.0, 1.0), u(-1.0, 1.0), u(-3.2, 3.2));
+            let b = fp(u(-4.0, 4.0), u(-3.0, 3.0), u(-3.2, 3.2));
+            let s = a.separation(&b);
+            assert_eq!(s.to_bits(), b.separation(&a).to_bits(), "{a:?} {b:?}");
+            assert_eq!(not_above(s, 0.0), a.overlaps(&b), "{a:?} {b:?}: {s}");
+            if s > 0.0 {
+                apart += 1;
+                let d = distance(&a, &b);
+                assert!(s <= d + 1e-12, "{a:?} {b:?}: separation {s} > distance {d}");
+            } else {
+                overlapping += 1;
+            }
+        }
+        // both sides of the boundary were exercised
+        assert!(
+            apart > 1000 && overlapping > 1000,
+            "{apart} apart, {overlapping} overlapping"
+        );
+    }
+
+    #[test]
+    fn lane_margin_is_negative_exactly_when_the_vehicle_departs() {
+        let g = Geometry {
+            length: 4.0,
+            width: 1.8,
+            lane_width: 3.5,
+        };
+        assert!((g.lane_margin(0.0) - 0.85).abs() < 1e-15);
+        assert!((g.lane_margin(-0.5) - 0.35).abs() < 1e-15);
+        let mut rng = crate::rng::RunRng::new(12, 0, 0);
+        for k in 0..20_000 {
+            // around the edge at 0.85 m, and ulps of it
+            let y = if k % 2 == 0 {
+                0.85 + 0.01 * (rng.uniform_f64() - 0.5)
+            } else {
+                f64::from_bits(0.85f64.to_bits() + (k % 7) as u64 - 3)
+            };
+            let y = if k % 3 == 0 { -y } else { y };
+            assert_eq!(
+                g.lane_margin(y) < 0.0,
+                departs_lane(y, g.width, g.lane_width),
+                "{y}"
+            );
+        }
     }
 
     #[test]

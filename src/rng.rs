@@ -62,6 +62,8 @@ pub mod streams {
     pub const FAULTS: u32 = 2;
     /// Sensor noise along the run.
     pub const SENSOR_NOISE: u32 = 3;
+    /// An importance-sampling proposal's words (`campaign::rare`).
+    pub const IMPORTANCE: u32 = 4;
     /// First id free for other purposes.
     pub const USER: u32 = 16;
 }
@@ -407,25 +409,32 @@ impl RunRng {
     /// Index drawn with probability proportional to `weights` (one word).
     /// `None` when no weight is positive.
     pub fn weighted_index(&mut self, weights: &[f64]) -> Option<usize> {
-        let total: f64 = weights.iter().filter(|w| **w > 0.0).sum();
-        let u = self.uniform_f64();
-        if total <= 0.0 || !total.is_finite() {
-            return None;
-        }
-        let target = u * total;
-        let mut acc = 0.0;
-        let mut last = None;
-        for (i, w) in weights.iter().enumerate() {
-            if *w > 0.0 {
-                acc += w;
-                last = Some(i);
-                if target < acc {
-                    return Some(i);
-                }
+        weighted_index_of(self.next_u32(), weights)
+    }
+}
+
+/// The index [`RunRng::weighted_index`] draws from the word `x`: `i` with
+/// probability `weights[i] / sum` (positive weights only; `None` when
+/// none is), non-decreasing in `x`.
+pub fn weighted_index_of(x: u32, weights: &[f64]) -> Option<usize> {
+    let total: f64 = weights.iter().filter(|w| **w > 0.0).sum();
+    let u = u32_to_uniform_f64(x);
+    if total <= 0.0 || !total.is_finite() {
+        return None;
+    }
+    let target = u * total;
+    let mut acc = 0.0;
+    let mut last = None;
+    for (i, w) in weights.iter().enumerate() {
+        if *w > 0.0 {
+            acc += w;
+            last = Some(i);
+            if target < acc {
+                return Some(i);
             }
         }
-        last
     }
+    last
 }
 
 #[cfg(test)]

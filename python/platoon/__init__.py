@@ -108,6 +108,9 @@ RUNS_DTYPES: Dict[str, str] = {
     "fault_delays_s": "list[float64]",
     "twin_outcome": "category",
     "twin_failure": "str",
+    "collision_margin_m": "float64",
+    "lane_margin_m": "float64",
+    "progress_margin": "float64",
 }
 
 
@@ -153,6 +156,9 @@ RUNS_UNITS: Dict[str, str] = {
     "fault_delays_s": "s",
     "twin_outcome": "class",
     "twin_failure": "labels",
+    "collision_margin_m": "m",
+    "lane_margin_m": "m",
+    "progress_margin": "-",
 }
 
 #: Units of the ``faults`` columns.
@@ -448,6 +454,52 @@ class CampaignResult:
                 (self.out / "summary.json").read_text(encoding="utf-8")
             )
         return self._cache["summary.json"]
+
+    @property
+    def rare(self) -> Optional[pandas.DataFrame]:
+        """A ``[rare]`` campaign's estimates (``summary.json``'s ``rare``),
+        one row per policy in the file's order: ``policy, estimate,
+        std_error, ci_low, ci_high, relative_error, simulations, hits, ess,
+        runs, trusted, warning`` (``warning``: why not to trust it, or
+        ``None``); ``None`` for a plain campaign. The stages, the proposal
+        and the convergence are in ``summary_json["rare"]``."""
+        r = self.summary_json.get("rare")
+        if r is None:
+            return None
+        if "rare" not in self._cache:
+            import pandas as pd
+
+            cols = ["estimate", "std_error", "ci_low", "ci_high", "relative_error",
+                    "simulations", "hits", "ess", "runs", "trusted", "warning"]
+            rows = [{"policy": p, **{k: r["policies"][p][k] for k in cols}} for p in r["order"]]
+            df = pd.DataFrame(rows, columns=["policy", *cols])
+            df["policy"] = pd.Categorical(df["policy"], categories=r["order"])
+            for c in ("estimate", "std_error", "ci_low", "ci_high", "relative_error", "ess"):
+                df[c] = df[c].astype("float64")
+            self._cache["rare"] = df
+        return self._cache["rare"]
+
+    @property
+    def rare_runs(self) -> Optional[pandas.DataFrame]:
+        """A ``[rare]`` campaign's ``rare_runs.csv`` (the final stage's runs:
+        ``run, policy, event, weight, outcome``, the three margins and the
+        run's ``faults``); ``None`` for a plain campaign."""
+        path = self.out / "rare_runs.csv"
+        if not path.exists():
+            return None
+        if "rare_runs" not in self._cache:
+            import pandas as pd
+
+            df = pd.read_csv(path, keep_default_na=False, na_values=[""],
+                             dtype={"run": "int64", "policy": "str", "event": "int64",
+                                    "outcome": "str", "faults": "str"})
+            df["event"] = df["event"].astype(bool)
+            df["faults"] = df["faults"].fillna("")
+            order = self.summary_json["rare"]["order"]
+            df["policy"] = pd.Categorical(df["policy"], categories=order)
+            df["outcome"] = pd.Categorical(df["outcome"], categories=list(OUTCOMES))
+            self._cache["rare_runs"] = df
+        return self._cache["rare_runs"]
 
     @property
     def warnings(self) -> List[str]:

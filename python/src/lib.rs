@@ -259,7 +259,9 @@ fn run_campaign(
             &stop,
             &mut progress,
         )? {
-            CampaignDone::Complete(dir) | CampaignDone::Ran { dir, .. } => Ok(dir),
+            CampaignDone::Complete(dir)
+            | CampaignDone::Ran { dir, .. }
+            | CampaignDone::Rare { dir, .. } => Ok(dir),
         }
     };
     let mut resumed = 0;

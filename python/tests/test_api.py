@@ -52,8 +52,13 @@ def test_run_campaign_from_a_path_gives_typed_frames(tmp_path):
     assert str(runs["run"].dtype) == "int64"
     for c in ("collision", "lane_departure", "false_alarm"):
         assert runs[c].dtype == bool, c
-    for c in ("progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m"):
+    for c in ("progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m",
+              "collision_margin_m", "lane_margin_m", "progress_margin"):
         assert runs[c].dtype == "float64", c
+    # a failure of a kind is its margin at (collision) or below 0
+    assert (runs["collision"] == (runs["collision_margin_m"] <= 0)).all()
+    assert (runs["lane_departure"] == (runs["lane_margin_m"] < 0)).all()
+    assert (runs["progress_margin"] == runs["progress_ratio"] - 0.75).all()
     for c in ("vehicles_removed", "faults_injected", "faults_detected", "wheels_freed"):
         assert str(runs[c].dtype) == "int64", c
     assert str(runs["outcome"].dtype) == "category"
@@ -694,3 +699,27 @@ def test_annotations_read_plainly_and_type_check():
         assert "pandas.core.frame.DataFrame" in l, out
     # backend is a Literal: "cuda" does not type-check
     assert 'Argument "backend"' in out and "cuda" in out, out
+
+
+def test_a_rare_campaign_gives_its_estimates_as_frames(tmp_path):
+    res = platoon.run_campaign(ROOT / "tests" / "data" / "rare.toml", backend="cpu",
+                               out=tmp_path / "r", progress=False)
+    rare = res.rare
+    assert list(rare["policy"].astype(str)) == ["paper", "none"]
+    assert str(rare["policy"].dtype) == "category"
+    for c in ("estimate", "std_error", "ci_low", "ci_high", "ess"):
+        assert rare[c].dtype == "float64", c
+    rows = res.rare_runs
+    assert rows["event"].dtype == bool
+    # the estimate is the mean weighted indicator of the final runs
+    for p in ("paper", "none"):
+        mine = rows[rows["policy"] == p]
+        est = (mine["event"] * mine["weight"]).mean()
+        got = rare[rare["policy"] == p]["estimate"].iloc[0]
+        assert abs(est - got) <= 1e-9 * max(got, 1e-300), (p, est, got)
+    with pytest.raises(platoon.InputError, match="not sharded yet"):
+        platoon.run_campaign(ROOT / "tests" / "data" / "rare.toml", backend="cpu",
+                             out=tmp_path / "s", shard=(1, 2), progress=False)
+    # a plain campaign has none
+    plain = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "p", progress=False)
+    assert plain.rare is None and plain.rare_runs is None

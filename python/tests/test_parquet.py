@@ -27,7 +27,8 @@ CAMPAIGN = ROOT / "tests" / "data" / "columnar.toml"
 BOOLS = ["collision", "lane_departure", "false_alarm"]
 RUN_UINTS = {"run": 64, "vehicles_removed": 32, "faults_injected": 32,
              "faults_detected": 32, "wheels_freed": 32}
-RUN_FLOATS = ["progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m"]
+RUN_FLOATS = ["progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m",
+              "collision_margin_m", "lane_margin_m", "progress_margin"]
 RUN_STRINGS = ["policy", "outcome", "cases"]
 FAULT_UINTS = {"run": 64, "vehicle": 32, "wheel": 32}
 FAULT_FLOATS = ["magnitude", "onset_s", "ramp_s", "period_s", "duty"]

@@ -123,7 +123,16 @@ pub fn run_in_memory(
                 .policies
                 .iter()
                 .enumerate()
-                .map(|(p, &pol)| run_metrics(d, pol, &lane[p + 1], &lane[0], &spec.criteria))
+                .map(|(p, &pol)| {
+                    run_metrics(
+                        d,
+                        pol,
+                        &lane[p + 1],
+                        &lane[0],
+                        &spec.criteria,
+                        &spec.params.geometry(),
+                    )
+                })
                 .collect();
             agg.add_run(d, &rows);
         }

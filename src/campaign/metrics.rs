@@ -4,7 +4,7 @@
 
 use crate::engine::{LaneMetrics, RunDraw};
 use crate::faults::Fault;
-use crate::mission::{MissionCriteria, MissionRecord, Outcome};
+use crate::mission::{Geometry, Margins, MissionCriteria, MissionRecord, Outcome};
 use crate::reconfig::Policy;
 
 /// Tolerance when comparing a declaration time with a fault's onset [s].
@@ -40,6 +40,9 @@ pub struct RunMetrics {
     /// Why the twin failed: [`TWIN_COLLISION`], [`TWIN_LANE_DEPARTURE`],
     /// [`TWIN_PROGRESS`] bits (0 when it did not).
     pub twin_failure: u32,
+    /// How close the run came to each failure (docs/interface.md): a
+    /// failure of that kind is a margin at or below 0.
+    pub margins: Margins,
 }
 
 /// [`RunMetrics::twin_failure`] bit: two footprints of the twin overlapped.
@@ -111,6 +114,7 @@ pub fn run_metrics(
     lane: &LaneMetrics,
     reference: &LaneMetrics,
     criteria: &MissionCriteria,
+    geometry: &Geometry,
 ) -> RunMetrics {
     // like for like: the final leader against the same vehicle of the twin
     // (a follower that became leader is not credited with the gap it
@@ -178,6 +182,13 @@ pub fn run_metrics(
         fault_delays,
         twin_outcome,
         twin_failure,
+        margins: Margins::new(
+            lane.min_separation,
+            lane.max_abs_y,
+            progress_ratio,
+            geometry,
+            criteria,
+        ),
     }
 }
 

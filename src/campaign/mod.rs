@@ -11,6 +11,7 @@ pub mod merge;
 pub mod metrics;
 #[cfg(feature = "parquet")]
 pub mod parquet;
+pub mod rare;
 pub mod replay;
 pub mod roc;
 pub mod rows;

@@ -269,7 +269,14 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
         let (result, sim) = record::<f32>(&scenario, Some(&reference.distances), false);
         (result, cpu::lane_metrics(&sim))
     };
-    let row = run_metrics(&draw, plan.policy, &lane, &reference, &spec.criteria);
+    let row = run_metrics(
+        &draw,
+        plan.policy,
+        &lane,
+        &reference,
+        &spec.criteria,
+        &spec.params.geometry(),
+    );
     // a diverged reference makes the run diverged, as in the campaign
     result.mission.diverged = lane.diverged || reference.diverged;
     result.outcome = row.outcome;

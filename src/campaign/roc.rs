@@ -16,7 +16,7 @@ use super::stats::Proportion;
 use super::summary::{Aggregator, Detection, PolicySummary};
 use crate::engine::{LaneMetrics, RunDraw};
 use crate::fdi::Thresholds;
-use crate::mission::MissionCriteria;
+use crate::mission::{Geometry, MissionCriteria};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::store::csv_number;
 use crate::{Error, Result};
@@ -107,6 +107,7 @@ pub fn level_rows(
     lane: &LaneMetrics,
     reference: &LaneMetrics,
     criteria: &MissionCriteria,
+    geometry: &Geometry,
 ) -> Vec<RocRow> {
     let mut shadow = LaneMetrics {
         roc_declared_t: Vec::new(),
@@ -117,7 +118,10 @@ pub fn level_rows(
         .enumerate()
         .map(|(i, declared)| {
             shadow.declared_t.clone_from(declared);
-            RocRow::of(i, &run_metrics(draw, policy, &shadow, reference, criteria))
+            RocRow::of(
+                i,
+                &run_metrics(draw, policy, &shadow, reference, criteria, geometry),
+            )
         })
         .collect()
 }

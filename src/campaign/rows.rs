@@ -8,7 +8,7 @@ pub use super::columns::{ColType, Column};
 use super::metrics::{case_labels, parse_twin_failure, twin_failure_labels, RunMetrics};
 use crate::engine::RunDraw;
 use crate::faults::{Component, Fault, Profile, SensorMode};
-use crate::mission::Outcome;
+use crate::mission::{Margins, Outcome};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::store::{csv_number, OutputDir};
 use crate::{Error, Result};
@@ -48,11 +48,14 @@ pub const RUNS_SCHEMA: [Column; RUNS_WIDTH] = {
         ),
         col("twin_outcome", Str, "class"),
         col("twin_failure", Str, "labels"),
+        col("collision_margin_m", F64, "m"),
+        col("lane_margin_m", F64, "m"),
+        col("progress_margin", F64, "-"),
     ]
 };
 
 /// The number of columns of `runs.csv` (without a sweep's `point`).
-pub const RUNS_WIDTH: usize = 18;
+pub const RUNS_WIDTH: usize = 21;
 
 /// The columns of `faults.csv` and `faults.parquet`: one row per injected
 /// fault. A new column is one line here (and its cell in [`fault_records`]).
@@ -184,6 +187,67 @@ pub fn runs_record(r: &RunMetrics) -> [String; RUNS_WIDTH] {
             .join(";"),
         r.twin_outcome.name().to_string(),
         twin_failure_labels(r.twin_failure),
+        csv_number(r.margins.collision_m),
+        csv_number(r.margins.lane_m),
+        csv_number(r.margins.progress),
+    ]
+}
+
+/// One final-stage row of a `[rare]` campaign (`rare_runs.csv`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RareRow {
+    pub run: u64,
+    pub policy: Policy,
+    pub hit: bool,
+    pub weight: f64,
+    pub outcome: Outcome,
+    pub margins: Margins,
+}
+
+/// The file of a `[rare]` campaign's final-stage rows.
+pub const RARE_RUNS_FILE: &str = "rare_runs.csv";
+
+/// The columns of `rare_runs.csv`: one row per final-stage run and policy
+/// (docs/interface.md).
+pub const RARE_RUNS_COLUMNS: [&str; 9] = [
+    "run",
+    "policy",
+    "event",
+    "weight",
+    "outcome",
+    "collision_margin_m",
+    "lane_margin_m",
+    "progress_margin",
+    "faults",
+];
+
+/// A `rare_runs.csv` record: the row, and its run's faults as
+/// `vehicle.wheel:component:magnitude:onset_s` (1-based), joined by `;`.
+pub fn rare_record(r: &RareRow, faults: &[Fault]) -> [String; 9] {
+    let faults = faults
+        .iter()
+        .map(|f| {
+            format!(
+                "{}.{}:{}:{}:{}",
+                f.vehicle + 1,
+                f.wheel + 1,
+                f.component.name(),
+                csv_number(f.magnitude),
+                csv_number(f.onset_s)
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(";");
+    [
+        r.run.to_string(),
+        r.policy.name().to_string(),
+        if r.hit { "1" } else { "0" }.to_string(),
+        csv_number(r.weight),
+        r.outcome.name().to_string(),
+        csv_number(r.margins.collision_m),
+        csv_number(r.margins.lane_m),
+        csv_number(r.margins.progress),
+        faults,
     ]
 }
 
@@ -324,6 +388,11 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
             .ok_or_else(|| err("fault_delays_s"))?,
         twin_outcome,
         twin_failure,
+        margins: Margins {
+            collision_m: f(18, "collision_margin_m")?,
+            lane_m: f(19, "lane_margin_m")?,
+            progress: f(20, "progress_margin")?,
+        },
     })
 }
 

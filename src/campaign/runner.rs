@@ -351,7 +351,14 @@ pub fn run_campaign(
                         .iter()
                         .enumerate()
                         .map(|(i, &pol)| {
-                            run_metrics(d, pol, &lane[i + 1], &lane[0], &specs[p].criteria)
+                            run_metrics(
+                                d,
+                                pol,
+                                &lane[i + 1],
+                                &lane[0],
+                                &specs[p].criteria,
+                                &specs[p].params.geometry(),
+                            )
                         })
                         .collect();
                     if let Some(ra) = roc_agg.as_mut() {
@@ -360,7 +367,14 @@ pub fn run_campaign(
                             .iter()
                             .enumerate()
                             .flat_map(|(i, &pol)| {
-                                level_rows(d, pol, &lane[i + 1], &lane[0], &spec.criteria)
+                                level_rows(
+                                    d,
+                                    pol,
+                                    &lane[i + 1],
+                                    &lane[0],
+                                    &spec.criteria,
+                                    &spec.params.geometry(),
+                                )
                             })
                             .collect();
                         ra.add_run(d, &rows, &rr);

@@ -38,6 +38,96 @@ struct RawCampaign {
     control: Option<RawControl>,
     #[serde(default)]
     sweep: Option<Spanned<super::sweep::RawSweep>>,
+    #[serde(default)]
+    rare: Option<Spanned<RawRare>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRare {
+    event: Spanned<String>,
+    #[serde(default)]
+    method: Option<Spanned<String>>,
+    #[serde(default)]
+    relative_error: Option<Spanned<f64>>,
+    #[serde(default)]
+    max_runs: Option<Spanned<i64>>,
+    #[serde(default)]
+    stage_runs: Option<Spanned<i64>>,
+    #[serde(default)]
+    max_stages: Option<Spanned<i64>>,
+    #[serde(default)]
+    elite: Option<Spanned<f64>>,
+    #[serde(default)]
+    smoothing: Option<Spanned<f64>>,
+    #[serde(default)]
+    defensive: Option<Spanned<f64>>,
+}
+
+/// The failure a `[rare]` campaign estimates the probability of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RareEvent {
+    Collision,
+    LaneDeparture,
+    /// The outcome class `failed` (a collision, a lane departure or too
+    /// little progress).
+    Failed,
+}
+
+impl RareEvent {
+    pub const ALL: [RareEvent; 3] = [
+        RareEvent::Collision,
+        RareEvent::LaneDeparture,
+        RareEvent::Failed,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            RareEvent::Collision => "collision",
+            RareEvent::LaneDeparture => "lane_departure",
+            RareEvent::Failed => "failed",
+        }
+    }
+}
+
+/// A rare-failure campaign (`[rare]`, docs/campaigns.md): the event, the
+/// method, when to stop, and the cross-entropy settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RareSpec {
+    pub event: RareEvent,
+    /// The relative error (standard error over estimate) to stop at, for
+    /// every policy.
+    pub relative_error: f64,
+    /// The final stage's runs at most.
+    pub max_runs: u64,
+    pub ce: CeSettings,
+}
+
+/// How the cross-entropy method adapts a proposal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CeSettings {
+    /// Runs per adaptation stage.
+    pub stage_runs: u64,
+    /// The elite fraction: each stage's level is this quantile of its scores.
+    pub rho: f64,
+    /// Adaptation stages at most.
+    pub max_stages: u32,
+    /// How far each update moves (1: all the way to the elite's).
+    pub alpha: f64,
+    /// The nominal share of the defensive mixture.
+    pub lambda: f64,
+}
+
+impl Default for CeSettings {
+    fn default() -> Self {
+        CeSettings {
+            stage_runs: 1000,
+            rho: 0.1,
+            max_stages: 10,
+            alpha: 0.7,
+            lambda: 0.1,
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -347,6 +437,9 @@ pub struct CampaignSpec {
     /// `[sweep]`: the points; `None` for a plain campaign (the fields
     /// above are then the file's without its `[sweep]`).
     pub sweep: Option<CampaignSweep>,
+    /// `[rare]`: estimate the probability of a rare failure instead of
+    /// running `runs` plain runs.
+    pub rare: Option<RareSpec>,
 }
 
 /// Most runs one process (one shard, or an unsharded campaign) takes on
@@ -671,10 +764,26 @@ impl CampaignSpec {
                 .map_or((1, 1), |d| line_col(text, d.span().start)),
             lateral,
             sweep: None,
+            rare: None,
         };
         crate::sim::step_check::check_step(&spec.run_template(Policy::None))
             .map_err(|e| ctx.err(h.dt_s.span(), format!("dt_s {}", e.explain(dt))))?;
         let mut spec = spec;
+        if let Some(r) = &raw.rare {
+            spec.rare = Some(rare_spec(&ctx, r, &spec)?);
+            let refuse = |span: Range<usize>, what: &str| {
+                ctx.err(
+                    span,
+                    format!("rare: a [rare] campaign with {what} is not supported yet"),
+                )
+            };
+            if let Some(sw) = &raw.sweep {
+                return Err(refuse(sw.span(), "a [sweep]"));
+            }
+            if let Some(roc) = raw.fdi.as_ref().and_then(|f| f.roc.as_ref()) {
+                return Err(refuse(roc.span(), "a threshold ROC (fdi.roc)"));
+            }
+        }
         if let Some(sw) = &raw.sweep {
             if let Some(r) = raw.fdi.as_ref().and_then(|f| f.roc.as_ref()) {
                 return Err(ctx.err(
@@ -852,6 +961,126 @@ fn roc_spec(ctx: &Ctx, raw: &Spanned<RawRoc>) -> Result<RocSpec> {
             _ => r.to.as_ref().map(|x| x.span()),
         };
         ctx.err(span(at), m.message)
+    })
+}
+
+fn rare_spec(ctx: &Ctx, raw: &Spanned<RawRare>, spec: &CampaignSpec) -> Result<RareSpec> {
+    let r = raw.get_ref();
+    let event = RareEvent::ALL
+        .into_iter()
+        .find(|e| e.name() == r.event.get_ref())
+        .ok_or_else(|| {
+            ctx.err(
+                r.event.span(),
+                format!(
+                    "rare.event: expected \"collision\", \"lane_departure\" or \"failed\", got {:?}",
+                    r.event.get_ref()
+                ),
+            )
+        })?;
+    if let Some(m) = &r.method {
+        match m.get_ref().as_str() {
+            "importance" => {}
+            "splitting" => {
+                return Err(ctx.err(
+                    m.span(),
+                    "rare.method: \"splitting\" (adaptive multilevel splitting) is not \
+                     implemented yet; use \"importance\"",
+                ))
+            }
+            other => {
+                return Err(ctx.err(
+                    m.span(),
+                    format!("rare.method: expected \"importance\", got {other:?}"),
+                ))
+            }
+        }
+    }
+    if spec.faults.is_none() {
+        return Err(ctx.err(
+            raw.span(),
+            "rare: importance sampling adapts the fault draws; the campaign has no [faults]",
+        ));
+    }
+    let d = CeSettings::default();
+    let float = |x: &Option<Spanned<f64>>,
+                 default: f64,
+                 key: &str,
+                 ok: &dyn Fn(f64) -> bool,
+                 what: &str|
+     -> Result<f64> {
+        match x {
+            None => Ok(default),
+            Some(v) if ok(*v.get_ref()) => Ok(*v.get_ref()),
+            Some(v) => Err(ctx.err(
+                v.span(),
+                format!("rare.{key} must be {what}, got {}", v.get_ref()),
+            )),
+        }
+    };
+    let int =
+        |x: &Option<Spanned<i64>>, default: u64, key: &str, lo: i64, hi: i64| -> Result<u64> {
+            match x {
+                None => Ok(default),
+                Some(v) if (lo..=hi).contains(v.get_ref()) => Ok(*v.get_ref() as u64),
+                Some(v) => Err(ctx.err(
+                    v.span(),
+                    format!(
+                        "rare.{key} must be a whole number from {lo} to {hi}, got {}",
+                        v.get_ref()
+                    ),
+                )),
+            }
+        };
+    let open01 = |x: f64| x > 0.0 && x < 1.0;
+    let relative_error = float(
+        &r.relative_error,
+        0.1,
+        "relative_error",
+        &open01,
+        "between 0 and 1 (exclusive)",
+    )?;
+    let max_runs = int(
+        &r.max_runs,
+        1_000_000,
+        "max_runs",
+        1,
+        MAX_RUNS_PER_PROCESS as i64,
+    )?;
+    let stage_runs = int(&r.stage_runs, d.stage_runs, "stage_runs", 10, 10_000_000)?;
+    let max_stages = int(&r.max_stages, u64::from(d.max_stages), "max_stages", 1, 50)? as u32;
+    let rho = float(
+        &r.elite,
+        d.rho,
+        "elite",
+        &|x| x > 0.0 && x <= 0.5,
+        "in (0, 0.5] (the elite fraction of a stage)",
+    )?;
+    let alpha = float(
+        &r.smoothing,
+        d.alpha,
+        "smoothing",
+        &|x| x > 0.0 && x <= 1.0,
+        "in (0, 1]",
+    )?;
+    let lambda = float(
+        &r.defensive,
+        d.lambda,
+        "defensive",
+        &open01,
+        "between 0 and 1 (exclusive): the nominal share of the proposal",
+    )?;
+    Ok(RareSpec {
+        event,
+        relative_error,
+        max_runs,
+        ce: CeSettings {
+            stage_runs,
+            rho,
+            max_stages,
+            alpha,
+            lambda,
+        },
     })
 }
 

@@ -17,6 +17,8 @@ struct PolicyAcc {
     runs: u64,
     outcomes: [u64; 4],
     progress: Sample,
+    /// The severity margins: collision, lane, progress.
+    margins: [MarginAcc; 3],
     injected: u64,
     detected: u64,
     delays: Sample,
@@ -163,6 +165,56 @@ struct BinAcc {
     success: u64,
 }
 
+/// One severity margin over a policy's valid runs: its sample and its
+/// smallest value.
+#[derive(Debug, Clone)]
+struct MarginAcc {
+    sample: Sample,
+    min: f64,
+}
+
+impl Default for MarginAcc {
+    fn default() -> Self {
+        MarginAcc {
+            sample: Sample::default(),
+            min: f64::INFINITY,
+        }
+    }
+}
+
+impl MarginAcc {
+    fn push(&mut self, x: f64) {
+        self.sample.push(x);
+        self.min = self.min.min(x);
+    }
+
+    fn stats(&self) -> MarginStats {
+        MarginStats {
+            distribution: self.sample.distribution(),
+            min: self.min,
+        }
+    }
+}
+
+/// One severity margin of a policy's valid runs: its distribution and its
+/// smallest value (how close the closest run came; `min` ignores NaN).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MarginStats {
+    #[serde(flatten)]
+    pub distribution: Distribution,
+    pub min: f64,
+}
+
+/// How close a policy's valid runs came to each failure
+/// ([`super::metrics::Margins`]): collision [m], lane departure [m],
+/// progress [-].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MarginSummary {
+    pub collision_m: MarginStats,
+    pub lane_m: MarginStats,
+    pub progress: MarginStats,
+}
+
 /// Bins per fault parameter in the outcome-against-fault-parameter figures.
 pub const FAULT_BINS: usize = 8;
 
@@ -263,6 +315,8 @@ pub struct PolicySummary {
     pub success: Proportion,
     pub outcomes: BTreeMap<&'static str, u64>,
     pub progress_ratio: Distribution,
+    /// The severity margins of the valid runs.
+    pub margins: MarginSummary,
     pub detection: Detection,
     pub false_alarm_runs: u64,
     pub false_alarm: Proportion,
@@ -279,6 +333,10 @@ pub struct PolicySummary {
     /// Progress ratios of the valid runs, for the plots (not serialised).
     #[serde(skip)]
     pub progress_sample: Sample,
+    /// The severity margins of the valid runs (collision [m], lane [m],
+    /// progress), for the plots (not serialised).
+    #[serde(skip)]
+    pub margin_samples: [Sample; 3],
     /// Per injected component: success and detection against the fault's
     /// magnitude and onset, binned.
     pub by_fault: BTreeMap<&'static str, FaultBins>,
@@ -450,6 +508,14 @@ impl Aggregator {
                 continue;
             }
             a.progress.push(row.progress_ratio);
+            let m = &row.margins;
+            for (acc, x) in a
+                .margins
+                .iter_mut()
+                .zip([m.collision_m, m.lane_m, m.progress])
+            {
+                acc.push(x);
+            }
             a.injected += row.faults_injected as u64;
             a.detected += row.faults_detected as u64;
             a.false_alarm_runs += row.false_alarm as u64;
@@ -550,6 +616,11 @@ impl Aggregator {
                     success: wilson(ok, valid, Z95),
                     outcomes,
                     progress_ratio: a.progress.distribution(),
+                    margins: MarginSummary {
+                        collision_m: a.margins[0].stats(),
+                        lane_m: a.margins[1].stats(),
+                        progress: a.margins[2].stats(),
+                    },
                     detection: detection(a.injected, a.detected, &a.delays),
                     false_alarm_runs: a.false_alarm_runs,
                     false_alarm: wilson(a.false_alarm_runs, valid, Z95),
@@ -563,6 +634,7 @@ impl Aggregator {
                         .then(|| paired(a.vs_paper.0, a.vs_paper.1, a.vs_paper.2)),
                     delays_by_component,
                     progress_sample: a.progress,
+                    margin_samples: a.margins.map(|m| m.sample),
                     by_fault,
                     failed_runs: a.failed_runs,
                     failed_listed: a.failed,

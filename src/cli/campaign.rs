@@ -815,6 +815,12 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     let done = jobs::run_campaign_into(&job, || open_backend(&a.engine), &cancel, &mut progress)?;
     let (dir, result, report_seconds) = match done {
         CampaignDone::Complete(dir) => return already_complete(&spec, &dir, a.json),
+        CampaignDone::Rare { dir, result } => {
+            if let Some(p) = progress.bar.as_mut() {
+                p.finish();
+            }
+            return print_rare(&spec, &result, &dir, a.json);
+        }
         CampaignDone::Ran {
             dir,
             result,
@@ -967,6 +973,23 @@ struct RunProgress<'a> {
 impl jobs::Progress for RunProgress<'_> {
     fn started(&mut self, backend: &dyn Backend, staging: &Path) {
         let spec = self.spec;
+        if let Some(r) = &spec.rare {
+            info!(
+                "campaign {}: P({}) by importance sampling, up to {} stages of {} runs then up to \
+                 {} runs, {} policies, {} s horizon; backend {} ({})",
+                spec.name,
+                r.event.name(),
+                r.ce.max_stages,
+                r.ce.stage_runs,
+                r.max_runs,
+                spec.policies.len(),
+                spec.duration,
+                backend.kind(),
+                backend.adapter()
+            );
+            self.bar = Some(Progress::new(r.max_runs, staging.join("chunks")));
+            return;
+        }
         info!(
             "campaign {}: runs {}..{} of {}, {} policies, {} s horizon, dt {} s; backend {} ({})",
             spec.name,
@@ -994,6 +1017,74 @@ impl jobs::Progress for RunProgress<'_> {
             p.running(done, total);
         }
     }
+}
+
+/// A `[rare]` campaign's estimates, one line per policy, its warnings on
+/// stderr; `--json`: its summary.json.
+fn print_rare(
+    spec: &platoon::campaign::CampaignSpec,
+    r: &platoon::campaign::rare::RareResult,
+    dir: &Path,
+    json: bool,
+) -> Result<(), Error> {
+    for p in &r.policies {
+        if let Some(w) = &p.warning {
+            eprintln!(
+                "warning: {}: P({}) not to be trusted: {w}",
+                p.policy.name(),
+                r.event.name()
+            );
+        }
+    }
+    if json {
+        info!("campaign {}: results in {}", spec.name, dir.display());
+        return print_summary_json(dir);
+    }
+    println!(
+        "campaign {}: P({}) by importance sampling ({} adaptation stages, {} final runs, {} \
+         simulations in {:.1} s)",
+        spec.name,
+        r.event.name(),
+        r.stages.len(),
+        r.final_runs,
+        r.simulations,
+        r.seconds
+    );
+    println!(
+        "  {:<18} {:>36} {:>9} {:>7} {:>8}  trust",
+        "policy", "estimate [95% CI]", "rel.err", "hits", "ESS"
+    );
+    for p in &r.policies {
+        let e = &p.estimate;
+        println!(
+            "  {:<18} {:>10.3e} [{:>10.3e}, {:>10.3e}] {:>9.3} {:>7} {:>8.1}  {}",
+            p.policy.name(),
+            e.estimate,
+            e.ci_low,
+            e.ci_high,
+            e.relative_error,
+            e.hits,
+            e.ess,
+            if p.warning.is_none() {
+                "yes"
+            } else {
+                "no (see warning)"
+            }
+        );
+    }
+    for d in &r.paired {
+        let e = &d.difference;
+        println!(
+            "  {} - {}: {:.3e} [{:.3e}, {:.3e}] on common draws",
+            d.a.name(),
+            d.b.name(),
+            e.estimate,
+            e.ci_low,
+            e.ci_high
+        );
+    }
+    println!("results in {}", dir.display());
+    Ok(())
 }
 
 /// `--json`: the committed folder's summary.json, byte for byte, on stdout.

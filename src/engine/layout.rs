@@ -320,7 +320,7 @@ wgsl_struct! {
         cases: u32,
         min_gap: f32,
         max_abs_y: f32,
-        _pad0: u32,
+        min_separation: f32,
     }
 }
 
@@ -341,6 +341,7 @@ wgsl_struct! {
         departure_k: u32,
         min_gap: f32,
         max_abs_y: f32,
+        min_separation: f32,
     }
 }
 
@@ -754,6 +755,7 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
     head.departure_k = NEVER;
     head.min_gap = f32::INFINITY;
     head.max_abs_y = 0.0;
+    head.min_separation = f32::INFINITY;
     for (v, &x) in view_mut::<GpuVehicleState>(vehicles).iter_mut().zip(x0) {
         v.split.hi[crate::model::vehicle::X] = x as f32;
     }
@@ -881,6 +883,7 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
         cases: o.cases,
         min_gap: f64::from(o.min_gap),
         max_abs_y: f64::from(o.max_abs_y),
+        min_separation: f64::from(o.min_separation),
         collision_t: step_time(o.collision_k, dt),
         departure_t: step_time(o.departure_k, dt),
         declared_t: (0..n)

@@ -139,6 +139,11 @@ pub struct LaneMetrics {
     pub cases: u32,
     pub min_gap: f64,
     pub max_abs_y: f64,
+    /// Smallest separation of two footprints at a diagnosis sample
+    /// (`sim::supervisor::Monitor::min_separation`): the collision margin
+    /// [m]. The CPU computes it in `f64`, the GPU in `f32` (within a
+    /// millimetre of each other, not bit for bit).
+    pub min_separation: f64,
     /// First collision time (NaN: none).
     pub collision_t: f64,
     /// First lane departure of a member (NaN: none).
@@ -181,6 +186,7 @@ impl LaneMetrics {
                 .fold(0, |acc, r| acc | LaneMetrics::case_bit(r.case)),
             min_gap: m.min_gap,
             max_abs_y: m.max_abs_y,
+            min_separation: m.min_separation,
             collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
             departure_t: m.lane_departure.map(|d| d.0).unwrap_or(f64::NAN),
             declared_t: (0..n)

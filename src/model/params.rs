@@ -171,6 +171,15 @@ impl Default for PlatoonParams {
 }
 
 impl Params {
+    /// What the mission monitors need of the vehicles and the lane.
+    pub fn geometry(&self) -> crate::mission::Geometry {
+        crate::mission::Geometry {
+            length: self.vehicle.length,
+            width: self.vehicle.width,
+            lane_width: self.platoon.lane_width,
+        }
+    }
+
     /// Checks physical sanity; the message names the offending parameter.
     pub fn validate(&self) -> Result<(), Invalid> {
         let v = &self.vehicle;

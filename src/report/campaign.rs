@@ -259,6 +259,17 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
             nan,
             pr.n,
         );
+        let m = &s.margins;
+        for (key, stats) in [
+            ("collision_m", &m.collision_m),
+            ("lane_m", &m.lane_m),
+            ("progress", &m.progress),
+        ] {
+            for (q, x) in [("min", stats.min), ("p05", stats.distribution.p05)] {
+                let metric = format!("margins.{key}.{q}");
+                push(&mut rows, name, &metric, x, nan, nan, stats.distribution.n);
+            }
+        }
         let d = &s.detection;
         push(
             &mut rows,
@@ -451,12 +462,18 @@ pub fn success_svg(pols: &Pols, label: &str) -> Result<String> {
     )
 }
 
-/// Histograms of the progress ratio, one line per policy, over the range
-/// the data spans (every policy's smallest to largest valid run).
-pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
+/// A histogram chart of one sample per policy (one line each, the
+/// fraction of the policy's runs per bin), over the range the data spans
+/// (every policy's smallest to largest finite value); `vlines` marked.
+fn histogram_chart<'a>(
+    samples: impl Iterator<Item = (crate::reconfig::Policy, &'a crate::campaign::stats::Sample)> + Clone,
+    title: String,
+    x_label: &str,
+    vlines: Vec<super::plots::VLine>,
+) -> super::plots::Chart {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, s) in pols {
-        for (v, _) in s.progress_sample.weighted() {
+    for (_, sample) in samples.clone() {
+        for (v, _) in sample.weighted() {
             if v.is_finite() {
                 lo = lo.min(v);
                 hi = hi.max(v);
@@ -466,15 +483,19 @@ pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
     if !lo.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
+    // the marked values in view (a margin's failure boundary, even when
+    // no run came near it)
+    for v in &vlines {
+        (lo, hi) = (lo.min(v.x), hi.max(v.x));
+    }
     if hi - lo < 1e-9 {
         (lo, hi) = (lo - 0.005, hi + 0.005);
     }
     let bins = 40;
-    let charts: Vec<super::plots::Series> = pols
-        .iter()
-        .map(|(p, s)| {
+    let series = samples
+        .map(|(p, sample)| {
             let mut h = vec![0u64; bins];
-            for (v, count) in s.progress_sample.weighted() {
+            for (v, count) in sample.weighted() {
                 if !v.is_finite() {
                     continue;
                 }
@@ -483,7 +504,7 @@ pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
                     .clamp(0.0, bins as f64 - 1.0) as usize;
                 h[b] += count;
             }
-            let total = s.progress_sample.len().max(1) as f64;
+            let total = sample.len().max(1) as f64;
             let points = h
                 .iter()
                 .enumerate()
@@ -500,14 +521,58 @@ pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
             }
         })
         .collect();
+    super::plots::Chart {
+        title,
+        x_label: x_label.into(),
+        y_label: "fraction of runs".into(),
+        series,
+        vlines,
+    }
+}
+
+/// Histograms of the progress ratio, one line per policy.
+pub fn progress_svg(pols: &Pols, label: &str) -> Result<String> {
     super::plots::render(
-        &[super::plots::Chart {
-            title: format!("Progress ratio (final leader distance / fault-free){label}"),
-            x_label: "progress ratio".into(),
-            y_label: "fraction of runs".into(),
-            series: charts,
-            vlines: Vec::new(),
-        }],
+        &[histogram_chart(
+            pols.iter().map(|(p, s)| (*p, &s.progress_sample)),
+            format!("Progress ratio (final leader distance / fault-free){label}"),
+            "progress ratio",
+            Vec::new(),
+        )],
+        900,
+        380,
+    )
+}
+
+/// Histograms of the collision and lane margins, one line per policy, the
+/// failure boundary (0) marked: how close the runs came to each failure.
+pub fn margins_svg(pols: &Pols, label: &str) -> Result<String> {
+    let chart = |k: usize, title: &str, x_label: &str| {
+        histogram_chart(
+            pols.iter().map(move |(p, s)| (*p, &s.margin_samples[k])),
+            format!("{title}{label}"),
+            x_label,
+            vec![super::plots::VLine {
+                x: 0.0,
+                label: "failure".into(),
+                color: RGBColor(214, 39, 40),
+                kind: "failure boundary (0)",
+            }],
+        )
+    };
+    super::plots::render(
+        &[
+            chart(
+                0,
+                "Collision margin (smallest footprint separation)",
+                "collision margin [m]",
+            ),
+            chart(
+                1,
+                "Lane margin (smallest distance to the lane's edge)",
+                "lane margin [m]",
+            ),
+        ],
         900,
         380,
     )
@@ -1214,6 +1279,13 @@ pub fn figures(pols: &Pols, dt: f64, label: &str) -> Result<Vec<Figure>> {
             file: "progress.svg",
             caption: "Progress ratio".into(),
             svg: progress_svg(pols, label)?,
+        },
+        Figure {
+            file: "margins.svg",
+            caption: "Severity margins: how close the runs came to a collision and to leaving \
+                      the lane (at or below 0: that failure)"
+                .into(),
+            svg: margins_svg(pols, label)?,
         },
         Figure {
             file: "delays.svg",

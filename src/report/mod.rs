@@ -6,6 +6,7 @@
 pub mod campaign;
 pub mod fmu;
 pub mod plots;
+pub mod rare;
 pub mod roc;
 pub mod scenario;
 pub mod sweep;

@@ -57,7 +57,7 @@ pub use super::observer::StepObserver;
 use super::observer::{Diagnosis, LaneRecord};
 use super::riders::DiagnosisRiders;
 pub use super::roc_shadows::MAX_ROC_LEVELS;
-use super::supervisor::{Geometry, Supervisor};
+use super::supervisor::Supervisor;
 use crate::faults::{Component, Fault, SensorMode, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
@@ -469,11 +469,7 @@ impl<L: LaneReal> Platoons<L> {
         }
         let state = split.iter().map(|s| s.value()).collect();
         let zero_inputs = VehicleInputs::straight(nominal, zero);
-        let geometry = Geometry {
-            length: p.vehicle.length,
-            width: p.vehicle.width,
-            lane_width: p.platoon.lane_width,
-        };
+        let geometry = p.geometry();
         let faults: Vec<Vec<Fault>> = (0..L::WIDTH)
             .map(|l| {
                 lane(l)

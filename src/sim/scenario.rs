@@ -6,7 +6,7 @@ use super::platoon_sim::{PlatoonSim, RunSpec};
 use super::supervisor::{Detection, Monitor, Reconfiguration};
 use crate::faults::Fault;
 use crate::fdi::Thresholds;
-use crate::mission::{MissionCriteria, MissionRecord, Outcome};
+use crate::mission::{Margins, MissionCriteria, MissionRecord, Outcome};
 use crate::model::platoon::LeadProfile;
 use crate::model::traffic::Traffic;
 use crate::model::Params;
@@ -280,6 +280,8 @@ pub struct ScenarioResult {
     pub monitor: Monitor,
     pub mission: MissionRecord,
     pub outcome: Outcome,
+    /// How close the run came to each failure.
+    pub margins: Margins,
     /// Distance the final leader's vehicle travelled in the fault-free
     /// twin [m] (the progress ratio's reference).
     pub reference_distance: f64,
@@ -527,6 +529,13 @@ pub fn record_controlled<R: RngReal>(
         reconfigurations: sim.supervisor().reconfigurations.clone(),
         monitor: sim.supervisor().monitor,
         outcome: mission.classify(&spec.criteria),
+        margins: Margins::new(
+            sim.supervisor().monitor.min_separation,
+            sim.supervisor().monitor.max_abs_y,
+            mission.progress_ratio,
+            &spec.run.params.geometry(),
+            &spec.criteria,
+        ),
         mission,
         reference_distance,
         energy: sim.energy_audit(),

@@ -7,7 +7,8 @@
 //! at each diagnosis sample: the decision logic exists once.
 
 use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
-use crate::mission::{departs_lane, Footprint};
+pub use crate::mission::Geometry;
+use crate::mission::{departs_lane, not_above, Footprint};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
 use serde::Serialize;
 
@@ -45,14 +46,12 @@ pub struct Monitor {
     pub min_gap: f64,
     /// Largest `|Y|` of a platoon member [m].
     pub max_abs_y: f64,
-}
-
-/// Geometry the monitors need.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Geometry {
-    pub length: f64,
-    pub width: f64,
-    pub lane_width: f64,
+    /// Smallest [`Footprint::separation`] of two vehicles (removed ones
+    /// included) at a diagnosis sample [m]: the collision margin, at most 0
+    /// exactly when a collision was seen (after one, the deepest overlap,
+    /// the model having no contact); infinite with fewer than two vehicles
+    /// or before the first sample.
+    pub min_separation: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -103,6 +102,7 @@ impl Supervisor {
                 lane_departure: None,
                 min_gap: f64::INFINITY,
                 max_abs_y: 0.0,
+                min_separation: f64::INFINITY,
             },
         }
     }
@@ -246,14 +246,26 @@ impl Supervisor {
                 half_width: 0.5 * g.width,
             }
         };
-        if self.monitor.collision.is_none() {
-            'outer: for a in 0..self.n {
-                let fa = footprint(a);
-                for b in a + 1..self.n {
-                    if fa.overlaps_within(&footprint(b), self.reach) {
-                        self.monitor.collision = Some((t, a + 1, b + 1));
-                        break 'outer;
-                    }
+        let mut headings = [(0.0, 1.0); crate::model::MAX_VEHICLES];
+        for (v, h) in headings[..self.n].iter_mut().enumerate() {
+            *h = poses[v].2.sin_cos();
+        }
+        // every pair: the collision margin, and the first collision (in
+        // pair order) while none was seen
+        let reach2 = self.reach * self.reach;
+        for a in 0..self.n {
+            let fa = footprint(a);
+            for b in a + 1..self.n {
+                let fb = footprint(b);
+                let sep = fa.separation_with(headings[a], &fb, headings[b]);
+                self.monitor.min_separation = self.monitor.min_separation.min(sep);
+                let (dx, dy) = (fb.x - fa.x, fb.y - fa.y);
+                // Footprint::overlaps_within, the separation computed once
+                if self.monitor.collision.is_none()
+                    && not_above(dx * dx + dy * dy, reach2)
+                    && not_above(sep, 0.0)
+                {
+                    self.monitor.collision = Some((t, a + 1, b + 1));
                 }
             }
         }

@@ -340,6 +340,78 @@ const FILE_CASES: &[FileCase] = &[
         "runs = |1000000000000",
         "--allow-huge",
     ),
+    // a rare-failure table out of its ranges, or asking for what is not there
+    case(
+        &[("[fdi]", "[rare]\nevent = \"crash\"\n\n[fdi]")],
+        "event = |\"crash\"",
+        "rare.event: expected",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"collision\"\nmethod = \"splitting\"\n\n[fdi]",
+        )],
+        "method = |\"splitting\"",
+        "not implemented yet",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"collision\"\nmethod = \"guess\"\n\n[fdi]",
+        )],
+        "method = |\"guess\"",
+        "rare.method: expected",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"failed\"\nrelative_error = 1.5\n\n[fdi]",
+        )],
+        "relative_error = |1.5",
+        "rare.relative_error must be between 0 and 1",
+    ),
+    case(
+        &[("[fdi]", "[rare]\nevent = \"failed\"\nmax_runs = 0\n\n[fdi]")],
+        "max_runs = |0",
+        "rare.max_runs must be a whole number",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"failed\"\nstage_runs = 5\n\n[fdi]",
+        )],
+        "stage_runs = |5",
+        "rare.stage_runs must be a whole number from 10",
+    ),
+    case(
+        &[("[fdi]", "[rare]\nevent = \"failed\"\nelite = 0.9\n\n[fdi]")],
+        "elite = |0.9",
+        "rare.elite must be in (0, 0.5]",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"failed\"\ndefensive = 0\n\n[fdi]",
+        )],
+        "defensive = |0",
+        "rare.defensive must be between 0 and 1",
+    ),
+    case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"failed\"\nsmoothing = 0\n\n[fdi]",
+        )],
+        "smoothing = |0",
+        "rare.smoothing must be in (0, 1]",
+    ),
+    case(
+        &[
+            ("[fdi]", "[rare]\nevent = \"failed\"\n\n[fdi]"),
+            ("r1 = 1.0", "roc = { levels = 4 }\nr1 = 1.0"),
+        ],
+        "roc = |{",
+        "a [rare] campaign with a threshold ROC",
+    ),
 ];
 
 #[test]

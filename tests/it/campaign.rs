@@ -80,6 +80,7 @@ fn runs_csv_does_not_depend_on_threads_or_chunk_size() {
         "report.html",
         "success.svg",
         "progress.svg",
+        "margins.svg",
         "delays.svg",
     ] {
         assert!(outs[0].join(f).is_file(), "{f}");

@@ -90,7 +90,7 @@ pub fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> 
 pub fn bits(m: &LaneMetrics) -> String {
     let f = |x: f64| format!("{:016x}", x.to_bits());
     format!(
-        "d={} ld={:?} dv={:?} c={} l={} div={} rm={} fr={} cases={} gap={} y={} tc={} td={} fas={} decl={:?}",
+        "d={} ld={:?} dv={:?} c={} l={} div={} rm={} fr={} cases={} gap={} y={} sep={} tc={} td={} fas={} decl={:?}",
         f(m.leader_distance),
         m.leader,
         m.distances.iter().map(|&x| f(x)).collect::<Vec<_>>(),
@@ -102,6 +102,7 @@ pub fn bits(m: &LaneMetrics) -> String {
         m.cases,
         f(m.min_gap),
         f(m.max_abs_y),
+        f(m.min_separation),
         f(m.collision_t),
         f(m.departure_t),
         f(m.false_alarm_scale),
@@ -110,6 +111,34 @@ pub fn bits(m: &LaneMetrics) -> String {
             .map(|w| w.map(f).join(","))
             .collect::<Vec<_>>()
     )
+}
+
+/// The CPU backend's metrics `a` and the GPU's `b` of one lane on a short
+/// horizon: the same bits but for the distances (within 1e-9 m: the GPU's
+/// split `X` is summed in `f64` on the host either way, from `f32` parts
+/// the two round apart) and the collision margin (within 1e-5 m: `f64` on
+/// the CPU, `f32` on the GPU).
+pub fn assert_short_horizon_agrees(a: &LaneMetrics, b: &LaneMetrics, what: &str) {
+    let (mut a, mut b) = (a.clone(), b.clone());
+    assert!(
+        (a.leader_distance - b.leader_distance).abs() < 1e-9,
+        "{what}"
+    );
+    a.leader_distance = 0.0;
+    b.leader_distance = 0.0;
+    assert_eq!(a.distances.len(), b.distances.len(), "{what}");
+    for (x, y) in a.distances.iter().zip(&b.distances) {
+        assert!((x - y).abs() < 1e-9, "{what}");
+    }
+    a.distances.clear();
+    b.distances.clear();
+    assert!(
+        a.min_separation == b.min_separation || (a.min_separation - b.min_separation).abs() < 1e-5,
+        "{what}"
+    );
+    a.min_separation = 0.0;
+    b.min_separation = 0.0;
+    assert_eq!(bits(&a), bits(&b), "{what}");
 }
 
 pub fn run(name: ScenarioName) -> ScenarioResult {
@@ -244,7 +273,16 @@ pub fn evaluate(spec: CampaignSpec) -> Evaluated {
             .policies
             .iter()
             .zip(&m[1..])
-            .map(|(&p, l)| platoon::campaign::metrics::run_metrics(d, p, l, &m[0], &spec.criteria))
+            .map(|(&p, l)| {
+                platoon::campaign::metrics::run_metrics(
+                    d,
+                    p,
+                    l,
+                    &m[0],
+                    &spec.criteria,
+                    &spec.params.geometry(),
+                )
+            })
             .collect();
         agg.add_run(d, &r);
         rows.push(r);

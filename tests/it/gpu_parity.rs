@@ -442,6 +442,10 @@ fn wgsl_fault_severity_matches_rust_f64() {
 /// Runs `runs` runs of `spec` on both backends and compares the `runs.csv`
 /// rows: the outcome class must agree on at least 99 % of the (run, policy)
 /// rows, and the progress ratio within 1e-3 on at least 99 %.
+/// How far the GPU's collision and lane margins may be from the CPU's in a
+/// row of a long campaign [m].
+const MARGIN_TOL_M: f64 = 0.01;
+
 pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec, runs: u64) {
     let cfg = batch_config(spec);
     let draws: Vec<RunDraw> = (0..runs).map(|r| draw_run(spec, r)).collect();
@@ -480,6 +484,8 @@ pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec
     let mut class_differs = Vec::new();
     let mut progress_off = Vec::new();
     let mut worst_progress = (0f64, String::new());
+    let mut margin_off = Vec::new();
+    let mut worst_margin = (0f64, String::new());
     let mut reference_worst = 0f64;
     for (r, d) in draws.iter().enumerate() {
         let lc = &c[r * per_run..(r + 1) * per_run];
@@ -488,8 +494,9 @@ pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec
             reference_worst.max((lc[0].leader_distance - lg[0].leader_distance).abs());
         for (p, &policy) in spec.policies.iter().enumerate() {
             rows += 1;
-            let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria);
-            let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria);
+            let g = spec.params.geometry();
+            let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria, &g);
+            let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria, &g);
             let what = format!(
                 "run {} {}: CPU {} {:.6} GPU {} {:.6} (faults {:?})",
                 d.run,
@@ -507,6 +514,17 @@ pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec
             if dp.is_nan() || dp > 1e-3 {
                 progress_off.push(what.clone());
             }
+            // the severity margins (m): differences of positions, which
+            // the f32 kernel and the f64 CPU path compute apart
+            let dm = (mc.margins.collision_m - mg.margins.collision_m)
+                .abs()
+                .max((mc.margins.lane_m - mg.margins.lane_m).abs());
+            if dm.is_nan() || dm > MARGIN_TOL_M {
+                margin_off.push(what.clone());
+            }
+            if dm.is_nan() || dm > worst_margin.0 {
+                worst_margin = (dm, what.clone());
+            }
             if dp.is_nan() || dp > worst_progress.0 {
                 worst_progress = (dp, what);
             }
@@ -521,7 +539,21 @@ pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec
         worst_progress.0,
         worst_progress.1
     );
+    eprintln!(
+        "margins off by more than {MARGIN_TOL_M} m in {} rows; worst {:e} m ({})",
+        margin_off.len(),
+        worst_margin.0,
+        worst_margin.1
+    );
     let allowed = rows / 100;
+    assert!(
+        margin_off.len() <= allowed,
+        "a severity margin differs by more than {MARGIN_TOL_M} m in {} of {rows} rows (at \
+         most {allowed}); worst {:e}:\n{}",
+        margin_off.len(),
+        worst_margin.0,
+        margin_off.join("\n")
+    );
     assert!(
         class_differs.len() <= allowed,
         "outcome class differs in {} of {rows} rows (at most {allowed} allowed):\n{}",
@@ -646,7 +678,8 @@ fn short_horizons_agree_with_the_cpu_backend() {
 
 /// Horizons of no step, part of a diagnosis window, one sample and a few:
 /// `gpu` gives the CPU backend's metrics, bit for bit (the leader distance
-/// within 1e-9 m).
+/// within 1e-9 m, the collision margin, `f32` on the GPU and `f64` on the
+/// CPU, within 1e-5 m).
 pub(crate) fn short_horizons_agree(gpu: &GpuBackend) {
     let mut spec = coverage();
     if let Some(f) = spec.faults.as_mut() {
@@ -663,21 +696,7 @@ pub(crate) fn short_horizons_agree(gpu: &GpuBackend) {
         let c = cpu.run_lanes(&cfg, &lanes).unwrap();
         for (i, (a, b)) in c.iter().zip(&g).enumerate() {
             let what = format!("{duration} s, lane {i}:\nCPU {a:?}\nGPU {b:?}");
-            assert!(
-                (a.leader_distance - b.leader_distance).abs() < 1e-9,
-                "{what}"
-            );
-            let (mut a, mut b) = (a.clone(), b.clone());
-            a.leader_distance = 0.0;
-            b.leader_distance = 0.0;
-            // each vehicle's distance within the leader distance's 1e-9 m
-            assert_eq!(a.distances.len(), b.distances.len(), "{what}");
-            for (x, y) in a.distances.iter().zip(&b.distances) {
-                assert!((x - y).abs() < 1e-9, "{what}");
-            }
-            a.distances.clear();
-            b.distances.clear();
-            assert_eq!(bits(&a), bits(&b), "{what}");
+            assert_short_horizon_agrees(a, b, &what);
         }
     }
 }

@@ -128,13 +128,37 @@ struct Seen {
     follows_one_behind_in_order: bool,
     follower_on_profile: bool,
     removed: bool,
+    /// Lanes that collided, and that left the lane (the margins' checks
+    /// are not vacuous).
+    collisions: usize,
+    departures: usize,
 }
 
 /// The invariants of a lane's metrics, whichever path computed them.
-fn check_metrics(m: &LaneMetrics, range: f64, what: &str) {
+/// `boundary`: how far from 0 a lane margin may be on the wrong side of
+/// the departure flag (0 on the CPU, which computes both from the same
+/// `f64`; the GPU flags a departure in `f32`).
+fn check_metrics(m: &LaneMetrics, spec: &CampaignSpec, boundary: f64, what: &str) {
     if m.diverged {
         return;
     }
+    let range = spec.params.platoon.range;
+    // the severity margins say what the failure flags say: a collision
+    // exactly when two footprints came to a separation of 0 or less, a
+    // lane departure exactly when the lane margin went below 0
+    assert!(m.min_separation.is_finite(), "{what}: {}", m.min_separation);
+    assert_eq!(
+        m.collision,
+        m.min_separation <= 0.0,
+        "{what}: separation {}",
+        m.min_separation
+    );
+    let lane_margin = spec.params.geometry().lane_margin(m.max_abs_y);
+    assert!(
+        m.lane_departure == (lane_margin < 0.0) || lane_margin.abs() <= boundary,
+        "{what}: departure {} with lane margin {lane_margin}",
+        m.lane_departure
+    );
     // a gap is only ever taken to a vehicle ahead, within range
     assert!(
         m.min_gap > 0.0 && (m.min_gap <= range * (1.0 + 1e-6) || m.min_gap.is_infinite()),
@@ -166,12 +190,12 @@ fn scalar_and_simd(spec: &CampaignSpec, seen: &mut Seen) -> usize {
     let cfg = batch_config(spec);
     let draws: Vec<RunDraw> = (0..spec.runs).map(|r| draw_run(spec, r)).collect();
     let lanes = lanes_of(spec, &draws);
-    let range = spec.params.platoon.range;
     let scalar: Vec<LaneMetrics> = lanes.iter().map(|l| scalar_lane(spec, l, seen)).collect();
     for (l, m) in lanes.iter().zip(&scalar) {
         check_metrics(
             m,
-            range,
+            spec,
+            0.0,
             &format!("scalar run {} {:?}", l.draw.run, l.policy),
         );
         // the batch path's scalar lane is this one
@@ -185,6 +209,8 @@ fn scalar_and_simd(spec: &CampaignSpec, seen: &mut Seen) -> usize {
     for (i, (a, b)) in scalar.iter().zip(&simd).enumerate() {
         assert_eq!(bits(a), bits(b), "lane {i}, {}", level.name());
     }
+    seen.collisions += scalar.iter().filter(|m| m.collision).count();
+    seen.departures += scalar.iter().filter(|m| m.lane_departure).count();
     scalar.iter().filter(|m| m.collision).count()
 }
 
@@ -193,6 +219,7 @@ fn every_sample_is_physical_over_300_s_without_lane_keeping() {
     let mut seen = Seen::default();
     scalar_and_simd(&campaign(6, 11, 300.0, false), &mut seen);
     assert!(seen.removed, "no vehicle was removed: {seen:?}");
+    eprintln!("{seen:?}");
 }
 
 #[test]
@@ -200,6 +227,7 @@ fn every_sample_is_physical_over_300_s_with_lane_keeping() {
     let mut seen = Seen::default();
     scalar_and_simd(&campaign(6, 12, 300.0, true), &mut seen);
     assert!(seen.removed, "no vehicle was removed: {seen:?}");
+    eprintln!("{seen:?}");
 }
 
 #[test]
@@ -228,7 +256,8 @@ fn the_wgsl_kernel_keeps_the_invariants() {
     for (l, m) in lanes.iter().zip(&metrics) {
         check_metrics(
             m,
-            spec.params.platoon.range,
+            &spec,
+            1e-6,
             &format!("wgsl run {} {:?}", l.draw.run, l.policy),
         );
     }

@@ -30,6 +30,7 @@ mod philox;
 mod platoon_control;
 mod precision_energy;
 mod python_package;
+mod rare;
 mod replay;
 mod report_browser;
 mod roc;

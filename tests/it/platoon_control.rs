@@ -493,8 +493,9 @@ fn lane_keeping_gpu_agrees_with_the_cpu_backend() {
         for (r, d) in draws.iter().enumerate() {
             let (lc, lg) = (&c[r * per_run..][..per_run], &g[r * per_run..][..per_run]);
             for (p, &policy) in spec.policies.iter().enumerate() {
-                let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria);
-                let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria);
+                let g = spec.params.geometry();
+                let mc = run_metrics(d, policy, &lc[p + 1], &lc[0], &spec.criteria, &g);
+                let mg = run_metrics(d, policy, &lg[p + 1], &lg[0], &spec.criteria, &g);
                 let what = format!(
                     "lateral {lateral}, run {r} {}: CPU {:?} {} GPU {:?} {}",
                     policy.name(),

@@ -547,18 +547,7 @@ mod gpu {
                         time_bits(&b.roc_declared_t),
                         "{what}"
                     );
-                    let (mut a, mut b) = (a.clone(), b.clone());
-                    assert!((a.leader_distance - b.leader_distance).abs() < 1e-9);
-                    a.leader_distance = 0.0;
-                    b.leader_distance = 0.0;
-                    // each vehicle's distance within the leader distance's 1e-9 m
-                    assert_eq!(a.distances.len(), b.distances.len(), "{what}");
-                    for (x, y) in a.distances.iter().zip(&b.distances) {
-                        assert!((x - y).abs() < 1e-9, "{what}");
-                    }
-                    a.distances.clear();
-                    b.distances.clear();
-                    assert_eq!(bits(&a), bits(&b), "{what}");
+                    common::assert_short_horizon_agrees(a, b, &what);
                 }
             }
         }

@@ -1,0 +1,145 @@
+//! Rare-failure campaigns (`[rare]`): what the folder holds, the estimate
+//! recomputed from its rows, and what such a campaign refuses.
+
+use crate::common::*;
+use platoon::campaign::rows::RARE_RUNS_COLUMNS;
+use std::collections::BTreeMap;
+
+fn json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn a_rare_campaign_writes_an_estimate_its_rows_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let o = platoon(&[
+        "campaign",
+        "run",
+        "tests/data/rare.toml",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("P(failed) by importance sampling"),
+        "{stdout}"
+    );
+    for f in ["campaign.toml", "rare.svg", "report.html", "manifest.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let s = json(&out.join("summary.json"));
+    let r = &s["rare"];
+    assert_eq!(r["event"], "failed");
+    let final_runs = r["final_runs"].as_u64().unwrap();
+    let stages = r["stages"].as_array().unwrap();
+    assert!(!stages.is_empty() && stages.len() <= 3, "{stages:?}");
+    let adapted: u64 = stages.iter().map(|x| x["runs"].as_u64().unwrap()).sum();
+    assert_eq!(r["simulations"].as_u64().unwrap(), adapted + final_runs);
+    assert!(final_runs > 0 && final_runs <= 300 && final_runs.is_multiple_of(60));
+    let defensive = r["settings"]["defensive"].as_f64().unwrap();
+
+    // the rows: every final run under every policy, in order
+    let mut rd = csv::Reader::from_path(out.join("rare_runs.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(header, RARE_RUNS_COLUMNS);
+    let mut sums: BTreeMap<String, (u64, f64, f64, u64)> = BTreeMap::new();
+    let mut weights: BTreeMap<u64, f64> = BTreeMap::new();
+    for rec in rd.records() {
+        let rec = rec.unwrap();
+        let run: u64 = rec[0].parse().unwrap();
+        let hit = &rec[2] == "1";
+        let w: f64 = rec[3].parse().unwrap();
+        // one weight per run, shared by its policies (common draws),
+        // positive and bounded by the defensive mixture
+        assert_eq!(*weights.entry(run).or_insert(w), w, "run {run}");
+        assert!(
+            w > 0.0 && w <= 1.0 / defensive * (1.0 + 1e-12),
+            "run {run}: weight {w}"
+        );
+        // the event is the outcome class `failed`
+        assert_eq!(hit, &rec[4] == "failed", "run {run}: {rec:?}");
+        // ... and a failure is a margin below 0 (the collision's at or below)
+        let m = |k: usize| -> f64 { rec[k].parse().unwrap_or(f64::NAN) };
+        let by_margins = m(5) <= 0.0 || m(6) < 0.0 || m(7) < 0.0 || m(7).is_nan();
+        if &rec[4] != "diverged" {
+            assert_eq!(hit, by_margins, "run {run}: {rec:?}");
+        }
+        assert!(!rec[8].is_empty(), "run {run}: every run has a fault");
+        let e = sums.entry(rec[1].to_string()).or_default();
+        e.0 += 1;
+        let y = if hit { w } else { 0.0 };
+        e.1 += y;
+        e.2 += y * y;
+        e.3 += hit as u64;
+    }
+    assert_eq!(weights.len() as u64, final_runs);
+    assert_eq!(
+        r["order"].as_array().unwrap(),
+        &[serde_json::json!("paper"), serde_json::json!("none")]
+    );
+    for (policy, (n, s1, s2, hits)) in sums {
+        let p = &r["policies"][&policy];
+        assert_eq!(n, final_runs, "{policy}");
+        assert_eq!(p["hits"].as_u64().unwrap(), hits, "{policy}");
+        let nf = n as f64;
+        let mean = s1 / nf;
+        let se = (((s2 - nf * mean * mean) / (nf - 1.0)).max(0.0) / nf).sqrt();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-300);
+        assert!(
+            close(p["estimate"].as_f64().unwrap(), mean),
+            "{policy}: {p}"
+        );
+        assert!(close(p["std_error"].as_f64().unwrap(), se), "{policy}: {p}");
+        let (lo, hi) = (
+            p["ci_low"].as_f64().unwrap(),
+            p["ci_high"].as_f64().unwrap(),
+        );
+        assert!(lo <= mean && mean <= hi && lo >= 0.0, "{policy}: {p}");
+        // a policy not trusted says why
+        assert_eq!(
+            p["trusted"].as_bool().unwrap(),
+            p["warning"].is_null(),
+            "{p}"
+        );
+        let conv = p["convergence"].as_array().unwrap();
+        assert_eq!(conv.len() as u64, final_runs / 60, "{policy}");
+    }
+    assert_eq!(r["paired"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn a_rare_campaign_is_neither_sharded_nor_resumed_yet() {
+    for (flags, says) in [
+        (
+            &["--shard", "1/2"][..],
+            "--shard 1/2: a [rare] campaign is not sharded yet",
+        ),
+        (
+            &["--resume"][..],
+            "--resume: a [rare] campaign is not resumable yet",
+        ),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("r");
+        let mut args = vec![
+            "campaign",
+            "run",
+            "tests/data/rare.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(flags);
+        let o = platoon(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}: {stderr}");
+        assert!(stderr.contains(says), "{flags:?}: {stderr}");
+        assert!(!out.exists(), "{flags:?}");
+    }
+}
