@@ -634,7 +634,7 @@ fn lower(a: f64, b: f64) -> f64 {
 }
 
 /// Runs a `[rare]` campaign on `backend`: the cross-entropy adaptation
-/// toward the event of any of its policies, then the final stage in chunks
+/// toward the event of its `policy` (or of any of its policies), then the final stage in chunks
 /// of `stage_runs` until every policy's relative error is at most the
 /// target (with at least [`MIN_HITS`] hits) or `max_runs` ran. `row` gets
 /// each final-stage row (with its run's faults), `progress` the final
@@ -702,12 +702,12 @@ pub fn run_rare(
                 .collect();
             let rows = simulate(drawn, &ids)?;
             simulations += drawn.len() as u64;
+            let of = |x: &RunMetrics| score(rare.event, x, &geometry, &spec.criteria);
             Ok(rows
                 .iter()
-                .map(|r| {
-                    r.iter()
-                        .map(|x| score(rare.event, x, &geometry, &spec.criteria))
-                        .fold(f64::INFINITY, lower)
+                .map(|r| match rare.adapt_for {
+                    Some(k) => of(&r[k]),
+                    None => r.iter().map(of).fold(f64::INFINITY, lower),
                 })
                 .collect())
         },

@@ -5,7 +5,7 @@ use crate::faults::{Component, SensorMode};
 use crate::fdi::Thresholds;
 use crate::mission::MissionCriteria;
 use crate::model::{Params, PlatoonParams, VehicleParams};
-use crate::reconfig::Policy;
+use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::{Error, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -62,6 +62,8 @@ struct RawRare {
     smoothing: Option<Spanned<f64>>,
     #[serde(default)]
     defensive: Option<Spanned<f64>>,
+    #[serde(default)]
+    policy: Option<Spanned<String>>,
 }
 
 /// The failure a `[rare]` campaign estimates the probability of.
@@ -100,6 +102,9 @@ pub struct RareSpec {
     pub relative_error: f64,
     /// The final stage's runs at most.
     pub max_runs: u64,
+    /// The policy whose event the adaptation drives toward (its index in
+    /// `policies`); `None`: the lowest score over every policy.
+    pub adapt_for: Option<usize>,
     pub ce: CeSettings,
 }
 
@@ -1070,10 +1075,33 @@ fn rare_spec(ctx: &Ctx, raw: &Spanned<RawRare>, spec: &CampaignSpec) -> Result<R
         &open01,
         "between 0 and 1 (exclusive): the nominal share of the proposal",
     )?;
+    let adapt_for = match &r.policy {
+        None => None,
+        Some(p) => Some(
+            spec.policies
+                .iter()
+                .position(|x| x.name() == p.get_ref())
+                .ok_or_else(|| {
+                    ctx.err(
+                        p.span(),
+                        format!(
+                            "rare.policy: {:?} is not one of the campaign's policies ({})",
+                            p.get_ref(),
+                            spec.policies
+                                .iter()
+                                .map(|x| x.name())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    )
+                })?,
+        ),
+    };
     Ok(RareSpec {
         event,
         relative_error,
         max_runs,
+        adapt_for,
         ce: CeSettings {
             stage_runs,
             rho,

@@ -61,6 +61,11 @@ pub fn rare_summary_json(spec: &CampaignSpec, r: &RareResult) -> Value {
         .map(|(i, s)| json!({"stage": i + 1, "level": s.level, "runs": s.runs, "hits": s.hits}))
         .collect();
     let ce = spec.rare.as_ref().map(|x| x.ce).unwrap_or_default();
+    let adapt_for = spec
+        .rare
+        .as_ref()
+        .and_then(|x| x.adapt_for)
+        .map(|k| spec.policies[k].name());
     json!({
         "campaign": spec.name,
         "campaign_sha256": spec.sha256,
@@ -75,7 +80,7 @@ pub fn rare_summary_json(spec: &CampaignSpec, r: &RareResult) -> Value {
             "seconds": r.seconds,
             "settings": {
                 "stage_runs": ce.stage_runs, "max_stages": ce.max_stages, "elite": ce.rho,
-                "smoothing": ce.alpha, "defensive": ce.lambda,
+                "smoothing": ce.alpha, "defensive": ce.lambda, "policy": adapt_for,
             },
             "stages": stages,
             "proposal": {

@@ -405,6 +405,14 @@ const FILE_CASES: &[FileCase] = &[
         "rare.smoothing must be in (0, 1]",
     ),
     case(
+        &[(
+            "[fdi]",
+            "[rare]\nevent = \"failed\"\npolicy = \"remove-vehicle\"\n\n[fdi]",
+        )],
+        "policy = |\"remove-vehicle\"",
+        "not one of the campaign's policies (paper, none)",
+    ),
+    case(
         &[
             ("[fdi]", "[rare]\nevent = \"failed\"\n\n[fdi]"),
             ("r1 = 1.0", "roc = { levels = 4 }\nr1 = 1.0"),

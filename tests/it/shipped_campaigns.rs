@@ -9,12 +9,13 @@ use platoon::campaign::summary::{PolicySummary, TWIN_FAILURE_SHARE};
 use platoon::reconfig::ReconfigurationPolicy;
 
 /// The shipped files and the runs each is checked on.
-const SHIPPED: [(&str, u64); 5] = [
+const SHIPPED: [(&str, u64); 6] = [
     ("campaigns/quick.toml", 24),
     ("campaigns/paper.toml", 24),
     ("campaigns/coverage.toml", 48),
     ("campaigns/policies.toml", 60),
     ("campaigns/noise.toml", 40),
+    ("campaigns/rare.toml", 40),
 ];
 
 fn of<'a>(e: &'a Evaluated, p: &str) -> &'a PolicySummary {
@@ -140,4 +141,35 @@ fn paper_toml_twins_keep_the_lane_and_the_policies_differ_in_progress() {
             );
         }
     }
+}
+
+/// rare.toml: its plain runs' twins succeed; its failure under `paper` is
+/// rare (none in the plain runs checked), yet the cross-entropy adaptation
+/// reaches it (its last stage's level is 0) and the final stage finds it
+/// (a positive estimate for `paper`), on a budget cut to a few thousand
+/// runs. (Its estimate against plain Monte Carlo: BENCHMARKS.md.)
+#[test]
+fn rare_toml_reaches_the_rare_failure_of_paper() {
+    let (f, runs) = SHIPPED[5];
+    let e = evaluated(f, runs);
+    assert_eq!(of(&e, "paper").outcomes["failed"], 0, "not rare");
+    let mut spec = e.spec.clone();
+    let rare = spec.rare.as_mut().expect("rare.toml has [rare]");
+    rare.ce.stage_runs = 500;
+    rare.max_runs = 1000;
+    let backend = platoon::engine::cpu::CpuBackend::new(None).unwrap();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let r =
+        platoon::campaign::rare::run_rare(&spec, &backend, &cancel, &mut |_, _| {}, &mut |_, _| {
+            Ok(())
+        })
+        .unwrap();
+    eprintln!("{:?}", r.stages);
+    assert_eq!(r.stages.last().unwrap().level, 0.0, "{:?}", r.stages);
+    let paper = &r.policies[0];
+    assert_eq!(paper.policy.name(), "paper");
+    assert!(
+        paper.estimate.hits > 0 && paper.estimate.estimate > 0.0,
+        "{paper:?}"
+    );
 }
