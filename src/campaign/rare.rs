@@ -416,11 +416,48 @@ pub fn adapt(
             hits: scores.iter().filter(|&&x| x.is_nan() || x <= 0.0).count() as u64,
         });
         q = update(&q, &elite, settings.alpha);
-        if level <= 0.0 {
+        if level <= 0.0 || stalled(&stages) {
             break;
         }
     }
     Ok((q, stages))
+}
+
+/// Stages after which the adaptation stops when its level has not gone
+/// down ([`stalled`]).
+pub const STALL_STAGES: usize = 3;
+
+/// Whether the last [`STALL_STAGES`] stages' levels did not go below the
+/// level before them: the score has no slope the elite can follow (ties
+/// at the level, e.g. a margin every run keeps from its start), and more
+/// stages would only spend runs.
+pub fn stalled(stages: &[Stage]) -> bool {
+    stages.len() > STALL_STAGES
+        && stages[stages.len() - STALL_STAGES..]
+            .iter()
+            .all(|s| s.level >= stages[stages.len() - STALL_STAGES - 1].level)
+}
+
+/// Why the adaptation did not reach the event (`None`: its last level is
+/// 0), for the result's warnings.
+pub fn adaptation_warning(stages: &[Stage]) -> Option<String> {
+    let last = stages.last()?;
+    (last.level > 0.0).then(|| {
+        format!(
+            "the adaptation stopped after {} stages at level {} above 0{}: the proposal may \
+             miss the ways to fail, and the estimates (with their intervals) are then too low",
+            stages.len(),
+            last.level,
+            if stalled(stages) {
+                format!(
+                    " (the level did not go down in the last {STALL_STAGES} stages: the score \
+                     has no slope toward the event, e.g. a margin every run keeps from its start)"
+                )
+            } else {
+                " (max_stages reached)".to_string()
+            }
+        )
+    })
 }
 
 /// An importance-sampling estimate of a probability from the weighted
@@ -607,6 +644,8 @@ pub struct RareResult {
     /// The relative error asked for.
     pub target: f64,
     pub stages: Vec<Stage>,
+    /// Why the adaptation did not reach the event ([`adaptation_warning`]).
+    pub adaptation_warning: Option<String>,
     pub proposal: Proposal,
     pub policies: Vec<PolicyRare>,
     pub paired: Vec<PairedRare>,
@@ -806,6 +845,7 @@ pub fn run_rare(
     Ok(RareResult {
         event: rare.event,
         target: rare.relative_error,
+        adaptation_warning: adaptation_warning(&stages),
         stages,
         proposal,
         policies,
@@ -971,6 +1011,31 @@ mod tests {
                 "{target}: {z_mean}"
             );
         }
+    }
+
+    /// A score every scenario ties on (no slope toward the event): the
+    /// adaptation stops after the stall stages, not `max_stages`, and says
+    /// why; a score with a slope is not taken for a stall.
+    #[test]
+    fn a_score_without_slope_stops_the_adaptation_and_says_so() {
+        let m = model();
+        let settings = CeSettings {
+            stage_runs: 100,
+            max_stages: 10,
+            ..CeSettings::default()
+        };
+        let rng = |s: u32, i: u64| RunRng::new(5, (u64::from(s) << 40) | i, 102);
+        let (_, stages) = adapt(&m, &settings, rng, |_, ds| Ok(vec![1.6; ds.len()])).unwrap();
+        assert_eq!(stages.len(), STALL_STAGES + 1, "{stages:?}");
+        let w = adaptation_warning(&stages).expect("a warning");
+        assert!(w.contains("no slope"), "{w}");
+        let (k, _) = known_event(&m, 1e-4 * 36.0);
+        let (_, stages) = adapt(&m, &settings, rng, |_, ds| {
+            Ok(ds.iter().map(|d| known_score(d, k)).collect())
+        })
+        .unwrap();
+        assert_eq!(stages.last().unwrap().level, 0.0, "{stages:?}");
+        assert_eq!(adaptation_warning(&stages), None);
     }
 
     #[test]

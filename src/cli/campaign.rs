@@ -1027,6 +1027,9 @@ fn print_rare(
     dir: &Path,
     json: bool,
 ) -> Result<(), Error> {
+    if let Some(w) = &r.adaptation_warning {
+        eprintln!("warning: P({}): {w}", r.event.name());
+    }
     for p in &r.policies {
         if let Some(w) = &p.warning {
             eprintln!(

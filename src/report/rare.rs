@@ -83,6 +83,7 @@ pub fn rare_summary_json(spec: &CampaignSpec, r: &RareResult) -> Value {
                 "smoothing": ce.alpha, "defensive": ce.lambda, "policy": adapt_for,
             },
             "stages": stages,
+            "adaptation_warning": r.adaptation_warning,
             "proposal": {
                 "count": q.count.probs,
                 "vehicle": q.vehicle.probs,
@@ -204,7 +205,7 @@ pub fn rare_report_html(spec: &CampaignSpec, r: &RareResult, svg: &str) -> Strin
 then {final_runs} final runs; {sims} simulations in all ({secs:.1} s). Target relative error {target}. \
 An estimate is trusted when it has at least 30 hits and an effective sample size of at least 30 and met the target \
 (docs/campaigns.md, \"Rare failures\").</p>\n\
-<table><tr><th>policy</th><th>P({event}) [95 % CI]</th><th>relative error</th><th>hits</th><th>ESS</th><th>final runs</th><th>trust</th></tr>\n{rows}</table>\n\
+{adaptation}<table><tr><th>policy</th><th>P({event}) [95 % CI]</th><th>relative error</th><th>hits</th><th>ESS</th><th>final runs</th><th>trust</th></tr>\n{rows}</table>\n\
 <h2>Paired differences (common draws)</h2>\n<table><tr><th>policies</th><th>difference [95 % CI]</th><th>discordant runs</th></tr>\n{paired}</table>\n\
 <h2>Convergence</h2>\n{svg}\n\
 <h2>Adaptation stages</h2>\n<table><tr><th>stage</th><th>level (score quantile)</th><th>runs</th><th>hits</th></tr>\n{stages}</table>\n\
@@ -216,6 +217,11 @@ An estimate is trusted when it has at least 30 hits and an effective sample size
         sims = r.simulations,
         secs = r.seconds,
         target = r.target,
+        adaptation = r
+            .adaptation_warning
+            .as_deref()
+            .map(|w| format!("<p><strong>Warning</strong>: {}</p>\n", html_escape(w)))
+            .unwrap_or_default(),
     )
 }
 
