@@ -63,6 +63,14 @@ pub fn manifest_format(manifest: &serde_json::Value) -> Option<Format> {
 /// changed file is a usage error naming the folder and the file.
 pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
     manifest::verify(dir, |v, files| {
+        if let Some(event) = v.get("rare").and_then(|e| e.as_str()) {
+            return Err(bad(format!(
+                "{}: holds a [rare] campaign's result (P({event})), whose runs are weighted \
+                 draws of its own proposal: merge and replay do not apply (its runs, with \
+                 their faults, are in rare_runs.csv)",
+                dir.display()
+            )));
+        }
         for name in MERGED_INPUTS {
             if !files.contains_key(name) {
                 return Err(bad(format!(

@@ -41,7 +41,8 @@ pub struct RunMetrics {
     /// [`TWIN_PROGRESS`] bits (0 when it did not).
     pub twin_failure: u32,
     /// How close the run came to each failure (docs/interface.md): a
-    /// failure of that kind is a margin at or below 0.
+    /// failure of that kind is its margin below 0 (the collision margin:
+    /// at or below 0).
     pub margins: Margins,
 }
 

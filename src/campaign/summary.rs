@@ -206,7 +206,7 @@ pub struct MarginStats {
 }
 
 /// How close a policy's valid runs came to each failure
-/// ([`super::metrics::Margins`]): collision [m], lane departure [m],
+/// ([`crate::mission::Margins`]): collision [m], lane departure [m],
 /// progress [-].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MarginSummary {

@@ -1157,6 +1157,16 @@ fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
             names.len()
         ),
     }
+    if let Some(r) = &spec.rare {
+        println!(
+            "  rare     P({}) by importance sampling: up to {} adaptation stages of {} runs, then \
+             up to {} final runs (the lanes and the estimate above are of `runs` plain runs)",
+            r.event.name(),
+            r.ce.max_stages,
+            r.ce.stage_runs,
+            r.max_runs
+        );
+    }
     if let Some(r) = &spec.roc {
         println!(
             "  roc      {} threshold scales from {} to {} (shadow diagnosers; not in the estimate)",

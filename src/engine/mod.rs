@@ -141,8 +141,8 @@ pub struct LaneMetrics {
     pub max_abs_y: f64,
     /// Smallest separation of two footprints at a diagnosis sample
     /// (`sim::supervisor::Monitor::min_separation`): the collision margin
-    /// [m]. The CPU computes it in `f64`, the GPU in `f32` (within a
-    /// millimetre of each other, not bit for bit).
+    /// [m]. The CPU computes it in `f64`, the GPU in `f32`: not bit for
+    /// bit (3.2e-5 m apart at worst on the parity campaigns).
     pub min_separation: f64,
     /// First collision time (NaN: none).
     pub collision_t: f64,

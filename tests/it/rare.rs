@@ -110,6 +110,36 @@ fn a_rare_campaign_writes_an_estimate_its_rows_reproduce() {
         assert_eq!(conv.len() as u64, final_runs / 60, "{policy}");
     }
     assert_eq!(r["paired"].as_array().unwrap().len(), 1);
+
+    // replay and merge refuse its folder, saying why
+    let (merged, replayed) = (dir.path().join("m"), dir.path().join("p"));
+    for args in [
+        vec![
+            "campaign",
+            "replay",
+            out.to_str().unwrap(),
+            "--run",
+            "0",
+            "--out",
+            replayed.to_str().unwrap(),
+        ],
+        vec![
+            "campaign",
+            "merge",
+            out.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+        ],
+    ] {
+        let o = platoon(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("holds a [rare] campaign's result"),
+            "{args:?}: {stderr}"
+        );
+        assert!(!merged.exists() && !replayed.exists(), "{args:?}");
+    }
 }
 
 #[test]
