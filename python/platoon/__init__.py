@@ -608,11 +608,44 @@ class CampaignResult:
             frames["roc"] = self.roc
         return {k: pl.from_pandas(v) for k, v in frames.items()}
 
+    def _rare_html(self, rare: Dict[str, Any]) -> str:
+        """A ``[rare]`` result's notebook view: per policy the estimate with
+        its 95 % interval, its relative error, hits, effective sample size
+        and whether to trust it."""
+        import html
+
+        rows = []
+        for p in rare["order"]:
+            e = rare["policies"][p]
+            trust = "yes" if e["trusted"] else "no: " + str(e["warning"])
+            rows.append(
+                "<tr><td>{}</td><td>{:.3e} [{:.3e}, {:.3e}]</td><td>{}</td><td>{}</td><td>{:.1f}</td><td>{}</td></tr>".format(
+                    html.escape(p), e["estimate"], e["ci_low"], e["ci_high"],
+                    "nan" if e["relative_error"] is None else f"{e['relative_error']:.3f}",
+                    e["hits"], e["ess"], html.escape(trust),
+                )
+            )
+        warn = rare.get("adaptation_warning")
+        return (
+            "<div><b>{}</b>: P({}) by importance sampling, {} simulations{}"
+            "<table><tr><th>policy</th><th>estimate [95 % CI]</th><th>relative error</th>"
+            "<th>hits</th><th>ESS</th><th>trusted</th></tr>{}</table></div>"
+        ).format(
+            html.escape(str(self.summary_json.get("campaign", ""))),
+            html.escape(rare["event"]),
+            rare["simulations"],
+            "" if warn is None else "<br><i>" + html.escape(warn) + "</i>",
+            "".join(rows),
+        )
+
     def _repr_html_(self) -> str:
         """A notebook's view: per policy, success and the attributable
         failure rate with their 95 % intervals, and each paired difference."""
         import html
 
+        rare = self.summary_json.get("rare")
+        if rare is not None:
+            return self._rare_html(rare)
         rows = []
         for p, s in self._policies_in_file_order():
             su, af = s["success"], s["attributable_failure"]

@@ -720,6 +720,9 @@ def test_a_rare_campaign_gives_its_estimates_as_frames(tmp_path):
     with pytest.raises(platoon.InputError, match="not sharded yet"):
         platoon.run_campaign(ROOT / "tests" / "data" / "rare.toml", backend="cpu",
                              out=tmp_path / "s", shard=(1, 2), progress=False)
+    # a notebook shows the estimates
+    view = res._repr_html_()
+    assert "importance sampling" in view and "paper" in view and "none" in view
     # a plain campaign has none
     plain = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "p", progress=False)
     assert plain.rare is None and plain.rare_runs is None
