@@ -274,7 +274,8 @@ fn run_rare_into(
     let (n, spec) = (job.names, job.spec);
     check_rare(job)?;
     let backend = open_backend()?;
-    let out = OutputDir::resumable_named(job.out, false, n)?;
+    // not resumable: an interrupted or failed run removes its staging folder
+    let out = OutputDir::create_named(job.out, n)?;
     out.write("campaign.toml", job.campaign_toml)?;
     progress.started(backend.as_ref(), out.staging());
     let path = out.path(crate::campaign::rows::RARE_RUNS_FILE);
