@@ -173,3 +173,49 @@ fn a_rare_campaign_is_neither_sharded_nor_resumed_yet() {
         assert!(!out.exists(), "{flags:?}");
     }
 }
+
+/// Ctrl-C stops a `[rare]` campaign between chunks with exit code 130 and
+/// leaves nothing behind (it is not resumable).
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_a_rare_campaign_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "campaign",
+            "run",
+            "campaigns/rare.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed().as_secs() < 120, "did not stop");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.contains("not resumable; nothing was kept"),
+        "{stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
