@@ -1,6 +1,6 @@
 //! Diverged runs and interruption.
 
-use crate::common::kill_after_chunks;
+use crate::common::{kill_after_chunks, sigint, wait_exit};
 use std::process::Command;
 
 #[test]
@@ -64,25 +64,9 @@ fn ctrl_c_stops_cleanly_and_writes_nothing() {
         .unwrap();
     // let it start and write its first chunks, then interrupt
     std::thread::sleep(std::time::Duration::from_millis(2500));
-    let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let start = std::time::Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            start.elapsed().as_secs() < 60,
-            "did not stop within 60 s of Ctrl-C"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
-    assert_eq!(status.code(), Some(130), "{stderr}");
+    sigint(&child);
+    let (code, stderr) = wait_exit(&mut child);
+    assert_eq!(code, Some(130), "{stderr}");
     assert!(
         stderr.contains("interrupted") && stderr.contains("--resume"),
         "{stderr}"

@@ -238,6 +238,36 @@ pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
     count()
 }
 
+/// Waits (at most 120 s) for `child` to exit: its exit code and stderr.
+pub fn wait_exit(child: &mut std::process::Child) -> (Option<i32>, String) {
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "did not stop"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(e) = child.stderr.as_mut() {
+        std::io::Read::read_to_string(e, &mut err).unwrap();
+    }
+    (status.code(), err)
+}
+
+/// Sends `child` SIGINT (Ctrl-C).
+#[cfg(unix)]
+pub fn sigint(child: &std::process::Child) {
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+}
+
 /// A campaign evaluated in process on the CPU backend (all threads): every
 /// lane's metrics, every row, and the statistics, as `campaign run`
 /// computes them (the same `run_metrics` and `Aggregator`).

@@ -375,31 +375,6 @@ fn wait_for(what: &str, child: &mut std::process::Child, mut ok: impl FnMut() ->
     }
 }
 
-fn wait_exit(child: &mut std::process::Child) -> (Option<i32>, String) {
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(start.elapsed() < Duration::from_secs(120), "did not stop");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let mut err = String::new();
-    if let Some(e) = child.stderr.as_mut() {
-        std::io::Read::read_to_string(e, &mut err).unwrap();
-    }
-    (status.code(), err)
-}
-
-#[cfg(unix)]
-fn sigint(child: &std::process::Child) {
-    let k = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(k.success());
-}
-
 /// A campaign long enough to be caught mid-way: small.toml, 40 runs, one
 /// run per chunk.
 const LONG: [&str; 4] = ["--runs", "40", "--chunk", "1"];

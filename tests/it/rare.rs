@@ -196,22 +196,9 @@ fn ctrl_c_stops_a_rare_campaign_and_leaves_nothing() {
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(2500));
-    let kill = std::process::Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let start = std::time::Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(start.elapsed().as_secs() < 120, "did not stop");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
-    assert_eq!(status.code(), Some(130), "{stderr}");
+    sigint(&child);
+    let (code, stderr) = wait_exit(&mut child);
+    assert_eq!(code, Some(130), "{stderr}");
     assert!(
         stderr.contains("not resumable; nothing was kept"),
         "{stderr}"
