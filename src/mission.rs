@@ -93,16 +93,19 @@ impl Geometry {
     /// How far inside the lane a vehicle at lateral offset `y` stays: the
     /// distance from its footprint's side to the lane's edge,
     /// `lane_width/2 - (|y| + width/2)` [m]; negative exactly when it
-    /// departs the lane ([`departs_lane`]). Non-increasing in `|y|`, so the
-    /// margin of the largest `|y|` is the smallest margin.
+    /// departs the lane ([`Geometry::departs_lane`]). Non-increasing in
+    /// `|y|`, so the margin of the largest `|y|` is the smallest margin.
     pub fn lane_margin(&self, y: f64) -> f64 {
         0.5 * self.lane_width - (y.abs() + 0.5 * self.width)
     }
-}
 
-/// A vehicle leaves the lane when `|Y| + width/2 > lane_width/2`.
-pub fn departs_lane(y: f64, width: f64, lane_width: f64) -> bool {
-    y.abs() + 0.5 * width > 0.5 * lane_width
+    /// A vehicle at lateral offset `y` leaves the lane: its lane margin is
+    /// below 0, `|Y| + width/2 > lane_width/2` (the same comparison: a
+    /// difference of two floats is negative exactly when the first is the
+    /// smaller; NaN departs neither way).
+    pub fn departs_lane(&self, y: f64) -> bool {
+        self.lane_margin(y) < 0.0
+    }
 }
 
 /// Mission criteria of a campaign or scenario.
@@ -317,6 +320,34 @@ mod tests {
 
     #[test]
     fn lane_margin_is_negative_exactly_when_the_vehicle_departs() {
+        for g in [
+            Geometry {
+                length: 4.0,
+                width: 1.2,
+                lane_width: 3.5,
+            },
+            Geometry {
+                length: 4.0,
+                width: 1.8,
+                lane_width: 3.5,
+            },
+        ] {
+            for y in [
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                0.0,
+                -0.0,
+                1.15,
+                -1.15,
+            ] {
+                assert_eq!(
+                    g.departs_lane(y),
+                    y.abs() + 0.5 * g.width > 0.5 * g.lane_width,
+                    "{y}"
+                );
+            }
+        }
         let g = Geometry {
             length: 4.0,
             width: 1.8,
@@ -333,11 +364,13 @@ mod tests {
                 f64::from_bits(0.85f64.to_bits() + (k % 7) as u64 - 3)
             };
             let y = if k % 3 == 0 { -y } else { y };
+            // the monitor's rule, written as docs/model.md states it
             assert_eq!(
-                g.lane_margin(y) < 0.0,
-                departs_lane(y, g.width, g.lane_width),
+                g.departs_lane(y),
+                y.abs() + 0.5 * g.width > 0.5 * g.lane_width,
                 "{y}"
             );
+            assert_eq!(g.departs_lane(y), g.lane_margin(y) < 0.0, "{y}");
         }
     }
 

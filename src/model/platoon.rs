@@ -67,7 +67,7 @@ pub fn follower_voltage<R: crate::real::Arith>(
 /// WGSL kernel's `in_lane` do). A vehicle is lost to its follower only once
 /// it has left the lane entirely (a follower that let go of a vehicle still
 /// half in its lane would drive into it); the mission's lane-departure
-/// monitor (`mission::departs_lane`) fires earlier, as soon as any of it
+/// monitor (`mission::Geometry::departs_lane`) fires earlier, as soon as any of it
 /// crosses the lane's edge.
 #[inline(always)]
 pub fn in_lane<R: crate::real::Arith + PartialOrd>(
@@ -258,7 +258,7 @@ impl LeadProfile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mission::departs_lane;
+    use crate::mission::Geometry;
 
     /// Over a sweep of offsets: symmetric, lost only beyond `(lane + width)/2`
     /// (within the rounding), and consistent with the departure monitor: a
@@ -267,6 +267,11 @@ mod tests {
     #[test]
     fn in_lane_is_some_of_the_footprint_on_the_lane() {
         let (w, lw) = (1.2, 3.5);
+        let g = Geometry {
+            length: 4.0,
+            width: w,
+            lane_width: lw,
+        };
         let edge = 0.5 * (lw + w);
         for k in -60_000..=60_000 {
             let y = k as f64 * 1e-4;
@@ -280,11 +285,11 @@ mod tests {
                 let a32 = in_lane(y as f32, (0.5 * w) as f32, (0.5 * lw) as f32);
                 assert_eq!(a, a32, "f32 {y}");
             }
-            if !departs_lane(y, w, lw) {
+            if !g.departs_lane(y) {
                 assert!(a, "{y}: wholly in the lane but lost");
             }
             if !a {
-                assert!(departs_lane(y, w, lw), "{y}");
+                assert!(g.departs_lane(y), "{y}");
             }
         }
         assert!(!in_lane(f64::NAN, 0.6, 1.75));

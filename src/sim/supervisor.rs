@@ -8,7 +8,7 @@
 
 use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
 pub use crate::mission::Geometry;
-use crate::mission::{departs_lane, not_above, Footprint};
+use crate::mission::{not_above, Footprint};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
 use serde::Serialize;
 
@@ -274,7 +274,7 @@ impl Supervisor {
                 continue;
             }
             self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
-            if self.monitor.lane_departure.is_none() && departs_lane(y, g.width, g.lane_width) {
+            if self.monitor.lane_departure.is_none() && g.departs_lane(y) {
                 self.monitor.lane_departure = Some((t, v + 1));
             }
             // the gap it keeps to the vehicle it follows
