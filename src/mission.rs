@@ -2,6 +2,7 @@
 //! oriented footprints (removed vehicles included), lane departure of a
 //! platoon member, progress against the fault-free run, vehicles removed.
 
+use crate::real::Arith;
 use serde::{Deserialize, Serialize};
 
 /// An oriented rectangle: centre, heading, half length and half width.
@@ -56,22 +57,40 @@ impl Footprint {
     }
 
     /// [`Footprint::separation`] with each heading's `sin_cos` given (once
-    /// per footprint, not once per pair).
+    /// per footprint, not once per pair); both footprints of one size.
     pub fn separation_with(&self, sa: (f64, f64), o: &Footprint, so: (f64, f64)) -> f64 {
-        let (dx, dy) = (o.x - self.x, o.y - self.y);
-        let axes = |(s, c): (f64, f64)| [(c, s), (-s, c)];
-        let extent = |f: &Footprint, (s, c): (f64, f64), (ax, ay): (f64, f64)| {
-            f.half_length * (c * ax + s * ay).abs() + f.half_width * (-s * ax + c * ay).abs()
-        };
-        axes(sa)
-            .into_iter()
-            .chain(axes(so))
-            .map(|axis| {
-                let dist = (dx * axis.0 + dy * axis.1).abs();
-                dist - (extent(self, sa, axis) + extent(o, so, axis))
-            })
-            .fold(f64::NEG_INFINITY, f64::max)
+        debug_assert!(self.half_length == o.half_length && self.half_width == o.half_width);
+        separation_of(
+            o.x - self.x,
+            o.y - self.y,
+            sa,
+            so,
+            self.half_length,
+            self.half_width,
+        )
     }
+}
+
+/// [`Footprint::separation`] of two footprints of half length `hl` and
+/// half width `hw`, from the offset `(dx, dy)` of the second's centre from
+/// the first's and each heading's `(sin, cos)`, in any [`Arith`]: `f64`
+/// for [`Footprint`], the step loop's lanes (every lane's pair at once, in
+/// the kernel's `f32`) and the WGSL kernel's `footprint_separation`, which
+/// computes the same operations in the same order.
+#[inline(always)]
+pub fn separation_of<T: Arith>(dx: T, dy: T, sa: (T, T), sb: (T, T), hl: T, hw: T) -> T {
+    let axes = |(s, c): (T, T)| [(c, s), (-s, c)];
+    let extent = |(s, c): (T, T), (ax, ay): (T, T)| {
+        hl * (c * ax + s * ay).abs() + hw * (-s * ax + c * ay).abs()
+    };
+    // below every gap (the WGSL kernel's F32_LOWEST: it has no infinity)
+    let mut sep = T::c(f64::from(f32::MIN));
+    let ([a0, a1], [b0, b1]) = (axes(sa), axes(sb));
+    for axis in [a0, a1, b0, b1] {
+        let gap = (dx * axis.0 + dy * axis.1).abs() - (extent(sa, axis) + extent(sb, axis));
+        sep = sep.max_with(gap);
+    }
+    sep
 }
 
 /// `!(x > limit)`: true for a NaN `x` too, as the separating-axis test
@@ -105,6 +124,26 @@ impl Geometry {
     /// smaller; NaN departs neither way).
     pub fn departs_lane(&self, y: f64) -> bool {
         self.lane_margin(y) < 0.0
+    }
+
+    /// The footprint of a vehicle of this geometry at `(x, y)`, heading
+    /// `theta`.
+    pub fn footprint(&self, x: f64, y: f64, theta: f64) -> Footprint {
+        Footprint {
+            x,
+            y,
+            theta,
+            half_length: 0.5 * self.length,
+            half_width: 0.5 * self.width,
+        }
+    }
+
+    /// [`Footprint::reach`] of two footprints of this geometry: beyond this
+    /// centre distance they cannot overlap (the collision monitors' quick
+    /// rejection, on the CPU and in the WGSL kernel).
+    pub fn reach(&self) -> f64 {
+        let f = self.footprint(0.0, 0.0, 0.0);
+        f.reach(&f)
     }
 }
 

@@ -44,6 +44,10 @@ pub trait Arith:
     fn abs(self) -> Self;
     /// `self` limited to `[lo, hi]` as `self.max(lo).min(hi)` of `f32`/`f64`.
     fn clamp_to(self, lo: Self, hi: Self) -> Self;
+    /// The larger of `self` and `o` as the WGSL kernel's `select(self, o,
+    /// o > self)` reads it: `o` where it is greater, else `self` (a NaN `o`
+    /// keeps `self`).
+    fn max_with(self, o: Self) -> Self;
     /// `self * a + b` with one rounding (a fused multiply-add; the SIMD
     /// levels with FMA hardware use the instruction, the others libm's `fma`,
     /// which rounds the same).
@@ -84,6 +88,14 @@ macro_rules! scalar_arith_common {
         #[inline(always)]
         fn clamp_to(self, lo: Self, hi: Self) -> Self {
             self.max(lo).min(hi)
+        }
+        #[inline(always)]
+        fn max_with(self, o: Self) -> Self {
+            if o > self {
+                o
+            } else {
+                self
+            }
         }
     };
 }

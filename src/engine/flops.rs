@@ -353,6 +353,14 @@ impl crate::real::Arith for Counted {
         tally(2);
         Counted(self.0.max(lo.0).min(hi.0))
     }
+    fn max_with(self, o: Self) -> Self {
+        tally(1);
+        if o.0 > self.0 {
+            o
+        } else {
+            self
+        }
+    }
 }
 
 impl crate::real::Real for Counted {

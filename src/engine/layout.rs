@@ -557,7 +557,7 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
     let d = WheelDrive::<f32>::from_params(&p.vehicle.motor);
     let law = Interdistance::<f32>::from_params(&p.platoon);
     let alpha_e = p.platoon.alpha_e as f32;
-    let r = 2.0 * (0.5 * p.vehicle.length).hypot(0.5 * p.vehicle.width);
+    let r = p.geometry().reach();
     let points: Vec<(f64, f64)> = spec.lead.points().collect();
     let mut lead_k = [0u32; LEAD_POINTS];
     let mut lead_u = [0f32; LEAD_POINTS];

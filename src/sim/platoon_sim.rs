@@ -62,7 +62,7 @@ use crate::faults::{Component, Fault, SensorMode, WheelFaultEffect};
 use crate::fdi::residuals::estimated_tyre_force;
 use crate::fdi::{ArrWindow, Measurement, Thresholds};
 use crate::lane::{any, or_assign, LaneReal, Mask};
-use crate::mission::MissionRecord;
+use crate::mission::{not_above, separation_of, MissionRecord};
 use crate::model::platoon::{
     feed_forward, follower_voltage, in_lane, lane_keeping_steer, sees, Interdistance,
     LateralControl, LateralGains, LeadProfile,
@@ -302,6 +302,10 @@ pub struct Platoons<L: LaneReal> {
     /// `width / 2`, `lane_width / 2`: the lane predicate's constants.
     half_width: L::Elem,
     half_lane_width: L::Elem,
+    /// `length / 2` and the square of the footprints' reach
+    /// (`Geometry::reach`): the collision monitor's constants.
+    half_length: L::Elem,
+    footprint_r2: L::Elem,
     /// The range sensor's reach and the vehicle width ([`sees`]).
     range: L::Elem,
     width: L::Elem,
@@ -505,6 +509,8 @@ impl<L: LaneReal> Platoons<L> {
             k_over_rad: L::c(p.vehicle.motor.k / p.vehicle.wheel_radius),
             half_width: L::Elem::c(0.5 * p.vehicle.width),
             half_lane_width: L::Elem::c(0.5 * p.platoon.lane_width),
+            half_length: L::Elem::c(0.5 * p.vehicle.length),
+            footprint_r2: L::Elem::c(geometry.reach() * geometry.reach()),
             range: L::Elem::c(p.platoon.range),
             width: L::Elem::c(p.vehicle.width),
             lateral: template.lateral.as_ref().map(LateralGains::from_control),
@@ -1011,19 +1017,44 @@ impl<L: LaneReal> Platoons<L> {
         self.sense();
     }
 
+    /// The mission monitors at the sample `t`: every pair's footprint
+    /// separation and bounding-circle test in the lanes (the kernel's
+    /// precision, the WGSL kernel's `watch_pair`), then each lane's
+    /// supervisor takes its pairs and its members.
     #[inline(never)]
     fn watch_mission(&mut self, t: f64) {
-        for l in 0..L::WIDTH {
-            if self.diverged[l] {
+        let (split, state) = (&self.split, &self.state);
+        let (hl, hw) = (L::splat(self.half_length), L::splat(self.half_width));
+        let reach2 = self.footprint_r2;
+        let mut headings = [(L::c(0.0), L::c(1.0)); crate::model::MAX_VEHICLES];
+        for (v, h) in headings[..self.n].iter_mut().enumerate() {
+            *h = state[v][THETA].sin_cos();
+        }
+        for a in 0..self.n {
+            for b in a + 1..self.n {
+                // the offset of b from a, exact to one rounding of each part
+                let d = |k: usize| {
+                    (split[b].hi[k] - split[a].hi[k]) + (split[b].lo[k] - split[a].lo[k])
+                };
+                let (dx, dy) = (d(X), d(Y));
+                let sep = separation_of(dx, dy, headings[a], headings[b], hl, hw);
+                let r2 = dx * dx + dy * dy;
+                for l in 0..L::WIDTH {
+                    if !self.diverged[l] {
+                        let near = not_above(r2.lane_f64(l), reach2.f64());
+                        self.sup[l].watch_pair(t, a, b, sep.lane_f64(l), near);
+                    }
+                }
+            }
+        }
+        let (target, gap, diverged) = (&self.target, &self.target_gap, &self.diverged);
+        for (l, sup) in self.sup.iter_mut().enumerate() {
+            if diverged[l] {
                 continue;
             }
-            let (split, state) = (&self.split, &self.state);
-            let (target, gap) = (&self.target, &self.target_gap);
-            let exact =
-                |v: usize, k: usize| split[v].hi[k].lane_f64(l) + split[v].lo[k].lane_f64(l);
-            self.sup[l].watch_mission(
+            sup.watch_members(
                 t,
-                |v| (exact(v, X), exact(v, Y), state[v][THETA].lane_f64(l)),
+                |v| split[v].hi[Y].lane_f64(l) + split[v].lo[Y].lane_f64(l),
                 // the X gap to the vehicle it follows at the next step, as
                 // its command takes it
                 |v| (target[v][l] != NO_TARGET).then(|| gap[v].lane(l).f64()),

@@ -8,7 +8,7 @@
 
 use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
 pub use crate::mission::Geometry;
-use crate::mission::{not_above, Footprint};
+use crate::mission::{not_above, separation_of};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
 use serde::Serialize;
 
@@ -80,16 +80,7 @@ impl Supervisor {
             thresholds,
             policy,
             geometry,
-            reach: {
-                let f = Footprint {
-                    x: 0.0,
-                    y: 0.0,
-                    theta: 0.0,
-                    half_length: 0.5 * geometry.length,
-                    half_width: 0.5 * geometry.width,
-                };
-                f.reach(&f)
-            },
+            reach: geometry.reach(),
             config: vec![VehicleConfig::default(); n],
             decisions: vec![[WheelDecision::default(); 4]; n],
             crossed: vec![[[false; 2]; 4]; n],
@@ -221,9 +212,23 @@ impl Supervisor {
         }
     }
 
+    /// `Footprint::reach` of two footprints of this supervisor's geometry:
+    /// the collision monitor's quick rejection.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// The geometry the mission monitors use.
+    pub fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
     /// Updates the monitors at the sample `t` from each vehicle's pose
     /// `(X, Y, theta)` and the X gap it keeps to the vehicle it follows
-    /// (`None` where its range sensor sees nobody: `model::platoon::sees`).
+    /// (`None` where its range sensor sees nobody: `model::platoon::sees`):
+    /// [`Supervisor::watch_pair`] over every pair in `f64`, then
+    /// [`Supervisor::watch_members`]. (The step loop computes the pairs in
+    /// its lanes and calls the two itself.)
     pub fn watch_mission(
         &mut self,
         t: f64,
@@ -236,43 +241,58 @@ impl Supervisor {
         for (v, p) in poses[..self.n].iter_mut().enumerate() {
             *p = pose(v);
         }
-        let footprint = |v: usize| {
-            let (x, y, theta) = poses[v];
-            Footprint {
-                x,
-                y,
-                theta,
-                half_length: 0.5 * g.length,
-                half_width: 0.5 * g.width,
-            }
-        };
         let mut headings = [(0.0, 1.0); crate::model::MAX_VEHICLES];
         for (v, h) in headings[..self.n].iter_mut().enumerate() {
             *h = poses[v].2.sin_cos();
         }
-        // every pair: the collision margin, and the first collision (in
-        // pair order) while none was seen
         let reach2 = self.reach * self.reach;
         for a in 0..self.n {
-            let fa = footprint(a);
             for b in a + 1..self.n {
-                let fb = footprint(b);
-                let sep = fa.separation_with(headings[a], &fb, headings[b]);
-                self.monitor.min_separation = self.monitor.min_separation.min(sep);
-                let (dx, dy) = (fb.x - fa.x, fb.y - fa.y);
-                // Footprint::overlaps_within, the separation computed once
-                if self.monitor.collision.is_none()
-                    && not_above(dx * dx + dy * dy, reach2)
-                    && not_above(sep, 0.0)
-                {
-                    self.monitor.collision = Some((t, a + 1, b + 1));
-                }
+                let (dx, dy) = (poses[b].0 - poses[a].0, poses[b].1 - poses[a].1);
+                let sep = separation_of(
+                    dx,
+                    dy,
+                    headings[a],
+                    headings[b],
+                    0.5 * g.length,
+                    0.5 * g.width,
+                );
+                self.watch_pair(t, a, b, sep, not_above(dx * dx + dy * dy, reach2));
             }
         }
-        for (v, &(_, y, _)) in poses[..self.n].iter().enumerate() {
+        self.watch_members(t, |v| poses[v].1, gap);
+    }
+
+    /// The collision monitor over the pair `a < b` (0-based) at the sample
+    /// `t`, from their footprints' separation (`mission::separation_of`)
+    /// and whether their bounding circles touch (the centre distance within
+    /// [`Supervisor::reach`]): the collision margin, and the first
+    /// collision (in pair order) while none was seen, where both hold
+    /// (`Footprint::overlaps_within`: near, and a separation not above 0).
+    #[inline(always)]
+    pub fn watch_pair(&mut self, t: f64, a: usize, b: usize, sep: f64, near: bool) {
+        self.monitor.min_separation = self.monitor.min_separation.min(sep);
+        if self.monitor.collision.is_none() && near && not_above(sep, 0.0) {
+            self.monitor.collision = Some((t, a + 1, b + 1));
+        }
+    }
+
+    /// The monitors of each platoon member (not removed) at the sample `t`
+    /// from its lateral offset `y(v)` and the X gap it keeps to the vehicle
+    /// it follows: the largest `|Y|`, the first lane departure, the
+    /// smallest gap.
+    pub fn watch_members(
+        &mut self,
+        t: f64,
+        y: impl Fn(usize) -> f64,
+        gap: impl Fn(usize) -> Option<f64>,
+    ) {
+        let g = self.geometry;
+        for v in 0..self.n {
             if self.config[v].removed {
                 continue;
             }
+            let y = y(v);
             self.monitor.max_abs_y = self.monitor.max_abs_y.max(y.abs());
             if self.monitor.lane_departure.is_none() && g.departs_lane(y) {
                 self.monitor.lane_departure = Some((t, v + 1));
@@ -288,6 +308,7 @@ impl Supervisor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mission::Footprint;
     use crate::rng::RunRng;
 
     fn geometry() -> Geometry {

@@ -173,6 +173,18 @@ macro_rules! arith_common {
             }
             $T(o)
         }
+        #[inline(always)]
+        fn max_with(self, o: Self) -> Self {
+            let mut r = [0.0; W];
+            for i in 0..W {
+                r[i] = if o.0[i] > self.0[i] {
+                    o.0[i]
+                } else {
+                    self.0[i]
+                };
+            }
+            $T(r)
+        }
     };
 }
 
@@ -400,7 +412,70 @@ mod tests {
             for i in 0..16 {
                 assert_eq!(sel.0[i], if i % 3 == 0 { xs[i] } else { -xs[i] });
             }
+            // max_with: the scalar rule in every lane, a NaN argument kept out
+            let mut ys: [f32; 16] = std::array::from_fn(|i| (8.0 - i as f32) * 0.29);
+            ys[3] = f32::NAN;
+            let mut zs = xs;
+            zs[9] = f32::NAN;
+            let mx = $T::<16>(zs).max_with($T::<16>(ys));
+            for i in 0..16 {
+                assert_eq!(mx.0[i].to_bits(), zs[i].max_with(ys[i]).to_bits(), "{i}");
+            }
+            assert_eq!(mx.0[3], zs[3]);
+            assert!(mx.0[9].is_nan());
         }};
+    }
+
+    /// `mission::separation_of` in the lanes (the step loop's collision
+    /// monitor) is the scalar `f32` function in every lane, bit for bit,
+    /// and within `f32` rounding of `Footprint::separation` in `f64`.
+    #[test]
+    fn lane_separations_are_the_scalar_separations() {
+        use crate::mission::{separation_of, Footprint};
+        let mut rng = crate::rng::RunRng::new(13, 0, 0);
+        let (hl, hw) = (2.0f32, 0.9f32);
+        let mut worst = 0.0f64;
+        for _ in 0..500 {
+            let mut u = |s: f64| (s * (rng.uniform_f64() - 0.5)) as f32;
+            let dx: [f32; 16] = std::array::from_fn(|_| u(30.0));
+            let dy: [f32; 16] = std::array::from_fn(|_| u(6.0));
+            let ta: [f32; 16] = std::array::from_fn(|_| u(1.0));
+            let tb: [f32; 16] = std::array::from_fn(|_| u(7.0));
+            let sc = |t: [f32; 16]| {
+                let (s, c) = Lanes::<16>(t).sin_cos();
+                (s, c)
+            };
+            let sep = separation_of(
+                Lanes(dx),
+                Lanes(dy),
+                sc(ta),
+                sc(tb),
+                Lanes::splat(hl),
+                Lanes::splat(hw),
+            );
+            for i in 0..16 {
+                let one = separation_of(
+                    dx[i],
+                    dy[i],
+                    crate::mathf::sin_cos(ta[i]),
+                    crate::mathf::sin_cos(tb[i]),
+                    hl,
+                    hw,
+                );
+                assert_eq!(sep.0[i].to_bits(), one.to_bits(), "lane {i}");
+                let fp = |x: f32, y: f32, t: f32| Footprint {
+                    x: f64::from(x),
+                    y: f64::from(y),
+                    theta: f64::from(t),
+                    half_length: f64::from(hl),
+                    half_width: f64::from(hw),
+                };
+                let exact = fp(0.0, 0.0, ta[i]).separation(&fp(dx[i], dy[i], tb[i]));
+                worst = worst.max((f64::from(one) - exact).abs());
+            }
+        }
+        // offsets up to 15 m: a few f32 ulps of them
+        assert!(worst < 2e-5, "{worst}");
     }
 
     #[test]
