@@ -476,6 +476,27 @@ impl Ctx<'_> {
             message: msg.into(),
         }
     }
+
+    /// An optional key's value (`default` where it is not set), refused at
+    /// the key as "`key` must be `what`, got .." where `ok` does not hold:
+    /// the one range check of the file's scalar settings.
+    fn checked<T: Copy + std::fmt::Display>(
+        &self,
+        x: &Option<Spanned<T>>,
+        default: T,
+        key: &str,
+        ok: impl Fn(T) -> bool,
+        what: &str,
+    ) -> Result<T> {
+        match x {
+            None => Ok(default),
+            Some(v) if ok(*v.get_ref()) => Ok(*v.get_ref()),
+            Some(v) => Err(self.err(
+                v.span(),
+                format!("{key} must be {what}, got {}", v.get_ref()),
+            )),
+        }
+    }
 }
 
 fn merge_table<T: serde::de::DeserializeOwned + serde::Serialize>(
@@ -914,25 +935,22 @@ fn fdi_thresholds(ctx: &Ctx, raw: Option<&RawFdi>, samples: u64) -> Result<Thres
     let mut th = Thresholds::default();
     let Some(raw) = raw else { return Ok(th) };
     for (x, dst, name) in [(&raw.r1, &mut th.r1, "r1"), (&raw.r2, &mut th.r2, "r2")] {
-        if let Some(x) = x {
-            let v = *x.get_ref();
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ctx.err(
-                    x.span(),
-                    format!("fdi.{name} must be a positive finite threshold, got {v}"),
-                ));
-            }
-            *dst = v;
-        }
+        *dst = ctx.checked(
+            x,
+            *dst,
+            &format!("fdi.{name}"),
+            |v: f64| v.is_finite() && v > 0.0,
+            "a positive finite threshold",
+        )?;
     }
     if let Some(d) = &raw.debounce {
-        let v = *d.get_ref();
-        if v < 1 {
-            return Err(ctx.err(
-                d.span(),
-                format!("fdi.debounce must be at least 1 sample, got {v}"),
-            ));
-        }
+        let v = ctx.checked(
+            &raw.debounce,
+            1,
+            "fdi.debounce",
+            |v| v >= 1,
+            "at least 1 sample",
+        )?;
         if v as u64 > samples {
             return Err(ctx.err(
                 d.span(),
@@ -1008,35 +1026,21 @@ fn rare_spec(ctx: &Ctx, raw: &Spanned<RawRare>, spec: &CampaignSpec) -> Result<R
         ));
     }
     let d = CeSettings::default();
-    let float = |x: &Option<Spanned<f64>>,
-                 default: f64,
-                 key: &str,
-                 ok: &dyn Fn(f64) -> bool,
-                 what: &str|
-     -> Result<f64> {
-        match x {
-            None => Ok(default),
-            Some(v) if ok(*v.get_ref()) => Ok(*v.get_ref()),
-            Some(v) => Err(ctx.err(
-                v.span(),
-                format!("rare.{key} must be {what}, got {}", v.get_ref()),
-            )),
-        }
+    let float = |x: &Option<Spanned<f64>>, default, key: &str, ok: &dyn Fn(f64) -> bool, what| {
+        ctx.checked(x, default, &format!("rare.{key}"), ok, what)
     };
-    let int =
-        |x: &Option<Spanned<i64>>, default: u64, key: &str, lo: i64, hi: i64| -> Result<u64> {
-            match x {
-                None => Ok(default),
-                Some(v) if (lo..=hi).contains(v.get_ref()) => Ok(*v.get_ref() as u64),
-                Some(v) => Err(ctx.err(
-                    v.span(),
-                    format!(
-                        "rare.{key} must be a whole number from {lo} to {hi}, got {}",
-                        v.get_ref()
-                    ),
-                )),
-            }
-        };
+    let int = |x: &Option<Spanned<i64>>, default: u64, key: &str, lo: i64, hi: i64| {
+        let what = format!("a whole number from {lo} to {hi}");
+        let default = i64::try_from(default).unwrap_or(i64::MAX);
+        ctx.checked(
+            x,
+            default,
+            &format!("rare.{key}"),
+            |v| (lo..=hi).contains(&v),
+            &what,
+        )
+        .map(|v| v as u64)
+    };
     let open01 = |x: f64| x > 0.0 && x < 1.0;
     let relative_error = float(
         &r.relative_error,
@@ -1123,16 +1127,13 @@ fn mission_criteria(ctx: &Ctx, raw: Option<&RawMission>) -> Result<MissionCriter
             "nominal_progress",
         ),
     ] {
-        if let Some(x) = x {
-            let v = *x.get_ref();
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ctx.err(
-                    x.span(),
-                    format!("mission.{name} must be a non-negative progress ratio, got {v}"),
-                ));
-            }
-            *dst = v;
-        }
+        *dst = ctx.checked(
+            x,
+            *dst,
+            &format!("mission.{name}"),
+            |v: f64| v.is_finite() && v >= 0.0,
+            "a non-negative progress ratio",
+        )?;
     }
     if c.min_progress > c.nominal_progress {
         let at = raw
