@@ -1,6 +1,6 @@
 //! Diverged runs and interruption.
 
-use crate::common::{kill_after_chunks, sigint, wait_exit};
+use crate::common::{kill_after_chunks, run_args, sigint, spawn_platoon, wait_exit};
 use std::process::Command;
 
 #[test]
@@ -46,22 +46,11 @@ fn diverged_runs_are_marked_and_kept_out_of_every_figure() {
 fn ctrl_c_stops_cleanly_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("interrupted");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "campaign",
-            "run",
-            "campaigns/coverage.toml",
-            "--backend",
-            "cpu",
-            "--chunk",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_platoon(&run_args(
+        "campaigns/coverage.toml",
+        &out,
+        &["--chunk", "2"],
+    ));
     // let it start and write its first chunks, then interrupt
     std::thread::sleep(std::time::Duration::from_millis(2500));
     sigint(&child);

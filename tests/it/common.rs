@@ -21,24 +21,48 @@ const SHARD_ENV: [&str; 5] = [
     "JOB_COMPLETION_INDEX",
 ];
 
-/// Runs the `platoon` binary with `args`; its exit status and output.
-pub fn platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+/// The binary with `args`, the sharding environment removed.
+fn command<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
     for k in SHARD_ENV {
         c.env_remove(k);
     }
-    c.args(args).output().expect("the binary runs")
+    c.args(args);
+    c
+}
+
+/// Runs the `platoon` binary with `args`; its exit status and output.
+pub fn platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+    command(args).output().expect("the binary runs")
+}
+
+/// Starts the binary with `args` in the background: stdout discarded,
+/// stderr piped (for [`wait_exit`]).
+pub fn spawn_platoon<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Child {
+    command(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts")
+}
+
+/// `campaign run FILE --backend cpu --out OUT`, then `extra`.
+pub fn run_args(file: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = ["campaign", "run", file, "--backend", "cpu", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    v.push(out.to_str().unwrap().to_string());
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
 }
 
 /// Runs the binary in `cwd` with `env` added (the sharding environment
 /// removed) and `stdin` on its standard input (none when `None`).
 pub fn platoon_in(cwd: &Path, args: &[&str], env: &[(&str, &str)], stdin: Option<&[u8]>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
-    c.current_dir(cwd).args(args);
-    for k in SHARD_ENV {
-        c.env_remove(k);
-    }
-    c.envs(env.iter().copied())
+    let mut c = command(args);
+    c.current_dir(cwd)
+        .envs(env.iter().copied())
         .stdin(if stdin.is_some() {
             Stdio::piped()
         } else {
@@ -200,12 +224,11 @@ pub fn adapter_or_skip<T, E: std::fmt::Display>(
 /// (`.OUT.partial/chunks`), then kills it with SIGKILL: an interrupted
 /// campaign for `--resume`. Returns the chunk files left.
 pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
+    let mut child = command(args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap();
+        .expect("the binary starts");
     let name = out.file_name().unwrap().to_string_lossy();
     let dir = out
         .with_file_name(format!(".{name}.partial"))

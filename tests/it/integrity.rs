@@ -7,7 +7,7 @@ use crate::common::{self, *};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
 fn text(o: &Output) -> String {
@@ -17,16 +17,6 @@ fn text(o: &Output) -> String {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     )
-}
-
-fn run_args(file: &str, out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut v: Vec<String> = ["campaign", "run", file, "--backend", "cpu", "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    v.push(out.to_str().unwrap().to_string());
-    v.extend(extra.iter().map(|s| s.to_string()));
-    v
 }
 
 fn run_ok(file: &str, out: &Path, extra: &[&str]) -> Output {
@@ -386,12 +376,7 @@ fn a_second_process_on_the_same_out_is_refused_and_leaves_the_first_alone() {
     let root = dir.path();
     let out = root.join("busy");
     let partial = root.join(".busy.partial");
-    let mut first = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(run_args("tests/data/small.toml", &out, &LONG))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut first = spawn_platoon(&run_args("tests/data/small.toml", &out, &LONG));
     wait_for("two chunks", &mut first, || {
         chunk_files(&partial).len() >= 2
     });
@@ -443,12 +428,7 @@ fn ctrl_c_exits_130_keeps_chunks_and_resume_gives_the_same_bytes_and_its_own_rat
     run_ok("tests/data/small.toml", &whole, &LONG);
     let out = root.join("int");
     let partial = root.join(".int.partial");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(run_args("tests/data/small.toml", &out, &LONG))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_platoon(&run_args("tests/data/small.toml", &out, &LONG));
     // most of the runs done, so that a rate over all runs would be far off
     wait_for("30 chunks", &mut child, || {
         chunk_files(&partial).len() >= 30

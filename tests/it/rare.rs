@@ -13,15 +13,7 @@ fn json(path: &std::path::Path) -> serde_json::Value {
 fn a_rare_campaign_writes_an_estimate_its_rows_reproduce() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r");
-    let o = platoon(&[
-        "campaign",
-        "run",
-        "tests/data/rare.toml",
-        "--backend",
-        "cpu",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = platoon(&run_args("tests/data/rare.toml", &out, &[]));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -156,17 +148,7 @@ fn a_rare_campaign_is_neither_sharded_nor_resumed_yet() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("r");
-        let mut args = vec![
-            "campaign",
-            "run",
-            "tests/data/rare.toml",
-            "--backend",
-            "cpu",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend_from_slice(flags);
-        let o = platoon(&args);
+        let o = platoon(&run_args("tests/data/rare.toml", &out, flags));
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{flags:?}: {stderr}");
         assert!(stderr.contains(says), "{flags:?}: {stderr}");
@@ -181,20 +163,7 @@ fn a_rare_campaign_is_neither_sharded_nor_resumed_yet() {
 fn ctrl_c_stops_a_rare_campaign_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "campaign",
-            "run",
-            "campaigns/rare.toml",
-            "--backend",
-            "cpu",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_platoon(&run_args("campaigns/rare.toml", &out, &[]));
     std::thread::sleep(std::time::Duration::from_millis(2500));
     sigint(&child);
     let (code, stderr) = wait_exit(&mut child);
