@@ -233,11 +233,6 @@ pub fn run_campaign_into(
     })
 }
 
-/// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): not
-/// sharded nor resumable (refused), the adaptation and the final stage run
-/// in one process; `rare_runs.csv`, `summary.json`, `rare.svg`,
-/// `report.html` and the manifest written, then committed. `progress`
-/// hears the final stage's runs as chunks.
 /// [`check_campaign`] of a `[rare]` campaign: no shard, no resume, a new
 /// folder.
 fn check_rare(job: &CampaignJob) -> Result<()> {
@@ -254,17 +249,28 @@ fn check_rare(job: &CampaignJob) -> Result<()> {
             n.resume
         )));
     }
-    check_out_dir_named(job.out, n)?;
-    if job.out.exists() {
+    check_new_out(job.out, n)
+}
+
+/// An output folder's name checked, and refused where it exists: a run
+/// that cannot resume writes a new folder.
+fn check_new_out(out: &Path, n: Names) -> Result<()> {
+    check_out_dir_named(out, n)?;
+    if out.exists() {
         return Err(Error::usage(format!(
             "{}{}: the folder exists already",
             n.out,
-            job.out.display()
+            out.display()
         )));
     }
     Ok(())
 }
 
+/// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): not
+/// sharded nor resumable (refused), the adaptation and the final stage run
+/// in one process; `rare_runs.csv`, `summary.json`, `rare.svg`,
+/// `report.html` and the manifest written, then committed. `progress`
+/// hears the final stage's runs as chunks.
 fn run_rare_into(
     job: &CampaignJob,
     open_backend: impl FnOnce() -> Result<Box<dyn Backend>>,
@@ -307,6 +313,89 @@ fn run_rare_into(
         dir,
         result: Box::new(result),
     })
+}
+
+/// A worst-case search to run into a new folder (`campaign search`).
+#[derive(Clone, Copy)]
+pub struct SearchJob<'a> {
+    pub spec: &'a CampaignSpec,
+    /// The bytes the campaign was read from, stored as `campaign.toml`.
+    pub campaign_toml: &'a [u8],
+    pub settings: &'a crate::campaign::search::SearchSettings,
+    /// The output folder: must not exist.
+    pub out: &'a Path,
+    pub names: Names,
+}
+
+/// The checks of a search job that need no backend: the output folder's
+/// name, and that it does not exist.
+pub fn check_search(job: &SearchJob) -> Result<()> {
+    check_new_out(job.out, job.names)
+}
+
+/// Runs a worst-case search (`campaign::search`) into `job.out`: both
+/// methods on the budget, then `runs.csv` (the found runs' rows, which
+/// `campaign replay` compares), `search.csv`, `summary.json`,
+/// `search.svg`, `report.html` and the manifest, committed at the end (an
+/// interrupted or failed search leaves nothing). `progress` hears the runs
+/// done of both methods as chunks.
+pub fn run_search_into(
+    job: &SearchJob,
+    open_backend: impl FnOnce() -> Result<Box<dyn Backend>>,
+    cancel: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<crate::campaign::search::SearchResult> {
+    use crate::campaign::rows::{runs_record, RUNS_COLUMNS};
+    use crate::campaign::search::{run_search, search_record, SEARCH_COLUMNS, SEARCH_FILE};
+    check_search(job)?;
+    let backend = open_backend()?;
+    let out = OutputDir::create_named(job.out, job.names)?;
+    out.write("campaign.toml", job.campaign_toml)?;
+    progress.started(backend.as_ref(), out.staging());
+    let result = run_search(
+        job.spec,
+        job.settings,
+        backend.as_ref(),
+        cancel,
+        &mut |done, total| progress.chunk(done, total, 0),
+    )?;
+    let csv_of = |name: &str, header: &[&str], rows: Vec<Vec<String>>| -> Result<()> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let err = |e: csv::Error| Error::csv(format!("writing {name}"), e);
+        w.write_record(header).map_err(err)?;
+        for r in rows {
+            w.write_record(r).map_err(err)?;
+        }
+        let bytes = w
+            .into_inner()
+            .map_err(|e| Error::io(format!("writing {name}"), e.into_error()))?;
+        out.write(name, &bytes)
+    };
+    let found = || {
+        result.methods.iter().flat_map(|m| {
+            m.top
+                .iter()
+                .enumerate()
+                .map(move |(i, f)| (m.method, i + 1, f))
+        })
+    };
+    csv_of(
+        "runs.csv",
+        &RUNS_COLUMNS,
+        found()
+            .map(|(_, _, f)| runs_record(&f.row).to_vec())
+            .collect(),
+    )?;
+    csv_of(
+        SEARCH_FILE,
+        &SEARCH_COLUMNS,
+        found()
+            .map(|(m, rank, f)| search_record(m, rank, f).to_vec())
+            .collect(),
+    )?;
+    crate::report::search::write_search_reports(job.spec, &result, &out)?;
+    out.commit()?;
+    Ok(result)
 }
 
 /// Shards merged into one result.

@@ -71,6 +71,14 @@ pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
                 dir.display()
             )));
         }
+        if let Some(event) = v.get("search").and_then(|e| e.as_str()) {
+            return Err(bad(format!(
+                "{}: holds a worst-case search's result (toward {event}): its runs are the \
+                 search's own draws, not a campaign's slice, so a merge does not apply (each \
+                 found run replays with campaign replay)",
+                dir.display()
+            )));
+        }
         for name in MERGED_INPUTS {
             if !files.contains_key(name) {
                 return Err(bad(format!(

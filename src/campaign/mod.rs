@@ -17,6 +17,7 @@ pub mod roc;
 pub mod rows;
 pub mod runner;
 pub mod sampling;
+pub mod search;
 pub mod spec;
 pub mod stats;
 pub mod summary;

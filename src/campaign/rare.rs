@@ -373,7 +373,7 @@ pub struct Stage {
 }
 
 /// The `q` quantile (lower, type 1) of `xs`, NaN treated as below all.
-fn lower_quantile(xs: &[f64], q: f64) -> f64 {
+pub(crate) fn lower_quantile(xs: &[f64], q: f64) -> f64 {
     let mut v: Vec<f64> = xs
         .iter()
         .map(|&x| if x.is_nan() { f64::NEG_INFINITY } else { x })
@@ -672,6 +672,44 @@ fn lower(a: f64, b: f64) -> f64 {
     }
 }
 
+/// Simulates the scenarios `drawn` as the runs `ids` of `spec` (each run's
+/// plant drawn as run `id`'s, its faults those drawn) on `backend`: per
+/// run, one row per policy of the campaign, against the run's own
+/// fault-free twin.
+pub(crate) fn simulate_drawn(
+    spec: &CampaignSpec,
+    backend: &dyn Backend,
+    drawn: &[Drawn],
+    ids: &[u64],
+) -> crate::Result<Vec<Vec<RunMetrics>>> {
+    let cfg = batch_config(spec);
+    let geometry = spec.params.geometry();
+    let draws: Vec<RunDraw> = drawn
+        .iter()
+        .zip(ids)
+        .map(|(d, &id)| RunDraw {
+            run: id,
+            plant: draw_plant(spec, id),
+            faults: d.faults.clone(),
+        })
+        .collect();
+    let lanes = Lane::of_runs(&draws, &spec.policies);
+    let metrics = backend.run_lanes(&cfg, &lanes)?;
+    let per_run = spec.policies.len() + 1;
+    Ok(draws
+        .iter()
+        .enumerate()
+        .map(|(k, d)| {
+            let lane = &metrics[k * per_run..(k + 1) * per_run];
+            spec.policies
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| run_metrics(d, p, &lane[i + 1], &lane[0], &spec.criteria, &geometry))
+                .collect()
+        })
+        .collect())
+}
+
 /// Runs a `[rare]` campaign on `backend`: the cross-entropy adaptation
 /// toward the event of its `policy` (or of any of its policies), then the final stage in chunks
 /// of `stage_runs` until every policy's relative error is at most the
@@ -692,41 +730,13 @@ pub fn run_rare(
             "a rare-failure campaign needs [rare] and [faults]".to_string(),
         ));
     };
-    let cfg = batch_config(spec);
     let geometry = spec.params.geometry();
     let interrupted = || {
         crate::Error::Interrupted(
             "interrupted: a [rare] campaign is not resumable; nothing was kept".to_string(),
         )
     };
-    let simulate = |drawn: &[Drawn], ids: &[u64]| -> crate::Result<Vec<Vec<RunMetrics>>> {
-        let draws: Vec<RunDraw> = drawn
-            .iter()
-            .zip(ids)
-            .map(|(d, &id)| RunDraw {
-                run: id,
-                plant: draw_plant(spec, id),
-                faults: d.faults.clone(),
-            })
-            .collect();
-        let lanes = Lane::of_runs(&draws, &spec.policies);
-        let metrics = backend.run_lanes(&cfg, &lanes)?;
-        let per_run = spec.policies.len() + 1;
-        Ok(draws
-            .iter()
-            .enumerate()
-            .map(|(k, d)| {
-                let lane = &metrics[k * per_run..(k + 1) * per_run];
-                spec.policies
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &p)| {
-                        run_metrics(d, p, &lane[i + 1], &lane[0], &spec.criteria, &geometry)
-                    })
-                    .collect()
-            })
-            .collect())
-    };
+    let simulate = |drawn: &[Drawn], ids: &[u64]| simulate_drawn(spec, backend, drawn, ids);
     let mut simulations = 0u64;
     let (proposal, stages) = adapt(
         m,

@@ -12,15 +12,20 @@
 
 use super::merge::{shard_info, ShardInfo};
 use super::metrics::{run_metrics, RunMetrics};
+use super::rows::Format;
 use super::rows::{runs_record, stored_point_row, RUNS_COLUMNS, RUNS_WIDTH};
 use super::runner::batch_config;
-use super::sampling::draw_run;
+use super::sampling::{draw_plant, draw_run};
+use super::search::{faults_of_words, parse_words, SEARCH_COLUMNS, SEARCH_FILE};
 use super::spec::CampaignSpec;
-use crate::engine::{cpu, simd::FlushDenormals, Lane};
+use crate::engine::{cpu, simd::FlushDenormals, Lane, RunDraw};
+use crate::faults::Fault;
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::sim::scenario::{record, MAX_TIMESERIES_BYTES};
 use crate::sim::{ScenarioName, ScenarioResult, ScenarioSpec};
+use crate::store::manifest::{self, MANIFEST};
 use crate::{Error, Names, Result};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// A checked replay request: the campaign as it ran, the run and the policy.
@@ -34,6 +39,10 @@ pub struct ReplayPlan {
     pub policy: Policy,
     /// The sweep point (`None`: a plain campaign).
     pub point: Option<usize>,
+    /// The run's faults where the folder is a worst-case search's
+    /// (`campaign search`): rebuilt from the words `search.csv` stored for
+    /// it; `None`: the campaign's own draw of the run.
+    pub faults: Option<Vec<Fault>>,
 }
 
 /// A replayed run.
@@ -69,6 +78,88 @@ pub fn replay_command(dir: &Path, run: u64, policy: Policy, point: Option<usize>
     )
 }
 
+/// Whether `dir`'s manifest says it holds a worst-case search's result
+/// (read, not verified: [`search_info`] verifies it).
+fn is_search_output(dir: &Path) -> bool {
+    std::fs::read(dir.join(MANIFEST))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v.get("search").is_some())
+}
+
+/// A search folder's identity (its manifest verified, listing every file
+/// the replay reads) as the [`ShardInfo`] of its found runs alone, and each
+/// found run's words from `search.csv`.
+fn search_info(dir: &Path) -> Result<(ShardInfo, BTreeMap<u64, Vec<u32>>)> {
+    let bad = |m: String| Error::usage(format!("{}: {m}", dir.display()));
+    let manifest = manifest::verify(dir, |_, files| {
+        for name in ["campaign.toml", "summary.json", "runs.csv", SEARCH_FILE] {
+            if !files.contains_key(name) {
+                return Err(bad(format!("{MANIFEST} does not list {name}")));
+            }
+        }
+        Ok(())
+    })?;
+    let p = dir.join(SEARCH_FILE);
+    let mut rdr = csv::Reader::from_path(&p).map_err(|e| bad(format!("{SEARCH_FILE}: {e}")))?;
+    let header: Vec<String> = rdr
+        .headers()
+        .map_err(|e| bad(format!("{SEARCH_FILE}: {e}")))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if header != SEARCH_COLUMNS {
+        return Err(bad(format!("{SEARCH_FILE}: unexpected columns {header:?}")));
+    }
+    let (run_col, words_col) = (3, SEARCH_COLUMNS.len() - 1);
+    let mut words = BTreeMap::new();
+    for (i, r) in rdr.records().enumerate() {
+        let at = |m: String| Error::Input {
+            path: p.clone(),
+            line: i + 2,
+            column: 1,
+            message: m,
+        };
+        let r = r.map_err(|e| at(e.to_string()))?;
+        let run: u64 = r[run_col]
+            .parse()
+            .map_err(|_| at(format!("run {:?} is not a run index", &r[run_col])))?;
+        words.insert(run, parse_words(&r[words_col]).map_err(at)?);
+    }
+    let seed = manifest["seed"]
+        .as_u64()
+        .ok_or_else(|| bad(format!("{MANIFEST} has no valid 'seed'")))?;
+    let sha256 = manifest["campaign_sha256"]
+        .as_str()
+        .ok_or_else(|| bad(format!("{MANIFEST} has no valid 'campaign_sha256'")))?
+        .to_string();
+    let summary: serde_json::Value = std::fs::read(dir.join("summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_default();
+    let info = ShardInfo {
+        dir: dir.to_path_buf(),
+        sha256,
+        seed,
+        // a search is no slice of the campaign's runs: its found runs only
+        campaign_runs: 0,
+        k: 1,
+        n: 1,
+        range: (0, 0),
+        backend: summary["backend"]["kind"]
+            .as_str()
+            .unwrap_or("")
+            .to_string(),
+        adapter: summary["backend"]["adapter"]
+            .as_str()
+            .unwrap_or("")
+            .to_string(),
+        seconds: summary["search"]["seconds"].as_f64().unwrap_or(0.0),
+        format: Format::Csv,
+    };
+    Ok((info, words))
+}
+
 /// Checks `dir` (a complete campaign output: its manifest verified), the
 /// run (one of the folder's runs) and the policy (one the campaign ran;
 /// default: its first) and the point (required of a sweep, refused
@@ -87,7 +178,12 @@ pub fn plan(
             dir.display()
         )));
     }
-    let info = shard_info(dir)?;
+    let (info, found) = if is_search_output(dir) {
+        let (info, words) = search_info(dir)?;
+        (info, Some(words))
+    } else {
+        (shard_info(dir)?, None)
+    };
     let toml_path = dir.join("campaign.toml");
     let text = std::fs::read_to_string(&toml_path)
         .map_err(|e| Error::usage(format!("{}: {e}", toml_path.display())))?;
@@ -100,7 +196,9 @@ pub fn plan(
         )));
     }
     // the run count and seed the campaign ran with (flags may have overridden the file's)
-    spec.runs = info.campaign_runs;
+    if found.is_none() {
+        spec.runs = info.campaign_runs;
+    }
     spec.seed = info.seed;
     let point = match (point, spec.point_count()) {
         (None, 1) if spec.sweep.is_none() => None,
@@ -162,8 +260,24 @@ pub fn plan(
             }
         },
     };
+    let faults = match &found {
+        None => None,
+        Some(words) => {
+            let Some(w) = words.get(&run) else {
+                return Err(Error::usage(format!(
+                    "{}: not one of the runs the search in {} found ({} lists them)",
+                    names.arg("run", run),
+                    dir.display(),
+                    SEARCH_FILE
+                )));
+            };
+            Some(faults_of_words(&spec, w).map_err(|m| {
+                Error::usage(format!("{}: {SEARCH_FILE}, run {run}: {m}", dir.display()))
+            })?)
+        }
+    };
     let (lo, hi) = info.range;
-    if !(lo..hi).contains(&run) {
+    if faults.is_none() && !(lo..hi).contains(&run) {
         return Err(Error::usage(format!(
             "{}: {} holds runs {lo} to {} of the campaign's {} (a shard holds its slice; replay from the shard or the merged output)",
             names.arg("run", run),
@@ -179,6 +293,7 @@ pub fn plan(
         run,
         policy,
         point,
+        faults,
     };
     let bytes = plan.scenario_spec().timeseries_bytes();
     if bytes > MAX_TIMESERIES_BYTES as f64 {
@@ -208,8 +323,21 @@ impl ReplayPlan {
 
     /// The recorded run: the lane's `RunSpec`, the campaign's mission
     /// criteria, one output row per diagnosis sample.
+    /// The run's draws: the campaign's, or a search's found faults on the
+    /// run's own plant.
+    fn draw(&self) -> RunDraw {
+        match &self.faults {
+            None => draw_run(&self.spec, self.run),
+            Some(f) => RunDraw {
+                run: self.run,
+                plant: draw_plant(&self.spec, self.run),
+                faults: f.clone(),
+            },
+        }
+    }
+
     fn scenario_spec(&self) -> ScenarioSpec {
-        let draw = draw_run(&self.spec, self.run);
+        let draw = self.draw();
         let cfg = batch_config(&self.spec);
         let run = cfg.lane_run_spec(&Lane::new(&draw, Some(self.policy)));
         ScenarioSpec {
@@ -260,7 +388,7 @@ pub fn replay_json(plan: &ReplayPlan, r: &Replayed) -> serde_json::Value {
 
 pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     let spec = &plan.spec;
-    let draw = draw_run(spec, plan.run);
+    let draw = plan.draw();
     let cfg = batch_config(spec);
     let reference = cpu::run_lane(&cfg, &Lane::new(&draw, None));
     let scenario = plan.scenario_spec();

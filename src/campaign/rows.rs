@@ -221,10 +221,10 @@ pub const RARE_RUNS_COLUMNS: [&str; 9] = [
     "faults",
 ];
 
-/// A `rare_runs.csv` record: the row, and its run's faults as
-/// `vehicle.wheel:component:magnitude:onset_s` (1-based), joined by `;`.
-pub fn rare_record(r: &RareRow, faults: &[Fault]) -> [String; 9] {
-    let faults = faults
+/// A run's faults in one cell: `vehicle.wheel:component:magnitude:onset_s`
+/// (1-based), joined by `;`.
+pub fn faults_cell(faults: &[Fault]) -> String {
+    faults
         .iter()
         .map(|f| {
             format!(
@@ -237,7 +237,13 @@ pub fn rare_record(r: &RareRow, faults: &[Fault]) -> [String; 9] {
             )
         })
         .collect::<Vec<_>>()
-        .join(";");
+        .join(";")
+}
+
+/// A `rare_runs.csv` record: the row, and its run's faults
+/// ([`faults_cell`]).
+pub fn rare_record(r: &RareRow, faults: &[Fault]) -> [String; 9] {
+    let faults = faults_cell(faults);
     [
         r.run.to_string(),
         r.policy.name().to_string(),

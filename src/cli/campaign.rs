@@ -33,6 +33,44 @@ pub enum CampaignCommand {
     /// an [fdi] TOML snippet (figures as # comments) or, with --json, a
     /// JSON object; writes no file.
     Calibrate(CalibrateArgs),
+    /// Searches the campaign's fault draws for its most severe runs toward
+    /// an event (the cross-entropy method as an optimiser), beside random
+    /// search on the same budget; writes the found runs (replayable with
+    /// `campaign replay`), summary.json, search.svg and report.html.
+    Search(SearchArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SearchArgs {
+    /// The campaign file (as for `campaign run`; `-` reads stdin); it needs
+    /// [faults]. Its [rare] table, if any, gives the defaults of --event and
+    /// --policy and the cross-entropy settings.
+    file: PathBuf,
+    /// The event to drive toward: collision, lane_departure or failed
+    /// (default: the file's [rare] event, else failed).
+    #[arg(long)]
+    event: Option<String>,
+    /// The policy whose margin is minimised (default: the file's [rare]
+    /// policy, else the lowest over the campaign's policies).
+    #[arg(long)]
+    policy: Option<String>,
+    /// Runs per method, 1 to 10,000,000.
+    #[arg(long, default_value_t = 10_000, allow_hyphen_values = true, value_parser = super::positive_u64)]
+    budget: u64,
+    /// Most severe runs kept per method, 1 to 1000.
+    #[arg(long, default_value_t = 10, allow_hyphen_values = true, value_parser = super::positive_u64)]
+    top: u64,
+    /// Overrides the file's seed.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::non_negative_u64)]
+    seed: Option<u64>,
+    /// Output folder (default: a new folder under results/).
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    engine: EngineArgs,
+    /// Writes summary.json's content to stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -477,6 +515,7 @@ pub fn run(cmd: CampaignCommand) -> Result<(), Error> {
         CampaignCommand::Merge(a) => merge_cmd(a),
         CampaignCommand::Replay(a) => replay_cmd(a),
         CampaignCommand::Calibrate(a) => calibrate_cmd(a),
+        CampaignCommand::Search(a) => search_cmd(a),
     }
 }
 
@@ -1017,6 +1056,126 @@ impl jobs::Progress for RunProgress<'_> {
             p.running(done, total);
         }
     }
+}
+
+/// What a search tells its user while it runs.
+struct SearchProgress<'a> {
+    spec: &'a CampaignSpec,
+    settings: &'a platoon::campaign::search::SearchSettings,
+    bar: Option<Progress>,
+}
+
+impl jobs::Progress for SearchProgress<'_> {
+    fn started(&mut self, backend: &dyn Backend, staging: &Path) {
+        let (spec, s) = (self.spec, self.settings);
+        info!(
+            "campaign {}: worst-case search toward {} under {}, {} runs by cross-entropy then {} \
+             at random, stages of {}; backend {} ({})",
+            spec.name,
+            s.event.name(),
+            s.policy.map_or("every policy", |k| spec.policies[k].name()),
+            s.budget,
+            s.budget,
+            s.ce.stage_runs,
+            backend.kind(),
+            backend.adapter()
+        );
+        self.bar = Some(Progress::new(2 * s.budget, staging.join("chunks")));
+    }
+
+    fn chunk(&mut self, done: u64, total: u64, resumed: u64) {
+        if let Some(p) = self.bar.as_mut() {
+            p.update(done, total, resumed);
+        }
+    }
+}
+
+fn search_cmd(a: SearchArgs) -> Result<(), Error> {
+    use platoon::campaign::search::SearchSettings;
+    let (mut spec, _source, bytes) = load(&a.file)?;
+    if let Some(seed) = a.seed {
+        spec.seed = seed;
+    }
+    let settings = SearchSettings::of(
+        &spec,
+        a.event.as_deref(),
+        a.policy.as_deref(),
+        a.budget,
+        usize::try_from(a.top).unwrap_or(usize::MAX),
+        Names::CLI,
+    )?;
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| store::default_out_dir(&format!("{}-search", spec.name)));
+    let job = jobs::SearchJob {
+        spec: &spec,
+        campaign_toml: &bytes,
+        settings: &settings,
+        out: &dir,
+        names: Names::CLI,
+    };
+    jobs::check_search(&job)?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        let _ = ctrlc::set_handler(move || {
+            if c.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            info!("\ninterrupt: stopping after the current stage; nothing will be kept");
+        });
+    }
+    let mut progress = SearchProgress {
+        spec: &spec,
+        settings: &settings,
+        bar: None,
+    };
+    let r = jobs::run_search_into(&job, || open_backend(&a.engine), &cancel, &mut progress)?;
+    if let Some(p) = progress.bar.take() {
+        p.finish();
+    }
+    if a.json {
+        info!("campaign {}: results in {}", spec.name, dir.display());
+        return print_summary_json(&dir);
+    }
+    println!(
+        "campaign {}: worst-case search toward {} ({} runs per method, {:.1} s)",
+        spec.name,
+        settings.event.name(),
+        settings.budget,
+        r.seconds
+    );
+    println!(
+        "  {:<14} {:>12} {:>16} {:>14}",
+        "method", "failures", "first failure", "lowest score"
+    );
+    for m in &r.methods {
+        println!(
+            "  {:<14} {:>12} {:>16} {:>14}",
+            m.method.name(),
+            m.failures,
+            m.first_failure
+                .map_or("none".to_string(), |n| format!("after {n} runs")),
+            m.top
+                .first()
+                .map_or("-".to_string(), |f| format!("{:.4}", f.score))
+        );
+    }
+    for m in &r.methods {
+        if let Some(f) = m.top.first() {
+            println!(
+                "  most severe by {}: score {:.4} ({}, {}): {}",
+                m.method.name(),
+                f.score,
+                f.row.outcome.name(),
+                platoon::campaign::rows::faults_cell(&f.faults),
+                platoon::campaign::replay::replay_command(&dir, f.run, f.policy, None)
+            );
+        }
+    }
+    println!("results in {}", dir.display());
+    Ok(())
 }
 
 /// A `[rare]` campaign's estimates, one line per policy, its warnings on

@@ -9,6 +9,7 @@ pub mod plots;
 pub mod rare;
 pub mod roc;
 pub mod scenario;
+pub mod search;
 pub mod sweep;
 
 /// `text` for HTML element content and attribute values: `&`, `<`, `>`,

@@ -78,6 +78,20 @@ pub fn platoon_in(cwd: &Path, args: &[&str], env: &[(&str, &str)], stdin: Option
     child.wait_with_output().expect("the binary runs")
 }
 
+/// A CSV file's records: header names to fields, in file order.
+pub fn csv_records(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
 /// Every file and folder under `dir`, by path relative to it, with its
 /// bytes (folders as `/`): two trees are equal when nothing was written.
 pub fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

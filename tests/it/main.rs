@@ -35,6 +35,7 @@ mod replay;
 mod report_browser;
 mod roc;
 mod scenarios;
+mod search;
 mod self_contained;
 mod shell_conventions;
 mod shipped_campaigns;

@@ -2,7 +2,7 @@
 //! `runs.csv` row field for field (every outcome class; whole, sharded,
 //! merged and resumed outputs), and bad requests exit 2 and write nothing.
 
-use crate::common::{kill_after_chunks, platoon, tree};
+use crate::common::{csv_records, kill_after_chunks, platoon, tree};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -33,16 +33,7 @@ fn campaign(file: &str, out: &Path, extra: &[&str]) {
 
 /// runs.csv as records: header names to fields, in file order.
 fn rows(dir: &Path) -> Vec<BTreeMap<String, String>> {
-    let mut r = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
-    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    r.records()
-        .map(|rec| {
-            h.iter()
-                .cloned()
-                .zip(rec.unwrap().iter().map(String::from))
-                .collect()
-        })
-        .collect()
+    csv_records(&dir.join("runs.csv"))
 }
 
 /// The outcome class of a row: success (nominal, degraded), failure by
