@@ -79,15 +79,22 @@ impl Footprint {
 /// computes the same operations in the same order.
 #[inline(always)]
 pub fn separation_of<T: Arith>(dx: T, dy: T, sa: (T, T), sb: (T, T), hl: T, hw: T) -> T {
-    let axes = |(s, c): (T, T)| [(c, s), (-s, c)];
-    let extent = |(s, c): (T, T), (ax, ay): (T, T)| {
+    /// A footprint's two edge normals from its heading's `(sin, cos)`.
+    #[inline(always)]
+    fn axes<T: Arith>((s, c): (T, T)) -> [(T, T); 2] {
+        [(c, s), (-s, c)]
+    }
+    /// A footprint's half extent along the unit axis `(ax, ay)`.
+    #[inline(always)]
+    fn extent<T: Arith>((s, c): (T, T), (ax, ay): (T, T), hl: T, hw: T) -> T {
         hl * (c * ax + s * ay).abs() + hw * (-s * ax + c * ay).abs()
-    };
+    }
     // below every gap (the WGSL kernel's F32_LOWEST: it has no infinity)
     let mut sep = T::c(f64::from(f32::MIN));
     let ([a0, a1], [b0, b1]) = (axes(sa), axes(sb));
     for axis in [a0, a1, b0, b1] {
-        let gap = (dx * axis.0 + dy * axis.1).abs() - (extent(sa, axis) + extent(sb, axis));
+        let gap = (dx * axis.0 + dy * axis.1).abs()
+            - (extent(sa, axis, hl, hw) + extent(sb, axis, hl, hw));
         sep = sep.max_with(gap);
     }
     sep
