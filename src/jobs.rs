@@ -233,20 +233,14 @@ pub fn run_campaign_into(
     })
 }
 
-/// [`check_campaign`] of a `[rare]` campaign: no shard, no resume, a new
-/// folder.
+/// [`check_campaign`] of a `[rare]` campaign: no shard, and a new folder
+/// (with `resume`, its staging folder may hold an interrupted run's).
 fn check_rare(job: &CampaignJob) -> Result<()> {
     let n = job.names;
     if let Some((k, m)) = job.shard {
         return Err(Error::usage(format!(
             "{}: a [rare] campaign is not sharded yet (its stages adapt on the runs before)",
             n.arg("shard", format!("{k}/{m}"))
-        )));
-    }
-    if job.resume {
-        return Err(Error::usage(format!(
-            "{}: a [rare] campaign is not resumable yet",
-            n.resume
         )));
     }
     check_new_out(job.out, n)
@@ -266,10 +260,129 @@ fn check_new_out(out: &Path, n: Names) -> Result<()> {
     Ok(())
 }
 
+/// Where a `[rare]` run keeps its adaptation (`rare_adapted.json`, exact
+/// bit patterns) and its final stage's chunks (`chunks/START.rare_runs.csv`,
+/// records without a header), durably, in the output's staging folder.
+struct StagedRare<'a> {
+    out: &'a OutputDir,
+    spec: &'a CampaignSpec,
+    resume: bool,
+    /// How the front end spells the resume switch.
+    resume_name: &'static str,
+}
+
+const RARE_ADAPTED: &str = "rare_adapted.json";
+
+fn rare_chunk_name(start: u64) -> String {
+    format!("chunks/{start:012}.rare_runs.csv")
+}
+
+impl crate::campaign::rare::RareStore for StagedRare<'_> {
+    fn adapted(
+        &mut self,
+        m: &crate::campaign::spec::FaultModel,
+    ) -> Result<
+        Option<(
+            crate::campaign::rare::Proposal,
+            Vec<crate::campaign::rare::Stage>,
+        )>,
+    > {
+        use crate::campaign::rare::{Proposal, Stage};
+        let p = self.out.path(RARE_ADAPTED);
+        if !self.resume || !p.exists() {
+            return Ok(None);
+        }
+        let bad = || {
+            Error::usage(format!(
+                "{}: not an adaptation of this campaign",
+                p.display()
+            ))
+        };
+        let v: serde_json::Value = std::fs::read(&p)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .ok_or_else(bad)?;
+        let u64s = |x: &serde_json::Value| -> Option<Vec<u64>> {
+            x.as_array()?.iter().map(|b| b.as_u64()).collect()
+        };
+        let q = u64s(&v["proposal_bits"])
+            .and_then(|b| Proposal::from_bits(m, &b))
+            .ok_or_else(bad)?;
+        let stages = v["stages"]
+            .as_array()
+            .and_then(|a| {
+                a.iter()
+                    .map(|s| {
+                        Some(Stage {
+                            level: f64::from_bits(s["level_bits"].as_u64()?),
+                            runs: s["runs"].as_u64()?,
+                            hits: s["hits"].as_u64()?,
+                        })
+                    })
+                    .collect::<Option<Vec<_>>>()
+            })
+            .ok_or_else(bad)?;
+        Ok(Some((q, stages)))
+    }
+
+    fn keep_adapted(
+        &mut self,
+        q: &crate::campaign::rare::Proposal,
+        stages: &[crate::campaign::rare::Stage],
+    ) -> Result<()> {
+        let v = serde_json::json!({
+            "proposal_bits": q.to_bits(),
+            "stages": stages.iter().map(|s| serde_json::json!({
+                "level_bits": s.level.to_bits(), "runs": s.runs, "hits": s.hits,
+            })).collect::<Vec<_>>(),
+        });
+        self.out
+            .write_durable(RARE_ADAPTED, v.to_string().as_bytes())
+    }
+
+    fn chunk(&mut self, start: u64, n: u64) -> Result<Option<Vec<crate::campaign::rows::RareRow>>> {
+        let p = self.out.path(&rare_chunk_name(start));
+        if !self.resume || !p.exists() {
+            return Ok(None);
+        }
+        crate::campaign::rows::parse_rare_chunk(&p, start, n, &self.spec.policies).map(Some)
+    }
+
+    fn keep_chunk(
+        &mut self,
+        start: u64,
+        rows: &[(crate::campaign::rows::RareRow, &[crate::faults::Fault])],
+    ) -> Result<()> {
+        let name = rare_chunk_name(start);
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(Vec::new());
+        let err = |e: csv::Error| Error::csv(format!("writing {name}"), e);
+        for (r, f) in rows {
+            w.write_record(crate::campaign::rows::rare_record(r, f))
+                .map_err(err)?;
+        }
+        let bytes = w
+            .into_inner()
+            .map_err(|e| Error::io(format!("writing {name}"), e.into_error()))?;
+        self.out.write_durable(&name, &bytes)
+    }
+
+    fn interrupted(&self) -> String {
+        format!(
+            "interrupted: the completed adaptation and chunks are kept in {}; run again with {} to continue",
+            self.out.staging().display(),
+            self.resume_name
+        )
+    }
+}
+
 /// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): not
-/// sharded nor resumable (refused), the adaptation and the final stage run
-/// in one process; `rare_runs.csv`, `summary.json`, `rare.svg`,
-/// `report.html` and the manifest written, then committed. `progress`
+/// sharded (refused); the adaptation and each chunk of the final stage kept
+/// durably in the staging folder, so that `resume` continues an
+/// interrupted run with the rows and estimate an uninterrupted one gives;
+/// at the end `rare_runs.csv` (the chunks in order), `summary.json`,
+/// `rare.svg`, `report.html` and the manifest, then the commit. `progress`
 /// hears the final stage's runs as chunks.
 fn run_rare_into(
     job: &CampaignJob,
@@ -277,36 +390,76 @@ fn run_rare_into(
     cancel: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> Result<CampaignDone> {
+    use crate::campaign::rows::{RARE_RUNS_COLUMNS, RARE_RUNS_FILE};
     let (n, spec) = (job.names, job.spec);
     check_rare(job)?;
     let backend = open_backend()?;
-    // not resumable: an interrupted or failed run removes its staging folder
-    let out = OutputDir::create_named(job.out, n)?;
+    let out = OutputDir::resumable_named(job.out, job.resume, n)?;
+    if job.resume {
+        check_resumable(spec, &out)?;
+    }
+    // what the kept chunks depend on: a resumed run must be this one
+    let state = serde_json::json!({
+        "campaign_sha256": spec.sha256,
+        "seed": spec.seed,
+        "policies": spec.policies.iter().map(|p| crate::reconfig::ReconfigurationPolicy::name(p)).collect::<Vec<_>>(),
+        "rare": true,
+    });
+    let state_path = out.path("progress.json");
+    if job.resume && state_path.exists() {
+        let old: serde_json::Value = std::fs::read(&state_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default();
+        if old != state {
+            return Err(Error::usage(format!(
+                "cannot resume from {}: it was started with another campaign, seed or policy list ({old} vs {state})",
+                out.staging().display()
+            )));
+        }
+    } else {
+        if out.path("chunks").exists() {
+            out.remove_dir("chunks", "clearing chunks")?;
+        }
+        out.write_durable("progress.json", state.to_string().as_bytes())?;
+    }
+    if !out.path("chunks").exists() {
+        out.make_dir("chunks", "chunks")?;
+    }
     out.write("campaign.toml", job.campaign_toml)?;
     progress.started(backend.as_ref(), out.staging());
-    let path = out.path(crate::campaign::rows::RARE_RUNS_FILE);
-    let file = out.create_file(crate::campaign::rows::RARE_RUNS_FILE)?;
-    let mut csv = csv::Writer::from_writer(std::io::BufWriter::new(file));
-    let csv_err = |e: csv::Error| Error::csv(format!("writing {}", path.display()), e);
-    csv.write_record(crate::campaign::rows::RARE_RUNS_COLUMNS)
-        .map_err(csv_err)?;
+    let mut store = StagedRare {
+        out: &out,
+        spec,
+        resume: job.resume,
+        resume_name: n.resume,
+    };
     let result = crate::campaign::rare::run_rare(
         spec,
         backend.as_ref(),
         cancel,
-        &mut |done, total| progress.chunk(done, total, 0),
-        &mut |row, faults| {
-            csv.write_record(crate::campaign::rows::rare_record(row, faults))
-                .map_err(csv_err)
-        },
+        &mut |done, total, resumed| progress.chunk(done, total, resumed),
+        &mut store,
     )?;
-    let file = csv
+    // rare_runs.csv: the header, then the final stage's chunks in order
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(RARE_RUNS_COLUMNS)
+        .map_err(|e| Error::csv(format!("writing {RARE_RUNS_FILE}"), e))?;
+    let mut bytes = w
         .into_inner()
-        .map_err(|e| Error::io(format!("writing {}", path.display()), e.into_error()))?
-        .into_inner()
-        .map_err(|e| Error::io(format!("writing {}", path.display()), e.into_error()))?;
-    file.sync_all()
-        .map_err(|e| Error::io(format!("writing {}", path.display()), e))?;
+        .map_err(|e| Error::io(format!("writing {RARE_RUNS_FILE}"), e.into_error()))?;
+    let mut start = 0;
+    while start < result.final_runs {
+        let p = out.path(&rare_chunk_name(start));
+        bytes.extend(
+            std::fs::read(&p).map_err(|e| Error::io(format!("reading {}", p.display()), e))?,
+        );
+        start += spec.rare.as_ref().map_or(1, |r| r.chunk_runs());
+    }
+    out.write_durable(RARE_RUNS_FILE, &bytes)?;
+    out.remove_dir("chunks", "removing chunks")?;
+    out.remove_file("progress.json", "removing progress.json")?;
+    out.remove_file(RARE_ADAPTED, "removing the kept adaptation")?;
     crate::report::rare::write_rare_reports(spec, &result, &out)?;
     let dir = out.commit()?;
     Ok(CampaignDone::Rare {

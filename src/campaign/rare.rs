@@ -248,6 +248,40 @@ impl Proposal {
         }
     }
 
+    /// Its adapted numbers as exact bit patterns: the three categorical
+    /// distributions' probabilities, then the nine magnitude tilts and the
+    /// onset tilt (what a resumed run reads back, [`Proposal::from_bits`]).
+    pub fn to_bits(&self) -> Vec<u64> {
+        let cats = [&self.count, &self.vehicle, &self.component];
+        cats.iter()
+            .flat_map(|c| c.probs.iter().copied())
+            .chain(self.magnitude.iter().map(|t| t.theta))
+            .chain([self.onset.theta])
+            .map(f64::to_bits)
+            .collect()
+    }
+
+    /// The proposal of `m` whose numbers are `bits` ([`Proposal::to_bits`]);
+    /// `None` where their count does not fit `m`.
+    pub fn from_bits(m: &FaultModel, bits: &[u64]) -> Option<Proposal> {
+        let mut q = Proposal::nominal(m);
+        let want = q.count.probs.len() + q.vehicle.probs.len() + q.component.probs.len() + 10;
+        if bits.len() != want {
+            return None;
+        }
+        let mut it = bits.iter().map(|&b| f64::from_bits(b));
+        for c in [&mut q.count, &mut q.vehicle, &mut q.component] {
+            for p in c.probs.iter_mut() {
+                *p = it.next()?;
+            }
+        }
+        for t in q.magnitude.iter_mut() {
+            t.theta = it.next()?;
+        }
+        q.onset.theta = it.next()?;
+        Some(q)
+    }
+
     fn dist(&self, slot: Slot) -> Dist<'_> {
         match slot {
             Slot::Count => Dist::Categorical(&self.count),
@@ -672,6 +706,49 @@ fn lower(a: f64, b: f64) -> f64 {
     }
 }
 
+/// Where a `[rare]` campaign keeps what an interrupted process leaves to
+/// the next (`jobs` keeps it in the output's staging folder): the
+/// adaptation once it is complete, and each complete chunk of the final
+/// stage. A resumed run reads them back instead of computing them, so it
+/// gives the rows and the estimate of an uninterrupted one.
+pub trait RareStore {
+    /// The adaptation an earlier process completed (its proposal of `m`
+    /// and its stages), if it kept one.
+    fn adapted(&mut self, m: &FaultModel) -> crate::Result<Option<(Proposal, Vec<Stage>)>>;
+    /// Keeps the completed adaptation.
+    fn keep_adapted(&mut self, q: &Proposal, stages: &[Stage]) -> crate::Result<()>;
+    /// The rows of the final stage's chunk of runs `start..start + n` (run
+    /// by run, one per policy in the campaign's order) that an earlier
+    /// process completed, if it kept them.
+    fn chunk(&mut self, start: u64, n: u64) -> crate::Result<Option<Vec<RareRow>>>;
+    /// Keeps a computed chunk's rows, each with its run's faults, before
+    /// the next chunk starts.
+    fn keep_chunk(&mut self, start: u64, rows: &[(RareRow, &[Fault])]) -> crate::Result<()>;
+    /// What an interruption's message says about what was kept.
+    fn interrupted(&self) -> String;
+}
+
+/// A [`RareStore`] that keeps nothing (a run in memory).
+pub struct NoStore;
+
+impl RareStore for NoStore {
+    fn adapted(&mut self, _: &FaultModel) -> crate::Result<Option<(Proposal, Vec<Stage>)>> {
+        Ok(None)
+    }
+    fn keep_adapted(&mut self, _: &Proposal, _: &[Stage]) -> crate::Result<()> {
+        Ok(())
+    }
+    fn chunk(&mut self, _: u64, _: u64) -> crate::Result<Option<Vec<RareRow>>> {
+        Ok(None)
+    }
+    fn keep_chunk(&mut self, _: u64, _: &[(RareRow, &[Fault])]) -> crate::Result<()> {
+        Ok(())
+    }
+    fn interrupted(&self) -> String {
+        "interrupted: nothing was kept".into()
+    }
+}
+
 /// Simulates the scenarios `drawn` as the runs `ids` of `spec` (each run's
 /// plant drawn as run `id`'s, its faults those drawn) on `backend`: per
 /// run, one row per policy of the campaign, against the run's own
@@ -711,18 +788,20 @@ pub(crate) fn simulate_drawn(
 }
 
 /// Runs a `[rare]` campaign on `backend`: the cross-entropy adaptation
-/// toward the event of its `policy` (or of any of its policies), then the final stage in chunks
-/// of `stage_runs` until every policy's relative error is at most the
-/// target (with at least [`MIN_HITS`] hits) or `max_runs` ran. `row` gets
-/// each final-stage row (with its run's faults), `progress` the final
-/// stage's runs done of `max_runs`; `cancel` stops it between chunks
+/// toward the event of its `policy` (or of any of its policies), then the
+/// final stage in chunks of `stage_runs` until every policy's relative
+/// error is at most the target (with at least [`MIN_HITS`] hits) or
+/// `max_runs` ran. `store` keeps the adaptation and each chunk's rows (with
+/// its runs' faults), and gives back what an earlier process kept;
+/// `progress` hears the final stage's runs done of `max_runs` and how many
+/// of them were read back; `cancel` stops it between stages and chunks
 /// ([`crate::Error::Interrupted`]).
 pub fn run_rare(
     spec: &CampaignSpec,
     backend: &dyn Backend,
     cancel: &AtomicBool,
-    progress: &mut dyn FnMut(u64, u64),
-    row: &mut dyn FnMut(&RareRow, &[Fault]) -> crate::Result<()>,
+    progress: &mut dyn FnMut(u64, u64, u64),
+    store: &mut dyn RareStore,
 ) -> crate::Result<RareResult> {
     let t0 = std::time::Instant::now();
     let (Some(rare), Some(m)) = (spec.rare.as_ref(), spec.faults.as_ref()) else {
@@ -731,83 +810,111 @@ pub fn run_rare(
         ));
     };
     let geometry = spec.params.geometry();
-    let interrupted = || {
-        crate::Error::Interrupted(
-            "interrupted: a [rare] campaign is not resumable; nothing was kept".to_string(),
-        )
-    };
+    let interrupted = |store: &dyn RareStore| crate::Error::Interrupted(store.interrupted());
     let simulate = |drawn: &[Drawn], ids: &[u64]| simulate_drawn(spec, backend, drawn, ids);
-    let mut simulations = 0u64;
-    let (proposal, stages) = adapt(
-        m,
-        &rare.ce,
-        |s, i| RunRng::new(spec.seed, stage_run_id(s, i), streams::IMPORTANCE),
-        |s, drawn| {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(interrupted());
+    let kept = store.adapted(m)?;
+    let (proposal, stages) = match kept {
+        Some(k) => k,
+        None => {
+            let mut stopped = false;
+            let adapted = adapt(
+                m,
+                &rare.ce,
+                |s, i| RunRng::new(spec.seed, stage_run_id(s, i), streams::IMPORTANCE),
+                |s, drawn| {
+                    if cancel.load(Ordering::Relaxed) {
+                        stopped = true;
+                        return Err(crate::Error::Interrupted(String::new()));
+                    }
+                    let ids: Vec<u64> = (0..drawn.len() as u64)
+                        .map(|i| stage_run_id(s, i))
+                        .collect();
+                    let rows = simulate(drawn, &ids)?;
+                    let of = |x: &RunMetrics| score(rare.event, x, &geometry, &spec.criteria);
+                    Ok(rows
+                        .iter()
+                        .map(|r| match rare.adapt_for {
+                            Some(k) => of(&r[k]),
+                            None => r.iter().map(of).fold(f64::INFINITY, lower),
+                        })
+                        .collect())
+                },
+            );
+            if stopped {
+                return Err(interrupted(store));
             }
-            let ids: Vec<u64> = (0..drawn.len() as u64)
-                .map(|i| stage_run_id(s, i))
-                .collect();
-            let rows = simulate(drawn, &ids)?;
-            simulations += drawn.len() as u64;
-            let of = |x: &RunMetrics| score(rare.event, x, &geometry, &spec.criteria);
-            Ok(rows
-                .iter()
-                .map(|r| match rare.adapt_for {
-                    Some(k) => of(&r[k]),
-                    None => r.iter().map(of).fold(f64::INFINITY, lower),
-                })
-                .collect())
-        },
-    )?;
+            let (q, stages) = adapted?;
+            store.keep_adapted(&q, &stages)?;
+            (q, stages)
+        }
+    };
+    let mut simulations: u64 = stages.iter().map(|s| s.runs).sum();
     let np = spec.policies.len();
     let mut sums = vec![Sums::default(); np];
     let mut diverged = vec![0u64; np];
     let mut pair_sums = vec![Sums::default(); np * np];
     let mut convergence = vec![Vec::new(); np];
-    let mut done = 0u64;
-    let chunk = rare.ce.stage_runs.min(rare.max_runs);
+    let (mut done, mut resumed) = (0u64, 0u64);
+    let chunk = rare.chunk_runs();
     loop {
         if cancel.load(Ordering::Relaxed) {
-            return Err(interrupted());
+            return Err(interrupted(store));
         }
         let n = chunk.min(rare.max_runs - done);
-        let ids: Vec<u64> = (done..done + n).collect();
-        let drawn: Vec<Drawn> = ids
-            .iter()
-            .map(|&i| {
-                draw(
-                    m,
-                    &proposal,
-                    rare.ce.lambda,
-                    &mut RunRng::new(spec.seed, i, streams::IMPORTANCE),
-                )
-            })
-            .collect();
-        let rows = simulate(&drawn, &ids)?;
+        let rows: Vec<RareRow> = match store.chunk(done, n)? {
+            Some(rows) => {
+                resumed += n;
+                rows
+            }
+            None => {
+                let ids: Vec<u64> = (done..done + n).collect();
+                let drawn: Vec<Drawn> = ids
+                    .iter()
+                    .map(|&i| {
+                        draw(
+                            m,
+                            &proposal,
+                            rare.ce.lambda,
+                            &mut RunRng::new(spec.seed, i, streams::IMPORTANCE),
+                        )
+                    })
+                    .collect();
+                let metrics = simulate(&drawn, &ids)?;
+                let mut kept = Vec::with_capacity(metrics.len() * np);
+                for ((d, &id), r) in drawn.iter().zip(&ids).zip(&metrics) {
+                    for x in r {
+                        let row = RareRow {
+                            run: id,
+                            policy: x.policy,
+                            hit: hit(rare.event, x),
+                            weight: d.weight,
+                            outcome: x.outcome,
+                            margins: x.margins,
+                        };
+                        kept.push((row, d.faults.as_slice()));
+                    }
+                }
+                store.keep_chunk(done, &kept)?;
+                kept.into_iter().map(|(r, _)| r).collect()
+            }
+        };
+        if rows.len() as u64 != n * np as u64 {
+            return Err(crate::Error::Other(format!(
+                "a [rare] chunk of {n} runs has {} rows, not {}",
+                rows.len(),
+                n * np as u64
+            )));
+        }
         simulations += n;
         done += n;
-        for ((d, &id), r) in drawn.iter().zip(&ids).zip(&rows) {
-            let hits: Vec<bool> = r.iter().map(|x| hit(rare.event, x)).collect();
+        // run by run, its rows in the campaign's policy order
+        for r in rows.chunks(np) {
             for (k, x) in r.iter().enumerate() {
-                sums[k].push(if hits[k] { d.weight } else { 0.0 }, hits[k]);
+                sums[k].push(if x.hit { x.weight } else { 0.0 }, x.hit);
                 diverged[k] += (x.outcome == Outcome::Diverged) as u64;
-                row(
-                    &RareRow {
-                        run: id,
-                        policy: x.policy,
-                        hit: hits[k],
-                        weight: d.weight,
-                        outcome: x.outcome,
-                        margins: x.margins,
-                    },
-                    &d.faults,
-                )?;
                 for j in k + 1..np {
-                    let y =
-                        (f64::from(u8::from(hits[k])) - f64::from(u8::from(hits[j]))) * d.weight;
-                    pair_sums[k * np + j].push(y, hits[k] != hits[j]);
+                    let y = (f64::from(u8::from(x.hit)) - f64::from(u8::from(r[j].hit))) * x.weight;
+                    pair_sums[k * np + j].push(y, x.hit != r[j].hit);
                 }
             }
         }
@@ -822,7 +929,7 @@ pub fn run_rare(
             });
             all_met &= e.hits >= MIN_HITS && e.relative_error <= rare.relative_error;
         }
-        progress(done, rare.max_runs);
+        progress(done, rare.max_runs, resumed);
         if all_met || done >= rare.max_runs {
             break;
         }
@@ -1046,6 +1153,36 @@ mod tests {
         .unwrap();
         assert_eq!(stages.last().unwrap().level, 0.0, "{stages:?}");
         assert_eq!(adaptation_warning(&stages), None);
+    }
+
+    /// A kept adaptation reads back to the same proposal, bit for bit: the
+    /// same words and weights for every draw.
+    #[test]
+    fn a_proposal_reads_back_from_its_bits() {
+        let m = model();
+        let (k, _) = known_event(&m, 1e-4 * 36.0);
+        let settings = CeSettings {
+            stage_runs: 200,
+            ..CeSettings::default()
+        };
+        let (q, _) = adapt(
+            &m,
+            &settings,
+            |s, i| RunRng::new(9, (u64::from(s) << 40) | i, 103),
+            |_, ds| Ok(ds.iter().map(|d| known_score(d, k)).collect()),
+        )
+        .unwrap();
+        assert_ne!(q, Proposal::nominal(&m), "the adaptation moved it");
+        let back = Proposal::from_bits(&m, &q.to_bits()).unwrap();
+        assert_eq!(back, q);
+        for i in 0..100 {
+            let a = draw(&m, &q, 0.1, &mut RunRng::new(4, i, 7));
+            let b = draw(&m, &back, 0.1, &mut RunRng::new(4, i, 7));
+            assert_eq!((a.words, a.weight.to_bits()), (b.words, b.weight.to_bits()));
+        }
+        let bits = q.to_bits();
+        assert!(Proposal::from_bits(&m, &bits[1..]).is_none());
+        assert!(Proposal::from_bits(&m, &[bits.clone(), vec![0]].concat()).is_none());
     }
 
     #[test]

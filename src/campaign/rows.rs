@@ -257,6 +257,92 @@ pub fn rare_record(r: &RareRow, faults: &[Fault]) -> [String; 9] {
     ]
 }
 
+/// The rows of a `[rare]` chunk file (`rare_runs.csv`'s records, no
+/// header) of the runs `start..start + n`, run by run in `policies`' order;
+/// anything else (a short or reordered chunk, a bad field) is an error at
+/// its line.
+pub fn parse_rare_chunk(
+    path: &Path,
+    start: u64,
+    n: u64,
+    policies: &[Policy],
+) -> Result<Vec<RareRow>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_path(path)
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let mut out = Vec::new();
+    for (i, r) in rdr.records().enumerate() {
+        let line = i + 1;
+        let err = |what: String| Error::Input {
+            path: path.to_path_buf(),
+            line,
+            column: 1,
+            message: what,
+        };
+        let r = r.map_err(|e| err(e.to_string()))?;
+        if r.len() != RARE_RUNS_COLUMNS.len() {
+            return Err(err(format!(
+                "{} fields, expected {}",
+                r.len(),
+                RARE_RUNS_COLUMNS.len()
+            )));
+        }
+        let f = |k: usize| -> Result<f64> {
+            match &r[k] {
+                "" => Ok(f64::NAN),
+                s => s
+                    .parse()
+                    .map_err(|_| err(format!("bad {}", RARE_RUNS_COLUMNS[k]))),
+            }
+        };
+        let (run, policy) = (
+            start + (i / policies.len()) as u64,
+            policies[i % policies.len()],
+        );
+        if r[0] != *run.to_string() || r[1] != *policy.name() {
+            return Err(err(format!(
+                "expected run {run} under {}: not this campaign's chunk",
+                policy.name()
+            )));
+        }
+        let outcome = [
+            Outcome::Nominal,
+            Outcome::Degraded,
+            Outcome::Failed,
+            Outcome::Diverged,
+        ]
+        .into_iter()
+        .find(|o| o.name() == &r[4])
+        .ok_or_else(|| err("bad outcome".into()))?;
+        out.push(RareRow {
+            run,
+            policy,
+            hit: match &r[2] {
+                "1" => true,
+                "0" => false,
+                _ => return Err(err("bad event".into())),
+            },
+            weight: f(3)?,
+            outcome,
+            margins: Margins {
+                collision_m: f(5)?,
+                lane_m: f(6)?,
+                progress: f(7)?,
+            },
+        });
+    }
+    if out.len() as u64 != n * policies.len() as u64 {
+        return Err(bad(format!(
+            "{}: {} rows, expected {}: incomplete",
+            path.display(),
+            out.len(),
+            n * policies.len() as u64
+        )));
+    }
+    Ok(out)
+}
+
 /// The `faults.csv` records of one run's draws.
 pub fn fault_records(d: &RunDraw) -> impl Iterator<Item = [String; 11]> + '_ {
     d.faults.iter().map(move |f| {

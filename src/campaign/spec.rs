@@ -108,6 +108,13 @@ pub struct RareSpec {
     pub ce: CeSettings,
 }
 
+impl RareSpec {
+    /// Runs per chunk of the final stage (its unit of durability).
+    pub fn chunk_runs(&self) -> u64 {
+        self.ce.stage_runs.min(self.max_runs)
+    }
+}
+
 /// How the cross-entropy method adapts a proposal.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CeSettings {

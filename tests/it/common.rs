@@ -238,6 +238,17 @@ pub fn adapter_or_skip<T, E: std::fmt::Display>(
 /// (`.OUT.partial/chunks`), then kills it with SIGKILL: an interrupted
 /// campaign for `--resume`. Returns the chunk files left.
 pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
+    kill_after_chunk_files(args, out, chunks, ".runs.csv")
+}
+
+/// [`kill_after_chunks`] counting the chunk files whose names end with
+/// `suffix`.
+pub fn kill_after_chunk_files<S: AsRef<std::ffi::OsStr>>(
+    args: &[S],
+    out: &Path,
+    chunks: usize,
+    suffix: &str,
+) -> usize {
     let mut child = command(args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -255,7 +266,7 @@ pub fn kill_after_chunks(args: &[&str], out: &Path, chunks: usize) -> usize {
                         .unwrap()
                         .file_name()
                         .to_string_lossy()
-                        .ends_with(".runs.csv")
+                        .ends_with(suffix)
                 })
                 .count()
             })

@@ -135,32 +135,108 @@ fn a_rare_campaign_writes_an_estimate_its_rows_reproduce() {
 }
 
 #[test]
-fn a_rare_campaign_is_neither_sharded_nor_resumed_yet() {
-    for (flags, says) in [
-        (
-            &["--shard", "1/2"][..],
-            "--shard 1/2: a [rare] campaign is not sharded yet",
-        ),
-        (
-            &["--resume"][..],
-            "--resume: a [rare] campaign is not resumable yet",
-        ),
-    ] {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("r");
-        let o = platoon(&run_args("tests/data/rare.toml", &out, flags));
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{flags:?}: {stderr}");
-        assert!(stderr.contains(says), "{flags:?}: {stderr}");
-        assert!(!out.exists(), "{flags:?}");
+fn a_rare_campaign_is_not_sharded_yet() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    let o = platoon(&run_args("tests/data/rare.toml", &out, &["--shard", "1/2"]));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--shard 1/2: a [rare] campaign is not sharded yet"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+/// summary.json's `rare` block without its seconds (the one field a
+/// resumed run may not share).
+fn rare_block(dir: &std::path::Path) -> serde_json::Value {
+    let mut r = json(&dir.join("summary.json"))["rare"].clone();
+    r.as_object_mut().unwrap().remove("seconds");
+    r
+}
+
+/// A `[rare]` campaign killed (SIGKILL) after some of its final chunks
+/// resumes from its kept adaptation and chunks to the rows and the estimate
+/// of an uninterrupted run; a resume with another seed is refused and
+/// leaves the kept chunks alone.
+#[test]
+fn a_killed_rare_campaign_resumes_to_the_rows_and_estimate_of_a_whole_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = "tests/data/rare_long.toml";
+    let whole = dir.path().join("whole");
+    let o = platoon(&run_args(file, &whole, &["-q"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("int");
+    let kept = kill_after_chunk_files(&run_args(file, &out, &[]), &out, 3, ".rare_runs.csv");
+    assert!(kept >= 3, "{kept}");
+    let staging = dir.path().join(".int.partial");
+    assert!(staging.join("rare_adapted.json").is_file());
+    assert!(!out.exists());
+    // the PID file of the killed process aside (the next process takes it over)
+    let kept_files = || {
+        let mut t = tree(&staging);
+        t.retain(|p, _| p.as_os_str() != ".lock");
+        t
+    };
+    let before = kept_files();
+    let o = platoon(&run_args(file, &out, &["--resume", "--seed", "5"]));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("cannot resume"), "{stderr}");
+    assert_eq!(
+        kept_files(),
+        before,
+        "a refused resume touched the kept run"
+    );
+    // the resume reads the kept chunks back: a copy with one row's event
+    // flipped resumes to another estimate
+    let copy = dir.path().join(".t.partial");
+    std::fs::create_dir_all(copy.join("chunks")).unwrap();
+    for (p, b) in &before {
+        if b != b"/" {
+            std::fs::write(copy.join(p), b).unwrap();
+        }
+    }
+    let first = copy.join("chunks/000000000000.rare_runs.csv");
+    let text = std::fs::read_to_string(&first).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let k = lines
+        .iter()
+        .position(|l| l.split(',').nth(2) == Some("0"))
+        .expect("a row without the event");
+    let mut f: Vec<String> = lines[k].split(',').map(String::from).collect();
+    f[2] = "1".into();
+    lines[k] = f.join(",");
+    std::fs::write(&first, lines.join("\n") + "\n").unwrap();
+    let tampered = dir.path().join("t");
+    let o = platoon(&run_args(file, &tampered, &["--resume", "-q"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ne!(
+        rare_block(&tampered)["policies"],
+        rare_block(&whole)["policies"],
+        "the resume did not read its kept chunk"
+    );
+    let o = platoon(&run_args(file, &out, &["--resume", "-q"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(out.join("rare_runs.csv")).unwrap(),
+        std::fs::read(whole.join("rare_runs.csv")).unwrap(),
+        "rare_runs.csv"
+    );
+    assert_eq!(rare_block(&out), rare_block(&whole));
+    assert!(!staging.exists());
+    // the staging files are gone from the result
+    for f in ["chunks", "progress.json", "rare_adapted.json"] {
+        assert!(!out.join(f).exists(), "{f}");
     }
 }
 
-/// Ctrl-C stops a `[rare]` campaign between chunks with exit code 130 and
-/// leaves nothing behind (it is not resumable).
+/// Ctrl-C stops a `[rare]` campaign between stages or chunks with exit
+/// code 130, keeping what it completed for `--resume`.
 #[cfg(unix)]
 #[test]
-fn ctrl_c_stops_a_rare_campaign_and_leaves_nothing() {
+fn ctrl_c_stops_a_rare_campaign_and_keeps_it_for_resume() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r");
     let mut child = spawn_platoon(&run_args("campaigns/rare.toml", &out, &[]));
@@ -169,9 +245,14 @@ fn ctrl_c_stops_a_rare_campaign_and_leaves_nothing() {
     let (code, stderr) = wait_exit(&mut child);
     assert_eq!(code, Some(130), "{stderr}");
     assert!(
-        stderr.contains("not resumable; nothing was kept"),
+        stderr.contains("interrupted") && stderr.contains("run again with --resume"),
         "{stderr}"
     );
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(!out.exists());
+    let staging = dir.path().join(".r.partial");
+    assert!(staging.join("progress.json").is_file());
+    assert!(
+        !staging.join(".lock").exists(),
+        "the PID file outlived the process"
+    );
 }

@@ -159,11 +159,14 @@ fn rare_toml_reaches_the_rare_failure_of_paper() {
     rare.max_runs = 1000;
     let backend = platoon::engine::cpu::CpuBackend::new(None).unwrap();
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let r =
-        platoon::campaign::rare::run_rare(&spec, &backend, &cancel, &mut |_, _| {}, &mut |_, _| {
-            Ok(())
-        })
-        .unwrap();
+    let r = platoon::campaign::rare::run_rare(
+        &spec,
+        &backend,
+        &cancel,
+        &mut |_, _, _| {},
+        &mut platoon::campaign::rare::NoStore,
+    )
+    .unwrap();
     eprintln!("{:?}", r.stages);
     assert_eq!(r.stages.last().unwrap().level, 0.0, "{:?}", r.stages);
     let paper = &r.policies[0];
