@@ -345,6 +345,21 @@ pub fn draw(m: &FaultModel, q: &Proposal, lambda: f64, rng: &mut RunRng) -> Draw
     }
 }
 
+/// [`draw`] for the runs `ids` of a campaign of seed `seed`, each from its
+/// own `IMPORTANCE` stream.
+pub fn draw_runs(m: &FaultModel, q: &Proposal, lambda: f64, seed: u64, ids: &[u64]) -> Vec<Drawn> {
+    ids.iter()
+        .map(|&id| {
+            draw(
+                m,
+                q,
+                lambda,
+                &mut RunRng::new(seed, id, streams::IMPORTANCE),
+            )
+        })
+        .collect()
+}
+
 /// The cross-entropy update of `q` from elite scenarios and their weights:
 /// each adapted distribution moves to the elite's weighted frequencies
 /// (categorical) or weighted mean (tilt), `alpha` of the way.
@@ -868,17 +883,7 @@ pub fn run_rare(
             }
             None => {
                 let ids: Vec<u64> = (done..done + n).collect();
-                let drawn: Vec<Drawn> = ids
-                    .iter()
-                    .map(|&i| {
-                        draw(
-                            m,
-                            &proposal,
-                            rare.ce.lambda,
-                            &mut RunRng::new(spec.seed, i, streams::IMPORTANCE),
-                        )
-                    })
-                    .collect();
+                let drawn = draw_runs(m, &proposal, rare.ce.lambda, spec.seed, &ids);
                 let metrics = simulate(&drawn, &ids)?;
                 let mut kept = Vec::with_capacity(metrics.len() * np);
                 for ((d, &id), r) in drawn.iter().zip(&ids).zip(&metrics) {

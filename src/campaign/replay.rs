@@ -232,13 +232,6 @@ pub fn plan(
     if let Some(k) = point {
         spec = spec.point_specs().swap_remove(k);
     }
-    let ran = || {
-        spec.policies
-            .iter()
-            .map(|p| p.name())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
     let policy = match policy {
         None => spec.policies[0],
         Some(name) => match Policy::from_name(name) {
@@ -248,14 +241,14 @@ pub fn plan(
                     "{}: campaign {} did not run it (its policies: {})",
                     names.arg("policy", name),
                     spec.name,
-                    ran()
+                    spec.policy_names()
                 )))
             }
             None => {
                 return Err(Error::usage(format!(
                     "{}: unknown policy; expected one the campaign ran: {}",
                     names.arg("policy", name),
-                    ran()
+                    spec.policy_names()
                 )))
             }
         },

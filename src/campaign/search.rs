@@ -13,7 +13,7 @@
 //! does not estimate (a probability is `[rare]`'s question).
 
 use super::metrics::RunMetrics;
-use super::rare::{draw, hit, lower_quantile, score, simulate_drawn, update, Drawn, Proposal};
+use super::rare::{draw_runs, hit, lower_quantile, score, simulate_drawn, update, Drawn, Proposal};
 use super::rows::faults_cell;
 use super::sampling::{faults_from_words, Slot};
 use super::spec::{CampaignSpec, CeSettings, RareEvent};
@@ -156,22 +156,13 @@ impl SearchSettings {
         };
         let policy = match policy {
             None => spec.rare.as_ref().and_then(|r| r.adapt_for),
-            Some(p) => Some(
-                spec.policies
-                    .iter()
-                    .position(|x| x.name() == p)
-                    .ok_or_else(|| {
-                        usage(format!(
-                            "{}: not one of the campaign's policies ({})",
-                            names.arg("policy", p),
-                            spec.policies
-                                .iter()
-                                .map(|x| x.name())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ))
-                    })?,
-            ),
+            Some(p) => Some(spec.policy_index(p).ok_or_else(|| {
+                usage(format!(
+                    "{}: not one of the campaign's policies ({})",
+                    names.arg("policy", p),
+                    spec.policy_names()
+                ))
+            })?),
         };
         if !(1..=MAX_BUDGET).contains(&budget) {
             return Err(usage(format!(
@@ -351,17 +342,7 @@ pub fn run_search(
         }
         let n = stage.min(s.budget - ce.r.simulations);
         let ids: Vec<u64> = (0..n).map(|i| stage_run_id(k, i)).collect();
-        let drawn: Vec<Drawn> = ids
-            .iter()
-            .map(|&id| {
-                draw(
-                    m,
-                    &q,
-                    s.ce.lambda,
-                    &mut RunRng::new(spec.seed, id, streams::IMPORTANCE),
-                )
-            })
-            .collect();
+        let drawn = draw_runs(m, &q, s.ce.lambda, spec.seed, &ids);
         let rows = simulate_drawn(spec, backend, &drawn, &ids)?;
         let scores = ce.take(spec, s, &drawn, &ids, &rows);
         // the elite, unweighted: an optimiser's update

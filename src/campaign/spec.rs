@@ -576,6 +576,20 @@ fn non_negative(ctx: &Ctx, x: &Spanned<f64>, what: &str) -> Result<f64> {
 }
 
 impl CampaignSpec {
+    /// The index of the policy named `name` among the campaign's.
+    pub fn policy_index(&self, name: &str) -> Option<usize> {
+        self.policies.iter().position(|p| p.name() == name)
+    }
+
+    /// The campaign's policies by name, joined by ", " (for messages).
+    pub fn policy_names(&self) -> String {
+        self.policies
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// Reads and validates a campaign file.
     pub fn load(path: &Path) -> Result<CampaignSpec> {
         let bytes = std::fs::read(path).map_err(|e| Error::Input {
@@ -1088,25 +1102,16 @@ fn rare_spec(ctx: &Ctx, raw: &Spanned<RawRare>, spec: &CampaignSpec) -> Result<R
     )?;
     let adapt_for = match &r.policy {
         None => None,
-        Some(p) => Some(
-            spec.policies
-                .iter()
-                .position(|x| x.name() == p.get_ref())
-                .ok_or_else(|| {
-                    ctx.err(
-                        p.span(),
-                        format!(
-                            "rare.policy: {:?} is not one of the campaign's policies ({})",
-                            p.get_ref(),
-                            spec.policies
-                                .iter()
-                                .map(|x| x.name())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    )
-                })?,
-        ),
+        Some(p) => Some(spec.policy_index(p.get_ref()).ok_or_else(|| {
+            ctx.err(
+                p.span(),
+                format!(
+                    "rare.policy: {:?} is not one of the campaign's policies ({})",
+                    p.get_ref(),
+                    spec.policy_names()
+                ),
+            )
+        })?),
     };
     Ok(RareSpec {
         event,

@@ -833,17 +833,9 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     if let Some(dir) = jobs::check_campaign(&job)? {
         return already_complete(&spec, &dir, a.json);
     }
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let c = cancel.clone();
-        // a second Ctrl-C while stopping falls through to the default handler
-        let _ = ctrlc::set_handler(move || {
-            if c.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-            info!("\ninterrupt: stopping after the current chunk; no result file will be written");
-        });
-    }
+    let cancel = cancel_on_ctrl_c(
+        "interrupt: stopping after the current chunk; no result file will be written",
+    );
     let total = range.end - range.start;
     let mut progress = RunProgress {
         spec: &spec,
@@ -1090,6 +1082,20 @@ impl jobs::Progress for SearchProgress<'_> {
     }
 }
 
+/// A flag the first Ctrl-C sets (saying `what` on stderr): the job stops
+/// at its next check; a second Ctrl-C while it stops exits with 130 at once.
+fn cancel_on_ctrl_c(what: &'static str) -> Arc<AtomicBool> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let c = cancel.clone();
+    let _ = ctrlc::set_handler(move || {
+        if c.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        info!("\n{what}");
+    });
+    cancel
+}
+
 fn search_cmd(a: SearchArgs) -> Result<(), Error> {
     use platoon::campaign::search::SearchSettings;
     let (mut spec, _source, bytes) = load(&a.file)?;
@@ -1116,16 +1122,8 @@ fn search_cmd(a: SearchArgs) -> Result<(), Error> {
         names: Names::CLI,
     };
     jobs::check_search(&job)?;
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let c = cancel.clone();
-        let _ = ctrlc::set_handler(move || {
-            if c.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-            info!("\ninterrupt: stopping after the current stage; nothing will be kept");
-        });
-    }
+    let cancel =
+        cancel_on_ctrl_c("interrupt: stopping after the current stage; nothing will be kept");
     let mut progress = SearchProgress {
         spec: &spec,
         settings: &settings,

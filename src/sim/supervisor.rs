@@ -212,17 +212,6 @@ impl Supervisor {
         }
     }
 
-    /// `Footprint::reach` of two footprints of this supervisor's geometry:
-    /// the collision monitor's quick rejection.
-    pub fn reach(&self) -> f64 {
-        self.reach
-    }
-
-    /// The geometry the mission monitors use.
-    pub fn geometry(&self) -> Geometry {
-        self.geometry
-    }
-
     /// Updates the monitors at the sample `t` from each vehicle's pose
     /// `(X, Y, theta)` and the X gap it keeps to the vehicle it follows
     /// (`None` where its range sensor sees nobody: `model::platoon::sees`):
