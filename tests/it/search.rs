@@ -273,3 +273,27 @@ fn a_search_folder_refuses_a_merge_and_an_unknown_run() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!replay.exists());
 }
+
+/// Ctrl-C stops a search between stages with exit code 130 and keeps
+/// nothing (a search is not resumable).
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_a_search_and_keeps_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let mut child = spawn_platoon(&search_args(
+        "campaigns/rare.toml",
+        &out,
+        &["--budget", "100000"],
+    ));
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    sigint(&child);
+    let (code, stderr) = wait_exit(&mut child);
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(
+        stderr.contains("a search is not resumable; nothing was kept"),
+        "{stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
