@@ -6,7 +6,7 @@
 use crate::bondgraph::FaultSignatureMatrix;
 use crate::campaign::merge;
 use crate::campaign::rows::{require_format, Format};
-use crate::campaign::runner::{check_resumable, check_resume_format};
+use crate::campaign::runner::{check_resumable, check_resume_format, open_chunked_state};
 use crate::campaign::{run_campaign, CampaignResult, CampaignSpec, RunOptions};
 use crate::engine::Backend;
 pub use crate::error::Names;
@@ -405,27 +405,13 @@ fn run_rare_into(
         "policies": spec.policies.iter().map(|p| crate::reconfig::ReconfigurationPolicy::name(p)).collect::<Vec<_>>(),
         "rare": true,
     });
-    let state_path = out.path("progress.json");
-    if job.resume && state_path.exists() {
-        let old: serde_json::Value = std::fs::read(&state_path)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .unwrap_or_default();
-        if old != state {
-            return Err(Error::usage(format!(
-                "cannot resume from {}: it was started with another campaign, seed or policy list ({old} vs {state})",
-                out.staging().display()
-            )));
-        }
-    } else {
-        if out.path("chunks").exists() {
-            out.remove_dir("chunks", "clearing chunks")?;
-        }
-        out.write_durable("progress.json", state.to_string().as_bytes())?;
-    }
-    if !out.path("chunks").exists() {
-        out.make_dir("chunks", "chunks")?;
-    }
+    open_chunked_state(
+        &out,
+        &state,
+        job.resume,
+        "campaign, seed or policy list",
+        || Ok(()),
+    )?;
     out.write("campaign.toml", job.campaign_toml)?;
     progress.started(backend.as_ref(), out.staging());
     let mut store = StagedRare {

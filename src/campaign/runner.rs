@@ -164,6 +164,44 @@ pub fn check_resumable(spec: &CampaignSpec, out: &OutputDir) -> Result<()> {
     }
 }
 
+/// What a plain campaign's kept chunks depend on, as a refusal names it.
+const STATE_WORDS: &str = "campaign, seed, run count, shard, chunk size, policy list or format";
+
+/// Opens the chunked run whose kept chunks depend on `state`. With `resume`
+/// and a `progress.json` in the staging folder, `check` runs first (a
+/// refusal of its own), then the kept state must equal `state`, else the
+/// resume is refused (`what` lists what the state holds) and nothing kept is
+/// touched. Otherwise kept chunks are cleared and `state` is written
+/// durably. Either way `chunks/` exists afterwards.
+pub fn open_chunked_state(
+    out: &OutputDir,
+    state: &serde_json::Value,
+    resume: bool,
+    what: &str,
+    check: impl FnOnce() -> Result<()>,
+) -> Result<()> {
+    let state_path = out.path("progress.json");
+    if resume && state_path.exists() {
+        let old: serde_json::Value = std::fs::read(&state_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default();
+        check()?;
+        if old != *state {
+            return Err(Error::usage(format!(
+                "cannot resume from {}: it was started with another {what} ({old} vs {state})",
+                out.staging().display()
+            )));
+        }
+    } else {
+        if out.path("chunks").exists() {
+            out.remove_dir("chunks", "clearing chunks")?;
+        }
+        out.write_durable("progress.json", state.to_string().as_bytes())?;
+    }
+    out.make_dir("chunks", "chunks")
+}
+
 /// For `--resume`, before the staging folder `staging` is opened (and its
 /// lock written): an interrupted run whose `progress.json` names another
 /// `--format` than `format` is refused, nothing written.
@@ -236,26 +274,9 @@ pub fn run_campaign(
     if opts.format != rows::Format::Csv {
         state["format"] = opts.format.name().into();
     }
-    let state_path = out.path("progress.json");
-    if opts.resume && state_path.exists() {
-        let old: serde_json::Value = std::fs::read(&state_path)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .unwrap_or_default();
-        check_resume_format(out.staging(), opts.format)?;
-        if old != state {
-            return Err(Error::Usage(format!(
-                "cannot resume from {}: it was started with another campaign, seed, run count, shard, chunk size, policy list or format ({old} vs {state})",
-                out.staging().display()
-            )));
-        }
-    } else {
-        if out.path("chunks").exists() {
-            out.remove_dir("chunks", "clearing chunks")?;
-        }
-        out.write_durable("progress.json", state.to_string().as_bytes())?;
-    }
-    out.make_dir("chunks", "chunks")?;
+    open_chunked_state(out, &state, opts.resume, STATE_WORDS, || {
+        check_resume_format(out.staging(), opts.format)
+    })?;
     let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
     // the threshold ROC (a plain campaign's: the spec refuses it with a sweep)
     let mut roc_agg = spec.roc.as_ref().map(|r| RocAggregator::new(spec, r));
