@@ -89,6 +89,9 @@ struct Campaign {
     // The command change above which a diagnosis window is not judged [V]
     // (fdi::JUMP_MASK_V).
     jump_mask: f32,
+    // The first step whose diagnosis sample the string monitors watch
+    // (RunSpec::string_from as engine::layout::first_step_at gives it).
+    string_from_k: u32,
 }
 
 // What one lane simulates, written by the host.
@@ -112,6 +115,17 @@ struct LaneInput {
     faults: array<Fault, MAX_FAULTS>,
 }
 
+// What the string monitors saw of a vehicle while a member
+// (mission::VehicleString, in f32): the peak spacing error [m] (0: it
+// followed nobody), the smallest and largest X speed [m/s], the smallest
+// time to collision [s].
+struct StringWatch {
+    peak_error: f32,
+    min_xd: f32,
+    max_xd: f32,
+    min_ttc: f32,
+}
+
 struct VehicleState {
     split: SplitState,
     config: VehicleConfig,
@@ -127,6 +141,7 @@ struct VehicleState {
     // judged: Platoons::jumped).
     jumped: u32,
     _pad1: u32,
+    string: StringWatch,
 }
 
 struct WheelState {
@@ -173,6 +188,8 @@ struct LaneOutput {
     // Each vehicle's final X (split hi, lo): the distances it travelled.
     x_hi: array<f32, NV>,
     x_lo: array<f32, NV>,
+    // Each vehicle's string monitors.
+    string: array<StringWatch, NV>,
 }
 
 struct Dispatch {
@@ -531,8 +548,17 @@ fn footprint_extent(sc: vec2<f32>, axis: vec2<f32>) -> f32 {
         + campaign.half_width * abs(-sc.x * axis.x + sc.y * axis.y);
 }
 
+// The X speed of a state's value as the string monitors watch it
+// (Platoons::watch_string): subnormal speeds as 0
+// (mission::SUBNORMAL_SPEED_M_S, the smallest normal f32).
+fn watched_speed(x: array<f32, 14>) -> f32 {
+    let xd = x_speed(x);
+    return select(xd, 0.0, abs(xd) < 1.17549435e-38);
+}
+
 // Where a vehicle is, as the mission monitors see it after a step: split X
-// and Y, the heading's value, removed (0 or 1).
+// and Y, the heading's value, removed (0 or 1), and the X speed of its
+// state's value (watched_speed, which the caller gives).
 struct Pose {
     x_hi: f32,
     x_lo: f32,
@@ -540,11 +566,12 @@ struct Pose {
     y_lo: f32,
     theta: f32,
     removed: u32,
+    xd: f32,
 }
 
-fn pose_of(s: ptr<function, SplitState>, removed: u32) -> Pose {
+fn pose_of(s: ptr<function, SplitState>, removed: u32, xd: f32) -> Pose {
     return Pose((*s).hi[X], (*s).lo[X], (*s).hi[Y], (*s).lo[Y], (*s).hi[THETA] + (*s).lo[THETA],
-                removed);
+                removed, xd);
 }
 
 // The lowest finite f32: below every gap a pose can give (WGSL has no
@@ -620,11 +647,11 @@ fn store_head(i: u32, h: LaneHead) {
 }
 
 // What a vehicle at pose p shows the others' range sensors (PreStep without
-// the speed and feed-forward, which the monitors do not need).
+// the feed-forward, which the monitors do not need).
 fn pose_pre(p: Pose) -> PreStep {
     let y = p.y_hi + p.y_lo;
     let member = p.removed == 0u && in_lane(y);
-    return PreStep(p.x_hi, p.x_lo, y, 0.0, 0.0,
+    return PreStep(p.x_hi, p.x_lo, y, p.xd, 0.0,
                    select(0u, 1u, p.removed != 0u) | select(0u, 2u, member));
 }
 
@@ -640,6 +667,25 @@ fn watch_member(h: ptr<function, LaneHead>, k: u32, p: Pose, s: Sight) {
     // the gap it keeps to the vehicle it follows
     if (s.v != NONE) {
         (*h).min_gap = select((*h).min_gap, s.gap, s.gap < (*h).min_gap);
+    }
+}
+
+// The string monitors of one member (not removed) at pose p
+// (Platoons::watch_string), with s what its range sensor sees after the
+// step: its X speed and, where it follows a vehicle, its spacing error and
+// time to collision (the bumper gap over the closing speed where it closes
+// in).
+fn watch_string(w: ptr<function, StringWatch>, p: Pose, s: Sight) {
+    (*w).min_xd = select((*w).min_xd, p.xd, p.xd < (*w).min_xd);
+    (*w).max_xd = select((*w).max_xd, p.xd, p.xd > (*w).max_xd);
+    if (s.v != NONE) {
+        let e = abs(s.gap - campaign.law.s_ref);
+        (*w).peak_error = select((*w).peak_error, e, e > (*w).peak_error);
+        let closing = p.xd - s.xd;
+        if (closing > 0.0) {
+            let ttc = max(s.gap - 2.0 * campaign.half_length, 0.0) / closing;
+            (*w).min_ttc = select((*w).min_ttc, ttc, ttc < (*w).min_ttc);
+        }
     }
 }
 
@@ -710,7 +756,8 @@ var<private> head: LaneHead;
 
 fn lane_pose(v: u32) -> Pose {
     var s = lane_states[lane].vehicles[v].split;
-    return pose_of(&s, lane_states[lane].vehicles[v].config.removed);
+    return pose_of(&s, lane_states[lane].vehicles[v].config.removed,
+                   lane_states[lane].vehicles[v].offer_xd);
 }
 
 // What vehicle v of this lane shows the range sensors before a step, from
@@ -728,6 +775,12 @@ fn lane_sensed(v: u32) -> PreStep {
 
 fn watch_mission(k: u32) {
     var h = head;
+    // each vehicle's watched X speed after the step, once, where lane_pose
+    // reads it (the next step sets its offer from the state again)
+    for (var v = 0u; v < NV; v = v + 1u) {
+        var s = lane_states[lane].vehicles[v].split;
+        lane_states[lane].vehicles[v].offer_xd = watched_speed(split_value(&s));
+    }
     for (var a = 0u; a < NV; a = a + 1u) {
         let pa = lane_pose(a);
         for (var b = a + 1u; b < NV; b = b + 1u) {
@@ -745,6 +798,11 @@ fn watch_mission(k: u32) {
                 }
             }
             watch_member(&h, k, p, sight);
+            if (k >= campaign.string_from_k) {
+                var w = lane_states[lane].vehicles[v].string;
+                watch_string(&w, p, sight);
+                lane_states[lane].vehicles[v].string = w;
+            }
         }
     }
     head = h;
@@ -838,6 +896,7 @@ fn run_lanes(@builtin(global_invocation_id) gid: vec3<u32>,
                      lane_states[i].vehicles[v].split.hi[X], lane_states[i].vehicles[v].split.lo[X]);
         lane_outputs[i].x_hi[v] = lane_states[i].vehicles[v].split.hi[X];
         lane_outputs[i].x_lo[v] = lane_states[i].vehicles[v].split.lo[X];
+        lane_outputs[i].string[v] = lane_states[i].vehicles[v].string;
         for (var j = 0u; j < 4u; j = j + 1u) { // @unroll
             lane_outputs[i].declared[v * 4u + j] = lane_states[i].wheels[v * 4u + j].declared;
         }
@@ -952,17 +1011,32 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
                 st.jumped = 0u;
             }
             var after = st.split;
-            wg_pose[li] = pose_of(&after, st.config.removed);
+            wg_pose[li] = pose_of(&after, st.config.removed, watched_speed(split_value(&after)));
             workgroupBarrier();
             if (diagnosed && v == 0u) {
                 watch_mission_wg(&h, base, h.k);
+            }
+            // each member its own string monitors
+            if (diagnosed && st.config.removed == 0u && h.k >= campaign.string_from_k) {
+                let p = wg_pose[li];
+                let me = pose_pre(p);
+                var sight = no_sight();
+                for (var a = 0u; a < NV; a = a + 1u) {
+                    if (a != v) {
+                        sight = sight_update(sight, a, me, pose_pre(wg_pose[base + a]));
+                    }
+                }
+                var w = st.string;
+                watch_string(&w, p, sight);
+                st.string = w;
             }
         }
     }
     // the lane's results: every vehicle its own, the first one the lane's
     workgroupBarrier();
     var last = st.split;
-    wg_pose[li] = pose_of(&last, st.config.removed);
+    // (the speed is not read at the end)
+    wg_pose[li] = pose_of(&last, st.config.removed, 0.0);
     wg_word[li] = cases | (st.config.freed << 8u);
     if (valid) {
         lane_states[i].vehicles[v] = st;
@@ -972,6 +1046,7 @@ fn run_vehicles(@builtin(local_invocation_index) li: u32,
         }
         lane_outputs[i].x_hi[v] = st.split.hi[X];
         lane_outputs[i].x_lo[v] = st.split.lo[X];
+        lane_outputs[i].string[v] = st.string;
     }
     workgroupBarrier();
     if (valid && v == 0u) {

@@ -266,6 +266,104 @@ impl Margins {
     }
 }
 
+/// What the string monitors saw of one vehicle while it was a platoon
+/// member (not removed), at the diagnosis samples from the run's
+/// `string_from` time on (`sim::supervisor::Supervisor::watch_string`):
+/// the values of the working precision, so that the CPU and the GPU agree
+/// where their trajectories do.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct VehicleString {
+    /// Largest `|s - s_ref|` of its gap `s` to the vehicle it follows [m];
+    /// 0 where it followed nobody.
+    pub peak_error: f64,
+    /// Smallest and largest X speed [m/s]; `inf` and `-inf` where never
+    /// watched.
+    pub min_speed: f64,
+    pub max_speed: f64,
+    /// Smallest time to collision with the vehicle it follows, its bumper
+    /// gap `s - length` (at least 0) over the closing speed, where it
+    /// closes in [s]; `inf` where it never did.
+    pub min_ttc: f64,
+}
+
+impl Default for VehicleString {
+    fn default() -> Self {
+        VehicleString {
+            peak_error: 0.0,
+            min_speed: f64::INFINITY,
+            max_speed: f64::NEG_INFINITY,
+            min_ttc: f64::INFINITY,
+        }
+    }
+}
+
+/// The X speeds the string monitors count as 0 are those below this in
+/// magnitude [m/s]: the subnormal range of `f32`, which SIMD units and GPUs
+/// may flush to zero (a vehicle at rest can carry such a speed), so that
+/// every path watches the same speeds.
+pub const SUBNORMAL_SPEED_M_S: f64 = f32::MIN_POSITIVE as f64;
+
+/// The peak spacing error below which a vehicle is no denominator of the
+/// spacing-error amplification [m]. The kernel resolves a gap to a unit in
+/// the last place of `f32` (4.8e-7 m at the reference gap of 5 m), so a
+/// ratio of errors of at least 1 mm is resolved within 5e-4; below, the
+/// ratio is mostly rounding.
+pub const AMPLIFICATION_FLOOR_M: f64 = 1e-3;
+
+/// A run's string-stability and safety figures, from what its string
+/// monitors saw of each vehicle (in platoon order).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StringMetrics {
+    /// Largest peak spacing error of a follower [m] (0 without one).
+    pub max_spacing_error_m: f64,
+    /// Largest ratio of a vehicle's peak spacing error to the one of the
+    /// vehicle before it in platoon order, over the vehicles whose
+    /// predecessor's error reached [`AMPLIFICATION_FLOOR_M`]; NaN where
+    /// none did. Above 1: the error grows down the platoon.
+    pub amplification: f64,
+    /// Smallest time to collision of a follower [s]; `inf` where no
+    /// follower closed in on the vehicle it followed.
+    pub min_ttc_s: f64,
+    /// How far the last vehicle's speed fell below the lowest speed of the
+    /// first (the leader's) [m/s], at least 0; NaN with one vehicle or
+    /// where either was never watched.
+    pub undershoot_m_s: f64,
+    /// How far the last vehicle's speed rose above the highest speed of
+    /// the first [m/s], at least 0; NaN as `undershoot_m_s`.
+    pub overshoot_m_s: f64,
+}
+
+impl StringMetrics {
+    /// The figures of one run from its vehicles' watches.
+    pub fn of(w: &[VehicleString]) -> StringMetrics {
+        let max_spacing_error_m = w.iter().map(|v| v.peak_error).fold(0.0, f64::max);
+        let amplification = w
+            .windows(2)
+            .filter(|p| p[0].peak_error >= AMPLIFICATION_FLOOR_M)
+            .map(|p| p[1].peak_error / p[0].peak_error)
+            .fold(f64::NAN, f64::max);
+        let min_ttc_s = w.iter().map(|v| v.min_ttc).fold(f64::INFINITY, f64::min);
+        let (undershoot_m_s, overshoot_m_s) = match (w.first(), w.last()) {
+            (Some(lead), Some(last))
+                if w.len() > 1 && lead.min_speed.is_finite() && last.min_speed.is_finite() =>
+            {
+                (
+                    (lead.min_speed - last.min_speed).max(0.0),
+                    (last.max_speed - lead.max_speed).max(0.0),
+                )
+            }
+            _ => (f64::NAN, f64::NAN),
+        };
+        StringMetrics {
+            max_spacing_error_m,
+            amplification,
+            min_ttc_s,
+            undershoot_m_s,
+            overshoot_m_s,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -438,5 +536,37 @@ mod tests {
         assert_eq!(r.classify(&c), Outcome::Failed);
         r.diverged = true;
         assert_eq!(r.classify(&c), Outcome::Diverged);
+    }
+    /// The figures follow their definitions: the amplification skips a
+    /// predecessor below the floor, and is NaN where every one is; the
+    /// speed excursions are against the first vehicle's range.
+    #[test]
+    fn string_metrics_follow_their_definitions() {
+        let v = |e: f64, lo: f64, hi: f64, ttc: f64| VehicleString {
+            peak_error: e,
+            min_speed: lo,
+            max_speed: hi,
+            min_ttc: ttc,
+        };
+        let m = StringMetrics::of(&[
+            v(0.0, 3.0, 6.0, f64::INFINITY),
+            v(0.5, 2.9, 6.1, 4.0),
+            v(0.0005, 2.8, 6.0, 9.0),
+            v(0.4, 2.5, 6.3, 2.0),
+        ]);
+        assert_eq!(m.max_spacing_error_m, 0.5);
+        // 0.0005/0.5 = 0.001; 0.4/0.0005 is not counted (below the floor)
+        assert_eq!(m.amplification, 0.0005 / 0.5);
+        assert_eq!(m.min_ttc_s, 2.0);
+        assert!((m.undershoot_m_s - 0.5).abs() < 1e-12);
+        assert!((m.overshoot_m_s - 0.3).abs() < 1e-12);
+        let flat = StringMetrics::of(&[v(0.0, 6.0, 6.0, f64::INFINITY); 3]);
+        assert!(flat.amplification.is_nan());
+        assert_eq!((flat.undershoot_m_s, flat.overshoot_m_s), (0.0, 0.0));
+        let one = StringMetrics::of(&[VehicleString::default()]);
+        assert!(one.undershoot_m_s.is_nan() && one.amplification.is_nan());
+        assert_eq!(one.min_ttc_s, f64::INFINITY);
+        let unseen = StringMetrics::of(&[VehicleString::default(); 2]);
+        assert!(unseen.undershoot_m_s.is_nan());
     }
 }

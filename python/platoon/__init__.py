@@ -87,7 +87,7 @@ PROFILES: Tuple[str, ...] = ("abrupt", "incipient", "intermittent")
 #: ``int64`` (so differences of counts do not wrap), ``policy`` a category
 #: in the campaign file's order, ``outcome``/``twin_outcome`` categories of
 #: :data:`OUTCOMES`, ``fault_delays_s`` a list of floats per row (one per
-#: injected fault, NaN: not detected). Float columns read an empty cell as
+#: injected fault, NaN: not detected), ``spacing_errors_m`` one per vehicle. Float columns read an empty cell as
 #: NaN, string columns as "".
 RUNS_DTYPES: Dict[str, str] = {
     "run": "int64",
@@ -111,6 +111,13 @@ RUNS_DTYPES: Dict[str, str] = {
     "collision_margin_m": "float64",
     "lane_margin_m": "float64",
     "progress_margin": "float64",
+    "vehicles": "int64",
+    "max_spacing_error_m": "float64",
+    "spacing_amplification": "float64",
+    "min_ttc_s": "float64",
+    "speed_undershoot_m_s": "float64",
+    "speed_overshoot_m_s": "float64",
+    "spacing_errors_m": "list[float64]",
 }
 
 
@@ -159,6 +166,13 @@ RUNS_UNITS: Dict[str, str] = {
     "collision_margin_m": "m",
     "lane_margin_m": "m",
     "progress_margin": "-",
+    "vehicles": "count",
+    "max_spacing_error_m": "m",
+    "spacing_amplification": "-",
+    "min_ttc_s": "s",
+    "speed_undershoot_m_s": "m/s",
+    "speed_overshoot_m_s": "m/s",
+    "spacing_errors_m": "m",
 }
 
 #: Units of the ``faults`` columns.
@@ -187,9 +201,17 @@ SUMMARY_DTYPES: Dict[str, str] = {
 }
 
 
+#: The column that gives each list column's length (the Parquet schema's).
+LIST_LENGTHS: Dict[str, str] = {
+    "fault_delays_s": "faults_injected",
+    "spacing_errors_m": "vehicles",
+}
+
+
 def _delays(cell: str, n: int) -> list:
-    """``fault_delays_s``'s CSV text (``;``-joined, an empty entry: not
-    detected) as the list of floats the Parquet file holds."""
+    """A list column's CSV text (``;``-joined, an empty entry NaN: for
+    ``fault_delays_s`` a fault not detected) as the list of floats the
+    Parquet file holds; ``n`` its length column's value."""
     if n == 0:
         return []
     return [float(x) if x != "" else float("nan") for x in cell.split(";")]
@@ -270,7 +292,7 @@ def _read_csv(
     )
     for c, t in dtypes.items():
         if t == "list[float64]" and c in df.columns:
-            df[c] = [_delays(cell, n) for cell, n in zip(df[c], df["faults_injected"])]
+            df[c] = [_delays(cell, n) for cell, n in zip(df[c], df[LIST_LENGTHS[c]])]
     return _typed(df, dtypes, policies, units)
 
 
@@ -1184,7 +1206,7 @@ def _typed_row(row: Mapping[str, str]) -> Dict[str, Any]:
         elif t == "bool":
             out[c] = v == "1"
         elif t == "list[float64]":
-            out[c] = _delays(v, int(row.get("faults_injected", "1") or 0))
+            out[c] = _delays(v, int(row.get(LIST_LENGTHS.get(c, ""), "1") or 0))
         else:
             out[c] = v
     return out

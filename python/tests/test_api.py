@@ -53,8 +53,15 @@ def test_run_campaign_from_a_path_gives_typed_frames(tmp_path):
     for c in ("collision", "lane_departure", "false_alarm"):
         assert runs[c].dtype == bool, c
     for c in ("progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m",
-              "collision_margin_m", "lane_margin_m", "progress_margin"):
+              "collision_margin_m", "lane_margin_m", "progress_margin",
+              "max_spacing_error_m", "spacing_amplification", "min_ttc_s",
+              "speed_undershoot_m_s", "speed_overshoot_m_s"):
         assert runs[c].dtype == "float64", c
+    # one peak spacing error per vehicle, the largest of them the row's
+    assert all(len(e) == n for e, n in zip(runs["spacing_errors_m"], runs["vehicles"]))
+    assert all(max(e) == m for e, m in zip(runs["spacing_errors_m"], runs["max_spacing_error_m"]))
+    assert (runs["min_ttc_s"] >= 0).all()
+    assert len(res.summary_json["policies"]["paper"]["string"]["spacing_error_by_vehicle_m"]) == 4
     # a failure of a kind is its margin at (collision) or below 0
     assert (runs["collision"] == (runs["collision_margin_m"] <= 0)).all()
     assert (runs["lane_departure"] == (runs["lane_margin_m"] < 0)).all()

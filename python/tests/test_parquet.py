@@ -26,9 +26,13 @@ CAMPAIGN = ROOT / "tests" / "data" / "columnar.toml"
 
 BOOLS = ["collision", "lane_departure", "false_alarm"]
 RUN_UINTS = {"run": 64, "vehicles_removed": 32, "faults_injected": 32,
-             "faults_detected": 32, "wheels_freed": 32}
+             "faults_detected": 32, "wheels_freed": 32, "vehicles": 32}
 RUN_FLOATS = ["progress_ratio", "first_detection_delay_s", "min_gap_m", "max_abs_y_m",
-              "collision_margin_m", "lane_margin_m", "progress_margin"]
+              "collision_margin_m", "lane_margin_m", "progress_margin",
+              "max_spacing_error_m", "spacing_amplification", "min_ttc_s",
+              "speed_undershoot_m_s", "speed_overshoot_m_s"]
+# each list column and the column that gives its length
+RUN_LISTS = {"fault_delays_s": "faults_injected", "spacing_errors_m": "vehicles"}
 RUN_STRINGS = ["policy", "outcome", "cases"]
 FAULT_UINTS = {"run": 64, "vehicle": 32, "wheel": 32}
 FAULT_FLOATS = ["magnitude", "onset_s", "ramp_s", "period_s", "duty"]
@@ -131,13 +135,13 @@ def test_pandas_values_equal_the_csv(out):
             for c in BOOLS:
                 assert pd.api.types.is_bool_dtype(df[c]), c
                 assert [("1" if v else "0") for v in df[c]] == list(text[c]), c
-            for got, t, n in zip(df["fault_delays_s"], text["fault_delays_s"],
-                                 text["faults_injected"]):
-                want = delays(t, int(n))
-                got = list(got)
-                assert len(got) == len(want) == int(n)
-                for a, b in zip(got, want):
-                    assert same_float(a, b), (got, want)
+            for c, length in RUN_LISTS.items():
+                for got, t, n in zip(df[c], text[c], text[length]):
+                    want = delays(t, int(n))
+                    got = list(got)
+                    assert len(got) == len(want) == int(n), c
+                    for a, b in zip(got, want):
+                        assert same_float(a, b), (c, got, want)
     # undetected faults are null list elements
     runs = pd.read_parquet(out / "runs.parquet")
     assert any(any(x is None or (isinstance(x, float) and math.isnan(x)) for x in l)
@@ -166,13 +170,13 @@ def test_polars_values_equal_the_csv(out):
         if name == "runs":
             for c in BOOLS:
                 assert df.schema[c] == pl.Boolean, c
-            assert df.schema["fault_delays_s"] == pl.List(pl.Float64)
-            for got, t, n in zip(df["fault_delays_s"].to_list(), text["fault_delays_s"],
-                                 text["faults_injected"]):
-                want = delays(t, int(n))
-                assert len(got) == len(want)
-                for a, b in zip(got, want):
-                    assert same_float(a, b), (got, want)
+            for c, length in RUN_LISTS.items():
+                assert df.schema[c] == pl.List(pl.Float64), c
+                for got, t, n in zip(df[c].to_list(), text[c], text[length]):
+                    want = delays(t, int(n))
+                    assert len(got) == len(want), c
+                    for a, b in zip(got, want):
+                        assert same_float(a, b), (c, got, want)
             # a categorical outcome, for group-bys
             cats = df.with_columns(pl.col("outcome").cast(pl.Categorical))
             assert set(cats["outcome"].unique().to_list()) <= {

@@ -4,7 +4,7 @@
 
 use crate::engine::{LaneMetrics, RunDraw};
 use crate::faults::Fault;
-use crate::mission::{Geometry, Margins, MissionCriteria, MissionRecord, Outcome};
+use crate::mission::{Geometry, Margins, MissionCriteria, MissionRecord, Outcome, StringMetrics};
 use crate::reconfig::Policy;
 
 /// Tolerance when comparing a declaration time with a fault's onset [s].
@@ -44,6 +44,11 @@ pub struct RunMetrics {
     /// failure of that kind is its margin below 0 (the collision margin:
     /// at or below 0).
     pub margins: Margins,
+    /// The string-stability and safety figures (docs/interface.md).
+    pub string: StringMetrics,
+    /// Each vehicle's peak spacing error [m] (0: it followed nobody), in
+    /// platoon order: what the report plots against the vehicle index.
+    pub spacing_errors_m: Vec<f64>,
 }
 
 /// [`RunMetrics::twin_failure`] bit: two footprints of the twin overlapped.
@@ -190,6 +195,8 @@ pub fn run_metrics(
             geometry,
             criteria,
         ),
+        string: StringMetrics::of(&lane.string),
+        spacing_errors_m: lane.string.iter().map(|w| w.peak_error).collect(),
     }
 }
 

@@ -8,7 +8,7 @@ pub use super::columns::{ColType, Column};
 use super::metrics::{case_labels, parse_twin_failure, twin_failure_labels, RunMetrics};
 use crate::engine::RunDraw;
 use crate::faults::{Component, Fault, Profile, SensorMode};
-use crate::mission::{Margins, Outcome};
+use crate::mission::{Margins, Outcome, StringMetrics};
 use crate::reconfig::{Policy, ReconfigurationPolicy};
 use crate::store::{csv_number, OutputDir};
 use crate::{Error, Result};
@@ -51,11 +51,18 @@ pub const RUNS_SCHEMA: [Column; RUNS_WIDTH] = {
         col("collision_margin_m", F64, "m"),
         col("lane_margin_m", F64, "m"),
         col("progress_margin", F64, "-"),
+        col("vehicles", U32, "count"),
+        col("max_spacing_error_m", F64, "m"),
+        col("spacing_amplification", F64, "-"),
+        col("min_ttc_s", F64, "s"),
+        col("speed_undershoot_m_s", F64, "m/s"),
+        col("speed_overshoot_m_s", F64, "m/s"),
+        col("spacing_errors_m", F64List { len: "vehicles" }, "m"),
     ]
 };
 
 /// The number of columns of `runs.csv` (without a sweep's `point`).
-pub const RUNS_WIDTH: usize = 21;
+pub const RUNS_WIDTH: usize = 28;
 
 /// The columns of `faults.csv` and `faults.parquet`: one row per injected
 /// fault. A new column is one line here (and its cell in [`fault_records`]).
@@ -190,6 +197,17 @@ pub fn runs_record(r: &RunMetrics) -> [String; RUNS_WIDTH] {
         csv_number(r.margins.collision_m),
         csv_number(r.margins.lane_m),
         csv_number(r.margins.progress),
+        r.spacing_errors_m.len().to_string(),
+        csv_number(r.string.max_spacing_error_m),
+        csv_number(r.string.amplification),
+        csv_number(r.string.min_ttc_s),
+        csv_number(r.string.undershoot_m_s),
+        csv_number(r.string.overshoot_m_s),
+        r.spacing_errors_m
+            .iter()
+            .map(|&e| csv_number(e))
+            .collect::<Vec<_>>()
+            .join(";"),
     ]
 }
 
@@ -485,7 +503,28 @@ fn parse_row(path: &Path, line: usize, r: &csv::StringRecord) -> Result<RunMetri
             lane_m: f(19, "lane_margin_m")?,
             progress: f(20, "progress_margin")?,
         },
+        string: StringMetrics {
+            max_spacing_error_m: f(22, "max_spacing_error_m")?,
+            amplification: f(23, "spacing_amplification")?,
+            min_ttc_s: f(24, "min_ttc_s")?,
+            undershoot_m_s: f(25, "speed_undershoot_m_s")?,
+            overshoot_m_s: f(26, "speed_overshoot_m_s")?,
+        },
+        spacing_errors_m: parse_f64_list(&r[27], u(21, "vehicles")? as usize)
+            .ok_or_else(|| err("spacing_errors_m"))?,
     })
+}
+
+/// A `;`-joined list of `n` numbers (an empty cell: none).
+fn parse_f64_list(cell: &str, n: usize) -> Option<Vec<f64>> {
+    let v: Vec<f64> = if cell.is_empty() {
+        Vec::new()
+    } else {
+        cell.split(';')
+            .map(|s| s.parse().ok())
+            .collect::<Option<_>>()?
+    };
+    (v.len() == n).then_some(v)
 }
 
 /// A `fault_delays_s` cell of a run with `faults` injected faults: its

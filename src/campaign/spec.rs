@@ -259,6 +259,8 @@ struct RawMission {
     min_progress: Option<Spanned<f64>>,
     #[serde(default)]
     nominal_progress: Option<Spanned<f64>>,
+    #[serde(default)]
+    string_from_s: Option<Spanned<f64>>,
 }
 
 /// `[control]`: the optional lane keeping (`model::platoon::LateralControl`).
@@ -438,6 +440,9 @@ pub struct CampaignSpec {
     /// The threshold ROC's shadow diagnosers (`[fdi] roc`), if asked for.
     pub roc: Option<RocSpec>,
     pub criteria: MissionCriteria,
+    /// `[mission] string_from_s`: the time from which the string monitors
+    /// watch [s] (`sim::RunSpec::string_from`; 0 by default).
+    pub string_from: f64,
     /// 1-based (line, column) of `runs` in the file, for messages about the
     /// run count ((1, 1) when built in code).
     pub runs_location: (usize, usize),
@@ -780,6 +785,13 @@ impl CampaignSpec {
             Some(r) => Some(roc_spec(&ctx, r)?),
         };
         let criteria = mission_criteria(&ctx, raw.mission.as_ref())?;
+        let string_from = ctx.checked(
+            &raw.mission.as_ref().and_then(|m| m.string_from_s.clone()),
+            0.0,
+            "mission.string_from_s",
+            |t: f64| t.is_finite() && t >= 0.0 && t < duration,
+            &format!("a time in [0, duration_s = {duration}) [s]"),
+        )?;
         let lateral = match &raw.control {
             None => None,
             Some(c) => control(&ctx, c)?,
@@ -803,6 +815,7 @@ impl CampaignSpec {
             thresholds,
             roc,
             criteria,
+            string_from,
             runs_location: line_col(text, h.runs.span().start),
             debounce_location: raw
                 .fdi
@@ -941,6 +954,7 @@ impl CampaignSpec {
             faults: Vec::new(),
             noise: None,
             lateral: self.lateral,
+            string_from: self.string_from,
         }
     }
 }

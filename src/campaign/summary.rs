@@ -19,6 +19,7 @@ struct PolicyAcc {
     progress: Sample,
     /// The severity margins: collision, lane, progress.
     margins: [MarginAcc; 3],
+    string: StringAcc,
     injected: u64,
     detected: u64,
     delays: Sample,
@@ -196,6 +197,111 @@ impl MarginAcc {
     }
 }
 
+/// The string figures of a policy's valid runs (`mission::StringMetrics`):
+/// each figure's sample (NaN and infinite values left out: undefined, or
+/// no follower closed in), the sum of each vehicle's peak spacing error.
+#[derive(Debug, Clone)]
+struct StringAcc {
+    /// Max spacing error, amplification, min TTC, undershoot, overshoot.
+    samples: [Sample; 5],
+    /// Their extremes: the largest, the time to collision's the smallest.
+    extremes: [f64; 5],
+    /// Runs whose amplification was defined and above 1.
+    amplified: u64,
+    by_vehicle: Vec<f64>,
+    runs: u64,
+}
+
+/// The time to collision's place in [`StringAcc::samples`]: its extreme
+/// is the smallest.
+const TTC: usize = 2;
+
+impl Default for StringAcc {
+    fn default() -> Self {
+        StringAcc {
+            samples: Default::default(),
+            extremes: [f64::NAN, f64::NAN, f64::INFINITY, f64::NAN, f64::NAN],
+            amplified: 0,
+            by_vehicle: Vec::new(),
+            runs: 0,
+        }
+    }
+}
+
+impl StringAcc {
+    fn push(&mut self, row: &RunMetrics) {
+        let m = &row.string;
+        let figures = [
+            m.max_spacing_error_m,
+            m.amplification,
+            m.min_ttc_s,
+            m.undershoot_m_s,
+            m.overshoot_m_s,
+        ];
+        for (k, x) in figures.into_iter().enumerate() {
+            if x.is_finite() {
+                self.samples[k].push(x);
+                let e = &mut self.extremes[k];
+                *e = if k == TTC { e.min(x) } else { e.max(x) };
+            }
+        }
+        self.amplified += (m.amplification > 1.0) as u64;
+        if self.by_vehicle.len() < row.spacing_errors_m.len() {
+            self.by_vehicle.resize(row.spacing_errors_m.len(), 0.0);
+        }
+        for (acc, e) in self.by_vehicle.iter_mut().zip(&row.spacing_errors_m) {
+            *acc += e;
+        }
+        self.runs += 1;
+    }
+
+    fn summary(&self) -> StringSummary {
+        let stats = |k: usize| ExtremeStats {
+            distribution: self.samples[k].distribution(),
+            extreme: self.extremes[k],
+        };
+        StringSummary {
+            max_spacing_error_m: stats(0),
+            amplification: stats(1),
+            amplified_runs: self.amplified,
+            min_ttc_s: stats(TTC),
+            speed_undershoot_m_s: stats(3),
+            speed_overshoot_m_s: stats(4),
+            spacing_error_by_vehicle_m: self
+                .by_vehicle
+                .iter()
+                .map(|s| s / self.runs.max(1) as f64)
+                .collect(),
+        }
+    }
+}
+
+/// One string figure of a policy's valid runs: its distribution over the
+/// runs where it is defined and finite, and its extreme (the largest; for
+/// the time to collision the smallest) over them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ExtremeStats {
+    #[serde(flatten)]
+    pub distribution: Distribution,
+    pub extreme: f64,
+}
+
+/// The string-stability and safety figures of a policy's valid runs
+/// (docs/interface.md, `summary.json`'s `string`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StringSummary {
+    pub max_spacing_error_m: ExtremeStats,
+    pub amplification: ExtremeStats,
+    /// Runs whose amplification is above 1 (the spacing error grew down
+    /// the platoon).
+    pub amplified_runs: u64,
+    pub min_ttc_s: ExtremeStats,
+    pub speed_undershoot_m_s: ExtremeStats,
+    pub speed_overshoot_m_s: ExtremeStats,
+    /// The mean peak spacing error of each vehicle (in platoon order) [m].
+    pub spacing_error_by_vehicle_m: Vec<f64>,
+}
+
 /// One severity margin of a policy's valid runs: its distribution and its
 /// smallest value (how close the closest run came; `min` ignores NaN).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -317,6 +423,8 @@ pub struct PolicySummary {
     pub progress_ratio: Distribution,
     /// The severity margins of the valid runs.
     pub margins: MarginSummary,
+    /// The string-stability and safety figures of the valid runs.
+    pub string: StringSummary,
     pub detection: Detection,
     pub false_alarm_runs: u64,
     pub false_alarm: Proportion,
@@ -516,6 +624,7 @@ impl Aggregator {
             {
                 acc.push(x);
             }
+            a.string.push(row);
             a.injected += row.faults_injected as u64;
             a.detected += row.faults_detected as u64;
             a.false_alarm_runs += row.false_alarm as u64;
@@ -621,6 +730,7 @@ impl Aggregator {
                         lane_m: a.margins[1].stats(),
                         progress: a.margins[2].stats(),
                     },
+                    string: a.string.summary(),
                     detection: detection(a.injected, a.detected, &a.delays),
                     false_alarm_runs: a.false_alarm_runs,
                     false_alarm: wilson(a.false_alarm_runs, valid, Z95),

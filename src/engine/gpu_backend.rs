@@ -436,7 +436,7 @@ pub fn vehicle_workgroup_invocations(workgroup_size: u32, n: usize) -> u32 {
 /// vehicle shows the range sensors before the step, `PreStep`, twice, a
 /// flag word, a pose; checked against the compiled kernel by
 /// `engine::wgsl`'s tests).
-pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 6 + 1 + 6);
+pub const WORKGROUP_BYTES_PER_VEHICLE: u64 = 4 * (2 * 6 + 1 + 7);
 
 /// The platoon sizes the kernel is built for.
 pub const MAX_VEHICLES: usize = crate::model::MAX_VEHICLES;

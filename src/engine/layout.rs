@@ -195,6 +195,7 @@ wgsl_struct! {
         range: f32,
         width: f32,
         jump_mask: f32,
+        string_from_k: u32,
     }
 }
 
@@ -239,6 +240,16 @@ wgsl_struct! {
 }
 
 wgsl_struct! {
+    /// `StringWatch` (kernel.wgsl): `mission::VehicleString` in `f32`.
+    GpuStringWatch = "StringWatch" {
+        peak_error: f32,
+        min_xd: f32,
+        max_xd: f32,
+        min_ttc: f32,
+    }
+}
+
+wgsl_struct! {
     /// `SplitState` (model.wgsl).
     GpuSplitState = "SplitState" {
         hi: [f32; 14],
@@ -265,6 +276,7 @@ wgsl_struct! {
         offer_xd: f32,
         jumped: u32,
         _pad1: u32,
+        string: GpuStringWatch,
     }
 }
 
@@ -435,7 +447,7 @@ pub fn lane_state_members(n: usize) -> Vec<Member> {
 
 /// Words of one `LaneOutput` for `n` vehicles.
 pub fn lane_output_words(n: usize) -> usize {
-    words_of::<GpuLaneOutputHead>() + 4 * n + 2 * n
+    words_of::<GpuLaneOutputHead>() + 4 * n + 2 * n + n * words_of::<GpuStringWatch>()
 }
 
 /// The members of `LaneOutput` for `n` vehicles.
@@ -449,6 +461,7 @@ pub fn lane_output_members(n: usize) -> Vec<Member> {
     let x = words_of::<GpuLaneOutputHead>() + 4 * n;
     m.push(array_member::<f32>("x_hi", x, n));
     m.push(array_member::<f32>("x_lo", x + n, n));
+    m.push(array_member::<GpuStringWatch>("string", x + 2 * n, n));
     m
 }
 
@@ -600,6 +613,7 @@ pub fn encode_campaign(cfg: &BatchConfig, total_steps: u32) -> GpuCampaign {
         range: p.platoon.range as f32,
         width: p.vehicle.width as f32,
         jump_mask: crate::fdi::JUMP_MASK_V as f32,
+        string_from_k: first_step_at(spec.string_from, spec.dt),
     }
 }
 
@@ -758,6 +772,13 @@ pub fn initial_lane_state(x0: &[f64], out: &mut [u32]) {
     head.min_separation = f32::INFINITY;
     for (v, &x) in view_mut::<GpuVehicleState>(vehicles).iter_mut().zip(x0) {
         v.split.hi[crate::model::vehicle::X] = x as f32;
+        let w = crate::mission::VehicleString::default();
+        v.string = GpuStringWatch {
+            peak_error: w.peak_error as f32,
+            min_xd: w.min_speed as f32,
+            max_xd: w.max_speed as f32,
+            min_ttc: w.min_ttc as f32,
+        };
     }
     for w in view_mut::<GpuWheelState>(wheels) {
         w.declared = NEVER;
@@ -860,6 +881,8 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
     let o = lane_output_head(words);
     let declared = &words[words_of::<GpuLaneOutputHead>()..];
     let final_x = &declared[4 * n..];
+    let string: &[GpuStringWatch] =
+        bytemuck::cast_slice(&final_x[2 * n..2 * n + n * words_of::<GpuStringWatch>()]);
     let distances: Vec<f64> = (0..n)
         .map(|v| {
             let (hi, lo) = (f32::from_bits(final_x[v]), f32::from_bits(final_x[n + v]));
@@ -884,6 +907,15 @@ pub fn decode_lane_output(words: &[u32], x0: &[f64], dt: f64) -> LaneMetrics {
         min_gap: f64::from(o.min_gap),
         max_abs_y: f64::from(o.max_abs_y),
         min_separation: f64::from(o.min_separation),
+        string: string[..n]
+            .iter()
+            .map(|w| crate::mission::VehicleString {
+                peak_error: f64::from(w.peak_error),
+                min_speed: f64::from(w.min_xd),
+                max_speed: f64::from(w.max_xd),
+                min_ttc: f64::from(w.min_ttc),
+            })
+            .collect(),
         collision_t: step_time(o.collision_k, dt),
         departure_t: step_time(o.departure_k, dt),
         declared_t: (0..n)
@@ -942,6 +974,7 @@ mod tests {
                 faults: Vec::new(),
                 noise: None,
                 lateral: None,
+                string_from: 0.0,
             },
             seed: 0x1234_5678_9abc_def0,
             noise_std: (0.1, 0.05),

@@ -144,6 +144,11 @@ pub struct LaneMetrics {
     /// [m]. The CPU computes it in `f64`, the GPU in `f32`: not bit for
     /// bit (3.2e-5 m apart at worst on the parity campaigns).
     pub min_separation: f64,
+    /// What the string monitors saw of each vehicle
+    /// (`sim::supervisor::Supervisor::watch_string`), by vehicle; the GPU's
+    /// speeds and times to collision may be a few units in the last place
+    /// of `f32` from the CPU's (docs/model.md, string stability).
+    pub string: Vec<crate::mission::VehicleString>,
     /// First collision time (NaN: none).
     pub collision_t: f64,
     /// First lane departure of a member (NaN: none).
@@ -187,6 +192,7 @@ impl LaneMetrics {
             min_gap: m.min_gap,
             max_abs_y: m.max_abs_y,
             min_separation: m.min_separation,
+            string: sup.string.clone(),
             collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
             departure_t: m.lane_departure.map(|d| d.0).unwrap_or(f64::NAN),
             declared_t: (0..n)

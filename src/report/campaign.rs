@@ -270,6 +270,19 @@ fn summary_rows(policies: &[(crate::reconfig::Policy, PolicySummary)]) -> Vec<[S
                 push(&mut rows, name, &metric, x, nan, nan, stats.distribution.n);
             }
         }
+        let st = &s.string;
+        for (key, stats) in [
+            ("max_spacing_error_m", &st.max_spacing_error_m),
+            ("amplification", &st.amplification),
+            ("min_ttc_s", &st.min_ttc_s),
+            ("speed_undershoot_m_s", &st.speed_undershoot_m_s),
+            ("speed_overshoot_m_s", &st.speed_overshoot_m_s),
+        ] {
+            for (q, x) in [("p50", stats.distribution.p50), ("extreme", stats.extreme)] {
+                let metric = format!("string.{key}.{q}");
+                push(&mut rows, name, &metric, x, nan, nan, stats.distribution.n);
+            }
+        }
         let d = &s.detection;
         push(
             &mut rows,
@@ -573,6 +586,37 @@ pub fn margins_svg(pols: &Pols, label: &str) -> Result<String> {
                 "lane margin [m]",
             ),
         ],
+        900,
+        380,
+    )
+}
+
+/// The mean peak spacing error of each vehicle against its place in the
+/// platoon, one line per policy: a string-stable platoon's errors shrink
+/// down it.
+pub fn spacing_svg(pols: &Pols, label: &str) -> Result<String> {
+    let series = pols
+        .iter()
+        .map(|(p, s)| super::plots::Series {
+            name: p.name().to_string(),
+            points: s
+                .string
+                .spacing_error_by_vehicle_m
+                .iter()
+                .enumerate()
+                .map(|(v, &e)| ((v + 1) as f64, e))
+                .collect(),
+            dashed: false,
+        })
+        .collect();
+    super::plots::render(
+        &[super::plots::Chart {
+            title: format!("Peak spacing error by vehicle (mean over the runs){label}"),
+            x_label: "vehicle (1: the leader)".into(),
+            y_label: "peak |s - s_ref| [m]".into(),
+            series,
+            vlines: Vec::new(),
+        }],
         900,
         380,
     )
@@ -1286,6 +1330,13 @@ pub fn figures(pols: &Pols, dt: f64, label: &str) -> Result<Vec<Figure>> {
                       the lane (at or below 0: that failure)"
                 .into(),
             svg: margins_svg(pols, label)?,
+        },
+        Figure {
+            file: "spacing.svg",
+            caption: "String stability: each vehicle's peak spacing error, from [mission] \
+                      string_from_s on (growing down the platoon: not string stable)"
+                .into(),
+            svg: spacing_svg(pols, label)?,
         },
         Figure {
             file: "delays.svg",

@@ -99,6 +99,10 @@ pub struct RunSpec {
     /// Lane keeping of the platoon members (`None`: open-loop steering, the
     /// paper's figures).
     pub lateral: Option<LateralControl>,
+    /// The time from which the string monitors watch [s] (0: the whole
+    /// run; a later time leaves the start from rest and the initial gaps
+    /// out of the string-stability figures).
+    pub string_from: f64,
 }
 
 /// Sensor noise of one run: standard deviations and the keys of its stream.
@@ -313,6 +317,8 @@ pub struct Platoons<L: LaneReal> {
     /// The diagnoser's wheel drive.
     nominal: WheelDrive<L::Elem>,
     lead: LeadProfile,
+    /// [`RunSpec::string_from`].
+    string_from: f64,
     /// `alpha_e` and its `(sin, cos)`, once: the inputs select them.
     alpha_e: L::Elem,
     sin_cos_alpha_e: (L::Elem, L::Elem),
@@ -516,6 +522,7 @@ impl<L: LaneReal> Platoons<L> {
             lateral: template.lateral.as_ref().map(LateralGains::from_control),
             nominal: WheelDrive::from_params(&p.vehicle.motor),
             lead: template.lead,
+            string_from: template.string_from,
             alpha_e,
             sin_cos_alpha_e: Arith::sin_cos(alpha_e),
             split,
@@ -1047,7 +1054,11 @@ impl<L: LaneReal> Platoons<L> {
                 }
             }
         }
-        let (target, gap, diverged) = (&self.target, &self.target_gap, &self.diverged);
+        if t >= self.string_from {
+            self.watch_string();
+        }
+        let (split, target, gap, diverged) =
+            (&self.split, &self.target, &self.target_gap, &self.diverged);
         for (l, sup) in self.sup.iter_mut().enumerate() {
             if diverged[l] {
                 continue;
@@ -1059,6 +1070,54 @@ impl<L: LaneReal> Platoons<L> {
                 // its command takes it
                 |v| (target[v][l] != NO_TARGET).then(|| gap[v].lane(l).f64()),
             );
+        }
+    }
+
+    /// The string monitors in the lanes (the WGSL kernel's `watch_string`):
+    /// each vehicle's X speed and, where it follows a vehicle ([`Self::sense`]),
+    /// its spacing error `|s - s_ref|` and its time to collision, the bumper
+    /// gap `max(s - length, 0)` over the closing speed where it closes in;
+    /// then each lane's supervisor takes its members' (not removed).
+    #[inline(never)]
+    fn watch_string(&mut self) {
+        let zero = L::c(0.0);
+        // subnormal speeds as 0 (`mission::SUBNORMAL_SPEED_M_S`)
+        let floor = L::Elem::c(crate::mission::SUBNORMAL_SPEED_M_S);
+        let mut speeds = [zero; crate::model::MAX_VEHICLES];
+        for (v, xd) in speeds[..self.n].iter_mut().enumerate() {
+            let x = x_speed(&self.state[v]);
+            let tiny: Mask<L> = L::per_lane(|l| x.lane(l).abs() < floor);
+            *xd = L::select(&tiny, zero, x);
+        }
+        let length = L::splat(self.half_length + self.half_length);
+        for v in 0..self.n {
+            let target = &self.target[v];
+            let mut p_xd = zero;
+            for (u, &xd_u) in speeds[..self.n].iter().enumerate() {
+                let is: Mask<L> = L::per_lane(|l| target[l] == u as u8);
+                p_xd = L::select(&is, xd_u, p_xd);
+            }
+            let gap = self.target_gap[v];
+            let error = (gap - self.law.s_ref).abs();
+            let closing = speeds[v] - p_xd;
+            let ttc = (gap - length).max_with(zero) / closing;
+            for l in 0..L::WIDTH {
+                if self.diverged[l] || self.removed[v][l] {
+                    continue;
+                }
+                let follows = (target[l] != NO_TARGET).then(|| {
+                    let closes = closing.lane(l) > L::Elem::c(0.0);
+                    (
+                        error.lane_f64(l),
+                        if closes {
+                            ttc.lane_f64(l)
+                        } else {
+                            f64::INFINITY
+                        },
+                    )
+                });
+                self.sup[l].watch_string(v, speeds[v].lane_f64(l), follows);
+            }
         }
     }
 }

@@ -157,6 +157,7 @@ impl ScenarioSpec {
                 faults,
                 noise: None,
                 lateral: None,
+                string_from: 0.0,
             },
             criteria: MissionCriteria::default(),
             output_period: DEFAULT_DIAG_PERIOD,
@@ -282,6 +283,9 @@ pub struct ScenarioResult {
     pub outcome: Outcome,
     /// How close the run came to each failure.
     pub margins: Margins,
+    /// What the string monitors saw of each vehicle, and its figures.
+    pub string: Vec<crate::mission::VehicleString>,
+    pub string_metrics: crate::mission::StringMetrics,
     /// Distance the final leader's vehicle travelled in the fault-free
     /// twin [m] (the progress ratio's reference).
     pub reference_distance: f64,
@@ -536,6 +540,8 @@ pub fn record_controlled<R: RngReal>(
             &spec.run.params.geometry(),
             &spec.criteria,
         ),
+        string: sim.supervisor().string.clone(),
+        string_metrics: crate::mission::StringMetrics::of(&sim.supervisor().string),
         mission,
         reference_distance,
         energy: sim.energy_audit(),

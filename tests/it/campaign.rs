@@ -81,6 +81,7 @@ fn runs_csv_does_not_depend_on_threads_or_chunk_size() {
         "success.svg",
         "progress.svg",
         "margins.svg",
+        "spacing.svg",
         "delays.svg",
     ] {
         assert!(outs[0].join(f).is_file(), "{f}");

@@ -87,6 +87,27 @@ fn scenario_writes_the_interface_files() {
     assert!(s["thresholds"]["r1"].as_f64().unwrap() > 0.0);
     assert!(s["parameters"]["vehicle"]["mass"].as_f64().unwrap() > 0.0);
     assert!(s["parameters"]["vehicle"]["motor"]["k"].as_f64().unwrap() > 0.0);
+    // the string figures: the leader follows nobody, its followers start
+    // away from s_ref (the initial gaps 7, 3.5, 6.5 m against 5 m)
+    let e: Vec<f64> = s["string"]["spacing_errors_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(e.len(), 4);
+    assert_eq!(e[0], 0.0);
+    for (v, g) in [(1, 7.0), (2, 3.5), (3, 6.5)] {
+        assert!(
+            e[v] >= (g - 5.0f64).abs() - 1e-3,
+            "vehicle {}: {e:?}",
+            v + 1
+        );
+    }
+    assert_eq!(
+        s["string"]["max_spacing_error_m"].as_f64(),
+        e.iter().copied().reduce(f64::max)
+    );
 }
 
 fn check_timeseries(path: &Path, n: usize) {

@@ -128,7 +128,7 @@ pub fn lanes_of<'a>(spec: &CampaignSpec, draws: &'a [RunDraw]) -> Vec<Lane<'a>> 
 pub fn bits(m: &LaneMetrics) -> String {
     let f = |x: f64| format!("{:016x}", x.to_bits());
     format!(
-        "d={} ld={:?} dv={:?} c={} l={} div={} rm={} fr={} cases={} gap={} y={} sep={} tc={} td={} fas={} decl={:?}",
+        "d={} ld={:?} dv={:?} c={} l={} div={} rm={} fr={} cases={} gap={} y={} sep={} str={:?} tc={} td={} fas={} decl={:?}",
         f(m.leader_distance),
         m.leader,
         m.distances.iter().map(|&x| f(x)).collect::<Vec<_>>(),
@@ -141,6 +141,10 @@ pub fn bits(m: &LaneMetrics) -> String {
         f(m.min_gap),
         f(m.max_abs_y),
         f(m.min_separation),
+        m.string
+            .iter()
+            .map(|w| [w.peak_error, w.min_speed, w.max_speed, w.min_ttc].map(f).join(","))
+            .collect::<Vec<_>>(),
         f(m.collision_t),
         f(m.departure_t),
         f(m.false_alarm_scale),
@@ -154,8 +158,11 @@ pub fn bits(m: &LaneMetrics) -> String {
 /// The CPU backend's metrics `a` and the GPU's `b` of one lane on a short
 /// horizon: the same bits but for the distances (within 1e-9 m: the GPU's
 /// split `X` is summed in `f64` on the host either way, from `f32` parts
-/// the two round apart) and the collision margin (within 1e-5 m: `f64` on
-/// the CPU, `f32` on the GPU).
+/// the two round apart), the collision margin (within 1e-5 m: `f64` on
+/// the CPU, `f32` on the GPU), and the string monitors' speeds (within
+/// 1e-6 of their value: a speed from the split state's parts, which the
+/// two round apart as the distances, a unit in the last place) and times
+/// to collision (within 1e-6 of their value or of their reciprocal).
 pub fn assert_short_horizon_agrees(a: &LaneMetrics, b: &LaneMetrics, what: &str) {
     let (mut a, mut b) = (a.clone(), b.clone());
     assert!(
@@ -176,6 +183,26 @@ pub fn assert_short_horizon_agrees(a: &LaneMetrics, b: &LaneMetrics, what: &str)
     );
     a.min_separation = 0.0;
     b.min_separation = 0.0;
+    assert_eq!(a.string.len(), b.string.len(), "{what}");
+    for (x, y) in a.string.iter_mut().zip(&mut b.string) {
+        for (p, q) in [
+            (&mut x.min_speed, &mut y.min_speed),
+            (&mut x.max_speed, &mut y.max_speed),
+        ] {
+            assert!(*p == *q || (*p - *q).abs() <= 1e-6 * p.abs(), "{what}");
+            (*p, *q) = (0.0, 0.0);
+        }
+        // a time to collision is a gap over a closing speed, a difference
+        // of two speeds: where it is long the closing speed is small and
+        // the speeds' last-place differences weigh more; its reciprocal
+        // (closing speed per metre of gap) is what agrees within 1e-6 /s
+        let (p, q) = (x.min_ttc, y.min_ttc);
+        assert!(
+            p == q || (p - q).abs() <= 1e-6 * p.abs() || (1.0 / p - 1.0 / q).abs() <= 1e-6,
+            "{what}"
+        );
+        (x.min_ttc, y.min_ttc) = (0.0, 0.0);
+    }
     assert_eq!(bits(&a), bits(&b), "{what}");
 }
 

@@ -516,9 +516,11 @@ pub(crate) fn compare_with_the_cpu_backend(gpu: &GpuBackend, spec: &CampaignSpec
             }
             // the severity margins (m): differences of positions, which
             // the f32 kernel and the f64 CPU path compute apart
+            // (and the largest spacing error, a difference of positions too)
             let dm = (mc.margins.collision_m - mg.margins.collision_m)
                 .abs()
-                .max((mc.margins.lane_m - mg.margins.lane_m).abs());
+                .max((mc.margins.lane_m - mg.margins.lane_m).abs())
+                .max((mc.string.max_spacing_error_m - mg.string.max_spacing_error_m).abs());
             if dm.is_nan() || dm > MARGIN_TOL_M {
                 margin_off.push(what.clone());
             }

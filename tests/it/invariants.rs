@@ -14,6 +14,7 @@ use platoon::campaign::CampaignSpec;
 use platoon::engine::cpu::{lane_metrics, run_lane};
 use platoon::engine::simd::{run_batch, SimdLevel};
 use platoon::engine::{Lane, LaneMetrics, RunDraw};
+use platoon::mission::{StringMetrics, VehicleString};
 use platoon::model::platoon::LateralControl;
 use platoon::model::traffic::Traffic;
 use platoon::sim::PlatoonSim;
@@ -51,6 +52,9 @@ fn scalar_lane(spec: &CampaignSpec, lane: &Lane, seen: &mut Seen) -> LaneMetrics
             sim.time()
         )
     };
+    // the string monitors recomputed here, in f64 from the sampled state
+    let length = spec.params.vehicle.length;
+    let mut watch = vec![VehicleString::default(); n];
     for _ in 0..cfg.template.total_steps() {
         sim.step();
         if sim.diverged() {
@@ -58,6 +62,24 @@ fn scalar_lane(spec: &CampaignSpec, lane: &Lane, seen: &mut Seen) -> LaneMetrics
         }
         if !sim.is_diagnosis_sample() {
             continue;
+        }
+        if sim.time() >= spec.string_from {
+            for (v, w) in watch.iter_mut().enumerate() {
+                if !sim.in_platoon(v) {
+                    continue;
+                }
+                let xd = sim.xdot(v);
+                w.min_speed = w.min_speed.min(xd);
+                w.max_speed = w.max_speed.max(xd);
+                if let Some(p) = sim.predecessor(v) {
+                    let gap = sim.x(p) - sim.x(v);
+                    w.peak_error = w.peak_error.max((gap - spec.params.platoon.s_ref).abs());
+                    let closing = xd - sim.xdot(p);
+                    if closing > 0.0 {
+                        w.min_ttc = w.min_ttc.min((gap - length).max(0.0) / closing);
+                    }
+                }
+            }
         }
         let mut all_forward = true;
         for v in 0..n {
@@ -118,7 +140,26 @@ fn scalar_lane(spec: &CampaignSpec, lane: &Lane, seen: &mut Seen) -> LaneMetrics
             assert!(q >= 0.0, "{}: flow {q}", what(&sim));
         }
     }
-    lane_metrics(&sim)
+    let m = lane_metrics(&sim);
+    if !m.diverged {
+        // what the kernel's string monitors saw is what was there, within
+        // the f32 gap's rounding against the f64 positions
+        for (v, (a, b)) in m.string.iter().zip(&watch).enumerate() {
+            let near = |x: f64, y: f64, tol: f64| x == y || (x - y).abs() <= tol * (1.0 + y.abs());
+            let w = format!("{} vehicle {}: kernel {a:?}, here {b:?}", what(&sim), v + 1);
+            assert!(near(a.peak_error, b.peak_error, 1e-4), "{w}");
+            assert!(near(a.min_speed, b.min_speed, 1e-9), "{w}");
+            assert!(near(a.max_speed, b.max_speed, 1e-9), "{w}");
+            // a time to collision from a gap of centimetres may move a lot
+            // with a rounding of the gap: compared where it is not tiny
+            if b.min_ttc > 0.1 || a.min_ttc > 0.1 {
+                assert!(near(a.min_ttc, b.min_ttc, 1e-2), "{w}");
+            }
+        }
+        seen.string_followers += watch.iter().filter(|w| w.peak_error > 0.0).count();
+        seen.closing += watch.iter().filter(|w| w.min_ttc.is_finite()).count();
+    }
+    m
 }
 
 #[derive(Default, Debug)]
@@ -132,6 +173,10 @@ struct Seen {
     /// are not vacuous).
     collisions: usize,
     departures: usize,
+    /// Vehicles with a spacing error, and that closed in on the vehicle
+    /// they followed (the string checks are not vacuous).
+    string_followers: usize,
+    closing: usize,
 }
 
 /// The invariants of a lane's metrics, whichever path computed them.
@@ -175,6 +220,28 @@ fn check_metrics(m: &LaneMetrics, spec: &CampaignSpec, boundary: f64, what: &str
     );
     assert_eq!(m.collision, m.collision_t.is_finite(), "{what}");
     assert_eq!(m.lane_departure, m.departure_t.is_finite(), "{what}");
+    // the string figures are what they say
+    assert_eq!(m.string.len(), spec.params.platoon.vehicles, "{what}");
+    let f = StringMetrics::of(&m.string);
+    for w in &m.string {
+        assert!(
+            w.peak_error >= 0.0 && w.peak_error <= f.max_spacing_error_m,
+            "{what}: {w:?}"
+        );
+        assert!(w.min_ttc >= 0.0, "{what}: {w:?}");
+        assert!(
+            w.min_speed.is_infinite() || w.min_speed <= w.max_speed,
+            "{what}: {w:?}"
+        );
+    }
+    assert!(f.max_spacing_error_m.is_finite(), "{what}: {f:?}");
+    assert!(
+        f.amplification.is_nan() || f.amplification >= 0.0,
+        "{what}: {f:?}"
+    );
+    for x in [f.undershoot_m_s, f.overshoot_m_s] {
+        assert!(x.is_nan() || x >= 0.0, "{what}: {f:?}");
+    }
 }
 
 fn simd_level() -> SimdLevel {
@@ -219,6 +286,10 @@ fn every_sample_is_physical_over_300_s_without_lane_keeping() {
     let mut seen = Seen::default();
     scalar_and_simd(&campaign(6, 11, 300.0, false), &mut seen);
     assert!(seen.removed, "no vehicle was removed: {seen:?}");
+    assert!(
+        seen.string_followers > 0 && seen.closing > 0,
+        "the string monitors saw nothing: {seen:?}"
+    );
     eprintln!("{seen:?}");
 }
 

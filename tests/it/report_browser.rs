@@ -228,9 +228,9 @@ fn the_campaign_report_renders_in_chromium_with_every_figure_and_no_overflow() {
             }
             assert_eq!(res["page_overflow"], false, "{res}");
         }
-        // success, progress, margins, delays, paired difference, fault
-        // parameters
-        assert_eq!(res["figures"], 6, "{res}");
+        // success, progress, margins, spacing, delays, paired difference,
+        // fault parameters
+        assert_eq!(res["figures"], 7, "{res}");
         assert!(res["height"].as_u64().unwrap() > 2000, "{res}");
         assert_eq!(res["points"], serde_json::json!([]), "{res}");
     }
@@ -352,14 +352,14 @@ fn a_sweep_report_shows_every_point_labelled_and_folded() {
     );
     let res = check_in_browser(&chrome, &report, dir.path(), 2000);
     assert_clean(&res);
-    // sweep.svg, then each point's six figures, each labelled
-    assert_eq!(res["figures"], 1 + 3 * 6, "{res}");
+    // sweep.svg, then each point's seven figures, each labelled
+    assert_eq!(res["figures"], 1 + 3 * 7, "{res}");
     assert_eq!(
         res["points"],
         serde_json::json!([
-            {"point": 0, "figures": 6},
-            {"point": 1, "figures": 6},
-            {"point": 2, "figures": 6}
+            {"point": 0, "figures": 7},
+            {"point": 1, "figures": 7},
+            {"point": 2, "figures": 7}
         ]),
         "{res}"
     );

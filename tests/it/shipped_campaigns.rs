@@ -9,13 +9,14 @@ use platoon::campaign::summary::{PolicySummary, TWIN_FAILURE_SHARE};
 use platoon::reconfig::ReconfigurationPolicy;
 
 /// The shipped files and the runs each is checked on.
-const SHIPPED: [(&str, u64); 6] = [
+const SHIPPED: [(&str, u64); 7] = [
     ("campaigns/quick.toml", 24),
     ("campaigns/paper.toml", 24),
     ("campaigns/coverage.toml", 48),
     ("campaigns/policies.toml", 60),
     ("campaigns/noise.toml", 40),
     ("campaigns/rare.toml", 40),
+    ("campaigns/string.toml", 2),
 ];
 
 fn of<'a>(e: &'a Evaluated, p: &str) -> &'a PolicySummary {
@@ -174,5 +175,40 @@ fn rare_toml_reaches_the_rare_failure_of_paper() {
     assert!(
         paper.estimate.hits > 0 && paper.estimate.estimate > 0.0,
         "{paper:?}"
+    );
+}
+
+/// string.toml measures how the lead manoeuvre travels down a fault-free
+/// platoon: every run is nominal, the leader follows nobody (no spacing
+/// error), every follower's error reaches the amplification's floor (so
+/// the amplification is defined), nobody closes in to a collision; its
+/// figures are printed, not held to a verdict (docs/model.md, string
+/// stability: what the default law does is a finding, not a target).
+#[test]
+fn string_toml_measures_the_lead_manoeuvre_down_the_platoon() {
+    let e = evaluated("campaigns/string.toml", 2);
+    let s = of(&e, "paper");
+    assert_eq!(s.outcomes["nominal"], 2, "{:?}", s.outcomes);
+    let st = &s.string;
+    let by_vehicle = &st.spacing_error_by_vehicle_m;
+    assert_eq!(by_vehicle.len(), 8);
+    assert_eq!(by_vehicle[0], 0.0, "the leader follows nobody");
+    assert!(
+        by_vehicle[1..]
+            .iter()
+            .all(|&e| e >= platoon::mission::AMPLIFICATION_FLOOR_M),
+        "{by_vehicle:?}"
+    );
+    assert_eq!(st.amplification.distribution.n, 2, "{st:?}");
+    assert!(st.min_ttc_s.extreme > 0.0, "{st:?}");
+    eprintln!(
+        "string.toml: peak spacing error by vehicle {by_vehicle:?} m; amplification {:.4} \
+         (runs above 1: {}); min TTC {:.3} s; last vehicle undershoot {:.4} m/s, overshoot \
+         {:.4} m/s",
+        st.amplification.extreme,
+        st.amplified_runs,
+        st.min_ttc_s.extreme,
+        st.speed_undershoot_m_s.extreme,
+        st.speed_overshoot_m_s.extreme
     );
 }
