@@ -65,6 +65,8 @@ __all__ = [
     "replay",
     "run_campaign",
     "scenario",
+    "search",
+    "SearchResult",
     "validate",
     "__version__",
 ]
@@ -1022,6 +1024,198 @@ def run_campaign(
     for w in res.warnings:
         _warnings.warn(w, TwinWarning, stacklevel=2)
     return res
+
+
+#: Column dtypes of ``search.csv`` (docs/interface.md): one row per found
+#: run and method, most severe first.
+SEARCH_DTYPES: Dict[str, str] = {
+    "method": "category",
+    "rank": "int64",
+    "simulation": "int64",
+    "run": "int64",
+    "policy": "category",
+    "score": "float64",
+    "event": "bool",
+    "outcome": "category",
+    "faults": "str",
+    "words": "str",
+}
+
+
+class SearchResult:
+    """The result of :func:`search`: a finished worst-case search folder.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The output folder (the same files as ``platoon campaign search``:
+        search.csv, runs.csv, summary.json, search.svg, report.html).
+    found : pandas.DataFrame
+        ``search.csv``: per method (``cross_entropy``, ``random``) its most
+        severe runs, ``rank`` 1 first, with the simulation that found each,
+        its score (the event's margin; NaN: a diverged run, counted as the
+        event), whether it reached the event, and its fault-draw words
+        (what ``campaign replay`` rebuilds it from).
+    runs : pandas.DataFrame
+        ``runs.csv``: the found runs' rows (``RUNS_DTYPES``), one per run
+        and policy of the campaign.
+    summary_json : dict
+        ``summary.json`` as a dict (its ``search`` block: per method the
+        simulations, ``first_failure``, ``failures``, ``best_score``, the
+        trace of the best score against simulations and the top runs with
+        their replay commands).
+    first_failure : dict
+        Per method, the simulation at which it first reached the event
+        (None: never within the budget).
+    """
+
+    def __init__(self, out: Path, keep_alive: Any = None) -> None:
+        self.out: Path = Path(out)
+        self._keep_alive = keep_alive
+        self._cache: Dict[str, Any] = {}
+
+    @property
+    def summary_json(self) -> Dict[str, Any]:
+        """``summary.json`` as a dict."""
+        if "summary_json" not in self._cache:
+            self._cache["summary_json"] = json.loads(
+                (self.out / "summary.json").read_text(encoding="utf-8")
+            )
+        return self._cache["summary_json"]
+
+    @property
+    def found(self) -> pandas.DataFrame:
+        """``search.csv`` as a pandas DataFrame (``SEARCH_DTYPES``)."""
+        if "found" not in self._cache:
+            self._cache["found"] = _read_csv(self.out / "search.csv", SEARCH_DTYPES)
+        return self._cache["found"]
+
+    @property
+    def runs(self) -> pandas.DataFrame:
+        """``runs.csv`` (the found runs' rows) as a pandas DataFrame."""
+        if "runs" not in self._cache:
+            self._cache["runs"] = _read_csv(self.out / "runs.csv", RUNS_DTYPES, None, RUNS_UNITS)
+        return self._cache["runs"]
+
+    @property
+    def first_failure(self) -> Dict[str, Optional[int]]:
+        """Per method, the simulation of its first run at the event."""
+        methods = self.summary_json["search"]["methods"]
+        return {m: v["first_failure"] for m, v in methods.items()}
+
+    def _repr_html_(self) -> str:
+        import html
+
+        methods = self.summary_json["search"]["methods"]
+        rows = "".join(
+            f"<tr><td>{html.escape(m)}</td><td>{v['failures']}</td>"
+            f"<td>{'none' if v['first_failure'] is None else v['first_failure']}</td>"
+            f"<td>{'-' if v['best_score'] is None else format(v['best_score'], '.4f')}</td></tr>"
+            for m, v in methods.items()
+        )
+        return (
+            f"<div><b>worst-case search</b> <code>{html.escape(str(self.out))}</code>"
+            "<table><thead><tr><th>method</th><th>failures</th><th>first failure</th>"
+            "<th>lowest score</th></tr></thead><tbody>" + rows + "</tbody></table></div>"
+        )
+
+    def __repr__(self) -> str:
+        return f"SearchResult(out={str(self.out)!r})"
+
+
+def search(
+    path_or_dict: Union[str, os.PathLike[str], Mapping[str, Any]],
+    *,
+    out: Union[str, os.PathLike[str], None] = None,
+    event: Optional[Literal["collision", "lane_departure", "failed"]] = None,
+    policy: Optional[str] = None,
+    budget: int = 10_000,
+    top: int = 10,
+    seed: Optional[int] = None,
+    backend: Literal["auto", "cpu", "gpu"] = "auto",
+    threads: Optional[int] = None,
+    progress: Union[bool, Callable[[int, int], Any]] = True,
+    cpu_kernel: CpuKernelName = "auto",
+) -> SearchResult:
+    """The worst-case search of a campaign's fault draws, as ``platoon
+    campaign search`` does: the cross-entropy method as an optimiser over
+    the draws beside random search on the same budget, each driving the
+    event's severity margin down (docs/campaigns.md, worst-case search).
+
+    Parameters
+    ----------
+    path_or_dict
+        A campaign file with ``[faults]`` (no ``[sweep]``), or a dict of
+        its tables.
+    out
+        The output folder, which must not exist. None: a temporary
+        directory that lives as long as the result.
+    event
+        ``"collision"``, ``"lane_departure"`` or ``"failed"`` (default: the
+        file's ``[rare] event``, else ``"failed"``).
+    policy
+        The policy whose margin is minimised (default: ``[rare] policy``,
+        else the lowest over the campaign's policies).
+    budget
+        Runs per method, 1 to 10,000,000.
+    top
+        Most severe runs kept per method, 1 to 1000.
+    seed, backend, threads, cpu_kernel
+        As for :func:`run_campaign`.
+    progress
+        True: a bar; False: none; a callable ``progress(done, total)``.
+
+    Raises
+    ------
+    InputError
+        A bad campaign or argument (named as here, e.g. ``event='x'``).
+    KeyboardInterrupt
+        Ctrl-C: the search stops after its current stage; nothing is kept.
+    """
+    seed = _check_int("seed", seed, 0)
+    threads = _check_int("threads", threads, 1)
+    budget = _check_int("budget", budget, 1)
+    top = _check_int("top", top, 1)
+    _check_backend(backend, cpu_kernel)
+    source, text, toml_text = _campaign_source("search", path_or_dict)
+    keep_alive = None
+    if out is None:
+        keep_alive = tempfile.TemporaryDirectory(prefix="platoon-")
+        out_path = Path(keep_alive.name) / "search"
+    else:
+        out_path = Path(out)
+    if progress is True:
+        bar = _progress_display()
+        cb: Optional[Callable[[int, int], Any]] = lambda done, total: bar(done, total, 0)
+    elif progress is False or progress is None:
+        bar, cb = None, None
+    elif callable(progress):
+        bar, cb = None, progress
+    else:
+        raise TypeError("progress: expected True, False or a callable(done, total)")
+    try:
+        final = _platoon.search(
+            source,
+            text,
+            os.fspath(out_path),
+            seed,
+            event,
+            policy,
+            budget,
+            top,
+            backend,
+            threads,
+            cb,
+            cpu_kernel,
+        )
+    except InputError as e:
+        if toml_text is not None:
+            raise _dict_error(e, toml_text) from None
+        raise
+    finally:
+        if isinstance(bar, _TqdmProgress):
+            bar.close()
+    return SearchResult(Path(final), keep_alive)
 
 
 def merge(

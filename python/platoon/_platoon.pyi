@@ -34,6 +34,22 @@ def run_campaign(
 ) -> str:
     """Runs a campaign (or shard (K, N) of it) into `out`; returns the committed folder."""
 
+def search(
+    source: str,
+    text: Optional[bytes],
+    out: str,
+    seed: Optional[int],
+    event: Optional[str],
+    policy: Optional[str],
+    budget: int,
+    top: int,
+    backend: str,
+    threads: Optional[int],
+    progress: Optional[Callable[[int, int], object]],
+    cpu_kernel: str = "auto",
+) -> str:
+    """The worst-case search of a campaign into `out`; returns the committed folder."""
+
 def merge(dirs: List[str], out: str, format: Optional[str]) -> str:
     """Merges the shard folders `dirs` into `out`; returns the committed folder."""
 

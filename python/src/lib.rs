@@ -279,6 +279,75 @@ fn run_campaign(
     })
 }
 
+/// `campaign search FILE`: the worst-case search of the campaign into
+/// `out` (which must not exist); returns the committed folder.
+/// `progress(done, total)` hears the runs of both methods as they finish.
+#[pyfunction]
+#[pyo3(signature = (source, text, out, seed, event, policy, budget, top, backend, threads, progress, cpu_kernel="auto"))]
+#[allow(clippy::too_many_arguments)]
+fn search(
+    py: Python<'_>,
+    source: PathBuf,
+    text: Option<Vec<u8>>,
+    out: PathBuf,
+    seed: Option<u64>,
+    event: Option<String>,
+    policy: Option<String>,
+    budget: u64,
+    top: usize,
+    backend: String,
+    threads: Option<usize>,
+    progress: Option<Py<PyAny>>,
+    cpu_kernel: &str,
+) -> PyResult<PathBuf> {
+    use platoon::campaign::search::SearchSettings;
+    let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
+    let (spec, bytes, _) = checked_spec(&source, text, None, seed, None)?;
+    let settings = SearchSettings::of(
+        &spec,
+        event.as_deref(),
+        policy.as_deref(),
+        budget,
+        top,
+        Names::PYTHON,
+    )
+    .map_err(py_err)?;
+    let job = jobs::SearchJob {
+        spec: &spec,
+        campaign_toml: &bytes,
+        settings: &settings,
+        out: &out,
+        names: Names::PYTHON,
+    };
+    jobs::check_search(&job).map_err(py_err)?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let stop = cancel.clone();
+    let job = move |tx: mpsc::Sender<Event>| -> platoon::Result<PathBuf> {
+        let job = jobs::SearchJob {
+            spec: &spec,
+            campaign_toml: &bytes,
+            settings: &settings,
+            out: &out,
+            names: Names::PYTHON,
+        };
+        let mut progress = Chunks(tx);
+        jobs::run_search_into(
+            &job,
+            || open_backend(&backend, threads, cpu_kernel),
+            &stop,
+            &mut progress,
+        )?;
+        Ok(out)
+    };
+    run_engine(py, cancel, job, |py, ev| match ev {
+        Event::Warn(m) => warn(py, &m),
+        Event::Runs { done, total, .. } => match &progress {
+            Some(f) => f.call1(py, (done, total)).map(|_| ()),
+            None => Ok(()),
+        },
+    })
+}
+
 /// What the engine thread tells the waiting Python thread.
 enum Event {
     /// A `RuntimeWarning` to raise through `warnings` (a software adapter).
@@ -566,6 +635,7 @@ fn _platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(toml_of_json, m)?)?;
     m.add_function(wrap_pyfunction!(run_campaign, m)?)?;
+    m.add_function(wrap_pyfunction!(search, m)?)?;
     m.add_function(wrap_pyfunction!(merge, m)?)?;
     m.add_function(wrap_pyfunction!(scenario, m)?)?;
     m.add_function(wrap_pyfunction!(fsm, m)?)?;

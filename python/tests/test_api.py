@@ -679,7 +679,8 @@ def test_annotations_read_plainly_and_type_check():
     # help() shows each annotation as written, not a quoted string inside
     # another (only a Literal's values are quoted), and every one resolves
     for f in (platoon.run_campaign, platoon.validate, platoon.scenario, platoon.fsm,
-              platoon.replay, platoon.merge, platoon.calibrate, platoon.devices):
+              platoon.replay, platoon.merge, platoon.calibrate, platoon.devices,
+              platoon.search):
         for name, a in f.__annotations__.items():
             plain = re.sub(r"Literal\[[^\]]*\]", "Literal[...]", str(a))
             assert "'" not in plain and '"' not in plain, (f, name, a)
@@ -696,12 +697,13 @@ def test_annotations_read_plainly_and_type_check():
         reveal_type(res.runs)
         reveal_type(platoon.scenario("normal")[0])
         reveal_type(platoon.fsm())
+        reveal_type(platoon.search("x.toml").found)
         platoon.run_campaign("x.toml", backend="cuda")
         """
     )
     out, err, code = mypy.run(["--no-incremental", "--cache-dir=/dev/null", "-c", snippet])
     revealed = [l for l in out.splitlines() if "Revealed type" in l]
-    assert len(revealed) == 3, out + err
+    assert len(revealed) == 4, out + err
     for l in revealed:
         assert "pandas.core.frame.DataFrame" in l, out
     # backend is a Literal: "cuda" does not type-check
@@ -733,3 +735,43 @@ def test_a_rare_campaign_gives_its_estimates_as_frames(tmp_path):
     # a plain campaign has none
     plain = platoon.run_campaign(SMALL, runs=2, backend="cpu", out=tmp_path / "p", progress=False)
     assert plain.rare is None and plain.rare_runs is None
+
+
+def test_search_equals_the_cli_and_its_found_runs_replay(tmp_path):
+    rare = ROOT / "tests" / "data" / "rare.toml"
+    seen = []
+    res = platoon.search(rare, out=tmp_path / "s", budget=120, top=3, backend="cpu",
+                         progress=lambda done, total: seen.append((done, total)))
+    assert seen and seen[-1][0] == seen[-1][1] > 0, seen
+    found = res.found
+    assert set(found["method"].astype(str)) == {"cross_entropy", "random"}
+    assert found["event"].dtype == bool and found["score"].dtype == "float64"
+    assert (found.groupby("method", observed=True)["rank"].max() <= 3).all()
+    # the most severe first within each method (NaN: diverged, the most severe)
+    for _, g in found.groupby("method", observed=True):
+        s = g.sort_values("rank")["score"].fillna(float("-inf")).tolist()
+        assert s == sorted(s), s
+    # the found runs' rows, typed as a campaign's
+    assert str(res.runs["run"].dtype) == "int64" and set(res.runs["run"]) >= set(found["run"])
+    ff = res.first_failure
+    assert set(ff) == {"cross_entropy", "random"}
+    # the CLI gives the same search.csv
+    exe = os.environ.get("PLATOON_BIN")
+    if exe:
+        subprocess.run([exe, "campaign", "search", str(rare), "--budget", "120", "--top", "3",
+                        "--backend", "cpu", "--out", str(tmp_path / "cli"), "-q"],
+                       check=True, capture_output=True)
+        assert (tmp_path / "cli" / "search.csv").read_bytes() == (res.out / "search.csv").read_bytes()
+    # a found run replays to its row
+    top = found[found["method"] == "cross_entropy"].iloc[0]
+    _, s = platoon.replay(res.out, int(top["run"]), str(top["policy"]))
+    assert s["replay"]["matches_stored_row"]
+    assert "worst-case search" in res._repr_html_()
+    # bad arguments are named as Python spells them
+    with pytest.raises(platoon.InputError, match="event=sideways"):
+        platoon.search(rare, out=tmp_path / "b", event="sideways", progress=False)
+    with pytest.raises(platoon.InputError, match="budget=0"):
+        platoon.search(rare, out=tmp_path / "b", budget=0, progress=False)
+    with pytest.raises(platoon.InputError, match="exists already"):
+        platoon.search(rare, out=res.out, budget=10, progress=False)
+    assert not (tmp_path / "b").exists()
