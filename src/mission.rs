@@ -268,9 +268,9 @@ impl Margins {
 
 /// What the string monitors saw of one vehicle while it was a platoon
 /// member (not removed), at the diagnosis samples from the run's
-/// `string_from` time on (`sim::supervisor::Supervisor::watch_string`):
-/// the values of the working precision, so that the CPU and the GPU agree
-/// where their trajectories do.
+/// `string_from` time on (`sim::Platoons::watch_string`): values of the
+/// working precision, so that the CPU and the GPU agree where their
+/// trajectories do.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct VehicleString {
     /// Largest `|s - s_ref|` of its gap `s` to the vehicle it follows [m];

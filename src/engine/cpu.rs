@@ -100,7 +100,13 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
     LaneMetrics {
         false_alarm_scale: sim.false_alarm_scale(),
         roc_declared_t: sim.roc_declared_t(),
-        ..LaneMetrics::from_supervisor(sim.supervisor(), sim.vehicles(), distances, sim.diverged())
+        ..LaneMetrics::from_supervisor(
+            sim.supervisor(),
+            sim.vehicles(),
+            distances,
+            sim.diverged(),
+            sim.string(),
+        )
     }
 }
 

@@ -145,7 +145,7 @@ pub struct LaneMetrics {
     /// bit (3.2e-5 m apart at worst on the parity campaigns).
     pub min_separation: f64,
     /// What the string monitors saw of each vehicle
-    /// (`sim::supervisor::Supervisor::watch_string`), by vehicle; the GPU's
+    /// (`sim::Platoons::watch_string`), by vehicle; the GPU's
     /// speeds and times to collision may be a few units in the last place
     /// of `f32` from the CPU's (docs/model.md, string stability).
     pub string: Vec<crate::mission::VehicleString>,
@@ -166,13 +166,14 @@ pub struct LaneMetrics {
 
 impl LaneMetrics {
     /// The metrics of a finished run from its supervisor (decisions,
-    /// reconfigurations, monitors) and the distance each of its `n`
-    /// vehicles travelled.
+    /// reconfigurations, monitors), the distance each of its `n` vehicles
+    /// travelled and what its string monitors saw of each.
     pub fn from_supervisor(
         sup: &crate::sim::supervisor::Supervisor,
         n: usize,
         distances: Vec<f64>,
         diverged: bool,
+        string: Vec<crate::mission::VehicleString>,
     ) -> LaneMetrics {
         let m = &sup.monitor;
         let leader = sup.leader();
@@ -192,7 +193,7 @@ impl LaneMetrics {
             min_gap: m.min_gap,
             max_abs_y: m.max_abs_y,
             min_separation: m.min_separation,
-            string: sup.string.clone(),
+            string,
             collision_t: m.collision.map(|c| c.0).unwrap_or(f64::NAN),
             departure_t: m.lane_departure.map(|d| d.0).unwrap_or(f64::NAN),
             declared_t: (0..n)

@@ -290,6 +290,45 @@ impl<L: LaneReal> NoiseLanes<L> {
     }
 }
 
+/// What the string monitors saw of one vehicle in every lane
+/// (`mission::VehicleString` in the kernel's precision, [`Platoons::watch_string`]).
+#[derive(Clone, Copy)]
+struct StringLanes<L> {
+    peak_error: L,
+    min_speed: L,
+    max_speed: L,
+    min_ttc: L,
+}
+
+impl<L: LaneReal> StringLanes<L> {
+    fn new() -> Self {
+        let w = crate::mission::VehicleString::default();
+        StringLanes {
+            peak_error: L::c(w.peak_error),
+            min_speed: L::c(w.min_speed),
+            max_speed: L::c(w.max_speed),
+            min_ttc: L::c(w.min_ttc),
+        }
+    }
+
+    fn lane(&self, l: usize) -> crate::mission::VehicleString {
+        crate::mission::VehicleString {
+            peak_error: self.peak_error.lane_f64(l),
+            min_speed: self.min_speed.lane_f64(l),
+            max_speed: self.max_speed.lane_f64(l),
+            min_ttc: self.min_ttc.lane_f64(l),
+        }
+    }
+}
+
+/// The smaller of `a` and `b` as the WGSL kernel's `select(a, b, b < a)`
+/// reads it (`b` where it is smaller, else `a`): [`Arith::max_with`] of the
+/// negations, which are exact.
+#[inline(always)]
+fn min_with<R: Arith>(a: R, b: R) -> R {
+    -((-a).max_with(-b))
+}
+
 /// `L::WIDTH` platoon runs of one template, stepped together, one per lane.
 #[derive(Clone)]
 pub struct Platoons<L: LaneReal> {
@@ -319,6 +358,8 @@ pub struct Platoons<L: LaneReal> {
     lead: LeadProfile,
     /// [`RunSpec::string_from`].
     string_from: f64,
+    /// The string monitors, by vehicle.
+    string: Vec<StringLanes<L>>,
     /// `alpha_e` and its `(sin, cos)`, once: the inputs select them.
     alpha_e: L::Elem,
     sin_cos_alpha_e: (L::Elem, L::Elem),
@@ -523,6 +564,7 @@ impl<L: LaneReal> Platoons<L> {
             nominal: WheelDrive::from_params(&p.vehicle.motor),
             lead: template.lead,
             string_from: template.string_from,
+            string: vec![StringLanes::new(); n],
             alpha_e,
             sin_cos_alpha_e: Arith::sin_cos(alpha_e),
             split,
@@ -1074,10 +1116,11 @@ impl<L: LaneReal> Platoons<L> {
     }
 
     /// The string monitors in the lanes (the WGSL kernel's `watch_string`):
-    /// each vehicle's X speed and, where it follows a vehicle ([`Self::sense`]),
-    /// its spacing error `|s - s_ref|` and its time to collision, the bumper
-    /// gap `max(s - length, 0)` over the closing speed where it closes in;
-    /// then each lane's supervisor takes its members' (not removed).
+    /// each member's (not removed) X speed and, where it follows a vehicle
+    /// ([`Self::sense`]), its spacing error `|s - s_ref|` and, where it
+    /// closes in, its time to collision, the bumper gap `max(s - length, 0)`
+    /// over the closing speed; kept per vehicle in the lanes (maxima and
+    /// minima as the WGSL kernel's `select`s take them).
     #[inline(never)]
     fn watch_string(&mut self) {
         let zero = L::c(0.0);
@@ -1097,28 +1140,25 @@ impl<L: LaneReal> Platoons<L> {
                 let is: Mask<L> = L::per_lane(|l| target[l] == u as u8);
                 p_xd = L::select(&is, xd_u, p_xd);
             }
-            let gap = self.target_gap[v];
+            let (xd, gap) = (speeds[v], self.target_gap[v]);
             let error = (gap - self.law.s_ref).abs();
-            let closing = speeds[v] - p_xd;
+            let closing = xd - p_xd;
             let ttc = (gap - length).max_with(zero) / closing;
-            for l in 0..L::WIDTH {
-                if self.diverged[l] || self.removed[v][l] {
-                    continue;
-                }
-                let follows = (target[l] != NO_TARGET).then(|| {
-                    let closes = closing.lane(l) > L::Elem::c(0.0);
-                    (
-                        error.lane_f64(l),
-                        if closes {
-                            ttc.lane_f64(l)
-                        } else {
-                            f64::INFINITY
-                        },
-                    )
-                });
-                self.sup[l].watch_string(v, speeds[v].lane_f64(l), follows);
-            }
+            let (diverged, removed) = (&self.diverged, &self.removed[v]);
+            let watched: Mask<L> = L::per_lane(|l| !diverged[l] && !removed[l]);
+            let follows: Mask<L> = L::per_lane(|l| watched[l] && target[l] != NO_TARGET);
+            let closes: Mask<L> = L::per_lane(|l| follows[l] && closing.lane(l) > L::Elem::c(0.0));
+            let w = &mut self.string[v];
+            w.min_speed = L::select(&watched, min_with(w.min_speed, xd), w.min_speed);
+            w.max_speed = L::select(&watched, w.max_speed.max_with(xd), w.max_speed);
+            w.peak_error = L::select(&follows, w.peak_error.max_with(error), w.peak_error);
+            w.min_ttc = L::select(&closes, min_with(w.min_ttc, ttc), w.min_ttc);
         }
+    }
+
+    /// What lane `l`'s string monitors saw of each vehicle.
+    pub fn string(&self, l: usize) -> Vec<crate::mission::VehicleString> {
+        self.string.iter().map(|w| w.lane(l)).collect()
     }
 }
 
@@ -1298,6 +1338,10 @@ impl<R: RngReal> PlatoonSim<R> {
     /// Decisions, reconfigurations and monitors so far.
     pub fn supervisor(&self) -> &Supervisor {
         self.p.supervisor(0)
+    }
+    /// What the string monitors saw of each vehicle.
+    pub fn string(&self) -> Vec<crate::mission::VehicleString> {
+        self.p.string(0)
     }
     /// Platoon members in order, leader first.
     pub fn members(&self) -> impl Iterator<Item = usize> + '_ {

@@ -8,7 +8,7 @@
 
 use crate::fdi::{CoherenceVector, Thresholds, WheelDecision, WheelSet};
 pub use crate::mission::Geometry;
-use crate::mission::{not_above, separation_of, VehicleString};
+use crate::mission::{not_above, separation_of};
 use crate::reconfig::{Action, Case, Policy, ReconfigurationPolicy, VehicleConfig};
 use serde::Serialize;
 
@@ -71,8 +71,6 @@ pub struct Supervisor {
     pub declarations: Vec<Detection>,
     pub reconfigurations: Vec<Reconfiguration>,
     pub monitor: Monitor,
-    /// The string monitors, by vehicle ([`Supervisor::watch_string`]).
-    pub string: Vec<VehicleString>,
 }
 
 impl Supervisor {
@@ -97,7 +95,6 @@ impl Supervisor {
                 max_abs_y: 0.0,
                 min_separation: f64::INFINITY,
             },
-            string: vec![VehicleString::default(); n],
         }
     }
 
@@ -293,22 +290,6 @@ impl Supervisor {
             if let Some(s) = gap(v) {
                 self.monitor.min_gap = self.monitor.min_gap.min(s);
             }
-        }
-    }
-
-    /// The string monitors of member `v` (not removed) at a sample from the
-    /// run's `string_from` time on: its X speed `xd` [m/s] and, where it
-    /// follows a vehicle, its spacing error `|s - s_ref|` [m] and time to
-    /// collision [s] (`inf` where it does not close in), as the step loop
-    /// computed them in its precision.
-    #[inline(always)]
-    pub fn watch_string(&mut self, v: usize, xd: f64, follows: Option<(f64, f64)>) {
-        let w = &mut self.string[v];
-        w.min_speed = w.min_speed.min(xd);
-        w.max_speed = w.max_speed.max(xd);
-        if let Some((error, ttc)) = follows {
-            w.peak_error = w.peak_error.max(error);
-            w.min_ttc = w.min_ttc.min(ttc);
         }
     }
 }

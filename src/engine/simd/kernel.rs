@@ -118,6 +118,7 @@ impl<L: LaneReal> Batch<L> {
                     .map(|v| self.p.exact(v, X, l) - self.p.x_start(v))
                     .collect(),
                 diverged,
+                self.p.string(l),
             )
         }
     }

@@ -195,8 +195,15 @@ macro_rules! lane_real_common {
         type Elem = f32;
         type Arr<T: Copy> = [T; W];
         #[inline(always)]
-        fn per_lane<T: Copy>(f: impl FnMut(usize) -> T) -> [T; W] {
-            std::array::from_fn(f)
+        fn per_lane<T: Copy>(mut f: impl FnMut(usize) -> T) -> [T; W] {
+            // `std::array::from_fn` is left out of line in the kernel's
+            // build (13 % of a bench's kernel samples); this loop inlines, calling
+            // `f` once per lane in order, as it does
+            let mut out = [f(0); W];
+            for (l, x) in out.iter_mut().enumerate().skip(1) {
+                *x = f(l);
+            }
+            out
         }
         #[inline(always)]
         fn splat(x: f32) -> Self {
