@@ -9,7 +9,7 @@
 //! Ctrl-C stops a campaign at its next chunk boundary.
 
 use platoon::campaign::CampaignSpec;
-use platoon::engine::cpu::{CpuBackend, CpuKernel};
+use platoon::engine::cpu::{check_threads, CpuBackend, CpuKernel};
 use platoon::engine::Backend;
 use platoon::jobs::{self, CampaignDone, CampaignJob};
 use platoon::reconfig::ReconfigurationPolicy;
@@ -225,6 +225,7 @@ fn run_campaign(
     shard: Option<(u64, u64)>,
     cpu_kernel: &str,
 ) -> PyResult<PathBuf> {
+    check_threads(threads).map_err(py_err)?;
     let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
     let format = platoon::campaign::rows::Format::from_name(&format).ok_or_else(|| {
         InputError::new_err(format!(
@@ -233,12 +234,6 @@ fn run_campaign(
     })?;
     let (spec, bytes, _) = checked_spec(&source, text, runs, seed, shard)?;
     store::check_out_dir_named(&out, Names::PYTHON).map_err(py_err)?;
-    if threads == Some(0) || threads.is_some_and(|t| t > 1024) {
-        return Err(InputError::new_err(format!(
-            "threads={}: expected a thread count from 1 to 1024",
-            threads.unwrap_or(0)
-        )));
-    }
     let cancel = Arc::new(AtomicBool::new(false));
     let stop = cancel.clone();
     let job = move |tx: mpsc::Sender<Event>| -> platoon::Result<PathBuf> {
@@ -301,6 +296,7 @@ fn search(
     cpu_kernel: &str,
 ) -> PyResult<PathBuf> {
     use platoon::campaign::search::SearchSettings;
+    check_threads(threads).map_err(py_err)?;
     let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
     let (spec, bytes, _) = checked_spec(&source, text, None, seed, None)?;
     let settings = SearchSettings::of(
@@ -529,6 +525,7 @@ fn calibrate(
     seed: Option<u64>,
     threads: Option<usize>,
 ) -> PyResult<String> {
+    check_threads(threads).map_err(py_err)?;
     let bytes = read_source(&path).map_err(py_err)?;
     let mut spec = CampaignSpec::from_bytes(&path, &bytes).map_err(py_err)?;
     if let Some(r) = runs {
@@ -579,6 +576,7 @@ fn validate(
     calibrate_s: Option<f64>,
 ) -> PyResult<String> {
     use platoon::campaign::estimate;
+    check_threads(threads).map_err(py_err)?;
     let cpu_kernel = cpu_kernel_of(cpu_kernel).map_err(py_err)?;
     let (spec, _, range) = checked_spec(&source, text, runs, seed, shard)?;
     if let Some(c) = calibrate_s {

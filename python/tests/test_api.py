@@ -302,6 +302,28 @@ def test_bad_arguments_are_input_errors_naming_them(kwargs, what):
     assert what in str(e.value)
 
 
+@pytest.mark.parametrize("threads", [0, 1025, 5000])
+@pytest.mark.parametrize("front", ["run_campaign", "search", "validate", "calibrate"])
+def test_every_front_function_bounds_its_thread_count(tmp_path, front, threads):
+    # the bound is the backend's (1 to 1024): none of the functions may hand a
+    # pool of thousands of threads to rayon or write anything first
+    out = tmp_path / "o"
+    call = {
+        "run_campaign": lambda: platoon.run_campaign(SMALL, out=out, threads=threads,
+                                                     backend="cpu", progress=False),
+        "search": lambda: platoon.search(ROOT / "tests" / "data" / "rare.toml", out=out,
+                                         budget=40, threads=threads, backend="cpu",
+                                         progress=False),
+        "validate": lambda: platoon.validate(SMALL, threads=threads, backend="cpu",
+                                             calibrate_s=0.05),
+        "calibrate": lambda: platoon.calibrate(QUICK, runs=8, threads=threads),
+    }[front]
+    with pytest.raises(platoon.InputError) as e:
+        call()
+    assert f"threads={threads}" in str(e.value), str(e.value)
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
 def test_an_existing_out_folder_is_refused_and_left_alone(tmp_path):
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "keep").write_text("x")

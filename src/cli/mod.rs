@@ -194,7 +194,7 @@ struct DevicesArgs {
 }
 
 /// Most CPU threads a `--threads` may ask for.
-pub const MAX_THREADS: usize = 1024;
+pub use platoon::engine::cpu::MAX_THREADS;
 
 /// Value parsers for numeric flags: with `allow_hyphen_values`, a negative
 /// number reaches them and clap's message names the flag and says what is

@@ -113,6 +113,21 @@ pub fn lane_metrics(sim: &PlatoonSim<f32>) -> LaneMetrics {
 /// Stack of each worker thread of the CPU backend [bytes].
 pub const KERNEL_STACK_BYTES: usize = 64 << 20;
 
+/// Most CPU threads a backend may be asked for (`--threads`, Python's
+/// `threads=`).
+pub const MAX_THREADS: usize = 1024;
+
+/// `threads` (None: rayon's default) within 1 to [`MAX_THREADS`], else a
+/// usage error in the words of the argument `threads=N`.
+pub fn check_threads(threads: Option<usize>) -> crate::Result<()> {
+    match threads {
+        Some(t) if t == 0 || t > MAX_THREADS => Err(crate::Error::usage(format!(
+            "threads={t}: expected a thread count from 1 to {MAX_THREADS}"
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// rayon over batches of lanes, on a pool of its own.
 pub struct CpuBackend {
     pool: rayon::ThreadPool,
@@ -125,13 +140,15 @@ impl CpuBackend {
         Self::with_kernel(threads, CpuKernel::detect())
     }
 
+    /// `threads` from 1 to [`MAX_THREADS`] (None: rayon's default count).
     pub fn with_kernel(threads: Option<usize>, kernel: CpuKernel) -> crate::Result<Self> {
+        check_threads(threads)?;
         // an own pool in every case, for its stack: an unoptimised build
         // keeps every temporary of the written-out step in its frame, more
         // than rayon's default 2 MiB (0 threads: rayon's default count,
         // `RAYON_NUM_THREADS` or one per CPU)
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.map_or(0, |t| t.max(1)))
+            .num_threads(threads.unwrap_or(0))
             .stack_size(KERNEL_STACK_BYTES)
             .build()
             .map_err(crate::Error::ThreadPool)?;
@@ -210,6 +227,26 @@ impl Backend for CpuBackend {
             CpuKernel::Scalar => 64 * self.threads(),
             // four batches per thread: balance without long tails
             CpuKernel::Simd(l) => 4 * l.lanes() * self.threads(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thread_count_outside_one_to_max_is_a_usage_error_naming_it() {
+        for t in [None, Some(1), Some(2), Some(MAX_THREADS)] {
+            assert!(check_threads(t).is_ok(), "{t:?}");
+        }
+        for t in [0, MAX_THREADS + 1, 5000, usize::MAX] {
+            let e = check_threads(Some(t)).unwrap_err();
+            assert_eq!(e.exit_code(), 2, "{t}");
+            assert!(e.to_string().contains(&format!("threads={t}:")), "{e}");
+            // and the backend refuses it before it builds a pool
+            let e = CpuBackend::with_kernel(Some(t), CpuKernel::Scalar).err();
+            assert_eq!(e.map(|e| e.exit_code()), Some(2), "{t}");
         }
     }
 }
