@@ -122,7 +122,7 @@ pub fn check_campaign(job: &CampaignJob) -> Result<Option<PathBuf>> {
     let (n, dir, spec) = (job.names, job.out, job.spec);
     check_out_dir_named(dir, n)?;
     if spec.rare.is_some() {
-        return check_rare(job).map(|()| None);
+        return check_rare(job);
     }
     require_format(job.format)?;
     if job.resume && dir.exists() {
@@ -233,17 +233,36 @@ pub fn run_campaign_into(
     })
 }
 
-/// [`check_campaign`] of a `[rare]` campaign: no shard, and a new folder
-/// (with `resume`, its staging folder may hold an interrupted run's).
-fn check_rare(job: &CampaignJob) -> Result<()> {
-    let n = job.names;
-    if let Some((k, m)) = job.shard {
-        return Err(Error::usage(format!(
-            "{}: a [rare] campaign is not sharded yet (its stages adapt on the runs before)",
-            n.arg("shard", format!("{k}/{m}"))
-        )));
+/// [`check_campaign`] of a `[rare]` campaign: a new folder (with
+/// `resume`, its staging folder may hold an interrupted run's), or with
+/// `resume` a shard's finished folder of this campaign, seed and shard (a
+/// requeued task whose shard finished already: returned, nothing to run).
+fn check_rare(job: &CampaignJob) -> Result<Option<PathBuf>> {
+    let (n, dir, spec) = (job.names, job.out, job.spec);
+    check_out_dir_named(dir, n)?;
+    if let (true, Some(want), true) = (job.resume, job.shard, dir.exists()) {
+        let (info, _) = merge::rare_shard_info(dir).map_err(|e| {
+            Error::usage(format!(
+                "{}: {}{} exists and is not a finished result of this campaign ({e}); nothing was written",
+                n.resume,
+                n.out,
+                dir.display()
+            ))
+        })?;
+        if info.sha256 != spec.sha256
+            || info.seed != spec.seed
+            || (info.k, info.n) != want
+            || Some(info.campaign_runs) != spec.rare.as_ref().map(|r| r.max_runs)
+        {
+            return Err(Error::usage(format!(
+                "{}: {} holds a finished result of another campaign, seed, run count or shard",
+                n.resume,
+                dir.display()
+            )));
+        }
+        return Ok(Some(dir.to_path_buf()));
     }
-    check_new_out(job.out, n)
+    check_new_out(dir, n).map(|()| None)
 }
 
 /// An output folder's name checked, and refused where it exists: a run
@@ -271,7 +290,7 @@ struct StagedRare<'a> {
     resume_name: &'static str,
 }
 
-const RARE_ADAPTED: &str = "rare_adapted.json";
+use crate::campaign::rare::ADAPTED_FILE as RARE_ADAPTED;
 
 fn rare_chunk_name(start: u64) -> String {
     format!("chunks/{start:012}.rare_runs.csv")
@@ -287,42 +306,21 @@ impl crate::campaign::rare::RareStore for StagedRare<'_> {
             Vec<crate::campaign::rare::Stage>,
         )>,
     > {
-        use crate::campaign::rare::{Proposal, Stage};
         let p = self.out.path(RARE_ADAPTED);
         if !self.resume || !p.exists() {
             return Ok(None);
         }
-        let bad = || {
-            Error::usage(format!(
-                "{}: not an adaptation of this campaign",
-                p.display()
-            ))
-        };
-        let v: serde_json::Value = std::fs::read(&p)
+        std::fs::read(&p)
             .ok()
             .and_then(|b| serde_json::from_slice(&b).ok())
-            .ok_or_else(bad)?;
-        let u64s = |x: &serde_json::Value| -> Option<Vec<u64>> {
-            x.as_array()?.iter().map(|b| b.as_u64()).collect()
-        };
-        let q = u64s(&v["proposal_bits"])
-            .and_then(|b| Proposal::from_bits(m, &b))
-            .ok_or_else(bad)?;
-        let stages = v["stages"]
-            .as_array()
-            .and_then(|a| {
-                a.iter()
-                    .map(|s| {
-                        Some(Stage {
-                            level: f64::from_bits(s["level_bits"].as_u64()?),
-                            runs: s["runs"].as_u64()?,
-                            hits: s["hits"].as_u64()?,
-                        })
-                    })
-                    .collect::<Option<Vec<_>>>()
+            .and_then(|v| crate::campaign::rare::adapted_from_json(m, &v))
+            .map(Some)
+            .ok_or_else(|| {
+                Error::usage(format!(
+                    "{}: not an adaptation of this campaign",
+                    p.display()
+                ))
             })
-            .ok_or_else(bad)?;
-        Ok(Some((q, stages)))
     }
 
     fn keep_adapted(
@@ -330,12 +328,7 @@ impl crate::campaign::rare::RareStore for StagedRare<'_> {
         q: &crate::campaign::rare::Proposal,
         stages: &[crate::campaign::rare::Stage],
     ) -> Result<()> {
-        let v = serde_json::json!({
-            "proposal_bits": q.to_bits(),
-            "stages": stages.iter().map(|s| serde_json::json!({
-                "level_bits": s.level.to_bits(), "runs": s.runs, "hits": s.hits,
-            })).collect::<Vec<_>>(),
-        });
+        let v = crate::campaign::rare::adapted_json(q, stages);
         self.out
             .write_durable(RARE_ADAPTED, v.to_string().as_bytes())
     }
@@ -377,13 +370,16 @@ impl crate::campaign::rare::RareStore for StagedRare<'_> {
     }
 }
 
-/// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): not
-/// sharded (refused); the adaptation and each chunk of the final stage kept
-/// durably in the staging folder, so that `resume` continues an
-/// interrupted run with the rows and estimate an uninterrupted one gives;
-/// at the end `rare_runs.csv` (the chunks in order), `summary.json`,
-/// `rare.svg`, `report.html` and the manifest, then the commit. `progress`
-/// hears the final stage's runs as chunks.
+/// [`run_campaign_into`] for a `[rare]` campaign (`campaign::rare`): the
+/// adaptation and each chunk of the final stage kept durably in the
+/// staging folder, so that `resume` continues an interrupted run with the
+/// rows and estimate an uninterrupted one gives; at the end
+/// `rare_runs.csv` (the chunks in order), `summary.json`, `rare.svg`,
+/// `report.html` and the manifest, then the commit. A shard `K/N` repeats
+/// the adaptation, runs its slice of all `max_runs` final runs (no early
+/// stop). `rare_adapted.json` (the exact adaptation) stays in every
+/// folder: `campaign merge` compares the shards', `campaign replay` draws a
+/// final run from it. `progress` hears the final stage's runs as chunks.
 fn run_rare_into(
     job: &CampaignJob,
     open_backend: impl FnOnce() -> Result<Box<dyn Backend>>,
@@ -392,7 +388,9 @@ fn run_rare_into(
 ) -> Result<CampaignDone> {
     use crate::campaign::rows::{RARE_RUNS_COLUMNS, RARE_RUNS_FILE};
     let (n, spec) = (job.names, job.spec);
-    check_rare(job)?;
+    if let Some(dir) = check_rare(job)? {
+        return Ok(CampaignDone::Complete(dir));
+    }
     let backend = open_backend()?;
     let out = OutputDir::resumable_named(job.out, job.resume, n)?;
     if job.resume {
@@ -404,12 +402,13 @@ fn run_rare_into(
         "seed": spec.seed,
         "policies": spec.policies.iter().map(|p| crate::reconfig::ReconfigurationPolicy::name(p)).collect::<Vec<_>>(),
         "rare": true,
+        "shard": job.shard.map(|(k, m)| [k, m]),
     });
     open_chunked_state(
         &out,
         &state,
         job.resume,
-        "campaign, seed or policy list",
+        "campaign, seed, shard or policy list",
         || Ok(()),
     )?;
     out.write("campaign.toml", job.campaign_toml)?;
@@ -420,8 +419,9 @@ fn run_rare_into(
         resume: job.resume,
         resume_name: n.resume,
     };
-    let result = crate::campaign::rare::run_rare(
+    let result = crate::campaign::rare::run_rare_shard(
         spec,
+        job.shard,
         backend.as_ref(),
         cancel,
         &mut |done, total, resumed| progress.chunk(done, total, resumed),
@@ -434,8 +434,8 @@ fn run_rare_into(
     let mut bytes = w
         .into_inner()
         .map_err(|e| Error::io(format!("writing {RARE_RUNS_FILE}"), e.into_error()))?;
-    let mut start = 0;
-    while start < result.final_runs {
+    let mut start = result.final_range.start;
+    while start < result.final_range.end {
         let p = out.path(&rare_chunk_name(start));
         bytes.extend(
             std::fs::read(&p).map_err(|e| Error::io(format!("reading {}", p.display()), e))?,
@@ -445,7 +445,8 @@ fn run_rare_into(
     out.write_durable(RARE_RUNS_FILE, &bytes)?;
     out.remove_dir("chunks", "removing chunks")?;
     out.remove_file("progress.json", "removing progress.json")?;
-    out.remove_file(RARE_ADAPTED, "removing the kept adaptation")?;
+    // rare_adapted.json stays: a merge compares the shards', and a replay
+    // draws a final run from its exact proposal
     crate::report::rare::write_rare_reports(spec, &result, &out)?;
     let dir = out.commit()?;
     Ok(CampaignDone::Rare {
@@ -545,19 +546,67 @@ pub struct Merged {
     pub shards: usize,
 }
 
+/// What a merge wrote: a plain campaign's shards, or a `[rare]`
+/// campaign's.
+pub enum MergeDone {
+    Campaign(Box<Merged>),
+    Rare {
+        spec: Box<CampaignSpec>,
+        result: Box<crate::campaign::rare::RareResult>,
+        dir: PathBuf,
+        shards: usize,
+    },
+}
+
+impl MergeDone {
+    /// The merged folder.
+    pub fn dir(&self) -> &Path {
+        match self {
+            MergeDone::Campaign(m) => &m.dir,
+            MergeDone::Rare { dir, .. } => dir,
+        }
+    }
+}
+
 /// Merges the shard folders `dirs` into `out`: every check first (the
 /// output folder, each shard's manifest, that they are exactly the shards of
 /// one campaign, the format: `format` or the shards' own), then the rows,
 /// recomputed statistics, the reports and the commit; the result is
-/// byte-identical to the unsharded run's.
+/// byte-identical to the unsharded run's. The shards of a `[rare]`
+/// campaign (its first folder says so) merge by [`merge::merge_rare`]
+/// (its rows are CSV only).
 pub fn merge_into(
     dirs: &[PathBuf],
     out: &Path,
     format: Option<Format>,
     names: Names,
-) -> Result<Merged> {
+) -> Result<MergeDone> {
     check_out_dir_named(out, names)?;
     merge::check_out(dirs, out, names)?;
+    if dirs.first().is_some_and(|d| merge::holds_rare(d)) {
+        if let Some(f) = format.filter(|f| *f != Format::Csv) {
+            return Err(Error::usage(format!(
+                "{}{}: a [rare] campaign's rows (rare_runs.csv) are CSV only",
+                names.format,
+                f.name()
+            )));
+        }
+        let shards = dirs
+            .iter()
+            .map(|d| merge::rare_shard_info(d))
+            .collect::<Result<Vec<_>>>()?;
+        let n = shards.len();
+        let staged = OutputDir::create_named(out, names)?;
+        let (spec, result) = merge::merge_rare(shards, &staged)?;
+        crate::report::rare::write_rare_reports(&spec, &result, &staged)?;
+        let dir = staged.commit()?;
+        return Ok(MergeDone::Rare {
+            spec: Box::new(spec),
+            result: Box::new(result),
+            dir,
+            shards: n,
+        });
+    }
     let shards = dirs
         .iter()
         .map(|d| merge::shard_info(d))
@@ -571,10 +620,10 @@ pub fn merge_into(
     let (spec, result) = merge::merge(shards, &staged, format)?;
     write_campaign_reports(&spec, &result, (1, 1), &fsm, &staged)?;
     let dir = staged.commit()?;
-    Ok(Merged {
+    Ok(MergeDone::Campaign(Box::new(Merged {
         spec,
         result,
         dir,
         shards: n,
-    })
+    })))
 }

@@ -1354,7 +1354,9 @@ def replay(
     Returns ``(timeseries DataFrame, summary dict)``; the summary has a
     ``"replay"`` entry: campaign, seed, run, policy, the stored
     ``runs_csv_row``, ``matches_stored_row`` and ``mismatches`` (column,
-    stored, replayed). A replayed row that differs from the stored one is a
+    stored, replayed), ``stored_file`` (the file whose row is compared:
+    ``runs.csv``, or ``rare_runs.csv`` of a ``[rare]`` campaign's final run,
+    whose rebuilt record is ``replayed_row``). A replayed row that differs from the stored one is a
     PlatoonError, as in the CLI, unless the rows came from the GPU (then a
     ``RuntimeWarning``: the GPU agrees with the CPU within parity, not bit
     for bit).

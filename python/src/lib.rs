@@ -411,8 +411,11 @@ fn merge(
         ),
     };
     let cancel = Arc::new(AtomicBool::new(false));
-    let job =
-        move |_tx: mpsc::Sender<()>| Ok(jobs::merge_into(&dirs, &out, format, Names::PYTHON)?.dir);
+    let job = move |_tx: mpsc::Sender<()>| {
+        Ok(jobs::merge_into(&dirs, &out, format, Names::PYTHON)?
+            .dir()
+            .to_path_buf())
+    };
     run_engine(py, cancel, job, |_, ()| Ok(()))
 }
 

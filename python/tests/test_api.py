@@ -748,9 +748,22 @@ def test_a_rare_campaign_gives_its_estimates_as_frames(tmp_path):
         est = (mine["event"] * mine["weight"]).mean()
         got = rare[rare["policy"] == p]["estimate"].iloc[0]
         assert abs(est - got) <= 1e-9 * max(got, 1e-300), (p, est, got)
-    with pytest.raises(platoon.InputError, match="not sharded yet"):
-        platoon.run_campaign(ROOT / "tests" / "data" / "rare.toml", backend="cpu",
-                             out=tmp_path / "s", shard=(1, 2), progress=False)
+    # in shards (each its slice of max_runs, no early stop), merged
+    parts = [platoon.run_campaign(ROOT / "tests" / "data" / "rare.toml", backend="cpu",
+                                  out=tmp_path / f"s{k}", shard=(k, 2), progress=False)
+             for k in (1, 2)]
+    assert [len(p.rare_runs) for p in parts] == [300, 300]
+    merged = platoon.merge([p.out for p in parts], tmp_path / "m")
+    assert len(merged.rare_runs) == 600 and merged.summary_json["rare"]["adaptations"] == 2
+    # a final run replays to its rare_runs.csv row, from the merged folder
+    _, rs = platoon.replay(merged.out, 170, "none")
+    assert rs["replay"]["matches_stored_row"] and rs["replay"]["stored_file"] == "rare_runs.csv"
+    mr = merged.rare
+    for p in ("paper", "none"):
+        mine = merged.rare_runs[merged.rare_runs["policy"] == p]
+        est = (mine["event"] * mine["weight"]).mean()
+        got = mr[mr["policy"] == p]["estimate"].iloc[0]
+        assert abs(est - got) <= 1e-9 * max(got, 1e-300), (p, est, got)
     # a notebook shows the estimates
     view = res._repr_html_()
     assert "importance sampling" in view and "paper" in view and "none" in view

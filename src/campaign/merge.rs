@@ -66,8 +66,8 @@ pub fn verify_manifest(dir: &Path) -> Result<serde_json::Value> {
         if let Some(event) = v.get("rare").and_then(|e| e.as_str()) {
             return Err(bad(format!(
                 "{}: holds a [rare] campaign's result (P({event})), whose runs are weighted \
-                 draws of its own proposal: merge and replay do not apply (its runs, with \
-                 their faults, are in rare_runs.csv)",
+                 draws of its own proposal: a merge takes only the shards of one [rare] \
+                 campaign, all of them",
                 dir.display()
             )));
         }
@@ -372,22 +372,15 @@ pub fn merge(
         let ident = super::rows::identity(&spec, (1, 1), (0, spec.runs));
         super::rows::write_parquet_pair(out, sweep, &ident, &runs, &faults)?;
     }
-    let kinds: std::collections::BTreeSet<&str> =
-        shards.iter().map(|s| s.backend.as_str()).collect();
-    let adapters: std::collections::BTreeSet<&str> =
-        shards.iter().map(|s| s.adapter.as_str()).collect();
+    let (kind, adapter) = merged_backend(&shards);
     // a function of the campaign file alone: the unsharded run's figures
     let (detectability, points_detectability) = super::detectability::of_campaign(&spec);
     let result = CampaignResult {
         runs: 0..spec.runs,
         policies,
         points,
-        backend_kind: if kinds.len() == 1 && kinds.contains("gpu") {
-            "gpu"
-        } else {
-            "cpu"
-        },
-        adapter: adapters.into_iter().collect::<Vec<_>>().join(" | "),
+        backend_kind: if kind == "gpu" { "gpu" } else { "cpu" },
+        adapter,
         seconds,
         resumed_runs: 0,
         roc: roc_agg.map(RocAggregator::finish),
@@ -395,5 +388,244 @@ pub fn merge(
         points_detectability,
     };
     out.write("campaign.toml", text.as_bytes())?;
+    Ok((spec, result))
+}
+
+/// The backend of merged shards: `gpu` where every shard ran on one, else
+/// `cpu`, and each shard's adapter once, joined by ` | `.
+fn merged_backend(shards: &[ShardInfo]) -> (String, String) {
+    let kinds: std::collections::BTreeSet<&str> =
+        shards.iter().map(|s| s.backend.as_str()).collect();
+    let adapters: std::collections::BTreeSet<&str> =
+        shards.iter().map(|s| s.adapter.as_str()).collect();
+    let kind = if kinds.len() == 1 && kinds.contains("gpu") {
+        "gpu"
+    } else {
+        "cpu"
+    };
+    (
+        kind.to_string(),
+        adapters.into_iter().collect::<Vec<_>>().join(" | "),
+    )
+}
+
+/// Whether `dir`'s manifest says it holds a `[rare]` campaign's result
+/// (read before verifying it, to choose the merge; [`rare_shard_info`]
+/// verifies it).
+pub fn holds_rare(dir: &Path) -> bool {
+    std::fs::read(dir.join(MANIFEST))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v.get("rare").is_some_and(|e| e.is_string()))
+}
+
+/// A `[rare]` shard's output ([`rare_output_info`]); a whole run's or a
+/// merge's folder is refused.
+pub fn rare_shard_info(dir: &Path) -> Result<(ShardInfo, serde_json::Value)> {
+    let (info, adapted, shard) = rare_output_info(dir)?;
+    if !shard {
+        return Err(bad(format!(
+            "{}: holds a [rare] campaign's result that is not a shard (run with --shard K/N \
+             to split one): nothing to merge",
+            dir.display()
+        )));
+    }
+    Ok((info, adapted))
+}
+
+/// A `[rare]` campaign's output (a whole run, a shard or a merge), verified
+/// against its manifest: what [`check_shards`] compares (its run range:
+/// the final runs it holds, of the final stage's `max_runs`; a whole run is
+/// shard 1/1), its kept adaptation (`rare_adapted.json`), and whether it
+/// is a shard.
+pub fn rare_output_info(dir: &Path) -> Result<(ShardInfo, serde_json::Value, bool)> {
+    use super::rare::ADAPTED_FILE;
+    use super::rows::RARE_RUNS_FILE;
+    let manifest = manifest::verify(dir, |v, files| {
+        if v.get("rare").and_then(|e| e.as_str()).is_none() {
+            return Err(bad(format!(
+                "{}: a plain campaign's output, not a shard of a [rare] campaign: merge the \
+                 shards of one campaign",
+                dir.display()
+            )));
+        }
+        for name in [
+            "campaign.toml",
+            "summary.json",
+            RARE_RUNS_FILE,
+            ADAPTED_FILE,
+        ] {
+            if !files.contains_key(name) {
+                return Err(bad(format!(
+                    "{}: {MANIFEST} does not list {name}",
+                    dir.display()
+                )));
+            }
+        }
+        Ok(())
+    })?;
+    let read = |name: &str| -> Result<serde_json::Value> {
+        let p = dir.join(name);
+        let text = std::fs::read_to_string(&p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+        serde_json::from_str(&text).map_err(|e| Error::Input {
+            path: p.clone(),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })
+    };
+    let v = read("summary.json")?;
+    let field = |k: &str| {
+        bad(format!(
+            "{}: summary.json has no valid '{k}'",
+            dir.display()
+        ))
+    };
+    let u = |x: &serde_json::Value, k: &str| x.as_u64().ok_or_else(|| field(k));
+    for k in ["campaign_sha256", "seed", "run_range"] {
+        if v[k] != manifest[k] {
+            return Err(bad(format!(
+                "{}: summary.json and manifest.json disagree on '{k}' ({} vs {})",
+                dir.display(),
+                v[k],
+                manifest[k]
+            )));
+        }
+    }
+    let shard = !v["shard"].is_null();
+    let (k, n) = if shard {
+        (
+            u(&v["shard"]["k"], "shard.k")?,
+            u(&v["shard"]["n"], "shard.n")?,
+        )
+    } else {
+        (1, 1)
+    };
+    let listed = if shard {
+        serde_json::json!([k, n])
+    } else {
+        serde_json::Value::Null
+    };
+    if manifest["shard"] != listed {
+        return Err(bad(format!(
+            "{}: summary.json and manifest.json disagree on 'shard'",
+            dir.display()
+        )));
+    }
+    let info = ShardInfo {
+        dir: dir.to_path_buf(),
+        sha256: v["campaign_sha256"]
+            .as_str()
+            .ok_or_else(|| field("campaign_sha256"))?
+            .to_string(),
+        seed: u(&v["seed"], "seed")?,
+        campaign_runs: u(&v["rare"]["settings"]["max_runs"], "rare.settings.max_runs")?,
+        k,
+        n,
+        range: (
+            u(&v["run_range"][0], "run_range")?,
+            u(&v["run_range"][1], "run_range")?,
+        ),
+        backend: v["backend"]["kind"].as_str().unwrap_or("").to_string(),
+        adapter: v["backend"]["adapter"].as_str().unwrap_or("").to_string(),
+        seconds: v["rare"]["seconds"].as_f64().unwrap_or(0.0),
+        format: Format::Csv,
+    };
+    Ok((info, read(ADAPTED_FILE)?, shard))
+}
+
+/// Merges the shards of a `[rare]` campaign (from [`rare_shard_info`]) into
+/// `out`: they must be exactly the shards of one campaign (as
+/// [`check_shards`] checks a plain campaign's) and share one adaptation bit
+/// for bit (every shard repeats it; a CPU and a GPU adaptation may differ
+/// in the last digits of their margins, and then in their proposals);
+/// `rare_runs.csv` is their rows concatenated in shard order, and the
+/// estimates are recomputed from those rows as the unsharded run computes
+/// them ([`super::rare::reduce_rows`]): the result is an unsharded run's
+/// whose early stop did not fire (a sharded run has none). Writes
+/// `campaign.toml`, `rare_runs.csv` and `rare_adapted.json`; the caller
+/// writes the reports.
+pub fn merge_rare(
+    shards: Vec<(ShardInfo, serde_json::Value)>,
+    out: &OutputDir,
+) -> Result<(CampaignSpec, super::rare::RareResult)> {
+    use super::rows::{parse_rare_runs, RARE_RUNS_COLUMNS, RARE_RUNS_FILE};
+    let adapted: std::collections::HashMap<PathBuf, serde_json::Value> = shards
+        .iter()
+        .map(|(s, a)| (s.dir.clone(), a.clone()))
+        .collect();
+    let shards = check_shards(shards.into_iter().map(|(s, _)| s).collect())?;
+    let first = &shards[0];
+    let toml_path = first.dir.join("campaign.toml");
+    let text = std::fs::read_to_string(&toml_path)
+        .map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
+    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
+    if spec.sha256 != first.sha256 {
+        return Err(bad(format!(
+            "{}: does not match the shards' campaign_sha256",
+            toml_path.display()
+        )));
+    }
+    spec.seed = first.seed;
+    let (Some(rare), Some(m)) = (spec.rare.as_ref(), spec.faults.as_ref()) else {
+        return Err(bad(format!(
+            "{}: not a [rare] campaign with [faults]",
+            toml_path.display()
+        )));
+    };
+    if rare.max_runs != first.campaign_runs {
+        return Err(bad(format!(
+            "{}: max_runs {} in its campaign.toml, {} in its summary.json",
+            first.dir.display(),
+            rare.max_runs,
+            first.campaign_runs
+        )));
+    }
+    let first_adapted = &adapted[&first.dir];
+    for s in &shards[1..] {
+        if adapted[&s.dir] != *first_adapted {
+            return Err(bad(format!(
+                "{}: its adaptation (rare_adapted.json) differs from that of {}: the shards \
+                 adapted to different proposals (run every shard on one backend kind, CPU or \
+                 GPU, whose margins agree bit for bit)",
+                s.dir.display(),
+                first.dir.display()
+            )));
+        }
+    }
+    let (proposal, stages) = super::rare::adapted_from_json(m, first_adapted).ok_or_else(|| {
+        bad(format!(
+            "{}: rare_adapted.json is not an adaptation of its campaign",
+            first.dir.display()
+        ))
+    })?;
+    let mut rows = Vec::new();
+    let mut seconds = 0.0;
+    for s in &shards {
+        seconds += s.seconds;
+        rows.extend(parse_rare_runs(
+            &s.dir.join(RARE_RUNS_FILE),
+            s.range.0,
+            s.range.1 - s.range.0,
+            &spec.policies,
+        )?);
+    }
+    let result = super::rare::reduce_rows(
+        &spec,
+        stages,
+        proposal,
+        &rows,
+        shards.len() as u64,
+        merged_backend(&shards),
+        seconds,
+    )?;
+    let parts: Vec<PathBuf> = shards.iter().map(|s| s.dir.join(RARE_RUNS_FILE)).collect();
+    concatenate(out, RARE_RUNS_FILE, &RARE_RUNS_COLUMNS, &parts)?;
+    out.write("campaign.toml", text.as_bytes())?;
+    // the common adaptation, for a replay of the merged folder
+    out.write(
+        super::rare::ADAPTED_FILE,
+        first_adapted.to_string().as_bytes(),
+    )?;
     Ok((spec, result))
 }

@@ -703,7 +703,46 @@ pub struct RareResult {
     pub simulations: u64,
     /// The final stage's runs.
     pub final_runs: u64,
+    /// The shard `(k, n)` this process ran (`None`: the whole campaign, or
+    /// a merge of its shards).
+    pub shard: Option<(u64, u64)>,
+    /// The final runs it ran: `0..final_runs`, or a shard's slice of
+    /// `0..max_runs`.
+    pub final_range: std::ops::Range<u64>,
+    /// How many processes ran the adaptation: 1, or a merge's shard count
+    /// (each shard repeats it; `simulations` counts it once, as the
+    /// estimator's cost).
+    pub adaptations: u64,
+    /// The backend's kind (`cpu`, `gpu`) and adapter; of a merge, `gpu`
+    /// only if every shard's was, and each adapter once, joined by ` | `.
+    pub backend_kind: String,
+    pub adapter: String,
     pub seconds: f64,
+}
+
+impl RareResult {
+    /// What its final runs are, in words: "" for a whole campaign; a
+    /// shard's slice, or the number of shards merged.
+    pub fn scope(&self) -> String {
+        match (self.shard, self.adaptations) {
+            (Some((k, n)), _) => format!(
+                " of shard {k}/{n} (final runs {}..{}; campaign merge of the {n} shards gives the campaign's estimate)",
+                self.final_range.start, self.final_range.end
+            ),
+            (None, a) if a > 1 => format!(
+                " merged from {a} shards (each repeated the adaptation: {} simulations spent)",
+                self.simulations_spent()
+            ),
+            _ => String::new(),
+        }
+    }
+
+    /// The runs simulated by all processes together: `simulations`, plus
+    /// the adaptation again for every shard after the first.
+    pub fn simulations_spent(&self) -> u64 {
+        let adaptation: u64 = self.stages.iter().map(|s| s.runs).sum();
+        self.simulations + adaptation * self.adaptations.saturating_sub(1)
+    }
 }
 
 /// The id of run `i` of adaptation stage `s` (its noise and spread streams,
@@ -719,6 +758,45 @@ fn lower(a: f64, b: f64) -> f64 {
     } else {
         a
     }
+}
+
+/// Where a `[rare]` run keeps its adaptation: in its staging folder for a
+/// resume, then in its output (a replay redraws a final run from it, a
+/// merge compares the shards').
+pub const ADAPTED_FILE: &str = "rare_adapted.json";
+
+/// The adaptation `q`, `stages` as exact bit patterns (the content of
+/// [`ADAPTED_FILE`]).
+pub fn adapted_json(q: &Proposal, stages: &[Stage]) -> serde_json::Value {
+    serde_json::json!({
+        "proposal_bits": q.to_bits(),
+        "stages": stages.iter().map(|s| serde_json::json!({
+            "level_bits": s.level.to_bits(), "runs": s.runs, "hits": s.hits,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+/// The adaptation of `m` that [`adapted_json`] wrote, or `None` where `v`
+/// is not one.
+pub fn adapted_from_json(m: &FaultModel, v: &serde_json::Value) -> Option<(Proposal, Vec<Stage>)> {
+    let bits: Vec<u64> = v["proposal_bits"]
+        .as_array()?
+        .iter()
+        .map(|b| b.as_u64())
+        .collect::<Option<_>>()?;
+    let q = Proposal::from_bits(m, &bits)?;
+    let stages = v["stages"]
+        .as_array()?
+        .iter()
+        .map(|s| {
+            Some(Stage {
+                level: f64::from_bits(s["level_bits"].as_u64()?),
+                runs: s["runs"].as_u64()?,
+                hits: s["hits"].as_u64()?,
+            })
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some((q, stages))
 }
 
 /// Where a `[rare]` campaign keeps what an interrupted process leaves to
@@ -802,6 +880,157 @@ pub(crate) fn simulate_drawn(
         .collect())
 }
 
+/// The final stage's figures as its rows come in, run by run in run order:
+/// each policy's weighted sums, its diverged runs, the paired sums of every
+/// two policies, and each policy's convergence points. [`run_rare`] and the
+/// merge of a sharded run ([`reduce_rows`]) both reduce through it, so the
+/// merged shards give the unsharded run's estimates bit for bit.
+#[derive(Debug, Clone)]
+pub struct Reduction {
+    np: usize,
+    sums: Vec<Sums>,
+    diverged: Vec<u64>,
+    pair_sums: Vec<Sums>,
+    convergence: Vec<Vec<ConvergencePoint>>,
+}
+
+impl Reduction {
+    /// An empty reduction of `np` policies.
+    pub fn new(np: usize) -> Reduction {
+        Reduction {
+            np,
+            sums: vec![Sums::default(); np],
+            diverged: vec![0; np],
+            pair_sums: vec![Sums::default(); np * np],
+            convergence: vec![Vec::new(); np],
+        }
+    }
+
+    /// Adds one run's rows, one per policy in the campaign's order.
+    pub fn push_run(&mut self, r: &[RareRow]) {
+        let np = self.np;
+        debug_assert_eq!(r.len(), np);
+        for (k, x) in r.iter().enumerate() {
+            self.sums[k].push(if x.hit { x.weight } else { 0.0 }, x.hit);
+            self.diverged[k] += (x.outcome == Outcome::Diverged) as u64;
+            for (j, o) in r.iter().enumerate().skip(k + 1) {
+                let y = (f64::from(u8::from(x.hit)) - f64::from(u8::from(o.hit))) * x.weight;
+                self.pair_sums[k * np + j].push(y, x.hit != o.hit);
+            }
+        }
+    }
+
+    /// Records each policy's estimate after `simulations` runs; returns
+    /// whether every one met `target` (at least [`MIN_HITS`] hits and a
+    /// relative error at most `target`).
+    pub fn point(&mut self, simulations: u64, target: f64) -> bool {
+        let mut all_met = true;
+        for (k, s) in self.sums.iter().enumerate() {
+            let e = s.estimate(0.0);
+            self.convergence[k].push(ConvergencePoint {
+                simulations,
+                estimate: e.estimate,
+                ci_low: e.ci_low,
+                ci_high: e.ci_high,
+            });
+            all_met &= e.hits >= MIN_HITS && e.relative_error <= target;
+        }
+        all_met
+    }
+
+    /// Each policy's estimate and the paired differences, for `policies`
+    /// (the campaign's, in its order) and the relative error `target`.
+    pub fn finish(
+        mut self,
+        policies: &[Policy],
+        target: f64,
+    ) -> (Vec<PolicyRare>, Vec<PairedRare>) {
+        let np = self.np;
+        let per_policy = policies
+            .iter()
+            .enumerate()
+            .map(|(k, &policy)| {
+                let estimate = self.sums[k].estimate(0.0);
+                PolicyRare {
+                    policy,
+                    warning: distrust(&estimate, target),
+                    estimate,
+                    convergence: std::mem::take(&mut self.convergence[k]),
+                    diverged: self.diverged[k],
+                }
+            })
+            .collect();
+        let mut paired = Vec::new();
+        for a in 0..np {
+            for b in a + 1..np {
+                paired.push(PairedRare {
+                    a: policies[a],
+                    b: policies[b],
+                    difference: self.pair_sums[a * np + b].estimate(f64::NEG_INFINITY),
+                });
+            }
+        }
+        (per_policy, paired)
+    }
+}
+
+/// The final stage of `spec`'s `[rare]` campaign reduced from `rows`: every
+/// final run `0..max_runs` in run order, one row per policy (a sharded
+/// run's shards concatenated), with the convergence points at the chunk
+/// ends an unsharded run records. `stages` and `proposal` are the shards'
+/// common adaptation; `shards` the number of processes that each ran it,
+/// on the backend of kind and adapter `backend`. The result is that of an
+/// unsharded run whose early stop did not fire.
+pub fn reduce_rows(
+    spec: &CampaignSpec,
+    stages: Vec<Stage>,
+    proposal: Proposal,
+    rows: &[RareRow],
+    shards: u64,
+    (backend_kind, adapter): (String, String),
+    seconds: f64,
+) -> crate::Result<RareResult> {
+    let Some(rare) = spec.rare.as_ref() else {
+        return Err(crate::Error::usage("not a [rare] campaign".to_string()));
+    };
+    let np = spec.policies.len();
+    if rows.len() as u64 != rare.max_runs * np as u64 {
+        return Err(crate::Error::usage(format!(
+            "{} rows of a [rare] campaign of {} runs x {np} policies",
+            rows.len(),
+            rare.max_runs
+        )));
+    }
+    let adaptation: u64 = stages.iter().map(|s| s.runs).sum();
+    let mut red = Reduction::new(np);
+    let mut done = 0u64;
+    for chunk in rows.chunks(rare.chunk_runs() as usize * np) {
+        for r in chunk.chunks(np) {
+            red.push_run(r);
+        }
+        done += (chunk.len() / np) as u64;
+        red.point(adaptation + done, rare.relative_error);
+    }
+    let (policies, paired) = red.finish(&spec.policies, rare.relative_error);
+    Ok(RareResult {
+        event: rare.event,
+        target: rare.relative_error,
+        adaptation_warning: adaptation_warning(&stages),
+        stages,
+        proposal,
+        policies,
+        paired,
+        simulations: adaptation + done,
+        final_runs: done,
+        shard: None,
+        final_range: 0..done,
+        adaptations: shards,
+        backend_kind,
+        adapter,
+        seconds,
+    })
+}
+
 /// Runs a `[rare]` campaign on `backend`: the cross-entropy adaptation
 /// toward the event of its `policy` (or of any of its policies), then the
 /// final stage in chunks of `stage_runs` until every policy's relative
@@ -813,6 +1042,23 @@ pub(crate) fn simulate_drawn(
 /// ([`crate::Error::Interrupted`]).
 pub fn run_rare(
     spec: &CampaignSpec,
+    backend: &dyn Backend,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(u64, u64, u64),
+    store: &mut dyn RareStore,
+) -> crate::Result<RareResult> {
+    run_rare_shard(spec, None, backend, cancel, progress, store)
+}
+
+/// [`run_rare`] as shard `shard = (k, n)` of the campaign (`None`: all of
+/// it): the same adaptation, then the shard's slice of the final stage's
+/// `max_runs` runs ([`super::runner::shard_range`]), all of them (an early
+/// stop would depend on the other shards' runs); `progress` hears the
+/// slice's runs. `campaign merge` of the `n` shards ([`reduce_rows`]) gives
+/// the estimates of an unsharded run that ran all `max_runs`.
+pub fn run_rare_shard(
+    spec: &CampaignSpec,
+    shard: Option<(u64, u64)>,
     backend: &dyn Backend,
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(u64, u64, u64),
@@ -865,17 +1111,17 @@ pub fn run_rare(
     };
     let mut simulations: u64 = stages.iter().map(|s| s.runs).sum();
     let np = spec.policies.len();
-    let mut sums = vec![Sums::default(); np];
-    let mut diverged = vec![0u64; np];
-    let mut pair_sums = vec![Sums::default(); np * np];
-    let mut convergence = vec![Vec::new(); np];
-    let (mut done, mut resumed) = (0u64, 0u64);
+    let mut red = Reduction::new(np);
+    // a shard runs its slice of all max_runs final runs: the early stop
+    // would depend on the other shards' runs
+    let range = super::runner::shard_range(rare.max_runs, shard);
+    let (mut done, mut resumed) = (range.start, 0u64);
     let chunk = rare.chunk_runs();
-    loop {
+    while done < range.end {
         if cancel.load(Ordering::Relaxed) {
             return Err(interrupted(store));
         }
-        let n = chunk.min(rare.max_runs - done);
+        let n = chunk.min(range.end - done);
         let rows: Vec<RareRow> = match store.chunk(done, n)? {
             Some(rows) => {
                 resumed += n;
@@ -914,56 +1160,15 @@ pub fn run_rare(
         done += n;
         // run by run, its rows in the campaign's policy order
         for r in rows.chunks(np) {
-            for (k, x) in r.iter().enumerate() {
-                sums[k].push(if x.hit { x.weight } else { 0.0 }, x.hit);
-                diverged[k] += (x.outcome == Outcome::Diverged) as u64;
-                for j in k + 1..np {
-                    let y = (f64::from(u8::from(x.hit)) - f64::from(u8::from(r[j].hit))) * x.weight;
-                    pair_sums[k * np + j].push(y, x.hit != r[j].hit);
-                }
-            }
+            red.push_run(r);
         }
-        let mut all_met = true;
-        for (k, s) in sums.iter().enumerate() {
-            let e = s.estimate(0.0);
-            convergence[k].push(ConvergencePoint {
-                simulations,
-                estimate: e.estimate,
-                ci_low: e.ci_low,
-                ci_high: e.ci_high,
-            });
-            all_met &= e.hits >= MIN_HITS && e.relative_error <= rare.relative_error;
-        }
-        progress(done, rare.max_runs, resumed);
-        if all_met || done >= rare.max_runs {
+        let all_met = red.point(simulations, rare.relative_error);
+        progress(done - range.start, range.end - range.start, resumed);
+        if all_met && shard.is_none() {
             break;
         }
     }
-    let policies = spec
-        .policies
-        .iter()
-        .enumerate()
-        .map(|(k, &policy)| {
-            let estimate = sums[k].estimate(0.0);
-            PolicyRare {
-                policy,
-                warning: distrust(&estimate, rare.relative_error),
-                estimate,
-                convergence: std::mem::take(&mut convergence[k]),
-                diverged: diverged[k],
-            }
-        })
-        .collect();
-    let mut paired = Vec::new();
-    for a in 0..np {
-        for b in a + 1..np {
-            paired.push(PairedRare {
-                a: spec.policies[a],
-                b: spec.policies[b],
-                difference: pair_sums[a * np + b].estimate(f64::NEG_INFINITY),
-            });
-        }
-    }
+    let (policies, paired) = red.finish(&spec.policies, rare.relative_error);
     Ok(RareResult {
         event: rare.event,
         target: rare.relative_error,
@@ -973,7 +1178,12 @@ pub fn run_rare(
         policies,
         paired,
         simulations,
-        final_runs: done,
+        final_runs: done - range.start,
+        shard,
+        final_range: range.start..done,
+        adaptations: 1,
+        backend_kind: backend.kind().to_string(),
+        adapter: backend.adapter(),
         seconds: t0.elapsed().as_secs_f64(),
     })
 }

@@ -9,11 +9,19 @@
 //! reference from the CPU backend's own scalar lane. Its `runs.csv` row is
 //! built by the code that built the stored one ([`run_metrics`],
 //! [`runs_record`]) and compared with it field by field.
+//!
+//! A `[rare]` campaign's final run is redrawn from the folder's exact
+//! adaptation (`rare_adapted.json`: the proposal it was drawn from) and
+//! its `rare_runs.csv` row rebuilt and compared; a worst-case search's
+//! found run from the words `search.csv` stored for it.
 
-use super::merge::{shard_info, ShardInfo};
+use super::merge::{holds_rare, rare_output_info, shard_info, ShardInfo};
 use super::metrics::{run_metrics, RunMetrics};
 use super::rows::Format;
-use super::rows::{runs_record, stored_point_row, RUNS_COLUMNS, RUNS_WIDTH};
+use super::rows::{
+    rare_record, runs_record, stored_point_row, stored_rare_row, RareRow, RARE_RUNS_COLUMNS,
+    RUNS_COLUMNS, RUNS_WIDTH,
+};
 use super::runner::batch_config;
 use super::sampling::{draw_plant, draw_run};
 use super::search::{faults_of_words, parse_words, SEARCH_COLUMNS, SEARCH_FILE};
@@ -43,6 +51,9 @@ pub struct ReplayPlan {
     /// (`campaign search`): rebuilt from the words `search.csv` stored for
     /// it; `None`: the campaign's own draw of the run.
     pub faults: Option<Vec<Fault>>,
+    /// Of a `[rare]` campaign's folder: the final run's likelihood ratio
+    /// and the event (its `rare_runs.csv` row is the one compared).
+    pub rare: Option<(f64, super::spec::RareEvent)>,
 }
 
 /// A replayed run.
@@ -57,6 +68,10 @@ pub struct Replayed {
     pub stored: Vec<String>,
     /// `(column, stored, replayed)` for every field that differs.
     pub mismatches: Vec<(&'static str, String, String)>,
+    /// The compared file's columns and the replayed run's record in them
+    /// (`runs.csv`'s, or a `[rare]` campaign's `rare_runs.csv`).
+    pub columns: &'static [&'static str],
+    pub replayed: Vec<String>,
 }
 
 /// The command that replays `run` under `policy` from the output `dir`
@@ -178,11 +193,14 @@ pub fn plan(
             dir.display()
         )));
     }
-    let (info, found) = if is_search_output(dir) {
+    let (info, found, adapted) = if is_search_output(dir) {
         let (info, words) = search_info(dir)?;
-        (info, Some(words))
+        (info, Some(words), None)
+    } else if holds_rare(dir) {
+        let (info, adapted, _) = rare_output_info(dir)?;
+        (info, None, Some(adapted))
     } else {
-        (shard_info(dir)?, None)
+        (shard_info(dir)?, None, None)
     };
     let toml_path = dir.join("campaign.toml");
     let text = std::fs::read_to_string(&toml_path)
@@ -196,7 +214,7 @@ pub fn plan(
         )));
     }
     // the run count and seed the campaign ran with (flags may have overridden the file's)
-    if found.is_none() {
+    if found.is_none() && adapted.is_none() {
         spec.runs = info.campaign_runs;
     }
     spec.seed = info.seed;
@@ -253,9 +271,30 @@ pub fn plan(
             }
         },
     };
-    let faults = match &found {
-        None => None,
-        Some(words) => {
+    let mut rare = None;
+    let faults = match (&found, &adapted) {
+        (None, Some(adapted)) => {
+            // the final run as the campaign drew it: the proposal's words
+            // of its own stream, the defensive mixture's weight
+            let (Some(r), Some(m)) = (spec.rare.as_ref(), spec.faults.as_ref()) else {
+                return Err(Error::usage(format!(
+                    "{}: not a [rare] campaign with [faults]",
+                    toml_path.display()
+                )));
+            };
+            let (q, _) = super::rare::adapted_from_json(m, adapted).ok_or_else(|| {
+                Error::usage(format!(
+                    "{}: {} is not an adaptation of its campaign",
+                    dir.display(),
+                    super::rare::ADAPTED_FILE
+                ))
+            })?;
+            let d = super::rare::draw_runs(m, &q, r.ce.lambda, spec.seed, &[run]).swap_remove(0);
+            rare = Some((d.weight, r.event));
+            Some(d.faults)
+        }
+        (None, None) => None,
+        (Some(words), _) => {
             let Some(w) = words.get(&run) else {
                 return Err(Error::usage(format!(
                     "{}: not one of the runs the search in {} found ({} lists them)",
@@ -270,7 +309,7 @@ pub fn plan(
         }
     };
     let (lo, hi) = info.range;
-    if faults.is_none() && !(lo..hi).contains(&run) {
+    if found.is_none() && !(lo..hi).contains(&run) {
         return Err(Error::usage(format!(
             "{}: {} holds runs {lo} to {} of the campaign's {} (a shard holds its slice; replay from the shard or the merged output)",
             names.arg("run", run),
@@ -287,6 +326,7 @@ pub fn plan(
         policy,
         point,
         faults,
+        rare,
     };
     let bytes = plan.scenario_spec().timeseries_bytes();
     if bytes > MAX_TIMESERIES_BYTES as f64 {
@@ -312,6 +352,16 @@ impl ReplayPlan {
                 .adapter
                 .split(" | ")
                 .any(|a| !a.is_empty() && !a.starts_with("cpu"))
+    }
+
+    /// The file whose row the replay compares: `runs.csv` (or
+    /// `runs.parquet`), or a `[rare]` campaign's `rare_runs.csv`.
+    pub fn stored_file(&self) -> &'static str {
+        if self.rare.is_some() {
+            super::rows::RARE_RUNS_FILE
+        } else {
+            self.info.format.sources().0
+        }
     }
 
     /// The recorded run: the lane's `RunSpec`, the campaign's mission
@@ -369,6 +419,10 @@ pub fn replay_json(plan: &ReplayPlan, r: &Replayed) -> serde_json::Value {
         "policy": plan.policy.name(),
         "runs_csv_row": row,
         "matches_stored_row": r.mismatches.is_empty(),
+        "stored_file": plan.stored_file(),
+        "replayed_row": r.columns.iter().zip(&r.replayed)
+            .map(|(c, v)| (c.to_string(), serde_json::Value::from(v.as_str())))
+            .collect::<serde_json::Map<_, _>>(),
         "stored_rows_from_gpu": plan.rows_from_gpu(),
         "mismatches": mismatches,
         "adapter": plan.info.adapter,
@@ -402,23 +456,45 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
     result.mission.diverged = lane.diverged || reference.diverged;
     result.outcome = row.outcome;
     let record = runs_record(&row);
-    // runs.csv, or runs.parquet in an output written with --format parquet
-    let runs_csv = plan.dir.join(plan.info.format.sources().0);
-    let stored =
-        stored_point_row(&runs_csv, plan.point, plan.run, plan.policy)?.ok_or_else(|| {
-            Error::usage(format!(
-                "{}: no row for run {} and policy {}{}",
-                runs_csv.display(),
-                plan.run,
-                plan.policy.name(),
-                plan.point
-                    .map(|p| format!(" at point {p}"))
-                    .unwrap_or_default()
-            ))
-        })?;
-    let mismatches = RUNS_COLUMNS
+    // runs.csv, or runs.parquet in an output written with --format
+    // parquet, or a [rare] campaign's rare_runs.csv
+    let file = plan.dir.join(plan.stored_file());
+    let (columns, replayed, stored): (&'static [&'static str], Vec<String>, _) = match plan.rare {
+        None => (
+            &RUNS_COLUMNS,
+            record.to_vec(),
+            stored_point_row(&file, plan.point, plan.run, plan.policy)?,
+        ),
+        Some((weight, event)) => {
+            let r = RareRow {
+                run: plan.run,
+                policy: plan.policy,
+                hit: super::rare::hit(event, &row),
+                weight,
+                outcome: row.outcome,
+                margins: row.margins,
+            };
+            (
+                &RARE_RUNS_COLUMNS,
+                rare_record(&r, &draw.faults).to_vec(),
+                stored_rare_row(&file, plan.run, plan.policy)?,
+            )
+        }
+    };
+    let stored = stored.ok_or_else(|| {
+        Error::usage(format!(
+            "{}: no row for run {} and policy {}{}",
+            file.display(),
+            plan.run,
+            plan.policy.name(),
+            plan.point
+                .map(|p| format!(" at point {p}"))
+                .unwrap_or_default()
+        ))
+    })?;
+    let mismatches = columns
         .iter()
-        .zip(record.iter().zip(&stored))
+        .zip(replayed.iter().zip(&stored))
         .filter(|(_, (a, b))| a != b)
         .map(|(c, (a, b))| (*c, b.clone(), a.clone()))
         .collect();
@@ -428,5 +504,7 @@ pub fn replay(plan: &ReplayPlan) -> Result<Replayed> {
         record,
         stored,
         mismatches,
+        columns,
+        replayed,
     })
 }

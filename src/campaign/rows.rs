@@ -285,13 +285,47 @@ pub fn parse_rare_chunk(
     n: u64,
     policies: &[Policy],
 ) -> Result<Vec<RareRow>> {
+    parse_rare_records(path, false, start, n, policies)
+}
+
+/// The rows of a `rare_runs.csv` (its header checked) of the runs
+/// `start..start + n`, as [`parse_rare_chunk`] reads a chunk.
+pub fn parse_rare_runs(
+    path: &Path,
+    start: u64,
+    n: u64,
+    policies: &[Policy],
+) -> Result<Vec<RareRow>> {
+    parse_rare_records(path, true, start, n, policies)
+}
+
+fn parse_rare_records(
+    path: &Path,
+    header: bool,
+    start: u64,
+    n: u64,
+    policies: &[Policy],
+) -> Result<Vec<RareRow>> {
     let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
+        .has_headers(header)
         .from_path(path)
         .map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    if header {
+        let h = rdr
+            .headers()
+            .map_err(|e| bad(format!("{}: {e}", path.display())))?;
+        if h.iter().ne(RARE_RUNS_COLUMNS) {
+            return Err(Error::Input {
+                path: path.to_path_buf(),
+                line: 1,
+                column: 1,
+                message: format!("expected the header {}", RARE_RUNS_COLUMNS.join(",")),
+            });
+        }
+    }
     let mut out = Vec::new();
     for (i, r) in rdr.records().enumerate() {
-        let line = i + 1;
+        let line = i + 1 + usize::from(header);
         let err = |what: String| Error::Input {
             path: path.to_path_buf(),
             line,
@@ -844,6 +878,32 @@ pub fn stored_point_row(
         })?;
         if matches(&r) {
             return Ok(Some(r.iter().skip(skip).map(String::from).collect()));
+        }
+    }
+    Ok(None)
+}
+
+/// The `rare_runs.csv` record of (`run`, `policy`) in `path`, as written,
+/// or `None` when the file has no such row (its header checked).
+pub fn stored_rare_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
+    let (run_s, pol) = (run.to_string(), policy.name());
+    let mut rdr =
+        csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    let h = rdr
+        .headers()
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    if h.iter().ne(RARE_RUNS_COLUMNS) {
+        return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
+    }
+    for r in rdr.records() {
+        let r = r.map_err(|e| Error::Input {
+            path: path.to_path_buf(),
+            line: e.position().map(|p| p.line() as usize).unwrap_or(0),
+            column: 1,
+            message: e.to_string(),
+        })?;
+        if &r[0] == run_s.as_str() && &r[1] == pol {
+            return Ok(Some(r.iter().map(String::from).collect()));
         }
     }
     Ok(None)

@@ -655,8 +655,8 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
         r.row.outcome.name(),
         r.record[5]
     );
-    println!("  {}", platoon::campaign::rows::RUNS_COLUMNS.join(","));
-    println!("  {}", r.record.join(","));
+    println!("  {}", r.columns.join(","));
+    println!("  {}", r.replayed.join(","));
     if !r.mismatches.is_empty() {
         let what: Vec<String> = r
             .mismatches
@@ -675,12 +675,13 @@ fn replay_cmd(a: ReplayArgs) -> Result<(), Error> {
             return Ok(());
         }
         return Err(Error::Other(format!(
-            "the replayed row differs from the stored row of runs.csv ({}); the recording is in {}",
+            "the replayed row differs from the stored row of {} ({}); the recording is in {}",
+            plan.stored_file(),
             what.join("; "),
             dir.display()
         )));
     }
-    println!("  equals the stored row of runs.csv");
+    println!("  equals the stored row of {}", plan.stored_file());
     println!("  results in {}", dir.display());
     Ok(())
 }
@@ -691,7 +692,23 @@ fn merge_cmd(a: MergeArgs) -> Result<(), Error> {
         result,
         dir,
         shards: n_shards,
-    } = jobs::merge_into(&a.dirs, &a.out, a.format.map(Format::from), Names::CLI)?;
+    } = match jobs::merge_into(&a.dirs, &a.out, a.format.map(Format::from), Names::CLI)? {
+        jobs::MergeDone::Campaign(m) => *m,
+        jobs::MergeDone::Rare {
+            spec,
+            result,
+            dir,
+            shards,
+        } => {
+            println!(
+                "merged {shards} shards of [rare] campaign {} ({} final runs) into {}",
+                spec.name,
+                result.final_runs,
+                dir.display()
+            );
+            return print_rare(&spec, &result, &dir, false);
+        }
+    };
     print_warnings(&spec, &result);
     println!(
         "merged {} shards of campaign {} ({} runs x {} policies{}) into {}",
@@ -1201,12 +1218,13 @@ fn print_rare(
         return print_summary_json(dir);
     }
     println!(
-        "campaign {}: P({}) by importance sampling ({} adaptation stages, {} final runs, {} \
+        "campaign {}: P({}) by importance sampling ({} adaptation stages, {} final runs{}, {} \
          simulations in {:.1} s)",
         spec.name,
         r.event.name(),
         r.stages.len(),
         r.final_runs,
+        r.scope(),
         r.simulations,
         r.seconds
     );

@@ -71,14 +71,20 @@ pub fn rare_summary_json(spec: &CampaignSpec, r: &RareResult) -> Value {
         "campaign_sha256": spec.sha256,
         "seed": spec.seed,
         "duration_s": spec.duration,
+        "shard": r.shard.map(|(k, n)| json!({"k": k, "n": n})),
+        "run_range": [r.final_range.start, r.final_range.end],
+        "backend": {"kind": r.backend_kind, "adapter": r.adapter},
         "rare": {
             "event": r.event.name(),
             "method": "importance",
             "relative_error_target": r.target,
             "simulations": r.simulations,
+            "simulations_spent": r.simulations_spent(),
+            "adaptations": r.adaptations,
             "final_runs": r.final_runs,
             "seconds": r.seconds,
             "settings": {
+                "max_runs": spec.rare.as_ref().map(|x| x.max_runs),
                 "stage_runs": ce.stage_runs, "max_stages": ce.max_stages, "elite": ce.rho,
                 "smoothing": ce.alpha, "defensive": ce.lambda, "policy": adapt_for,
             },
@@ -202,7 +208,7 @@ pub fn rare_report_html(spec: &CampaignSpec, r: &RareResult, svg: &str) -> Strin
 <style>body{{font-family:sans-serif;margin:2em;max-width:none}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:.3em .6em}}td.num{{text-align:right;font-variant-numeric:tabular-nums}}</style></head><body>\n\
 <h1>{name}: probability of {event} per policy</h1>\n\
 <p>Importance sampling over the fault draws, adapted by the cross-entropy method: {stages_n} adaptation stages, \
-then {final_runs} final runs; {sims} simulations in all ({secs:.1} s). Target relative error {target}. \
+then {final_runs} final runs{scope}; {sims} simulations in all ({secs:.1} s). Target relative error {target}. \
 An estimate is trusted when it has at least 30 hits and an effective sample size of at least 30 and met the target \
 (docs/campaigns.md, \"Rare failures\").</p>\n\
 {adaptation}<table><tr><th>policy</th><th>P({event}) [95 % CI]</th><th>relative error</th><th>hits</th><th>ESS</th><th>final runs</th><th>trust</th></tr>\n{rows}</table>\n\
@@ -212,6 +218,7 @@ An estimate is trusted when it has at least 30 hits and an effective sample size
 </body></html>\n",
         name = html_escape(&spec.name),
         event = r.event.name(),
+        scope = html_escape(&r.scope()),
         stages_n = r.stages.len(),
         final_runs = r.final_runs,
         sims = r.simulations,
@@ -242,6 +249,8 @@ pub fn write_rare_reports(spec: &CampaignSpec, r: &RareResult, out: &OutputDir) 
             "campaign_sha256": spec.sha256,
             "seed": spec.seed,
             "rare": r.event.name(),
+            "shard": r.shard.map(|(k, n)| [k, n]),
+            "run_range": [r.final_range.start, r.final_range.end],
         }),
     )
 }

@@ -103,49 +103,244 @@ fn a_rare_campaign_writes_an_estimate_its_rows_reproduce() {
     }
     assert_eq!(r["paired"].as_array().unwrap().len(), 1);
 
-    // replay and merge refuse its folder, saying why
-    let (merged, replayed) = (dir.path().join("m"), dir.path().join("p"));
-    for args in [
-        vec![
+    // a final run replays to its rare_runs.csv row (redrawn from the kept
+    // adaptation): the first run, and under each policy a run at the event
+    let rows = csv_records(&out.join("rare_runs.csv"));
+    let mut picks = vec![("0".to_string(), "paper".to_string())];
+    for policy in ["paper", "none"] {
+        if let Some(r) = rows
+            .iter()
+            .find(|r| r["policy"] == policy && r["event"] == "1")
+        {
+            picks.push((r["run"].clone(), policy.to_string()));
+        }
+    }
+    assert!(picks.len() >= 2, "no run at the event");
+    for (k, (run, policy)) in picks.iter().enumerate() {
+        let rec = dir.path().join(format!("p{k}"));
+        let o = platoon(&[
             "campaign",
             "replay",
             out.to_str().unwrap(),
             "--run",
-            "0",
+            run,
+            "--policy",
+            policy,
             "--out",
-            replayed.to_str().unwrap(),
-        ],
-        vec![
-            "campaign",
-            "merge",
-            out.to_str().unwrap(),
-            "--out",
-            merged.to_str().unwrap(),
-        ],
-    ] {
-        let o = platoon(&args);
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
+            rec.to_str().unwrap(),
+            "--no-plots",
+        ]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(
-            stderr.contains("holds a [rare] campaign's result"),
-            "{args:?}: {stderr}"
+            o.status.success(),
+            "{run} {policy}: {}",
+            String::from_utf8_lossy(&o.stderr)
         );
-        assert!(!merged.exists() && !replayed.exists(), "{args:?}");
+        assert!(
+            stdout.contains("equals the stored row of rare_runs.csv"),
+            "{stdout}"
+        );
+        let want = rows
+            .iter()
+            .find(|r| &r["run"] == run && &r["policy"] == policy)
+            .unwrap();
+        let got = &json(&rec.join("summary.json"))["replay"]["replayed_row"];
+        for (c, v) in want {
+            assert_eq!(got[c.as_str()], v.as_str(), "{run} {policy} {c}");
+        }
     }
-}
-
-#[test]
-fn a_rare_campaign_is_not_sharded_yet() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("r");
-    let o = platoon(&run_args("tests/data/rare.toml", &out, &["--shard", "1/2"]));
+    // a run the final stage did not reach is refused, naming the range
+    let o = platoon(&[
+        "campaign",
+        "replay",
+        out.to_str().unwrap(),
+        "--run",
+        &final_runs.to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains(&format!("holds runs 0 to {}", final_runs - 1))
+    );
+    // a whole run's folder is not a shard: nothing to merge
+    let merged = dir.path().join("m");
+    let o = platoon(&[
+        "campaign",
+        "merge",
+        out.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.contains("--shard 1/2: a [rare] campaign is not sharded yet"),
+        stderr.contains("holds a [rare] campaign's result that is not a shard"),
         "{stderr}"
     );
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    assert!(!merged.exists());
+}
+
+/// The `rare` block of a summary.json without what differs between one
+/// process and shards that each repeat the adaptation (wall time, the
+/// adaptation's repeats).
+fn rare_figures(dir: &std::path::Path) -> serde_json::Value {
+    let mut r = rare_block(dir);
+    for k in ["simulations_spent", "adaptations"] {
+        r.as_object_mut().unwrap().remove(k);
+    }
+    r
+}
+
+/// A [rare] campaign in shards: each shard repeats the adaptation and runs
+/// its slice of the final stage (slices that do not fall on chunk ends);
+/// their merge gives the rows and the estimates of the unsharded run whose
+/// early stop does not fire (a target no 300 runs meet), says how many
+/// simulations the shards spent, and refuses what is not exactly the
+/// shards of one adaptation; a requeued finished shard is complete.
+#[test]
+fn rare_shards_merge_to_the_unsharded_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = "tests/data/rare_sharded.toml";
+    let whole = dir.path().join("whole");
+    let o = platoon(&run_args(file, &whole, &["-q"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w = json(&whole.join("summary.json"));
+    assert_eq!(w["rare"]["final_runs"], 300, "the early stop fired");
+    assert!(whole.join("rare_adapted.json").is_file());
+
+    let shards: Vec<std::path::PathBuf> =
+        (1..=3).map(|k| dir.path().join(format!("s{k}"))).collect();
+    for (k, s) in shards.iter().enumerate() {
+        let shard = format!("{}/3", k + 1);
+        let o = platoon(&run_args(file, s, &["--shard", &shard]));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            stdout.contains(&format!("of shard {shard} (final runs")),
+            "{stdout}"
+        );
+        let v = json(&s.join("summary.json"));
+        let (lo, hi) = (100 * k as u64, 100 * (k as u64 + 1));
+        assert_eq!(v["shard"], serde_json::json!({"k": k + 1, "n": 3}));
+        assert_eq!(v["run_range"], serde_json::json!([lo, hi]));
+        assert_eq!(v["rare"]["final_runs"], 100);
+        // its rows are the unsharded run's of its slice
+        let rows = csv_records(&s.join("rare_runs.csv"));
+        assert_eq!(rows.len(), 200);
+        assert_eq!(rows[0]["run"], lo.to_string());
+        assert!(s.join("rare_adapted.json").is_file());
+    }
+    // a requeued shard that finished is complete, and left alone
+    let before = tree(&shards[1]);
+    let o = platoon(&run_args(file, &shards[1], &["--shard", "2/3", "--resume"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already complete"));
+    assert_eq!(tree(&shards[1]), before);
+    // ... but not under another shard's name
+    let o = platoon(&run_args(file, &shards[1], &["--shard", "3/3", "--resume"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("another campaign, seed, run count or shard")
+    );
+
+    let merged = dir.path().join("m");
+    let mut args = vec!["campaign".to_string(), "merge".into()];
+    args.extend(shards.iter().rev().map(|s| s.to_str().unwrap().to_string()));
+    args.extend(["--out".into(), merged.to_str().unwrap().into()]);
+    let o = platoon(&args);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("merged 3 shards of [rare] campaign"),
+        "{stdout}"
+    );
+    assert_eq!(
+        std::fs::read(merged.join("rare_runs.csv")).unwrap(),
+        std::fs::read(whole.join("rare_runs.csv")).unwrap()
+    );
+    assert_eq!(rare_figures(&merged), rare_figures(&whole));
+    let m = json(&merged.join("summary.json"));
+    assert!(m["shard"].is_null());
+    assert_eq!(m["run_range"], serde_json::json!([0, 300]));
+    let adapted: u64 = m["rare"]["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["runs"].as_u64().unwrap())
+        .sum();
+    assert_eq!(m["rare"]["adaptations"], 3);
+    assert_eq!(
+        m["rare"]["simulations_spent"].as_u64().unwrap(),
+        w["rare"]["simulations"].as_u64().unwrap() + 2 * adapted
+    );
+    assert!(merged.join("report.html").is_file() && merged.join("rare.svg").is_file());
+    // the merged folder's runs replay, from any shard's slice
+    for run in ["5", "250"] {
+        let o = platoon(&[
+            "campaign",
+            "replay",
+            merged.to_str().unwrap(),
+            "--run",
+            run,
+            "--out",
+            dir.path().join(format!("r{run}")).to_str().unwrap(),
+            "--no-plots",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("equals the stored row of rare_runs.csv")
+        );
+    }
+
+    // refused, located, nothing written: a missing shard, a merged folder,
+    // a plain campaign's shard, and shards of two adaptations
+    let refused = |dirs: &[&std::path::Path], what: &str| {
+        let out = dir.path().join("refused");
+        let mut args = vec!["campaign".to_string(), "merge".into()];
+        args.extend(dirs.iter().map(|s| s.to_str().unwrap().to_string()));
+        args.extend(["--out".into(), out.to_str().unwrap().into()]);
+        let o = platoon(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {stderr}");
+        assert!(stderr.contains(what), "{what}: {stderr}");
+        assert!(!out.exists(), "{what}");
+    };
+    refused(&[&shards[0], &shards[1]], "missing shard(s): 3/3");
+    refused(&[&merged, &shards[1]], "is not a shard");
+    refused(&[&whole], "is not a shard");
+    let plain = dir.path().join("plain");
+    let o = platoon(&run_args(
+        "campaigns/quick.toml",
+        &plain,
+        &["--runs", "4", "--shard", "1/2", "-q"],
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    refused(&[&shards[0], &plain], "not a shard of a [rare] campaign");
+    refused(
+        &[&shards[0], &shards[1], &shards[2], &shards[2]],
+        "duplicate shard 3/3",
+    );
+    // a shard whose adaptation differs by one bit of one stage's level
+    // (its manifest kept consistent, as a shard adapted elsewhere would be)
+    let odd = dir.path().join("odd");
+    std::fs::create_dir(&odd).unwrap();
+    for (p, b) in tree(&shards[2]) {
+        std::fs::write(odd.join(p), b).unwrap();
+    }
+    let mut a = json(&odd.join("rare_adapted.json"));
+    let bits = a["stages"][0]["level_bits"].as_u64().unwrap();
+    a["stages"][0]["level_bits"] = serde_json::json!(bits ^ 1);
+    let bytes = a.to_string().into_bytes();
+    std::fs::write(odd.join("rare_adapted.json"), &bytes).unwrap();
+    let mut man = json(&odd.join("manifest.json"));
+    man["files"]["rare_adapted.json"] = serde_json::json!({
+        "bytes": bytes.len(),
+        "sha256": platoon::campaign::spec::sha256_hex(&bytes),
+    });
+    std::fs::write(odd.join("manifest.json"), man.to_string()).unwrap();
+    refused(
+        &[&shards[0], &shards[1], &odd],
+        "adapted to different proposals",
+    );
 }
 
 /// summary.json's `rare` block without its seconds (the one field a
@@ -226,10 +421,15 @@ fn a_killed_rare_campaign_resumes_to_the_rows_and_estimate_of_a_whole_run() {
     );
     assert_eq!(rare_block(&out), rare_block(&whole));
     assert!(!staging.exists());
-    // the staging files are gone from the result
-    for f in ["chunks", "progress.json", "rare_adapted.json"] {
+    // the staging files are gone from the result; the adaptation it read
+    // back stays, the uninterrupted run's
+    for f in ["chunks", "progress.json"] {
         assert!(!out.join(f).exists(), "{f}");
     }
+    assert_eq!(
+        std::fs::read(out.join("rare_adapted.json")).unwrap(),
+        std::fs::read(whole.join("rare_adapted.json")).unwrap()
+    );
 }
 
 /// Ctrl-C stops a `[rare]` campaign between stages or chunks with exit

@@ -3,7 +3,8 @@
 # root, without systemd: starts munged, slurmctld and slurmd on localhost,
 # submits the shipped deploy/slurm scripts for a small campaign in 3 shards,
 # waits with bounded loops, and checks the merged result against the
-# unsharded run (runs.csv byte for byte, summary.json figures equal).
+# unsharded run (runs.csv byte for byte, summary.json figures equal); then
+# the same for a [rare] campaign (rare_runs.csv, the rare estimates).
 # The daemons it started are stopped by their PIDs on exit.
 #   tests/slurm/e2e.sh PATH/TO/platoon
 set -euo pipefail
@@ -125,4 +126,30 @@ if a != b:
     sys.exit("merged summary.json differs from the unsharded run")
 PY
 echo "slurm e2e: 3 shards run on Slurm and merged equal the unsharded run"
-echo "slurm-e2e: 1 passed, 0 failed"
+
+# a [rare] campaign the same way: each shard repeats the adaptation and runs
+# its slice of the final stage; the merge equals the unsharded run
+rare="$repo/tests/data/rare_sharded.toml"
+"$platoon" campaign run "$rare" --backend cpu --out "$work/rare-whole" > "$work/rare-whole.log" 2>&1
+read -r array merge < <(PLATOON="$platoon" PLATOON_ARGS="--backend cpu --threads 1" \
+  "$repo/deploy/slurm/submit.sh" "$rare" 3 "$work/rare-out" --export=ALL)
+echo "slurm e2e: [rare] array job $array, merge job $merge"
+deadline=$((SECONDS + 300))
+while [ -n "$(squeue -h -j "$array,$merge" 2>/dev/null)" ]; do
+  [ $SECONDS -lt $deadline ] || { echo "slurm jobs still queued after 300 s" >&2; squeue >&2; exit 1; }
+  sleep 1
+done
+[ -f "$work/rare-out/merged/rare_runs.csv" ] || { echo "no merged [rare] result" >&2; tail -n 20 "$work"/rare-out/*.log >&2 || true; exit 1; }
+cmp "$work/rare-whole/rare_runs.csv" "$work/rare-out/merged/rare_runs.csv"
+python3 - "$work/rare-whole/summary.json" "$work/rare-out/merged/summary.json" <<'PY'
+import json, sys
+a, b = (json.load(open(p))["rare"] for p in sys.argv[1:3])
+assert b["adaptations"] == 3, b["adaptations"]
+for d in (a, b):
+    for k in ("seconds", "simulations_spent", "adaptations"):
+        d.pop(k, None)
+if a != b:
+    sys.exit("merged [rare] summary.json differs from the unsharded run")
+PY
+echo "slurm e2e: a [rare] campaign's 3 shards run on Slurm and merged equal the unsharded run"
+echo "slurm-e2e: 2 passed, 0 failed"
