@@ -128,26 +128,8 @@ pub fn check_campaign(job: &CampaignJob) -> Result<Option<PathBuf>> {
     if job.resume && dir.exists() {
         // a requeued task whose shard finished already: check it is this one
         // (its manifest verified); any other existing folder is refused
-        let info = merge::shard_info(dir).map_err(|e| {
-            Error::usage(format!(
-                "{}: {}{} exists and is not a finished result of this campaign ({e}); nothing was written",
-                n.resume,
-                n.out,
-                dir.display()
-            ))
-        })?;
         let want = job.shard.unwrap_or((1, 1));
-        if info.sha256 != spec.sha256
-            || info.seed != spec.seed
-            || (info.k, info.n) != want
-            || info.campaign_runs != spec.runs
-        {
-            return Err(Error::usage(format!(
-                "{}: {} holds a finished result of another campaign, seed, run count or shard",
-                n.resume,
-                dir.display()
-            )));
-        }
+        let info = finished_result(job, merge::shard_info(dir), want, spec.runs)?;
         if info.format != job.format {
             return Err(Error::usage(format!(
                 "{}{}: {} holds a finished result written with {}{}; nothing was written",
@@ -233,6 +215,39 @@ pub fn run_campaign_into(
     })
 }
 
+/// The finished result `info` (a shard's, read from `job.out` and verified
+/// against its manifest) checked to be this campaign's, seed's, shard
+/// `want`'s and run count `runs`'s, for a `resume` that finds it in place;
+/// any other folder is refused.
+fn finished_result(
+    job: &CampaignJob,
+    info: Result<merge::ShardInfo>,
+    want: (u64, u64),
+    runs: u64,
+) -> Result<merge::ShardInfo> {
+    let (n, dir, spec) = (job.names, job.out, job.spec);
+    let info = info.map_err(|e| {
+        Error::usage(format!(
+            "{}: {}{} exists and is not a finished result of this campaign ({e}); nothing was written",
+            n.resume,
+            n.out,
+            dir.display()
+        ))
+    })?;
+    if info.sha256 != spec.sha256
+        || info.seed != spec.seed
+        || (info.k, info.n) != want
+        || info.campaign_runs != runs
+    {
+        return Err(Error::usage(format!(
+            "{}: {} holds a finished result of another campaign, seed, run count or shard",
+            n.resume,
+            dir.display()
+        )));
+    }
+    Ok(info)
+}
+
 /// [`check_campaign`] of a `[rare]` campaign: a new folder (with
 /// `resume`, its staging folder may hold an interrupted run's), or with
 /// `resume` a shard's finished folder of this campaign, seed and shard (a
@@ -240,26 +255,14 @@ pub fn run_campaign_into(
 fn check_rare(job: &CampaignJob) -> Result<Option<PathBuf>> {
     let (n, dir, spec) = (job.names, job.out, job.spec);
     check_out_dir_named(dir, n)?;
-    if let (true, Some(want), true) = (job.resume, job.shard, dir.exists()) {
-        let (info, _) = merge::rare_shard_info(dir).map_err(|e| {
-            Error::usage(format!(
-                "{}: {}{} exists and is not a finished result of this campaign ({e}); nothing was written",
-                n.resume,
-                n.out,
-                dir.display()
-            ))
-        })?;
-        if info.sha256 != spec.sha256
-            || info.seed != spec.seed
-            || (info.k, info.n) != want
-            || Some(info.campaign_runs) != spec.rare.as_ref().map(|r| r.max_runs)
-        {
-            return Err(Error::usage(format!(
-                "{}: {} holds a finished result of another campaign, seed, run count or shard",
-                n.resume,
-                dir.display()
-            )));
-        }
+    if let (true, Some(want), Some(runs), true) = (
+        job.resume,
+        job.shard,
+        spec.rare.as_ref().map(|r| r.max_runs),
+        dir.exists(),
+    ) {
+        let info = merge::rare_shard_info(dir).map(|(info, _)| info);
+        finished_result(job, info, want, runs)?;
         return Ok(Some(dir.to_path_buf()));
     }
     check_new_out(dir, n).map(|()| None)

@@ -1302,7 +1302,8 @@ def fsm(
     Parameters
     ----------
     model
-        A shipped model name (``"robucar_wheel"``, ``"robucar_body"``) or a
+        A shipped model name (``"robucar_wheel"``, ``"robucar_body"``,
+        ``"robucar_link"``) or a
         model file; default: the RobuCar wheel.
     all_relations
         Every minimal redundant relation, not only the paper's two.

@@ -374,6 +374,11 @@ def test_fsm_matches_the_cli():
         assert df.values.T.tolist() == j["matrix"]
     more = platoon.fsm(all_relations=True)
     assert len(more) >= len(df)
+    # the platoon level's link: the range rate against the two speeds (r2)
+    link = platoon.fsm("robucar_link")
+    assert link.loc["r2"].to_dict() == {
+        c: int(c in ("D_f:v_pred", "D_f:s_rate", "D_f:v")) for c in link.columns
+    }
 
 
 def test_replay_equals_the_stored_row(tmp_path):

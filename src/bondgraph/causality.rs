@@ -335,10 +335,14 @@ impl<'a> Scap<'a> {
                     .iter()
                     .map(|&b| format!("'{}'", self.name(self.g.other_end(b, j))))
                     .collect();
+                let why = if names.is_empty() {
+                    "it has no bond that could: an activated bond leaving it only reads it".into()
+                } else {
+                    format!("every neighbour, {}, needs it imposed", names.join(", "))
+                };
                 Outcome::Conflict(format!(
-                    "causal conflict at {jk} '{}': nothing can impose its {var} (every neighbour, {}, needs it imposed)",
+                    "causal conflict at {jk} '{}': nothing can impose its {var} ({why})",
                     self.name(j),
-                    names.join(", ")
                 ))
             }
             _ => Outcome::Ok,

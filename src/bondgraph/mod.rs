@@ -46,13 +46,20 @@ pub const ROBUCAR_WHEEL: &str = include_str!("../../models/robucar_wheel.bg");
 /// The RobuCar body (Fig. 4(a)), as shipped in `models/robucar_body.bg`.
 pub const ROBUCAR_BODY: &str = include_str!("../../models/robucar_body.bg");
 
+/// The link of a follower to the vehicle it follows (Fig. 5: the virtual
+/// spring-dashpot, the range sensor, the V2V broadcast), as shipped in
+/// `models/robucar_link.bg`.
+pub const ROBUCAR_LINK: &str = include_str!("../../models/robucar_link.bg");
+
 /// The shipped models: (name, text).
-pub const SHIPPED_MODELS: [(&str, &str); 2] = [
+pub const SHIPPED_MODELS: [(&str, &str); 3] = [
     ("robucar_wheel", ROBUCAR_WHEEL),
     ("robucar_body", ROBUCAR_BODY),
+    ("robucar_link", ROBUCAR_LINK),
 ];
 
-/// A shipped model by name (`robucar_wheel`, `robucar_body`).
+/// A shipped model by name (`robucar_wheel`, `robucar_body`,
+/// `robucar_link`).
 pub fn shipped_model(name: &str) -> Option<crate::Result<BondGraph>> {
     SHIPPED_MODELS
         .iter()

@@ -297,18 +297,8 @@ pub fn merge(
     super::rows::require_format(format)?;
     let shards = check_shards(shards)?;
     let first = &shards[0];
-    let toml_path = first.dir.join("campaign.toml");
-    let text = std::fs::read_to_string(&toml_path)
-        .map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
-    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
-    if spec.sha256 != first.sha256 {
-        return Err(bad(format!(
-            "{}: does not match the shards' campaign_sha256",
-            toml_path.display()
-        )));
-    }
+    let (mut spec, text) = shards_campaign(first)?;
     spec.runs = first.campaign_runs;
-    spec.seed = first.seed;
     let specs = spec.point_specs();
     let sweep = spec.sweep.is_some();
     let mut aggs: Vec<Aggregator> = specs.iter().map(Aggregator::new).collect();
@@ -389,6 +379,23 @@ pub fn merge(
     };
     out.write("campaign.toml", text.as_bytes())?;
     Ok((spec, result))
+}
+
+/// The campaign the shards ran, from the first shard's `campaign.toml`
+/// (its SHA-256 that of the shards) with their seed, and the file's text.
+fn shards_campaign(first: &ShardInfo) -> Result<(CampaignSpec, String)> {
+    let toml_path = first.dir.join("campaign.toml");
+    let text = std::fs::read_to_string(&toml_path)
+        .map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
+    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
+    if spec.sha256 != first.sha256 {
+        return Err(bad(format!(
+            "{}: does not match the shards' campaign_sha256",
+            toml_path.display()
+        )));
+    }
+    spec.seed = first.seed;
+    Ok((spec, text))
 }
 
 /// The backend of merged shards: `gpu` where every shard ran on one, else
@@ -556,21 +563,11 @@ pub fn merge_rare(
         .collect();
     let shards = check_shards(shards.into_iter().map(|(s, _)| s).collect())?;
     let first = &shards[0];
-    let toml_path = first.dir.join("campaign.toml");
-    let text = std::fs::read_to_string(&toml_path)
-        .map_err(|e| bad(format!("{}: {e}", toml_path.display())))?;
-    let mut spec = CampaignSpec::parse(&toml_path, &text)?;
-    if spec.sha256 != first.sha256 {
-        return Err(bad(format!(
-            "{}: does not match the shards' campaign_sha256",
-            toml_path.display()
-        )));
-    }
-    spec.seed = first.seed;
+    let (spec, text) = shards_campaign(first)?;
     let (Some(rare), Some(m)) = (spec.rare.as_ref(), spec.faults.as_ref()) else {
         return Err(bad(format!(
             "{}: not a [rare] campaign with [faults]",
-            toml_path.display()
+            first.dir.join("campaign.toml").display()
         )));
     };
     if rare.max_runs != first.campaign_runs {

@@ -858,15 +858,33 @@ pub fn stored_point_row(
             .find(|r| matches(r))
             .map(|r| r.iter().skip(skip).map(String::from).collect()));
     }
+    Ok(find_record(path, &runs_columns(point.is_some()), matches)?
+        .map(|r| r.iter().skip(skip).map(String::from).collect()))
+}
+
+/// The `rare_runs.csv` record of (`run`, `policy`) in `path`, as written,
+/// or `None` when the file has no such row (its header checked).
+pub fn stored_rare_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
+    let (run_s, pol) = (run.to_string(), policy.name());
+    let matches = |r: &csv::StringRecord| &r[0] == run_s.as_str() && &r[1] == pol;
+    Ok(find_record(path, &RARE_RUNS_COLUMNS, matches)?
+        .map(|r| r.iter().map(String::from).collect()))
+}
+
+/// The first record of the CSV file `path` that `matches`, streamed, after
+/// checking that its header is `columns`.
+fn find_record(
+    path: &Path,
+    columns: &[&str],
+    matches: impl Fn(&csv::StringRecord) -> bool,
+) -> Result<Option<csv::StringRecord>> {
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
-    let h: Vec<String> = rdr
+    let h = rdr
         .headers()
-        .map_err(|e| bad(format!("{}: {e}", path.display())))?
-        .iter()
-        .map(String::from)
-        .collect();
-    if h != runs_columns(point.is_some()) {
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?;
+    if h.iter().ne(columns.iter().copied()) {
+        let h: Vec<&str> = h.iter().collect();
         return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
     }
     for r in rdr.records() {
@@ -877,33 +895,7 @@ pub fn stored_point_row(
             message: e.to_string(),
         })?;
         if matches(&r) {
-            return Ok(Some(r.iter().skip(skip).map(String::from).collect()));
-        }
-    }
-    Ok(None)
-}
-
-/// The `rare_runs.csv` record of (`run`, `policy`) in `path`, as written,
-/// or `None` when the file has no such row (its header checked).
-pub fn stored_rare_row(path: &Path, run: u64, policy: Policy) -> Result<Option<Vec<String>>> {
-    let (run_s, pol) = (run.to_string(), policy.name());
-    let mut rdr =
-        csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
-    let h = rdr
-        .headers()
-        .map_err(|e| bad(format!("{}: {e}", path.display())))?;
-    if h.iter().ne(RARE_RUNS_COLUMNS) {
-        return Err(bad(format!("{}: unexpected columns {h:?}", path.display())));
-    }
-    for r in rdr.records() {
-        let r = r.map_err(|e| Error::Input {
-            path: path.to_path_buf(),
-            line: e.position().map(|p| p.line() as usize).unwrap_or(0),
-            column: 1,
-            message: e.to_string(),
-        })?;
-        if &r[0] == run_s.as_str() && &r[1] == pol {
-            return Ok(Some(r.iter().map(String::from).collect()));
+            return Ok(Some(r));
         }
     }
     Ok(None)

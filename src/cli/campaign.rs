@@ -857,6 +857,7 @@ fn run_cmd(a: RunArgs) -> Result<(), Error> {
     let mut progress = RunProgress {
         spec: &spec,
         range: range.clone(),
+        shard: job.shard,
         bar: None,
         total,
     };
@@ -1014,6 +1015,7 @@ fn already_complete(spec: &CampaignSpec, dir: &Path, json: bool) -> Result<(), E
 struct RunProgress<'a> {
     spec: &'a CampaignSpec,
     range: std::ops::Range<u64>,
+    shard: Option<(u64, u64)>,
     bar: Option<Progress>,
     total: u64,
 }
@@ -1023,13 +1025,13 @@ impl jobs::Progress for RunProgress<'_> {
         let spec = self.spec;
         if let Some(r) = &spec.rare {
             info!(
-                "campaign {}: P({}) by importance sampling, up to {} stages of {} runs then up to \
-                 {} runs, {} policies, {} s horizon; backend {} ({})",
+                "campaign {}: P({}) by importance sampling, up to {} stages of {} runs then {}, \
+                 {} policies, {} s horizon; backend {} ({})",
                 spec.name,
                 r.event.name(),
                 r.ce.max_stages,
                 r.ce.stage_runs,
-                r.max_runs,
+                rare_final_runs(r.max_runs, self.shard),
                 spec.policies.len(),
                 spec.duration,
                 backend.kind(),
@@ -1279,6 +1281,21 @@ fn print_summary_json(dir: &Path) -> Result<(), Error> {
         .map_err(|e| Error::io("writing to stdout", e))
 }
 
+/// A `[rare]` campaign's final stage in words: up to `max_runs` runs, or a
+/// shard's slice of them (all of it: a shard has no early stop).
+fn rare_final_runs(max_runs: u64, shard: Option<(u64, u64)>) -> String {
+    match shard {
+        None => format!("up to {max_runs} final runs"),
+        Some((k, n)) => {
+            let r = platoon::campaign::runner::shard_range(max_runs, shard);
+            format!(
+                "final runs {}..{} of {max_runs} (shard {k}/{n}: all of them, no early stop)",
+                r.start, r.end
+            )
+        }
+    }
+}
+
 /// `campaign validate`: everything `run` checks, then the work and a
 /// calibrated time estimate; nothing is written.
 fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
@@ -1335,11 +1352,11 @@ fn validate_cmd(a: ValidateArgs) -> Result<(), Error> {
     if let Some(r) = &spec.rare {
         println!(
             "  rare     P({}) by importance sampling: up to {} adaptation stages of {} runs, then \
-             up to {} final runs (the lanes and the estimate above are of `runs` plain runs)",
+             {} (the lanes and the estimate above are of `runs` plain runs)",
             r.event.name(),
             r.ce.max_stages,
             r.ce.stage_runs,
-            r.max_runs
+            rare_final_runs(r.max_runs, shard)
         );
     }
     if let Some(r) = &spec.roc {

@@ -170,7 +170,7 @@ enum Command {
 
 #[derive(clap::Args, Debug)]
 struct FsmArgs {
-    /// A shipped model name (robucar_wheel, robucar_body) or a model file; default: the RobuCar wheel.
+    /// A shipped model name (robucar_wheel, robucar_body, robucar_link) or a model file; default: the RobuCar wheel.
     model: Option<String>,
     /// Machine-readable JSON instead of the table.
     #[arg(long)]

@@ -546,3 +546,60 @@ fn body_what_if_without_the_yaw_rate_sensor() {
         .iter()
         .any(|c| c == "D_f:r"));
 }
+
+/// The platoon level's link model (Fig. 5): the broadcast signals' own
+/// relation, the range rate against the two speeds, and the follower's
+/// dynamics under the law; a fault of the broadcast speed, of the range
+/// sensor and of the own speed sensor have signatures of their own.
+#[test]
+fn link_relations_tell_v2v_range_and_speed_sensor_faults_apart() {
+    let g = load_model(Some("robucar_link")).unwrap();
+    let d = diagnose(&g).unwrap();
+    assert_eq!(d.arrs.len(), 3);
+    let names = [
+        "F_pred",
+        "m_pred",
+        "R_pred",
+        "v_pred",
+        "K_s",
+        "B_s",
+        "s_rate",
+        "m",
+        "R_res",
+        "v",
+        "d(v_pred)/dt",
+        "d(s_rate)/dt",
+        "int(s_rate)",
+    ];
+    // the predecessor's dynamics from its broadcast drive and speed
+    same_up_to_sign(&d.arrs[0], &names, |v| {
+        v["F_pred"] - v["m_pred"] * v["d(v_pred)/dt"] - v["R_pred"] * v["v_pred"]
+    });
+    // the gap's rate is the speed difference
+    same_up_to_sign(&d.arrs[1], &names, |v| v["s_rate"] - (v["v_pred"] - v["v"]));
+    // the follower's dynamics under the law, its speed v_pred - s_rate:
+    // m dv/dt + R_res v = K_s (s - s0) + B_s ds/dt
+    same_up_to_sign(&d.arrs[2], &names, |v| {
+        let (dv, speed) = (
+            v["d(v_pred)/dt"] - v["d(s_rate)/dt"],
+            v["v_pred"] - v["s_rate"],
+        );
+        v["m"] * dv + v["R_res"] * speed - v["K_s"] * v["int(s_rate)"] - v["B_s"] * v["s_rate"]
+    });
+    let f = fault_signature_matrix(&g, false).unwrap();
+    let sig = |c: &str| f.signature(c).unwrap().to_vec();
+    assert_eq!(sig("D_f:v_pred"), [1, 1, 1]);
+    assert_eq!(sig("D_f:s_rate"), [0, 1, 1]);
+    assert_eq!(sig("D_f:v"), [0, 1, 0]);
+    assert_eq!(sig("F_pred"), [1, 0, 0]);
+    assert!(f.monitorable().iter().all(|&m| m));
+    let json = f.to_json();
+    let isolable: Vec<&str> = json
+        .components
+        .iter()
+        .zip(f.isolable())
+        .filter(|(_, i)| *i)
+        .map(|(c, _)| c.as_str())
+        .collect();
+    assert_eq!(isolable, ["D_f:v_pred", "D_f:s_rate", "D_f:v"]);
+}

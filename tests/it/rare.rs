@@ -218,8 +218,17 @@ fn rare_shards_merge_to_the_unsharded_run() {
             stdout.contains(&format!("of shard {shard} (final runs")),
             "{stdout}"
         );
-        let v = json(&s.join("summary.json"));
         let (lo, hi) = (100 * k as u64, 100 * (k as u64 + 1));
+        // the start line says what the shard runs, as validate does
+        let slice = format!("final runs {lo}..{hi} of 300 (shard {shard}: all of them");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(&slice),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let o = platoon(&["campaign", "validate", file, "--shard", &shard]);
+        assert!(String::from_utf8_lossy(&o.stdout).contains(&slice));
+        let v = json(&s.join("summary.json"));
         assert_eq!(v["shard"], serde_json::json!({"k": k + 1, "n": 3}));
         assert_eq!(v["run_range"], serde_json::json!([lo, hi]));
         assert_eq!(v["rare"]["final_runs"], 100);
@@ -289,6 +298,30 @@ fn rare_shards_merge_to_the_unsharded_run() {
         assert!(
             String::from_utf8_lossy(&o.stdout).contains("equals the stored row of rare_runs.csv")
         );
+    }
+
+    // any shard count: one shard, and shards smaller than a chunk
+    for n in [1u64, 7] {
+        let dirs: Vec<std::path::PathBuf> = (1..=n)
+            .map(|k| dir.path().join(format!("n{n}-{k}")))
+            .collect();
+        for (k, d) in dirs.iter().enumerate() {
+            let shard = format!("{}/{n}", k + 1);
+            let o = platoon(&run_args(file, d, &["--shard", &shard, "-q"]));
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        }
+        let m = dir.path().join(format!("m{n}"));
+        let mut args = vec!["campaign".to_string(), "merge".into(), "-q".into()];
+        args.extend(dirs.iter().map(|s| s.to_str().unwrap().to_string()));
+        args.extend(["--out".into(), m.to_str().unwrap().into()]);
+        let o = platoon(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            std::fs::read(m.join("rare_runs.csv")).unwrap(),
+            std::fs::read(whole.join("rare_runs.csv")).unwrap(),
+            "{n} shards"
+        );
+        assert_eq!(rare_figures(&m), rare_figures(&whole), "{n} shards");
     }
 
     // refused, located, nothing written: a missing shard, a merged folder,

@@ -103,16 +103,20 @@ campaign="$repo/tests/data/small.toml"
 read -r array merge < <(PLATOON="$platoon" PLATOON_ARGS="--backend cpu --threads 1" \
   "$repo/deploy/slurm/submit.sh" "$campaign" 3 "$work/out" --export=ALL)
 echo "slurm e2e: array job $array, merge job $merge"
-deadline=$((SECONDS + 300))
-while [ -n "$(squeue -h -j "$array,$merge" 2>/dev/null)" ]; do
-  [ $SECONDS -lt $deadline ] || { echo "slurm jobs still queued after 300 s" >&2; squeue >&2; exit 1; }
-  sleep 1
-done
-for j in "$array" "$merge"; do
-  st=$(scontrol show job "$j" 2>/dev/null | grep -o 'JobState=[A-Z_]*' | sort -u | tr '\n' ' ')
-  echo "slurm e2e: job $j: $st"
-  case "$st" in *FAILED*|*CANCELLED*|*TIMEOUT*|*NODE_FAIL*) echo "job $j did not complete: $st" >&2; exit 1;; esac
-done
+# waits (bounded) for the jobs given, then fails unless each completed
+wait_jobs() {
+  local deadline=$((SECONDS + 300)) j st
+  while [ -n "$(squeue -h -j "$1,$2" 2>/dev/null)" ]; do
+    [ $SECONDS -lt $deadline ] || { echo "slurm jobs still queued after 300 s" >&2; squeue >&2; exit 1; }
+    sleep 1
+  done
+  for j in "$1" "$2"; do
+    st=$(scontrol show job "$j" 2>/dev/null | grep -o 'JobState=[A-Z_]*' | sort -u | tr '\n' ' ')
+    echo "slurm e2e: job $j: $st"
+    case "$st" in *FAILED*|*CANCELLED*|*TIMEOUT*|*NODE_FAIL*) echo "job $j did not complete: $st" >&2; exit 1;; esac
+  done
+}
+wait_jobs "$array" "$merge"
 [ -f "$work/out/merged/runs.csv" ] || { echo "no merged result" >&2; exit 1; }
 cmp "$work/whole/runs.csv" "$work/out/merged/runs.csv"
 cmp "$work/whole/faults.csv" "$work/out/merged/faults.csv"
@@ -134,11 +138,7 @@ rare="$repo/tests/data/rare_sharded.toml"
 read -r array merge < <(PLATOON="$platoon" PLATOON_ARGS="--backend cpu --threads 1" \
   "$repo/deploy/slurm/submit.sh" "$rare" 3 "$work/rare-out" --export=ALL)
 echo "slurm e2e: [rare] array job $array, merge job $merge"
-deadline=$((SECONDS + 300))
-while [ -n "$(squeue -h -j "$array,$merge" 2>/dev/null)" ]; do
-  [ $SECONDS -lt $deadline ] || { echo "slurm jobs still queued after 300 s" >&2; squeue >&2; exit 1; }
-  sleep 1
-done
+wait_jobs "$array" "$merge"
 [ -f "$work/rare-out/merged/rare_runs.csv" ] || { echo "no merged [rare] result" >&2; tail -n 20 "$work"/rare-out/*.log >&2 || true; exit 1; }
 cmp "$work/rare-whole/rare_runs.csv" "$work/rare-out/merged/rare_runs.csv"
 python3 - "$work/rare-whole/summary.json" "$work/rare-out/merged/summary.json" <<'PY'
